@@ -1,0 +1,524 @@
+"""Packing shapes, the radial function r_P(theta), spills and partitions.
+
+A packing area P_i (eq. 1 of the paper) is a circle or a regular polygon (square, triangle,
+hexagon) given by its circumradius, centre and compass heading (direction from the centre to the
+first vertex). A spill is a shapely ``Polygon``. Partitions split a large spill into packings
+covered one after another (sequential coverage).
+
+Imports only numpy, scipy, shapely and the standard library (inlined into testbed scripts).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from scipy.optimize import brentq
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
+
+__all__ = [
+    "CIRCLE_SEGMENTS",
+    "SHAPES",
+    "Packing",
+    "blob_spill",
+    "check_inside",
+    "half_plane_spill",
+    "hex_lattice_packings",
+    "hexagon_tiling_packings",
+    "partial_disc_spill",
+    "polygon_spill",
+    "radial_function",
+    "spill_from_packing",
+    "square_tiling_packings",
+    "visit_order",
+]
+
+SHAPES: tuple[str, ...] = ("circle", "square", "triangle", "hexagon")
+
+_N_SIDES = {"square": 4, "triangle": 3, "hexagon": 6}
+
+# Vertices of the circle's polygon: multiple of 12 so that the triple points of the hexagonal
+# circle lattice (directions 30 deg + k 60 deg) are exact vertices; relative area error 2.9e-5.
+CIRCLE_SEGMENTS = 480
+
+
+def _check_finite(name: str, value: float) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def _check_positive(name: str, value: float) -> float:
+    v = _check_finite(name, value)
+    if v <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    return v
+
+
+def _check_shape(shape: str) -> str:
+    if shape not in SHAPES:
+        raise ValueError(f"unknown packing shape {shape!r}; expected one of {SHAPES}")
+    return shape
+
+
+def _check_xy(name: str, value: Sequence[float]) -> tuple[float, float]:
+    try:
+        x, y = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair (x, y), got {value!r}") from None
+    return (_check_finite(f"{name}[0]", x), _check_finite(f"{name}[1]", y))
+
+
+def radial_function(
+    shape: str, radius: float, heading: float, theta: np.ndarray | float
+) -> np.ndarray | float:
+    """Distance from the centre to the boundary of a packing in direction ``theta``.
+
+    Parameters
+    ----------
+    shape : one of ``SHAPES``.
+    radius : circumradius (m).
+    heading : direction from the centre to the first vertex (rad); ignored for a circle.
+        Pass ``heading=0`` with packing-relative angles.
+    theta : direction(s) in the same frame as ``heading`` (rad), scalar or array.
+
+    Returns
+    -------
+    r_P(theta), same shape as ``theta`` (a float for a scalar input).
+    """
+    _check_shape(shape)
+    radius = _check_positive("radius", radius)
+    th = np.asarray(theta, dtype=float)
+    if shape == "circle":
+        out = np.full(th.shape, radius)
+    else:
+        n = _N_SIDES[shape]
+        sector = 2.0 * math.pi / n
+        inr = radius * math.cos(math.pi / n)
+        # angle to the nearest edge normal (normals lie midway between vertices)
+        delta = np.mod(th - heading, sector) - math.pi / n
+        out = inr / np.cos(delta)
+    if out.ndim == 0:
+        return float(out)
+    return out
+
+
+@dataclass(frozen=True)
+class Packing:
+    """A packing area P_i: circle or regular polygon.
+
+    Parameters
+    ----------
+    shape : one of ``SHAPES``.
+    radius : circumradius (m), > 0.
+    center : centre (x, y) (m).
+    heading : compass orientation (rad): direction from the centre to the first vertex.
+        Ignored for the circle. ``pi/4`` gives an axis-aligned square.
+    """
+
+    shape: str = "circle"
+    radius: float = 1.0
+    center: tuple[float, float] = (0.0, 0.0)
+    heading: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.shape, str):
+            raise TypeError(f"shape must be a string, got {self.shape!r}")
+        _check_shape(self.shape)
+        object.__setattr__(self, "radius", _check_positive("radius", self.radius))
+        object.__setattr__(self, "center", _check_xy("center", self.center))
+        object.__setattr__(self, "heading", _check_finite("heading", self.heading))
+
+    @property
+    def n_sides(self) -> int:
+        """Number of polygon sides (0 for the circle)."""
+        return _N_SIDES.get(self.shape, 0)
+
+    @property
+    def area(self) -> float:
+        """Analytic area (m^2)."""
+        if self.shape == "circle":
+            return math.pi * self.radius**2
+        n = self.n_sides
+        return 0.5 * n * self.radius**2 * math.sin(2.0 * math.pi / n)
+
+    @property
+    def inradius(self) -> float:
+        """Radius of the inscribed circle (m)."""
+        if self.shape == "circle":
+            return self.radius
+        return self.radius * math.cos(math.pi / self.n_sides)
+
+    def vertices(self) -> np.ndarray:
+        """(n, 2) vertices counter-clockwise (the circle's polygon vertices for a circle)."""
+        if self.shape == "circle":
+            ang = np.arange(CIRCLE_SEGMENTS) * (2.0 * math.pi / CIRCLE_SEGMENTS)
+        else:
+            ang = self.heading + np.arange(self.n_sides) * (2.0 * math.pi / self.n_sides)
+        cx, cy = self.center
+        return np.column_stack((cx + self.radius * np.cos(ang), cy + self.radius * np.sin(ang)))
+
+    def polygon(self) -> Polygon:
+        """The packing as a shapely Polygon (circle: 480-gon, area within 3e-5 relative)."""
+        return Polygon(self.vertices())
+
+    def radial(self, theta: np.ndarray | float) -> np.ndarray | float:
+        """r_P(theta): distance from the centre to the boundary in global direction ``theta``."""
+        return radial_function(self.shape, self.radius, self.heading, theta)
+
+    def edge_normals(self) -> np.ndarray:
+        """(n, 2) outward unit normals of the polygon's edges (empty for a circle)."""
+        n = self.n_sides
+        if n == 0:
+            return np.zeros((0, 2))
+        ang = self.heading + math.pi / n + np.arange(n) * (2.0 * math.pi / n)
+        return np.column_stack((np.cos(ang), np.sin(ang)))
+
+    def contains(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray | bool:
+        """Exact, vectorised membership test (boundary included).
+
+        Analytic for the circle; intersection of the edges' half-planes for polygons.
+        """
+        dx = np.asarray(x, dtype=float) - self.center[0]
+        dy = np.asarray(y, dtype=float) - self.center[1]
+        if self.shape == "circle":
+            out = dx * dx + dy * dy <= self.radius**2
+        else:
+            out = np.ones(np.broadcast(dx, dy).shape, dtype=bool)
+            inr = self.inradius
+            for nx, ny in self.edge_normals():
+                out &= dx * nx + dy * ny <= inr
+        if out.ndim == 0:
+            return bool(out)
+        return out
+
+    def boundary_tangent(self, theta: np.ndarray | float) -> np.ndarray:
+        """Unit CCW tangent of the boundary at the point in global direction ``theta``.
+
+        Returns an array of shape ``theta.shape + (2,)``. At a polygon vertex the tangent of the
+        edge that starts there is returned.
+        """
+        th = np.asarray(theta, dtype=float)
+        if self.shape == "circle":
+            return np.stack((-np.sin(th), np.cos(th)), axis=-1)
+        n = self.n_sides
+        sector = 2.0 * math.pi / n
+        k = np.floor((th - self.heading) / sector)
+        normal = self.heading + (k + 0.5) * sector
+        return np.stack((-np.sin(normal), np.cos(normal)), axis=-1)
+
+    def translated(self, center: Sequence[float]) -> Packing:
+        """A copy with a new centre."""
+        return Packing(self.shape, self.radius, tuple(center), self.heading)
+
+
+# ----------------------------------------------------------------------------------- spills
+
+
+def _validated_polygon(poly: BaseGeometry, what: str) -> Polygon:
+    if not isinstance(poly, Polygon):
+        raise ValueError(f"{what} must be a Polygon, got {poly.geom_type}")
+    if poly.is_empty or poly.area <= 0.0:
+        raise ValueError(f"{what} has zero area (bounds {poly.bounds})")
+    if not poly.is_valid:
+        reason = shapely.is_valid_reason(poly)
+        raise ValueError(f"{what} is not a valid polygon: {reason}")
+    return poly
+
+
+def polygon_spill(coords: Sequence[Sequence[float]]) -> Polygon:
+    """A spill polygon from a list of (x, y) vertices.
+
+    Raises ``ValueError`` for fewer than 3 points, non-finite coordinates, self-intersection
+    or zero area.
+    """
+    try:
+        arr = np.asarray(coords, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"spill coords must be a list of (x, y) pairs, got {coords!r}") from None
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"spill coords must have shape (n, 2), got shape {arr.shape}")
+    if len(arr) >= 2 and np.array_equal(arr[0], arr[-1]):
+        arr = arr[:-1]
+    if len(arr) < 3:
+        raise ValueError(f"a spill polygon needs at least 3 distinct points, got {len(arr)}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"spill coords must be finite, got {arr.tolist()!r}")
+    return _validated_polygon(Polygon(arr), f"spill polygon {arr.tolist()!r}")
+
+
+def blob_spill(
+    center: Sequence[float],
+    mean_radius: float,
+    rng: np.random.Generator,
+    n_harmonics: int = 4,
+    roughness: float = 0.25,
+    n_points: int = 256,
+) -> Polygon:
+    """A smooth, irregular, star-shaped spill.
+
+    The radius is ``mean_radius * (1 + sum_k a_k cos(k phi + phi_k))`` for harmonics
+    k = 2 .. n_harmonics + 1 with amplitudes decaying as 1/k^2 and scaled so that
+    ``sum |a_k| <= roughness``. Hence the radius stays in
+    ``[mean_radius (1 - roughness), mean_radius (1 + roughness)]`` and the polygon is simple.
+
+    Parameters
+    ----------
+    center : blob centre (x, y).
+    mean_radius : mean radius (m), > 0.
+    rng : seeded generator (same seed, same blob).
+    n_harmonics : number of Fourier harmonics, >= 0.
+    roughness : relative size of the perturbation, in [0, 1).
+    n_points : number of polygon vertices, >= 8.
+    """
+    cx, cy = _check_xy("center", center)
+    mean_radius = _check_positive("mean_radius", mean_radius)
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    if int(n_harmonics) != n_harmonics or n_harmonics < 0:
+        raise ValueError(f"n_harmonics must be an integer >= 0, got {n_harmonics!r}")
+    roughness = _check_finite("roughness", roughness)
+    if not 0.0 <= roughness < 1.0:
+        raise ValueError(f"roughness must be in [0, 1), got {roughness!r}")
+    if int(n_points) != n_points or n_points < 8:
+        raise ValueError(f"n_points must be an integer >= 8, got {n_points!r}")
+    k = np.arange(2, int(n_harmonics) + 2, dtype=float)
+    weights = 1.0 / k**2
+    amp = rng.uniform(0.5, 1.0, size=k.size) * weights
+    if amp.size:
+        amp *= roughness / weights.sum()
+    phase = rng.uniform(0.0, 2.0 * math.pi, size=k.size)
+    phi = np.arange(int(n_points)) * (2.0 * math.pi / int(n_points))
+    rel = 1.0 + (amp[:, None] * np.cos(k[:, None] * phi[None, :] + phase[:, None])).sum(axis=0)
+    r = mean_radius * rel
+    return Polygon(np.column_stack((cx + r * np.cos(phi), cy + r * np.sin(phi))))
+
+
+def spill_from_packing(packing: Packing) -> Polygon:
+    """Situation I: the spill fills the whole packing area."""
+    return packing.polygon()
+
+
+def half_plane_spill(packing: Packing, point: Sequence[float], normal: Sequence[float]) -> Polygon:
+    """Situation II: the part of the packing on the ``normal`` side of the line through ``point``.
+
+    The kept region is ``{q in P : (q - point) . normal >= 0}``.
+    """
+    px, py = _check_xy("point", point)
+    nx, ny = _check_xy("normal", normal)
+    norm = math.hypot(nx, ny)
+    if norm == 0.0:
+        raise ValueError(f"normal must be a non-zero vector, got {normal!r}")
+    nx, ny = nx / norm, ny / norm
+    big = 4.0 * packing.radius + math.hypot(px - packing.center[0], py - packing.center[1])
+    tx, ty = -ny, nx
+    half = Polygon(
+        [
+            (px + big * tx, py + big * ty),
+            (px - big * tx, py - big * ty),
+            (px - big * tx + big * nx, py - big * ty + big * ny),
+            (px + big * tx + big * nx, py + big * ty + big * ny),
+        ]
+    )
+    part = packing.polygon().intersection(half)
+    if part.is_empty or part.area <= 0.0 or not isinstance(part, Polygon):
+        raise ValueError(
+            f"the half-plane through {point!r} with normal {normal!r} leaves no spill "
+            "in the packing"
+        )
+    return part
+
+
+def partial_disc_spill(packing: Packing, fraction: float = 0.5, direction: float = 0.0) -> Polygon:
+    """Situation II: a straight cut that keeps ``fraction`` of the packing's area.
+
+    The kept part is the one lying in compass ``direction`` (rad) from the cut line, so
+    ``direction=0`` keeps the east part. The cut's offset is found by root finding, so the area is
+    ``fraction * packing.polygon().area`` to 1e-9 relative. Works for every packing shape.
+    """
+    fraction = _check_finite("fraction", fraction)
+    if not 0.0 < fraction < 1.0:
+        raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
+    direction = _check_finite("direction", direction)
+    nvec = (math.cos(direction), math.sin(direction))
+    cx, cy = packing.center
+    total = packing.polygon().area
+    r = packing.radius
+
+    def excess(s: float) -> float:
+        pt = (cx + s * nvec[0], cy + s * nvec[1])
+        return half_plane_spill(packing, pt, nvec).area / total - fraction
+
+    # the extent of the packing along nvec lies within [-r, r]
+    lo, hi = -r * (1.0 - 1e-9), r * (1.0 - 1e-9)
+    while excess(hi) > 0.0:  # pragma: no cover - only for extreme fractions
+        hi = 0.5 * (hi + r)
+    s = brentq(excess, lo, hi, xtol=1e-12 * r, rtol=1e-12)
+    return half_plane_spill(packing, (cx + s * nvec[0], cy + s * nvec[1]), nvec)
+
+
+# ------------------------------------------------------------------------------- partitions
+
+
+def _check_spill(spill: BaseGeometry) -> BaseGeometry:
+    if not isinstance(spill, BaseGeometry):
+        raise TypeError(f"spill must be a shapely geometry, got {type(spill).__name__}")
+    if spill.is_empty or spill.area <= 0.0:
+        raise ValueError(f"spill must have a positive area, got area {spill.area!r}")
+    return spill
+
+
+def _lattice_packings(
+    spill: BaseGeometry,
+    shape: str,
+    radius: float,
+    heading: float,
+    v1: np.ndarray,
+    v2: np.ndarray,
+) -> list[Packing]:
+    """Packings centred on the lattice {i v1 + j v2} whose area meets the spill's interior."""
+    minx, miny, maxx, maxy = spill.bounds
+    origin = np.array([minx, miny])
+    basis = np.column_stack((v1, v2))
+    inv = np.linalg.inv(basis)
+    corners = np.array([[minx, miny], [maxx, miny], [maxx, maxy], [minx, maxy]]) - origin
+    ij = corners @ inv.T
+    # every point lies within `radius` of a lattice point; pad the index range by enough cells
+    pad = 2 + math.ceil(radius / min(np.linalg.norm(v1), np.linalg.norm(v2)))
+    i_rng = np.arange(math.floor(ij[:, 0].min()) - pad, math.ceil(ij[:, 0].max()) + pad + 1)
+    j_rng = np.arange(math.floor(ij[:, 1].min()) - pad, math.ceil(ij[:, 1].max()) + pad + 1)
+    ii, jj = np.meshgrid(i_rng, j_rng, indexing="ij")
+    centres = origin + ii.ravel()[:, None] * v1 + jj.ravel()[:, None] * v2
+    keep_box = (
+        (centres[:, 0] >= minx - radius)
+        & (centres[:, 0] <= maxx + radius)
+        & (centres[:, 1] >= miny - radius)
+        & (centres[:, 1] <= maxy + radius)
+    )
+    centres = centres[keep_box]
+    packs = [Packing(shape, radius, (float(x), float(y)), heading) for x, y in centres]
+    polys = np.array([p.polygon() for p in packs], dtype=object)
+    if polys.size == 0:
+        return []
+    shapely.prepare(spill)
+    hit = shapely.intersects(polys, spill) & ~shapely.touches(polys, spill)
+    return [p for p, h in zip(packs, hit, strict=True) if h]
+
+
+def hex_lattice_packings(spill: BaseGeometry, radius: float) -> list[Packing]:
+    """Circles of radius ``radius`` on a hexagonal lattice (spacing sqrt(3) r) covering ``spill``.
+
+    The lattice is anchored at the spill's lower-left bound corner; only circles whose disc meets
+    the spill's interior are kept.
+    """
+    _check_spill(spill)
+    radius = _check_positive("radius", radius)
+    s = math.sqrt(3.0) * radius
+    v1 = np.array([s, 0.0])
+    v2 = np.array([0.5 * s, 1.5 * radius])
+    return _lattice_packings(spill, "circle", radius, 0.0, v1, v2)
+
+
+def square_tiling_packings(
+    spill: BaseGeometry, radius: float, heading: float = math.pi / 4
+) -> list[Packing]:
+    """Square tiles of circumradius ``radius`` (side sqrt(2) r), gapless, covering ``spill``.
+
+    ``heading`` is the direction to a vertex; the default ``pi/4`` gives axis-aligned tiles.
+    """
+    _check_spill(spill)
+    radius = _check_positive("radius", radius)
+    heading = _check_finite("heading", heading)
+    side = math.sqrt(2.0) * radius
+    a1, a2 = heading + math.pi / 4, heading + 3 * math.pi / 4  # edge-normal directions
+    v1 = side * np.array([math.cos(a1), math.sin(a1)])
+    v2 = side * np.array([math.cos(a2), math.sin(a2)])
+    return _lattice_packings(spill, "square", radius, heading, v1, v2)
+
+
+def hexagon_tiling_packings(
+    spill: BaseGeometry, radius: float, heading: float = 0.0
+) -> list[Packing]:
+    """Hexagon tiles of circumradius ``radius``, gapless, covering ``spill``.
+
+    ``heading`` is the direction to a vertex (default 0: vertices east and west).
+    """
+    _check_spill(spill)
+    radius = _check_positive("radius", radius)
+    heading = _check_finite("heading", heading)
+    step = math.sqrt(3.0) * radius  # twice the inradius
+    a1, a2 = heading + math.pi / 6, heading + math.pi / 2
+    v1 = step * np.array([math.cos(a1), math.sin(a1)])
+    v2 = step * np.array([math.cos(a2), math.sin(a2)])
+    return _lattice_packings(spill, "hexagon", radius, heading, v1, v2)
+
+
+def visit_order(packings: Sequence[Packing], start_xy: Sequence[float]) -> list[int]:
+    """Greedy nearest-neighbour tour over packing centres from ``start_xy``.
+
+    Deterministic: ties go to the lowest index. Returns a permutation of ``range(len(packings))``.
+    """
+    sx, sy = _check_xy("start_xy", start_xy)
+    if len(packings) == 0:
+        return []
+    centres = np.array([p.center for p in packings], dtype=float)
+    left = np.ones(len(packings), dtype=bool)
+    pos = np.array([sx, sy])
+    order: list[int] = []
+    for _ in range(len(packings)):
+        dist = np.hypot(centres[:, 0] - pos[0], centres[:, 1] - pos[1])
+        dist[~left] = np.inf
+        k = int(np.argmin(dist))
+        order.append(k)
+        left[k] = False
+        pos = centres[k]
+    return order
+
+
+def check_inside(
+    geometry: Packing | BaseGeometry,
+    bounds: Sequence[float],
+    margin: float = 0.0,
+) -> None:
+    """Raise ``ValueError`` unless ``geometry`` lies inside the arena shrunk by ``margin``.
+
+    Parameters
+    ----------
+    geometry : a Packing or a shapely geometry.
+    bounds : arena (x_min, x_max, y_min, y_max).
+    margin : required clearance to the arena walls (m), >= 0.
+    """
+    try:
+        x_min, x_max, y_min, y_max = (float(b) for b in bounds)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be (x_min, x_max, y_min, y_max), got {bounds!r}") from None
+    if not (x_min < x_max and y_min < y_max):
+        raise ValueError(f"bounds must satisfy x_min < x_max and y_min < y_max, got {bounds!r}")
+    margin = _check_finite("margin", margin)
+    if margin < 0.0:
+        raise ValueError(f"margin must be >= 0, got {margin!r}")
+    if isinstance(geometry, Packing):
+        gx0, gy0, gx1, gy1 = geometry.polygon().bounds
+        if geometry.shape == "circle":
+            cx, cy = geometry.center
+            r = geometry.radius
+            gx0, gy0, gx1, gy1 = cx - r, cy - r, cx + r, cy + r
+        name = f"packing {geometry}"
+    elif isinstance(geometry, BaseGeometry):
+        gx0, gy0, gx1, gy1 = geometry.bounds
+        name = f"{geometry.geom_type}"
+    else:
+        raise TypeError(f"geometry must be a Packing or shapely geometry, got {geometry!r}")
+    if gx0 < x_min + margin or gx1 > x_max - margin or gy0 < y_min + margin or gy1 > y_max - margin:
+        raise ValueError(
+            f"{name} with bounds x [{gx0:.4f}, {gx1:.4f}], y [{gy0:.4f}, {gy1:.4f}] does not fit "
+            f"in the arena x [{x_min}, {x_max}], y [{y_min}, {y_max}] with margin {margin}"
+        )

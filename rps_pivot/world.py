@@ -1,0 +1,359 @@
+"""Spill raster and the coverage model of eqs. 3-4.
+
+Coverage model: between two poses a robot cleans the region swept by the segment from its centre
+to the point ``d`` to its left, ``q + d (-sin th, cos th)``, i.e. the quadrilateral
+``A, B, B + d left(th_B), A + d left(th_A)`` (eq. 3, with D from eq. 4). A cell is cleaned when its
+centre lies in the quadrilateral under an even-odd, half-open crossing rule whose shared edges are
+evaluated bit-identically, so consecutive quadrilaterals tile the strip: no gaps, no cell twice.
+
+Imports only numpy and shapely (inlined into testbed scripts).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry.base import BaseGeometry
+
+from rps_pivot.geometry import Packing
+
+__all__ = ["SpillWorld", "strip_quads", "sweep_cells"]
+
+
+def _check_poses(name: str, pose: np.ndarray) -> np.ndarray:
+    arr = np.asarray(pose, dtype=float)
+    if arr.ndim != 2 or arr.shape[0] != 3:
+        raise ValueError(f"{name} must have shape (3, N), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()!r}")
+    return arr
+
+
+def _grid(
+    bounds: Sequence[float], resolution: float
+) -> tuple[tuple[float, float, float, float], float, int, int]:
+    """Validated (bounds, resolution, nx, ny)."""
+    try:
+        x_min, x_max, y_min, y_max = (float(b) for b in bounds)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be (x_min, x_max, y_min, y_max), got {bounds!r}") from None
+    if not all(math.isfinite(v) for v in (x_min, x_max, y_min, y_max)):
+        raise ValueError(f"bounds must be finite, got {bounds!r}")
+    if not (x_min < x_max and y_min < y_max):
+        raise ValueError(f"bounds must satisfy x_min < x_max and y_min < y_max, got {bounds!r}")
+    try:
+        res = float(resolution)
+    except (TypeError, ValueError):
+        raise ValueError(f"resolution must be a number > 0, got {resolution!r}") from None
+    if not math.isfinite(res) or res <= 0.0:
+        raise ValueError(f"resolution must be a finite value > 0, got {resolution!r}")
+    nx = max(1, round((x_max - x_min) / res))
+    ny = max(1, round((y_max - y_min) / res))
+    return (x_min, x_max, y_min, y_max), res, nx, ny
+
+
+def strip_quads(prev_pose: np.ndarray, pose: np.ndarray, d: float) -> np.ndarray:
+    """The swept quadrilaterals A, B, B + d left(th_B), A + d left(th_A).
+
+    Parameters
+    ----------
+    prev_pose, pose : (3, N) poses (x, y, theta) before and after the step.
+    d : cleaning width to the robot's left (m).
+
+    Returns
+    -------
+    (N, 4, 2) vertices.
+    """
+    ax, ay, ath = prev_pose
+    bx, by, bth = pose
+    quads = np.empty((ax.shape[0], 4, 2))
+    quads[:, 0, 0], quads[:, 0, 1] = ax, ay
+    quads[:, 1, 0], quads[:, 1, 1] = bx, by
+    quads[:, 2, 0] = bx - d * np.sin(bth)
+    quads[:, 2, 1] = by + d * np.cos(bth)
+    quads[:, 3, 0] = ax - d * np.sin(ath)
+    quads[:, 3, 1] = ay + d * np.cos(ath)
+    return quads
+
+
+def _canonical_edges(quads: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) edges (y_lo, y_hi, x_at_y_lo, dx/dy), endpoints ordered by (y, x).
+
+    Ordering the endpoints makes an edge shared by two quadrilaterals evaluate to the same floats
+    whichever quadrilateral it belongs to: the crossing rule then partitions the plane exactly.
+    """
+    p = quads
+    q = np.roll(quads, -1, axis=1)
+    swap = (p[..., 1] > q[..., 1]) | ((p[..., 1] == q[..., 1]) & (p[..., 0] > q[..., 0]))
+    lo = np.where(swap[..., None], q, p)
+    hi = np.where(swap[..., None], p, q)
+    dy = hi[..., 1] - lo[..., 1]
+    safe = np.where(dy > 0.0, dy, 1.0)
+    slope = np.where(dy > 0.0, (hi[..., 0] - lo[..., 0]) / safe, 0.0)
+    return np.stack((lo[..., 1], hi[..., 1], lo[..., 0], slope), axis=-1)
+
+
+def sweep_cells(
+    prev_pose: np.ndarray,
+    pose: np.ndarray,
+    active: np.ndarray,
+    d: float,
+    origin: Sequence[float],
+    resolution: float,
+    grid_shape: Sequence[int],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Raster cells whose centres lie in each active robot's swept strip (eqs. 3-4).
+
+    Pure function: only the cells in each robot's bounding box are tested, vectorised over all
+    robots at once.
+
+    Parameters
+    ----------
+    prev_pose, pose : (3, N) poses (x, y, theta) before and after the step.
+    active : (N,) bool, robots that clean this step.
+    d : cleaning width to the left (m), > 0.
+    origin : (x_min, y_min) of the raster; cell (row j, col i) has centre
+        ``(x_min + (i + 0.5) res, y_min + (j + 0.5) res)``.
+    resolution : cell size (m).
+    grid_shape : (ny, nx).
+
+    Returns
+    -------
+    robot, row, col : int arrays, one entry per (robot, cell) pair; entries are grouped by robot
+        in increasing robot order. A cell appears at most once per robot.
+    """
+    prev_pose = np.asarray(prev_pose, dtype=float)
+    pose = np.asarray(pose, dtype=float)
+    active = np.asarray(active, dtype=bool)
+    x0, y0 = float(origin[0]), float(origin[1])
+    res = float(resolution)
+    ny, nx = int(grid_shape[0]), int(grid_shape[1])
+    empty = np.zeros(0, dtype=np.intp)
+    robots = np.flatnonzero(active)
+    if robots.size == 0:
+        return empty, empty, empty
+    quads = strip_quads(prev_pose[:, robots], pose[:, robots], d)
+    lo = quads.min(axis=1)
+    hi = quads.max(axis=1)
+    # one spare cell each side; the crossing test decides
+    i_lo = np.maximum(np.floor((lo[:, 0] - x0) / res - 0.5), 0).astype(np.intp)
+    i_hi = np.minimum(np.ceil((hi[:, 0] - x0) / res - 0.5), nx - 1).astype(np.intp)
+    j_lo = np.maximum(np.floor((lo[:, 1] - y0) / res - 0.5), 0).astype(np.intp)
+    j_hi = np.minimum(np.ceil((hi[:, 1] - y0) / res - 0.5), ny - 1).astype(np.intp)
+    wx = np.maximum(i_hi - i_lo + 1, 0)
+    wy = np.maximum(j_hi - j_lo + 1, 0)
+    counts = wx * wy
+    total = int(counts.sum())
+    if total == 0:
+        return empty, empty, empty
+    k = np.repeat(np.arange(robots.size), counts)
+    start = np.cumsum(counts) - counts
+    off = np.arange(total) - start[k]
+    wxk = wx[k]
+    col = i_lo[k] + off % wxk
+    row = j_lo[k] + off // wxk
+    px = x0 + (col + 0.5) * res
+    py = y0 + (row + 0.5) * res
+    e = _canonical_edges(quads)[k]  # (total, 4, 4)
+    pyc = py[:, None]
+    x_cut = e[..., 2] + (pyc - e[..., 0]) * e[..., 3]
+    cross = (e[..., 0] <= pyc) & (pyc < e[..., 1]) & (px[:, None] < x_cut)
+    inside = (np.count_nonzero(cross, axis=1) & 1).astype(bool)
+    return robots[k[inside]], row[inside], col[inside]
+
+
+class SpillWorld:
+    """Spill raster over the arena and the coverage bookkeeping.
+
+    Attributes
+    ----------
+    bounds : (x_min, x_max, y_min, y_max) of the raster (m).
+    resolution : cell size (m).
+    xs, ys : cell-centre coordinates (nx,), (ny,).
+    spill : (ny, nx) bool, remaining spill anywhere (S_W).
+    initial_spill : (ny, nx) bool, spill at construction.
+    in_packing : (ny, nx) bool, the current packing area P_i.
+    clean_count : (ny, nx) uint16, times each originally spilled cell was swept.
+    initial_area : area of S_i when the current packing was set (m^2).
+    packing : the current Packing.
+    """
+
+    def __init__(
+        self,
+        bounds: Sequence[float],
+        spill: np.ndarray,
+        packing: Packing,
+        resolution: float = 0.01,
+    ) -> None:
+        if not isinstance(packing, Packing):
+            raise TypeError(f"packing must be a Packing, got {type(packing).__name__}")
+        self.bounds, res, self.nx, self.ny = _grid(bounds, resolution)
+        self.resolution = res
+        x_min, _, y_min, _ = self.bounds
+        self.xs = x_min + (np.arange(self.nx) + 0.5) * res
+        self.ys = y_min + (np.arange(self.ny) + 0.5) * res
+        spill = np.asarray(spill)
+        if spill.shape != (self.ny, self.nx):
+            raise ValueError(
+                f"spill raster must have shape {(self.ny, self.nx)} for bounds {bounds!r} at "
+                f"resolution {res}, got {spill.shape}"
+            )
+        self.spill = np.ascontiguousarray(spill, dtype=bool).copy()
+        self.initial_spill = self.spill.copy()
+        self.clean_count = np.zeros((self.ny, self.nx), dtype=np.uint16)
+        self._cell_area = res * res
+        self._n_total = int(np.count_nonzero(self.spill))
+        self.set_packing(packing)
+
+    @classmethod
+    def from_geometry(
+        cls,
+        bounds: Sequence[float],
+        spill: BaseGeometry,
+        packing: Packing,
+        resolution: float = 0.01,
+    ) -> SpillWorld:
+        """Rasterise a shapely spill: a cell is spilled when its centre lies inside ``spill``."""
+        if not isinstance(spill, BaseGeometry):
+            raise TypeError(f"spill must be a shapely geometry, got {type(spill).__name__}")
+        b, res, nx, ny = _grid(bounds, resolution)
+        xs = b[0] + (np.arange(nx) + 0.5) * res
+        ys = b[2] + (np.arange(ny) + 0.5) * res
+        gx, gy = np.meshgrid(xs, ys)
+        shapely.prepare(spill)
+        raster = shapely.contains_xy(spill, gx, gy)
+        return cls(b, raster, packing, res)
+
+    # ------------------------------------------------------------------ packings and areas
+
+    def set_packing(self, packing: Packing) -> None:
+        """Move to packing P_i: recompute ``in_packing`` and ``initial_area`` (A(0) of P_i)."""
+        if not isinstance(packing, Packing):
+            raise TypeError(f"packing must be a Packing, got {type(packing).__name__}")
+        self.packing = packing
+        gx, gy = np.meshgrid(self.xs, self.ys)
+        self.in_packing = np.asarray(packing.contains(gx, gy), dtype=bool)
+        self._n_in = int(np.count_nonzero(self.spill & self.in_packing))
+        self.initial_area = self._n_in * self._cell_area
+
+    @property
+    def cell_area(self) -> float:
+        """Area of one cell (m^2)."""
+        return self._cell_area
+
+    def remaining_area(self) -> float:
+        """A(t): spill area left in the current packing (m^2)."""
+        return self._n_in * self._cell_area
+
+    def total_remaining_area(self) -> float:
+        """Spill area left anywhere (m^2)."""
+        return self._n_total * self._cell_area
+
+    def overlap_ratio(self) -> float:
+        """Area swept more than once over area swept, over originally spilled cells (0 if none)."""
+        swept = int(np.count_nonzero(self.clean_count))
+        if swept == 0:
+            return 0.0
+        return int(np.count_nonzero(self.clean_count > 1)) / swept
+
+    # ------------------------------------------------------------------------------ indices
+
+    def world_to_index(
+        self, x: np.ndarray | float, y: np.ndarray | float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(row, col) of the cells containing (x, y); may lie outside the raster."""
+        row = np.floor((np.asarray(y, dtype=float) - self.bounds[2]) / self.resolution)
+        col = np.floor((np.asarray(x, dtype=float) - self.bounds[0]) / self.resolution)
+        return row.astype(np.intp), col.astype(np.intp)
+
+    def index_to_world(
+        self, row: np.ndarray | int, col: np.ndarray | int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Cell-centre (x, y) of cells (row, col)."""
+        x = self.bounds[0] + (np.asarray(col, dtype=float) + 0.5) * self.resolution
+        y = self.bounds[2] + (np.asarray(row, dtype=float) + 0.5) * self.resolution
+        return x, y
+
+    def patch(
+        self, x: float, y: float, radius: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Window of cells with centres in [x - radius, x + radius] x [y - radius, y + radius].
+
+        Returns views (no copies): x coords (w,), y coords (h,), spill (h, w), in_packing (h, w).
+        The window is clipped to the raster and may be empty.
+        """
+        res = self.resolution
+        x_min, _, y_min, _ = self.bounds
+        c0 = max(0, math.ceil((x - radius - x_min) / res - 0.5))
+        c1 = min(self.nx, math.floor((x + radius - x_min) / res - 0.5) + 1)
+        r0 = max(0, math.ceil((y - radius - y_min) / res - 0.5))
+        r1 = min(self.ny, math.floor((y + radius - y_min) / res - 0.5) + 1)
+        c1, r1 = max(c0, c1), max(r0, r1)
+        rs, cs = slice(r0, r1), slice(c0, c1)
+        return self.xs[cs], self.ys[rs], self.spill[rs, cs], self.in_packing[rs, cs]
+
+    # ------------------------------------------------------------------------------ coverage
+
+    def sweep(
+        self, prev_pose: np.ndarray, pose: np.ndarray, active: np.ndarray, d: float
+    ) -> np.ndarray:
+        """Apply one step of the coverage model for all robots.
+
+        Parameters
+        ----------
+        prev_pose, pose : (3, N) poses before and after the step.
+        active : (N,) bool; inactive robots clean nothing.
+        d : cleaning width to each robot's left (m), > 0.
+
+        Returns
+        -------
+        (N,) spill area removed by each robot this step (m^2), anywhere in the arena. A cell swept
+        by several robots in one step is attributed to the lowest-indexed one.
+        """
+        prev_pose = _check_poses("prev_pose", prev_pose)
+        pose = _check_poses("pose", pose)
+        n = pose.shape[1]
+        if prev_pose.shape != pose.shape:
+            raise ValueError(
+                f"prev_pose shape {prev_pose.shape} does not match pose shape {pose.shape}"
+            )
+        active = np.asarray(active)
+        if active.shape != (n,):
+            raise ValueError(f"active must have shape ({n},), got shape {active.shape}")
+        d = float(d)
+        if not math.isfinite(d) or d <= 0.0:
+            raise ValueError(f"d must be a finite value > 0, got {d!r}")
+        robot, row, col = sweep_cells(
+            prev_pose,
+            pose,
+            active.astype(bool),
+            d,
+            (self.bounds[0], self.bounds[2]),
+            self.resolution,
+            (self.ny, self.nx),
+        )
+        out = np.zeros(n)
+        if robot.size == 0:
+            return out
+        flat = row * self.nx + col
+        counts = self.clean_count.reshape(-1)
+        orig = self.initial_spill.reshape(-1)[flat]
+        np.add.at(counts, flat[orig], 1)
+        spill = self.spill.reshape(-1)
+        has = spill[flat]
+        cand = flat[has]
+        rid = robot[has]
+        if cand.size == 0:
+            return out
+        if rid[0] != rid[-1]:
+            # several robots: keep each cell's first (lowest robot index) occurrence
+            cand, first = np.unique(cand, return_index=True)
+            rid = rid[first]
+        out += np.bincount(rid, minlength=n) * self._cell_area
+        spill[cand] = False
+        self._n_total -= cand.size
+        self._n_in -= int(np.count_nonzero(self.in_packing.reshape(-1)[cand]))
+        return out
