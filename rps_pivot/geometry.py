@@ -226,11 +226,11 @@ class Packing:
 def _validated_polygon(poly: BaseGeometry, what: str) -> Polygon:
     if not isinstance(poly, Polygon):
         raise ValueError(f"{what} must be a Polygon, got {poly.geom_type}")
-    if poly.is_empty or poly.area <= 0.0:
-        raise ValueError(f"{what} has zero area (bounds {poly.bounds})")
     if not poly.is_valid:
         reason = shapely.is_valid_reason(poly)
         raise ValueError(f"{what} is not a valid polygon: {reason}")
+    if poly.is_empty or poly.area <= 0.0:
+        raise ValueError(f"{what} has zero area (bounds {poly.bounds})")
     return poly
 
 
@@ -252,7 +252,10 @@ def polygon_spill(coords: Sequence[Sequence[float]]) -> Polygon:
         raise ValueError(f"a spill polygon needs at least 3 distinct points, got {len(arr)}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"spill coords must be finite, got {arr.tolist()!r}")
-    return _validated_polygon(Polygon(arr), f"spill polygon {arr.tolist()!r}")
+    what = f"spill polygon {arr.tolist()!r}"
+    if np.linalg.matrix_rank(arr - arr[0], tol=1e-12 * max(1.0, np.abs(arr).max())) < 2:
+        raise ValueError(f"{what} has zero area (all points on one line)")
+    return _validated_polygon(Polygon(arr), what)
 
 
 def blob_spill(
@@ -307,6 +310,24 @@ def spill_from_packing(packing: Packing) -> Polygon:
     return packing.polygon()
 
 
+def _half_plane(
+    poly: Polygon, point: tuple[float, float], normal: tuple[float, float], big: float
+) -> BaseGeometry:
+    """``poly`` clipped to {q : (q - point) . normal >= 0}; ``normal`` is a unit vector."""
+    px, py = point
+    nx, ny = normal
+    tx, ty = -ny, nx
+    half = Polygon(
+        [
+            (px + big * tx, py + big * ty),
+            (px - big * tx, py - big * ty),
+            (px - big * tx + big * nx, py - big * ty + big * ny),
+            (px + big * tx + big * nx, py + big * ty + big * ny),
+        ]
+    )
+    return poly.intersection(half)
+
+
 def half_plane_spill(packing: Packing, point: Sequence[float], normal: Sequence[float]) -> Polygon:
     """Situation II: the part of the packing on the ``normal`` side of the line through ``point``.
 
@@ -319,16 +340,7 @@ def half_plane_spill(packing: Packing, point: Sequence[float], normal: Sequence[
         raise ValueError(f"normal must be a non-zero vector, got {normal!r}")
     nx, ny = nx / norm, ny / norm
     big = 4.0 * packing.radius + math.hypot(px - packing.center[0], py - packing.center[1])
-    tx, ty = -ny, nx
-    half = Polygon(
-        [
-            (px + big * tx, py + big * ty),
-            (px - big * tx, py - big * ty),
-            (px - big * tx + big * nx, py - big * ty + big * ny),
-            (px + big * tx + big * nx, py + big * ty + big * ny),
-        ]
-    )
-    part = packing.polygon().intersection(half)
+    part = _half_plane(packing.polygon(), (px, py), (nx, ny), big)
     if part.is_empty or part.area <= 0.0 or not isinstance(part, Polygon):
         raise ValueError(
             f"the half-plane through {point!r} with normal {normal!r} leaves no spill "
@@ -349,20 +361,18 @@ def partial_disc_spill(packing: Packing, fraction: float = 0.5, direction: float
         raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
     direction = _check_finite("direction", direction)
     nvec = (math.cos(direction), math.sin(direction))
-    cx, cy = packing.center
-    total = packing.polygon().area
-    r = packing.radius
+    poly = packing.polygon()
+    total = poly.area
+    proj = packing.vertices() @ np.array(nvec)
+    s_min, s_max = float(proj.min()), float(proj.max())
 
     def excess(s: float) -> float:
-        pt = (cx + s * nvec[0], cy + s * nvec[1])
-        return half_plane_spill(packing, pt, nvec).area / total - fraction
+        pt = (s * nvec[0], s * nvec[1])
+        return _half_plane(poly, pt, nvec, 4.0 * packing.radius + abs(s)).area / total - fraction
 
-    # the extent of the packing along nvec lies within [-r, r]
-    lo, hi = -r * (1.0 - 1e-9), r * (1.0 - 1e-9)
-    while excess(hi) > 0.0:  # pragma: no cover - only for extreme fractions
-        hi = 0.5 * (hi + r)
-    s = brentq(excess, lo, hi, xtol=1e-12 * r, rtol=1e-12)
-    return half_plane_spill(packing, (cx + s * nvec[0], cy + s * nvec[1]), nvec)
+    span = s_max - s_min
+    s = brentq(excess, s_min + 1e-12 * span, s_max - 1e-12 * span, xtol=1e-13 * span)
+    return half_plane_spill(packing, (s * nvec[0], s * nvec[1]), nvec)
 
 
 # ------------------------------------------------------------------------------- partitions

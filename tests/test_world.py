@@ -1,0 +1,243 @@
+"""Spill raster, coverage model (eqs. 3-4) and the vectorised sweep."""
+
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import Polygon
+
+from rps_pivot.geometry import SHAPES, Packing, spill_from_packing
+from rps_pivot.world import SpillWorld, strip_quads, sweep_cells
+
+BOUNDS = (-1.6, 1.6, -1.0, 1.0)
+D = 0.33
+
+
+def full_world(res=0.01, bounds=BOUNDS, packing=None):
+    """Every cell spilled; packing the whole arena unless given."""
+    packing = packing or Packing("circle", 5.0)
+    box = Polygon([(-10, -10), (10, -10), (10, 10), (-10, 10)])
+    return SpillWorld.from_geometry(bounds, box, packing, res)
+
+
+def poses(x, y, th):
+    return np.array([[x], [y], [th]], dtype=float)
+
+
+def drive(world, x0, y0, th, length, step, d=D, left_turn=0.0):
+    """Drive (optionally along an arc with heading rate left_turn per metre); return area."""
+    n = round(length / step)
+    x, y, h = x0, y0, th
+    total = 0.0
+    for _ in range(n):
+        nh = h + left_turn * step
+        mid = 0.5 * (h + nh)
+        nx, ny = x + step * math.cos(mid), y + step * math.sin(mid)
+        total += world.sweep(poses(x, y, h), poses(nx, ny, nh), np.array([True]), d)[0]
+        x, y, h = nx, ny, nh
+    return total
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+@pytest.mark.parametrize("res", [0.01, 0.005])
+def test_initial_area_within_half_percent(shape, res):
+    packing = Packing(shape, 1.0, (0.05, -0.03), 0.3)
+    w = SpillWorld.from_geometry((-1.5, 1.5, -1.5, 1.5), spill_from_packing(packing), packing, res)
+    assert w.initial_area == pytest.approx(packing.area, rel=5e-3)
+    assert w.remaining_area() == pytest.approx(w.initial_area, rel=1e-12)
+    assert w.total_remaining_area() == pytest.approx(w.initial_area, rel=2e-3)
+
+
+def test_raster_layout_and_indices():
+    w = full_world(res=0.02)
+    assert (w.ny, w.nx) == (100, 160)
+    assert w.spill.shape == w.in_packing.shape == w.clean_count.shape == (100, 160)
+    assert w.spill.dtype == bool and w.clean_count.dtype == np.uint16
+    assert w.xs[0] == pytest.approx(-1.59) and w.ys[-1] == pytest.approx(0.99)
+    row, col = w.world_to_index(np.array([-1.6 + 1e-9, 0.011]), np.array([-1.0 + 1e-9, 0.5]))
+    np.testing.assert_array_equal(row, [0, 75])
+    np.testing.assert_array_equal(col, [0, 80])
+    x, y = w.index_to_world(row, col)
+    np.testing.assert_allclose(x, [-1.59, 0.01])
+    np.testing.assert_allclose(y, [-0.99, 0.51])
+
+
+def test_patch_is_a_view_of_the_window():
+    w = full_world()
+    xs, ys, sp, inp = w.patch(0.2, -0.1, 0.4)
+    assert np.shares_memory(sp, w.spill) and np.shares_memory(inp, w.in_packing)
+    assert np.shares_memory(xs, w.xs)
+    assert sp.shape == (ys.size, xs.size) == inp.shape
+    assert xs.min() >= 0.2 - 0.4 - 1e-12 and xs.max() <= 0.2 + 0.4 + 1e-12
+    assert xs.size == 80 and ys.size == 80
+    # clipped at the wall
+    xs, ys, sp, _ = w.patch(1.55, 0.0, 0.4)
+    assert xs.max() == pytest.approx(1.595) and sp.shape == (ys.size, xs.size)
+
+
+def test_straight_move_cleans_length_times_d():
+    w = full_world()
+    before = w.total_remaining_area()
+    area = w.sweep(poses(-0.5, 0.1, 0.0), poses(0.3, 0.1, 0.0), np.array([True]), D)
+    assert area[0] == pytest.approx(0.8 * D, abs=(0.8 + D) * 0.01)
+    assert before - w.total_remaining_area() == pytest.approx(area[0], rel=1e-12)
+    # along a diagonal heading
+    w = full_world()
+    area = w.sweep(
+        poses(-0.5, -0.5, 0.7),
+        poses(-0.5 + 0.6 * math.cos(0.7), -0.5 + 0.6 * math.sin(0.7), 0.7),
+        np.array([True]),
+        D,
+    )
+    assert area[0] == pytest.approx(0.6 * D, abs=(0.6 + D) * 0.01)
+
+
+def test_strip_lies_to_the_left():
+    w = full_world()
+    w.sweep(poses(0.0, 0.0, math.pi / 2), poses(0.0, 0.5, math.pi / 2), np.array([True]), D)
+    cleaned = w.initial_spill & ~w.spill
+    gx, gy = np.meshgrid(w.xs, w.ys)
+    # heading north: left is west, so cleaned cells have x in [-d, 0], y in [0, 0.5]
+    assert cleaned.sum() > 0
+    assert gx[cleaned].max() <= 0.0 and gx[cleaned].min() >= -D
+    assert gy[cleaned].min() >= 0.0 and gy[cleaned].max() <= 0.5
+    assert not cleaned[gx > 0.0].any()
+    q = strip_quads(poses(0, 0, 0.0), poses(1, 0, 0.0), 0.5)
+    np.testing.assert_allclose(q[0], [[0, 0], [1, 0], [1, 0.5], [0, 0.5]], atol=1e-15)
+
+
+def test_rotation_in_place_cleans_fan():
+    w = full_world(res=0.005)
+    angle = math.pi / 2
+    steps = 200
+    total = 0.0
+    for k in range(steps):
+        a, b = k * angle / steps, (k + 1) * angle / steps
+        total += w.sweep(poses(0.0, 0.0, a), poses(0.0, 0.0, b), np.array([True]), D)[0]
+    assert total == pytest.approx(angle * D * D / 2, rel=0.03)
+    # one big step: the triangle A, A + d left(a), A + d left(b)
+    w = full_world(res=0.005)
+    tri = w.sweep(poses(0.0, 0.0, 0.0), poses(0.0, 0.0, 1.0), np.array([True]), D)[0]
+    assert tri == pytest.approx(D * D * math.sin(1.0) / 2, rel=0.03)
+
+
+def test_inactive_robot_cleans_nothing():
+    w = full_world()
+    p0 = np.array([[0.0, 0.5], [0.0, 0.0], [0.0, 0.0]])
+    p1 = np.array([[0.3, 0.8], [0.0, 0.0], [0.0, 0.0]])
+    area = w.sweep(p0, p1, np.array([False, True]), D)
+    assert area[0] == 0.0 and area[1] > 0.09
+    gx, _ = np.meshgrid(w.xs, w.ys)
+    assert not (~w.spill & (gx < 0.45)).any()
+    area = w.sweep(p0, p1, np.array([False, False]), D)
+    np.testing.assert_array_equal(area, [0.0, 0.0])
+
+
+def test_overlapping_robots_attributed_once():
+    w = full_world()
+    before = w.total_remaining_area()
+    p0 = np.array([[0.0, 0.0, 0.1], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    p1 = np.array([[0.3, 0.3, 0.4], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    area = w.sweep(p0, p1, np.ones(3, bool), D)
+    removed = before - w.total_remaining_area()
+    assert area.sum() == pytest.approx(removed, rel=1e-12)
+    assert area[0] == pytest.approx(0.3 * D, abs=0.01 * (0.3 + D))
+    assert area[1] == 0.0  # same strip as robot 0
+    assert area[2] == pytest.approx(0.1 * D, abs=0.01 * (0.1 + D))
+    assert removed == pytest.approx(0.4 * D, abs=0.01 * (0.4 + D))
+    # x in [0.1, 0.3] swept by all three, [0, 0.1] by two: 0.3 of 0.4 swept more than once
+    assert w.clean_count.max() == 3
+    assert w.overlap_ratio() == pytest.approx(0.75, abs=0.04)
+
+
+@pytest.mark.parametrize(("heading", "turn"), [(0.0, 0.0), (0.37, 0.0), (2.0, -1.5), (1.0, 0.8)])
+def test_gapless_strip_no_double_count(heading, turn):
+    """0.0025 m per step at 1 cm: every cell inside the strip cleaned, none twice."""
+    w = full_world()
+    x0, y0, length = -0.4, -0.3, 0.6
+    drive(w, x0, y0, heading, length, 0.0025, left_turn=turn)
+    assert w.clean_count.max() == 1
+    assert w.overlap_ratio() == 0.0
+    if turn == 0.0:
+        gx, gy = np.meshgrid(w.xs, w.ys)
+        u = (gx - x0) * math.cos(heading) + (gy - y0) * math.sin(heading)
+        v = -(gx - x0) * math.sin(heading) + (gy - y0) * math.cos(heading)
+        eps = 1e-9
+        inside = (u > eps) & (u < length - eps) & (v > eps) & (v < D - eps)
+        outside = (u < -eps) | (u > length + eps) | (v < -eps) | (v > D + eps)
+        assert inside.sum() > 1500
+        assert not w.spill[inside].any()
+        assert w.spill[outside].all()
+        area = (~w.spill).sum() * w.cell_area
+        assert area == pytest.approx(length * D, abs=(length + D) * 0.01)
+
+
+def test_remaining_area_tracks_packing_and_set_packing():
+    packing = Packing("circle", 0.5, (-0.6, 0.0))
+    spill = Polygon([(-1.5, -0.8), (1.5, -0.8), (1.5, 0.8), (-1.5, 0.8)])
+    w = SpillWorld.from_geometry(BOUNDS, spill, packing)
+    a0 = w.remaining_area()
+    assert a0 == pytest.approx(math.pi * 0.25, rel=5e-3)
+    assert w.initial_area == a0
+    # sweep outside the packing: A(t) unchanged, total falls
+    t0 = w.total_remaining_area()
+    w.sweep(poses(0.5, 0.0, 0.0), poses(0.8, 0.0, 0.0), np.array([True]), D)
+    assert w.remaining_area() == a0
+    assert w.total_remaining_area() < t0 - 0.09
+    # sweep across the packing edge: A(t) falls by the part inside
+    w.sweep(poses(-0.9, -0.1, 0.0), poses(0.0, -0.1, 0.0), np.array([True]), D)
+    exact_in = np.count_nonzero(w.spill & w.in_packing) * w.cell_area
+    assert w.remaining_area() == pytest.approx(exact_in, rel=1e-12)
+    exact_total = np.count_nonzero(w.spill) * w.cell_area
+    assert w.total_remaining_area() == pytest.approx(exact_total, rel=1e-12)
+    # next tile: A(0) of the new packing counts what is left there
+    nxt = packing.translated((0.6, 0.0))
+    w.set_packing(nxt)
+    assert w.in_packing.sum() * w.cell_area == pytest.approx(math.pi * 0.25, rel=5e-3)
+    left = np.count_nonzero(w.spill & w.in_packing) * w.cell_area
+    assert w.initial_area == pytest.approx(left, rel=1e-12)
+    assert w.remaining_area() == pytest.approx(left, rel=1e-12)
+    assert left < math.pi * 0.25 - 0.05
+
+
+def test_sweep_cells_pure_and_bounded():
+    p0 = np.array([[0.0, 1.55], [0.0, 0.0], [0.0, 0.0]])
+    p1 = np.array([[0.1, 1.7], [0.0, 0.0], [0.0, 0.0]])
+    robot, row, col = sweep_cells(p0, p1, np.array([True, True]), D, (-1.6, -1.0), 0.01, (200, 320))
+    assert set(robot.tolist()) == {0, 1}
+    assert row.min() >= 0 and col.max() <= 319
+    n0 = np.count_nonzero(robot == 0)
+    assert n0 == pytest.approx(10 * 33, abs=10 + 33)
+    # robot 1 runs off the east wall: only cells inside the raster
+    assert np.count_nonzero(robot == 1) == pytest.approx(5 * 33, abs=5 + 33)
+    assert np.all(np.diff(robot) >= 0)
+
+
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda w: w.sweep(np.zeros((2, 1)), np.zeros((2, 1)), np.ones(1, bool), D), r"\(3, N\)"),
+        (lambda w: w.sweep(np.zeros((3, 2)), np.zeros((3, 1)), np.ones(1, bool), D), "match"),
+        (lambda w: w.sweep(np.zeros((3, 1)), np.zeros((3, 1)), np.ones(2, bool), D), "active"),
+        (lambda w: w.sweep(np.zeros((3, 1)), np.zeros((3, 1)), np.ones(1, bool), -0.1), "-0.1"),
+        (
+            lambda w: w.sweep(np.full((3, 1), np.nan), np.zeros((3, 1)), np.ones(1, bool), D),
+            "finite",
+        ),
+    ],
+)
+def test_sweep_bad_input(call, match):
+    with pytest.raises(ValueError, match=match):
+        call(full_world(res=0.05))
+
+
+def test_world_bad_input():
+    box = Polygon([(0, 0), (1, 0), (1, 1)])
+    with pytest.raises(ValueError, match=r"resolution.*-0.01"):
+        SpillWorld.from_geometry(BOUNDS, box, Packing(), -0.01)
+    with pytest.raises(ValueError, match=r"x_min < x_max.*\(1.0, -1.0"):
+        SpillWorld.from_geometry((1.0, -1.0, 0.0, 1.0), box, Packing())
+    with pytest.raises(TypeError, match=r"Packing"):
+        SpillWorld.from_geometry(BOUNDS, box, "circle")
+    with pytest.raises(ValueError, match=r"shape"):
+        SpillWorld(BOUNDS, np.zeros((3, 3), bool), Packing(), 0.01)
