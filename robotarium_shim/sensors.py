@@ -1,0 +1,284 @@
+"""Simulated robot sensors (pure vectorised numpy).
+
+Distance sensors: 7 rays per robot from body-frame mounts; a ray reads the distance to the
+nearest line-segment obstacle or other robot (disc of ``ROBOT_DIAMETER``) within range, or -1.
+Readings get Gaussian noise (sigma ``0.03 x distance``), dropouts (-1) and outliers
+(uniform in ``[0, range]``). Encoders, accelerometer, gyro, magnetometer and heading readings
+are derived from the applied unicycle motion with Gaussian noise. Every draw uses the
+Generator passed in (one per Robotarium).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "DISTANCE_SENSOR_MOUNTS",
+    "ENCODER_COUNTS_PER_REV",
+    "ENCODER_GEAR_RATIO",
+    "SensorSuite",
+    "apply_distance_noise",
+    "ray_disc_distances",
+    "ray_segment_distances",
+    "sensor_rays",
+    "true_distances",
+]
+
+#: Body-frame mounts (x, y, heading) of the 7 distance sensors, relative to the pose shifted
+#: ``CENTER_OFFSET`` forward.
+DISTANCE_SENSOR_MOUNTS = np.array(
+    [
+        [-0.04, 0.04, np.pi],
+        [0.0, 0.06, np.pi / 2],
+        [0.04, 0.05, np.pi / 4],
+        [0.05, 0.0, 0.0],
+        [0.04, -0.05, -np.pi / 4],
+        [0.0, -0.06, -np.pi / 2],
+        [-0.04, -0.04, -np.pi],
+    ]
+)
+ENCODER_COUNTS_PER_REV = 28
+ENCODER_GEAR_RATIO = 100.37
+GRAVITY = 9.81
+#: Earth field in the world frame (microtesla); +x is taken as magnetic north.
+EARTH_FIELD_UT = np.array([20.0, 0.0, -45.0])
+
+ACCEL_NOISE_SIGMA = 0.05  # m/s^2
+GYRO_NOISE_SIGMA = 0.01  # rad/s
+MAG_NOISE_SIGMA = 0.5  # microtesla
+HEADING_NOISE_SIGMA = 0.01  # rad
+
+
+def sensor_rays(poses: np.ndarray, center_offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """World-frame ray origins and unit directions of all sensors.
+
+    Parameters
+    ----------
+    poses : numpy.ndarray
+        3 x N poses.
+    center_offset : float
+        Forward shift of the pose before the mounts apply.
+
+    Returns
+    -------
+    origins, directions : numpy.ndarray
+        Both 2 x 7 x N.
+    """
+    x, y, th = poses[0], poses[1], poses[2]
+    c, s = np.cos(th), np.sin(th)
+    mx = DISTANCE_SENSOR_MOUNTS[:, 0:1] + center_offset  # 7 x 1
+    my = DISTANCE_SENSOR_MOUNTS[:, 1:2]
+    ox = x + c * mx - s * my
+    oy = y + s * mx + c * my
+    ang = th + DISTANCE_SENSOR_MOUNTS[:, 2:3]
+    return np.stack([ox, oy]), np.stack([np.cos(ang), np.sin(ang)])
+
+
+def ray_segment_distances(
+    origins: np.ndarray, directions: np.ndarray, segments: np.ndarray
+) -> np.ndarray:
+    """Distance along each ray to the nearest segment (inf when none is hit).
+
+    Parameters
+    ----------
+    origins, directions : numpy.ndarray
+        2 x ... ray origins and unit directions.
+    segments : numpy.ndarray
+        M x 2 x 2 segments (``segments[k, 0]`` start, ``segments[k, 1]`` end).
+
+    Returns
+    -------
+    numpy.ndarray
+        Array of shape ``origins.shape[1:]``.
+    """
+    shape = origins.shape[1:]
+    if segments is None or len(segments) == 0:
+        return np.full(shape, np.inf)
+    ox, oy = origins[0][..., None], origins[1][..., None]
+    ux, uy = directions[0][..., None], directions[1][..., None]
+    px, py = segments[:, 0, 0], segments[:, 0, 1]
+    ex, ey = segments[:, 1, 0] - px, segments[:, 1, 1] - py
+    denom = ux * ey - uy * ex
+    wx, wy = px - ox, py - oy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (wx * ey - wy * ex) / denom
+        s = (wx * uy - wy * ux) / denom
+    hit = (np.abs(denom) > 1e-12) & (t >= 0) & (s >= 0) & (s <= 1)
+    return np.where(hit, t, np.inf).min(axis=-1)
+
+
+def ray_disc_distances(
+    origins: np.ndarray, directions: np.ndarray, centres: np.ndarray, radius: float
+) -> np.ndarray:
+    """Distance along each robot's rays to the nearest *other* robot disc (inf when none).
+
+    Parameters
+    ----------
+    origins, directions : numpy.ndarray
+        2 x 7 x N rays of N robots.
+    centres : numpy.ndarray
+        2 x N disc centres, robot ``j``'s disc is skipped for robot ``j``'s own rays.
+    radius : float
+        Disc radius.
+
+    Returns
+    -------
+    numpy.ndarray
+        7 x N.
+    """
+    n = centres.shape[1]
+    if n < 2:
+        return np.full(origins.shape[1:], np.inf)
+    # w[k, i, j]: from disc j's centre to ray (k, i)'s origin.
+    wx = origins[0][..., None] - centres[0]
+    wy = origins[1][..., None] - centres[1]
+    b = directions[0][..., None] * wx + directions[1][..., None] * wy
+    c = wx * wx + wy * wy - radius * radius
+    disc = b * b - c
+    root = np.sqrt(np.maximum(disc, 0.0))
+    t_far = -b + root
+    t_near = np.maximum(-b - root, 0.0)  # origin inside a disc reads 0
+    hit = (disc >= 0) & (t_far >= 0)
+    hit &= ~np.eye(n, dtype=bool)[None, :, :]
+    return np.where(hit, t_near, np.inf).min(axis=-1)
+
+
+def true_distances(
+    poses: np.ndarray,
+    obstacles: np.ndarray | None,
+    *,
+    center_offset: float,
+    robot_diameter: float,
+    sensor_range: float,
+) -> np.ndarray:
+    """Noise-free readings: 7 x N distances within range, -1 where nothing is hit."""
+    origins, directions = sensor_rays(poses, center_offset)
+    centres = poses[:2] + center_offset * np.vstack([np.cos(poses[2]), np.sin(poses[2])])
+    d = np.minimum(
+        ray_segment_distances(origins, directions, obstacles),
+        ray_disc_distances(origins, directions, centres, robot_diameter / 2),
+    )
+    return np.where(d <= sensor_range, d, -1.0)
+
+
+def apply_distance_noise(
+    distances: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    sensor_range: float,
+    noise_ratio: float,
+    dropout: float,
+    outlier: float,
+) -> np.ndarray:
+    """Apply Gaussian noise, dropouts and outliers to noise-free readings.
+
+    Each reading is independently a dropout (-1) with probability ``dropout``, else an outlier
+    (uniform in ``[0, sensor_range]``) with probability ``outlier``, else the hit distance plus
+    noise of sigma ``noise_ratio x distance`` clipped to ``[0, sensor_range]`` (-1 stays -1).
+    """
+    valid = distances >= 0
+    noisy = distances + rng.standard_normal(distances.shape) * noise_ratio * np.abs(distances)
+    noisy = np.where(valid, np.clip(noisy, 0.0, sensor_range), -1.0)
+    u = rng.random(distances.shape)
+    out = rng.uniform(0.0, sensor_range, size=distances.shape)
+    noisy = np.where(u < dropout + outlier, out, noisy)
+    return np.where(u < dropout, -1.0, noisy)
+
+
+class SensorSuite:
+    """Sensor state of one Robotarium (readings refreshed by :meth:`update`).
+
+    Parameters
+    ----------
+    n : int
+        Number of robots.
+    rng : numpy.random.Generator
+        The Robotarium's generator.
+    constants : object
+        Anything with the ``ARobotarium`` constant attributes.
+    obstacles : numpy.ndarray or None
+        M x 2 x 2 segments.
+    """
+
+    def __init__(self, n: int, rng: np.random.Generator, constants, obstacles) -> None:
+        self.n = n
+        self.rng = rng
+        self.c = constants
+        self.obstacles = obstacles
+        self.distances = -np.ones((7, n))
+        self.wheel_angles = np.zeros((2, n))
+        self.applied = np.zeros((2, n))
+        self.previous_applied = np.zeros((2, n))
+
+    def record_motion(self, applied: np.ndarray, wheel_speeds: np.ndarray) -> None:
+        """Integrate wheel angles and remember the applied commands of this step."""
+        self.previous_applied = self.applied
+        self.applied = applied.copy()
+        self.wheel_angles = self.wheel_angles + wheel_speeds * self.c.TIME_STEP
+
+    def update_distances(self, poses: np.ndarray) -> None:
+        """Recompute the noisy distance readings for ``poses``."""
+        c = self.c
+        d = true_distances(
+            poses,
+            self.obstacles,
+            center_offset=c.CENTER_OFFSET,
+            robot_diameter=c.ROBOT_DIAMETER,
+            sensor_range=c.DISTANCE_SENSOR_RANGE,
+        )
+        self.distances = apply_distance_noise(
+            d,
+            self.rng,
+            sensor_range=c.DISTANCE_SENSOR_RANGE,
+            noise_ratio=c.DISTANCE_SENSOR_NOISE,
+            dropout=c.DISTANCE_SENSOR_DROPOUT,
+            outlier=c.DISTANCE_SENSOR_OUTLIER,
+        )
+
+    def endpoints(self, poses: np.ndarray) -> np.ndarray:
+        """2 x 7 x N world points of the current readings (NaN where a reading is -1)."""
+        origins, directions = sensor_rays(poses, self.c.CENTER_OFFSET)
+        d = np.where(self.distances >= 0, self.distances, np.nan)
+        return origins + directions * d
+
+    def encoders(self) -> np.ndarray:
+        """2 x N cumulative (left, right) encoder counts at the motor shaft, int64."""
+        counts = self.wheel_angles / (2 * np.pi) * ENCODER_COUNTS_PER_REV * ENCODER_GEAR_RATIO
+        return np.round(counts).astype(np.int64)
+
+    def accelerations(self) -> np.ndarray:
+        """3 x N body-frame accelerations (forward, left, up) in m/s^2 with noise."""
+        v, w = self.applied
+        forward = (v - self.previous_applied[0]) / self.c.TIME_STEP
+        lateral = v * w
+        a = np.vstack([forward, lateral, np.full(self.n, GRAVITY)])
+        return a + self.rng.normal(0.0, ACCEL_NOISE_SIGMA, a.shape)
+
+    def gyros(self) -> np.ndarray:
+        """3 x N body-frame angular rates in rad/s with noise (yaw rate in row 2)."""
+        g = np.vstack([np.zeros(self.n), np.zeros(self.n), self.applied[1]])
+        return g + self.rng.normal(0.0, GYRO_NOISE_SIGMA, g.shape)
+
+    def magnetic_fields(self, poses: np.ndarray) -> np.ndarray:
+        """3 x N body-frame magnetic field in microtesla with noise."""
+        th = poses[2]
+        bx, by, bz = EARTH_FIELD_UT
+        m = np.vstack(
+            [
+                np.cos(th) * bx + np.sin(th) * by,
+                -np.sin(th) * bx + np.cos(th) * by,
+                np.full(self.n, bz),
+            ]
+        )
+        return m + self.rng.normal(0.0, MAG_NOISE_SIGMA, m.shape)
+
+    def orientations(self, poses: np.ndarray) -> np.ndarray:
+        """Length-N headings in (-pi, pi] with noise."""
+        th = poses[2] + self.rng.normal(0.0, HEADING_NOISE_SIGMA, self.n)
+        return wrap_angle(th)
+
+
+def wrap_angle(theta: np.ndarray) -> np.ndarray:
+    """Wrap angles to (-pi, pi]."""
+    w = np.arctan2(np.sin(theta), np.cos(theta))
+    return np.where(w <= -np.pi, w + 2 * np.pi, w)

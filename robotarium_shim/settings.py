@@ -1,0 +1,172 @@
+"""Run-wide shim settings: arena profile, fast mode, figure override, seed, strictness.
+
+Settings are resolved at call time from environment variables, then overridden by any
+active :func:`use_settings` context. Nothing is read or stored at import time.
+
+Environment variables
+---------------------
+``RPS_SHIM_ARENA``      arena profile name (``testbed`` or ``paper``)
+``RPS_SHIM_FAST``       boolean; when true, ``sim_in_real_time`` never sleeps
+``RPS_SHIM_NO_FIGURE``  boolean; when true, figures are forced off
+``RPS_SHIM_SEED``       integer seed of the per-Robotarium random generator
+``RPS_SHIM_STRICT``     boolean; when true, error counts raise instead of only counting
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import dataclasses
+import os
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+
+__all__ = ["ENV_VARS", "ShimSettings", "current_settings", "use_settings"]
+
+ENV_VARS = {
+    "arena": "RPS_SHIM_ARENA",
+    "fast": "RPS_SHIM_FAST",
+    "show_figure": "RPS_SHIM_NO_FIGURE",
+    "seed": "RPS_SHIM_SEED",
+    "strict": "RPS_SHIM_STRICT",
+}
+
+_TRUE = {"1", "true", "yes", "on"}
+_FALSE = {"0", "false", "no", "off", ""}
+
+
+@dataclass(frozen=True)
+class ShimSettings:
+    """Settings of the local Robotarium simulator.
+
+    Parameters
+    ----------
+    arena : str
+        Arena profile name (see :func:`robotarium_shim.arena.get_profile`).
+    fast : bool
+        Never sleep to keep real time, whatever the script's ``sim_in_real_time``.
+    show_figure : bool or None
+        ``None`` uses the script's ``show_figure`` kwarg; ``True``/``False`` force it.
+    seed : int
+        Seed of the single random generator each Robotarium owns.
+    strict : bool
+        Raise ``RuntimeError`` on the first too-close or out-of-bounds step.
+    """
+
+    arena: str = "testbed"
+    fast: bool = False
+    show_figure: bool | None = None
+    seed: int = 0
+    strict: bool = False
+
+    def __post_init__(self) -> None:
+        from robotarium_shim.arena import PROFILES
+
+        if not isinstance(self.arena, str) or self.arena not in PROFILES:
+            raise ValueError(
+                f"arena={self.arena!r} is not a known arena profile; expected one of "
+                f"{sorted(PROFILES)}"
+            )
+        for name in ("fast", "strict"):
+            value = getattr(self, name)
+            if not isinstance(value, bool):
+                raise TypeError(f"{name}={value!r} must be a bool")
+        if self.show_figure is not None and not isinstance(self.show_figure, bool):
+            raise TypeError(f"show_figure={self.show_figure!r} must be a bool or None")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise TypeError(f"seed={self.seed!r} must be an int")
+        if self.seed < 0:
+            raise ValueError(f"seed={self.seed!r} must be a non-negative int")
+
+
+_overrides: contextvars.ContextVar[Mapping[str, object] | None] = contextvars.ContextVar(
+    "robotarium_shim_settings_overrides", default=None
+)
+
+
+def _parse_bool(var: str, raw: str) -> bool:
+    value = raw.strip().lower()
+    if value in _TRUE:
+        return True
+    if value in _FALSE:
+        return False
+    raise ValueError(
+        f"{var}={raw!r} is not a boolean; expected one of 1/0/true/false/yes/no/on/off"
+    )
+
+
+def _from_env(environ: Mapping[str, str]) -> dict[str, object]:
+    values: dict[str, object] = {}
+    if (raw := environ.get(ENV_VARS["arena"])) is not None and raw.strip():
+        from robotarium_shim.arena import PROFILES
+
+        name = raw.strip().lower()
+        if name not in PROFILES:
+            raise ValueError(
+                f"{ENV_VARS['arena']}={raw!r} is not a known arena profile; expected one of "
+                f"{sorted(PROFILES)}"
+            )
+        values["arena"] = name
+    if (raw := environ.get(ENV_VARS["fast"])) is not None:
+        values["fast"] = _parse_bool(ENV_VARS["fast"], raw)
+    if (raw := environ.get(ENV_VARS["show_figure"])) is not None:
+        if _parse_bool(ENV_VARS["show_figure"], raw):
+            values["show_figure"] = False
+    if (raw := environ.get(ENV_VARS["seed"])) is not None and raw.strip():
+        try:
+            seed = int(raw.strip())
+        except ValueError:
+            raise ValueError(
+                f"{ENV_VARS['seed']}={raw!r} is not an integer; expected a non-negative int"
+            ) from None
+        if seed < 0:
+            raise ValueError(f"{ENV_VARS['seed']}={raw!r} must be a non-negative int")
+        values["seed"] = seed
+    if (raw := environ.get(ENV_VARS["strict"])) is not None:
+        values["strict"] = _parse_bool(ENV_VARS["strict"], raw)
+    return values
+
+
+def current_settings(environ: Mapping[str, str] | None = None) -> ShimSettings:
+    """Resolve the settings now: environment variables, then active overrides.
+
+    Parameters
+    ----------
+    environ : mapping, optional
+        Environment to read instead of ``os.environ``.
+
+    Returns
+    -------
+    ShimSettings
+    """
+    values = _from_env(os.environ if environ is None else environ)
+    values.update(_overrides.get() or {})
+    return ShimSettings(**values)
+
+
+@contextlib.contextmanager
+def use_settings(**overrides: object) -> Iterator[ShimSettings]:
+    """Override settings within a ``with`` block (nests; context-local).
+
+    Parameters
+    ----------
+    **overrides
+        Any :class:`ShimSettings` field.
+
+    Yields
+    ------
+    ShimSettings
+        The settings in effect inside the block.
+    """
+    fields = {f.name for f in dataclasses.fields(ShimSettings)}
+    unknown = sorted(set(overrides) - fields)
+    if unknown:
+        raise TypeError(f"unknown setting(s) {unknown}; expected some of {sorted(fields)}")
+    merged = {**(_overrides.get() or {}), **overrides}
+    # Validate before activating so a bad override never leaks into the context.
+    ShimSettings(**merged)
+    token = _overrides.set(merged)
+    try:
+        yield current_settings()
+    finally:
+        _overrides.reset(token)
