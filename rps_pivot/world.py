@@ -79,21 +79,22 @@ def strip_quads(prev_pose: np.ndarray, pose: np.ndarray, d: float) -> np.ndarray
     return quads
 
 
-def _canonical_edges(quads: np.ndarray) -> np.ndarray:
-    """(N, 4, 4) edges (y_lo, y_hi, x_at_y_lo, dx/dy), endpoints ordered by (y, x).
+def _canonical_edges(qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) edges (y_lo, y_hi, x_at_y_lo, dx/dy) of quads with vertices (qx, qy) (N, 4).
 
-    Ordering the endpoints makes an edge shared by two quadrilaterals evaluate to the same floats
-    whichever quadrilateral it belongs to: the crossing rule then partitions the plane exactly.
+    Endpoints are ordered by (y, x), so an edge shared by two quadrilaterals evaluates to the same
+    floats whichever quadrilateral it belongs to: the crossing rule then partitions the plane
+    exactly. Horizontal edges get a finite slope; they never span a scanline.
     """
-    p = quads
-    q = np.roll(quads, -1, axis=1)
-    swap = (p[..., 1] > q[..., 1]) | ((p[..., 1] == q[..., 1]) & (p[..., 0] > q[..., 0]))
-    lo = np.where(swap[..., None], q, p)
-    hi = np.where(swap[..., None], p, q)
-    dy = hi[..., 1] - lo[..., 1]
-    safe = np.where(dy > 0.0, dy, 1.0)
-    slope = np.where(dy > 0.0, (hi[..., 0] - lo[..., 0]) / safe, 0.0)
-    return np.stack((lo[..., 1], hi[..., 1], lo[..., 0], slope), axis=-1)
+    nx_ = np.concatenate((qx[:, 1:], qx[:, :1]), axis=1)
+    ny_ = np.concatenate((qy[:, 1:], qy[:, :1]), axis=1)
+    swap = (qy > ny_) | ((qy == ny_) & (qx > nx_))
+    y_lo = np.where(swap, ny_, qy)
+    y_hi = np.where(swap, qy, ny_)
+    x_lo = np.where(swap, nx_, qx)
+    dy = y_hi - y_lo
+    slope = (np.where(swap, qx, nx_) - x_lo) / np.where(dy > 0.0, dy, 1.0)
+    return np.stack((y_lo, y_hi, x_lo, slope), axis=-1)
 
 
 def sweep_cells(
@@ -135,34 +136,47 @@ def sweep_cells(
     robots = np.flatnonzero(active)
     if robots.size == 0:
         return empty, empty, empty
-    quads = strip_quads(prev_pose[:, robots], pose[:, robots], d)
-    lo = quads.min(axis=1)
-    hi = quads.max(axis=1)
-    # one spare cell each side; the crossing test decides
-    i_lo = np.maximum(np.floor((lo[:, 0] - x0) / res - 0.5), 0).astype(np.intp)
-    i_hi = np.minimum(np.ceil((hi[:, 0] - x0) / res - 0.5), nx - 1).astype(np.intp)
-    j_lo = np.maximum(np.floor((lo[:, 1] - y0) / res - 0.5), 0).astype(np.intp)
-    j_hi = np.minimum(np.ceil((hi[:, 1] - y0) / res - 0.5), ny - 1).astype(np.intp)
-    wx = np.maximum(i_hi - i_lo + 1, 0)
-    wy = np.maximum(j_hi - j_lo + 1, 0)
-    counts = wx * wy
-    total = int(counts.sum())
+    if robots.size == active.size:
+        a, b = prev_pose, pose
+    else:
+        a, b = prev_pose[:, robots], pose[:, robots]
+    sa, ca = np.sin(a[2]), np.cos(a[2])
+    sb, cb = np.sin(b[2]), np.cos(b[2])
+    qx = np.stack((a[0], b[0], b[0] - d * sb, a[0] - d * sa), axis=1)
+    qy = np.stack((a[1], b[1], b[1] + d * cb, a[1] + d * ca), axis=1)
+    edges = _canonical_edges(qx, qy)  # (n, 4, 4): y_lo, y_hi, x_at_y_lo, dx/dy
+    # scanline: rows of each robot's bounding box (one spare row each side)
+    j_lo = np.maximum(np.floor((qy.min(axis=1) - y0) / res - 0.5), 0).astype(np.intp)
+    j_hi = np.minimum(np.ceil((qy.max(axis=1) - y0) / res - 0.5), ny - 1).astype(np.intp)
+    n_rows = np.maximum(j_hi - j_lo + 1, 0)
+    total_rows = int(n_rows.sum())
+    if total_rows == 0:
+        return empty, empty, empty
+    kr = np.repeat(np.arange(robots.size), n_rows)
+    row_of = np.arange(total_rows) - np.repeat(np.cumsum(n_rows) - n_rows - j_lo, n_rows)
+    py = (y0 + (row_of + 0.5) * res)[:, None]
+    e = edges[kr]  # (rows, 4, 4)
+    span = (e[..., 0] <= py) & (py < e[..., 1])
+    x_cut = e[..., 2] + (py - e[..., 0]) * e[..., 3]
+    # candidate columns between the row's extreme crossings (one spare column each side)
+    c_min = np.where(span, x_cut, np.inf).min(axis=1)
+    c_max = np.where(span, x_cut, -np.inf).max(axis=1)
+    hit = np.isfinite(c_min)
+    c_min = np.where(hit, c_min, x0)
+    c_max = np.where(hit, c_max, x0)
+    i_lo = np.maximum(np.floor((c_min - x0) / res - 0.5), 0).astype(np.intp)
+    i_hi = np.minimum(np.ceil((c_max - x0) / res - 0.5), nx - 1).astype(np.intp)
+    n_cols = np.where(hit, np.maximum(i_hi - i_lo + 1, 0), 0)
+    total = int(n_cols.sum())
     if total == 0:
         return empty, empty, empty
-    k = np.repeat(np.arange(robots.size), counts)
-    start = np.cumsum(counts) - counts
-    off = np.arange(total) - start[k]
-    wxk = wx[k]
-    col = i_lo[k] + off % wxk
-    row = j_lo[k] + off // wxk
-    px = x0 + (col + 0.5) * res
-    py = y0 + (row + 0.5) * res
-    e = _canonical_edges(quads)[k]  # (total, 4, 4)
-    pyc = py[:, None]
-    x_cut = e[..., 2] + (pyc - e[..., 0]) * e[..., 3]
-    cross = (e[..., 0] <= pyc) & (pyc < e[..., 1]) & (px[:, None] < x_cut)
+    rc = np.repeat(np.arange(total_rows), n_cols)
+    col = np.arange(total) - np.repeat(np.cumsum(n_cols) - n_cols - i_lo, n_cols)
+    px = (x0 + (col + 0.5) * res)[:, None]
+    # even-odd, half-open crossing rule: count crossings of the ray to +x
+    cross = span[rc] & (px < x_cut[rc])
     inside = (np.count_nonzero(cross, axis=1) & 1).astype(bool)
-    return robots[k[inside]], row[inside], col[inside]
+    return robots[kr[rc[inside]]], row_of[rc[inside]], col[inside]
 
 
 class SpillWorld:

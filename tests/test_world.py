@@ -241,3 +241,52 @@ def test_world_bad_input():
         SpillWorld.from_geometry(BOUNDS, box, "circle")
     with pytest.raises(ValueError, match=r"shape"):
         SpillWorld(BOUNDS, np.zeros((3, 3), bool), Packing(), 0.01)
+
+
+def _reference_cells(quad, x0, y0, res, shape):
+    """Brute force over the whole raster: even-odd crossing rule, ray to +x, half-open in y."""
+    ny, nx = shape
+    gx, gy = np.meshgrid(x0 + (np.arange(nx) + 0.5) * res, y0 + (np.arange(ny) + 0.5) * res)
+    inside = np.zeros(shape, dtype=bool)
+    for k in range(4):
+        (xa, ya), (xb, yb) = quad[k], quad[(k + 1) % 4]
+        if (ya, xa) > (yb, xb):
+            xa, ya, xb, yb = xb, yb, xa, ya
+        if yb == ya:
+            continue
+        x_cut = xa + (gy - ya) * ((xb - xa) / (yb - ya))
+        inside ^= (ya <= gy) & (gy < yb) & (gx < x_cut)
+    return inside
+
+
+ARENA_BOX = Polygon([(-0.6, -0.5), (0.6, -0.5), (0.6, 0.5), (-0.6, 0.5)])
+
+
+def test_sweep_cells_matches_brute_force_and_shapely():
+    rng = np.random.default_rng(11)
+    n = 12
+    shape, origin, res = (100, 120), (-0.6, -0.5), 0.01
+    for trial in range(6):
+        xy = rng.uniform(-0.3, 0.3, (2, n))
+        p0 = np.vstack([xy, rng.uniform(-4, 4, n)])
+        step = rng.uniform(0.0, 0.08, n) * (1 if trial % 2 else -1)  # even trials: backwards
+        dth = rng.uniform(-1.2, 1.2, n)
+        p1 = p0 + np.vstack([step * np.cos(p0[2]), step * np.sin(p0[2]), dth])
+        robot, row, col = sweep_cells(p0, p1, np.ones(n, bool), D, origin, res, shape)
+        quads = strip_quads(p0, p1, D)
+        for i in range(n):
+            got = np.zeros(shape, dtype=bool)
+            got[row[robot == i], col[robot == i]] = True
+            assert np.count_nonzero(robot == i) == got.sum()  # each cell once per robot
+            ref = _reference_cells(quads[i], *origin, res, shape)
+            assert np.array_equal(got, ref)
+            poly = Polygon(quads[i])
+            if poly.is_valid and poly.area > 0:
+                poly = poly.intersection(ARENA_BOX)
+                xs = origin[0] + (col[robot == i] + 0.5) * res
+                ys = origin[1] + (row[robot == i] + 0.5) * res
+                assert got.sum() * res * res == pytest.approx(
+                    poly.area, abs=poly.length * res + 4 * res * res
+                )
+                assert np.all(xs >= quads[i, :, 0].min() - 1e-12)
+                assert np.all(ys <= quads[i, :, 1].max() + 1e-12)
