@@ -1,0 +1,209 @@
+"""`python -m robotarium_shim SCRIPT.py` runs unmodified testbed scripts; the rps alias."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robotarium_shim import alias
+
+ROOT = Path(__file__).resolve().parents[1]
+HAVE_CONTROLLERS = importlib.util.find_spec("robotarium_shim.utilities.controllers") is not None
+# Until utilities/controllers.py exists the start-up drive cannot run, so the scripts below
+# skip it; with it they are the unmodified testbed/v1 scripts.
+SKIP_INIT = "" if HAVE_CONTROLLERS else ", skip_initialization=True"
+
+
+def run_shim(tmp_path: Path, script: str, *args: str, env: dict | None = None):
+    path = tmp_path / "script.py"
+    path.write_text(textwrap.dedent(script))
+    full_env = {k: v for k, v in os.environ.items() if not k.startswith("RPS_SHIM_")}
+    full_env["PYTHONPATH"] = str(ROOT) + os.pathsep + full_env.get("PYTHONPATH", "")
+    full_env["MPLBACKEND"] = "Agg"
+    full_env.update(env or {})
+    return subprocess.run(
+        [sys.executable, "-m", "robotarium_shim", str(path), *args],
+        cwd=tmp_path,
+        env=full_env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+V2_SCRIPT = f"""
+import sys
+import numpy as np
+import rps.robotarium as robotarium
+from rps.utilities.barrier_certificates import *
+from rps.utilities.misc import *
+
+N = 5
+initial_conditions = np.array(
+    [[-0.8, -0.4, 0.0, 0.4, 0.8], [0.0, 0.3, 0.0, -0.3, 0.0], [0.0, 1.0, 2.0, -1.0, 3.0]]
+)
+r = robotarium.Robotarium(number_of_robots=N, show_figure=True,
+                          initial_conditions=initial_conditions, sim_in_real_time=True{SKIP_INIT})
+uni_barrier_cert = create_uni_barrier_certificate_with_boundary()
+for t in range(int(sys.argv[1])):
+    x = r.get_poses()
+    dxu = np.vstack([0.15 * np.ones(N), 0.8 * np.ones(N)])
+    dxu = uni_barrier_cert(dxu, x)
+    r.set_velocities(np.arange(N), dxu)
+    r.step()
+np.save("poses.npy", r.get_poses())
+print("FIG", r._fig is None, r.BOUNDARIES)
+r.debug()
+"""
+
+
+def test_v2_script_runs_unchanged(tmp_path):
+    res = run_shim(tmp_path, V2_SCRIPT, "--fast", "--no-figure", "80")
+    assert res.returncode == 0, res.stderr
+    assert "##### DEBUG OUTPUT #####" in res.stdout
+    assert "FIG True [-1.6, 1.6, -1.0, 1.0]" in res.stdout
+    poses = np.load(tmp_path / "poses.npy")
+    assert poses.shape == (3, 5)
+    assert np.all(np.abs(poses[0]) < 1.6) and np.all(np.abs(poses[1]) < 1.0)
+    assert "will NOT run" not in res.stdout
+
+
+def test_runner_settings_arena_and_seed(tmp_path):
+    res = run_shim(
+        tmp_path, V2_SCRIPT, "--arena", "paper", "--fast", "--no-figure", "--seed", "3", "5"
+    )
+    assert res.returncode == 0, res.stderr
+    assert "FIG True [-1.5, 1.5, -1.5, 1.5]" in res.stdout
+
+
+def test_runner_exit_code_1_when_will_not_run(tmp_path):
+    script = """
+    import numpy as np
+    import rps.robotarium as robotarium
+    ic = np.array([[1.55], [0.0], [0.0]])
+    r = robotarium.Robotarium(number_of_robots=1, initial_conditions=ic,
+                              sim_in_real_time=True, skip_initialization=True)
+    for _ in range(150):
+        r.get_poses()
+        r.set_velocities(np.arange(1), np.array([[0.2], [0.0]]))
+        r.step()
+    r.debug()
+    """
+    res = run_shim(tmp_path, script, "--fast", "--no-figure")
+    assert res.returncode == 1, res.stderr
+    assert "will NOT run on the Robotarium" in res.stdout
+
+
+V1_SCRIPT = f"""
+import numpy as np
+import rps.robotarium as robotarium
+from rps.utilities.barrier_certificates import *
+
+N = 3
+initial_conditions = np.array([[-0.5, 0.0, 0.5], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+r = robotarium.Robotarium(number_of_robots=N, show_figure=False, sim_in_real_time=True,
+                          initial_conditions=initial_conditions{SKIP_INIT})
+unicycle_barrier_certificate = create_unicycle_barrier_certificate()
+print("BOUNDS", r.boundaries, r.figure, r.axes)
+for _ in range(30):
+    x = r.get_poses()
+    dxu = np.array([[0.1, -0.1, 0.1], [0.0, 0.0, 0.0]])
+    dxu = unicycle_barrier_certificate(dxu, x)
+    r.set_velocities(np.arange(N), dxu)
+    r.step()
+r.call_at_scripts_end()
+"""
+
+
+def test_v1_script_runs_unchanged(tmp_path):
+    res = run_shim(tmp_path, V1_SCRIPT, "--fast", "--no-figure")
+    assert res.returncode == 0, res.stderr
+    assert "BOUNDS [-1.6, -1.0, 3.2, 2.0] None None" in res.stdout
+    assert "##### DEBUG OUTPUT #####" in res.stdout
+    assert "0.99 real seconds" in res.stdout or HAVE_CONTROLLERS  # 30 x 0.033 s
+
+
+def test_env_var_bad_value_is_one_line_exit_2(tmp_path):
+    res = run_shim(tmp_path, "print('hi')\n", env={"RPS_SHIM_SEED": "abc"})
+    assert res.returncode == 2
+    assert res.stderr.strip().count("\n") == 0
+    assert "RPS_SHIM_SEED='abc'" in res.stderr and "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--arena", "moon"], "moon"),
+        (["--seed", "x"], "'x'"),
+        (["--seed"], "--seed needs a value"),
+    ],
+)
+def test_bad_runner_arguments(tmp_path, args, needle):
+    (tmp_path / "s.py").write_text("print('ran')\n")
+    res = run_shim(tmp_path, "print('ran')\n", *args)
+    assert res.returncode == 2
+    assert needle in res.stderr
+    assert res.stderr.strip().count("\n") == 0 and "Traceback" not in res.stderr
+    assert "ran" not in res.stdout
+
+
+def test_missing_script_exit_2(tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RPS_SHIM_")}
+    env["PYTHONPATH"] = str(ROOT)
+    res = subprocess.run(
+        [sys.executable, "-m", "robotarium_shim", str(tmp_path / "nope.py")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
+    assert res.returncode == 2 and "nope.py" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_parse_args_split():
+    from robotarium_shim.__main__ import parse_args
+
+    p = parse_args(["--fast", __file__, "--arena=paper", "--no-figure", "--n", "3", "--seed", "1"])
+    assert p.script == __file__
+    assert p.overrides == {"fast": True, "arena": "paper", "show_figure": False}
+    assert p.script_args == ["--n", "3", "--seed", "1"]
+    p = parse_args([__file__, "--", "--fast"])
+    assert p.overrides == {} and p.script_args == ["--fast"]
+
+
+def test_alias_same_module_objects_and_idempotent():
+    alias.uninstall()
+    try:
+        alias.install()
+        alias.install()
+        assert sum(type(f).__name__ == "_AliasFinder" for f in sys.meta_path) == 1
+        import rps
+        import rps.robotarium
+
+        import robotarium_shim
+        import robotarium_shim.robotarium as real
+
+        assert rps is robotarium_shim
+        assert rps.robotarium is real
+        assert real.__spec__.name == "robotarium_shim.robotarium"
+        if importlib.util.find_spec("robotarium_shim.utilities.barrier_certificates"):
+            from rps.utilities import barrier_certificates as bc
+
+            import robotarium_shim.utilities.barrier_certificates as real_bc
+
+            assert bc is real_bc
+        with pytest.raises(ModuleNotFoundError):
+            import rps.does_not_exist
+    finally:
+        alias.uninstall()
+    assert not alias.installed()
+    assert "rps" not in sys.modules
+    with pytest.raises(ModuleNotFoundError):
+        import rps
