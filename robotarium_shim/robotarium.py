@@ -544,8 +544,10 @@ class Robotarium(ARobotarium):
                 done = (dist <= _INIT_POSITION_TOL) & (ang <= _INIT_ROTATION_TOL)
                 if done.all():
                     break
-                improved = dist < best - _STALL_PROGRESS
-                best = np.where(improved, dist, best)
+                # Rotation counts as progress too (0.1 m per radian).
+                err = dist + 0.1 * ang
+                improved = err < best - _STALL_PROGRESS
+                best = np.where(improved, err, best)
                 stall = np.where(improved | done | (detour_left > 0), 0, stall + 1)
                 stuck = (stall > _STALL_ITERATIONS) & (dist > _INIT_POSITION_TOL)
                 if stuck.any():
@@ -564,6 +566,13 @@ class Robotarium(ARobotarium):
                 targets = np.where(detour_left > 0, waypoints, goals)
                 dxu = np.asarray(controller(x, targets), dtype=float)
                 dxu[:, done & (detour_left == 0)] = 0.0
+                # In position but not yet aligned: turn in place (the hybrid controller only
+                # rotates inside its own, tighter position error).
+                align = ~done & (detour_left == 0) & (dist <= _INIT_POSITION_TOL)
+                if align.any():
+                    turn = wrap_angle(goals[2, align] - x[2, align])
+                    dxu[0, align] = 0.0
+                    dxu[1, align] = np.clip(2.0 * turn, -2.0, 2.0)
                 dxu = np.asarray(barrier(dxu, x), dtype=float)
                 detour_left = np.maximum(detour_left - 1, 0)
                 self.set_velocities(ids, dxu)

@@ -457,3 +457,21 @@ def test_initialization_drive_reaches_initial_conditions():
     assert r.errors.too_close == 0 and r.errors.out_of_bounds == 0 and r.errors.actuator == 0
     r.step()
     assert r.iterations > 1
+
+
+@pytest.mark.skipif(not _HAVE_INIT_DRIVE, reason="utilities barrier/controllers not present")
+def test_initialization_drive_breaks_head_on_deadlock():
+    # Two robots swapping places head-on along y = 0: a symmetric barrier deadlock that the
+    # temporary random waypoints must break.
+    goals = np.array([[0.4, -0.4], [0.0, 0.0], [0.0, np.pi]])
+    r = Robotarium(
+        number_of_robots=2,
+        initial_conditions=goals,
+        sim_in_real_time=False,
+        skip_initialization=True,
+    )
+    r.poses = np.array([[-0.4, 0.4], [0.0, 0.0], [0.0, np.pi]])
+    r._drive_to_initial_conditions()
+    p = r.get_poses()
+    assert np.all(np.hypot(*(p[:2] - goals[:2])) <= 0.05)
+    assert r.iterations < 6000
