@@ -1,0 +1,119 @@
+"""Single-integrator / unicycle maps of ``rps.utilities.transformations`` (API v2 + v1 aliases)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .misc import as_matrix
+
+
+def _gain(name: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a positive number, got {value!r}") from exc
+    if not np.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return v
+
+
+def _check_pair(dx: Any, states: Any, dx_name: str) -> tuple[np.ndarray, np.ndarray]:
+    s = as_matrix("poses", states, 3)
+    d = as_matrix(dx_name, dx, 2, s.shape[1])
+    return d, s
+
+
+def create_si_to_uni_dynamics(
+    linear_velocity_gain: float = 1, angular_velocity_limit: float = np.pi
+) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Return ``f(dxi, poses) -> dxu`` with v = k heading.u and
+    omega = limit atan2(left.u, heading.u) / (pi/2).
+
+    ``dxi`` is 2xN, ``poses`` 3xN, the result 2xN [v; omega].
+    """
+    k = _gain("linear_velocity_gain", linear_velocity_gain)
+    limit = _gain("angular_velocity_limit", angular_velocity_limit)
+
+    def si_to_uni_dyn(dxi: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        d, s = _check_pair(dxi, poses, "dxi")
+        c, sn = np.cos(s[2]), np.sin(s[2])
+        forward = c * d[0] + sn * d[1]
+        left = -sn * d[0] + c * d[1]
+        return np.vstack([k * forward, limit * np.arctan2(left, forward) / (np.pi / 2.0)])
+
+    return si_to_uni_dyn
+
+
+def create_si_to_uni_dynamics_with_backwards_motion(
+    linear_velocity_gain: float = 1, angular_velocity_limit: float = np.pi
+) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Like :func:`create_si_to_uni_dynamics`, but drives backwards when ``dxi`` points more
+    than 90 degrees off the heading (the turn is then measured from the reversed heading)."""
+    k = _gain("linear_velocity_gain", linear_velocity_gain)
+    limit = _gain("angular_velocity_limit", angular_velocity_limit)
+
+    def si_to_uni_dyn(dxi: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        d, s = _check_pair(dxi, poses, "dxi")
+        c, sn = np.cos(s[2]), np.sin(s[2])
+        forward = c * d[0] + sn * d[1]
+        left = -sn * d[0] + c * d[1]
+        backwards = forward < 0
+        # Reversed heading: forward and left components both change sign.
+        f_eff = np.where(backwards, -forward, forward)
+        l_eff = np.where(backwards, -left, left)
+        omega = limit * np.arctan2(l_eff, f_eff) / (np.pi / 2.0)
+        return np.vstack([k * forward, omega])
+
+    return si_to_uni_dyn
+
+
+def create_si_to_uni_mapping(
+    projection_distance: float = 0.05,
+) -> tuple[Callable[[np.ndarray, np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]]:
+    """Return ``(si_to_uni_dyn(dxi, poses), uni_to_si_states(poses))`` for the point ``l`` ahead.
+
+    [v; omega] = diag(1, 1/l) R(-theta) dxi, and the point is position + l (cos theta, sin theta).
+    """
+    ell = _gain("projection_distance", projection_distance)
+
+    def si_to_uni_dyn(dxi: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        d, s = _check_pair(dxi, poses, "dxi")
+        c, sn = np.cos(s[2]), np.sin(s[2])
+        return np.vstack([c * d[0] + sn * d[1], (-sn * d[0] + c * d[1]) / ell])
+
+    def uni_to_si_states(poses: np.ndarray) -> np.ndarray:
+        s = as_matrix("poses", poses, 3)
+        return s[:2] + ell * np.vstack([np.cos(s[2]), np.sin(s[2])])
+
+    return si_to_uni_dyn, uni_to_si_states
+
+
+def create_uni_to_si_mapping(
+    projection_distance: float = 0.05,
+) -> tuple[
+    Callable[[np.ndarray, np.ndarray], np.ndarray],
+    Callable[[np.ndarray, np.ndarray], np.ndarray],
+]:
+    """Return ``(uni_to_si_dyn(dxu, poses), si_to_uni_states(uni_states, si_states))``.
+
+    ``uni_to_si_dyn`` gives the velocity of the point ``l`` ahead: R(theta) diag(1, l) [v; omega].
+    ``si_to_uni_states`` places the unicycle so that its projection point is ``si_states``:
+    [si - l (cos theta, sin theta); theta], theta taken from ``uni_states``.
+    """
+    ell = _gain("projection_distance", projection_distance)
+
+    def uni_to_si_dyn(dxu: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        d, s = _check_pair(dxu, poses, "dxu")
+        c, sn = np.cos(s[2]), np.sin(s[2])
+        return np.vstack([c * d[0] - ell * sn * d[1], sn * d[0] + ell * c * d[1]])
+
+    def si_to_uni_states(uni_states: np.ndarray, si_states: np.ndarray) -> np.ndarray:
+        u = as_matrix("uni_states", uni_states, 3)
+        p = as_matrix("si_states", si_states, (2, 3), u.shape[1])
+        xy = p[:2] - ell * np.vstack([np.cos(u[2]), np.sin(u[2])])
+        return np.vstack([xy, u[2]])
+
+    return uni_to_si_dyn, si_to_uni_states
