@@ -475,3 +475,19 @@ def test_initialization_drive_breaks_head_on_deadlock():
     p = r.get_poses()
     assert np.all(np.hypot(*(p[:2] - goals[:2])) <= 0.05)
     assert r.iterations < 6000
+
+
+def test_real_time_sleeps_unless_fast(monkeypatch):
+    import robotarium_shim.robotarium as mod
+
+    slept: list[float] = []
+    monkeypatch.setattr(mod.time, "sleep", slept.append)
+    with use_settings(fast=False):
+        r = make([[0.0], [0.0], [0.0]], sim_in_real_time=True)
+    run(r, np.zeros((2, 1)), 5)
+    assert len(slept) >= 4
+    assert all(0 < s <= ARobotarium.TIME_STEP + 1e-9 for s in slept)
+    slept.clear()
+    fast = make([[0.0], [0.0], [0.0]], sim_in_real_time=True)  # fast=True from the fixture
+    run(fast, np.zeros((2, 1)), 5)
+    assert slept == []

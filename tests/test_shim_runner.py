@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -127,7 +128,12 @@ def test_v1_script_runs_unchanged(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "BOUNDS [-1.6, -1.0, 3.2, 2.0] None None" in res.stdout
     assert "##### DEBUG OUTPUT #####" in res.stdout
-    assert "0.99 real seconds" in res.stdout or HAVE_CONTROLLERS  # 30 x 0.033 s
+    seconds = float(re.search(r"approximately ([0-9.]+) real seconds", res.stdout).group(1))
+    # 30 loop steps of 0.033 s, plus the start-up drive's iterations when it runs.
+    if HAVE_CONTROLLERS:
+        assert seconds > 0.99 + 1.0
+    else:
+        assert seconds == pytest.approx(0.99, abs=0.006)
 
 
 def test_env_var_bad_value_is_one_line_exit_2(tmp_path):
@@ -207,3 +213,9 @@ def test_alias_same_module_objects_and_idempotent():
     assert "rps" not in sys.modules
     with pytest.raises(ModuleNotFoundError):
         import rps
+
+
+def test_script_figure_kept_without_no_figure(tmp_path):
+    res = run_shim(tmp_path, V2_SCRIPT, "--fast", "3")
+    assert res.returncode == 0, res.stderr
+    assert "FIG False" in res.stdout  # the script's show_figure=True is honoured (Agg)
