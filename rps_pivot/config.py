@@ -1,0 +1,387 @@
+"""Frozen, validated configuration dataclasses and their TOML loading.
+
+Every default here is a named reading of the paper (see ``shared/paper/reading-notes.md``); a user
+changes them through keyword arguments, :func:`dataclasses.replace` or a TOML file. Unknown keys
+raise, so a typo never silently falls back to a default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+SHAPES = ("circle", "square", "triangle", "hexagon")
+SPILLS = ("packing", "partial", "blob", "polygon")
+SAFETY_MODES = ("apf", "cbf")
+ARENAS = {"paper": (-1.5, 1.5, -1.5, 1.5), "testbed": (-1.6, 1.6, -1.0, 1.0)}
+
+
+def _check(condition: bool, message: str) -> None:
+    if not condition:
+        raise ValueError(message)
+
+
+def _finite_positive(name: str, value: float) -> None:
+    _check(
+        isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
+        f"{name} must be a finite number > 0, got {value!r}",
+    )
+
+
+def _finite_nonneg(name: str, value: float) -> None:
+    _check(
+        isinstance(value, (int, float)) and math.isfinite(value) and value >= 0,
+        f"{name} must be a finite number >= 0, got {value!r}",
+    )
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Parameters of the planet controller (Algorithm 1, eqs. 6-17).
+
+    Attributes
+    ----------
+    d : cleaning width to the robot's left (eq. 3), metres.
+    v_clean : speed bound V/d while cleaning (States 3 and 4), m/s.
+    v_travel : speed bound in States 1 and 2 (not cleaning), m/s.
+    r_vision : radius of the vision disc, metres; must exceed ``d``.
+    r_comm : radio range; ``None`` means 1.25 x the packing's circumradius.
+    d0 : range of the repulsive potential (eq. 7), metres.
+    xi1, xi2, xi3, xi4 : gains of eqs. 6, 7, 10/13 and 16/17.
+    k_radial : gain holding the robot on the boundary it tracks (State 3 radial term), 1/s.
+    lane_width : radial band within which a robot ahead counts as the leader (eq. 14).
+    spacing_gap : arc length kept free in front of a follower; eq. 17 acts on l - gap.
+    safety_spacing : centre spacing used to size the gathering ring.
+    epsilon : gathering threshold; ``None`` derives it from the ring that fits all planets.
+    epsilon_margin : margin added to that ring radius.
+    boundary_offset : how far outside the spill edge a tracking robot rides, metres.
+    vision_resolution : spacing of the vision samples, metres.
+    pivot_range_noise, pivot_bearing_noise : std of the radio estimate of the pivot.
+    projection_distance : SI-to-unicycle projection distance, metres.
+    max_turn : largest angle between velocity and boundary tangent while cleaning, radians.
+    edge_band : (near, far) distance ahead of the robot of the band that measures the edge.
+    edge_bin : radial bin width of the edge estimate, metres.
+    goal_tolerance : a deploying robot has arrived within this distance of its goal.
+    packing_tolerance : an edge within this of r_P is the packing boundary (enter State 3).
+    packing_hysteresis : a robot leaves State 3 when the edge is this far inside r_P.
+    """
+
+    d: float = 0.33
+    v_clean: float = 0.075
+    v_travel: float = 0.2
+    r_vision: float = 0.4
+    r_comm: float | None = None
+    d0: float = 0.2
+    xi1: float = 1.0
+    xi2: float = 0.002
+    xi3: float = 1.0
+    xi4: float = 1.0
+    k_radial: float = 1.5
+    lane_width: float = 0.2
+    spacing_gap: float = 0.14
+    safety_spacing: float = 0.2
+    epsilon: float | None = None
+    epsilon_margin: float = 0.12
+    boundary_offset: float = 0.004
+    vision_resolution: float = 0.02
+    pivot_range_noise: float = 0.0
+    pivot_bearing_noise: float = 0.0
+    projection_distance: float = 0.05
+    max_turn: float = 0.7854
+    edge_band: tuple[float, float] = (0.03, 0.09)
+    edge_bin: float = 0.02
+    goal_tolerance: float = 0.03
+    packing_tolerance: float = 0.02
+    packing_hysteresis: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in (
+            "d",
+            "v_clean",
+            "v_travel",
+            "r_vision",
+            "d0",
+            "xi1",
+            "xi3",
+            "xi4",
+            "k_radial",
+            "lane_width",
+            "safety_spacing",
+            "vision_resolution",
+            "projection_distance",
+            "max_turn",
+            "edge_bin",
+            "goal_tolerance",
+            "packing_tolerance",
+            "packing_hysteresis",
+        ):
+            _finite_positive(name, getattr(self, name))
+        for name in (
+            "xi2",
+            "spacing_gap",
+            "epsilon_margin",
+            "boundary_offset",
+            "pivot_range_noise",
+            "pivot_bearing_noise",
+        ):
+            _finite_nonneg(name, getattr(self, name))
+        _check(
+            self.r_vision > self.d,
+            f"r_vision must exceed the cleaning width d={self.d}, got r_vision={self.r_vision}",
+        )
+        _check(
+            self.max_turn <= math.pi / 2,
+            f"max_turn must be at most pi/2 (a right angle), got {self.max_turn!r}",
+        )
+        near, far = self.edge_band
+        _check(
+            0 <= near < far <= self.r_vision,
+            f"edge_band must satisfy 0 <= near < far <= r_vision, got {self.edge_band!r}",
+        )
+        _check(
+            self.packing_hysteresis >= self.packing_tolerance,
+            f"packing_hysteresis ({self.packing_hysteresis}) must be >= packing_tolerance "
+            f"({self.packing_tolerance})",
+        )
+        if self.r_comm is not None:
+            _finite_positive("r_comm", self.r_comm)
+        if self.epsilon is not None:
+            _finite_positive("epsilon", self.epsilon)
+
+    def comm_range(self, packing_radius: float) -> float:
+        """Radio range for a packing of the given circumradius."""
+        return 1.25 * packing_radius if self.r_comm is None else self.r_comm
+
+    def gather_radius(self, n_planets: int) -> float:
+        """Gathering threshold epsilon: a ring fitting ``n_planets`` at the safety spacing."""
+        if self.epsilon is not None:
+            return self.epsilon
+        s = self.safety_spacing
+        ring = s if n_planets <= 1 else max(s, s / (2.0 * math.sin(math.pi / n_planets)))
+        return ring + self.epsilon_margin
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A scheduled robot fault.
+
+    ``kind`` is ``"coverage"`` (the robot stops cleaning but moves on), ``"mobility"`` (it stops
+    and becomes an obstacle) or ``"sensing"`` (vision fails: it stops, as Algorithm 1 says).
+    ``robot`` is the robot index (0 is the pivot, which cannot fail). Active for
+    ``start <= k < end`` (``end=None``: for good).
+    """
+
+    kind: str
+    robot: int
+    start: int
+    end: int | None = None
+
+    def __post_init__(self) -> None:
+        _check(
+            self.kind in ("coverage", "mobility", "sensing"),
+            f"fault kind must be one of coverage, mobility, sensing, got {self.kind!r}",
+        )
+        _check(
+            isinstance(self.robot, int) and self.robot >= 1,
+            f"fault robot must be a planet index >= 1, got {self.robot!r}",
+        )
+        _check(
+            isinstance(self.start, int) and self.start >= 0,
+            f"fault start must be an iteration >= 0, got {self.start!r}",
+        )
+        _check(
+            self.end is None or (isinstance(self.end, int) and self.end > self.start),
+            f"fault end must be None or an iteration > start={self.start}, got {self.end!r}",
+        )
+
+    def active(self, k: int) -> bool:
+        return self.start <= k and (self.end is None or k < self.end)
+
+
+@dataclass(frozen=True)
+class ObstacleEvent:
+    """Line-segment obstacles that appear at iteration ``start`` (Sc. 4).
+
+    ``segments`` is a tuple of ((x0, y0), (x1, y1)) pairs in arena coordinates.
+    """
+
+    start: int
+    segments: tuple[tuple[tuple[float, float], tuple[float, float]], ...]
+
+    def __post_init__(self) -> None:
+        _check(
+            isinstance(self.start, int) and self.start >= 0,
+            f"obstacle start must be an iteration >= 0, got {self.start!r}",
+        )
+        _check(len(self.segments) > 0, "obstacle event needs at least one segment")
+        for seg in self.segments:
+            flat = [float(v) for point in seg for v in point]
+            _check(
+                len(flat) == 4 and all(math.isfinite(v) for v in flat),
+                f"obstacle segment must be ((x0, y0), (x1, y1)) of finite numbers, got {seg!r}",
+            )
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """One coverage run of a single packing.
+
+    Attributes
+    ----------
+    n_robots : all robots, pivot included (N = 2 is one planet).
+    shape, packing_radius, packing_heading : the packing (circumradius, compass heading).
+    spill : ``"packing"`` (Situation I), ``"partial"`` (Situation II), ``"blob"`` or ``"polygon"``.
+    spill_coords : polygon vertices for ``spill="polygon"``.
+    partial_fraction : share of the packing the Situation II spill covers.
+    arena : ``"paper"`` (3 m x 3 m) or ``"testbed"`` (3.2 m x 2 m).
+    safety : ``"apf"`` (potentials only) or ``"cbf"`` (filtered by the rps barrier certificate).
+    seed : seed of every random draw of the run.
+    max_iterations : hard cap on iterations.
+    resolution : raster cell size, metres.
+    start : ``"random"`` random well-spaced start poses, or ``"inside"`` inside the packing.
+    """
+
+    n_robots: int = 8
+    shape: str = "circle"
+    packing_radius: float = 1.0
+    packing_heading: float = 0.0
+    spill: str = "packing"
+    spill_coords: tuple[tuple[float, float], ...] = ()
+    partial_fraction: float = 0.6
+    arena: str = "paper"
+    safety: str = "cbf"
+    seed: int = 0
+    max_iterations: int = 12000
+    resolution: float = 0.01
+    start: str = "random"
+    controller: ControllerParams = field(default_factory=ControllerParams)
+    faults: tuple[Fault, ...] = ()
+    obstacles: tuple[ObstacleEvent, ...] = ()
+
+    def __post_init__(self) -> None:
+        _check(
+            isinstance(self.n_robots, int) and 2 <= self.n_robots <= 50,
+            f"n_robots must be an integer in 2..50 (pivot included), got {self.n_robots!r}",
+        )
+        _check(self.shape in SHAPES, f"shape must be one of {SHAPES}, got {self.shape!r}")
+        _check(self.spill in SPILLS, f"spill must be one of {SPILLS}, got {self.spill!r}")
+        _check(self.arena in ARENAS, f"arena must be one of {tuple(ARENAS)}, got {self.arena!r}")
+        _check(
+            self.safety in SAFETY_MODES,
+            f"safety must be one of {SAFETY_MODES}, got {self.safety!r}",
+        )
+        _check(
+            self.start in ("random", "inside"),
+            f"start must be 'random' or 'inside', got {self.start!r}",
+        )
+        _check(
+            isinstance(self.seed, int) and self.seed >= 0,
+            f"seed must be an integer >= 0, got {self.seed!r}",
+        )
+        _check(
+            isinstance(self.max_iterations, int) and self.max_iterations > 0,
+            f"max_iterations must be a positive integer, got {self.max_iterations!r}",
+        )
+        _finite_positive("packing_radius", self.packing_radius)
+        _finite_positive("resolution", self.resolution)
+        _check(
+            math.isfinite(self.packing_heading),
+            f"packing_heading must be finite, got {self.packing_heading!r}",
+        )
+        _check(
+            0.0 < self.partial_fraction < 1.0,
+            f"partial_fraction must be in (0, 1), got {self.partial_fraction!r}",
+        )
+        if self.spill == "polygon":
+            _check(
+                len(self.spill_coords) >= 3,
+                f"spill='polygon' needs at least 3 spill_coords, got {len(self.spill_coords)}",
+            )
+        r_comm = self.controller.comm_range(self.packing_radius)
+        _check(
+            self.packing_radius <= r_comm,
+            f"packing_radius {self.packing_radius} exceeds r_comm {r_comm}: planets would lose "
+            "the pivot",
+        )
+        x_min, x_max, y_min, y_max = ARENAS[self.arena]
+        half = min(x_max - x_min, y_max - y_min) / 2.0
+        _check(
+            self.packing_radius <= half - 0.05,
+            f"packing_radius {self.packing_radius} does not fit the {self.arena} arena "
+            f"(at most {half - 0.05:.2f} m)",
+        )
+        for fault in self.faults:
+            _check(
+                fault.robot < self.n_robots,
+                f"fault robot {fault.robot} is not a planet of a {self.n_robots}-robot team",
+            )
+
+    @property
+    def n_planets(self) -> int:
+        return self.n_robots - 1
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        return ARENAS[self.arena]
+
+
+# ---------------------------------------------------------------------------------------------
+# TOML / mapping loading
+
+
+def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
+    """Build dataclass ``cls`` from ``data``; unknown keys raise ``ValueError``."""
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{where} must be a table, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ValueError(f"unknown key(s) {unknown} in {where}; expected some of {sorted(fields)}")
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if cls is ScenarioConfig and key == "controller":
+            value = _build(ControllerParams, value, f"{where}.controller")
+        elif cls is ScenarioConfig and key == "faults":
+            value = tuple(_build(Fault, f, f"{where}.faults[{i}]") for i, f in enumerate(value))
+        elif cls is ScenarioConfig and key == "obstacles":
+            value = tuple(
+                _build(ObstacleEvent, o, f"{where}.obstacles[{i}]") for i, o in enumerate(value)
+            )
+        elif cls is ObstacleEvent and key == "segments":
+            value = tuple(tuple(tuple(float(c) for c in p) for p in seg) for seg in value)
+        elif cls is ScenarioConfig and key == "spill_coords":
+            value = tuple(tuple(float(c) for c in p) for p in value)
+        kwargs[key] = value
+    return cls(**kwargs)
+
+
+def scenario_from_mapping(data: Mapping[str, Any], where: str = "scenario") -> ScenarioConfig:
+    """Build a :class:`ScenarioConfig` from a (TOML-like) mapping."""
+    return _build(ScenarioConfig, data, where)
+
+
+def load_scenario(path: str | Path) -> ScenarioConfig:
+    """Load a :class:`ScenarioConfig` from a TOML file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"config file {str(path)!r} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
+    return scenario_from_mapping(data, where=str(path))
+
+
+def to_mapping(config: Any) -> dict[str, Any]:
+    """A JSON/TOML-friendly dict of a config dataclass (tuples become lists)."""
+    return dataclasses.asdict(config)

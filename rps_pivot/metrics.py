@@ -1,0 +1,200 @@
+"""Per-step metrics of a coverage run and the :class:`RunResult` a simulation returns.
+
+Metrics (reading notes, "Metrics and stop condition"): remaining spill area A(t); k_stop, the first
+iteration with A <= 1% of A(0); k_converge, the first iteration at which also every planet is
+within epsilon of the pivot; distance traveled per robot; both Lyapunov candidates of eq. 18;
+overlap ratio; time in each state; minimum pairwise distance; the Robotarium's error counts.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+STOP_FRACTION = 0.01
+
+
+def lyapunov_pairwise(planets_xy: np.ndarray) -> float:
+    """Eq. 18, first form: sum over ordered pairs i != j of planet distances."""
+    diff = planets_xy[:, None, :] - planets_xy[None, :, :]
+    return float(np.sqrt((diff**2).sum(axis=2)).sum())
+
+
+def lyapunov_pivot(planets_xy: np.ndarray, pivot_xy: np.ndarray) -> float:
+    """Eq. 18, second form: sum of planet distances to the pivot."""
+    return float(np.hypot(*(planets_xy - pivot_xy[None, :]).T).sum())
+
+
+def min_pair_distance(xy: np.ndarray) -> float:
+    """Smallest distance between two robot centres (``inf`` for one robot)."""
+    n = xy.shape[0]
+    if n < 2:
+        return math.inf
+    diff = xy[:, None, :] - xy[None, :, :]
+    dist = np.sqrt((diff**2).sum(axis=2))
+    return float(dist[np.triu_indices(n, 1)].min())
+
+
+SERIES = (
+    "area",  # A(t) in the current packing, m^2
+    "total_area",  # spill left anywhere, m^2
+    "lyapunov_pairwise",
+    "lyapunov_pivot",
+    "min_distance",  # min centre distance, m
+    "too_close",  # too-close pairs counted by the Robotarium at this step
+    "out_of_bounds",  # 1 if the Robotarium counted an out-of-bounds step
+    "cleaned",  # area removed at this step, m^2
+    "qp_seconds",  # time in the barrier certificate this step
+)
+
+
+class Recorder:
+    """Accumulates per-step metrics; :meth:`result` freezes them into a :class:`RunResult`."""
+
+    def __init__(self, n_robots: int, pivot_index: int = 0) -> None:
+        self.n = n_robots
+        self.pivot_index = pivot_index
+        self.rows: dict[str, list[float]] = {name: [] for name in SERIES}
+        self.poses: list[np.ndarray] = []
+        self.modes: list[np.ndarray] = []
+        self.distance = np.zeros(n_robots)
+        self.distance_series: list[np.ndarray] = []
+        self.events: list[dict[str, Any]] = []
+        self.snapshots: dict[int, np.ndarray] = {}
+        self._last_xy: np.ndarray | None = None
+
+    def record(
+        self,
+        poses: np.ndarray,
+        modes: np.ndarray,
+        area: float,
+        total_area: float,
+        cleaned: float,
+        too_close: int,
+        out_of_bounds: int,
+        qp_seconds: float,
+    ) -> None:
+        xy = poses[:2].T
+        if self._last_xy is not None:
+            self.distance += np.hypot(*(xy - self._last_xy).T)
+        self._last_xy = xy.copy()
+        planets = np.delete(xy, self.pivot_index, axis=0)
+        pivot = xy[self.pivot_index]
+        values = {
+            "area": area,
+            "total_area": total_area,
+            "lyapunov_pairwise": lyapunov_pairwise(planets),
+            "lyapunov_pivot": lyapunov_pivot(planets, pivot),
+            "min_distance": min_pair_distance(xy),
+            "too_close": too_close,
+            "out_of_bounds": out_of_bounds,
+            "cleaned": cleaned,
+            "qp_seconds": qp_seconds,
+        }
+        for name, value in values.items():
+            self.rows[name].append(float(value))
+        self.poses.append(poses.astype(np.float32))
+        self.modes.append(modes.astype(np.int8))
+        self.distance_series.append(self.distance.astype(np.float32))
+
+    def event(self, k: int, kind: str, **detail: Any) -> None:
+        self.events.append({"k": int(k), "kind": kind, **detail})
+
+    def snapshot(self, k: int, spill: np.ndarray) -> None:
+        self.snapshots[int(k)] = spill.copy()
+
+    def result(self, config: dict[str, Any], summary: dict[str, Any]) -> RunResult:
+        series = {name: np.asarray(vals) for name, vals in self.rows.items()}
+        series["poses"] = np.stack(self.poses) if self.poses else np.zeros((0, 3, self.n))
+        series["modes"] = np.stack(self.modes) if self.modes else np.zeros((0, self.n), np.int8)
+        series["distance"] = (
+            np.stack(self.distance_series) if self.distance_series else np.zeros((0, self.n))
+        )
+        return RunResult(
+            config=config,
+            summary=summary,
+            series=series,
+            events=list(self.events),
+            snapshots=dict(self.snapshots),
+        )
+
+
+def first_stop(area: np.ndarray, a0: float, fraction: float = STOP_FRACTION) -> int | None:
+    """First index with ``area <= fraction * a0`` (``None`` if never)."""
+    hit = np.flatnonzero(area <= fraction * a0)
+    return int(hit[0]) if hit.size else None
+
+
+@dataclass
+class RunResult:
+    """What a simulation returns: its config, a summary, time series, events and snapshots.
+
+    ``series`` maps names to arrays indexed by iteration: the scalars of :data:`SERIES`,
+    ``poses`` (K, 3, N), ``modes`` (K, N) and cumulative ``distance`` (K, N).
+    ``snapshots`` maps an iteration to the remaining-spill raster at that iteration.
+    """
+
+    config: dict[str, Any]
+    summary: dict[str, Any]
+    series: dict[str, np.ndarray]
+    events: list[dict[str, Any]] = field(default_factory=list)
+    snapshots: dict[int, np.ndarray] = field(default_factory=dict)
+
+    def save(self, folder: str | Path) -> Path:
+        """Write ``summary.json`` and ``series.npz`` into ``folder`` atomically."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        arrays = dict(self.series)
+        for k, snap in self.snapshots.items():
+            arrays[f"snapshot_{k}"] = snap
+        _atomic_write(folder / "series.npz", lambda f: np.savez_compressed(f, **arrays))
+        doc = {"config": self.config, "summary": self.summary, "events": self.events}
+        text = json.dumps(_jsonable(doc), indent=2, sort_keys=True)
+        _atomic_write(folder / "summary.json", lambda f: f.write(text.encode()))
+        return folder
+
+    @classmethod
+    def load(cls, folder: str | Path) -> RunResult:
+        """Read a result written by :meth:`save`."""
+        folder = Path(folder)
+        doc = json.loads((folder / "summary.json").read_text())
+        with np.load(folder / "series.npz") as data:
+            series = {k: data[k] for k in data.files if not k.startswith("snapshot_")}
+            snaps = {int(k.split("_")[1]): data[k] for k in data.files if k.startswith("snapshot_")}
+        return cls(doc["config"], doc["summary"], series, doc.get("events", []), snaps)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _atomic_write(path: Path, write) -> None:
+    """Write through a temporary file in the same folder, then rename: never half a file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
