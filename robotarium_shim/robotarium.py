@@ -606,6 +606,43 @@ class Robotarium(ARobotarium):
         declared_robots : int, optional
             Declared robot count; any other count will not run.
         """
+        report, fatal, warn = self._assess(declared_duration, declared_robots)
+        seconds = report.estimated_seconds
+        verdict = report.verdict
+        print("##### DEBUG OUTPUT #####")
+        print(
+            f"Your simulation will take approximately {seconds:.2f} real seconds when deployed "
+            "on the Robotarium."
+        )
+        if verdict == "ok":
+            print("No errors in your simulation! Acceptance of your experiment is likely!")
+        elif verdict == "warnings":
+            print("Your simulation has warnings (it may still be accepted):")
+            for line in warn:
+                print(f"\t{line}")
+        else:
+            print(
+                "Please fix the following errors; your simulation will NOT run on the Robotarium:"
+            )
+            for line in fatal:
+                print(f"\t{line}")
+            for line in warn:
+                print(f"\t(warning) {line}")
+        _last_report.set(report)
+        return report
+
+    def report(
+        self,
+        *,
+        declared_duration: float | None = None,
+        declared_robots: int | None = None,
+    ) -> DebugReport:
+        """The :class:`DebugReport` that :meth:`debug` would print, without printing."""
+        return self._assess(declared_duration, declared_robots)[0]
+
+    def _assess(
+        self, declared_duration: float | None, declared_robots: int | None
+    ) -> tuple[DebugReport, list[str], list[str]]:
         e = self.errors
         iters = self.iterations
         seconds = iters * self.TIME_STEP
@@ -661,27 +698,7 @@ class Robotarium(ARobotarium):
             reasons=tuple(fatal + warn),
             too_close_iterations=e.too_close_iterations,
         )
-        print("##### DEBUG OUTPUT #####")
-        print(
-            f"Your simulation will take approximately {seconds:.2f} real seconds when deployed "
-            "on the Robotarium."
-        )
-        if verdict == "ok":
-            print("No errors in your simulation! Acceptance of your experiment is likely!")
-        elif verdict == "warnings":
-            print("Your simulation has warnings (it may still be accepted):")
-            for line in warn:
-                print(f"\t{line}")
-        else:
-            print(
-                "Please fix the following errors; your simulation will NOT run on the Robotarium:"
-            )
-            for line in fatal:
-                print(f"\t{line}")
-            for line in warn:
-                print(f"\t(warning) {line}")
-        _last_report.set(report)
-        return report
+        return report, fatal, warn
 
     # ------------------------------------------------------------------ sensors
     def _need_distance_sensors(self) -> None:

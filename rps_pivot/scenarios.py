@@ -1,0 +1,73 @@
+"""The paper's scenarios as named configurations, and running a configuration locally.
+
+``run_local`` runs a :class:`~rps_pivot.config.ScenarioConfig` on the local Robotarium shim
+(``rps`` resolved to :mod:`robotarium_shim`, the scenario's arena profile, no real-time waiting)
+and returns the :class:`~rps_pivot.metrics.RunResult` with the shim's verdict in its summary.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+from .config import ScenarioConfig
+from .metrics import RunResult
+
+#: Table I of the paper: k_stop and distance traveled for N = 2, 6, 11, 16 (circular packing).
+TABLE_I = {
+    2: {"k_stop": 7662, "distance": 73.33},
+    6: {"k_stop": 2247, "distance": 257.78},
+    11: {"k_stop": 1491, "distance": 454.94},
+    16: {"k_stop": 910, "distance": 607.53},
+}
+
+#: What each named scenario sets on top of the :class:`ScenarioConfig` defaults.
+PRESETS: dict[str, dict[str, Any]] = {
+    # Sc. 1: adaptiveness to packing shapes (N = 8, Situation I)
+    "sc1": {"n_robots": 8, "shape": "circle", "spill": "packing"},
+    # Sc. 2: scalability (circular packing; N in 2, 6, 11, 16)
+    "sc2": {"n_robots": 6, "shape": "circle", "spill": "packing"},
+    # Situation II of Fig. 2b / Fig. 6a-b: the spill covers part of the packing
+    "situation2": {"n_robots": 8, "shape": "circle", "spill": "partial"},
+}
+
+
+def scenario_config(name: str, **overrides: Any) -> ScenarioConfig:
+    """The :class:`ScenarioConfig` of scenario ``name`` with ``overrides`` applied."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown scenario {name!r}; expected one of {sorted(PRESETS)}")
+    fields = {f.name for f in dataclasses.fields(ScenarioConfig)}
+    unknown = sorted(set(overrides) - fields)
+    if unknown:
+        raise ValueError(f"unknown scenario option(s) {unknown}; expected some of {sorted(fields)}")
+    return ScenarioConfig(**{**PRESETS[name], **overrides})
+
+
+def run_local(
+    config: ScenarioConfig,
+    *,
+    show_figure: bool = False,
+    snapshot_every: int = 0,
+    progress: Callable[[int], None] | None = None,
+) -> RunResult:
+    """Run ``config`` on the local shim and return its result.
+
+    The summary gains ``verdict`` and ``verdict_reasons``: what the testbed's verifier rules say
+    about the run (the shim's :meth:`~robotarium_shim.robotarium.Robotarium.report`).
+    """
+    from robotarium_shim import alias
+    from robotarium_shim.settings import use_settings
+
+    from .mission import CoverageMission
+
+    alias.install()
+    with use_settings(arena=config.arena, fast=True, show_figure=show_figure):
+        mission = CoverageMission(config, show_figure=show_figure, snapshot_every=snapshot_every)
+        r = mission.make_robotarium(skip_initialization=True)
+        result = mission.run(r, progress=progress)
+        report = r.report()
+    result.summary["verdict"] = report.verdict
+    result.summary["verdict_reasons"] = list(report.reasons)
+    result.summary["actuator_steps"] = report.actuator
+    return result
