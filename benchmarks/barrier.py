@@ -134,11 +134,12 @@ def _workload(n: int, calls: int, seed: int):
     return out
 
 
-def _time(fn, work) -> float:
+def _time(fn, work) -> tuple[float, list[np.ndarray]]:
+    outputs = []
     t0 = time.perf_counter()
     for dxu, x in work:
-        fn(dxu, x)
-    return (time.perf_counter() - t0) / len(work)
+        outputs.append(fn(dxu, x))
+    return (time.perf_counter() - t0) / len(work), outputs
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -163,13 +164,14 @@ def main(argv: list[str] | None = None) -> int:
         cert.stats.reset()
         with warnings.catch_warnings():
             warnings.simplefilter("error", RuntimeWarning)
-            t_osqp = _time(cert, work)
-        viol = max(_max_violation(cert(dxu, x), x) for dxu, x in work[:50])
+            t_osqp, outputs = _time(cert, work)
+        # Every certified command of the timed run, against every row of the QP.
+        viol = max(_max_violation(out, x) for out, (_, x) in zip(outputs, work, strict=True))
         if viol > 1e-6:
             ok = False
         line = f"{n:>4} {t_osqp * 1e3:>9.3f}"
         if baseline is not None:
-            t_base = _time(baseline, work[::4])
+            t_base, _ = _time(baseline, work[::4])
             ratio = t_base / t_osqp
             target = TARGETS.get(n)
             met = "" if target is None else ("ok" if ratio >= target else f"<{target:g}x")

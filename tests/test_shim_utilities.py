@@ -210,7 +210,10 @@ def test_rotation_matrix_unique_filename_font_size(tmp_path, monkeypatch) -> Non
     name = misc.unique_filename("run")
     assert name.startswith("run_") and name.endswith(".npy")
     np.save(name, np.zeros(1))
-    assert not os.path.exists(misc.unique_filename("run")) or misc.unique_filename("run") != name
+    second = misc.unique_filename("run")
+    assert second != name and not os.path.exists(second)
+    monkeypatch.setattr(os.path, "exists", lambda p: p == name)  # same timestamp, taken
+    assert misc.unique_filename("run") != name
 
     class _R:
         pass

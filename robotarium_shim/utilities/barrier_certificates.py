@@ -24,7 +24,6 @@ that a solution accurate to OSQP's tolerance meets the exact constraints.
 
 from __future__ import annotations
 
-import logging
 import time
 import warnings
 from collections.abc import Callable
@@ -38,10 +37,8 @@ import scipy.sparse as sp
 from ._deprecation import warn_once
 from .misc import as_matrix
 
-logger = logging.getLogger(__name__)
-
-# Bound on |a.w| for a unit-norm row when every robot's scaled speed is at most 1 (the octagon's
-# circumradius): rows whose bound exceeds this can never be active, so bounds are clipped to it.
+# Bounds are clipped to +-10 for conditioning: a unit-norm row can reach at most sqrt(2) when
+# every robot's scaled speed is at most 1 (the octagon's circumradius), so this changes nothing.
 _BOUND_CAP = 10.0
 # Back-off (scaled units) on every bound so a solution accurate to the solver tolerance still
 # satisfies the unshifted constraints.
