@@ -351,3 +351,24 @@ def test_v1_aliases_warn_once_and_keep_v1_defaults() -> None:
         else:
             assert si.safety_radius == 0.17
         assert (si.boundary_points is not None) == name.endswith("with_boundary")
+
+
+def test_qp_failure_is_counted_by_the_live_robotarium() -> None:
+    from robotarium_shim.robotarium import Robotarium
+
+    x0 = np.array([[0.0, 0.1, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    r = Robotarium(
+        number_of_robots=3,
+        show_figure=False,
+        sim_in_real_time=False,
+        initial_conditions=x0,
+        skip_initialization=True,
+    )
+    cert = bc.create_si_barrier_certificate(safety_radius=R, barrier_gain=1e5)
+    x = r.get_poses()
+    with pytest.warns(RuntimeWarning, match="QP failed"):
+        cert(np.zeros((2, 3)), x[:2])
+    assert r.errors.qp_failures == 1
+    r.set_velocities(np.arange(3), np.zeros((2, 3)))
+    r.step()
+    assert r.last_step_errors.qp_failures == 1
