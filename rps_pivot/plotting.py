@@ -283,6 +283,7 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
             fig.savefig(f, format="png", dpi=dpi)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a figure is an ordinary file
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

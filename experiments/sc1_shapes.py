@@ -1,0 +1,70 @@
+"""Sc. 1 of the paper: adaptiveness to packing shapes (Fig. 4, Fig. 5).
+
+An eight-robot team (pivot "1" at the centroid, seven planets starting at random) covers one
+packing of the given shape in Situation I (the spill fills the packing). Run it on the local
+simulator as a testbed script:
+
+    python -m robotarium_shim experiments/sc1_shapes.py --arena paper --fast --no-figure \
+        -- --shape square --n 8 --out runs/sc1-square
+
+It writes ``summary.json``, ``series.npz``, ``trajectories.png`` (one panel of Fig. 4),
+``area.png`` and ``snapshots.png`` (Fig. 5) into the output folder.
+"""
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import rps.robotarium as robotarium
+from rps.utilities.barrier_certificates import create_uni_barrier_certificate_with_boundary
+from rps.utilities.transformations import create_si_to_uni_mapping
+
+from rps_pivot.config import ARENAS, SAFETY_MODES, SHAPES
+from rps_pivot.mission import CoverageMission, RpsApi
+from rps_pivot.plotting import fig5_snapshots, save_figure, save_run_figures
+from rps_pivot.scenarios import scenario_config
+
+parser = argparse.ArgumentParser(description="Sc. 1: coverage of one packing shape")
+parser.add_argument("--shape", choices=SHAPES, default="circle")
+parser.add_argument("--n", type=int, default=8, help="robots, pivot included")
+parser.add_argument("--safety", choices=SAFETY_MODES, default="cbf")
+parser.add_argument("--seed", type=int, default=0)
+parser.add_argument(
+    "--radius", type=float, default=None, help="packing circumradius, m (default: fits the arena)"
+)
+parser.add_argument("--max-iterations", type=int, default=12000)
+parser.add_argument("--snapshot-every", type=int, default=250)
+parser.add_argument("--out", default=None, help="output folder (default runs/sc1-<shape>-n<N>)")
+args = parser.parse_args()
+
+# The arena is the one of the active Robotarium: a robot-less instance reads its BOUNDARIES.
+boundaries = robotarium.Robotarium(number_of_robots=0, show_figure=False).BOUNDARIES
+arena = next(name for name, b in ARENAS.items() if np.allclose(b, boundaries))
+# The paper's 1 m packing fits its 3 m x 3 m arena; the 2 m-high testbed takes at most 0.95 m.
+radius = args.radius if args.radius is not None else (1.0 if arena == "paper" else 0.9)
+
+config = scenario_config(
+    "sc1",
+    n_robots=args.n,
+    shape=args.shape,
+    safety=args.safety,
+    seed=args.seed,
+    max_iterations=args.max_iterations,
+    arena=arena,
+    packing_radius=radius,
+    # the square's sides axis-aligned, as drawn in Fig. 4
+    packing_heading=np.pi / 4 if args.shape == "square" else 0.0,
+)
+api = RpsApi(robotarium, create_uni_barrier_certificate_with_boundary, create_si_to_uni_mapping)
+mission = CoverageMission(config, api=api, show_figure=True, snapshot_every=args.snapshot_every)
+r = mission.make_robotarium(sim_in_real_time=True)
+result = mission.run(r)
+r.debug()
+
+out = Path(args.out or f"runs/sc1-{args.shape}-n{args.n}")
+result.save(out)
+save_run_figures(result, out)
+if result.snapshots:
+    last = result.summary["k_stop"] or result.summary["iterations"] - 1
+    save_figure(fig5_snapshots(result, np.linspace(0, last, 4).astype(int)), out / "snapshots.png")
+print(f"Sc. 1 {args.shape}: k_stop={result.summary['k_stop']} saved to {out}")

@@ -1,0 +1,67 @@
+"""Sc. 2 of the paper: scalability with the team size (Fig. 7, Fig. 9a-c, Table I).
+
+A team of N robots (N = 2, 6, 11 or 16 in the paper; the pivot "1" at the centroid) covers the
+circular packing in Situation I. Run it on the local simulator as a testbed script:
+
+    python -m robotarium_shim experiments/sc2_scalability.py --arena paper --fast --no-figure \
+        -- --n 11 --out runs/sc2-n11
+
+It writes ``summary.json``, ``series.npz``, ``trajectories.png``, ``area.png`` and ``fig9abc.png``
+into the output folder and prints k_stop and the distance traveled next to Table I.
+"""
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import rps.robotarium as robotarium
+from rps.utilities.barrier_certificates import create_uni_barrier_certificate_with_boundary
+from rps.utilities.transformations import create_si_to_uni_mapping
+
+from rps_pivot.config import ARENAS, SAFETY_MODES
+from rps_pivot.mission import CoverageMission, RpsApi
+from rps_pivot.plotting import fig9abc, save_figure, save_run_figures
+from rps_pivot.scenarios import TABLE_I, scenario_config
+
+parser = argparse.ArgumentParser(description="Sc. 2: coverage of the circular packing by N robots")
+parser.add_argument("--n", type=int, default=6, help="robots, pivot included")
+parser.add_argument("--safety", choices=SAFETY_MODES, default="cbf")
+parser.add_argument("--seed", type=int, default=0)
+parser.add_argument(
+    "--radius", type=float, default=None, help="packing circumradius, m (default: fits the arena)"
+)
+parser.add_argument("--max-iterations", type=int, default=12000)
+parser.add_argument("--out", default=None, help="output folder (default runs/sc2-n<N>)")
+args = parser.parse_args()
+
+# The arena is the one of the active Robotarium: a robot-less instance reads its BOUNDARIES.
+boundaries = robotarium.Robotarium(number_of_robots=0, show_figure=False).BOUNDARIES
+arena = next(name for name, b in ARENAS.items() if np.allclose(b, boundaries))
+# The paper's 1 m packing fits its 3 m x 3 m arena; the 2 m-high testbed takes at most 0.95 m.
+radius = args.radius if args.radius is not None else (1.0 if arena == "paper" else 0.9)
+
+config = scenario_config(
+    "sc2",
+    n_robots=args.n,
+    safety=args.safety,
+    seed=args.seed,
+    max_iterations=args.max_iterations,
+    arena=arena,
+    packing_radius=radius,
+)
+api = RpsApi(robotarium, create_uni_barrier_certificate_with_boundary, create_si_to_uni_mapping)
+mission = CoverageMission(config, api=api, show_figure=True)
+r = mission.make_robotarium(sim_in_real_time=True)
+result = mission.run(r)
+r.debug()
+
+out = Path(args.out or f"runs/sc2-n{args.n}")
+result.save(out)
+save_run_figures(result, out)
+save_figure(fig9abc({args.n: result}), out / "fig9abc.png")
+s = result.summary
+paper = TABLE_I.get(args.n)
+print(
+    f"Sc. 2 N={args.n}: k_stop={s['k_stop']} distance={s['distance_to_k_stop']:.2f} m"
+    + (f" (Table I: k_stop={paper['k_stop']} distance={paper['distance']} m)" if paper else "")
+)
