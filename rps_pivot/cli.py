@@ -1,8 +1,9 @@
 """The ``rps-pivot`` command.
 
     rps-pivot run sc1|sc2|situation2 [--n N] [--shape S] [--safety apf|cbf]
-                  [--arena paper|testbed] [--seed S] [--max-iterations K] [--config FILE.toml]
-                  [--out DIR] [--force] [--snapshot-every K] [--figure] [--no-plots] [--quiet]
+                  [--arena paper|testbed] [--radius R] [--seed S] [--max-iterations K]
+                  [--config FILE.toml] [--out DIR] [--force] [--snapshot-every K] [--figure]
+                  [--no-plots] [--quiet]
 
 Subcommands come from :data:`COMMANDS`, a map from the command name to the module that
 implements it. Such a module exposes ``add_arguments(parser)`` and ``run(args) -> int`` and
@@ -118,6 +119,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shape", choices=SHAPES, help="packing shape")
     parser.add_argument("--safety", choices=SAFETY_MODES, help="safety mode")
     parser.add_argument("--arena", choices=tuple(ARENAS), help="arena profile")
+    parser.add_argument(
+        "--radius", type=float, help="packing circumradius, m (the testbed arena takes <= 0.95)"
+    )
     parser.add_argument("--seed", type=_int, help="seed of every random draw")
     parser.add_argument("--max-iterations", type=_int, help="iteration cap")
     parser.add_argument(
@@ -166,6 +170,7 @@ def config_from_args(args: argparse.Namespace) -> ScenarioConfig:
         "shape": args.shape,
         "safety": args.safety,
         "arena": args.arena,
+        "packing_radius": args.radius,
         "seed": args.seed,
         "max_iterations": args.max_iterations,
     }
@@ -259,3 +264,7 @@ def run(args: argparse.Namespace) -> int:
         f"seed={config.seed}: {summary_line(result)}"
     )
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
