@@ -74,6 +74,13 @@ class ControllerParams:
     goal_tolerance : a deploying robot has arrived within this distance of its goal.
     packing_tolerance : an edge within this of r_P is the packing boundary (enter State 3).
     packing_hysteresis : a robot leaves State 3 when the edge is this far inside r_P.
+    min_spill_area : spill seen in a smaller amount than this (m^2) is ignored as specks.
+    repel_equal_priority : robots in States 1/2 are also repelled by each other (eq. 7 text).
+    gather_slide : counter-clockwise slide, relative to the approach speed, of a robot nearing
+        the gathering ring.
+    capacity_speed : bound the cleaning speed by the processing capacity V over the width of
+        spill under the strip (V/d on a full strip, up to v_travel on clean ground); ``False``
+        applies V/d throughout States 3 and 4.
     """
 
     d: float = 0.33
@@ -98,11 +105,15 @@ class ControllerParams:
     pivot_bearing_noise: float = 0.0
     projection_distance: float = 0.05
     max_turn: float = 0.7854
-    edge_band: tuple[float, float] = (0.03, 0.09)
+    edge_band: tuple[float, float] = (0.005, 0.045)
     edge_bin: float = 0.02
     goal_tolerance: float = 0.03
     packing_tolerance: float = 0.02
     packing_hysteresis: float = 0.05
+    min_spill_area: float = 0.003
+    capacity_speed: bool = True
+    gather_slide: float = 0.5
+    repel_equal_priority: bool = True
 
     def __post_init__(self) -> None:
         for name in (
@@ -129,6 +140,8 @@ class ControllerParams:
         for name in (
             "xi2",
             "spacing_gap",
+            "min_spill_area",
+            "gather_slide",
             "epsilon_margin",
             "boundary_offset",
             "pivot_range_noise",

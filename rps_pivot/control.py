@@ -236,7 +236,9 @@ class PlanetController:
             ang = obs.compass + np.arctan2(rel[:, 1], rel[:, 0])
             in_packing = radii <= self.packing_radius(ang)
         spill_in_p = obs.vision_spill & in_packing
-        spill_seen = bool(spill_in_p.any())
+        # Specks smaller than min_spill_area are ignored: chasing them costs more than they hold.
+        sample_area = p.vision_resolution**2
+        spill_seen = float(np.count_nonzero(spill_in_p)) * sample_area >= p.min_spill_area
         boundary_seen = spill_seen and bool((in_packing & ~obs.vision_spill).any())
         in_spill = obs.spill_here and rho <= r_here
 
@@ -257,29 +259,32 @@ class PlanetController:
 
         if mem.mode == Mode.TO_PIVOT and not (boundary_seen or in_spill):
             mem.gathered = mem.gathered or rho <= self.epsilon - 0.5 * p.epsilon_margin
-            if mem.gathered:
-                return np.zeros(2)
-            u = attractive_velocity(np.zeros(2), pivot, p.xi3)
-            u = u + self._repulsion(obs, pivot, hits)
-            return saturate(u, p.v_travel)
+            return self._to_pivot(obs, pivot, rho, e_t, hits)
         mem.gathered = False
 
         if not spill_seen:
             mem.mode = Mode.TO_PIVOT
-            u = attractive_velocity(np.zeros(2), pivot, p.xi3)
-            u = u + self._repulsion(obs, pivot, hits)
-            return saturate(u, p.v_travel)
+            return self._to_pivot(obs, pivot, rho, e_t, hits)
 
         # Coverage operation: measure the spill edge on the band just ahead of the robot.
         along = obs.vision_xy @ e_t
         ahead = (along >= p.edge_band[0]) & (along <= p.edge_band[1])
         edge = edge_ahead(radii, ahead, spill_in_p, rho, p.edge_bin, p.r_vision)
-        speed = min(p.v_clean, p.xi3 * rho) * self._spacing_factor(obs, pivot, rho)
+        speed = min(
+            self._speed_bound(radii, ahead, spill_in_p, rho),
+            p.xi3 * rho,
+            self._spacing_speed(obs, pivot, rho),
+        )
         if edge.radius is None:
-            # Spill in sight but not on the band ahead: hold the radius of the nearest spill
-            # sample while moving on, so it passes through the strip on the robot's left.
-            pts = spill_in_p.nonzero()[0]
-            nearest = pts[np.argmin(np.einsum("ij,ij->i", obs.vision_xy[pts], obs.vision_xy[pts]))]
+            # Spill in sight but not on the band ahead. Spill further ahead: hold its radius and
+            # move on until the band reaches it. Spill only behind: head for the pivot, where the
+            # rest of the spill lies (moving clockwise would go against the team's flow).
+            pts = np.flatnonzero(spill_in_p)
+            xy = obs.vision_xy[pts]
+            nearest = pts[np.argmin(np.einsum("ij,ij->i", xy, xy))]
+            if along[nearest] <= 0:
+                mem.mode = Mode.TO_PIVOT
+                return self._to_pivot(obs, pivot, rho, e_t, hits)
             edge_radius = float(radii[nearest])
         else:
             edge_radius = edge.radius
@@ -310,6 +315,21 @@ class PlanetController:
 
     # -- internals ---------------------------------------------------------------------------
 
+    def _to_pivot(
+        self, obs: Observation, pivot: np.ndarray, rho: float, e_t: np.ndarray, hits: np.ndarray
+    ) -> np.ndarray:
+        """State 2, eq. 12. Near the gathering ring a counter-clockwise slide is added so that
+        a robot arriving behind gathered ones moves round them into a free gap instead of
+        stalling head-on."""
+        p = self.params
+        u = attractive_velocity(np.zeros(2), pivot, p.xi3)
+        if self.memory.gathered:
+            # Inside the ring: keep closing in gently so late arrivals find room.
+            u = u * (p.v_clean / max(float(np.hypot(*u)), 1e-9))
+        elif rho <= self.epsilon + p.d0:
+            u = u + p.gather_slide * float(np.hypot(*u)) * e_t
+        return saturate(u + self._repulsion(obs, pivot, hits), p.v_travel)
+
     def _obstacle_points(self, obs: Observation) -> np.ndarray:
         """Distance-sensor hits not explained by a robot in sight (unknown obstacles)."""
         if obs.distances is None:
@@ -324,21 +344,49 @@ class PlanetController:
     def _repulsion(
         self, obs: Observation, pivot: np.ndarray, hits: np.ndarray, cleaning: bool = False
     ) -> np.ndarray:
-        """Eq. 9's repulsive sum. Cleaning robots yield only to obstacles and stopped robots."""
+        """Eq. 9's repulsive sum (eq. 7 terms within d0).
+
+        Robots in States 1/2 yield to the pivot and to robots in States 3/4 and, with
+        ``repel_equal_priority``, also to each other (eq. 7: "higher or equal priority").
+        Cleaning robots (States 3/4, top priority) yield only to obstacles and stopped robots.
+        """
         p = self.params
         sig = obs.neighbour_signals
         if cleaning:
             mask = sig == FAILED_SIGNAL
+        elif p.repel_equal_priority:
+            # eq. 7's text: robots in States 1/2 yield to robots of higher *or equal* priority
+            mask = sig != PIVOT_SIGNAL
         else:
             mask = (sig == Mode.TRACK_PACKING) | (sig == Mode.TRACK_SPILL) | (sig == FAILED_SIGNAL)
-        mask = mask & (sig != PIVOT_SIGNAL)
         sources = [obs.neighbours[mask], hits]
         if not cleaning:
             sources.append(pivot[None, :])
         return repulsive_velocity(np.zeros(2), np.concatenate(sources), p.xi2, p.d0)
 
-    def _spacing_factor(self, obs: Observation, pivot: np.ndarray, rho: float) -> float:
-        """Eqs. 14-17 as a factor on the cleaning speed: 1 with no leader close ahead."""
+    def _speed_bound(
+        self, radii: np.ndarray, ahead: np.ndarray, spill_in_p: np.ndarray, rho: float
+    ) -> float:
+        """Speed bound while in a cleaning state.
+
+        ``V/d`` when the strip about to be swept (the band ahead, between the robot and d to its
+        left) is all spill. With ``capacity_speed`` the bound is the processing capacity
+        ``V / w`` for the width ``w`` of spill under that strip, up to ``v_travel``: a robot
+        crossing clean ground is not cleaning and may travel as fast as it can.
+        """
+        p = self.params
+        if not p.capacity_speed:
+            return p.v_clean
+        strip = ahead & (radii <= rho) & (radii >= rho - p.d)
+        n = int(np.count_nonzero(strip))
+        if n == 0:
+            return p.v_clean
+        width = p.d * float(np.count_nonzero(strip & spill_in_p)) / n
+        capacity = p.v_clean * p.d
+        return float(np.clip(capacity / max(width, 1e-9), p.v_clean, p.v_travel))
+
+    def _spacing_speed(self, obs: Observation, pivot: np.ndarray, rho: float) -> float:
+        """Eqs. 14-17: ``xi_4 (l* - gap)`` with l* the arc length to the leader (eq. 15 cap)."""
         p = self.params
         sig = obs.neighbour_signals
         lead = (sig == Mode.TRACK_PACKING) | (sig == Mode.TRACK_SPILL) | (sig == FAILED_SIGNAL)
@@ -354,8 +402,7 @@ class PlanetController:
             ahead = (dphi > 0) & (dphi < math.pi / 2) & (radial_gap < p.lane_width)
             arcs = rho * dphi[ahead]
             l_star = min(float(arcs.min()), p.r_vision) if arcs.size else p.r_vision
-        speed = p.xi4 * max(l_star - p.spacing_gap, 0.0)
-        return min(1.0, speed / p.v_clean)
+        return p.xi4 * max(l_star - p.spacing_gap, 0.0)
 
 
 class PivotController:
