@@ -1,0 +1,88 @@
+"""Sweep throughput: the same batch of runs with 1 worker and with 2 workers, in one process.
+
+    python benchmarks/sweep.py [--runs 8] [--n 6] [--iterations 800] [--workers 2] [--repeat 2]
+
+Both passes go through :func:`rps_pivot.sweep.run_sweep` end to end (job building, worker
+processes, atomic record writes, aggregation) into fresh temporary folders. The 1-worker pass runs
+in-process and is the baseline; the 2-worker pass includes starting the loky pool. The target is
+a speed-up of at least 1.7x with 2 workers on 2 cores. The runs are capped by ``--iterations``
+below the scenario's k_stop, so every job has the same length and the batch balances. The two
+passes must also give identical per-run summaries (wall-clock fields aside). The passes are
+interleaved ``--repeat`` times and the best wall time of each is kept, which damps other load on
+the machine (the load average is printed: a ratio measured on a busy machine means little).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from rps_pivot.sweep import WALL_CLOCK_FIELDS, parse_spec, run_sweep
+
+TARGET = 1.7
+
+
+def _summaries(out: Path) -> dict[str, dict]:
+    docs = {p.stem: json.loads(p.read_text()) for p in (out / "runs").glob("*.json")}
+    return {
+        k: {m: v for m, v in d["summary"].items() if m not in WALL_CLOCK_FIELDS}
+        for k, d in docs.items()
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=8, help="runs in the batch (seeds 0..runs-1)")
+    parser.add_argument("--n", type=int, default=6, help="robots per run (sc2)")
+    parser.add_argument("--iterations", type=int, default=800, help="iterations per run")
+    parser.add_argument("--workers", type=int, default=2, help="workers of the parallel pass")
+    parser.add_argument("--repeat", type=int, default=2, help="interleaved repetitions")
+    args = parser.parse_args(argv)
+
+    spec = parse_spec(
+        {
+            "sweep": {
+                "scenario": "sc2",
+                "seeds": args.runs,
+                "base": {"n_robots": args.n, "max_iterations": args.iterations},
+            }
+        },
+        name="bench",
+    )
+    print(
+        f"batch: {args.runs} sc2 runs, N={args.n}, {args.iterations} iterations each; "
+        f"{os.cpu_count()} cores"
+    )
+    print("load average before: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+    walls: dict[int, list[float]] = {1: [], args.workers: []}
+    summaries = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for rep in range(args.repeat):
+            for workers in (1, args.workers):
+                out = Path(tmp) / f"r{rep}-w{workers}"
+                t0 = time.perf_counter()
+                report = run_sweep(spec, out, jobs=workers, progress=False)
+                walls[workers].append(time.perf_counter() - t0)
+                if report.failed or report.computed != args.runs:
+                    print(f"benchmark failed: {report.line()}", file=sys.stderr)
+                    return 1
+                summaries[rep, workers] = _summaries(out)
+                print(f"repeat {rep}: {workers} worker(s): {walls[workers][-1]:7.2f} s")
+    best = {w: min(t) for w, t in walls.items()}
+    print("load average after: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+    print(f"best wall: 1 worker {best[1]:.2f} s, {args.workers} workers {best[args.workers]:.2f} s")
+    ratio = best[1] / best[args.workers]
+    first = next(iter(summaries.values()))
+    same = all(v == first for v in summaries.values())
+    print(f"speed-up with {args.workers} workers: {ratio:.2f}x (target >= {TARGET}x)")
+    print(f"per-run summaries identical across passes: {same}")
+    return 0 if same and ratio >= TARGET else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
