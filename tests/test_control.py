@@ -1,0 +1,281 @@
+"""Planet controller: potentials, state transitions, State 4 spacing and locality."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import Point, box
+
+from rps_pivot.config import ControllerParams
+from rps_pivot.control import (
+    Mode,
+    PlanetController,
+    attractive_potential,
+    attractive_velocity,
+    edge_ahead,
+    repulsive_potential,
+    repulsive_velocity,
+)
+from rps_pivot.geometry import Packing
+from rps_pivot.sensing import Observation, ObservationBuilder
+from rps_pivot.world import SpillWorld
+
+BOUNDS = (-1.5, 1.5, -1.5, 1.5)
+RES = 0.01
+PARAMS = ControllerParams()
+
+
+def observe(world: SpillWorld, poses: np.ndarray, signals=None, heading: float = 0.0):
+    """Observations of every robot (robot 0 is the pivot)."""
+    n = poses.shape[1]
+    if signals is None:
+        signals = np.array([0] + [int(Mode.DEPLOY)] * (n - 1))
+    builder = ObservationBuilder(PARAMS.r_vision, PARAMS.vision_resolution)
+    return builder.build(poses, 0, heading, world.spill, BOUNDS, RES, np.asarray(signals))
+
+
+def disc_world(spill=None, radius: float = 1.0) -> SpillWorld:
+    packing = Packing("circle", radius)
+    spill = spill if spill is not None else Point(0, 0).buffer(radius, 256)
+    return SpillWorld.from_geometry(BOUNDS, spill, packing, resolution=RES)
+
+
+def controller(n_planets: int = 3) -> PlanetController:
+    return PlanetController(PARAMS, "circle", 1.0, n_planets)
+
+
+def poses_of(*robots) -> np.ndarray:
+    return np.array([[0.0, 0.0, 0.0], *robots], dtype=float).T
+
+
+# -- potentials --------------------------------------------------------------------------------
+
+
+def _numeric_gradient(f, q, h=1e-6):
+    g = np.zeros(2)
+    for k in range(2):
+        e = np.zeros(2)
+        e[k] = h
+        g[k] = (f(q + e) - f(q - e)) / (2 * h)
+    return g
+
+
+@pytest.mark.parametrize("q", [np.array([0.3, -0.2]), np.array([-1.1, 0.7])])
+def test_attractive_velocity_is_negative_gradient(q):
+    goal = np.array([0.5, 0.25])
+    num = _numeric_gradient(lambda z: attractive_potential(z, goal, 1.7), q)
+    np.testing.assert_allclose(attractive_velocity(q, goal, 1.7), -num, atol=1e-6)
+
+
+def test_repulsive_velocity_is_negative_gradient_inside_range():
+    q = np.array([0.1, 0.05])
+    sources = np.array([[0.2, 0.1], [0.0, -0.05], [1.0, 1.0]])  # the last one is out of range
+    num = _numeric_gradient(lambda z: repulsive_potential(z, sources, 0.01, 0.2), q)
+    np.testing.assert_allclose(repulsive_velocity(q, sources, 0.01, 0.2), -num, rtol=1e-5)
+    assert repulsive_potential(q, sources[2:], 0.01, 0.2) == 0.0
+    np.testing.assert_array_equal(repulsive_velocity(q, sources[2:], 0.01, 0.2), [0.0, 0.0])
+
+
+def test_repulsion_points_away_from_source():
+    u = repulsive_velocity(np.zeros(2), np.array([[0.1, 0.0]]), 0.01, 0.2)
+    assert u[0] < 0 and abs(u[1]) < 1e-12
+
+
+# -- edge estimate -----------------------------------------------------------------------------
+
+
+def test_edge_ahead_finds_top_of_spill_below_robot():
+    radii = np.linspace(0.3, 1.3, 501)
+    spill = radii <= 0.67
+    ahead = np.ones_like(spill)
+    est = edge_ahead(radii, ahead, spill, rho=1.0, bin_width=0.02, reach=0.4)
+    assert not est.robot_in_spill
+    assert est.radius == pytest.approx(0.67, abs=0.011)
+    inside = edge_ahead(radii, ahead, radii <= 1.1, rho=1.0, bin_width=0.02, reach=0.4)
+    assert inside.robot_in_spill and inside.radius == pytest.approx(1.1, abs=0.011)
+    none = edge_ahead(radii, ahead, np.zeros_like(spill), rho=1.0, bin_width=0.02, reach=0.4)
+    assert none.radius is None
+
+
+# -- state transitions -------------------------------------------------------------------------
+
+
+def test_deploy_moves_radially_to_the_packing_boundary():
+    world = disc_world()
+    obs = observe(world, poses_of([0.5, 0.0, math.pi / 2]))[1]
+    ctrl = controller()
+    u = ctrl.step(obs)
+    assert ctrl.mode == Mode.DEPLOY
+    # body frame: heading +y, so "outward" (+x world) is -y in the body frame
+    assert u[1] < 0 and abs(u[0]) < 1e-9
+    assert float(np.hypot(*u)) == pytest.approx(PARAMS.v_travel)
+
+
+def test_deploy_to_track_packing_on_arrival_in_spill():
+    world = disc_world()
+    ctrl = controller()
+    obs = observe(world, poses_of([0.99, 0.0, math.pi / 2]))[1]
+    u = ctrl.step(obs)
+    assert ctrl.mode == Mode.TRACK_PACKING
+    # counter-clockwise about the pivot: body +x (heading +y world)
+    assert u[0] > 0.9 * float(np.hypot(*u))
+
+
+def test_deploy_to_pivot_on_arrival_without_spill():
+    world = disc_world(spill=box(-1.0, 0.6, -0.9, 0.7))  # far from the robot
+    ctrl = controller()
+    obs = observe(world, poses_of([0.0, -0.99, 0.0]))[1]
+    ctrl.step(obs)
+    assert ctrl.mode == Mode.TO_PIVOT
+
+
+def test_deploy_traverse_out_of_spill_starts_state_4():
+    world = disc_world(spill=Point(0, 0).buffer(0.5, 128))
+    ctrl = controller()
+    inside = observe(world, poses_of([0.48, 0.0, 0.0]))[1]
+    ctrl.step(inside)
+    assert ctrl.mode == Mode.DEPLOY and ctrl.memory.was_in_spill
+    outside = observe(world, poses_of([0.52, 0.0, 0.0]))[1]
+    ctrl.step(outside)
+    assert ctrl.mode == Mode.TRACK_SPILL
+
+
+def test_to_pivot_until_spill_boundary_seen_then_state_4():
+    world = disc_world(spill=Point(0, 0).buffer(0.3, 128))
+    ctrl = controller()
+    ctrl.memory.mode = Mode.TO_PIVOT
+    far = observe(world, poses_of([0.0, -0.8, math.pi / 2]))[1]
+    u = ctrl.step(far)
+    assert ctrl.mode == Mode.TO_PIVOT and u[0] > 0  # heading at the pivot
+    near = observe(world, poses_of([0.0, -0.5, 0.0]))[1]
+    ctrl.step(near)
+    assert ctrl.mode == Mode.TRACK_SPILL
+
+
+def test_state_3_to_state_4_when_edge_ahead_is_inside_the_packing():
+    # The outer ring [0.67, 1] is clean: the spill edge ahead is at 0.67 < r_P.
+    world = disc_world(spill=Point(0, 0).buffer(0.67, 256))
+    ctrl = controller()
+    ctrl.memory.mode = Mode.TRACK_PACKING
+    obs = observe(world, poses_of([0.9, 0.0, math.pi / 2]))[1]
+    u = ctrl.step(obs)
+    assert ctrl.mode == Mode.TRACK_SPILL
+    assert u[1] > 0  # turning inward (left, toward the pivot)
+
+
+def test_state_4_to_state_3_when_the_spill_reaches_the_packing_boundary():
+    world = disc_world()
+    ctrl = controller()
+    ctrl.memory.mode = Mode.TRACK_SPILL
+    ctrl.step(observe(world, poses_of([0.995, 0.0, math.pi / 2]))[1])
+    assert ctrl.mode == Mode.TRACK_PACKING
+
+
+def test_cleaning_robot_without_spill_in_sight_heads_for_the_pivot_and_gathers():
+    world = disc_world(spill=box(-1.0, 0.9, -0.95, 0.95))
+    ctrl = controller(n_planets=3)
+    ctrl.memory.mode = Mode.TRACK_SPILL
+    u = ctrl.step(observe(world, poses_of([0.0, -0.8, math.pi / 2]))[1])
+    assert ctrl.mode == Mode.TO_PIVOT and u[0] > 0
+    assert not ctrl.gathered
+    ctrl.step(observe(world, poses_of([0.0, -0.25, math.pi / 2]))[1])
+    assert ctrl.gathered and ctrl.epsilon > 0.25
+
+
+def test_vision_failure_stops_the_robot_for_good():
+    world = disc_world()
+    ctrl = controller()
+    obs = observe(world, poses_of([0.5, 0.0, 0.0]))[1]
+    failed = dataclasses.replace(obs, vision_ok=False)
+    np.testing.assert_array_equal(ctrl.step(failed), [0.0, 0.0])
+    assert ctrl.mode == Mode.STOPPED
+    np.testing.assert_array_equal(ctrl.step(obs), [0.0, 0.0])
+
+
+# -- State 4 spacing (eqs. 14-17) -------------------------------------------------------------
+
+
+def test_follower_slows_to_zero_as_it_closes_on_its_leader():
+    world = disc_world()
+    rho = 0.99
+    speeds = []
+    for gap_angle in (0.5, 0.3, 0.2, 0.15, 0.14):
+        follower = [rho, 0.0, math.pi / 2]
+        leader = [rho * math.cos(gap_angle), rho * math.sin(gap_angle), math.pi / 2]
+        signals = [0, int(Mode.TRACK_PACKING), int(Mode.TRACK_PACKING)]
+        obs = observe(world, poses_of(follower, leader), signals=signals)[1]
+        ctrl = controller()
+        ctrl.memory.mode = Mode.TRACK_PACKING
+        speeds.append(float(np.hypot(*ctrl.step(obs))))
+    # far leader (or out of sight): full cleaning speed; closing in: monotone down to zero
+    assert speeds[0] == pytest.approx(PARAMS.v_clean, rel=1e-6)
+    assert all(a >= b - 1e-12 for a, b in zip(speeds, speeds[1:], strict=False))
+    assert speeds[-1] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_robot_behind_is_not_a_leader():
+    world = disc_world()
+    follower = [0.99, 0.0, math.pi / 2]
+    behind = [0.99 * math.cos(-0.15), 0.99 * math.sin(-0.15), math.pi / 2]
+    signals = [0, int(Mode.TRACK_PACKING), int(Mode.TRACK_PACKING)]
+    ctrl = controller()
+    ctrl.memory.mode = Mode.TRACK_PACKING
+    u = ctrl.step(observe(world, poses_of(follower, behind), signals=signals)[1])
+    assert float(np.hypot(*u)) == pytest.approx(PARAMS.v_clean, rel=1e-6)
+
+
+# -- locality ----------------------------------------------------------------------------------
+
+
+def test_observation_carries_no_global_pose():
+    names = {f.name for f in dataclasses.fields(Observation)}
+    assert names == {
+        "pivot",
+        "compass",
+        "vision_xy",
+        "vision_spill",
+        "spill_here",
+        "neighbours",
+        "neighbour_signals",
+        "distances",
+        "vision_ok",
+    }
+
+
+def _commands(world, poses, heading):
+    signals = np.array([0, int(Mode.DEPLOY), int(Mode.TRACK_SPILL), int(Mode.TRACK_PACKING)])
+    obs = observe(world, poses, signals=signals, heading=heading)
+    out = []
+    for i, mode in ((1, Mode.DEPLOY), (2, Mode.TRACK_SPILL), (3, Mode.TRACK_PACKING)):
+        ctrl = PlanetController(PARAMS, "square", 1.0, 3)
+        ctrl.memory.mode = mode
+        out.append((ctrl.step(obs[i]), ctrl.mode))
+    return out
+
+
+def test_rotating_and_translating_the_world_gives_the_same_commands():
+    """Rotate everything by 90 degrees about a cell corner and shift by whole cells."""
+    heading = 0.3
+    spill = Point(0.1, -0.05).buffer(0.6, 128).union(box(-0.2, -0.9, 0.3, -0.1))
+    packing = Packing("square", 1.0, (0.0, 0.0), heading)
+    world = SpillWorld.from_geometry(BOUNDS, spill, packing, resolution=RES)
+    poses = poses_of([0.2034, -0.7517, 2.0], [0.5523, 0.3041, 1.9], [0.0538, 0.6813, -2.9])
+    base = _commands(world, poses, heading)
+
+    shift = np.array([0.2, -0.1])  # whole cells
+    rot = np.array([[0.0, -1.0], [1.0, 0.0]])
+    moved = poses.copy()
+    moved[:2] = rot @ poses[:2] + shift[:, None]
+    moved[2] = poses[2] + math.pi / 2
+    from shapely import affinity
+
+    spill2 = affinity.translate(affinity.rotate(spill, 90, origin=(0, 0)), *shift)
+    packing2 = Packing("square", 1.0, tuple(shift), heading + math.pi / 2)
+    world2 = SpillWorld.from_geometry(BOUNDS, spill2, packing2, resolution=RES)
+    moved_cmds = _commands(world2, moved, heading + math.pi / 2)
+    for (u1, m1), (u2, m2) in zip(base, moved_cmds, strict=True):
+        assert m1 == m2
+        np.testing.assert_allclose(u1, u2, atol=1e-9)
