@@ -75,10 +75,12 @@ def plot_k_stop(
 
     fig = Figure(figsize=(6.0, 4.0), layout="constrained")
     ax = fig.add_subplot()
+    drawn = 0
     for label, group in groups.items():
         group = [r for r in group if r.get("k_stop_n", 0) > 0]
         if not group:
             continue
+        drawn += 1
         group.sort(key=lambda r: r[x])
         xs = np.array([r[x] for r in group], dtype=float)
         mean = np.array([r["k_stop_mean"] for r in group], dtype=float)
@@ -88,6 +90,8 @@ def plot_k_stop(
         ax.errorbar(
             xs, mean, yerr=err, marker="o", capsize=4, label=f"sweep {label}".strip() + " (95% CI)"
         )
+    if not drawn:
+        ax.text(0.5, 0.5, "no run of the sweep reached 1%", transform=ax.transAxes, ha="center")
     if table_i:
         n = sorted(table_i)
         ax.plot(n, [table_i[k]["k_stop"] for k in n], "s--", color="k", label="Table I (paper)")

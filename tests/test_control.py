@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -212,7 +213,7 @@ def test_follower_slows_to_zero_as_it_closes_on_its_leader():
         speeds.append(float(np.hypot(*ctrl.step(obs))))
     # far leader (or out of sight): full cleaning speed; closing in: monotone down to zero
     assert speeds[0] == pytest.approx(PARAMS.v_clean, rel=1e-6)
-    assert all(a >= b - 1e-12 for a, b in zip(speeds, speeds[1:], strict=False))
+    assert all(a >= b - 1e-12 for a, b in itertools.pairwise(speeds))
     assert speeds[-1] == pytest.approx(0.0, abs=1e-9)
 
 
