@@ -85,7 +85,7 @@ def repulsive_velocity(q: np.ndarray, sources: np.ndarray, gain: float, d0: floa
 
 def saturate(u: np.ndarray, limit: float) -> np.ndarray:
     """Scale ``u`` down to norm ``limit`` if it is longer."""
-    norm = float(np.hypot(u[0], u[1]))
+    norm = math.hypot(u[0], u[1])
     return u * (limit / norm) if norm > limit else u
 
 
@@ -110,7 +110,6 @@ class EdgeEstimate:
 
 def edge_ahead(
     radii: np.ndarray,
-    ahead: np.ndarray,
     in_spill: np.ndarray,
     rho: float,
     bin_width: float,
@@ -118,25 +117,25 @@ def edge_ahead(
 ) -> EdgeEstimate:
     """Edge of the spill run on the radial band ahead of a robot at radius ``rho``.
 
-    ``radii`` are the samples' distances to the pivot, ``ahead`` selects the samples of the band
-    ahead and ``in_spill`` their spill-in-packing flag. The robot is "in" the spill when the band
-    is spill at its own radius; the edge is then the top of that run. Otherwise it is the top of
-    the nearest run below it, or failing that the top of the nearest run above.
+    ``radii`` are the band samples' distances to the pivot and ``in_spill`` their
+    spill-in-packing flags. The robot is "in" the spill when the band is spill at its own
+    radius; the edge is then the top of that run. Otherwise it is the top of the nearest run
+    below it, or failing that the top of the nearest run above.
     """
-    r = radii[ahead]
+    r = radii
     if r.size == 0:
         return EdgeEstimate(None, False)
     lo = rho - reach
     nbins = math.ceil(2 * reach / bin_width) + 1
     idx = np.clip(((r - lo) / bin_width).astype(np.int64), 0, nbins - 1)
     total = np.bincount(idx, minlength=nbins).astype(float)
-    spilled = np.bincount(idx, weights=in_spill[ahead].astype(float), minlength=nbins)
+    spilled = np.bincount(idx, weights=in_spill.astype(float), minlength=nbins)
     with np.errstate(invalid="ignore", divide="ignore"):
         frac = spilled / total
     valid = total > 0
     centres = lo + (np.arange(nbins) + 0.5) * bin_width
     is_s = valid & (frac >= 0.5)
-    k0 = int(np.clip((rho - lo) // bin_width, 0, nbins - 1))
+    k0 = min(max(int((rho - lo) // bin_width), 0), nbins - 1)
 
     def top_of_run(k: int) -> float:
         # walk up from spill bin k to the first non-spill (or unseen) bin; interpolate the edge
@@ -221,25 +220,25 @@ class PlanetController:
             return np.zeros(2)
         p = self.params
         pivot = np.asarray(obs.pivot, float)
-        rho = float(np.hypot(pivot[0], pivot[1]))
+        rho = math.hypot(pivot[0], pivot[1])
         e_r = -pivot / max(rho, 1e-9)
         e_t = _rot90(e_r)
         phi = obs.compass + math.atan2(e_r[1], e_r[0])
-        r_here = float(self.packing_radius(phi))
+        circle = self.shape == "circle"
+        r_here = self.radius if circle else float(self.packing_radius(phi))
 
-        # Vision samples relative to the pivot: radius, packing membership, spill in packing.
-        rel = obs.vision_xy - pivot[None, :]
-        radii = np.hypot(rel[:, 0], rel[:, 1])
-        if self.shape == "circle":
-            in_packing = radii <= self.radius
+        # Vision samples relative to the pivot: packing membership and spill in the packing.
+        rel = obs.vision_xy - pivot
+        r2 = np.einsum("ij,ij->i", rel, rel)
+        if circle:
+            in_packing = r2 <= self.radius**2
         else:
             ang = obs.compass + np.arctan2(rel[:, 1], rel[:, 0])
-            in_packing = radii <= self.packing_radius(ang)
+            in_packing = r2 <= self.packing_radius(ang) ** 2
         spill_in_p = obs.vision_spill & in_packing
         # Specks smaller than min_spill_area are ignored: chasing them costs more than they hold.
         sample_area = p.vision_resolution**2
-        spill_seen = float(np.count_nonzero(spill_in_p)) * sample_area >= p.min_spill_area
-        boundary_seen = spill_seen and bool((in_packing & ~obs.vision_spill).any())
+        spill_seen = np.count_nonzero(spill_in_p) * sample_area >= p.min_spill_area
         in_spill = obs.spill_here and rho <= r_here
 
         hits = self._obstacle_points(obs)
@@ -250,14 +249,16 @@ class PlanetController:
             goal = pivot + r_here * e_r  # goal relative to the robot
             if traversed_out:
                 mem.mode = Mode.TRACK_SPILL
-            elif float(np.hypot(*goal)) <= p.goal_tolerance:
+            elif math.hypot(goal[0], goal[1]) <= p.goal_tolerance:
                 mem.mode = Mode.TRACK_PACKING if spill_seen else Mode.TO_PIVOT
             else:
                 u = attractive_velocity(np.zeros(2), goal, p.xi1)
                 u = u + self._repulsion(obs, pivot, hits)
                 return saturate(u, p.v_travel)
 
-        if mem.mode == Mode.TO_PIVOT and not (boundary_seen or in_spill):
+        if mem.mode == Mode.TO_PIVOT and not (
+            in_spill or (spill_seen and bool((in_packing & ~obs.vision_spill).any()))
+        ):
             mem.gathered = mem.gathered or rho <= self.epsilon - 0.5 * p.epsilon_margin
             return self._to_pivot(obs, pivot, rho, e_t, hits)
         mem.gathered = False
@@ -268,10 +269,12 @@ class PlanetController:
 
         # Coverage operation: measure the spill edge on the band just ahead of the robot.
         along = obs.vision_xy @ e_t
-        ahead = (along >= p.edge_band[0]) & (along <= p.edge_band[1])
-        edge = edge_ahead(radii, ahead, spill_in_p, rho, p.edge_bin, p.r_vision)
+        band = np.flatnonzero((along >= p.edge_band[0]) & (along <= p.edge_band[1]))
+        band_radii = np.sqrt(r2[band])
+        band_spill = spill_in_p[band]
+        edge = edge_ahead(band_radii, band_spill, rho, p.edge_bin, p.r_vision)
         speed = min(
-            self._speed_bound(radii, ahead, spill_in_p, rho),
+            self._speed_bound(band_radii, band_spill, rho),
             p.xi3 * rho,
             self._spacing_speed(obs, pivot, rho),
         )
@@ -285,7 +288,7 @@ class PlanetController:
             if along[nearest] <= 0:
                 mem.mode = Mode.TO_PIVOT
                 return self._to_pivot(obs, pivot, rho, e_t, hits)
-            edge_radius = float(radii[nearest])
+            edge_radius = math.sqrt(r2[nearest])
         else:
             edge_radius = edge.radius
         if mem.mode == Mode.TRACK_PACKING:
@@ -301,14 +304,14 @@ class PlanetController:
                 2 * h
             )
             tangent = slope * e_r + rho * e_t
-            tangent = tangent / float(np.hypot(*tangent))
+            tangent = tangent / math.hypot(tangent[0], tangent[1])
         else:
             target_r = edge_radius + p.boundary_offset
             tangent = e_t
         # The radial term may turn the robot at most max_turn off the boundary tangent, so it
         # keeps moving on (and its strip keeps sweeping ahead) while it changes lanes.
         limit = speed * math.sin(p.max_turn)
-        u_radial = float(np.clip(p.k_radial * (target_r - rho), -limit, limit))
+        u_radial = min(max(p.k_radial * (target_r - rho), -limit), limit)
         u_tangent = math.sqrt(max(speed**2 - u_radial**2, 0.0))
         u = u_tangent * tangent + u_radial * e_r
         return saturate(u + self._repulsion(obs, pivot, hits, cleaning=True), p.v_travel)
@@ -325,9 +328,9 @@ class PlanetController:
         u = attractive_velocity(np.zeros(2), pivot, p.xi3)
         if self.memory.gathered:
             # Inside the ring: keep closing in gently so late arrivals find room.
-            u = u * (p.v_clean / max(float(np.hypot(*u)), 1e-9))
+            u = u * (p.v_clean / max(math.hypot(u[0], u[1]), 1e-9))
         elif rho <= self.epsilon + p.d0:
-            u = u + p.gather_slide * float(np.hypot(*u)) * e_t
+            u = u + p.gather_slide * math.hypot(u[0], u[1]) * e_t
         return saturate(u + self._repulsion(obs, pivot, hits), p.v_travel)
 
     def _obstacle_points(self, obs: Observation) -> np.ndarray:
@@ -362,11 +365,12 @@ class PlanetController:
         sources = [obs.neighbours[mask], hits]
         if not cleaning:
             sources.append(pivot[None, :])
-        return repulsive_velocity(np.zeros(2), np.concatenate(sources), p.xi2, p.d0)
+        sources = np.concatenate(sources)
+        if sources.shape[0] == 0:
+            return np.zeros(2)
+        return repulsive_velocity(np.zeros(2), sources, p.xi2, p.d0)
 
-    def _speed_bound(
-        self, radii: np.ndarray, ahead: np.ndarray, spill_in_p: np.ndarray, rho: float
-    ) -> float:
+    def _speed_bound(self, band_radii: np.ndarray, band_spill: np.ndarray, rho: float) -> float:
         """Speed bound while in a cleaning state.
 
         ``V/d`` when the strip about to be swept (the band ahead, between the robot and d to its
@@ -377,19 +381,20 @@ class PlanetController:
         p = self.params
         if not p.capacity_speed:
             return p.v_clean
-        strip = ahead & (radii <= rho) & (radii >= rho - p.d)
-        n = int(np.count_nonzero(strip))
+        strip = (band_radii <= rho) & (band_radii >= rho - p.d)
+        n = np.count_nonzero(strip)
         if n == 0:
             return p.v_clean
-        width = p.d * float(np.count_nonzero(strip & spill_in_p)) / n
+        width = p.d * np.count_nonzero(strip & band_spill) / n
         capacity = p.v_clean * p.d
-        return float(np.clip(capacity / max(width, 1e-9), p.v_clean, p.v_travel))
+        return min(max(capacity / max(width, 1e-9), p.v_clean), p.v_travel)
 
     def _spacing_speed(self, obs: Observation, pivot: np.ndarray, rho: float) -> float:
         """Eqs. 14-17: ``xi_4 (l* - gap)`` with l* the arc length to the leader (eq. 15 cap)."""
         p = self.params
         sig = obs.neighbour_signals
-        lead = (sig == Mode.TRACK_PACKING) | (sig == Mode.TRACK_SPILL) | (sig == FAILED_SIGNAL)
+        # Leaders are cleaning robots; a stopped robot is an obstacle to go round, not a leader.
+        lead = (sig == Mode.TRACK_PACKING) | (sig == Mode.TRACK_SPILL)
         if not lead.any():
             l_star = p.r_vision
         else:

@@ -151,23 +151,33 @@ class ObservationBuilder:
         x_min, _, y_min, _ = bounds
         ny, nx = spill.shape
         offsets = self._offsets(resolution)
+        reach = int(np.abs(offsets).max())
 
         # Vision samples of all robots at once: cell indices, then body-frame coordinates.
         col0 = np.floor((x - x_min) / resolution).astype(np.int64)
         row0 = np.floor((y - y_min) / resolution).astype(np.int64)
         rows = row0[:, None] + offsets[None, :, 0]
         cols = col0[:, None] + offsets[None, :, 1]
-        inside = (rows >= 0) & (rows < ny) & (cols >= 0) & (cols < nx)
-        seen = np.zeros(rows.shape, dtype=bool)
-        seen[inside] = spill[rows[inside], cols[inside]]
-        dx = x_min + (cols + 0.5) * resolution - x[:, None]
-        dy = y_min + (rows + 0.5) * resolution - y[:, None]
+        flat_spill = spill.reshape(-1)
+        if (
+            row0.min() >= reach
+            and col0.min() >= reach
+            and (row0.max() < ny - reach and col0.max() < nx - reach)
+        ):
+            seen = flat_spill[rows * nx + cols]
+        else:
+            inside = (rows >= 0) & (rows < ny) & (cols >= 0) & (cols < nx)
+            flat = np.clip(rows, 0, ny - 1) * nx + np.clip(cols, 0, nx - 1)
+            seen = flat_spill[flat] & inside
+        cx = x_min + (col0 + 0.5) * resolution - x
+        cy = y_min + (row0 + 0.5) * resolution - y
+        dx = cx[:, None] + (offsets[:, 1] * resolution)[None, :]
+        dy = cy[:, None] + (offsets[:, 0] * resolution)[None, :]
         c, s = np.cos(th)[:, None], np.sin(th)[:, None]
         body = np.stack([c * dx + s * dy, -s * dx + c * dy], axis=2)
 
-        here_rows = np.clip(row0, 0, ny - 1)
-        here_cols = np.clip(col0, 0, nx - 1)
-        here = spill[here_rows, here_cols] & (row0 == here_rows) & (col0 == here_cols)
+        inside_here = (row0 >= 0) & (row0 < ny) & (col0 >= 0) & (col0 < nx)
+        here = flat_spill[np.clip(row0, 0, ny - 1) * nx + np.clip(col0, 0, nx - 1)] & inside_here
 
         # Pivot estimate from radio signal strength: range and bearing with Gaussian noise.
         px, py = x[pivot_index], y[pivot_index]
@@ -184,6 +194,8 @@ class ObservationBuilder:
         ddx = x[None, :] - x[:, None]
         ddy = y[None, :] - y[:, None]
         in_sight = (ddx**2 + ddy**2 <= self.r_vision**2) & ~np.eye(n, dtype=bool)
+        nb_x = c * ddx + s * ddy
+        nb_y = -s * ddx + c * ddy
 
         observations: list[Observation | None] = []
         for i in range(n):
@@ -192,13 +204,6 @@ class ObservationBuilder:
                 continue
             ok = True if vision_ok is None else bool(vision_ok[i])
             j = np.flatnonzero(in_sight[i])
-            nb = np.stack(
-                [
-                    c[i, 0] * ddx[i, j] + s[i, 0] * ddy[i, j],
-                    -s[i, 0] * ddx[i, j] + c[i, 0] * ddy[i, j],
-                ],
-                axis=1,
-            )
             observations.append(
                 Observation(
                     pivot=pivot_body[i],
@@ -206,7 +211,7 @@ class ObservationBuilder:
                     vision_xy=body[i] if ok else body[i, :0],
                     vision_spill=seen[i] if ok else seen[i, :0],
                     spill_here=bool(here[i]) if ok else False,
-                    neighbours=nb,
+                    neighbours=np.stack([nb_x[i, j], nb_y[i, j]], axis=1),
                     neighbour_signals=signals[j],
                     distances=None if distances is None else distances[:, i],
                     vision_ok=ok,

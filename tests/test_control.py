@@ -91,13 +91,12 @@ def test_repulsion_points_away_from_source():
 def test_edge_ahead_finds_top_of_spill_below_robot():
     radii = np.linspace(0.3, 1.3, 501)
     spill = radii <= 0.67
-    ahead = np.ones_like(spill)
-    est = edge_ahead(radii, ahead, spill, rho=1.0, bin_width=0.02, reach=0.4)
+    est = edge_ahead(radii, spill, rho=1.0, bin_width=0.02, reach=0.4)
     assert not est.robot_in_spill
     assert est.radius == pytest.approx(0.67, abs=0.011)
-    inside = edge_ahead(radii, ahead, radii <= 1.1, rho=1.0, bin_width=0.02, reach=0.4)
+    inside = edge_ahead(radii, radii <= 1.1, rho=1.0, bin_width=0.02, reach=0.4)
     assert inside.robot_in_spill and inside.radius == pytest.approx(1.1, abs=0.011)
-    none = edge_ahead(radii, ahead, np.zeros_like(spill), rho=1.0, bin_width=0.02, reach=0.4)
+    none = edge_ahead(radii, np.zeros_like(spill), rho=1.0, bin_width=0.02, reach=0.4)
     assert none.radius is None
 
 
