@@ -3,13 +3,16 @@
     python benchmarks/sweep.py [--runs 8] [--n 6] [--iterations 800] [--workers 2] [--repeat 2]
 
 Both passes go through :func:`rps_pivot.sweep.run_sweep` end to end (job building, worker
-processes, atomic record writes, aggregation) into fresh temporary folders. The 1-worker pass runs
-in-process and is the baseline; the 2-worker pass includes starting the loky pool. The target is
-a speed-up of at least 1.7x with 2 workers on 2 cores. The runs are capped by ``--iterations``
-below the scenario's k_stop, so every job has the same length and the batch balances. The two
-passes must also give identical per-run summaries (wall-clock fields aside). The passes are
-interleaved ``--repeat`` times and the best wall time of each is kept, which damps other load on
-the machine (the load average is printed: a ratio measured on a busy machine means little).
+processes, atomic record writes, aggregation) into fresh temporary folders. The 1-worker pass
+runs in-process and is the baseline; the first 2-worker pass includes starting the loky pool.
+The target is a speed-up of at least 1.7x with 2 workers on 2 cores.
+
+The runs are capped by ``--iterations`` below the scenario's k_stop, so every job has the same
+length and the batch balances. All passes must give identical per-run summaries (wall-clock
+fields aside). The passes are interleaved ``--repeat`` times; each repeat's ratio is printed
+(the first with a cold pool, later ones reuse joblib's worker pool) and the verdict uses the best
+wall time of each, which damps other load on the machine (the load average is printed: a ratio
+measured on a busy machine means little).
 """
 
 from __future__ import annotations
@@ -73,6 +76,10 @@ def main(argv: list[str] | None = None) -> int:
                     return 1
                 summaries[rep, workers] = _summaries(out)
                 print(f"repeat {rep}: {workers} worker(s): {walls[workers][-1]:7.2f} s")
+    for rep in range(args.repeat):
+        ratio = walls[1][rep] / walls[args.workers][rep]
+        note = " (cold pool: includes starting the workers)" if rep == 0 else " (warm pool)"
+        print(f"repeat {rep}: speed-up {ratio:.2f}x{note}")
     best = {w: min(t) for w, t in walls.items()}
     print("load average after: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     print(f"best wall: 1 worker {best[1]:.2f} s, {args.workers} workers {best[args.workers]:.2f} s")

@@ -444,6 +444,7 @@ def run_sweep(
     out = Path(out)
     folder = runs_dir(out)
     folder.mkdir(parents=True, exist_ok=True)
+    _clean_temporaries(out)
     _clean_temporaries(folder)
     all_jobs = spec.jobs()
     pending = [j for j in all_jobs if read_record(folder / f"{j.id}.json", j.id) is None]

@@ -250,7 +250,8 @@ def test_rerun_skips_stored_runs_and_recomputes_a_corrupt_one(small_sweep, tmp_p
     broken = out / "runs" / f"{ids[1]}.json"
     original = json.loads(broken.read_text())
     broken.write_text(broken.read_text()[:100])  # a partial file
-    (out / "runs" / f".{ids[2]}.json.abc.tmp").write_text("{")  # a kill's leftover
+    (out / "runs" / f".{ids[2]}.json.abc.tmp").write_text("{")  # a kill's leftovers
+    (out / ".results.csv.abc.tmp").write_text("n_robots,")
     before = {i: os.stat(out / "runs" / f"{i}.json") for i in ids if i != ids[1]}
     report = run_sweep(spec, out, jobs=1, progress=False)
     assert (report.skipped, report.computed) == (3, 1)
@@ -259,7 +260,7 @@ def test_rerun_skips_stored_runs_and_recomputes_a_corrupt_one(small_sweep, tmp_p
         assert (now.st_ino, now.st_mtime_ns) == (st.st_ino, st.st_mtime_ns)
     redone = json.loads(broken.read_text())
     assert _strip(redone["summary"]) == _strip(original["summary"])  # deterministic
-    assert not list((out / "runs").glob(".*.tmp"))
+    assert not list((out / "runs").glob(".*.tmp")) and not list(out.glob(".*.tmp"))
 
 
 def test_dask_local_cluster_gives_the_same_runs_as_local_processes(small_sweep, tmp_path):
