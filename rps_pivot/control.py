@@ -30,7 +30,7 @@ import numpy as np
 
 from .config import ControllerParams
 from .geometry import radial_function
-from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, Observation, sensor_hit_points
+from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, Observation, ObservationBatch, sensor_hit_points
 
 
 class Mode(IntEnum):
@@ -94,67 +94,245 @@ def _rot90(v: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------
-# Perception helpers (body frame)
+# Perception: the same per-robot arithmetic, done for a stack of observations at once
 
 
-@dataclass(frozen=True)
-class EdgeEstimate:
-    """Where the spill edge is ahead of the robot, as a radius about the pivot.
-
-    ``radius`` is ``None`` when no spill is seen on the radial band ahead.
-    """
-
-    radius: float | None
-    robot_in_spill: bool
-
-
-def edge_ahead(
+def edge_radii(
+    owner: np.ndarray,
     radii: np.ndarray,
-    in_spill: np.ndarray,
-    rho: float,
+    spill: np.ndarray,
+    rho: np.ndarray,
     bin_width: float,
     reach: float,
-) -> EdgeEstimate:
-    """Edge of the spill run on the radial band ahead of a robot at radius ``rho``.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Spill edge on each robot's radial band ahead, as a radius about the pivot.
 
-    ``radii`` are the band samples' distances to the pivot and ``in_spill`` their
-    spill-in-packing flags. The robot is "in" the spill when the band is spill at its own
-    radius; the edge is then the top of that run. Otherwise it is the top of the nearest run
-    below it, or failing that the top of the nearest run above.
+    Parameters
+    ----------
+    owner : (B,) robot (row) of each band sample.
+    radii : (B,) distances of the band samples to the pivot.
+    spill : (B,) spill-in-packing flags of the band samples.
+    rho : (n,) each robot's distance to the pivot.
+
+    Returns
+    -------
+    edge : (n,) radius of the edge (NaN where the band shows no spill).
+    in_spill : (n,) whether the band is spill at the robot's own radius.
+
+    The band is binned radially around ``rho``; a bin is spill when at least half its samples
+    are. If the robot's bin is spill the edge is the top of that run; otherwise the top of the
+    nearest run below, or failing that of the nearest run above. The edge is interpolated
+    between the last spill bin and the next one.
     """
-    r = radii
-    if r.size == 0:
-        return EdgeEstimate(None, False)
-    lo = rho - reach
+    n = rho.shape[0]
     nbins = math.ceil(2 * reach / bin_width) + 1
-    idx = np.clip(((r - lo) / bin_width).astype(np.int64), 0, nbins - 1)
-    total = np.bincount(idx, minlength=nbins).astype(float)
-    spilled = np.bincount(idx, weights=in_spill.astype(float), minlength=nbins)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = spilled / total
-    valid = total > 0
-    centres = lo + (np.arange(nbins) + 0.5) * bin_width
-    is_s = valid & (frac >= 0.5)
-    k0 = min(max(int((rho - lo) // bin_width), 0), nbins - 1)
+    k0 = min(int(reach // bin_width), nbins - 1)
+    idx = np.clip(((radii - (rho - reach)[owner]) / bin_width).astype(np.int64), 0, nbins - 1)
+    flat = owner * nbins + idx
+    total = np.bincount(flat, minlength=n * nbins).reshape(n, nbins).astype(float)
+    spilled = np.bincount(flat, weights=spill, minlength=n * nbins).reshape(n, nbins)
+    frac = np.divide(spilled, total, out=np.zeros_like(spilled), where=total > 0)
+    is_s = (total > 0) & (frac >= 0.5)
+    cols = np.arange(nbins)
+    # next_off[r, j]: first bin >= j that is not spill (nbins if none)
+    off = np.where(is_s, nbins, cols[None, :])
+    next_off = np.minimum.accumulate(off[:, ::-1], axis=1)[:, ::-1]
+    here = is_s[:, k0]
+    below = is_s[:, :k0]
+    has_below = below.any(axis=1)
+    last_below = k0 - 1 - np.argmax(below[:, ::-1], axis=1)
+    above = is_s[:, k0 + 1 :]
+    has_above = above.any(axis=1)
+    first_above = k0 + 1 + np.argmax(above, axis=1)
+    start = np.where(here, k0, np.where(has_below, last_below, first_above))
+    found = here | has_below | has_above
+    rows = np.arange(n)
+    top = next_off[rows, start] - 1
+    nxt = np.minimum(top + 1, nbins - 1)
+    f0, f1 = frac[rows, top], frac[rows, nxt]
+    interp = (top + 1 < nbins) & (total[rows, nxt] > 0)
+    centre = rho - reach + (top + 0.5) * bin_width
+    step = np.where(interp, bin_width * (f0 - 0.5) / np.maximum(f0 - f1, 1e-9), 0.5 * bin_width)
+    edge = np.where(found, centre + step, np.nan)
+    return edge, here
 
-    def top_of_run(k: int) -> float:
-        # walk up from spill bin k to the first non-spill (or unseen) bin; interpolate the edge
-        while k + 1 < nbins and is_s[k + 1]:
-            k += 1
-        if k + 1 >= nbins or not valid[k + 1]:
-            return float(centres[k] + 0.5 * bin_width)
-        f0, f1 = frac[k], frac[k + 1]
-        return float(centres[k] + bin_width * (f0 - 0.5) / max(f0 - f1, 1e-9))
 
-    if is_s[k0]:
-        return EdgeEstimate(top_of_run(k0), True)
-    below = np.flatnonzero(is_s[:k0])
-    if below.size:
-        return EdgeEstimate(top_of_run(int(below[-1])), False)
-    above = np.flatnonzero(is_s[k0 + 1 :])
-    if above.size:
-        return EdgeEstimate(top_of_run(k0 + 1 + int(above[0])), False)
-    return EdgeEstimate(None, False)
+@dataclass(frozen=True, eq=False)
+class Percepts:
+    """What each robot makes of its own observation (arrays over the stacked robots)."""
+
+    rho: np.ndarray  # distance to the pivot
+    e_r: np.ndarray  # (n, 2) unit vector from the pivot to the robot (body frame)
+    phi: np.ndarray  # robot's angle about the pivot in the packing frame
+    r_here: np.ndarray  # r_P at that angle
+    in_spill: np.ndarray  # spill under the robot, inside the packing
+    spill_seen: np.ndarray  # more than min_spill_area of spill in the packing in sight
+    boundary_seen: np.ndarray  # spill and clean ground of the packing both in sight
+    edge: np.ndarray  # spill edge on the band ahead (NaN: none)
+    nearest_ahead: np.ndarray  # the nearest spill sample lies ahead of the robot
+    nearest_radius: np.ndarray  # its distance to the pivot
+    speed_bound: np.ndarray  # cleaning speed bound
+    spacing_speed: np.ndarray  # eq. 17 speed from the leader in sight
+    repulsion_travel: np.ndarray  # (n, 2) eq. 9 repulsion for States 1/2
+    repulsion_clean: np.ndarray  # (n, 2) repulsion for States 3/4 (obstacles only)
+
+
+def perceive(
+    batch: ObservationBatch, params: ControllerParams, shape: str, radius: float
+) -> Percepts:
+    """Percepts of every row of ``batch``; row ``r`` depends on row ``r``'s observation only."""
+    p = params
+    n = len(batch)
+    pivot = batch.pivot
+    rho = np.hypot(pivot[:, 0], pivot[:, 1])
+    e_r = -pivot / np.maximum(rho, 1e-9)[:, None]
+    e_t = np.stack([-e_r[:, 1], e_r[:, 0]], axis=1)
+    phi = batch.compass + np.arctan2(e_r[:, 1], e_r[:, 0])
+    circle = shape == "circle"
+    r_here = np.full(n, radius) if circle else radial_function(shape, radius, 0.0, phi)
+
+    vx, vy = batch.vision_x, batch.vision_y
+    has_vision = vx.shape[1] > 0
+    rel_x = vx - pivot[:, :1]
+    rel_y = vy - pivot[:, 1:]
+    r2 = rel_x * rel_x + rel_y * rel_y
+    if circle:
+        in_packing = r2 <= radius**2
+    else:
+        ang = batch.compass[:, None] + np.arctan2(rel_y, rel_x)
+        in_packing = r2 <= radial_function(shape, radius, 0.0, ang) ** 2
+    spill = batch.vision_spill & in_packing
+    count = np.count_nonzero(spill, axis=1)
+    spill_seen = count * p.vision_resolution**2 >= p.min_spill_area
+    boundary_seen = spill_seen & (in_packing & ~batch.vision_spill).any(axis=1)
+    in_spill = batch.spill_here & (rho <= r_here)
+
+    along = vx * e_t[:, :1] + vy * e_t[:, 1:]
+    band_owner, band_k = np.nonzero((along >= p.edge_band[0]) & (along <= p.edge_band[1]))
+    band_radii = np.sqrt(r2[band_owner, band_k])
+    band_spill = spill[band_owner, band_k]
+    edge, _ = edge_radii(band_owner, band_radii, band_spill, rho, p.edge_bin, p.r_vision)
+
+    rows = np.arange(n)
+    if has_vision:
+        nearest = np.argmin(np.where(spill, vx * vx + vy * vy, np.inf), axis=1)
+        nearest_ahead = along[rows, nearest] > 0
+        nearest_radius = np.sqrt(r2[rows, nearest])
+    else:
+        nearest_ahead, nearest_radius = np.zeros(n, bool), np.zeros(n)
+
+    # Speed bound: V/d on a full strip; with capacity_speed, V over the spill width under it.
+    speed_bound = np.full(n, p.v_clean)
+    if p.capacity_speed:
+        lo = (rho - p.d)[band_owner]
+        strip = (band_radii <= rho[band_owner]) & (band_radii >= lo)
+        m = np.bincount(band_owner[strip], minlength=n)
+        wet = np.bincount(band_owner[strip & band_spill], minlength=n)
+        width = p.d * wet / np.maximum(m, 1)
+        bound = np.clip(p.v_clean * p.d / np.maximum(width, 1e-9), p.v_clean, p.v_travel)
+        speed_bound = np.where(m > 0, bound, p.v_clean)
+
+    spacing = _spacing_speeds(batch, pivot, rho, p)
+    rep_travel, rep_clean = _repulsions(batch, pivot, p)
+    return Percepts(
+        rho=rho,
+        e_r=e_r,
+        phi=phi,
+        r_here=r_here,
+        in_spill=in_spill,
+        spill_seen=spill_seen,
+        boundary_seen=boundary_seen,
+        edge=edge,
+        nearest_ahead=nearest_ahead,
+        nearest_radius=nearest_radius,
+        speed_bound=speed_bound,
+        spacing_speed=spacing,
+        repulsion_travel=rep_travel,
+        repulsion_clean=rep_clean,
+    )
+
+
+def _spacing_speeds(
+    batch: ObservationBatch, pivot: np.ndarray, rho: np.ndarray, p: ControllerParams
+) -> np.ndarray:
+    """Eqs. 14-17: ``xi_4 (l* - gap)``, l* the arc length to the leader ahead (eq. 15 cap).
+
+    Leaders are cleaning robots ahead (counter-clockwise, within a quarter turn) on the same
+    lane (radial gap below ``lane_width``); a stopped robot is an obstacle, not a leader.
+    """
+    n = rho.shape[0]
+    sig = batch.neighbour_signals
+    lead = (sig == Mode.TRACK_PACKING) | (sig == Mode.TRACK_SPILL)
+    l_star = np.full(n, p.r_vision)
+    if lead.any():
+        own = batch.neighbour_owner[lead]
+        w_self = -pivot[own]
+        w = batch.neighbours[lead] - pivot[own]
+        cross = w_self[:, 0] * w[:, 1] - w_self[:, 1] * w[:, 0]
+        dot = np.einsum("ij,ij->i", w, w_self)
+        dphi = np.arctan2(cross, dot)
+        gap = np.abs(np.hypot(w[:, 0], w[:, 1]) - rho[own])
+        ahead = (dphi > 0) & (dphi < math.pi / 2) & (gap < p.lane_width)
+        np.minimum.at(l_star, own[ahead], rho[own[ahead]] * dphi[ahead])
+    return p.xi4 * np.maximum(l_star - p.spacing_gap, 0.0)
+
+
+def _obstacle_hits(batch: ObservationBatch) -> tuple[np.ndarray, np.ndarray]:
+    """Distance-sensor hits not explained by a robot in sight: points (H, 2) and owner rows."""
+    if batch.distances is None:
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    pts, owner = [], []
+    for r in range(len(batch)):
+        hits = sensor_hit_points(batch.distances[r])
+        mine = batch.neighbours[batch.neighbour_owner == r]
+        if hits.size and mine.size:
+            gap = hits[:, None, :] - mine[None, :, :]
+            hits = hits[~(np.einsum("ijk,ijk->ij", gap, gap) <= 0.09**2).any(axis=1)]
+        pts.append(hits)
+        owner.append(np.full(hits.shape[0], r))
+    return np.concatenate(pts), np.concatenate(owner)
+
+
+def _repulsions(
+    batch: ObservationBatch, pivot: np.ndarray, p: ControllerParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 9's repulsive sums (eq. 7 terms within d0) for both priority classes.
+
+    Robots in States 1/2 yield to the pivot and to robots in States 3/4 and, with
+    ``repel_equal_priority``, also to each other (eq. 7: "higher or equal priority"). Cleaning
+    robots (States 3/4, top priority) yield only to obstacles and stopped robots.
+    """
+    n = pivot.shape[0]
+    sig = batch.neighbour_signals
+    hits, hit_owner = _obstacle_hits(batch)
+    if p.repel_equal_priority:
+        travel_mask = sig != PIVOT_SIGNAL
+    else:
+        travel_mask = (
+            (sig == Mode.TRACK_PACKING) | (sig == Mode.TRACK_SPILL) | (sig == FAILED_SIGNAL)
+        )
+    clean_mask = sig == FAILED_SIGNAL
+
+    def summed(points: np.ndarray, owner: np.ndarray) -> np.ndarray:
+        out = np.zeros((n, 2))
+        if points.shape[0] == 0:
+            return out
+        rho = np.hypot(points[:, 0], points[:, 1])
+        near = (rho <= p.d0) & (rho > 1e-9)
+        r = rho[near]
+        mag = p.xi2 * (1.0 / r - 1.0 / p.d0) / r**2
+        np.add.at(out, owner[near], -(mag / r)[:, None] * points[near])
+        return out
+
+    nb, own = batch.neighbours, batch.neighbour_owner
+    travel = summed(
+        np.concatenate([nb[travel_mask], hits, pivot]),
+        np.concatenate([own[travel_mask], hit_owner, np.arange(n)]),
+    )
+    clean = summed(
+        np.concatenate([nb[clean_mask], hits]), np.concatenate([own[clean_mask], hit_owner])
+    )
+    return travel, clean
 
 
 # ---------------------------------------------------------------------------------------------
@@ -212,99 +390,63 @@ class PlanetController:
 
     def step(self, obs: Observation) -> np.ndarray:
         """One control step: update the mode from ``obs`` and return the body-frame velocity."""
+        return step_team([self], ObservationBatch.stack([obs]))[0]
+
+    def decide(self, k: Percepts, r: int) -> np.ndarray:
+        """Mode update and velocity of Algorithm 1 from this robot's percepts (row ``r``)."""
         mem = self.memory
-        if mem.mode == Mode.STOPPED:
-            return np.zeros(2)
-        if not obs.vision_ok:
-            self.stop()
-            return np.zeros(2)
         p = self.params
-        pivot = np.asarray(obs.pivot, float)
-        rho = math.hypot(pivot[0], pivot[1])
-        e_r = -pivot / max(rho, 1e-9)
-        e_t = _rot90(e_r)
-        phi = obs.compass + math.atan2(e_r[1], e_r[0])
-        circle = self.shape == "circle"
-        r_here = self.radius if circle else float(self.packing_radius(phi))
-
-        # Vision samples relative to the pivot: packing membership and spill in the packing.
-        rel = obs.vision_xy - pivot
-        r2 = np.einsum("ij,ij->i", rel, rel)
-        if circle:
-            in_packing = r2 <= self.radius**2
-        else:
-            ang = obs.compass + np.arctan2(rel[:, 1], rel[:, 0])
-            in_packing = r2 <= self.packing_radius(ang) ** 2
-        spill_in_p = obs.vision_spill & in_packing
-        # Specks smaller than min_spill_area are ignored: chasing them costs more than they hold.
-        sample_area = p.vision_resolution**2
-        spill_seen = np.count_nonzero(spill_in_p) * sample_area >= p.min_spill_area
-        in_spill = obs.spill_here and rho <= r_here
-
-        hits = self._obstacle_points(obs)
+        rho = float(k.rho[r])
+        e_r = k.e_r[r]
+        e_t = np.array([-e_r[1], e_r[0]])
+        r_here = float(k.r_here[r])
+        in_spill = bool(k.in_spill[r])
+        spill_seen = bool(k.spill_seen[r])
 
         if mem.mode == Mode.DEPLOY:
             traversed_out = mem.was_in_spill and not in_spill and rho < r_here
             mem.was_in_spill = in_spill
-            goal = pivot + r_here * e_r  # goal relative to the robot
+            goal = (r_here - rho) * e_r  # the goal on dP, relative to the robot
             if traversed_out:
                 mem.mode = Mode.TRACK_SPILL
-            elif math.hypot(goal[0], goal[1]) <= p.goal_tolerance:
+            elif abs(r_here - rho) <= p.goal_tolerance:
                 mem.mode = Mode.TRACK_PACKING if spill_seen else Mode.TO_PIVOT
             else:
-                u = attractive_velocity(np.zeros(2), goal, p.xi1)
-                u = u + self._repulsion(obs, pivot, hits)
+                u = attractive_velocity(np.zeros(2), goal, p.xi1) + k.repulsion_travel[r]
                 return saturate(u, p.v_travel)
 
-        if mem.mode == Mode.TO_PIVOT and not (
-            in_spill or (spill_seen and bool((in_packing & ~obs.vision_spill).any()))
-        ):
+        if mem.mode == Mode.TO_PIVOT and not (in_spill or bool(k.boundary_seen[r])):
             mem.gathered = mem.gathered or rho <= self.epsilon - 0.5 * p.epsilon_margin
-            return self._to_pivot(obs, pivot, rho, e_t, hits)
+            return self._to_pivot(k, r, rho, e_r, e_t)
         mem.gathered = False
 
         if not spill_seen:
             mem.mode = Mode.TO_PIVOT
-            return self._to_pivot(obs, pivot, rho, e_t, hits)
+            return self._to_pivot(k, r, rho, e_r, e_t)
 
-        # Coverage operation: measure the spill edge on the band just ahead of the robot.
-        along = obs.vision_xy @ e_t
-        band = np.flatnonzero((along >= p.edge_band[0]) & (along <= p.edge_band[1]))
-        band_radii = np.sqrt(r2[band])
-        band_spill = spill_in_p[band]
-        edge = edge_ahead(band_radii, band_spill, rho, p.edge_bin, p.r_vision)
-        speed = min(
-            self._speed_bound(band_radii, band_spill, rho),
-            p.xi3 * rho,
-            self._spacing_speed(obs, pivot, rho),
-        )
-        if edge.radius is None:
+        # Coverage operation, riding the spill edge measured just ahead of the strip.
+        speed = min(float(k.speed_bound[r]), p.xi3 * rho, float(k.spacing_speed[r]))
+        edge_radius = float(k.edge[r])
+        if math.isnan(edge_radius):
             # Spill in sight but not on the band ahead. Spill further ahead: hold its radius and
             # move on until the band reaches it. Spill only behind: head for the pivot, where the
             # rest of the spill lies (moving clockwise would go against the team's flow).
-            pts = np.flatnonzero(spill_in_p)
-            xy = obs.vision_xy[pts]
-            nearest = pts[np.argmin(np.einsum("ij,ij->i", xy, xy))]
-            if along[nearest] <= 0:
+            if not k.nearest_ahead[r]:
                 mem.mode = Mode.TO_PIVOT
-                return self._to_pivot(obs, pivot, rho, e_t, hits)
-            edge_radius = math.sqrt(r2[nearest])
-        else:
-            edge_radius = edge.radius
-        if mem.mode == Mode.TRACK_PACKING:
-            on_packing = edge_radius >= r_here - p.packing_hysteresis
-        else:
-            on_packing = edge_radius >= r_here - p.packing_tolerance
+                return self._to_pivot(k, r, rho, e_r, e_t)
+            edge_radius = float(k.nearest_radius[r])
+        tolerance = p.packing_hysteresis if mem.mode == Mode.TRACK_PACKING else p.packing_tolerance
+        on_packing = edge_radius >= r_here - tolerance
         mem.mode = Mode.TRACK_PACKING if on_packing else Mode.TRACK_SPILL
         if on_packing:
             target_r = r_here + p.boundary_offset
-            # eq. 13 direction, bent along a polygon's edge by the slope of r_P(theta)
-            h = 1e-3
-            slope = (float(self.packing_radius(phi + h)) - float(self.packing_radius(phi - h))) / (
-                2 * h
-            )
-            tangent = slope * e_r + rho * e_t
-            tangent = tangent / math.hypot(tangent[0], tangent[1])
+            tangent = e_t
+            if self.shape != "circle":
+                # eq. 13 direction, bent along a polygon's edge by the slope of r_P(theta)
+                phi, h = float(k.phi[r]), 1e-3
+                slope = (self.packing_radius(phi + h) - self.packing_radius(phi - h)) / (2 * h)
+                tangent = slope * e_r + rho * e_t
+                tangent = tangent / math.hypot(tangent[0], tangent[1])
         else:
             target_r = edge_radius + p.boundary_offset
             tangent = e_t
@@ -313,101 +455,46 @@ class PlanetController:
         limit = speed * math.sin(p.max_turn)
         u_radial = min(max(p.k_radial * (target_r - rho), -limit), limit)
         u_tangent = math.sqrt(max(speed**2 - u_radial**2, 0.0))
-        u = u_tangent * tangent + u_radial * e_r
-        return saturate(u + self._repulsion(obs, pivot, hits, cleaning=True), p.v_travel)
-
-    # -- internals ---------------------------------------------------------------------------
+        u = u_tangent * tangent + u_radial * e_r + k.repulsion_clean[r]
+        return saturate(u, p.v_travel)
 
     def _to_pivot(
-        self, obs: Observation, pivot: np.ndarray, rho: float, e_t: np.ndarray, hits: np.ndarray
+        self, k: Percepts, r: int, rho: float, e_r: np.ndarray, e_t: np.ndarray
     ) -> np.ndarray:
         """State 2, eq. 12. Near the gathering ring a counter-clockwise slide is added so that
         a robot arriving behind gathered ones moves round them into a free gap instead of
         stalling head-on."""
         p = self.params
-        u = attractive_velocity(np.zeros(2), pivot, p.xi3)
+        u = attractive_velocity(rho * e_r, np.zeros(2), p.xi3)
         if self.memory.gathered:
             # Inside the ring: keep closing in gently so late arrivals find room.
             u = u * (p.v_clean / max(math.hypot(u[0], u[1]), 1e-9))
         elif rho <= self.epsilon + p.d0:
             u = u + p.gather_slide * math.hypot(u[0], u[1]) * e_t
-        return saturate(u + self._repulsion(obs, pivot, hits), p.v_travel)
+        return saturate(u + k.repulsion_travel[r], p.v_travel)
 
-    def _obstacle_points(self, obs: Observation) -> np.ndarray:
-        """Distance-sensor hits not explained by a robot in sight (unknown obstacles)."""
-        if obs.distances is None:
-            return np.zeros((0, 2))
-        hits = sensor_hit_points(np.asarray(obs.distances, float))
-        if hits.size and obs.neighbours.size:
-            gap = hits[:, None, :] - obs.neighbours[None, :, :]
-            near_robot = (np.einsum("ijk,ijk->ij", gap, gap) <= 0.09**2).any(axis=1)
-            hits = hits[~near_robot]
-        return hits
 
-    def _repulsion(
-        self, obs: Observation, pivot: np.ndarray, hits: np.ndarray, cleaning: bool = False
-    ) -> np.ndarray:
-        """Eq. 9's repulsive sum (eq. 7 terms within d0).
+def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> list[np.ndarray]:
+    """Step every controller on its own row of ``batch``; returns body-frame velocities.
 
-        Robots in States 1/2 yield to the pivot and to robots in States 3/4 and, with
-        ``repel_equal_priority``, also to each other (eq. 7: "higher or equal priority").
-        Cleaning robots (States 3/4, top priority) yield only to obstacles and stopped robots.
-        """
-        p = self.params
-        sig = obs.neighbour_signals
-        if cleaning:
-            mask = sig == FAILED_SIGNAL
-        elif p.repel_equal_priority:
-            # eq. 7's text: robots in States 1/2 yield to robots of higher *or equal* priority
-            mask = sig != PIVOT_SIGNAL
-        else:
-            mask = (sig == Mode.TRACK_PACKING) | (sig == Mode.TRACK_SPILL) | (sig == FAILED_SIGNAL)
-        sources = [obs.neighbours[mask], hits]
-        if not cleaning:
-            sources.append(pivot[None, :])
-        sources = np.concatenate(sources)
-        if sources.shape[0] == 0:
-            return np.zeros(2)
-        return repulsive_velocity(np.zeros(2), sources, p.xi2, p.d0)
-
-    def _speed_bound(self, band_radii: np.ndarray, band_spill: np.ndarray, rho: float) -> float:
-        """Speed bound while in a cleaning state.
-
-        ``V/d`` when the strip about to be swept (the band ahead, between the robot and d to its
-        left) is all spill. With ``capacity_speed`` the bound is the processing capacity
-        ``V / w`` for the width ``w`` of spill under that strip, up to ``v_travel``: a robot
-        crossing clean ground is not cleaning and may travel as fast as it can.
-        """
-        p = self.params
-        if not p.capacity_speed:
-            return p.v_clean
-        strip = (band_radii <= rho) & (band_radii >= rho - p.d)
-        n = np.count_nonzero(strip)
-        if n == 0:
-            return p.v_clean
-        width = p.d * np.count_nonzero(strip & band_spill) / n
-        capacity = p.v_clean * p.d
-        return min(max(capacity / max(width, 1e-9), p.v_clean), p.v_travel)
-
-    def _spacing_speed(self, obs: Observation, pivot: np.ndarray, rho: float) -> float:
-        """Eqs. 14-17: ``xi_4 (l* - gap)`` with l* the arc length to the leader (eq. 15 cap)."""
-        p = self.params
-        sig = obs.neighbour_signals
-        # Leaders are cleaning robots; a stopped robot is an obstacle to go round, not a leader.
-        lead = (sig == Mode.TRACK_PACKING) | (sig == Mode.TRACK_SPILL)
-        if not lead.any():
-            l_star = p.r_vision
-        else:
-            w_self = -pivot
-            w = obs.neighbours[lead] - pivot[None, :]
-            cross = w_self[0] * w[:, 1] - w_self[1] * w[:, 0]
-            dot = w @ w_self
-            dphi = np.arctan2(cross, dot)
-            radial_gap = np.abs(np.hypot(w[:, 0], w[:, 1]) - rho)
-            ahead = (dphi > 0) & (dphi < math.pi / 2) & (radial_gap < p.lane_width)
-            arcs = rho * dphi[ahead]
-            l_star = min(float(arcs.min()), p.r_vision) if arcs.size else p.r_vision
-        return p.xi4 * max(l_star - p.spacing_gap, 0.0)
+    The perception arithmetic runs once for the stacked rows (each row only sees its own
+    observation); the mode logic then runs per controller. All controllers must share
+    parameters and packing.
+    """
+    out: list[np.ndarray] = [np.zeros(2) for _ in controllers]
+    if not controllers:
+        return out
+    lead = controllers[0]
+    for r, ctrl in enumerate(controllers):
+        if ctrl.mode != Mode.STOPPED and not batch.vision_ok[r]:
+            ctrl.stop()
+    live = [r for r, ctrl in enumerate(controllers) if ctrl.mode != Mode.STOPPED]
+    if not live:
+        return out
+    k = perceive(batch, lead.params, lead.shape, lead.radius)
+    for r in live:
+        out[r] = controllers[r].decide(k, r)
+    return out
 
 
 class PivotController:

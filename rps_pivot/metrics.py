@@ -21,33 +21,53 @@ import numpy as np
 STOP_FRACTION = 0.01
 
 
-def lyapunov_pairwise(planets_xy: np.ndarray) -> float:
-    """Eq. 18, first form: sum over ordered pairs i != j of planet distances."""
-    diff = planets_xy[:, None, :] - planets_xy[None, :, :]
-    return float(np.sqrt((diff**2).sum(axis=2)).sum())
+def lyapunov_pairwise(planets_xy: np.ndarray) -> np.ndarray:
+    """Eq. 18, first form: sum over ordered pairs i != j of planet distances.
+
+    ``planets_xy`` is (..., n, 2); the result has the leading shape (one value per step).
+    """
+    diff = planets_xy[..., :, None, :] - planets_xy[..., None, :, :]
+    return np.sqrt((diff**2).sum(axis=-1)).sum(axis=(-2, -1))
 
 
-def lyapunov_pivot(planets_xy: np.ndarray, pivot_xy: np.ndarray) -> float:
-    """Eq. 18, second form: sum of planet distances to the pivot."""
-    return float(np.hypot(*(planets_xy - pivot_xy[None, :]).T).sum())
+def lyapunov_pivot(planets_xy: np.ndarray, pivot_xy: np.ndarray) -> np.ndarray:
+    """Eq. 18, second form: sum of planet distances to the pivot (``pivot_xy`` is (..., 2))."""
+    diff = planets_xy - pivot_xy[..., None, :]
+    return np.sqrt((diff**2).sum(axis=-1)).sum(axis=-1)
 
 
-def min_pair_distance(xy: np.ndarray) -> float:
-    """Smallest distance between two robot centres (``inf`` for one robot)."""
-    n = xy.shape[0]
+def min_pair_distance(xy: np.ndarray) -> np.ndarray:
+    """Smallest distance between two robot centres for (..., n, 2) positions (inf for n < 2)."""
+    n = xy.shape[-2]
     if n < 2:
-        return math.inf
-    diff = xy[:, None, :] - xy[None, :, :]
-    dist = np.sqrt((diff**2).sum(axis=2))
-    return float(dist[np.triu_indices(n, 1)].min())
+        return np.full(xy.shape[:-2], math.inf)
+    diff = xy[..., :, None, :] - xy[..., None, :, :]
+    dist = np.sqrt((diff**2).sum(axis=-1))
+    iu = np.triu_indices(n, 1)
+    return dist[..., iu[0], iu[1]].min(axis=-1)
+
+
+def pose_series(poses: np.ndarray, pivot_index: int = 0) -> dict[str, np.ndarray]:
+    """Series derived from the poses (K, 3, N): Lyapunov candidates, min distance, distance.
+
+    ``distance`` is (K, N), the cumulative path length of each robot.
+    """
+    xy = np.swapaxes(np.asarray(poses, float)[:, :2, :], 1, 2)  # (K, N, 2)
+    planets = np.delete(xy, pivot_index, axis=1)
+    steps = np.zeros(xy.shape[:2])
+    if xy.shape[0] > 1:
+        steps[1:] = np.sqrt((np.diff(xy, axis=0) ** 2).sum(axis=-1))
+    return {
+        "lyapunov_pairwise": lyapunov_pairwise(planets),
+        "lyapunov_pivot": lyapunov_pivot(planets, xy[:, pivot_index]),
+        "min_distance": min_pair_distance(xy),
+        "distance": np.cumsum(steps, axis=0),
+    }
 
 
 SERIES = (
     "area",  # A(t) in the current packing, m^2
     "total_area",  # spill left anywhere, m^2
-    "lyapunov_pairwise",
-    "lyapunov_pivot",
-    "min_distance",  # min centre distance, m
     "too_close",  # too-close pairs counted by the Robotarium at this step
     "out_of_bounds",  # 1 if the Robotarium counted an out-of-bounds step
     "cleaned",  # area removed at this step, m^2
@@ -56,7 +76,11 @@ SERIES = (
 
 
 class Recorder:
-    """Accumulates per-step metrics; :meth:`result` freezes them into a :class:`RunResult`."""
+    """Accumulates per-step metrics; :meth:`result` freezes them into a :class:`RunResult`.
+
+    Per step it stores only what the step produced (scalars, poses, modes); the series that
+    follow from the poses (:func:`pose_series`) are computed once, vectorised, at the end.
+    """
 
     def __init__(self, n_robots: int, pivot_index: int = 0) -> None:
         self.n = n_robots
@@ -64,11 +88,8 @@ class Recorder:
         self.rows: dict[str, list[float]] = {name: [] for name in SERIES}
         self.poses: list[np.ndarray] = []
         self.modes: list[np.ndarray] = []
-        self.distance = np.zeros(n_robots)
-        self.distance_series: list[np.ndarray] = []
         self.events: list[dict[str, Any]] = []
         self.snapshots: dict[int, np.ndarray] = {}
-        self._last_xy: np.ndarray | None = None
 
     def record(
         self,
@@ -81,28 +102,15 @@ class Recorder:
         out_of_bounds: int,
         qp_seconds: float,
     ) -> None:
-        xy = poses[:2].T
-        if self._last_xy is not None:
-            self.distance += np.hypot(*(xy - self._last_xy).T)
-        self._last_xy = xy.copy()
-        planets = np.delete(xy, self.pivot_index, axis=0)
-        pivot = xy[self.pivot_index]
-        values = {
-            "area": area,
-            "total_area": total_area,
-            "lyapunov_pairwise": lyapunov_pairwise(planets),
-            "lyapunov_pivot": lyapunov_pivot(planets, pivot),
-            "min_distance": min_pair_distance(xy),
-            "too_close": too_close,
-            "out_of_bounds": out_of_bounds,
-            "cleaned": cleaned,
-            "qp_seconds": qp_seconds,
-        }
-        for name, value in values.items():
-            self.rows[name].append(float(value))
+        rows = self.rows
+        rows["area"].append(area)
+        rows["total_area"].append(total_area)
+        rows["too_close"].append(too_close)
+        rows["out_of_bounds"].append(out_of_bounds)
+        rows["cleaned"].append(cleaned)
+        rows["qp_seconds"].append(qp_seconds)
         self.poses.append(poses.astype(np.float32))
         self.modes.append(modes.astype(np.int8))
-        self.distance_series.append(self.distance.astype(np.float32))
 
     def event(self, k: int, kind: str, **detail: Any) -> None:
         self.events.append({"k": int(k), "kind": kind, **detail})
@@ -110,17 +118,20 @@ class Recorder:
     def snapshot(self, k: int, spill: np.ndarray) -> None:
         self.snapshots[int(k)] = spill.copy()
 
+    def series(self) -> dict[str, np.ndarray]:
+        """All series recorded so far, the pose-derived ones included."""
+        out = {name: np.asarray(vals, dtype=float) for name, vals in self.rows.items()}
+        poses = np.stack(self.poses) if self.poses else np.zeros((0, 3, self.n), np.float32)
+        out["poses"] = poses
+        out["modes"] = np.stack(self.modes) if self.modes else np.zeros((0, self.n), np.int8)
+        out.update(pose_series(poses, self.pivot_index))
+        return out
+
     def result(self, config: dict[str, Any], summary: dict[str, Any]) -> RunResult:
-        series = {name: np.asarray(vals) for name, vals in self.rows.items()}
-        series["poses"] = np.stack(self.poses) if self.poses else np.zeros((0, 3, self.n))
-        series["modes"] = np.stack(self.modes) if self.modes else np.zeros((0, self.n), np.int8)
-        series["distance"] = (
-            np.stack(self.distance_series) if self.distance_series else np.zeros((0, self.n))
-        )
         return RunResult(
             config=config,
             summary=summary,
-            series=series,
+            series=self.series(),
             events=list(self.events),
             snapshots=dict(self.snapshots),
         )
@@ -137,7 +148,8 @@ class RunResult:
     """What a simulation returns: its config, a summary, time series, events and snapshots.
 
     ``series`` maps names to arrays indexed by iteration: the scalars of :data:`SERIES`,
-    ``poses`` (K, 3, N), ``modes`` (K, N) and cumulative ``distance`` (K, N).
+    ``lyapunov_pairwise``, ``lyapunov_pivot``, ``min_distance``, ``poses`` (K, 3, N),
+    ``modes`` (K, N) and cumulative ``distance`` (K, N).
     ``snapshots`` maps an iteration to the remaining-spill raster at that iteration.
     """
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from . import geometry
 from .config import ScenarioConfig, to_mapping
-from .control import CLEANING_MODES, Mode, PivotController, PlanetController
+from .control import CLEANING_MODES, Mode, PivotController, PlanetController, step_team
 from .metrics import Recorder, RunResult, first_stop
 from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBuilder
 from .world import SpillWorld
@@ -286,12 +286,12 @@ class CoverageMission:
                 distances,
                 vision_ok,
             )
+            before = [c.mode for c in self.controllers]
             body = np.zeros((2, n))
-            for i, ctrl in enumerate(self.controllers, start=1):
-                before = ctrl.mode
-                body[:, i] = ctrl.step(obs[i])
-                if ctrl.mode != before:
-                    rec.event(k, "mode", robot=i, mode=int(ctrl.mode), previous=int(before))
+            body[:, obs.robots] = np.array(step_team(self.controllers, obs)).T
+            for i, (ctrl, mode) in enumerate(zip(self.controllers, before, strict=True), start=1):
+                if ctrl.mode != mode:
+                    rec.event(k, "mode", robot=i, mode=int(ctrl.mode), previous=int(mode))
             modes = np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers])
             mode_time[np.arange(n), np.clip(modes, 0, 4)] += 1
             signals = np.where(modes == Mode.STOPPED, FAILED_SIGNAL, modes)
@@ -363,9 +363,10 @@ class CoverageMission:
     def _result(self, rec, r, k, k_stop, k_converge, wall, mode_time) -> RunResult:
         cfg = self.config
         errors = getattr(r, "errors", None)
-        series_area = np.asarray(rec.rows["area"])
+        series = rec.series()
+        series_area = series["area"]
         ks = first_stop(series_area, self.a0)
-        dist = rec.distance_series
+        dist = series["distance"]
         travel_to_stop = float(dist[ks][1:].sum()) if ks is not None else float(dist[-1][1:].sum())
         iterations = k + 1
         summary = {
@@ -382,21 +383,21 @@ class CoverageMission:
             "iterations": iterations,
             "epsilon": self.epsilon,
             "distance_to_k_stop": travel_to_stop,
-            "distance_total": float(rec.distance[1:].sum()),
+            "distance_total": float(dist[-1][1:].sum()),
             "overlap_ratio": self.world.overlap_ratio(),
-            "min_distance": float(np.min(rec.rows["min_distance"])),
-            "too_close_steps": int(np.count_nonzero(rec.rows["too_close"])),
-            "out_of_bounds_steps": int(np.count_nonzero(rec.rows["out_of_bounds"])),
+            "min_distance": float(np.min(series["min_distance"])),
+            "too_close_steps": int(np.count_nonzero(series["too_close"])),
+            "out_of_bounds_steps": int(np.count_nonzero(series["out_of_bounds"])),
             "actuator_steps": None if errors is None else int(errors.actuator),
             "qp_failures": None if errors is None else int(errors.qp_failures),
-            "qp_seconds_per_step": float(np.mean(rec.rows["qp_seconds"])),
+            "qp_seconds_per_step": float(np.mean(series["qp_seconds"])),
             "time_in_state": {
                 str(Mode(m).name): int(mode_time[1:, m].sum()) for m in range(mode_time.shape[1])
             },
             "wall_seconds": wall,
             "steps_per_second": iterations / wall if wall > 0 else None,
         }
-        return rec.result(to_mapping(cfg), summary)
+        return RunResult(to_mapping(cfg), summary, series, list(rec.events), dict(rec.snapshots))
 
 
 def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: float) -> np.ndarray:

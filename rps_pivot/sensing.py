@@ -61,6 +61,86 @@ class Observation:
     vision_ok: bool = True
 
 
+@dataclass(frozen=True, eq=False)
+class ObservationBatch:
+    """Several planets' observations stacked row by row (row ``r`` is robot ``robots[r]``).
+
+    Each row holds only what that robot perceives; stacking lets the controller do the same
+    per-robot arithmetic for the whole team in one pass. Neighbours of all rows are
+    concatenated, ``neighbour_owner`` giving the row each one belongs to.
+    """
+
+    robots: np.ndarray  # (n,) robot indices (bookkeeping of the world side; not sensed)
+    pivot: np.ndarray  # (n, 2)
+    compass: np.ndarray  # (n,)
+    vision_x: np.ndarray  # (n, K) body-frame x of the vision samples
+    vision_y: np.ndarray  # (n, K)
+    vision_spill: np.ndarray  # (n, K)
+    spill_here: np.ndarray  # (n,)
+    neighbours: np.ndarray  # (M, 2)
+    neighbour_signals: np.ndarray  # (M,)
+    neighbour_owner: np.ndarray  # (M,)
+    distances: np.ndarray | None  # (n, 7)
+    vision_ok: np.ndarray  # (n,)
+
+    def __len__(self) -> int:
+        return int(self.robots.shape[0])
+
+    def row(self, r: int) -> Observation:
+        """The :class:`Observation` of row ``r``."""
+        ok = bool(self.vision_ok[r])
+        mine = self.neighbour_owner == r
+        return Observation(
+            pivot=self.pivot[r],
+            compass=float(self.compass[r]),
+            vision_xy=np.stack([self.vision_x[r], self.vision_y[r]], axis=1)[: None if ok else 0],
+            vision_spill=self.vision_spill[r] if ok else self.vision_spill[r, :0],
+            spill_here=bool(self.spill_here[r]) and ok,
+            neighbours=self.neighbours[mine],
+            neighbour_signals=self.neighbour_signals[mine],
+            distances=None if self.distances is None else self.distances[r],
+            vision_ok=ok,
+        )
+
+    @classmethod
+    def stack(cls, observations: list[Observation]) -> ObservationBatch:
+        """Stack single observations (a robot whose vision failed gets empty vision rows)."""
+        k = max((o.vision_xy.shape[0] for o in observations), default=0)
+
+        def padded(a: np.ndarray, shape: tuple[int, ...], dtype) -> np.ndarray:
+            return a if a.shape[0] == k else np.zeros(shape, dtype=dtype)
+
+        counts = [o.neighbours.shape[0] for o in observations]
+        return cls(
+            robots=np.arange(len(observations)),
+            pivot=np.array([o.pivot for o in observations], dtype=float).reshape(-1, 2),
+            compass=np.array([o.compass for o in observations], dtype=float),
+            vision_x=np.array(
+                [padded(o.vision_xy, (k, 2), float)[:, 0] for o in observations]
+            ).reshape(-1, k),
+            vision_y=np.array(
+                [padded(o.vision_xy, (k, 2), float)[:, 1] for o in observations]
+            ).reshape(-1, k),
+            vision_spill=np.array(
+                [padded(o.vision_spill, (k,), bool) for o in observations], dtype=bool
+            ).reshape(-1, k),
+            spill_here=np.array([o.spill_here for o in observations], dtype=bool),
+            neighbours=np.concatenate([o.neighbours.reshape(-1, 2) for o in observations])
+            if observations
+            else np.zeros((0, 2)),
+            neighbour_signals=np.concatenate(
+                [np.asarray(o.neighbour_signals, dtype=np.int64) for o in observations]
+            )
+            if observations
+            else np.zeros(0, np.int64),
+            neighbour_owner=np.repeat(np.arange(len(observations)), counts),
+            distances=None
+            if any(o.distances is None for o in observations)
+            else np.array([o.distances for o in observations], dtype=float),
+            vision_ok=np.array([o.vision_ok for o in observations], dtype=bool),
+        )
+
+
 def vision_template(r_vision: float, resolution: float, sample_spacing: float) -> np.ndarray:
     """Integer cell offsets (K, 2) of the vision samples, as (row, column) pairs.
 
@@ -131,8 +211,8 @@ class ObservationBuilder:
         signals: np.ndarray,
         distances: np.ndarray | None = None,
         vision_ok: np.ndarray | None = None,
-    ) -> list[Observation | None]:
-        """Observations of all robots (``None`` at the pivot's index).
+    ) -> ObservationBatch:
+        """The observations of every planet (all robots but the pivot), stacked.
 
         Parameters
         ----------
@@ -156,16 +236,17 @@ class ObservationBuilder:
         # Vision samples of all robots at once: cell indices, then body-frame coordinates.
         col0 = np.floor((x - x_min) / resolution).astype(np.int64)
         row0 = np.floor((y - y_min) / resolution).astype(np.int64)
-        rows = row0[:, None] + offsets[None, :, 0]
-        cols = col0[:, None] + offsets[None, :, 1]
         flat_spill = spill.reshape(-1)
         if (
             row0.min() >= reach
             and col0.min() >= reach
             and (row0.max() < ny - reach and col0.max() < nx - reach)
         ):
-            seen = flat_spill[rows * nx + cols]
+            flat = (row0 * nx + col0)[:, None] + (offsets[:, 0] * nx + offsets[:, 1])[None, :]
+            seen = flat_spill[flat]
         else:
+            rows = row0[:, None] + offsets[None, :, 0]
+            cols = col0[:, None] + offsets[None, :, 1]
             inside = (rows >= 0) & (rows < ny) & (cols >= 0) & (cols < nx)
             flat = np.clip(rows, 0, ny - 1) * nx + np.clip(cols, 0, nx - 1)
             seen = flat_spill[flat] & inside
@@ -174,7 +255,8 @@ class ObservationBuilder:
         dx = cx[:, None] + (offsets[:, 1] * resolution)[None, :]
         dy = cy[:, None] + (offsets[:, 0] * resolution)[None, :]
         c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-        body = np.stack([c * dx + s * dy, -s * dx + c * dy], axis=2)
+        body_x = c * dx + s * dy
+        body_y = c * dy - s * dx
 
         inside_here = (row0 >= 0) & (row0 < ny) & (col0 >= 0) & (col0 < nx)
         here = flat_spill[np.clip(row0, 0, ny - 1) * nx + np.clip(col0, 0, nx - 1)] & inside_here
@@ -194,27 +276,28 @@ class ObservationBuilder:
         ddx = x[None, :] - x[:, None]
         ddy = y[None, :] - y[:, None]
         in_sight = (ddx**2 + ddy**2 <= self.r_vision**2) & ~np.eye(n, dtype=bool)
-        nb_x = c * ddx + s * ddy
-        nb_y = -s * ddx + c * ddy
-
-        observations: list[Observation | None] = []
-        for i in range(n):
-            if i == pivot_index:
-                observations.append(None)
-                continue
-            ok = True if vision_ok is None else bool(vision_ok[i])
-            j = np.flatnonzero(in_sight[i])
-            observations.append(
-                Observation(
-                    pivot=pivot_body[i],
-                    compass=float(th[i] - packing_heading),
-                    vision_xy=body[i] if ok else body[i, :0],
-                    vision_spill=seen[i] if ok else seen[i, :0],
-                    spill_here=bool(here[i]) if ok else False,
-                    neighbours=np.stack([nb_x[i, j], nb_y[i, j]], axis=1),
-                    neighbour_signals=signals[j],
-                    distances=None if distances is None else distances[:, i],
-                    vision_ok=ok,
-                )
-            )
-        return observations
+        planets = np.flatnonzero(np.arange(n) != pivot_index)
+        in_sight = in_sight[planets]
+        owner, other = np.nonzero(in_sight)
+        ci, si = c[planets, 0], s[planets, 0]
+        rx, ry = ddx[planets][owner, other], ddy[planets][owner, other]
+        nb = np.stack([ci[owner] * rx + si[owner] * ry, -si[owner] * rx + ci[owner] * ry], axis=1)
+        ok = (
+            np.ones(planets.size, bool)
+            if vision_ok is None
+            else np.asarray(vision_ok, bool)[planets]
+        )
+        return ObservationBatch(
+            robots=planets,
+            pivot=pivot_body[planets],
+            compass=th[planets] - packing_heading,
+            vision_x=body_x[planets],
+            vision_y=body_y[planets],
+            vision_spill=seen[planets] & ok[:, None],
+            spill_here=here[planets] & ok,
+            neighbours=nb,
+            neighbour_signals=np.asarray(signals)[other],
+            neighbour_owner=owner,
+            distances=None if distances is None else np.asarray(distances, float).T[planets],
+            vision_ok=ok,
+        )

@@ -16,7 +16,7 @@ from rps_pivot.control import (
     PlanetController,
     attractive_potential,
     attractive_velocity,
-    edge_ahead,
+    edge_radii,
     repulsive_potential,
     repulsive_velocity,
 )
@@ -35,7 +35,8 @@ def observe(world: SpillWorld, poses: np.ndarray, signals=None, heading: float =
     if signals is None:
         signals = np.array([0] + [int(Mode.DEPLOY)] * (n - 1))
     builder = ObservationBuilder(PARAMS.r_vision, PARAMS.vision_resolution)
-    return builder.build(poses, 0, heading, world.spill, BOUNDS, RES, np.asarray(signals))
+    batch = builder.build(poses, 0, heading, world.spill, BOUNDS, RES, np.asarray(signals))
+    return [None] + [batch.row(r) for r in range(len(batch))]
 
 
 def disc_world(spill=None, radius: float = 1.0) -> SpillWorld:
@@ -91,13 +92,15 @@ def test_repulsion_points_away_from_source():
 def test_edge_ahead_finds_top_of_spill_below_robot():
     radii = np.linspace(0.3, 1.3, 501)
     spill = radii <= 0.67
-    est = edge_ahead(radii, spill, rho=1.0, bin_width=0.02, reach=0.4)
-    assert not est.robot_in_spill
-    assert est.radius == pytest.approx(0.67, abs=0.011)
-    inside = edge_ahead(radii, radii <= 1.1, rho=1.0, bin_width=0.02, reach=0.4)
-    assert inside.robot_in_spill and inside.radius == pytest.approx(1.1, abs=0.011)
-    none = edge_ahead(radii, np.zeros_like(spill), rho=1.0, bin_width=0.02, reach=0.4)
-    assert none.radius is None
+    owner = np.repeat(np.arange(3), radii.size)
+    flags = np.concatenate([spill, radii <= 1.1, np.zeros_like(spill)])
+    edge, in_spill = edge_radii(
+        owner, np.tile(radii, 3), flags, np.ones(3), bin_width=0.02, reach=0.4
+    )
+    np.testing.assert_array_equal(in_spill, [False, True, False])
+    assert edge[0] == pytest.approx(0.67, abs=0.011)
+    assert edge[1] == pytest.approx(1.1, abs=0.011)
+    assert np.isnan(edge[2])
 
 
 # -- state transitions -------------------------------------------------------------------------
