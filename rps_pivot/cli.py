@@ -38,6 +38,8 @@ PROG = "rps-pivot"
 COMMANDS: dict[str, str] = {
     "run": "rps_pivot.cli",
     "sweep": "rps_pivot.sweep",
+    "compare-safety": "rps_pivot.compare",
+    "reproduce": "rps_pivot.reproduce",
 }
 
 HELP = "run one scenario on the local Robotarium shim and save its metrics and figures"

@@ -1,0 +1,466 @@
+"""Reproduce the paper's results in one command (``rps-pivot reproduce --out DIR``).
+
+Runs Sc. 1 (four shapes, N = 8) and Sc. 2 (N = 2, 6, 11, 16) in both safety modes for K seeds
+(independent runs in parallel worker processes), plus the later scenarios (``sc3``, ``sc4``,
+``sc5``) when this version of :mod:`rps_pivot.scenarios` defines them, and writes into ``DIR``:
+
+- ``table1.md`` / ``table1.csv``: Table I (k_stop and distance) as mean ± std over seeds of the
+  barrier-certified runs beside the paper's numbers;
+- ``figures/``: Figs. 4, 5, 7 and 9a-c from the first seed's barrier-certified runs, and Figs.
+  6c-d, 8, 9d-e when their scenario and plotting function exist;
+- ``safety/``: the APF-only against barrier-certified comparison (:mod:`rps_pivot.compare`);
+- ``animations/``: GIFs of Sc. 1 (and Sc. 5 when it exists);
+- ``runs/``: one JSON record (config and summary) per run;
+- ``REPORT.md``, linking every table and figure.
+
+Everything is written into a temporary folder renamed to ``DIR`` at the end: ``DIR`` is complete
+or absent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import compare
+from .compare import Case, RunFailure, RunSpec, positive_int, sc1_case, sc2_case
+from .report import fmt_mean_std, markdown_table, staged_folder, write_csv, write_text
+
+HELP = "reproduce Table I, Figs. 4-9 and the safety comparison into one folder with REPORT.md"
+
+#: default seeds: measured so that the default run ends within 10 minutes on 2 cores
+DEFAULT_SEEDS = 3
+#: iteration cap and GIF length of ``--quick``
+QUICK_ITERATIONS = 400
+#: remaining-spill snapshots of the runs drawn in figures and animations, every this many steps
+SNAPSHOT_EVERY = 100
+
+
+@dataclass(frozen=True)
+class OptionalFigure:
+    """A figure of a scenario that later versions add: shown when both parts exist."""
+
+    preset: str
+    function: str
+    title: str
+
+
+OPTIONAL_FIGURES = (
+    OptionalFigure("sc3", "fig6cd", "Fig. 6c-d: coverage failure of robot 4 (Sc. 3)"),
+    OptionalFigure("sc4", "fig8", "Fig. 8: obstacle appearing at k = 1300 (Sc. 4)"),
+    OptionalFigure("sc5", "fig9de", "Fig. 9d-e: sequential coverage of a large spill (Sc. 5)"),
+)
+#: scenarios animated besides Sc. 1, when present
+EXTRA_ANIMATIONS = ("sc5",)
+
+
+def available_extras() -> list[str]:
+    """The later scenario presets (sc3, sc4, sc5) this version defines."""
+    from .scenarios import PRESETS
+
+    return [f.preset for f in OPTIONAL_FIGURES if f.preset in PRESETS]
+
+
+def _single_result_function(fn: Any) -> bool:
+    """Whether ``fn`` can be called as ``fn(result)``."""
+    try:
+        params = list(inspect.signature(fn).parameters.values())
+    except (TypeError, ValueError):
+        return False
+    positional = [
+        p
+        for p in params
+        if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL)
+    ]
+    required = [
+        p
+        for p in params
+        if p.default is p.empty and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+    ]
+    return bool(positional) and len(required) <= 1
+
+
+# ---------------------------------------------------------------------------------------------
+# Table I
+
+
+TABLE1_HEADER = (
+    "N",
+    "runs",
+    "k_stop (ours)",
+    "k_stop (paper)",
+    "ours / paper",
+    "distance to k_stop, m (ours)",
+    "distance, m (paper)",
+)
+
+
+def table1_rows(records: Sequence[Mapping[str, Any]], sizes: Sequence[int]) -> list[dict]:
+    """Per N: n/mean/std of k_stop and distance_to_k_stop over the barrier-certified sc2 runs."""
+    from .scenarios import TABLE_I
+    from .sweep import describe
+
+    rows = []
+    for n in sizes:
+        group = [r for r in records if r["case"] == f"sc2-n{n}" and r["safety"] == "cbf"]
+        row: dict[str, Any] = {"n_robots": n, "n_runs": len(group)}
+        for key in ("k_stop", "distance_to_k_stop"):
+            # distance up to k_stop: only the runs that reached k_stop
+            vals = [
+                float(r["summary"][key]) for r in group if r["summary"].get("k_stop") is not None
+            ]
+            d = describe(vals)
+            row.update({f"{key}_n": d["n"], f"{key}_mean": d["mean"], f"{key}_std": d["std"]})
+        paper = TABLE_I.get(n, {})
+        row["paper_k_stop"] = paper.get("k_stop")
+        row["paper_distance"] = paper.get("distance")
+        rows.append(row)
+    return rows
+
+
+def _trend(values: Sequence[float]) -> str:
+    diffs = np.diff(np.asarray(values, dtype=float))
+    if diffs.size == 0 or np.isnan(diffs).any():
+        return "undetermined"
+    if (diffs > 0).all():
+        return "rises"
+    if (diffs < 0).all():
+        return "falls"
+    return "is not monotonic"
+
+
+def table1_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Table I in Markdown with a computed comparison of the trends with N."""
+    cells = []
+    for r in rows:
+        n = r["n_runs"]
+        ks = fmt_mean_std(r["k_stop_mean"], r["k_stop_std"], 0)
+        if r["k_stop_n"] != n:
+            ks += f" ({r['k_stop_n']}/{n} reached 1%)"
+        ratio = (
+            f"{r['k_stop_mean'] / r['paper_k_stop']:.2f}"
+            if r["paper_k_stop"] and r["k_stop_n"]
+            else "—"
+        )
+        dist = fmt_mean_std(r["distance_to_k_stop_mean"], r["distance_to_k_stop_std"], 2)
+        cells.append(
+            [
+                r["n_robots"],
+                n,
+                ks,
+                r["paper_k_stop"] if r["paper_k_stop"] is not None else "—",
+                ratio,
+                dist,
+                r["paper_distance"] if r["paper_distance"] is not None else "—",
+            ]
+        )
+    with_paper = [r for r in rows if r["paper_k_stop"] is not None]
+    notes = []
+    if len(with_paper) >= 2:
+        for key, paper_key, what in (
+            ("k_stop_mean", "paper_k_stop", "k_stop"),
+            ("distance_to_k_stop_mean", "paper_distance", "the distance traveled"),
+        ):
+            ours = _trend([r[key] for r in with_paper])
+            theirs = _trend([r[paper_key] for r in with_paper])
+            agree = "as in the paper" if ours == theirs else f"while in the paper it {theirs}"
+            notes.append(f"With N, {what} {ours} here, {agree}.")
+    text = markdown_table(TABLE1_HEADER, cells)
+    text += (
+        "\nThe paper's distance column is not consistent with a single speed bound (see the "
+        "reading notes), so compare it by trend, not by value. " + " ".join(notes) + "\n"
+    )
+    return text
+
+
+TABLE1_CSV = (
+    "n_robots",
+    "n_runs",
+    "k_stop_n",
+    "k_stop_mean",
+    "k_stop_std",
+    "paper_k_stop",
+    "distance_to_k_stop_n",
+    "distance_to_k_stop_mean",
+    "distance_to_k_stop_std",
+    "paper_distance",
+)
+
+
+# ---------------------------------------------------------------------------------------------
+# Driver
+
+
+def reproduce(
+    out: str | Path,
+    seeds: Sequence[int] = tuple(range(DEFAULT_SEEDS)),
+    jobs: int = 2,
+    max_iterations: int | None = None,
+    sc1_shapes: Sequence[str] = compare.SC1_SHAPES,
+    sc2_sizes: Sequence[int] = compare.SC2_SIZES,
+    extras: bool = True,
+    gif_frames: int = 100,
+    force: bool = False,
+    progress: bool = False,
+) -> Path:
+    """Run everything and write ``out`` (see the module docstring); returns ``out/REPORT.md``.
+
+    Parameters
+    ----------
+    seeds : seeds of every Sc. 1 / Sc. 2 case and mode; figures use the first.
+    jobs : worker processes (1: in this process).
+    max_iterations : iteration cap of every run (``None``: the scenario's).
+    sc1_shapes, sc2_sizes : the Sc. 1 shapes (1 to 4) and Sc. 2 team sizes run.
+    extras : also run sc3 / sc4 / sc5 when this version defines them.
+    gif_frames : frames of each GIF at most.
+    """
+    from tqdm import tqdm
+
+    from . import plotting
+    from .animation import write_gif
+    from .plotting import fig4_trajectories, fig5_snapshots, fig7_team_sizes, fig9abc, save_figure
+
+    t0 = time.perf_counter()
+    seeds = list(seeds)
+    if not 1 <= len(sc1_shapes) <= 4:
+        raise ValueError(f"sc1_shapes takes 1 to 4 shapes, got {list(sc1_shapes)}")
+    if len(sc2_sizes) == 0:
+        raise ValueError("sc2_sizes needs at least one team size")
+    cases = [sc1_case(s) for s in sc1_shapes] + [sc2_case(n) for n in sc2_sizes]
+    first = seeds[0] if seeds else None
+    snap = SNAPSHOT_EVERY
+    if max_iterations is not None:
+        snap = max(1, min(SNAPSHOT_EVERY, max_iterations // 10))
+    specs = compare.comparison_specs(
+        cases, seeds, max_iterations, keep=lambda c, m, s: m == "cbf" and s == first,
+        snapshot_every=snap,
+    )  # fmt: skip
+    extra_keys = available_extras() if extras else []
+    extra_cases = {key: Case(key, key) for key in extra_keys}
+    specs += [RunSpec(extra_cases[k], "cbf", first, max_iterations, True, snap) for k in extra_keys]
+    figure_steps = 4 + 1 + len(extra_keys) + 1 + sum(k in EXTRA_ANIMATIONS for k in extra_keys)
+
+    with staged_folder(out, force) as tmp:
+        bar = tqdm(
+            total=len(specs) + figure_steps, unit="step", file=sys.stderr, disable=not progress
+        )
+        try:
+            bar.set_description("runs")
+            outcomes = compare.run_all(specs, jobs, tmp, on_done=lambda _s: bar.update(1))
+            records = [o.record for o in outcomes.values()]
+            bar.set_description("figures")
+
+            def kept(case: Case) -> Any:
+                return outcomes[f"{case.label}-cbf-s{first}"].result
+
+            figures = tmp / "figures"
+            figures.mkdir()
+            report: dict[str, Any] = {"figures": [], "missing": []}
+
+            def figure(fig, name: str, title: str) -> None:
+                save_figure(fig, figures / name)
+                report["figures"].append((title, f"figures/{name}"))
+                bar.update(1)
+
+            sc1 = {s: kept(sc1_case(s)) for s in sc1_shapes}
+            sc2 = {n: kept(sc2_case(n)) for n in sc2_sizes}
+            figure(fig4_trajectories(sc1), "fig4_shapes.png", "Fig. 4: trajectories per shape")
+            shape5 = "circle" if "circle" in sc1 else next(iter(sc1))
+            r5 = sc1[shape5]
+            last = r5.summary.get("k_stop") or r5.summary["iterations"] - 1
+            ks = np.unique(np.linspace(0, last, 4).astype(int))
+            figure(fig5_snapshots(r5, ks), "fig5_snapshots.png", f"Fig. 5: snapshots ({shape5})")
+            figure(fig7_team_sizes(sc2), "fig7_team_sizes.png", "Fig. 7: team sizes")
+            figure(fig9abc(sc2), "fig9abc.png", "Fig. 9a-c: area, convergence, distance")
+
+            for opt in OPTIONAL_FIGURES:
+                fn = getattr(plotting, opt.function, None)
+                if opt.preset not in extra_keys:
+                    why = f"scenario {opt.preset!r} is not in this version's PRESETS"
+                    if not extras:
+                        why = "later scenarios not run (extras off)"
+                    report["missing"].append((opt.title, why))
+                    continue
+                if fn is None or not _single_result_function(fn):
+                    why = (
+                        f"plotting.{opt.function} does not exist"
+                        if fn is None
+                        else f"plotting.{opt.function}{inspect.signature(fn)} is not a "
+                        "one-result figure this version knows how to call"
+                    )
+                    report["missing"].append((opt.title, why))
+                    bar.update(1)
+                    continue
+                result = outcomes[f"{opt.preset}-cbf-s{first}"].result
+                figure(fn(result), f"{opt.function}.png", opt.title)
+
+            anims = tmp / "animations"
+            anims.mkdir()
+            report["animations"] = []
+            targets = [(f"Sc. 1 ({shape5} packing)", "sc1.gif", r5)]
+            targets += [
+                (f"Sc. 5 ({k})", f"{k}.gif", outcomes[f"{k}-cbf-s{first}"].result)
+                for k in extra_keys
+                if k in EXTRA_ANIMATIONS
+            ]
+            for title, name, res in targets:
+                _, frames = write_gif(res, anims / name, max_frames=gif_frames)
+                report["animations"].append((f"{title}, {frames} frames", f"animations/{name}"))
+                bar.update(1)
+            if "sc5" not in extra_keys:
+                report["missing"].append(
+                    ("Sc. 5 animation", "scenario 'sc5' is not in this version's PRESETS")
+                )
+
+            (tmp / "safety").mkdir()
+            safety = compare.write_outputs(tmp / "safety", cases, outcomes, seeds)
+            rows1 = table1_rows(records, sc2_sizes)
+            write_csv(tmp / "table1.csv", TABLE1_CSV, rows1)
+            write_text(tmp / "table1.md", "# Table I\n\n" + table1_markdown(rows1))
+            bar.update(1)
+            extra_lines = [_extra_line(k, outcomes[f"{k}-cbf-s{first}"].record) for k in extra_keys]
+            text = _report_text(
+                seeds=seeds,
+                max_iterations=max_iterations,
+                jobs=jobs,
+                n_runs=len(specs),
+                wall=time.perf_counter() - t0,
+                table1=table1_markdown(rows1),
+                safety_findings=_findings_of(safety["md"]),
+                report=report,
+                extra_lines=extra_lines,
+            )
+            write_text(tmp / "REPORT.md", text)  # last: a folder with REPORT.md is complete
+        finally:
+            bar.close()
+    return Path(out) / "REPORT.md"
+
+
+def _findings_of(md_path: Path) -> str:
+    text = md_path.read_text()
+    part = text.split("## Findings", 1)[1]
+    return part.split("Data:", 1)[0].strip()
+
+
+def _extra_line(key: str, record: Mapping[str, Any]) -> str:
+    s = record["summary"]
+    return (
+        f"- `{key}` (seed {record['seed']}): k_stop = {s.get('k_stop')}, "
+        f"k_converge = {s.get('k_converge')}, iterations = {s.get('iterations')}, "
+        f"too-close steps = {s.get('too_close_steps')}, verdict = {s.get('verdict')}"
+    )
+
+
+def _report_text(
+    *,
+    seeds: Sequence[int],
+    max_iterations: int | None,
+    jobs: int,
+    n_runs: int,
+    wall: float,
+    table1: str,
+    safety_findings: str,
+    report: Mapping[str, Any],
+    extra_lines: Sequence[str],
+) -> str:
+    from .cli import _version
+
+    cap = "each scenario's own" if max_iterations is None else str(max_iterations)
+    lines = [
+        "# rps-pivot: reproduction report",
+        "",
+        f"rps-pivot {_version()}; seeds {', '.join(map(str, seeds))}; iteration cap {cap}; "
+        f"{n_runs} runs on {jobs} worker process(es); wall time {wall:.0f} s. Figures and "
+        f"animations show seed {seeds[0]} with the barrier certificate; tables are mean ± std "
+        "over seeds.",
+        "",
+        "## Table I (Sc. 2, circular packing, barrier-certified)",
+        "",
+        table1,
+        "Files: [table1.md](table1.md), [table1.csv](table1.csv).",
+        "",
+        "## Figures",
+        "",
+    ]
+    for title, rel in report["figures"]:
+        lines += [f"### {title}", "", f"![{title}]({rel})", "", f"File: [{rel}]({rel})", ""]
+    if report["missing"]:
+        lines += ["### Not available in this version", ""]
+        lines += [
+            f"- {title}: not available in this version ({why})." for title, why in report["missing"]
+        ]
+        lines.append("")
+    if extra_lines:
+        lines += ["### Later scenarios (seed run summaries)", "", *extra_lines, ""]
+    lines += ["## Animations", ""]
+    lines += [f"- [{title}]({rel})" for title, rel in report["animations"]]
+    lines += [
+        "",
+        "## Safety: APF only against barrier-certified",
+        "",
+        safety_findings,
+        "",
+        "Table: [safety/safety.md](safety/safety.md); data: [safety/safety.csv](safety/safety.csv);"
+        " minimum distance over time: [safety/min_distance.png](safety/min_distance.png).",
+        "",
+        "![minimum distance over time](safety/min_distance.png)",
+        "",
+        "Per-run records (config and summary): `runs/*.json`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------
+# Command
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``rps-pivot reproduce``."""
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    parser.add_argument(
+        "--seeds",
+        type=positive_int,
+        default=DEFAULT_SEEDS,
+        metavar="K",
+        help=f"seeds 0..K-1 (default {DEFAULT_SEEDS})",
+    )
+    parser.add_argument(
+        "--jobs", type=positive_int, default=None, metavar="N", help="worker processes (all cores)"
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help=f"1 seed, {QUICK_ITERATIONS} iterations (smoke test)"
+    )
+    parser.add_argument("--force", action="store_true", help="replace an existing output folder")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``rps-pivot reproduce``: 0 on success, 1 if a run failed (nothing is written then)."""
+    try:
+        path = reproduce(
+            args.out,
+            seeds=[0] if args.quick else list(range(args.seeds)),
+            jobs=args.jobs or compare.default_jobs(),
+            max_iterations=QUICK_ITERATIONS if args.quick else None,
+            gif_frames=30 if args.quick else 100,
+            force=args.force,
+            progress=not args.quiet,
+        )
+    except RunFailure as exc:
+        for rid, error in exc.errors.items():
+            print(f"failed: {rid}: {error}", file=sys.stderr)
+        return 1
+    print(f"report: {path}")
+    return 0
+
+
+__all__ = ["DEFAULT_SEEDS", "OPTIONAL_FIGURES", "reproduce", "table1_markdown", "table1_rows"]
