@@ -107,10 +107,19 @@ class SweepSpec:
         """The ScenarioConfig mapping of one cell and seed (preset, base, cell values, seed)."""
         from .scenarios import PRESETS
 
-        mapping: dict[str, Any] = {**PRESETS[self.scenario], **_deepcopy(self.base)}
+        mapping: dict[str, Any] = _deepcopy(PRESETS[self.scenario])
+        base = _deepcopy(self.base)
+        if isinstance(mapping.get("controller"), Mapping) and isinstance(
+            base.get("controller"), Mapping
+        ):
+            base["controller"] = {**mapping["controller"], **base["controller"]}
+        mapping.update(base)
         for key, value in cell:
             if key.startswith("controller."):
-                mapping.setdefault("controller", {})[key.split(".", 1)[1]] = value
+                controller = mapping.setdefault("controller", {})
+                if not isinstance(controller, Mapping):
+                    raise ValueError(f"[sweep] base controller must be a table, got {controller!r}")
+                controller[key.split(".", 1)[1]] = value
             else:
                 mapping[key] = value
         mapping["seed"] = seed

@@ -149,6 +149,13 @@ def test_job_id_changes_with_any_config_value():
             "grid cell packing_heading='north'",
         ),
         ({"sweep": {"scenario": "sc2", "base": {"safety": "none"}}}, r"\[sweep\] base: safety"),
+        (
+            {
+                "sweep": {"scenario": "sc2", "base": {"controller": 3}},
+                "grid": {"controller.d": [0.3]},
+            },
+            "controller must be a table",
+        ),
     ],
 )
 def test_bad_specs_raise_value_errors_naming_the_problem(data, match):
