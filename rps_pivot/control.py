@@ -204,7 +204,8 @@ def perceive(
     spill = batch.vision_spill & in_packing
     count = np.count_nonzero(spill, axis=1)
     spill_seen = count * p.vision_resolution**2 >= p.min_spill_area
-    boundary_seen = spill_seen & (in_packing & ~batch.vision_spill).any(axis=1)
+    # clean ground of the packing in sight as well: the spill boundary is seen
+    boundary_seen = spill_seen & (np.count_nonzero(in_packing, axis=1) > count)
     in_spill = batch.spill_here & (rho <= r_here)
 
     along = vx * e_t[:, :1] + vy * e_t[:, 1:]
@@ -213,13 +214,14 @@ def perceive(
     band_spill = spill[band_owner, band_k]
     edge, _ = edge_radii(band_owner, band_radii, band_spill, rho, p.edge_bin, p.r_vision)
 
-    rows = np.arange(n)
-    if has_vision:
-        nearest = np.argmin(np.where(spill, vx * vx + vy * vy, np.inf), axis=1)
-        nearest_ahead = along[rows, nearest] > 0
-        nearest_radius = np.sqrt(r2[rows, nearest])
-    else:
-        nearest_ahead, nearest_radius = np.zeros(n, bool), np.zeros(n)
+    # The nearest spill sample matters only where the band ahead shows no spill.
+    nearest_ahead, nearest_radius = np.zeros(n, bool), np.zeros(n)
+    lost = np.flatnonzero(np.isnan(edge) & spill_seen) if has_vision else np.zeros(0, int)
+    if lost.size:
+        d2 = np.where(spill[lost], vx[lost] ** 2 + vy[lost] ** 2, np.inf)
+        nearest = np.argmin(d2, axis=1)
+        nearest_ahead[lost] = along[lost, nearest] > 0
+        nearest_radius[lost] = np.sqrt(r2[lost, nearest])
 
     # Speed bound: V/d on a full strip; with capacity_speed, V over the spill width under it.
     speed_bound = np.full(n, p.v_clean)

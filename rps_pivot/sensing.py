@@ -250,13 +250,13 @@ class ObservationBuilder:
             inside = (rows >= 0) & (rows < ny) & (cols >= 0) & (cols < nx)
             flat = np.clip(rows, 0, ny - 1) * nx + np.clip(cols, 0, nx - 1)
             seen = flat_spill[flat] & inside
+        # body = R(-theta) (centre of the robot's cell - robot + offset of the sample)
         cx = x_min + (col0 + 0.5) * resolution - x
         cy = y_min + (row0 + 0.5) * resolution - y
-        dx = cx[:, None] + (offsets[:, 1] * resolution)[None, :]
-        dy = cy[:, None] + (offsets[:, 0] * resolution)[None, :]
+        ox, oy = offsets[None, :, 1] * resolution, offsets[None, :, 0] * resolution
         c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-        body_x = c * dx + s * dy
-        body_y = c * dy - s * dx
+        body_x = (c[:, 0] * cx + s[:, 0] * cy)[:, None] + c * ox + s * oy
+        body_y = (c[:, 0] * cy - s[:, 0] * cx)[:, None] + c * oy - s * ox
 
         inside_here = (row0 >= 0) & (row0 < ny) & (col0 >= 0) & (col0 < nx)
         here = flat_spill[np.clip(row0, 0, ny - 1) * nx + np.clip(col0, 0, nx - 1)] & inside_here
