@@ -1,25 +1,125 @@
 """Run an unmodified testbed script on the local simulator.
 
     python -m robotarium_shim SCRIPT.py [--arena testbed|paper] [--fast] [--no-figure]
-                                        [--seed S] [script args...]
+                                        [--seed S] [--strict] [--report FILE.json]
+                                        [script args...]
 
 Runner options may come before or right after the script; everything else (and everything
 after ``--``) is passed to the script as ``sys.argv[1:]``. Exit code 1 when the script's last
 ``debug()`` verdict is ``will_not_run``; bad runner arguments print one line and exit 2.
+
+``--strict`` runs the script as the testbed would: the rps API v1 names are absent, and the
+script cannot import what the testbed lacks (:data:`TESTBED_MISSING`: osqp, cvxpy, tqdm, dask,
+rps_pivot, robotarium_shim by name, ...); ``import rps`` still works. The shim itself may still
+use osqp for its barrier certificates (it stands in for the testbed's cvxopt-based ``rps``).
+``--report`` makes ``debug()`` also write its report as JSON.
 """
 
 from __future__ import annotations
 
+import builtins
+import contextlib
+import importlib.abc
 import os
 import runpy
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 USAGE = (
     "usage: python -m robotarium_shim SCRIPT.py [--arena testbed|paper] [--fast] "
-    "[--no-figure] [--seed S] [script args...]"
+    "[--no-figure] [--seed S] [--strict] [--report FILE.json] [script args...]"
 )
+
+#: top-level packages a testbed script cannot import (the testbed has numpy, scipy,
+#: matplotlib, cvxopt, shapely, networkx, scikit-learn, joblib, opencv, torch and ``rps``)
+TESTBED_MISSING = frozenset(
+    {
+        "osqp",
+        "cvxpy",
+        "tqdm",
+        "dask",
+        "distributed",
+        "rps_pivot",
+        "robotarium_shim",
+        "hypothesis",
+        "pytest",
+        "tomli",
+        "numba",
+        "jax",
+        "pandas",
+    }
+)
+
+#: the shim (standing in for the testbed's ``rps``) and the import machinery may import these
+_TRUSTED_IMPORTERS = ("robotarium_shim", "importlib", "_frozen_importlib", "rps")
+
+
+def _importer_name(depth: int) -> str:
+    """``__name__`` of the nearest frame outside the import machinery, ``depth`` frames up."""
+    frame = sys._getframe(depth)
+    while frame is not None:
+        name = frame.f_globals.get("__name__", "") or ""
+        filename = frame.f_code.co_filename
+        machinery = name.startswith("importlib") or name == "_frozen_importlib"
+        if not machinery and not filename.startswith("<frozen importlib"):
+            if filename == __file__:  # the blocker itself (this module may run as __main__)
+                return "robotarium_shim.__main__"
+            return name
+        frame = frame.f_back
+    return ""
+
+
+def _blocked(fullname: str, importer: str) -> bool:
+    top = fullname.partition(".")[0]
+    if top not in TESTBED_MISSING:
+        return False
+    root = importer.partition(".")[0]
+    return not (root in _TRUSTED_IMPORTERS or root == top)
+
+
+def _missing(fullname: str) -> ModuleNotFoundError:
+    top = fullname.partition(".")[0]
+    return ModuleNotFoundError(
+        f"No module named {top!r} (strict testbed mode: the testbed does not provide it)",
+        name=top,
+    )
+
+
+class _TestbedImportBlocker(importlib.abc.MetaPathFinder):
+    """Refuses first imports of :data:`TESTBED_MISSING` packages by anything but the shim."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        if _blocked(fullname, _importer_name(2)):
+            raise _missing(fullname)
+        return None
+
+
+@contextlib.contextmanager
+def testbed_imports() -> Iterator[None]:
+    """Inside the block, user code cannot import what the testbed lacks (see the module doc).
+
+    A finder at the front of ``sys.meta_path`` refuses modules not yet imported; a wrapper of
+    ``builtins.__import__`` refuses those already in ``sys.modules`` (the shim's own osqp).
+    """
+    finder = _TestbedImportBlocker()
+    original = builtins.__import__
+
+    def guarded_import(name, globals=None, locals=None, fromlist=(), level=0):
+        if level == 0:
+            importer = (globals or {}).get("__name__", "") or ""
+            if _blocked(name, importer):
+                raise _missing(name)
+        return original(name, globals, locals, fromlist, level)
+
+    sys.meta_path.insert(0, finder)
+    builtins.__import__ = guarded_import
+    try:
+        yield
+    finally:
+        builtins.__import__ = original
+        if finder in sys.meta_path:
+            sys.meta_path.remove(finder)
 
 
 class UsageError(ValueError):
@@ -72,6 +172,19 @@ def parse_args(argv: Sequence[str]) -> RunnerArgs:
                 if seed < 0:
                     raise UsageError(f"--seed {value!r} must be a non-negative integer")
                 overrides["seed"] = seed
+        elif key == "--report":
+            if eq:
+                value = inline
+            elif i + 1 < len(args):
+                i += 1
+                value = args[i]
+            else:
+                raise UsageError("--report needs a value")
+            if not value:
+                raise UsageError("--report needs a file name")
+            overrides["report_path"] = os.path.abspath(value)
+        elif a == "--strict":
+            overrides["strict"] = True
         elif a == "--fast":
             overrides["fast"] = True
         elif a == "--no-figure":
@@ -127,7 +240,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     sys.path.insert(0, os.path.dirname(script))
     token = _last_report.set(None)
     try:
-        with use_settings(**parsed.overrides):
+        with use_settings(**parsed.overrides) as settings, contextlib.ExitStack() as stack:
+            if settings.strict:
+                # The shim's certificates use osqp: load them before user code is guarded.
+                import robotarium_shim.utilities.barrier_certificates  # noqa: F401
+                from robotarium_shim.utilities._deprecation import hidden_v1_names
+
+                stack.enter_context(hidden_v1_names())
+                stack.enter_context(testbed_imports())
             runpy.run_path(script, run_name="__main__")
         report = _last_report.get()
     finally:

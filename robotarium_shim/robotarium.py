@@ -23,6 +23,7 @@ Failures during the start-up drive are not counted, like the other errors.
 from __future__ import annotations
 
 import contextvars
+import dataclasses
 import logging
 import time
 import warnings
@@ -289,6 +290,11 @@ class Robotarium(ARobotarium):
         }
         layers = {k: _require_bool(k, v) for k, v in layers.items()}
 
+        if int(number_of_robots) == -1 and settings.strict:
+            raise RobotariumValueError(
+                "number_of_robots=-1 is the v1 default; the testbed (API v2) needs "
+                "number_of_robots=N (0..50)"
+            )
         n = int(number_of_robots)
         if n == -1 and initial_conditions.size > 0 and initial_conditions.ndim == 2:
             n = initial_conditions.shape[1]
@@ -504,9 +510,9 @@ class Robotarium(ARobotarium):
         e.actuator += int(n_act > 0)
         self.last_step_errors = StepErrors(n_close, n_out, n_act, self._pending_qp_failures)
         self._pending_qp_failures = 0
-        if self.settings.strict and (n_close or n_out):
+        if self.settings.fail_fast and (n_close or n_out):
             raise RuntimeError(
-                f"strict mode: iteration {self.iterations} has {n_close} too-close pair(s) and "
+                f"fail-fast mode: iteration {self.iterations} has {n_close} too-close pair(s) and "
                 f"{n_out} robot(s) outside the boundaries"
             )
 
@@ -629,7 +635,32 @@ class Robotarium(ARobotarium):
             for line in warn:
                 print(f"\t(warning) {line}")
         _last_report.set(report)
+        if self.settings.report_path is not None:
+            self._write_report(report, self.settings.report_path)
         return report
+
+    def _write_report(self, report: DebugReport, path: str) -> None:
+        """Write ``report`` (plus how the Robotarium was built) as JSON, atomically."""
+        import json
+        import os
+        import tempfile
+
+        doc = dataclasses.asdict(report)
+        doc["reasons"] = list(report.reasons)
+        doc["too_close_pairs"] = report.too_close
+        doc["skip_initialization"] = self.skip_initialization
+        doc["sim_in_real_time"] = self.sim_in_real_time
+        doc["strict"] = self.settings.strict
+        folder = os.path.dirname(os.path.abspath(path))
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".report.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as f:
+                json.dump(doc, f, indent=2, sort_keys=True)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
 
     def report(
         self,
@@ -744,8 +775,21 @@ class Robotarium(ARobotarium):
         return robot_colormap(self.number_of_robots)
 
     # ------------------------------------------------------------------ v1 names
-    def call_at_scripts_end(self) -> DebugReport:
-        """v1 name of :meth:`debug` (deprecated)."""
+    def _v1(self, name: str, new: str) -> None:
+        """Refuse a v1 name in strict (testbed) mode, as the API v2 testbed does."""
+        if self.settings.strict:
+            raise AttributeError(
+                f"'Robotarium' object has no attribute {name!r} (rps API v1 name; the testbed "
+                f"runs API v2: use {new})"
+            )
+
+    @property
+    def call_at_scripts_end(self):
+        """v1 name of :meth:`debug` (deprecated; absent in strict mode)."""
+        self._v1("call_at_scripts_end", "debug()")
+        return self._call_at_scripts_end
+
+    def _call_at_scripts_end(self) -> DebugReport:
         if not self._warned_v1:
             self._warned_v1 = True
             warnings.warn(
@@ -758,20 +802,24 @@ class Robotarium(ARobotarium):
     @property
     def figure(self):
         """v1 name of ``_fig`` (None without a figure)."""
+        self._v1("figure", "_fig")
         return self._fig
 
     @property
     def axes(self):
         """v1 name of ``_axes_handle`` (None without a figure)."""
+        self._v1("axes", "_axes_handle")
         return self._axes_handle
 
     @property
     def boundaries(self) -> list[float]:
         """v1 boundaries ``[x_min, y_min, width, height]``."""
+        self._v1("boundaries", "BOUNDARIES")
         x0, x1, y0, y1 = self.BOUNDARIES
         return [x0, y0, x1 - x0, y1 - y0]
 
     @property
     def time_step(self) -> float:
         """v1 name of ``TIME_STEP``."""
+        self._v1("time_step", "TIME_STEP")
         return self.TIME_STEP

@@ -9,7 +9,9 @@ Environment variables
 ``RPS_SHIM_FAST``       boolean; when true, ``sim_in_real_time`` never sleeps
 ``RPS_SHIM_NO_FIGURE``  boolean; when true, figures are forced off
 ``RPS_SHIM_SEED``       integer seed of the per-Robotarium random generator
-``RPS_SHIM_STRICT``     boolean; when true, error counts raise instead of only counting
+``RPS_SHIM_STRICT``     boolean; testbed mode: v1 names are absent (errors are still only counted)
+``RPS_SHIM_FAIL_FAST``  boolean; when true, the first too-close or out-of-bounds step raises
+``RPS_SHIM_REPORT``     path; ``debug()`` also writes its report there as JSON
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ ENV_VARS = {
     "show_figure": "RPS_SHIM_NO_FIGURE",
     "seed": "RPS_SHIM_SEED",
     "strict": "RPS_SHIM_STRICT",
+    "fail_fast": "RPS_SHIM_FAIL_FAST",
+    "report_path": "RPS_SHIM_REPORT",
 }
 
 _TRUE = {"1", "true", "yes", "on"}
@@ -50,7 +54,14 @@ class ShimSettings:
     seed : int
         Seed of the single random generator each Robotarium owns.
     strict : bool
+        Testbed mode: the rps API v1 names (``call_at_scripts_end``, ``figure``, ``axes``,
+        ``boundaries``, ``time_step``, the v1 utility functions) are absent and
+        ``number_of_robots`` must be given. Errors are counted to the end, as the testbed does.
+    fail_fast : bool
         Raise ``RuntimeError`` on the first too-close or out-of-bounds step.
+    report_path : str or None
+        Where ``debug()`` also writes its :class:`~robotarium_shim.robotarium.DebugReport` as
+        JSON (``None``: nowhere).
     """
 
     arena: str = "testbed"
@@ -58,6 +69,8 @@ class ShimSettings:
     show_figure: bool | None = None
     seed: int = 0
     strict: bool = False
+    fail_fast: bool = False
+    report_path: str | None = None
 
     def __post_init__(self) -> None:
         from robotarium_shim.arena import PROFILES
@@ -67,12 +80,16 @@ class ShimSettings:
                 f"arena={self.arena!r} is not a known arena profile; expected one of "
                 f"{sorted(PROFILES)}"
             )
-        for name in ("fast", "strict"):
+        for name in ("fast", "strict", "fail_fast"):
             value = getattr(self, name)
             if not isinstance(value, bool):
                 raise TypeError(f"{name}={value!r} must be a bool")
         if self.show_figure is not None and not isinstance(self.show_figure, bool):
             raise TypeError(f"show_figure={self.show_figure!r} must be a bool or None")
+        if self.report_path is not None and (
+            not isinstance(self.report_path, str) or not self.report_path
+        ):
+            raise TypeError(f"report_path={self.report_path!r} must be a non-empty str or None")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise TypeError(f"seed={self.seed!r} must be an int")
         if self.seed < 0:
@@ -124,6 +141,10 @@ def _from_env(environ: Mapping[str, str]) -> dict[str, object]:
         values["seed"] = seed
     if (raw := environ.get(ENV_VARS["strict"])) is not None:
         values["strict"] = _parse_bool(ENV_VARS["strict"], raw)
+    if (raw := environ.get(ENV_VARS["fail_fast"])) is not None:
+        values["fail_fast"] = _parse_bool(ENV_VARS["fail_fast"], raw)
+    if (raw := environ.get(ENV_VARS["report_path"])) is not None and raw.strip():
+        values["report_path"] = raw.strip()
     return values
 
 

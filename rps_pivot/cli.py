@@ -38,6 +38,8 @@ PROG = "rps-pivot"
 COMMANDS: dict[str, str] = {
     "run": "rps_pivot.cli",
     "sweep": "rps_pivot.sweep",
+    "bundle": "rps_pivot.bundle",
+    "verify": "rps_pivot.verify",
     "compare-safety": "rps_pivot.compare",
     "reproduce": "rps_pivot.reproduce",
 }

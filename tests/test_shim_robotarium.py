@@ -152,12 +152,26 @@ def test_boundary_counting_once_per_step():
     assert inside.errors.out_of_bounds == 0
 
 
-def test_strict_mode_raises_on_boundary_error():
-    with use_settings(strict=True):
+def test_fail_fast_mode_raises_on_boundary_error():
+    with use_settings(fail_fast=True):
         r = make([[1.7], [0.0], [0.0]])
     r.get_poses()
     with pytest.raises(RuntimeError, match="outside"):
         r.step()
+
+
+def test_strict_mode_counts_to_the_end_and_hides_v1_names():
+    with use_settings(strict=True):
+        r = make([[1.7], [0.0], [0.0]])
+        run(r, np.zeros((2, 1)), 5)  # no raise: the testbed counts errors
+        assert r.errors.out_of_bounds == 5
+        for name in ("figure", "axes", "boundaries", "time_step", "call_at_scripts_end"):
+            with pytest.raises(AttributeError, match="v1"):
+                getattr(r, name)
+        assert r.debug().verdict == "warnings"
+        with pytest.raises(ValueError, match="v1 default"):
+            Robotarium(number_of_robots=-1, initial_conditions=np.zeros((3, 1)))
+    assert make([[0.0], [0.0], [0.0]]).boundaries == [-1.6, -1.0, 3.2, 2.0]
 
 
 # ----------------------------------------------------------------- call order and inputs

@@ -1,0 +1,85 @@
+"""Testbed-scaled configurations of the paper's scenarios (3.2 m x 2.0 m arena, <= 20 robots).
+
+:data:`TESTBED_PRESETS` maps a scenario name to the :class:`~rps_pivot.config.ScenarioConfig`
+fields that fit it on the testbed: the ``testbed`` arena, packings of circumradius 0.8 m (every
+shape then fits the 2 m height with a 0.2 m margin), at most 20 robots and an iteration cap
+whose run time stays well under the testbed's 900 s. Scenarios 3 and 4 use the
+:class:`~rps_pivot.config.Fault` and :class:`~rps_pivot.config.ObstacleEvent` fields;
+:func:`testbed_config` lays them over the scenario's own preset when
+:data:`rps_pivot.scenarios.PRESETS` has one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from .config import Fault, ObstacleEvent, ScenarioConfig
+
+#: packing circumradius used on the testbed, metres
+TESTBED_RADIUS = 0.8
+#: iteration cap of a testbed run: 12000 x 0.033 s = 396 s of mission time
+TESTBED_MAX_ITERATIONS = 12000
+
+_BASE: dict[str, Any] = {
+    "arena": "testbed",
+    "packing_radius": TESTBED_RADIUS,
+    "max_iterations": TESTBED_MAX_ITERATIONS,
+}
+
+#: scenario name -> ScenarioConfig fields on the testbed
+TESTBED_PRESETS: dict[str, dict[str, Any]] = {
+    # Sc. 1: packing shapes (N = 8, Situation I); --shape picks circle/square/triangle/hexagon
+    "sc1": {**_BASE, "n_robots": 8, "shape": "circle", "spill": "packing"},
+    # Sc. 2: scalability (circular packing; N = 6 here, --n 2..20 on the testbed)
+    "sc2": {**_BASE, "n_robots": 6, "shape": "circle", "spill": "packing"},
+    # Situation II: the spill covers part of the packing
+    "situation2": {**_BASE, "n_robots": 8, "shape": "circle", "spill": "partial"},
+    # Sc. 3: a coverage fault (robot 2 moves on but cleans nothing for k in [500, 1500))
+    "sc3": {
+        **_BASE,
+        "n_robots": 8,
+        "shape": "circle",
+        "spill": "packing",
+        "faults": (Fault("coverage", 2, 500, 1500),),
+    },
+    # Sc. 4: a wall segment appears inside the packing at k = 1300
+    "sc4": {
+        **_BASE,
+        "n_robots": 8,
+        "shape": "circle",
+        "spill": "packing",
+        "obstacles": (ObstacleEvent(1300, (((0.30, -0.45), (0.30, -0.15)),)),),
+    },
+}
+
+
+def testbed_config(name: str, **overrides: Any) -> ScenarioConfig:
+    """The testbed :class:`ScenarioConfig` of scenario ``name`` with ``overrides`` applied.
+
+    Scenarios in :data:`rps_pivot.scenarios.PRESETS` but not in :data:`TESTBED_PRESETS` (e.g.
+    ones added later) get the testbed arena, radius and iteration cap over their own preset.
+    """
+    from .scenarios import PRESETS
+
+    names = sorted(set(TESTBED_PRESETS) | set(PRESETS))
+    if name not in names:
+        raise ValueError(f"unknown scenario {name!r}; expected one of {names}")
+    fields = {f.name for f in dataclasses.fields(ScenarioConfig)}
+    unknown = sorted(set(overrides) - fields)
+    if unknown:
+        raise ValueError(f"unknown scenario option(s) {unknown}; expected some of {sorted(fields)}")
+    data = {**PRESETS.get(name, {}), **_BASE, **TESTBED_PRESETS.get(name, {}), **overrides}
+    config = ScenarioConfig(**data)
+    if config.arena != "testbed":
+        raise ValueError(f"a testbed configuration needs arena='testbed', got {config.arena!r}")
+    if config.n_robots > 20:
+        raise ValueError(f"the testbed runs at most 20 robots, got n_robots={config.n_robots}")
+    return config
+
+
+def testbed_scenarios() -> list[str]:
+    """Every scenario name :func:`testbed_config` accepts."""
+    from .scenarios import PRESETS
+
+    return sorted(set(TESTBED_PRESETS) | set(PRESETS))
