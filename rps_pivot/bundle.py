@@ -120,7 +120,10 @@ def _is_package_import(node: ast.stmt) -> bool:
 
 def _walk_with_depth(tree: ast.AST):
     """Yield (node, inside_function, enclosing function name) for every node."""
-    stack: list[tuple[ast.AST, bool, str]] = [(tree, False, "")]
+    func = isinstance(tree, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
+    stack: list[tuple[ast.AST, bool, str]] = [
+        (tree, func, getattr(tree, "name", "") if func else "")
+    ]
     while stack:
         node, in_func, fname = stack.pop()
         yield node, in_func, fname
