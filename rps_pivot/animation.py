@@ -2,8 +2,8 @@
 
 Frames are drawn at evenly spaced iterations from the result's ``poses``; the spill shown in a
 frame is the latest stored snapshot at or before that iteration (none if the run stored no
-snapshots). The file is written with :class:`matplotlib.animation.PillowWriter` into a temporary
-file that is renamed into place.
+snapshots). The packing outline is drawn for single-packing runs only. The file is written with
+:class:`matplotlib.animation.PillowWriter` into a temporary file that is renamed into place.
 """
 
 from __future__ import annotations
@@ -80,8 +80,9 @@ def write_gif(
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    outline = np.asarray(packing_of(result).polygon().exterior.coords)
-    ax.plot(outline[:, 0], outline[:, 1], "k--", lw=1.0)
+    if result.config.get("tiling", "single") == "single":  # one packing, centred
+        outline = np.asarray(packing_of(result).polygon().exterior.coords)
+        ax.plot(outline[:, 0], outline[:, 1], "k--", lw=1.0)
     image = None
     buffer = None
     if snap_ks.size:

@@ -227,10 +227,13 @@ def run_all(
 
 
 def _longest_first(specs: Sequence[RunSpec]) -> list[RunSpec]:
-    # fewer planets cover slower (Table I), and kept results also draw snapshots
+    """Specs by expected cost, largest first: per-step cost grows with the team, APF-only teams
+    often never converge (they run to the cap), and kept results also store snapshots.
+    """
+
     def cost(s: RunSpec) -> float:
-        n = dict(s.case.overrides).get("n_robots", 8)
-        return 1.0 / max(n - 1, 1) + (0.5 if s.keep else 0.0)
+        cfg = s.case.config(s.safety, s.seed, s.max_iterations)
+        return cfg.n_robots * cfg.max_iterations * (1.5 if s.safety == "apf" else 1.0) + s.keep
 
     return sorted(specs, key=cost, reverse=True)
 
@@ -288,7 +291,8 @@ def aggregate(cases: Sequence[Case], records: Sequence[Mapping[str, Any]]) -> li
     """One row per (case, mode): run count, verdict counts and n/mean/std of :data:`METRICS`.
 
     A metric that is ``None`` in a run (k_stop of a run that never reached 1%) is left out of
-    its mean; ``<metric>_n`` counts the runs that define it.
+    its mean, and so is ``distance_to_k_stop`` of such a run; ``<metric>_n`` counts the runs
+    that define it.
     """
     rows = []
     for case in cases:
@@ -321,7 +325,9 @@ def aggregate(cases: Sequence[Case], records: Sequence[Mapping[str, Any]]) -> li
                 ),
             }
             for m in METRICS:
-                vals = [float(r["summary"][m]) for r in group if r["summary"].get(m) is not None]
+                # distance *to k_stop* only where the run reached k_stop
+                need = "k_stop" if m == "distance_to_k_stop" else m
+                vals = [float(r["summary"][m]) for r in group if r["summary"].get(need) is not None]
                 for stat, value in _stats(vals).items():
                     row[f"{m}_{stat}"] = value
             rows.append(row)
@@ -429,8 +435,8 @@ def findings(rows: Sequence[Mapping[str, Any]], threshold: float) -> str:
         if a["k_stop_n"] and c["k_stop_n"]:
             changes.append((case, (kc - ka) / ka))
         elif a["k_stop_n"] or c["k_stop_n"]:
-            reached = "APF only" if a["k_stop_n"] else "barrier-certified"
-            one_sided.append(f"{case} (only {reached} reached 1%)")
+            reached = "APF alone" if a["k_stop_n"] else "the barrier certificate"
+            one_sided.append(f"{case} (reached 1% only with {reached})")
     if changes:
         rel = np.array([c for _, c in changes])
         lo, hi = min(changes, key=lambda t: t[1]), max(changes, key=lambda t: t[1])

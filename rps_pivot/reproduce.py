@@ -58,6 +58,18 @@ OPTIONAL_FIGURES = (
     OptionalFigure("sc4", "fig8", "Fig. 8: obstacle appearing at k = 1300 (Sc. 4)"),
     OptionalFigure("sc5", "fig9de", "Fig. 9d-e: sequential coverage of a large spill (Sc. 5)"),
 )
+#: summary values listed for each later scenario, those present in its summary
+EXTRA_SUMMARY_KEYS = (
+    "k_stop",
+    "k_converge",
+    "iterations",
+    "covered_fraction",
+    "tiles_covered",
+    "tiles",
+    "too_close_steps",
+    "min_distance",
+    "verdict",
+)
 #: scenarios animated besides Sc. 1, when present
 EXTRA_ANIMATIONS = ("sc5",)
 
@@ -352,11 +364,11 @@ def _findings_of(md_path: Path) -> str:
 
 def _extra_line(key: str, record: Mapping[str, Any]) -> str:
     s = record["summary"]
-    return (
-        f"- `{key}` (seed {record['seed']}): k_stop = {s.get('k_stop')}, "
-        f"k_converge = {s.get('k_converge')}, iterations = {s.get('iterations')}, "
-        f"too-close steps = {s.get('too_close_steps')}, verdict = {s.get('verdict')}"
+    keys = [k for k in EXTRA_SUMMARY_KEYS if k in s]
+    values = ", ".join(
+        f"{k} = {s[k]:.4g}" if isinstance(s[k], float) else f"{k} = {s[k]}" for k in keys
     )
+    return f"- `{key}` (seed {record['seed']}): {values}"
 
 
 def _report_text(

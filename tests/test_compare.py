@@ -66,7 +66,8 @@ def test_outputs_exist_and_match_records(small_run):
             min(r["summary"]["min_distance"] for r in group), rel=1e-12
         )
         for metric in compare.METRICS:
-            vals = [r["summary"][metric] for r in group if r["summary"][metric] is not None]
+            need = "k_stop" if metric == "distance_to_k_stop" else metric
+            vals = [r["summary"][metric] for r in group if r["summary"][need] is not None]
             n, mean, std = _stats(vals) if vals else (0, math.nan, math.nan)
             assert int(row[f"{metric}_n"]) == n
             if n:
@@ -135,8 +136,10 @@ def test_aggregate_counts_undefined_k_stop():
     apf, cbf = aggregate([case], records)
     assert (apf["k_stop_n"], apf["k_stop_mean"]) == (1, 120.0) and math.isnan(apf["k_stop_std"])
     assert cbf["k_stop_n"] == 0 and math.isnan(cbf["k_stop_mean"])
+    # distance to k_stop only counts the run that reached k_stop
+    assert apf["distance_to_k_stop_n"] == 1 and cbf["distance_to_k_stop_n"] == 0
     text = findings([apf, cbf], 0.135)
-    assert "c1 (only APF only reached 1%)" in text
+    assert "c1 (reached 1% only with APF alone)" in text
     assert "No case reached k_stop (1% area left) in both modes." in text
 
 
