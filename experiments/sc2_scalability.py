@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import rps.robotarium as robotarium
 from rps.utilities.barrier_certificates import create_uni_barrier_certificate_with_boundary
-from rps.utilities.transformations import create_si_to_uni_mapping
+from rps.utilities.transformations import create_si_to_uni_dynamics, create_si_to_uni_mapping
 
 from rps_pivot.config import ARENAS, SAFETY_MODES
 from rps_pivot.mission import CoverageMission, RpsApi
@@ -49,7 +49,12 @@ config = scenario_config(
     arena=arena,
     packing_radius=radius,
 )
-api = RpsApi(robotarium, create_uni_barrier_certificate_with_boundary, create_si_to_uni_mapping)
+api = RpsApi(
+    robotarium,
+    create_uni_barrier_certificate_with_boundary,
+    create_si_to_uni_mapping,
+    create_si_to_uni_dynamics,
+)
 mission = CoverageMission(config, api=api, show_figure=True)
 r = mission.make_robotarium(sim_in_real_time=True)
 result = mission.run(r)
@@ -62,6 +67,6 @@ save_figure(fig9abc({args.n: result}), out / "fig9abc.png")
 s = result.summary
 paper = TABLE_I.get(args.n)
 print(
-    f"Sc. 2 N={args.n}: k_stop={s['k_stop']} distance={s['distance_to_k_stop']:.2f} m"
+    f"Sc. 2 N={args.n}: k_stop={s['k_stop']} distance to k_stop={s['distance_to_k_stop']} m"
     + (f" (Table I: k_stop={paper['k_stop']} distance={paper['distance']} m)" if paper else "")
 )

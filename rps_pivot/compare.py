@@ -477,17 +477,20 @@ def plot_min_distance(
     axes = np.atleast_1d(fig.subplots(nrows, cols, squeeze=False)).ravel()
     colours = {"apf": "tab:orange", "cbf": "tab:blue"}
     for ax, case in zip(axes, panels, strict=False):
+        top = 2 * threshold
         for mode in MODES:
             md = outcomes[f"{case.label}-{mode}-s{seed}"].min_distance
+            finite = md[np.isfinite(md)]
+            top = max(top, float(finite.max()) if finite.size else top)
             ax.plot(
                 np.arange(md.size), md, "-", lw=0.8, color=colours[mode], label=MODE_NAMES[mode]
             )
         ax.axhline(threshold, color="red", ls="--", lw=1.0, label=f"collision {threshold:.3f} m")
-        ax.set_ylim(0.0, max(0.6, 2 * threshold))
+        ax.set_ylim(0.0, 1.05 * top)
         ax.set_xlabel("iteration k")
         ax.set_ylabel("min centre distance (m)")
         ax.set_title(f"{case.label}, seed {seed}")
-        ax.legend(fontsize=7, loc="upper right")
+        ax.legend(fontsize=7, loc="best")
     for ax in axes[len(panels) :]:
         ax.set_axis_off()
     return fig

@@ -22,6 +22,7 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 SHAPES = ("circle", "square", "triangle", "hexagon")
 SPILLS = ("packing", "partial", "blob", "polygon")
+TILINGS = ("single", "hex", "square", "hexagon")
 SAFETY_MODES = ("apf", "cbf")
 ARENAS = {"paper": (-1.5, 1.5, -1.5, 1.5), "testbed": (-1.6, 1.6, -1.0, 1.0)}
 
@@ -68,13 +69,16 @@ class ControllerParams:
     vision_resolution : spacing of the vision samples, metres.
     pivot_range_noise, pivot_bearing_noise : std of the radio estimate of the pivot.
     projection_distance : SI-to-unicycle projection distance, metres.
-    max_turn : largest angle between velocity and boundary tangent while cleaning, radians.
+    max_turn : largest angle between velocity and boundary tangent while cleaning and moving
+        inward to the next lane, radians.
+    max_turn_out : the same when moving outward (the spill edge ahead lies further out).
     edge_band : (near, far) distance ahead of the robot of the band that measures the edge.
     edge_bin : radial bin width of the edge estimate, metres.
     goal_tolerance : a deploying robot has arrived within this distance of its goal.
     packing_tolerance : an edge within this of r_P is the packing boundary (enter State 3).
     packing_hysteresis : a robot leaves State 3 when the edge is this far inside r_P.
-    min_spill_area : spill seen in a smaller amount than this (m^2) is ignored as specks.
+    min_spill_area : spill seen in a smaller amount than this (m^2) is ignored as specks;
+        ``None`` means 0.1% of the packing's area.
     repel_equal_priority : robots in States 1/2 are also repelled by each other (eq. 7 text).
     gather_slide : counter-clockwise slide, relative to the approach speed, of a robot nearing
         the gathering ring.
@@ -105,12 +109,13 @@ class ControllerParams:
     pivot_bearing_noise: float = 0.0
     projection_distance: float = 0.05
     max_turn: float = 0.7854
+    max_turn_out: float = 1.3963
     edge_band: tuple[float, float] = (0.005, 0.045)
     edge_bin: float = 0.02
     goal_tolerance: float = 0.03
     packing_tolerance: float = 0.02
     packing_hysteresis: float = 0.05
-    min_spill_area: float = 0.003
+    min_spill_area: float | None = None
     capacity_speed: bool = True
     gather_slide: float = 0.5
     repel_equal_priority: bool = True
@@ -131,6 +136,7 @@ class ControllerParams:
             "vision_resolution",
             "projection_distance",
             "max_turn",
+            "max_turn_out",
             "edge_bin",
             "goal_tolerance",
             "packing_tolerance",
@@ -140,7 +146,6 @@ class ControllerParams:
         for name in (
             "xi2",
             "spacing_gap",
-            "min_spill_area",
             "gather_slide",
             "epsilon_margin",
             "boundary_offset",
@@ -152,10 +157,11 @@ class ControllerParams:
             self.r_vision > self.d,
             f"r_vision must exceed the cleaning width d={self.d}, got r_vision={self.r_vision}",
         )
-        _check(
-            self.max_turn <= math.pi / 2,
-            f"max_turn must be at most pi/2 (a right angle), got {self.max_turn!r}",
-        )
+        for name in ("max_turn", "max_turn_out"):
+            _check(
+                getattr(self, name) <= math.pi / 2,
+                f"{name} must be at most pi/2 (a right angle), got {getattr(self, name)!r}",
+            )
         near, far = self.edge_band
         _check(
             0 <= near < far <= self.r_vision,
@@ -170,10 +176,16 @@ class ControllerParams:
             _finite_positive("r_comm", self.r_comm)
         if self.epsilon is not None:
             _finite_positive("epsilon", self.epsilon)
+        if self.min_spill_area is not None:
+            _finite_nonneg("min_spill_area", self.min_spill_area)
 
     def comm_range(self, packing_radius: float) -> float:
         """Radio range for a packing of the given circumradius."""
         return 1.25 * packing_radius if self.r_comm is None else self.r_comm
+
+    def speck_area(self, packing_area: float) -> float:
+        """Spill area below which what a robot sees is ignored as specks."""
+        return 0.001 * packing_area if self.min_spill_area is None else self.min_spill_area
 
     def gather_radius(self, n_planets: int) -> float:
         """Gathering threshold epsilon: a ring fitting ``n_planets`` at the safety spacing."""
@@ -262,6 +274,15 @@ class ScenarioConfig:
     max_iterations : hard cap on iterations.
     resolution : raster cell size, metres.
     start : ``"random"`` random well-spaced start poses, or ``"inside"`` inside the packing.
+    tiling : ``"single"`` one packing centred in the arena; ``"hex"`` (circles on a hexagonal
+        lattice), ``"square"`` or ``"hexagon"`` tiles of a spill larger than one packing,
+        covered one after the other (Sc. 5).
+    spill_radius, spill_aspect, spill_center : size, x/y stretch and centre of a ``"blob"``
+        spill (``None``: 0.9 x the packing radius, centred on the packing).
+    coverage_target : sequential coverage ends when this share of the whole spill is cleaned.
+    herd_speed : speed of the pivot when it leads the planets to the next packing, m/s.
+    faults : scheduled robot faults (Sc. 3).
+    obstacles : obstacles appearing during the run (Sc. 4).
     """
 
     n_robots: int = 8
@@ -277,6 +298,12 @@ class ScenarioConfig:
     max_iterations: int = 12000
     resolution: float = 0.01
     start: str = "random"
+    tiling: str = "single"
+    spill_radius: float | None = None
+    spill_aspect: float = 1.0
+    spill_center: tuple[float, float] = (0.0, 0.0)
+    coverage_target: float = 0.99
+    herd_speed: float = 0.05
     controller: ControllerParams = field(default_factory=ControllerParams)
     faults: tuple[Fault, ...] = ()
     obstacles: tuple[ObstacleEvent, ...] = ()
@@ -304,6 +331,19 @@ class ScenarioConfig:
         _check(
             isinstance(self.max_iterations, int) and self.max_iterations > 0,
             f"max_iterations must be a positive integer, got {self.max_iterations!r}",
+        )
+        _check(self.tiling in TILINGS, f"tiling must be one of {TILINGS}, got {self.tiling!r}")
+        if self.spill_radius is not None:
+            _finite_positive("spill_radius", self.spill_radius)
+        _finite_positive("spill_aspect", self.spill_aspect)
+        _finite_positive("herd_speed", self.herd_speed)
+        _check(
+            0.0 < self.coverage_target <= 1.0,
+            f"coverage_target must be in (0, 1], got {self.coverage_target!r}",
+        )
+        _check(
+            len(self.spill_center) == 2 and all(math.isfinite(v) for v in self.spill_center),
+            f"spill_center must be a finite (x, y) pair, got {self.spill_center!r}",
         )
         _finite_positive("packing_radius", self.packing_radius)
         _finite_positive("resolution", self.resolution)
@@ -374,6 +414,8 @@ def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
             value = tuple(tuple(tuple(float(c) for c in p) for p in seg) for seg in value)
         elif cls is ScenarioConfig and key == "spill_coords":
             value = tuple(tuple(float(c) for c in p) for p in value)
+        elif cls is ScenarioConfig and key == "spill_center":
+            value = tuple(float(c) for c in value)
         kwargs[key] = value
     return cls(**kwargs)
 

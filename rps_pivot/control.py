@@ -29,18 +29,20 @@ from enum import IntEnum
 import numpy as np
 
 from .config import ControllerParams
-from .geometry import radial_function
+from .geometry import Packing, radial_function
 from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, Observation, ObservationBatch, sensor_hit_points
 
 
 class Mode(IntEnum):
-    """Hybrid state of a planet robot (Fig. 3); ``STOPPED`` is the failure mode of Algorithm 1."""
+    """Hybrid state of a planet robot: States 1-4 of Fig. 3, ``STOPPED`` (the failure mode of
+    Algorithm 1) and ``HERD`` (being led to the next packing)."""
 
     STOPPED = 0
     DEPLOY = 1
     TO_PIVOT = 2
     TRACK_PACKING = 3
     TRACK_SPILL = 4
+    HERD = 5  # following the pivot to the next packing (Sec. II-D); not a coverage state
 
 
 CLEANING_MODES = (Mode.TRACK_PACKING, Mode.TRACK_SPILL)
@@ -203,7 +205,7 @@ def perceive(
         in_packing = r2 <= radial_function(shape, radius, 0.0, ang) ** 2
     spill = batch.vision_spill & in_packing
     count = np.count_nonzero(spill, axis=1)
-    spill_seen = count * p.vision_resolution**2 >= p.min_spill_area
+    spill_seen = count * p.vision_resolution**2 >= p.speck_area(Packing(shape, radius).area)
     # clean ground of the packing in sight as well: the spill boundary is seen
     boundary_seen = spill_seen & (np.count_nonzero(in_packing, axis=1) > count)
     in_spill = batch.spill_here & (rho <= r_here)
@@ -382,6 +384,11 @@ class PlanetController:
         """Start a new round (next packing): back to deployment."""
         self.memory = PlanetMemory()
 
+    def herd(self) -> None:
+        """Follow the pivot to the next packing (unless stopped)."""
+        if self.memory.mode != Mode.STOPPED:
+            self.memory = PlanetMemory(mode=Mode.HERD, gathered=True)
+
     def stop(self) -> None:
         """Enter the failure mode: stop and act as an obstacle (Algorithm 1's last branch)."""
         self.memory.mode = Mode.STOPPED
@@ -404,6 +411,14 @@ class PlanetController:
         r_here = float(k.r_here[r])
         in_spill = bool(k.in_spill[r])
         spill_seen = bool(k.spill_seen[r])
+
+        if mem.mode == Mode.HERD:
+            # Follow the pivot, whatever spill is in sight: close in while outside the gathering
+            # ring, inside it only make way (the pivot repels within d0, eq. 7).
+            mem.gathered = rho <= self.epsilon - 0.5 * p.epsilon_margin
+            if mem.gathered:
+                return saturate(k.repulsion_travel[r].copy(), p.v_travel)
+            return self._to_pivot(k, r, rho, e_r, e_t)
 
         if mem.mode == Mode.DEPLOY:
             traversed_out = mem.was_in_spill and not in_spill and rho < r_here
@@ -452,10 +467,13 @@ class PlanetController:
         else:
             target_r = edge_radius + p.boundary_offset
             tangent = e_t
-        # The radial term may turn the robot at most max_turn off the boundary tangent, so it
-        # keeps moving on (and its strip keeps sweeping ahead) while it changes lanes.
-        limit = speed * math.sin(p.max_turn)
-        u_radial = min(max(p.k_radial * (target_r - rho), -limit), limit)
+        # Inward, the radial term turns the robot at most max_turn off the boundary tangent, so
+        # it keeps moving on (and its strip keeps sweeping ahead) while it changes lanes.
+        # Outward steps (the spill reaches further out ahead) are taken steeply: a shallow
+        # ramp would leave a sliver between the robot and the outer edge on its right.
+        inward = speed * math.sin(p.max_turn)
+        outward = speed * math.sin(p.max_turn_out)
+        u_radial = min(max(p.k_radial * (target_r - rho), -inward), outward)
         u_tangent = math.sqrt(max(speed**2 - u_radial**2, 0.0))
         u = u_tangent * tangent + u_radial * e_r + k.repulsion_clean[r]
         return saturate(u, p.v_travel)
@@ -510,9 +528,11 @@ class PivotController:
         self.speed_limit = speed_limit
         self.tolerance = tolerance
 
-    def step(self, position: np.ndarray, station: np.ndarray) -> np.ndarray:
-        """Global single-integrator velocity toward ``station``."""
+    def step(
+        self, position: np.ndarray, station: np.ndarray, speed: float | None = None
+    ) -> np.ndarray:
+        """Global single-integrator velocity toward ``station`` (at most ``speed``)."""
         err = np.asarray(station, float) - np.asarray(position, float)
-        if float(np.hypot(*err)) <= self.tolerance:
+        if math.hypot(err[0], err[1]) <= self.tolerance:
             return np.zeros(2)
-        return saturate(self.gain * err, self.speed_limit)
+        return saturate(self.gain * err, self.speed_limit if speed is None else speed)

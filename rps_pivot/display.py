@@ -97,6 +97,11 @@ class MissionDisplay:
         self.lines: list[Any] = []
         self._n: int | None = None
 
+    def set_packing(self, packing: Any) -> None:
+        """Move the outline to the packing now being covered (sequential coverage)."""
+        outline = np.asarray(packing.polygon().exterior.coords)
+        self.outline.set_data(outline[:, 0], outline[:, 1])
+
     def _make_lines(self, n: int) -> None:
         colours = robot_colours(n)
         for i in range(n):

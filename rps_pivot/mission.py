@@ -19,11 +19,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from shapely import affinity
 
 from . import geometry
 from .config import ScenarioConfig, to_mapping
 from .control import CLEANING_MODES, Mode, PivotController, PlanetController, step_team
-from .metrics import Recorder, RunResult, first_stop
+from .metrics import Recorder, RunResult
 from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBuilder
 from .world import SpillWorld
 
@@ -41,16 +42,20 @@ class RpsApi:
     robotarium: Any
     create_uni_barrier_certificate_with_boundary: Callable[..., Callable]
     create_si_to_uni_mapping: Callable[..., tuple[Callable, Callable]]
+    create_si_to_uni_dynamics: Callable[..., Callable]
 
 
 def load_rps() -> RpsApi:
     """Import the ``rps`` package (the testbed's, or the shim once its alias is installed)."""
     import rps.robotarium as robotarium
     from rps.utilities.barrier_certificates import create_uni_barrier_certificate_with_boundary
-    from rps.utilities.transformations import create_si_to_uni_mapping
+    from rps.utilities.transformations import create_si_to_uni_dynamics, create_si_to_uni_mapping
 
     return RpsApi(
-        robotarium, create_uni_barrier_certificate_with_boundary, create_si_to_uni_mapping
+        robotarium,
+        create_uni_barrier_certificate_with_boundary,
+        create_si_to_uni_mapping,
+        create_si_to_uni_dynamics,
     )
 
 
@@ -61,7 +66,11 @@ def build_spill(config: ScenarioConfig, packing: geometry.Packing, rng: np.rando
     if config.spill == "partial":
         return geometry.partial_disc_spill(packing, fraction=config.partial_fraction)
     if config.spill == "blob":
-        return geometry.blob_spill(packing.center, 0.9 * packing.radius, rng)
+        radius = config.spill_radius if config.spill_radius is not None else 0.9 * packing.radius
+        blob = geometry.blob_spill(config.spill_center, radius, rng)
+        if config.spill_aspect != 1.0:
+            blob = affinity.scale(blob, xfact=config.spill_aspect, origin=config.spill_center)
+        return blob
     return geometry.polygon_spill(config.spill_coords)
 
 
@@ -96,7 +105,13 @@ def random_start_poses(
 
 
 class CoverageMission:
-    """One packing's coverage by a pivot (robot 0) and ``n_robots - 1`` planets.
+    """Coverage of one packing, or of several in turn, by a pivot (robot 0) and its planets.
+
+    With ``config.tiling == "single"`` the team covers one packing centred in the arena
+    (Sc. 1-4). Otherwise the spill is partitioned into packings (Sc. 5): after each one is
+    covered and the planets have gathered, the pivot leads them to the next centroid (herding,
+    every planet kept within r_comm of the pivot) and a new round starts, until
+    ``config.coverage_target`` of the whole spill is cleaned.
 
     Parameters
     ----------
@@ -118,22 +133,27 @@ class CoverageMission:
         self.show_figure = show_figure
         self.snapshot_every = snapshot_every
         self.rng = np.random.default_rng(config.seed)
-        self.packing = geometry.Packing(
+        base = geometry.Packing(
             shape=config.shape,
             radius=config.packing_radius,
             center=(0.0, 0.0),
             heading=config.packing_heading,
         )
-        geometry.check_inside(self.packing.polygon(), config.bounds, margin=0.0)
-        self.spill = build_spill(config, self.packing, self.rng)
+        self.spill = build_spill(config, base, self.rng)
         geometry.check_inside(self.spill, config.bounds, margin=0.0)
+        self.packings = self._packings(base)
+        self.packing = self.packings[0]
+        if config.tiling == "single":
+            geometry.check_inside(self.packing.polygon(), config.bounds, margin=0.0)
         self.world = SpillWorld.from_geometry(
             config.bounds, self.spill, self.packing, resolution=config.resolution
         )
         self.a0 = self.world.remaining_area()
         if self.a0 <= 0:
             raise ValueError("the spill does not overlap the packing: nothing to cover")
+        self.spill_area0 = self.world.total_remaining_area()
         p = config.controller
+        self.r_comm = p.comm_range(config.packing_radius)
         self.controllers = [
             PlanetController(p, config.shape, config.packing_radius, config.n_planets)
             for _ in range(config.n_planets)
@@ -151,12 +171,41 @@ class CoverageMission:
 
     # -- set-up ----------------------------------------------------------------------------
 
+    def _packings(self, base: geometry.Packing) -> list[geometry.Packing]:
+        """The packings to cover, in the order of visit."""
+        cfg = self.config
+        if cfg.tiling == "single":
+            return [base]
+        tile = {
+            "hex": geometry.hex_lattice_packings,
+            "square": geometry.square_tiling_packings,
+            "hexagon": geometry.hexagon_tiling_packings,
+        }[cfg.tiling]
+        tiles = [t for t in tile(self.spill, cfg.packing_radius) if self._worth_covering(t)]
+        if not tiles:
+            raise ValueError(f"no packing of radius {cfg.packing_radius} covers the spill")
+        for t in tiles:
+            geometry.check_inside(t, cfg.bounds, margin=0.0)
+        centroid = self.spill.centroid
+        first = min(range(len(tiles)), key=lambda i: _dist(tiles[i].center, centroid.coords[0]))
+        order = geometry.visit_order(tiles, tiles[first].center)
+        return [tiles[i] for i in order]
+
+    def _worth_covering(self, tile: geometry.Packing) -> bool:
+        # a tile holding less spill than 1% of its own area is left: it is within the 1% slack
+        return self.spill.intersection(tile.polygon()).area > 0.01 * tile.area
+
     def _initial_conditions(self) -> np.ndarray:
         cfg = self.config
-        within = self.packing if cfg.start == "inside" else None
+        inside = cfg.start == "inside" or cfg.tiling != "single"
         spacing = 0.3 if cfg.n_robots <= 20 else 0.22
         planets = random_start_poses(
-            cfg.n_planets, cfg.bounds, self.packing.center, self.rng, spacing=spacing, within=within
+            cfg.n_planets,
+            cfg.bounds,
+            self.packing.center,
+            self.rng,
+            spacing=spacing,
+            within=self.packing if inside else None,
         )
         pivot = np.array([[self.packing.center[0]], [self.packing.center[1]], [0.0]])
         return np.hstack([pivot, planets])
@@ -196,6 +245,7 @@ class CoverageMission:
         n = cfg.n_robots
         ids = np.arange(n)
         si_to_uni, _ = self.api.create_si_to_uni_mapping(projection_distance=p.projection_distance)
+        pivot_uni = self.api.create_si_to_uni_dynamics()
         certify = None
         if cfg.safety == "cbf":
             certify = self.api.create_uni_barrier_certificate_with_boundary(
@@ -216,10 +266,13 @@ class CoverageMission:
         prev = None
         signals = np.full(n, Mode.DEPLOY, dtype=np.int64)
         signals[PIVOT] = PIVOT_SIGNAL
-        k_stop = None
-        k_converge = None
+        tile, a0_tile, herding = 0, self.a0, False
+        k_stop_tiles: list[int | None] = [None]
+        k_stop = k_converge = None
         qp_time = 0.0
-        mode_time = np.zeros((n, 5), dtype=np.int64)
+        mode_time = np.zeros((n, len(Mode)), dtype=np.int64)
+        comm = np.zeros(cfg.max_iterations)
+        clearance = np.full(cfg.max_iterations, np.inf)
         started = time.perf_counter()
         obstacles_on = np.zeros(len(cfg.obstacles), dtype=bool)
         k = 0
@@ -242,21 +295,61 @@ class CoverageMission:
                 0 if errors is None else int(errors.out_of_bounds > 0),
                 qp_time,
             )
+            comm[k] = float(np.hypot(*(x[:2, 1:] - x[:2, PIVOT : PIVOT + 1])).max())
+            if obstacles_on.any():
+                clearance[k] = _segment_clearance(x[:2], self._segments(obstacles_on))
             if self.snapshot_every and k % self.snapshot_every == 0:
                 rec.snapshot(k, self.world.spill & self.world.in_packing)
-            if k_stop is None and area <= 0.01 * self.a0:
-                k_stop = k
-                rec.event(k, "k_stop", area=area)
-                rec.snapshot(k, self.world.spill & self.world.in_packing)
-            gathered = self._all_gathered(x)
-            if k_stop is not None and gathered:
-                k_converge = k
-                rec.event(k, "converged")
-                break
+
+            # -- phase logic: cover a packing, then (sequential coverage) herd to the next
+            if not herding:
+                if k_stop_tiles[tile] is None and area <= 0.01 * a0_tile:
+                    k_stop_tiles[tile] = k
+                    rec.event(k, "k_stop", tile=tile, area=area)
+                    rec.snapshot(k, self.world.spill & self.world.in_packing)
+                    if cfg.tiling == "single":
+                        k_stop = k
+                # A packing is done at its stop condition (A <= 1% of A(0)) with every planet
+                # gathered; in sequential coverage also when the planets end Algorithm 1 on their
+                # own (no spill in sight, all gathered at the pivot) with specks left behind.
+                finished = k_stop_tiles[tile] is not None or (
+                    cfg.tiling != "single" and self._team_finished()
+                )
+                if finished and self._all_gathered(x):
+                    rec.event(k, "tile_done", tile=tile)
+                    covered = 1.0 - self.world.total_remaining_area() / self.spill_area0
+                    if tile + 1 >= len(self.packings) or (
+                        cfg.tiling != "single" and covered >= cfg.coverage_target
+                    ):
+                        k_converge = k
+                        if k_stop is None:
+                            k_stop = k
+                        rec.event(k, "converged", covered=covered)
+                        break
+                    tile += 1
+                    herding = True
+                    station = np.array(self.packings[tile].center, float)
+                    for ctrl in self.controllers:
+                        ctrl.herd()
+                    rec.event(k, "herd", tile=tile, to=list(station))
+            elif self._all_gathered(x) and _dist(x[:2, PIVOT], station) <= self.pivot.tolerance:
+                herding = False
+                self.packing = self.packings[tile]
+                self.world.set_packing(self.packing)
+                a0_tile = max(self.world.remaining_area(), 1e-12)
+                k_stop_tiles.append(None)
+                for ctrl in self.controllers:
+                    if ctrl.mode != Mode.STOPPED:
+                        ctrl.reset()
+                if display is not None:
+                    display.set_packing(self.packing)
+                rec.event(k, "round", tile=tile, area=a0_tile)
 
             for j, event in enumerate(cfg.obstacles):
                 if not obstacles_on[j] and k >= event.start:
                     obstacles_on[j] = True
+                    self._exclude_around(event.segments)
+                    a0_tile = self.a0 = self._reachable_a0()
                     rec.event(k, "obstacle", segments=[list(map(list, s)) for s in event.segments])
             distances = self._distances(r, obstacles_on)
 
@@ -293,7 +386,7 @@ class CoverageMission:
                 if ctrl.mode != mode:
                     rec.event(k, "mode", robot=i, mode=int(ctrl.mode), previous=int(mode))
             modes = np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers])
-            mode_time[np.arange(n), np.clip(modes, 0, 4)] += 1
+            mode_time[np.arange(n), modes] += 1
             signals = np.where(modes == Mode.STOPPED, FAILED_SIGNAL, modes)
             signals[PIVOT] = PIVOT_SIGNAL
             active = np.isin(modes, CLEANING_MODES) & ~no_clean
@@ -301,20 +394,20 @@ class CoverageMission:
 
             c, s = np.cos(x[2]), np.sin(x[2])
             dxi = np.vstack([c * body[0] - s * body[1], s * body[0] + c * body[1]])
-            dxi[:, PIVOT] = self.pivot.step(x[:2, PIVOT], station)
             dxu = si_to_uni(dxi, x)
-            dxu[:, frozen | (modes == Mode.STOPPED)] = 0.0
+            # The pivot steers its own centre onto the station (turn, then drive), so that it
+            # stops exactly on the packing's centroid.
+            pivot_speed = cfg.herd_speed if herding else self.pivot.speed_limit
+            pivot_si = self.pivot.step(x[:2, PIVOT], station, pivot_speed)
+            dxu[:, PIVOT] = pivot_uni(pivot_si[:, None], x[:, PIVOT : PIVOT + 1])[:, 0]
+            still = frozen | (modes == Mode.STOPPED)
+            still[PIVOT] = False  # its signal code equals STOPPED's, but the pivot drives
+            dxu[:, still] = 0.0
             if certify is not None:
-                # The pivot holds its station: the planets treat it as a static obstacle, so the
-                # certificate never pushes it off the packing's centre.
                 t0 = time.perf_counter()
-                pivot_point = x[:2, PIVOT] + PIVOT_PROJECTION * np.array(
-                    [np.cos(x[2, PIVOT]), np.sin(x[2, PIVOT])]
-                )
-                dxu[:, 1:] = certify(dxu[:, 1:], x[:, 1:], obstacles=pivot_point[:, None])
+                dxu = self._certify(certify, dxu, x, still, herding, r, distances)
                 qp_time = time.perf_counter() - t0
             dxu = limit_wheels(dxu, max_wheel, wheel_r, base)
-            dxu[:, frozen] = 0.0
             r.set_velocities(ids, dxu)
             if display is not None and k % 10 == 0:
                 display.update(x, rec)
@@ -323,7 +416,61 @@ class CoverageMission:
                 progress(k)
 
         wall = time.perf_counter() - started
-        return self._result(rec, r, k, k_stop, k_converge, wall, mode_time)
+        extra = {
+            "k_stop_tiles": k_stop_tiles,
+            "tiles": len(self.packings),
+            "tiles_covered": tile + 1 if k_converge is not None else tile,
+            "covered_fraction": 1.0 - self.world.total_remaining_area() / self.spill_area0,
+            "r_comm": self.r_comm,
+            "max_pivot_distance": float(comm[: k + 1].max()),
+            "obstacle_clearance": float(clearance[: k + 1].min()) if cfg.obstacles else None,
+        }
+        return self._result(rec, r, k, k_stop, k_converge, wall, mode_time, extra, comm, clearance)
+
+    def _certify(self, certify, dxu, x, still, herding, r, distances) -> np.ndarray:
+        """Barrier-certify the moving planets.
+
+        The pivot (holding its station, or led by its operator when herding) and stopped robots
+        are static obstacles for the certificate, so it never pushes them; so are the points
+        where the distance sensors see unknown obstacles.
+        """
+        moving = ~still
+        moving[PIVOT] = herding  # a pivot on the move is certified with the planets
+        if not moving.any():
+            return dxu
+        heading = np.vstack([np.cos(x[2]), np.sin(x[2])])
+        static = x[:2, ~moving] + PIVOT_PROJECTION * heading[:, ~moving]
+        if distances is not None:
+            ends = np.asarray(r.get_distance_endpoints(), float)  # (2, 7, N)
+            pts = ends[:, np.isfinite(ends).all(axis=0) & (distances >= 0)]
+            # hits on robots are the robots themselves, already in the certificate
+            gap = pts[:, :, None] - x[:2, None, :]
+            on_robot = ((gap**2).sum(axis=0) <= ROBOT_HIT_RADIUS**2).any(axis=1)
+            static = np.hstack([static, pts[:, ~on_robot]])
+        dxu = dxu.copy()
+        dxu[:, moving] = certify(dxu[:, moving], x[:, moving], obstacles=static)
+        return dxu
+
+    def _segments(self, on: np.ndarray) -> np.ndarray:
+        segs = [s for j, e in enumerate(self.config.obstacles) if on[j] for s in e.segments]
+        return np.asarray(segs, float).reshape(-1, 2, 2)
+
+    def _exclude_around(self, segments) -> None:
+        """Cells too close to an obstacle for a robot to reach leave the evaluated area."""
+        w = self.world
+        gx, gy = np.meshgrid(w.xs, w.ys)
+        pts = np.stack([gx.ravel(), gy.ravel()])
+        segs = np.asarray(segments, float).reshape(-1, 2, 2)
+        near = _segment_clearance(pts, segs, per_point=True) <= OBSTACLE_CLEARANCE
+        w.exclude(near.reshape(w.in_packing.shape))
+
+    def _reachable_a0(self) -> float:
+        w = self.world
+        return float(np.count_nonzero(w.initial_spill & w.in_packing)) * w.cell_area
+
+    def _team_finished(self) -> bool:
+        live = [c for c in self.controllers if c.mode != Mode.STOPPED]
+        return all(c.mode == Mode.TO_PIVOT and c.gathered for c in live)
 
     def _all_gathered(self, x: np.ndarray) -> bool:
         rho = np.hypot(x[0, 1:] - x[0, PIVOT], x[1, 1:] - x[1, PIVOT])
@@ -341,36 +488,28 @@ class CoverageMission:
 
     def _mask_future_obstacles(self, r, d: np.ndarray, obstacles_on: np.ndarray) -> np.ndarray:
         ends = np.asarray(r.get_distance_endpoints(), float)  # (2, 7, N)
-        pending = [
-            s
-            for j, e in enumerate(self.config.obstacles)
-            if not obstacles_on[j]
-            for s in e.segments
-        ]
-        segs = np.asarray(pending, float).reshape(-1, 2, 2)
-        a, b = segs[:, 0], segs[:, 1]
-        pts = ends.reshape(2, -1).T
-        ab = b - a
-        t = np.clip(
-            np.einsum("pmk,mk->pm", pts[:, None, :] - a[None], ab) / (ab**2).sum(1), 0.0, 1.0
-        )
-        closest = a[None] + t[..., None] * ab[None]
-        on_pending = (np.linalg.norm(pts[:, None, :] - closest, axis=2) < 1e-6).any(axis=1)
+        pts = ends.reshape(2, -1)
+        pending = self._segments(~obstacles_on)
+        on_pending = _segment_clearance(np.nan_to_num(pts, nan=1e9), pending, per_point=True)
         d = d.copy()
-        d.reshape(-1)[on_pending.reshape(-1)] = -1.0
+        d.reshape(-1)[on_pending < 1e-6] = -1.0
         return d
 
-    def _result(self, rec, r, k, k_stop, k_converge, wall, mode_time) -> RunResult:
+    def _result(
+        self, rec, r, k, k_stop, k_converge, wall, mode_time, extra, comm, clearance
+    ) -> RunResult:
         cfg = self.config
         errors = getattr(r, "errors", None)
         series = rec.series()
+        series["max_pivot_distance"] = comm[: k + 1]
+        if cfg.obstacles:
+            series["obstacle_clearance"] = clearance[: k + 1]
         series_area = series["area"]
-        ks = first_stop(series_area, self.a0)
         dist = series["distance"]
-        travel_to_stop = float(dist[ks][1:].sum()) if ks is not None else float(dist[-1][1:].sum())
+        travel_to_stop = float(dist[k_stop][1:].sum()) if k_stop is not None else None
         iterations = k + 1
         summary = {
-            "scenario": "single-packing",
+            "scenario": "single-packing" if cfg.tiling == "single" else "sequential",
             "n_robots": cfg.n_robots,
             "shape": cfg.shape,
             "safety": cfg.safety,
@@ -391,13 +530,38 @@ class CoverageMission:
             "actuator_steps": None if errors is None else int(errors.actuator),
             "qp_failures": None if errors is None else int(errors.qp_failures),
             "qp_seconds_per_step": float(np.mean(series["qp_seconds"])),
-            "time_in_state": {
-                str(Mode(m).name): int(mode_time[1:, m].sum()) for m in range(mode_time.shape[1])
-            },
+            "time_in_state": {m.name: int(mode_time[1:, m].sum()) for m in Mode},
             "wall_seconds": wall,
             "steps_per_second": iterations / wall if wall > 0 else None,
+            **extra,
         }
         return RunResult(to_mapping(cfg), summary, series, list(rec.events), dict(rec.snapshots))
+
+
+#: a distance-sensor hit this close to a robot centre is that robot (its disc has radius 0.055)
+ROBOT_HIT_RADIUS = 0.09
+#: cells nearer than this to an obstacle segment count as unreachable (robot radius + margin)
+OBSTACLE_CLEARANCE = 0.12
+
+
+def _dist(a, b) -> float:
+    return math.hypot(float(a[0]) - float(b[0]), float(a[1]) - float(b[1]))
+
+
+def _segment_clearance(
+    points: np.ndarray, segments: np.ndarray, per_point: bool = False
+) -> np.ndarray | float:
+    """Distance from points (2, P) to the nearest of the segments (M, 2, 2).
+
+    Returns the per-point distances with ``per_point``, else their minimum.
+    """
+    pts = np.asarray(points, float).T  # (P, 2)
+    a, b = segments[:, 0], segments[:, 1]
+    ab = b - a
+    t = np.einsum("pmk,mk->pm", pts[:, None, :] - a[None], ab) / np.maximum((ab**2).sum(1), 1e-12)
+    closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+    dist = np.sqrt(((pts[:, None, :] - closest) ** 2).sum(axis=2)).min(axis=1)
+    return dist if per_point else float(dist.min())
 
 
 def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: float) -> np.ndarray:

@@ -11,7 +11,7 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
-from .config import ScenarioConfig
+from .config import Fault, ObstacleEvent, ScenarioConfig
 from .metrics import RunResult
 
 #: Table I of the paper: k_stop and distance traveled for N = 2, 6, 11, 16 (circular packing).
@@ -30,6 +30,38 @@ PRESETS: dict[str, dict[str, Any]] = {
     "sc2": {"n_robots": 6, "shape": "circle", "spill": "packing"},
     # Situation II of Fig. 2b / Fig. 6a-b: the spill covers part of the packing
     "situation2": {"n_robots": 8, "shape": "circle", "spill": "partial"},
+    # Sc. 3: robot 4 loses its coverage ability at k = 500 and regains it at k = 1500
+    "sc3": {
+        "n_robots": 4,
+        "shape": "circle",
+        "spill": "packing",
+        "faults": (Fault("coverage", robot=3, start=500, end=1500),),
+    },
+    # Sc. 3 variant: a robot loses its mobility at k = 500 and stays as an obstacle
+    "sc3-mobility": {
+        "n_robots": 6,
+        "shape": "circle",
+        "spill": "packing",
+        "faults": (Fault("mobility", robot=3, start=500),),
+    },
+    # Sc. 4: an unknown obstacle appears inside the packing at k = 1300
+    "sc4": {
+        "n_robots": 4,
+        "shape": "circle",
+        "spill": "packing",
+        "obstacles": (ObstacleEvent(1300, (((0.25, -0.45), (0.5, -0.2)),)),),
+    },
+    # Sc. 5: a large irregular spill covered packing after packing (hexagonal circle packing)
+    "sc5": {
+        "n_robots": 4,
+        "shape": "circle",
+        "spill": "blob",
+        "tiling": "hex",
+        "packing_radius": 0.4,
+        "spill_radius": 0.5,
+        "spill_aspect": 1.2,
+        "max_iterations": 27000,
+    },
 }
 
 

@@ -253,6 +253,16 @@ class SpillWorld:
         self._n_in = int(np.count_nonzero(self.spill & self.in_packing))
         self.initial_area = self._n_in * self._cell_area
 
+    def exclude(self, mask: np.ndarray) -> None:
+        """Leave the cells of ``mask`` out of the current packing's evaluated area."""
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != self.in_packing.shape:
+            raise ValueError(
+                f"mask shape {mask.shape} does not match the raster {self.in_packing.shape}"
+            )
+        self.in_packing = self.in_packing & ~mask
+        self._n_in = int(np.count_nonzero(self.spill & self.in_packing))
+
     @property
     def cell_area(self) -> float:
         """Area of one cell (m^2)."""
