@@ -73,6 +73,8 @@ class ControllerParams:
         inward to the next lane, radians.
     max_turn_out : the same when moving outward (the spill edge ahead lies further out).
     edge_band : (near, far) distance ahead of the robot of the band that measures the edge.
+    edge_lookahead : far end of a second band beyond it, where an outward step of the edge is
+        seen early; 0 or anything up to ``edge_band[1]`` disables it.
     edge_bin : radial bin width of the edge estimate, metres.
     goal_tolerance : a deploying robot has arrived within this distance of its goal.
     packing_tolerance : an edge within this of r_P is the packing boundary (enter State 3).
@@ -111,6 +113,7 @@ class ControllerParams:
     max_turn: float = 0.7854
     max_turn_out: float = 1.3963
     edge_band: tuple[float, float] = (0.005, 0.045)
+    edge_lookahead: float = 0.12
     edge_bin: float = 0.02
     goal_tolerance: float = 0.03
     packing_tolerance: float = 0.02
@@ -166,6 +169,10 @@ class ControllerParams:
         _check(
             0 <= near < far <= self.r_vision,
             f"edge_band must satisfy 0 <= near < far <= r_vision, got {self.edge_band!r}",
+        )
+        _check(
+            0 <= self.edge_lookahead <= self.r_vision,
+            f"edge_lookahead must be in [0, r_vision], got {self.edge_lookahead!r}",
         )
         _check(
             self.packing_hysteresis >= self.packing_tolerance,

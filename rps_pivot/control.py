@@ -214,7 +214,19 @@ def perceive(
     band_owner, band_k = np.nonzero((along >= p.edge_band[0]) & (along <= p.edge_band[1]))
     band_radii = np.sqrt(r2[band_owner, band_k])
     band_spill = spill[band_owner, band_k]
-    edge, _ = edge_radii(band_owner, band_radii, band_spill, rho, p.edge_bin, p.r_vision)
+    # A second band further ahead lets a robot see an outward step coming and climb to it
+    # before it gets there; inward steps are taken only once reached (near band).
+    far_owner, far_k = np.nonzero((along > p.edge_band[1]) & (along <= p.edge_lookahead))
+    edges, _ = edge_radii(
+        np.concatenate([band_owner, far_owner + n]),
+        np.concatenate([band_radii, np.sqrt(r2[far_owner, far_k])]),
+        np.concatenate([band_spill, spill[far_owner, far_k]]),
+        np.concatenate([rho, rho]),
+        p.edge_bin,
+        p.r_vision,
+    )
+    near, far = edges[:n], edges[n:]
+    edge = np.where(np.isnan(near) | (far > near), np.where(np.isnan(far), near, far), near)
 
     # The nearest spill sample matters only where the band ahead shows no spill.
     nearest_ahead, nearest_radius = np.zeros(n, bool), np.zeros(n)

@@ -88,6 +88,7 @@ class Recorder:
         self.rows: dict[str, list[float]] = {name: [] for name in SERIES}
         self.poses: list[np.ndarray] = []
         self.modes: list[np.ndarray] = []
+        self.cleaned_by: list[np.ndarray] = []
         self.events: list[dict[str, Any]] = []
         self.snapshots: dict[int, np.ndarray] = {}
 
@@ -97,17 +98,19 @@ class Recorder:
         modes: np.ndarray,
         area: float,
         total_area: float,
-        cleaned: float,
+        cleaned: np.ndarray,
         too_close: int,
         out_of_bounds: int,
         qp_seconds: float,
     ) -> None:
+        """Store one step; ``cleaned`` is the area (N,) each robot removed in it."""
         rows = self.rows
         rows["area"].append(area)
         rows["total_area"].append(total_area)
         rows["too_close"].append(too_close)
         rows["out_of_bounds"].append(out_of_bounds)
-        rows["cleaned"].append(cleaned)
+        rows["cleaned"].append(float(np.sum(cleaned)))
+        self.cleaned_by.append(np.asarray(cleaned, dtype=np.float32))
         rows["qp_seconds"].append(qp_seconds)
         self.poses.append(poses.astype(np.float32))
         self.modes.append(modes.astype(np.int8))
@@ -124,6 +127,9 @@ class Recorder:
         poses = np.stack(self.poses) if self.poses else np.zeros((0, 3, self.n), np.float32)
         out["poses"] = poses
         out["modes"] = np.stack(self.modes) if self.modes else np.zeros((0, self.n), np.int8)
+        out["cleaned_by"] = (
+            np.stack(self.cleaned_by) if self.cleaned_by else np.zeros((0, self.n), np.float32)
+        )
         out.update(pose_series(poses, self.pivot_index))
         return out
 
@@ -149,7 +155,8 @@ class RunResult:
 
     ``series`` maps names to arrays indexed by iteration: the scalars of :data:`SERIES`,
     ``lyapunov_pairwise``, ``lyapunov_pivot``, ``min_distance``, ``poses`` (K, 3, N),
-    ``modes`` (K, N) and cumulative ``distance`` (K, N).
+    ``modes`` (K, N), ``cleaned_by`` (K, N) area each robot removed at each step and
+    cumulative ``distance`` (K, N).
     ``snapshots`` maps an iteration to the remaining-spill raster at that iteration.
     """
 

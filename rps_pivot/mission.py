@@ -278,9 +278,9 @@ class CoverageMission:
         k = 0
         for k in range(cfg.max_iterations):
             x = r.get_poses()
-            cleaned = 0.0
+            cleaned = np.zeros(n)
             if prev is not None:
-                cleaned = float(self.world.sweep(prev, x, active, p.d).sum())
+                cleaned = self.world.sweep(prev, x, active, p.d)
             prev = x.copy()
             area = self.world.remaining_area()
             errors = getattr(r, "last_step_errors", None)
@@ -299,14 +299,14 @@ class CoverageMission:
             if obstacles_on.any():
                 clearance[k] = _segment_clearance(x[:2], self._segments(obstacles_on))
             if self.snapshot_every and k % self.snapshot_every == 0:
-                rec.snapshot(k, self.world.spill & self.world.in_packing)
+                rec.snapshot(k, self.world.spill)
 
             # -- phase logic: cover a packing, then (sequential coverage) herd to the next
             if not herding:
                 if k_stop_tiles[tile] is None and area <= 0.01 * a0_tile:
                     k_stop_tiles[tile] = k
                     rec.event(k, "k_stop", tile=tile, area=area)
-                    rec.snapshot(k, self.world.spill & self.world.in_packing)
+                    rec.snapshot(k, self.world.spill)
                     if cfg.tiling == "single":
                         k_stop = k
                 # A packing is done at its stop condition (A <= 1% of A(0)) with every planet
@@ -419,6 +419,7 @@ class CoverageMission:
         extra = {
             "k_stop_tiles": k_stop_tiles,
             "tiles": len(self.packings),
+            "tile_centers": [list(t.center) for t in self.packings],
             "tiles_covered": tile + 1 if k_converge is not None else tile,
             "covered_fraction": 1.0 - self.world.total_remaining_area() / self.spill_area0,
             "r_comm": self.r_comm,

@@ -270,6 +270,128 @@ def fig9abc(results_by_n: Mapping[int, RunResult]) -> Figure:
     return fig
 
 
+def _obstacle_segments(result: RunResult) -> list[tuple[int, np.ndarray]]:
+    """(appearance iteration, (M, 2, 2) segments) of each obstacle event of a run."""
+    out = []
+    for event in result.config.get("obstacles", ()):
+        out.append((int(event["start"]), np.asarray(event["segments"], float).reshape(-1, 2, 2)))
+    return out
+
+
+def _draw_obstacles(ax: Axes, result: RunResult) -> None:
+    for _, segs in _obstacle_segments(result):
+        for seg in segs:
+            ax.plot(seg[:, 0], seg[:, 1], "-", color="firebrick", lw=3, solid_capstyle="round")
+
+
+def fig6cd(result: RunResult) -> Figure:
+    """Figs. 6c-d (Sc. 4): (c) the spill and paths when the obstacle appears, (d) the run."""
+    events = _obstacle_segments(result)
+    if not events:
+        raise ValueError("result has no obstacle events (Sc. 4)")
+    if not result.snapshots:
+        raise ValueError("result has no snapshots; run it with snapshot_every > 0")
+    k_obs = events[0][0]
+    fig = Figure(figsize=(9, 4.5), layout="constrained")
+    ax_c, ax_d = fig.subplots(1, 2)
+    snap = _nearest_snapshot(result, k_obs)
+    ax_c.imshow(
+        spill_rgba(result.snapshots[snap], (0.3, 0.3, 0.3, 0.6)),
+        extent=arena_bounds(result),
+        origin="lower",
+        interpolation="nearest",
+    )
+    draw_trajectories(ax_c, result, upto=k_obs, starts=False)
+    _draw_obstacles(ax_c, result)
+    ax_c.set_title(f"(c) obstacle appears at k = {k_obs}")
+    draw_trajectories(ax_d, result)
+    _draw_obstacles(ax_d, result)
+    ax_d.set_title("(d) trajectories avoiding it")
+    return fig
+
+
+def fig8(result: RunResult, ks: Sequence[int] | None = None) -> Figure:
+    """Fig. 8 (Sc. 5): remaining spill and paths at the stored snapshots nearest to ``ks``
+    (default: four evenly spread over the run), with every packing of the partition outlined."""
+    centers = result.summary.get("tile_centers")
+    if result.config.get("tiling", "single") == "single" or not centers:
+        raise ValueError("result is not a sequential coverage run (tiling 'single')")
+    if not result.snapshots:
+        raise ValueError("result has no snapshots; run it with snapshot_every > 0")
+    cfg = result.config
+    tiles = [
+        Packing(cfg["shape"], float(cfg["packing_radius"]), tuple(c), float(cfg["packing_heading"]))
+        for c in centers
+    ]
+    poses = _poses(result)
+    if ks is None:
+        ks = np.linspace(0, poses.shape[0] - 1, 4).astype(int)
+    colours = robot_colours(poses.shape[2])
+    fig = Figure(figsize=(3.4 * len(ks), 3.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(ks)))
+    for ax, k in zip(axes, ks, strict=True):
+        snap = _nearest_snapshot(result, int(k))
+        ax.imshow(
+            spill_rgba(result.snapshots[snap], (0.3, 0.3, 0.3, 0.6)),
+            extent=arena_bounds(result),
+            origin="lower",
+            interpolation="nearest",
+        )
+        _setup_arena(ax, result)
+        for t in tiles:
+            xy = np.asarray(t.polygon().exterior.coords)
+            ax.plot(xy[:, 0], xy[:, 1], ":", color="0.5", lw=0.8)
+        for i in range(1, poses.shape[2]):
+            ax.plot(poses[: snap + 1, 0, i], poses[: snap + 1, 1, i], "-", color=colours[i], lw=0.8)
+        ax.plot(poses[: snap + 1, 0, PIVOT], poses[: snap + 1, 1, PIVOT], "k-", lw=1.2)
+        _mark_pivot(ax, poses[snap, :2, PIVOT])
+        ax.set_title(f"k = {snap}")
+    return fig
+
+
+def fig9de(faulty: RunResult, nominal: RunResult | None = None) -> Figure:
+    """Figs. 9d-e (Sc. 3): (d) the faulty robot's path, its failure window in red; (e) the area
+    with the failure (red, dashed) and without it (black)."""
+    faults = [f for f in faulty.config.get("faults", ()) if f["kind"] == "coverage"]
+    if not faults:
+        raise ValueError("result has no coverage fault (Sc. 3)")
+    fault = faults[0]
+    robot, start = int(fault["robot"]), int(fault["start"])
+    poses = _poses(faulty)
+    end = poses.shape[0] if fault["end"] is None else min(int(fault["end"]), poses.shape[0])
+    fig = Figure(figsize=(9, 4), layout="constrained")
+    ax_d, ax_e = fig.subplots(1, 2)
+    _setup_arena(ax_d, faulty)
+    _outline(ax_d, faulty)
+    ax_d.plot(poses[:, 0, robot], poses[:, 1, robot], "-", color="tab:blue", lw=1, label="cleaning")
+    ax_d.plot(
+        poses[start:end, 0, robot],
+        poses[start:end, 1, robot],
+        "-",
+        color="red",
+        lw=1.6,
+        label=f"coverage failure (k = {start}..{end})",
+    )
+    _mark_pivot(ax_d, poses[-1, :2, PIVOT])
+    ax_d.legend(fontsize=7, loc="upper right")
+    ax_d.set_title(f"(d) robot {robot + 1}")
+    area = np.asarray(faulty.series["area"])
+    ax_e.plot(np.arange(area.size), area, "--", color="red", label="with failure")
+    _stop_marker(ax_e, np.arange(area.size), area, faulty.summary.get("k_stop"), "red")
+    if nominal is not None:
+        ref = np.asarray(nominal.series["area"])
+        ax_e.plot(np.arange(ref.size), ref, "-", color="black", label="without failure")
+        _stop_marker(ax_e, np.arange(ref.size), ref, nominal.summary.get("k_stop"), "black")
+    for k in (start, end):
+        ax_e.axvline(k, color="0.6", lw=0.8, ls=":")
+    ax_e.set_xlabel("iteration k")
+    ax_e.set_ylabel("remaining area A (m²)")
+    ax_e.set_ylim(bottom=0.0)
+    ax_e.legend(fontsize=8)
+    ax_e.set_title("(e) area")
+    return fig
+
+
 def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     """Write ``fig`` as a PNG at ``path`` through a temporary file in the same folder."""
     path = Path(path)
