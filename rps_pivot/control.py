@@ -46,6 +46,8 @@ class Mode(IntEnum):
 
 
 CLEANING_MODES = (Mode.TRACK_PACKING, Mode.TRACK_SPILL)
+# plain ints for comparisons with signal arrays (an IntEnum operand makes numpy slow)
+_S3, _S4 = int(Mode.TRACK_PACKING), int(Mode.TRACK_SPILL)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -180,9 +182,17 @@ class Percepts:
 
 
 def perceive(
-    batch: ObservationBatch, params: ControllerParams, shape: str, radius: float
+    batch: ObservationBatch,
+    params: ControllerParams,
+    shape: str,
+    radius: float,
+    speck_area: float | None = None,
 ) -> Percepts:
-    """Percepts of every row of ``batch``; row ``r`` depends on row ``r``'s observation only."""
+    """Percepts of every row of ``batch``; row ``r`` depends on row ``r``'s observation only.
+
+    ``speck_area`` is the spill area below which what a robot sees is ignored (default:
+    ``params.speck_area`` of the packing).
+    """
     p = params
     n = len(batch)
     pivot = batch.pivot
@@ -205,25 +215,31 @@ def perceive(
         in_packing = r2 <= radial_function(shape, radius, 0.0, ang) ** 2
     spill = batch.vision_spill & in_packing
     count = np.count_nonzero(spill, axis=1)
-    spill_seen = count * p.vision_resolution**2 >= p.speck_area(Packing(shape, radius).area)
+    if speck_area is None:
+        speck_area = p.speck_area(Packing(shape, radius).area)
+    spill_seen = count * p.vision_resolution**2 >= speck_area
     # clean ground of the packing in sight as well: the spill boundary is seen
     boundary_seen = spill_seen & (np.count_nonzero(in_packing, axis=1) > count)
     in_spill = batch.spill_here & (rho <= r_here)
 
     along = vx * e_t[:, :1] + vy * e_t[:, 1:]
-    band_owner, band_k = np.nonzero((along >= p.edge_band[0]) & (along <= p.edge_band[1]))
-    band_radii = np.sqrt(r2[band_owner, band_k])
-    band_spill = spill[band_owner, band_k]
-    # A second band further ahead lets a robot see an outward step coming and climb to it
-    # before it gets there; inward steps are taken only once reached (near band).
-    far_owner, far_k = np.nonzero((along > p.edge_band[1]) & (along <= p.edge_lookahead))
+    # Two bands ahead: the near one measures the edge; the far one (up to edge_lookahead) lets
+    # a robot see an outward step coming and climb to it before it gets there (inward steps
+    # are taken only once reached).
+    reach = max(p.edge_band[1], p.edge_lookahead)
+    owner, kk = np.nonzero((along >= p.edge_band[0]) & (along <= reach))
+    is_far = along[owner, kk] > p.edge_band[1]
+    owner = owner + n * is_far
+    band_radii = np.sqrt(r2[owner % n, kk])
+    band_spill = spill[owner % n, kk]
     edges, _ = edge_radii(
-        np.concatenate([band_owner, far_owner + n]),
-        np.concatenate([band_radii, np.sqrt(r2[far_owner, far_k])]),
-        np.concatenate([band_spill, spill[far_owner, far_k]]),
-        np.concatenate([rho, rho]),
-        p.edge_bin,
-        p.r_vision,
+        owner, band_radii, band_spill, np.concatenate([rho, rho]), p.edge_bin, p.r_vision
+    )
+    near_band = ~is_far
+    band_owner, band_radii, band_spill = (
+        owner[near_band],
+        band_radii[near_band],
+        band_spill[near_band],
     )
     near, far = edges[:n], edges[n:]
     edge = np.where(np.isnan(near) | (far > near), np.where(np.isnan(far), near, far), near)
@@ -278,7 +294,7 @@ def _spacing_speeds(
     """
     n = rho.shape[0]
     sig = batch.neighbour_signals
-    lead = (sig == Mode.TRACK_PACKING) | (sig == Mode.TRACK_SPILL)
+    lead = (sig == _S3) | (sig == _S4)
     l_star = np.full(n, p.r_vision)
     if lead.any():
         own = batch.neighbour_owner[lead]
@@ -324,9 +340,7 @@ def _repulsions(
     if p.repel_equal_priority:
         travel_mask = sig != PIVOT_SIGNAL
     else:
-        travel_mask = (
-            (sig == Mode.TRACK_PACKING) | (sig == Mode.TRACK_SPILL) | (sig == FAILED_SIGNAL)
-        )
+        travel_mask = (sig == _S3) | (sig == _S4) | (sig == FAILED_SIGNAL)
     clean_mask = sig == FAILED_SIGNAL
 
     def summed(points: np.ndarray, owner: np.ndarray) -> np.ndarray:
@@ -380,6 +394,7 @@ class PlanetController:
         self.shape = shape
         self.radius = float(radius)
         self.epsilon = params.gather_radius(n_planets)
+        self.speck_area = params.speck_area(Packing(shape, radius).area)
         self.memory = PlanetMemory()
 
     # -- public API ------------------------------------------------------------------------
@@ -523,7 +538,7 @@ def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> l
     live = [r for r, ctrl in enumerate(controllers) if ctrl.mode != Mode.STOPPED]
     if not live:
         return out
-    k = perceive(batch, lead.params, lead.shape, lead.radius)
+    k = perceive(batch, lead.params, lead.shape, lead.radius, lead.speck_area)
     for r in live:
         out[r] = controllers[r].decide(k, r)
     return out

@@ -191,6 +191,14 @@ class ObservationBuilder:
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self._template: np.ndarray | None = None
         self._template_key: tuple[float, float] | None = None
+        self._flat: np.ndarray | None = None
+        self._flat_key: tuple[int, int] | None = None
+
+    def _flat_offsets(self, offsets: np.ndarray, nx: int) -> np.ndarray:
+        if self._flat_key != (id(offsets), nx):
+            self._flat = offsets[:, 0] * nx + offsets[:, 1]
+            self._flat_key = (id(offsets), nx)
+        return self._flat
 
     def _offsets(self, resolution: float) -> np.ndarray:
         key = (resolution, self.sample_spacing)
@@ -242,7 +250,7 @@ class ObservationBuilder:
             and col0.min() >= reach
             and (row0.max() < ny - reach and col0.max() < nx - reach)
         ):
-            flat = (row0 * nx + col0)[:, None] + (offsets[:, 0] * nx + offsets[:, 1])[None, :]
+            flat = (row0 * nx + col0)[:, None] + self._flat_offsets(offsets, nx)[None, :]
             seen = flat_spill[flat]
         else:
             rows = row0[:, None] + offsets[None, :, 0]

@@ -35,21 +35,34 @@ TESTBED_PRESETS: dict[str, dict[str, Any]] = {
     "sc2": {**_BASE, "n_robots": 6, "shape": "circle", "spill": "packing"},
     # Situation II: the spill covers part of the packing
     "situation2": {**_BASE, "n_robots": 8, "shape": "circle", "spill": "partial"},
-    # Sc. 3: a coverage fault (robot 2 moves on but cleans nothing for k in [500, 1500))
+    # Sc. 3: a coverage fault (robot 4 moves on but cleans nothing for k in [500, 1500)); the
+    # team is small enough that coverage is still under way when the robot recovers
     "sc3": {
         **_BASE,
-        "n_robots": 8,
+        "n_robots": 4,
         "shape": "circle",
         "spill": "packing",
-        "faults": (Fault("coverage", 2, 500, 1500),),
+        "faults": (Fault("coverage", 3, 500, 1500),),
     },
     # Sc. 4: a wall segment appears inside the packing at k = 1300
     "sc4": {
         **_BASE,
-        "n_robots": 8,
+        "n_robots": 4,
         "shape": "circle",
         "spill": "packing",
         "obstacles": (ObstacleEvent(1300, (((0.30, -0.45), (0.30, -0.15)),)),),
+    },
+    # Sc. 5: a spill stretched along the arena, covered in hexagonally packed circles
+    "sc5": {
+        **_BASE,
+        "n_robots": 4,
+        "shape": "circle",
+        "spill": "blob",
+        "tiling": "hex",
+        "packing_radius": 0.3,
+        "spill_radius": 0.35,
+        "spill_aspect": 2.0,
+        "max_iterations": 20000,
     },
 }
 
