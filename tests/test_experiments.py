@@ -57,3 +57,23 @@ def test_sc2_scalability_script_on_the_testbed_arena(tmp_path: Path):
     assert names == ["area.png", "fig9abc.png", "series.npz", "summary.json", "trajectories.png"]
     cfg = json.loads((out / "summary.json").read_text())["config"]
     assert (cfg["arena"], cfg["packing_radius"], cfg["safety"]) == (arena, radius, "apf")
+
+
+def test_sc345_script_runs_the_fault_scenario_with_its_reference(tmp_path: Path):
+    out = tmp_path / "sc3"
+    proc = run_script(
+        tmp_path, "sc345_robustness.py", "paper", "--scenario", "sc3",
+        "--max-iterations", "600", "--out", str(out),
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("##### DEBUG OUTPUT #####") == 2  # faulty run and reference
+    assert (out / "fig9de.png").stat().st_size > 10_000
+    faulty = json.loads((out / "summary.json").read_text())["config"]["faults"]
+    nominal = json.loads((out / "without-failure" / "summary.json").read_text())["config"]
+    assert [f["kind"] for f in faulty] == ["coverage"] and nominal["faults"] == []
+
+
+def test_sc345_script_refuses_the_testbed_arena(tmp_path: Path):
+    proc = run_script(tmp_path, "sc345_robustness.py", "testbed", "--scenario", "sc5")
+    assert proc.returncode != 0
+    assert "paper arena" in proc.stderr

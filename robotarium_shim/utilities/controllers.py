@@ -121,6 +121,23 @@ def create_pose_controller_clf(
     return pose_controller_clf
 
 
+def _parking(ctrl: Controller, position_error: float, rotation_error: float) -> Controller:
+    """Wrap a pose controller so robots within both errors of their pose get zero commands."""
+    pe = _pos("position_error", position_error)
+    re = _pos("rotation_error", rotation_error)
+
+    def parking(states: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        dxu = ctrl(states, poses)
+        s, p = np.asarray(states, float), np.asarray(poses, float)
+        done = (np.linalg.norm(p[:2] - s[:2], axis=0) <= pe) & (
+            np.abs(wrap_angle(p[2] - s[2])) <= re
+        )
+        dxu[:, done] = 0.0
+        return dxu
+
+    return parking
+
+
 def create_pose_parking_controller_clf(
     approach_angle_gain: float = 1,
     desired_angle_gain: float = 2.7,
@@ -141,19 +158,7 @@ def create_pose_parking_controller_clf(
         wheel_radius,
         base_length,
     )
-    pe = _pos("position_error", position_error)
-    re = _pos("rotation_error", rotation_error)
-
-    def pose_parking_controller_clf(states: np.ndarray, poses: np.ndarray) -> np.ndarray:
-        dxu = ctrl(states, poses)
-        s, p = np.asarray(states, float), np.asarray(poses, float)
-        done = (np.linalg.norm(p[:2] - s[:2], axis=0) <= pe) & (
-            np.abs(wrap_angle(p[2] - s[2])) <= re
-        )
-        dxu[:, done] = 0.0
-        return dxu
-
-    return pose_parking_controller_clf
+    return _parking(ctrl, position_error, rotation_error)
 
 
 def create_pose_controller_hybrid(
@@ -220,19 +225,7 @@ def create_pose_parking_controller_hybrid(
         position_epsilon,
         rotation_error,
     )
-    pe = _pos("position_error", position_error)
-    re = _pos("rotation_error", rotation_error)
-
-    def pose_parking_controller_hybrid(states: np.ndarray, poses: np.ndarray) -> np.ndarray:
-        dxu = ctrl(states, poses)
-        s, p = np.asarray(states, float), np.asarray(poses, float)
-        done = (np.linalg.norm(p[:2] - s[:2], axis=0) <= pe) & (
-            np.abs(wrap_angle(p[2] - s[2])) <= re
-        )
-        dxu[:, done] = 0.0
-        return dxu
-
-    return pose_parking_controller_hybrid
+    return _parking(ctrl, position_error, rotation_error)
 
 
 # ---------------------------------------------------------------- v1 aliases
