@@ -199,6 +199,8 @@ class CoverageMission:
         cfg = self.config
         inside = cfg.start == "inside" or cfg.tiling != "single"
         spacing = 0.3 if cfg.n_robots <= 20 else 0.22
+        if inside:  # a small packing holds its team only closer together (still > 0.135 m)
+            spacing = min(spacing, max(0.18, 0.6 * cfg.packing_radius))
         planets = random_start_poses(
             cfg.n_planets,
             cfg.bounds,

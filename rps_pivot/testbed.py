@@ -59,7 +59,7 @@ TESTBED_PRESETS: dict[str, dict[str, Any]] = {
         "shape": "circle",
         "spill": "blob",
         "tiling": "hex",
-        "packing_radius": 0.3,
+        "packing_radius": 0.35,
         "spill_radius": 0.35,
         "spill_aspect": 2.0,
         "max_iterations": 20000,
