@@ -1087,6 +1087,14 @@ class ObservationBuilder:
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self._template: np.ndarray | None = None
         self._template_key: tuple[float, float] | None = None
+        self._flat: np.ndarray | None = None
+        self._flat_key: tuple[int, int] | None = None
+
+    def _flat_offsets(self, offsets: np.ndarray, nx: int) -> np.ndarray:
+        if self._flat_key != (id(offsets), nx):
+            self._flat = offsets[:, 0] * nx + offsets[:, 1]
+            self._flat_key = (id(offsets), nx)
+        return self._flat
 
     def _offsets(self, resolution: float) -> np.ndarray:
         key = (resolution, self.sample_spacing)
@@ -1138,7 +1146,7 @@ class ObservationBuilder:
             and col0.min() >= reach
             and (row0.max() < ny - reach and col0.max() < nx - reach)
         ):
-            flat = (row0 * nx + col0)[:, None] + (offsets[:, 0] * nx + offsets[:, 1])[None, :]
+            flat = (row0 * nx + col0)[:, None] + self._flat_offsets(offsets, nx)[None, :]
             seen = flat_spill[flat]
         else:
             rows = row0[:, None] + offsets[None, :, 0]
@@ -1271,6 +1279,7 @@ class Recorder:
         self.rows: dict[str, list[float]] = {name: [] for name in SERIES}
         self.poses: list[np.ndarray] = []
         self.modes: list[np.ndarray] = []
+        self.cleaned_by: list[np.ndarray] = []
         self.events: list[dict[str, Any]] = []
         self.snapshots: dict[int, np.ndarray] = {}
 
@@ -1280,17 +1289,19 @@ class Recorder:
         modes: np.ndarray,
         area: float,
         total_area: float,
-        cleaned: float,
+        cleaned: np.ndarray,
         too_close: int,
         out_of_bounds: int,
         qp_seconds: float,
     ) -> None:
+        """Store one step; ``cleaned`` is the area (N,) each robot removed in it."""
         rows = self.rows
         rows["area"].append(area)
         rows["total_area"].append(total_area)
         rows["too_close"].append(too_close)
         rows["out_of_bounds"].append(out_of_bounds)
-        rows["cleaned"].append(cleaned)
+        rows["cleaned"].append(float(np.sum(cleaned)))
+        self.cleaned_by.append(np.asarray(cleaned, dtype=np.float32))
         rows["qp_seconds"].append(qp_seconds)
         self.poses.append(poses.astype(np.float32))
         self.modes.append(modes.astype(np.int8))
@@ -1307,6 +1318,9 @@ class Recorder:
         poses = np.stack(self.poses) if self.poses else np.zeros((0, 3, self.n), np.float32)
         out["poses"] = poses
         out["modes"] = np.stack(self.modes) if self.modes else np.zeros((0, self.n), np.int8)
+        out["cleaned_by"] = (
+            np.stack(self.cleaned_by) if self.cleaned_by else np.zeros((0, self.n), np.float32)
+        )
         out.update(pose_series(poses, self.pivot_index))
         return out
 
@@ -1332,7 +1346,8 @@ class RunResult:
 
     ``series`` maps names to arrays indexed by iteration: the scalars of :data:`SERIES`,
     ``lyapunov_pairwise``, ``lyapunov_pivot``, ``min_distance``, ``poses`` (K, 3, N),
-    ``modes`` (K, N) and cumulative ``distance`` (K, N).
+    ``modes`` (K, N), ``cleaned_by`` (K, N) area each robot removed at each step and
+    cumulative ``distance`` (K, N).
     ``snapshots`` maps an iteration to the remaining-spill raster at that iteration.
     """
 
@@ -1446,13 +1461,18 @@ class ControllerParams:
     vision_resolution : spacing of the vision samples, metres.
     pivot_range_noise, pivot_bearing_noise : std of the radio estimate of the pivot.
     projection_distance : SI-to-unicycle projection distance, metres.
-    max_turn : largest angle between velocity and boundary tangent while cleaning, radians.
+    max_turn : largest angle between velocity and boundary tangent while cleaning and moving
+        inward to the next lane, radians.
+    max_turn_out : the same when moving outward (the spill edge ahead lies further out).
     edge_band : (near, far) distance ahead of the robot of the band that measures the edge.
+    edge_lookahead : far end of a second band beyond it, where an outward step of the edge is
+        seen early; 0 or anything up to ``edge_band[1]`` disables it.
     edge_bin : radial bin width of the edge estimate, metres.
     goal_tolerance : a deploying robot has arrived within this distance of its goal.
     packing_tolerance : an edge within this of r_P is the packing boundary (enter State 3).
     packing_hysteresis : a robot leaves State 3 when the edge is this far inside r_P.
-    min_spill_area : spill seen in a smaller amount than this (m^2) is ignored as specks.
+    min_spill_area : spill seen in a smaller amount than this (m^2) is ignored as specks;
+        ``None`` means 0.1% of the packing's area.
     repel_equal_priority : robots in States 1/2 are also repelled by each other (eq. 7 text).
     gather_slide : counter-clockwise slide, relative to the approach speed, of a robot nearing
         the gathering ring.
@@ -1483,12 +1503,14 @@ class ControllerParams:
     pivot_bearing_noise: float = 0.0
     projection_distance: float = 0.05
     max_turn: float = 0.7854
+    max_turn_out: float = 1.3963
     edge_band: tuple[float, float] = (0.005, 0.045)
+    edge_lookahead: float = 0.12
     edge_bin: float = 0.02
     goal_tolerance: float = 0.03
     packing_tolerance: float = 0.02
     packing_hysteresis: float = 0.05
-    min_spill_area: float = 0.003
+    min_spill_area: float | None = None
     capacity_speed: bool = True
     gather_slide: float = 0.5
     repel_equal_priority: bool = True
@@ -1509,6 +1531,7 @@ class ControllerParams:
             "vision_resolution",
             "projection_distance",
             "max_turn",
+            "max_turn_out",
             "edge_bin",
             "goal_tolerance",
             "packing_tolerance",
@@ -1518,7 +1541,6 @@ class ControllerParams:
         for name in (
             "xi2",
             "spacing_gap",
-            "min_spill_area",
             "gather_slide",
             "epsilon_margin",
             "boundary_offset",
@@ -1530,14 +1552,19 @@ class ControllerParams:
             self.r_vision > self.d,
             f"r_vision must exceed the cleaning width d={self.d}, got r_vision={self.r_vision}",
         )
-        _check(
-            self.max_turn <= math.pi / 2,
-            f"max_turn must be at most pi/2 (a right angle), got {self.max_turn!r}",
-        )
+        for name in ("max_turn", "max_turn_out"):
+            _check(
+                getattr(self, name) <= math.pi / 2,
+                f"{name} must be at most pi/2 (a right angle), got {getattr(self, name)!r}",
+            )
         near, far = self.edge_band
         _check(
             0 <= near < far <= self.r_vision,
             f"edge_band must satisfy 0 <= near < far <= r_vision, got {self.edge_band!r}",
+        )
+        _check(
+            0 <= self.edge_lookahead <= self.r_vision,
+            f"edge_lookahead must be in [0, r_vision], got {self.edge_lookahead!r}",
         )
         _check(
             self.packing_hysteresis >= self.packing_tolerance,
@@ -1548,10 +1575,16 @@ class ControllerParams:
             _finite_positive("r_comm", self.r_comm)
         if self.epsilon is not None:
             _finite_positive("epsilon", self.epsilon)
+        if self.min_spill_area is not None:
+            _finite_nonneg("min_spill_area", self.min_spill_area)
 
     def comm_range(self, packing_radius: float) -> float:
         """Radio range for a packing of the given circumradius."""
         return 1.25 * packing_radius if self.r_comm is None else self.r_comm
+
+    def speck_area(self, packing_area: float) -> float:
+        """Spill area below which what a robot sees is ignored as specks."""
+        return 0.001 * packing_area if self.min_spill_area is None else self.min_spill_area
 
     def gather_radius(self, n_planets: int) -> float:
         """Gathering threshold epsilon: a ring fitting ``n_planets`` at the safety spacing."""
@@ -1824,6 +1857,8 @@ class Mode(IntEnum):
 
 
 CLEANING_MODES = (Mode.TRACK_PACKING, Mode.TRACK_SPILL)
+# plain ints for comparisons with signal arrays (an IntEnum operand makes numpy slow)
+_S3, _S4 = int(Mode.TRACK_PACKING), int(Mode.TRACK_SPILL)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1958,9 +1993,17 @@ class Percepts:
 
 
 def perceive(
-    batch: ObservationBatch, params: ControllerParams, shape: str, radius: float
+    batch: ObservationBatch,
+    params: ControllerParams,
+    shape: str,
+    radius: float,
+    speck_area: float | None = None,
 ) -> Percepts:
-    """Percepts of every row of ``batch``; row ``r`` depends on row ``r``'s observation only."""
+    """Percepts of every row of ``batch``; row ``r`` depends on row ``r``'s observation only.
+
+    ``speck_area`` is the spill area below which what a robot sees is ignored (default:
+    ``params.speck_area`` of the packing).
+    """
     p = params
     n = len(batch)
     pivot = batch.pivot
@@ -1983,16 +2026,34 @@ def perceive(
         in_packing = r2 <= radial_function(shape, radius, 0.0, ang) ** 2
     spill = batch.vision_spill & in_packing
     count = np.count_nonzero(spill, axis=1)
-    spill_seen = count * p.vision_resolution**2 >= p.min_spill_area
+    if speck_area is None:
+        speck_area = p.speck_area(Packing(shape, radius).area)
+    spill_seen = count * p.vision_resolution**2 >= speck_area
     # clean ground of the packing in sight as well: the spill boundary is seen
     boundary_seen = spill_seen & (np.count_nonzero(in_packing, axis=1) > count)
     in_spill = batch.spill_here & (rho <= r_here)
 
     along = vx * e_t[:, :1] + vy * e_t[:, 1:]
-    band_owner, band_k = np.nonzero((along >= p.edge_band[0]) & (along <= p.edge_band[1]))
-    band_radii = np.sqrt(r2[band_owner, band_k])
-    band_spill = spill[band_owner, band_k]
-    edge, _ = edge_radii(band_owner, band_radii, band_spill, rho, p.edge_bin, p.r_vision)
+    # Two bands ahead: the near one measures the edge; the far one (up to edge_lookahead) lets
+    # a robot see an outward step coming and climb to it before it gets there (inward steps
+    # are taken only once reached).
+    reach = max(p.edge_band[1], p.edge_lookahead)
+    owner, kk = np.nonzero((along >= p.edge_band[0]) & (along <= reach))
+    is_far = along[owner, kk] > p.edge_band[1]
+    owner = owner + n * is_far
+    band_radii = np.sqrt(r2[owner % n, kk])
+    band_spill = spill[owner % n, kk]
+    edges, _ = edge_radii(
+        owner, band_radii, band_spill, np.concatenate([rho, rho]), p.edge_bin, p.r_vision
+    )
+    near_band = ~is_far
+    band_owner, band_radii, band_spill = (
+        owner[near_band],
+        band_radii[near_band],
+        band_spill[near_band],
+    )
+    near, far = edges[:n], edges[n:]
+    edge = np.where(np.isnan(near) | (far > near), np.where(np.isnan(far), near, far), near)
 
     # The nearest spill sample matters only where the band ahead shows no spill.
     nearest_ahead, nearest_radius = np.zeros(n, bool), np.zeros(n)
@@ -2044,7 +2105,7 @@ def _spacing_speeds(
     """
     n = rho.shape[0]
     sig = batch.neighbour_signals
-    lead = (sig == Mode.TRACK_PACKING) | (sig == Mode.TRACK_SPILL)
+    lead = (sig == _S3) | (sig == _S4)
     l_star = np.full(n, p.r_vision)
     if lead.any():
         own = batch.neighbour_owner[lead]
@@ -2090,9 +2151,7 @@ def _repulsions(
     if p.repel_equal_priority:
         travel_mask = sig != PIVOT_SIGNAL
     else:
-        travel_mask = (
-            (sig == Mode.TRACK_PACKING) | (sig == Mode.TRACK_SPILL) | (sig == FAILED_SIGNAL)
-        )
+        travel_mask = (sig == _S3) | (sig == _S4) | (sig == FAILED_SIGNAL)
     clean_mask = sig == FAILED_SIGNAL
 
     def summed(points: np.ndarray, owner: np.ndarray) -> np.ndarray:
@@ -2146,6 +2205,7 @@ class PlanetController:
         self.shape = shape
         self.radius = float(radius)
         self.epsilon = params.gather_radius(n_planets)
+        self.speck_area = params.speck_area(Packing(shape, radius).area)
         self.memory = PlanetMemory()
 
     # -- public API ------------------------------------------------------------------------
@@ -2191,8 +2251,11 @@ class PlanetController:
         spill_seen = bool(k.spill_seen[r])
 
         if mem.mode == Mode.HERD:
-            # keep close to the pivot, inside the gathering ring, whatever spill is in sight
+            # Follow the pivot, whatever spill is in sight: close in while outside the gathering
+            # ring, inside it only make way (the pivot repels within d0, eq. 7).
             mem.gathered = rho <= self.epsilon - 0.5 * p.epsilon_margin
+            if mem.gathered:
+                return saturate(k.repulsion_travel[r].copy(), p.v_travel)
             return self._to_pivot(k, r, rho, e_r, e_t)
 
         if mem.mode == Mode.DEPLOY:
@@ -2242,10 +2305,13 @@ class PlanetController:
         else:
             target_r = edge_radius + p.boundary_offset
             tangent = e_t
-        # The radial term may turn the robot at most max_turn off the boundary tangent, so it
-        # keeps moving on (and its strip keeps sweeping ahead) while it changes lanes.
-        limit = speed * math.sin(p.max_turn)
-        u_radial = min(max(p.k_radial * (target_r - rho), -limit), limit)
+        # Inward, the radial term turns the robot at most max_turn off the boundary tangent, so
+        # it keeps moving on (and its strip keeps sweeping ahead) while it changes lanes.
+        # Outward steps (the spill reaches further out ahead) are taken steeply: a shallow
+        # ramp would leave a sliver between the robot and the outer edge on its right.
+        inward = speed * math.sin(p.max_turn)
+        outward = speed * math.sin(p.max_turn_out)
+        u_radial = min(max(p.k_radial * (target_r - rho), -inward), outward)
         u_tangent = math.sqrt(max(speed**2 - u_radial**2, 0.0))
         u = u_tangent * tangent + u_radial * e_r + k.repulsion_clean[r]
         return saturate(u, p.v_travel)
@@ -2283,7 +2349,7 @@ def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> l
     live = [r for r, ctrl in enumerate(controllers) if ctrl.mode != Mode.STOPPED]
     if not live:
         return out
-    k = perceive(batch, lead.params, lead.shape, lead.radius)
+    k = perceive(batch, lead.params, lead.shape, lead.radius, lead.speck_area)
     for r in live:
         out[r] = controllers[r].decide(k, r)
     return out
@@ -2326,16 +2392,20 @@ class RpsApi:
     robotarium: Any
     create_uni_barrier_certificate_with_boundary: Callable[..., Callable]
     create_si_to_uni_mapping: Callable[..., tuple[Callable, Callable]]
+    create_si_to_uni_dynamics: Callable[..., Callable]
 
 
 def load_rps() -> RpsApi:
     """Import the ``rps`` package (the testbed's, or the shim once its alias is installed)."""
     import rps.robotarium as robotarium
     from rps.utilities.barrier_certificates import create_uni_barrier_certificate_with_boundary
-    from rps.utilities.transformations import create_si_to_uni_mapping
+    from rps.utilities.transformations import create_si_to_uni_dynamics, create_si_to_uni_mapping
 
     return RpsApi(
-        robotarium, create_uni_barrier_certificate_with_boundary, create_si_to_uni_mapping
+        robotarium,
+        create_uni_barrier_certificate_with_boundary,
+        create_si_to_uni_mapping,
+        create_si_to_uni_dynamics,
     )
 
 
@@ -2479,6 +2549,8 @@ class CoverageMission:
         cfg = self.config
         inside = cfg.start == "inside" or cfg.tiling != "single"
         spacing = 0.3 if cfg.n_robots <= 20 else 0.22
+        if inside:  # a small packing holds its team only closer together (still > 0.135 m)
+            spacing = min(spacing, max(0.18, 0.6 * cfg.packing_radius))
         planets = random_start_poses(
             cfg.n_planets,
             cfg.bounds,
@@ -2525,6 +2597,7 @@ class CoverageMission:
         n = cfg.n_robots
         ids = np.arange(n)
         si_to_uni, _ = self.api.create_si_to_uni_mapping(projection_distance=p.projection_distance)
+        pivot_uni = self.api.create_si_to_uni_dynamics()
         certify = None
         if cfg.safety == "cbf":
             certify = self.api.create_uni_barrier_certificate_with_boundary(
@@ -2555,9 +2628,9 @@ class CoverageMission:
         k = 0
         for k in range(cfg.max_iterations):
             x = r.get_poses()
-            cleaned = 0.0
+            cleaned = np.zeros(n)
             if prev is not None:
-                cleaned = float(self.world.sweep(prev, x, active, p.d).sum())
+                cleaned = self.world.sweep(prev, x, active, p.d)
             prev = x.copy()
             area = self.world.remaining_area()
             errors = getattr(r, "last_step_errors", None)
@@ -2576,17 +2649,23 @@ class CoverageMission:
             if obstacles_on.any():
                 clearance[k] = _segment_clearance(x[:2], self._segments(obstacles_on))
             if self.snapshot_every and k % self.snapshot_every == 0:
-                rec.snapshot(k, self.world.spill & self.world.in_packing)
+                rec.snapshot(k, self.world.spill)
 
             # -- phase logic: cover a packing, then (sequential coverage) herd to the next
             if not herding:
                 if k_stop_tiles[tile] is None and area <= 0.01 * a0_tile:
                     k_stop_tiles[tile] = k
                     rec.event(k, "k_stop", tile=tile, area=area)
-                    rec.snapshot(k, self.world.spill & self.world.in_packing)
+                    rec.snapshot(k, self.world.spill)
                     if cfg.tiling == "single":
                         k_stop = k
-                if k_stop_tiles[tile] is not None and self._all_gathered(x):
+                # A packing is done at its stop condition (A <= 1% of A(0)) with every planet
+                # gathered; in sequential coverage also when the planets end Algorithm 1 on their
+                # own (no spill in sight, all gathered at the pivot) with specks left behind.
+                finished = k_stop_tiles[tile] is not None or (
+                    cfg.tiling != "single" and self._team_finished()
+                )
+                if finished and self._all_gathered(x):
                     rec.event(k, "tile_done", tile=tile)
                     covered = 1.0 - self.world.total_remaining_area() / self.spill_area0
                     if tile + 1 >= len(self.packings) or (
@@ -2665,10 +2744,14 @@ class CoverageMission:
 
             c, s = np.cos(x[2]), np.sin(x[2])
             dxi = np.vstack([c * body[0] - s * body[1], s * body[0] + c * body[1]])
-            pivot_speed = cfg.herd_speed if herding else self.pivot.speed_limit
-            dxi[:, PIVOT] = self.pivot.step(x[:2, PIVOT], station, pivot_speed)
             dxu = si_to_uni(dxi, x)
+            # The pivot steers its own centre onto the station (turn, then drive), so that it
+            # stops exactly on the packing's centroid.
+            pivot_speed = cfg.herd_speed if herding else self.pivot.speed_limit
+            pivot_si = self.pivot.step(x[:2, PIVOT], station, pivot_speed)
+            dxu[:, PIVOT] = pivot_uni(pivot_si[:, None], x[:, PIVOT : PIVOT + 1])[:, 0]
             still = frozen | (modes == Mode.STOPPED)
+            still[PIVOT] = False  # its signal code equals STOPPED's, but the pivot drives
             dxu[:, still] = 0.0
             if certify is not None:
                 t0 = time.perf_counter()
@@ -2686,6 +2769,7 @@ class CoverageMission:
         extra = {
             "k_stop_tiles": k_stop_tiles,
             "tiles": len(self.packings),
+            "tile_centers": [list(t.center) for t in self.packings],
             "tiles_covered": tile + 1 if k_converge is not None else tile,
             "covered_fraction": 1.0 - self.world.total_remaining_area() / self.spill_area0,
             "r_comm": self.r_comm,
@@ -2702,7 +2786,7 @@ class CoverageMission:
         where the distance sensors see unknown obstacles.
         """
         moving = ~still
-        moving[PIVOT] = False
+        moving[PIVOT] = herding  # a pivot on the move is certified with the planets
         if not moving.any():
             return dxu
         heading = np.vstack([np.cos(x[2]), np.sin(x[2])])
@@ -2734,6 +2818,10 @@ class CoverageMission:
     def _reachable_a0(self) -> float:
         w = self.world
         return float(np.count_nonzero(w.initial_spill & w.in_packing)) * w.cell_area
+
+    def _team_finished(self) -> bool:
+        live = [c for c in self.controllers if c.mode != Mode.STOPPED]
+        return all(c.mode == Mode.TO_PIVOT and c.gathered for c in live)
 
     def _all_gathered(self, x: np.ndarray) -> bool:
         rho = np.hypot(x[0, 1:] - x[0, PIVOT], x[1, 1:] - x[1, PIVOT])
@@ -3011,12 +3099,14 @@ SCENARIO = {
         "pivot_bearing_noise": 0.0,
         "projection_distance": 0.05,
         "max_turn": 0.7854,
+        "max_turn_out": 1.3963,
         "edge_band": [0.005, 0.045],
+        "edge_lookahead": 0.12,
         "edge_bin": 0.02,
         "goal_tolerance": 0.03,
         "packing_tolerance": 0.02,
         "packing_hysteresis": 0.05,
-        "min_spill_area": 0.003,
+        "min_spill_area": None,
         "capacity_speed": True,
         "gather_slide": 0.5,
         "repel_equal_priority": True,
