@@ -51,6 +51,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         "spill": "packing",
         "obstacles": (ObstacleEvent(1300, (((0.25, -0.45), (0.5, -0.2)),)),),
     },
+    # Sc. 4 variant: the obstacle is a robot that stops inside the packing at k = 1300
+    "sc4-robot": {
+        "n_robots": 4,
+        "shape": "circle",
+        "spill": "packing",
+        "faults": (Fault("mobility", robot=2, start=1300),),
+    },
     # Sc. 5: a large irregular spill covered packing after packing (hexagonal circle packing)
     "sc5": {
         "n_robots": 4,
