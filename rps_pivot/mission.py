@@ -269,6 +269,8 @@ class CoverageMission:
         signals = np.full(n, Mode.DEPLOY, dtype=np.int64)
         signals[PIVOT] = PIVOT_SIGNAL
         tile, a0_tile, herding = 0, self.a0, False
+        plan = list(range(len(self.packings)))  # packings in the order of the rounds
+        best_area, progress_k = self.a0, 0
         k_stop_tiles: list[int | None] = [None]
         k_stop = k_converge = None
         qp_time = 0.0
@@ -314,13 +316,24 @@ class CoverageMission:
                 # A packing is done at its stop condition (A <= 1% of A(0)) with every planet
                 # gathered; in sequential coverage also when the planets end Algorithm 1 on their
                 # own (no spill in sight, all gathered at the pivot) with specks left behind.
+                # The operator also moves on from a packing whose spill has stopped shrinking
+                # (specks the team keeps returning to): sequential coverage only.
+                if area < best_area - STALL_PROGRESS * a0_tile:
+                    best_area, progress_k = area, k
+                stalled = k - progress_k > STALL_ITERATIONS
                 finished = k_stop_tiles[tile] is not None or (
-                    cfg.tiling != "single" and self._team_finished()
+                    cfg.tiling != "single" and (self._team_finished() or stalled)
                 )
                 if finished and self._all_gathered(x):
                     rec.event(k, "tile_done", tile=tile)
                     covered = 1.0 - self.world.total_remaining_area() / self.spill_area0
-                    if tile + 1 >= len(self.packings) or (
+                    if tile + 1 >= len(plan) and cfg.tiling != "single":
+                        # every packing visited but the target not met: a new round in the
+                        # packing with the most spill left (each revisited at most once)
+                        again = self._revisit(plan)
+                        if again is not None and covered < cfg.coverage_target:
+                            plan.append(again)
+                    if tile + 1 >= len(plan) or (
                         cfg.tiling != "single" and covered >= cfg.coverage_target
                     ):
                         k_converge = k
@@ -330,15 +343,16 @@ class CoverageMission:
                         break
                     tile += 1
                     herding = True
-                    station = np.array(self.packings[tile].center, float)
+                    station = np.array(self.packings[plan[tile]].center, float)
                     for ctrl in self.controllers:
                         ctrl.herd()
                     rec.event(k, "herd", tile=tile, to=list(station))
             elif self._all_gathered(x) and _dist(x[:2, PIVOT], station) <= self.pivot.tolerance:
                 herding = False
-                self.packing = self.packings[tile]
+                self.packing = self.packings[plan[tile]]
                 self.world.set_packing(self.packing)
                 a0_tile = max(self.world.remaining_area(), 1e-12)
+                best_area, progress_k = a0_tile, k
                 k_stop_tiles.append(None)
                 for ctrl in self.controllers:
                     if ctrl.mode != Mode.STOPPED:
@@ -422,7 +436,8 @@ class CoverageMission:
             "k_stop_tiles": k_stop_tiles,
             "tiles": len(self.packings),
             "tile_centers": [list(t.center) for t in self.packings],
-            "tiles_covered": tile + 1 if k_converge is not None else tile,
+            "tiles_covered": len(set(plan[: tile + 1] if k_converge is not None else plan[:tile])),
+            "rounds": tile + 1,
             "covered_fraction": 1.0 - self.world.total_remaining_area() / self.spill_area0,
             "r_comm": self.r_comm,
             "max_pivot_distance": float(comm[: k + 1].max()),
@@ -470,6 +485,19 @@ class CoverageMission:
     def _reachable_a0(self) -> float:
         w = self.world
         return float(np.count_nonzero(w.initial_spill & w.in_packing)) * w.cell_area
+
+    def _revisit(self, plan: list[int]) -> int | None:
+        """The packing with the most spill left, among those not yet visited twice."""
+        w = self.world
+        gx, gy = np.meshgrid(w.xs, w.ys)
+        best, best_area = None, 0.0
+        for i, tile in enumerate(self.packings):
+            if plan.count(i) > 1:
+                continue
+            left = np.count_nonzero(w.spill & tile.contains(gx, gy)) * w.cell_area
+            if left > max(best_area, REVISIT_FRACTION * tile.area):
+                best, best_area = i, left
+        return best
 
     def _team_finished(self) -> bool:
         live = [c for c in self.controllers if c.mode != Mode.STOPPED]
@@ -541,6 +569,12 @@ class CoverageMission:
         return RunResult(to_mapping(cfg), summary, series, list(rec.events), dict(rec.snapshots))
 
 
+#: after the last packing, one with more spill left than this share of its area gets a new round
+REVISIT_FRACTION = 0.002
+#: sequential coverage leaves a packing whose spill has not shrunk by STALL_PROGRESS of its
+#: initial area for STALL_ITERATIONS iterations (with the team gathered)
+STALL_ITERATIONS = 600
+STALL_PROGRESS = 0.001
 #: a distance-sensor hit this close to a robot centre is that robot (its disc has radius 0.055)
 ROBOT_HIT_RADIUS = 0.09
 #: cells nearer than this to an obstacle segment count as unreachable (robot radius + margin)

@@ -54,10 +54,12 @@ class OptionalFigure:
 
 
 OPTIONAL_FIGURES = (
-    OptionalFigure("sc3", "fig6cd", "Fig. 6c-d: coverage failure of robot 4 (Sc. 3)"),
-    OptionalFigure("sc4", "fig8", "Fig. 8: obstacle appearing at k = 1300 (Sc. 4)"),
-    OptionalFigure("sc5", "fig9de", "Fig. 9d-e: sequential coverage of a large spill (Sc. 5)"),
+    OptionalFigure("sc3", "fig9de", "Figs. 9d-e: coverage failure of robot 4 (Sc. 3)"),
+    OptionalFigure("sc4", "fig6cd", "Figs. 6c-d: obstacle appearing at k = 1300 (Sc. 4)"),
+    OptionalFigure("sc5", "fig8", "Fig. 8: sequential coverage of a large spill (Sc. 5)"),
 )
+#: Fig. 9e compares Sc. 3 with the same run without the failure
+SC3_REFERENCE = Case("sc3-without-failure", "sc3", (("faults", ()),))
 #: summary values listed for each later scenario, those present in its summary
 EXTRA_SUMMARY_KEYS = (
     "k_stop",
@@ -258,6 +260,8 @@ def reproduce(
     extra_keys = available_extras() if extras else []
     extra_cases = {key: Case(key, key) for key in extra_keys}
     specs += [RunSpec(extra_cases[k], "cbf", first, max_iterations, True, snap) for k in extra_keys]
+    if "sc3" in extra_keys:
+        specs.append(RunSpec(SC3_REFERENCE, "cbf", first, max_iterations, True, snap))
     figure_steps = 4 + 1 + len(extra_keys) + 1 + sum(k in EXTRA_ANIMATIONS for k in extra_keys)
 
     with staged_folder(out, force) as tmp:
@@ -312,7 +316,11 @@ def reproduce(
                     bar.update(1)
                     continue
                 result = outcomes[f"{opt.preset}-cbf-s{first}"].result
-                figure(fn(result), f"{opt.function}.png", opt.title)
+                if opt.preset == "sc3":
+                    reference = outcomes[f"{SC3_REFERENCE.label}-cbf-s{first}"].result
+                    figure(fn(result, reference), f"{opt.function}.png", opt.title)
+                else:
+                    figure(fn(result), f"{opt.function}.png", opt.title)
 
             anims = tmp / "animations"
             anims.mkdir()

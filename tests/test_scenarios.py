@@ -90,8 +90,10 @@ def test_sc5_sequential_coverage_keeps_connectivity_and_cleans_99_percent(sc5):
     # connectivity invariant: at every step every planet is within r_comm of the pivot
     assert (sc5.series["max_pivot_distance"] <= s["r_comm"]).all()
     assert s["too_close_steps"] == 0 and s["out_of_bounds_steps"] == 0
+    # a round per packing, plus revisits of packings with spill left (each at most once more)
     rounds = [e for e in sc5.events if e["kind"] == "round"]
-    assert len(rounds) == s["tiles"] - 1
+    assert len(rounds) == s["rounds"] - 1
+    assert s["tiles"] <= s["rounds"] <= 2 * s["tiles"]
 
 
 def test_sc5_figure(sc5, tmp_path):
