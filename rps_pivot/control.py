@@ -205,8 +205,9 @@ def perceive(
 
     vx, vy = batch.vision_x, batch.vision_y
     has_vision = vx.shape[1] > 0
-    rel_x = vx - pivot[:, :1]
-    rel_y = vy - pivot[:, 1:]
+    p32 = pivot.astype(vx.dtype)
+    rel_x = vx - p32[:, :1]
+    rel_y = vy - p32[:, 1:]
     r2 = rel_x * rel_x + rel_y * rel_y
     if circle:
         in_packing = r2 <= radius**2
@@ -222,7 +223,8 @@ def perceive(
     boundary_seen = spill_seen & (np.count_nonzero(in_packing, axis=1) > count)
     in_spill = batch.spill_here & (rho <= r_here)
 
-    along = vx * e_t[:, :1] + vy * e_t[:, 1:]
+    t32 = e_t.astype(vx.dtype)
+    along = vx * t32[:, :1] + vy * t32[:, 1:]
     # Two bands ahead: the near one measures the edge; the far one (up to edge_lookahead) lets
     # a robot see an outward step coming and climb to it before it gets there (inward steps
     # are taken only once reached).

@@ -263,8 +263,11 @@ class ObservationBuilder:
         cy = y_min + (row0 + 0.5) * resolution - y
         ox, oy = offsets[None, :, 1] * resolution, offsets[None, :, 0] * resolution
         c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-        body_x = (c[:, 0] * cx + s[:, 0] * cy)[:, None] + c * ox + s * oy
-        body_y = (c[:, 0] * cy - s[:, 0] * cx)[:, None] + c * oy - s * ox
+        # float32: the samples are 2 cm apart, and half the bytes make the team's pass faster
+        c32, s32 = c.astype(np.float32), s.astype(np.float32)
+        ox32, oy32 = ox.astype(np.float32), oy.astype(np.float32)
+        body_x = (c[:, 0] * cx + s[:, 0] * cy).astype(np.float32)[:, None] + c32 * ox32 + s32 * oy32
+        body_y = (c[:, 0] * cy - s[:, 0] * cx).astype(np.float32)[:, None] + c32 * oy32 - s32 * ox32
 
         inside_here = (row0 >= 0) & (row0 < ny) & (col0 >= 0) & (col0 < nx)
         here = flat_spill[np.clip(row0, 0, ny - 1) * nx + np.clip(col0, 0, nx - 1)] & inside_here
