@@ -36,6 +36,7 @@ import scipy.sparse as sp
 
 from ._deprecation import warn_once
 from .misc import as_matrix
+from .misc import check_positive as _positive
 
 # Bounds are clipped to +-10 for conditioning: a unit-norm row can reach at most sqrt(2) when
 # every robot's scaled speed is at most 1 (the octagon's circumradius), so this changes nothing.
@@ -407,16 +408,6 @@ class UnicycleBarrierCertificate:
         dxi = np.vstack([c * dxu[0] - ell * s * dxu[1], s * dxu[0] + ell * c * dxu[1]])
         safe = self.si._solve(points, dxi, obs)
         return np.vstack([c * safe[0] + s * safe[1], (-s * safe[0] + c * safe[1]) / ell])
-
-
-def _positive(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a positive number, got {value!r}") from exc
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return v
 
 
 def _boundary(points: Any) -> np.ndarray:

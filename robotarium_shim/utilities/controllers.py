@@ -3,25 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 import numpy as np
 
 from ._deprecation import warn_once
 from .misc import as_matrix, wrap_angle
+from .misc import check_positive as _pos
 from .transformations import create_si_to_uni_dynamics, create_si_to_uni_mapping
 
 Controller = Callable[[np.ndarray, np.ndarray], np.ndarray]
-
-
-def _pos(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a positive number, got {value!r}") from exc
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return v
 
 
 def _clip_norm(v: np.ndarray, limit: float) -> np.ndarray:

@@ -73,7 +73,8 @@ def _check_count(name: str, n: Any, minimum: int = 0) -> int:
     return int(n)
 
 
-def _check_positive(name: str, value: Any) -> float:
+def check_positive(name: str, value: Any) -> float:
+    """``value`` as a float, or ``ValueError`` naming it unless it is finite and > 0."""
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:
@@ -103,8 +104,8 @@ def generate_initial_poses(
         3xN poses.
     """
     N = _check_count("N", N)
-    width = _check_positive("width", width)
-    height = _check_positive("height", height)
+    width = check_positive("width", width)
+    height = check_positive("height", height)
     slots = 2 * _CHARGER_COLUMNS
     if N > slots:
         raise ValueError(f"N must be at most {slots} (charger slots), got {N}")
@@ -145,9 +146,9 @@ def generate_random_positions(
     ``width`` x ``height`` box.
     """
     N = _check_count("N", N)
-    spacing = _check_positive("spacing", spacing)
-    width = _check_positive("width", width)
-    height = _check_positive("height", height)
+    spacing = check_positive("spacing", spacing)
+    width = check_positive("width", width)
+    height = check_positive("height", height)
     return _grid_positions(N, spacing, width, height, resolve_rng(rng))
 
 
@@ -156,9 +157,9 @@ def generate_random_poses(
 ) -> np.ndarray:
     """N poses (3xN): positions as :func:`generate_random_positions`, headings uniform."""
     N = _check_count("N", N)
-    spacing = _check_positive("spacing", spacing)
-    width = _check_positive("width", width)
-    height = _check_positive("height", height)
+    spacing = check_positive("spacing", spacing)
+    width = check_positive("width", width)
+    height = check_positive("height", height)
     gen = resolve_rng(rng)
     xy = _grid_positions(N, spacing, width, height, gen)
     theta = gen.uniform(-np.pi, np.pi, size=N)
@@ -169,8 +170,8 @@ def create_at_pose(
     position_error: float = 0.05, rotation_error: float = 0.2
 ) -> Callable[[np.ndarray, np.ndarray], tuple[bool, np.ndarray]]:
     """Return ``f(states, poses) -> (all_done, mask)`` checking 3xN states against 3xN poses."""
-    position_error = _check_positive("position_error", position_error)
-    rotation_error = _check_positive("rotation_error", rotation_error)
+    position_error = check_positive("position_error", position_error)
+    rotation_error = check_positive("rotation_error", rotation_error)
 
     def at_pose_check(states: np.ndarray, poses: np.ndarray) -> tuple[bool, np.ndarray]:
         s = as_matrix("states", states, 3)
@@ -187,7 +188,7 @@ def create_at_position(
     position_error: float = 0.05,
 ) -> Callable[[np.ndarray, np.ndarray], tuple[bool, np.ndarray]]:
     """Return ``f(states, points) -> (all_done, mask)`` for 2xN or 3xN states and 2xN points."""
-    position_error = _check_positive("position_error", position_error)
+    position_error = check_positive("position_error", position_error)
 
     def at_position_check(states: np.ndarray, points: np.ndarray) -> tuple[bool, np.ndarray]:
         s = as_matrix("states", states, (2, 3))
@@ -230,7 +231,7 @@ def determine_font_size(robotarium_instance: Any, font_height_meters: float) -> 
     Uses the instance's axes (``_axes_handle``, or v1 ``axes``) and figure (``_fig`` or
     ``figure``) to convert metres to pixels to points.
     """
-    height = _check_positive("font_height_meters", font_height_meters)
+    height = check_positive("font_height_meters", font_height_meters)
     ax = getattr(robotarium_instance, "_axes_handle", None) or getattr(
         robotarium_instance, "axes", None
     )

@@ -8,16 +8,7 @@ from typing import Any
 import numpy as np
 
 from .misc import as_matrix
-
-
-def _gain(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a positive number, got {value!r}") from exc
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return v
+from .misc import check_positive as _gain
 
 
 def _check_pair(dx: Any, states: Any, dx_name: str) -> tuple[np.ndarray, np.ndarray]:
