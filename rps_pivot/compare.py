@@ -598,6 +598,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rps-pivot compare-safety``."""
     parser.add_argument("--seeds", type=positive_int, default=10, metavar="K", help="seeds 0..K-1")
     parser.add_argument("--out", default="runs/compare-safety", metavar="DIR", help="output folder")
+    add_run_options(parser)
+
+
+def add_run_options(parser: argparse.ArgumentParser) -> None:
+    """The options ``compare-safety`` and ``reproduce`` share: workers, quick, force, quiet."""
     parser.add_argument(
         "--jobs", type=positive_int, default=None, metavar="N", help="worker processes (all cores)"
     )

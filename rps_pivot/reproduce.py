@@ -453,14 +453,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="K",
         help=f"seeds 0..K-1 (default {DEFAULT_SEEDS})",
     )
-    parser.add_argument(
-        "--jobs", type=positive_int, default=None, metavar="N", help="worker processes (all cores)"
-    )
-    parser.add_argument(
-        "--quick", action="store_true", help=f"1 seed, {QUICK_ITERATIONS} iterations (smoke test)"
-    )
-    parser.add_argument("--force", action="store_true", help="replace an existing output folder")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    compare.add_run_options(parser)
 
 
 def run(args: argparse.Namespace) -> int:
