@@ -271,6 +271,7 @@ class CoverageMission:
         tile, a0_tile, herding = 0, self.a0, False
         plan = list(range(len(self.packings)))  # packings in the order of the rounds
         best_area, progress_k = self.a0, 0
+        repeats = 0  # new rounds in a single packing that stalled above 1%
         k_stop_tiles: list[int | None] = [None]
         k_stop = k_converge = None
         qp_time = 0.0
@@ -324,6 +325,15 @@ class CoverageMission:
                 finished = k_stop_tiles[tile] is not None or (
                     cfg.tiling != "single" and (self._team_finished() or stalled)
                 )
+                if not finished and cfg.tiling == "single" and stalled and repeats < MAX_REPEATS:
+                    # The spill has stopped shrinking above 1% (a residue out of everyone's
+                    # sight, e.g. a corner that was cut): the operator starts a new round.
+                    repeats += 1
+                    best_area, progress_k = area, k
+                    for ctrl in self.controllers:
+                        if ctrl.mode != Mode.STOPPED:
+                            ctrl.reset()
+                    rec.event(k, "round", tile=tile, area=area, repeat=repeats)
                 if finished and self._all_gathered(x):
                     rec.event(k, "tile_done", tile=tile)
                     covered = 1.0 - self.world.total_remaining_area() / self.spill_area0
@@ -569,10 +579,13 @@ class CoverageMission:
         return RunResult(to_mapping(cfg), summary, series, list(rec.events), dict(rec.snapshots))
 
 
+#: a single packing stalled above 1% gets at most this many new rounds
+MAX_REPEATS = 2
 #: after the last packing, one with more spill left than this share of its area gets a new round
 REVISIT_FRACTION = 0.002
-#: sequential coverage leaves a packing whose spill has not shrunk by STALL_PROGRESS of its
-#: initial area for STALL_ITERATIONS iterations (with the team gathered)
+#: a packing whose spill has not shrunk by STALL_PROGRESS of its initial area for
+#: STALL_ITERATIONS iterations has stalled: sequential coverage moves on (with the team
+#: gathered), a single packing gets a new round
 STALL_ITERATIONS = 600
 STALL_PROGRESS = 0.001
 #: a distance-sensor hit this close to a robot centre is that robot (its disc has radius 0.055)

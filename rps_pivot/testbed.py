@@ -44,13 +44,14 @@ TESTBED_PRESETS: dict[str, dict[str, Any]] = {
         "spill": "packing",
         "faults": (Fault("coverage", 3, 500, 1500),),
     },
-    # Sc. 4: a wall segment appears inside the packing at k = 1300
+    # Sc. 4: a wall segment appears inside the packing at k = 1300 (across the radial
+    # direction, as in the paper-arena preset, scaled to the 0.8 m packing)
     "sc4": {
         **_BASE,
         "n_robots": 4,
         "shape": "circle",
         "spill": "packing",
-        "obstacles": (ObstacleEvent(1300, (((0.30, -0.45), (0.30, -0.15)),)),),
+        "obstacles": (ObstacleEvent(1300, (((0.20, -0.36), (0.40, -0.16)),)),),
     },
     # Sc. 5: a spill stretched along the arena, covered in hexagonally packed circles
     "sc5": {
