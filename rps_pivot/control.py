@@ -552,7 +552,7 @@ class PivotController:
     The pivot is placed by its operator, so unlike the planets it is given its own global pose.
     """
 
-    def __init__(self, gain: float = 1.0, speed_limit: float = 0.1, tolerance: float = 0.01):
+    def __init__(self, gain: float = 1.0, speed_limit: float = 0.1, tolerance: float = 0.002):
         self.gain = gain
         self.speed_limit = speed_limit
         self.tolerance = tolerance
