@@ -1159,8 +1159,11 @@ class ObservationBuilder:
         cy = y_min + (row0 + 0.5) * resolution - y
         ox, oy = offsets[None, :, 1] * resolution, offsets[None, :, 0] * resolution
         c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-        body_x = (c[:, 0] * cx + s[:, 0] * cy)[:, None] + c * ox + s * oy
-        body_y = (c[:, 0] * cy - s[:, 0] * cx)[:, None] + c * oy - s * ox
+        # float32: the samples are 2 cm apart, and half the bytes make the team's pass faster
+        c32, s32 = c.astype(np.float32), s.astype(np.float32)
+        ox32, oy32 = ox.astype(np.float32), oy.astype(np.float32)
+        body_x = (c[:, 0] * cx + s[:, 0] * cy).astype(np.float32)[:, None] + c32 * ox32 + s32 * oy32
+        body_y = (c[:, 0] * cy - s[:, 0] * cx).astype(np.float32)[:, None] + c32 * oy32 - s32 * ox32
 
         inside_here = (row0 >= 0) & (row0 < ny) & (col0 >= 0) & (col0 < nx)
         here = flat_spill[np.clip(row0, 0, ny - 1) * nx + np.clip(col0, 0, nx - 1)] & inside_here
@@ -2016,8 +2019,9 @@ def perceive(
 
     vx, vy = batch.vision_x, batch.vision_y
     has_vision = vx.shape[1] > 0
-    rel_x = vx - pivot[:, :1]
-    rel_y = vy - pivot[:, 1:]
+    p32 = pivot.astype(vx.dtype)
+    rel_x = vx - p32[:, :1]
+    rel_y = vy - p32[:, 1:]
     r2 = rel_x * rel_x + rel_y * rel_y
     if circle:
         in_packing = r2 <= radius**2
@@ -2033,7 +2037,8 @@ def perceive(
     boundary_seen = spill_seen & (np.count_nonzero(in_packing, axis=1) > count)
     in_spill = batch.spill_here & (rho <= r_here)
 
-    along = vx * e_t[:, :1] + vy * e_t[:, 1:]
+    t32 = e_t.astype(vx.dtype)
+    along = vx * t32[:, :1] + vy * t32[:, 1:]
     # Two bands ahead: the near one measures the edge; the far one (up to edge_lookahead) lets
     # a robot see an outward step coming and climb to it before it gets there (inward steps
     # are taken only once reached).
@@ -2361,7 +2366,7 @@ class PivotController:
     The pivot is placed by its operator, so unlike the planets it is given its own global pose.
     """
 
-    def __init__(self, gain: float = 1.0, speed_limit: float = 0.1, tolerance: float = 0.01):
+    def __init__(self, gain: float = 1.0, speed_limit: float = 0.1, tolerance: float = 0.002):
         self.gain = gain
         self.speed_limit = speed_limit
         self.tolerance = tolerance
@@ -2617,6 +2622,9 @@ class CoverageMission:
         signals = np.full(n, Mode.DEPLOY, dtype=np.int64)
         signals[PIVOT] = PIVOT_SIGNAL
         tile, a0_tile, herding = 0, self.a0, False
+        plan = list(range(len(self.packings)))  # packings in the order of the rounds
+        best_area, progress_k = self.a0, 0
+        repeats = 0  # new rounds in a single packing that stalled above 1%
         k_stop_tiles: list[int | None] = [None]
         k_stop = k_converge = None
         qp_time = 0.0
@@ -2662,13 +2670,33 @@ class CoverageMission:
                 # A packing is done at its stop condition (A <= 1% of A(0)) with every planet
                 # gathered; in sequential coverage also when the planets end Algorithm 1 on their
                 # own (no spill in sight, all gathered at the pivot) with specks left behind.
+                # The operator also moves on from a packing whose spill has stopped shrinking
+                # (specks the team keeps returning to): sequential coverage only.
+                if area < best_area - STALL_PROGRESS * a0_tile:
+                    best_area, progress_k = area, k
+                stalled = k - progress_k > STALL_ITERATIONS
                 finished = k_stop_tiles[tile] is not None or (
-                    cfg.tiling != "single" and self._team_finished()
+                    cfg.tiling != "single" and (self._team_finished() or stalled)
                 )
+                if not finished and cfg.tiling == "single" and stalled and repeats < MAX_REPEATS:
+                    # The spill has stopped shrinking above 1% (a residue out of everyone's
+                    # sight, e.g. a corner that was cut): the operator starts a new round.
+                    repeats += 1
+                    best_area, progress_k = area, k
+                    for ctrl in self.controllers:
+                        if ctrl.mode != Mode.STOPPED:
+                            ctrl.reset()
+                    rec.event(k, "round", tile=tile, area=area, repeat=repeats)
                 if finished and self._all_gathered(x):
                     rec.event(k, "tile_done", tile=tile)
                     covered = 1.0 - self.world.total_remaining_area() / self.spill_area0
-                    if tile + 1 >= len(self.packings) or (
+                    if tile + 1 >= len(plan) and cfg.tiling != "single":
+                        # every packing visited but the target not met: a new round in the
+                        # packing with the most spill left (each revisited at most once)
+                        again = self._revisit(plan)
+                        if again is not None and covered < cfg.coverage_target:
+                            plan.append(again)
+                    if tile + 1 >= len(plan) or (
                         cfg.tiling != "single" and covered >= cfg.coverage_target
                     ):
                         k_converge = k
@@ -2678,15 +2706,16 @@ class CoverageMission:
                         break
                     tile += 1
                     herding = True
-                    station = np.array(self.packings[tile].center, float)
+                    station = np.array(self.packings[plan[tile]].center, float)
                     for ctrl in self.controllers:
                         ctrl.herd()
                     rec.event(k, "herd", tile=tile, to=list(station))
             elif self._all_gathered(x) and _dist(x[:2, PIVOT], station) <= self.pivot.tolerance:
                 herding = False
-                self.packing = self.packings[tile]
+                self.packing = self.packings[plan[tile]]
                 self.world.set_packing(self.packing)
                 a0_tile = max(self.world.remaining_area(), 1e-12)
+                best_area, progress_k = a0_tile, k
                 k_stop_tiles.append(None)
                 for ctrl in self.controllers:
                     if ctrl.mode != Mode.STOPPED:
@@ -2770,7 +2799,8 @@ class CoverageMission:
             "k_stop_tiles": k_stop_tiles,
             "tiles": len(self.packings),
             "tile_centers": [list(t.center) for t in self.packings],
-            "tiles_covered": tile + 1 if k_converge is not None else tile,
+            "tiles_covered": len(set(plan[: tile + 1] if k_converge is not None else plan[:tile])),
+            "rounds": tile + 1,
             "covered_fraction": 1.0 - self.world.total_remaining_area() / self.spill_area0,
             "r_comm": self.r_comm,
             "max_pivot_distance": float(comm[: k + 1].max()),
@@ -2818,6 +2848,19 @@ class CoverageMission:
     def _reachable_a0(self) -> float:
         w = self.world
         return float(np.count_nonzero(w.initial_spill & w.in_packing)) * w.cell_area
+
+    def _revisit(self, plan: list[int]) -> int | None:
+        """The packing with the most spill left, among those not yet visited twice."""
+        w = self.world
+        gx, gy = np.meshgrid(w.xs, w.ys)
+        best, best_area = None, 0.0
+        for i, tile in enumerate(self.packings):
+            if plan.count(i) > 1:
+                continue
+            left = np.count_nonzero(w.spill & tile.contains(gx, gy)) * w.cell_area
+            if left > max(best_area, REVISIT_FRACTION * tile.area):
+                best, best_area = i, left
+        return best
 
     def _team_finished(self) -> bool:
         live = [c for c in self.controllers if c.mode != Mode.STOPPED]
@@ -2889,6 +2932,15 @@ class CoverageMission:
         return RunResult(to_mapping(cfg), summary, series, list(rec.events), dict(rec.snapshots))
 
 
+#: a single packing stalled above 1% gets at most this many new rounds
+MAX_REPEATS = 2
+#: after the last packing, one with more spill left than this share of its area gets a new round
+REVISIT_FRACTION = 0.002
+#: a packing whose spill has not shrunk by STALL_PROGRESS of its initial area for
+#: STALL_ITERATIONS iterations has stalled: sequential coverage moves on (with the team
+#: gathered), a single packing gets a new round
+STALL_ITERATIONS = 600
+STALL_PROGRESS = 0.001
 #: a distance-sensor hit this close to a robot centre is that robot (its disc has radius 0.055)
 ROBOT_HIT_RADIUS = 0.09
 #: cells nearer than this to an obstacle segment count as unreachable (robot radius + margin)
