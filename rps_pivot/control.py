@@ -93,10 +93,6 @@ def saturate(u: np.ndarray, limit: float) -> np.ndarray:
     return u * (limit / norm) if norm > limit else u
 
 
-def _rot90(v: np.ndarray) -> np.ndarray:
-    return np.array([-v[1], v[0]])
-
-
 # ---------------------------------------------------------------------------------------------
 # Perception: the same per-robot arithmetic, done for a stack of observations at once
 

@@ -143,12 +143,6 @@ class Recorder:
         )
 
 
-def first_stop(area: np.ndarray, a0: float, fraction: float = STOP_FRACTION) -> int | None:
-    """First index with ``area <= fraction * a0`` (``None`` if never)."""
-    hit = np.flatnonzero(area <= fraction * a0)
-    return int(hit[0]) if hit.size else None
-
-
 @dataclass
 class RunResult:
     """What a simulation returns: its config, a summary, time series, events and snapshots.

@@ -24,7 +24,7 @@ from shapely import affinity
 from . import geometry
 from .config import ScenarioConfig, to_mapping
 from .control import CLEANING_MODES, Mode, PivotController, PlanetController, step_team
-from .metrics import Recorder, RunResult
+from .metrics import STOP_FRACTION, Recorder, RunResult
 from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBuilder
 from .world import SpillWorld
 
@@ -308,7 +308,7 @@ class CoverageMission:
 
             # -- phase logic: cover a packing, then (sequential coverage) herd to the next
             if not herding:
-                if k_stop_tiles[tile] is None and area <= 0.01 * a0_tile:
+                if k_stop_tiles[tile] is None and area <= STOP_FRACTION * a0_tile:
                     k_stop_tiles[tile] = k
                     rec.event(k, "k_stop", tile=tile, area=area)
                     rec.snapshot(k, self.world.spill)

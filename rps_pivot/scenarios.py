@@ -76,11 +76,16 @@ def scenario_config(name: str, **overrides: Any) -> ScenarioConfig:
     """The :class:`ScenarioConfig` of scenario ``name`` with ``overrides`` applied."""
     if name not in PRESETS:
         raise ValueError(f"unknown scenario {name!r}; expected one of {sorted(PRESETS)}")
+    check_options(overrides)
+    return ScenarioConfig(**{**PRESETS[name], **overrides})
+
+
+def check_options(overrides: dict[str, Any]) -> None:
+    """Raise ``ValueError`` naming any override that is not a :class:`ScenarioConfig` field."""
     fields = {f.name for f in dataclasses.fields(ScenarioConfig)}
     unknown = sorted(set(overrides) - fields)
     if unknown:
         raise ValueError(f"unknown scenario option(s) {unknown}; expected some of {sorted(fields)}")
-    return ScenarioConfig(**{**PRESETS[name], **overrides})
 
 
 def run_local(

@@ -11,7 +11,6 @@ whose run time stays well under the testbed's 900 s. Scenarios 3 and 4 use the
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 from .config import Fault, ObstacleEvent, ScenarioConfig
@@ -74,15 +73,12 @@ def testbed_config(name: str, **overrides: Any) -> ScenarioConfig:
     Scenarios in :data:`rps_pivot.scenarios.PRESETS` but not in :data:`TESTBED_PRESETS` (e.g.
     ones added later) get the testbed arena, radius and iteration cap over their own preset.
     """
-    from .scenarios import PRESETS
+    from .scenarios import PRESETS, check_options
 
     names = sorted(set(TESTBED_PRESETS) | set(PRESETS))
     if name not in names:
         raise ValueError(f"unknown scenario {name!r}; expected one of {names}")
-    fields = {f.name for f in dataclasses.fields(ScenarioConfig)}
-    unknown = sorted(set(overrides) - fields)
-    if unknown:
-        raise ValueError(f"unknown scenario option(s) {unknown}; expected some of {sorted(fields)}")
+    check_options(overrides)
     data = {**PRESETS.get(name, {}), **_BASE, **TESTBED_PRESETS.get(name, {}), **overrides}
     config = ScenarioConfig(**data)
     if config.arena != "testbed":
