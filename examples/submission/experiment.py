@@ -1337,12 +1337,6 @@ class Recorder:
         )
 
 
-def first_stop(area: np.ndarray, a0: float, fraction: float = STOP_FRACTION) -> int | None:
-    """First index with ``area <= fraction * a0`` (``None`` if never)."""
-    hit = np.flatnonzero(area <= fraction * a0)
-    return int(hit[0]) if hit.size else None
-
-
 @dataclass
 class RunResult:
     """What a simulation returns: its config, a summary, time series, events and snapshots.
@@ -1905,10 +1899,6 @@ def saturate(u: np.ndarray, limit: float) -> np.ndarray:
     """Scale ``u`` down to norm ``limit`` if it is longer."""
     norm = math.hypot(u[0], u[1])
     return u * (limit / norm) if norm > limit else u
-
-
-def _rot90(v: np.ndarray) -> np.ndarray:
-    return np.array([-v[1], v[0]])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -2661,7 +2651,7 @@ class CoverageMission:
 
             # -- phase logic: cover a packing, then (sequential coverage) herd to the next
             if not herding:
-                if k_stop_tiles[tile] is None and area <= 0.01 * a0_tile:
+                if k_stop_tiles[tile] is None and area <= STOP_FRACTION * a0_tile:
                     k_stop_tiles[tile] = k
                     rec.event(k, "k_stop", tile=tile, area=area)
                     rec.snapshot(k, self.world.spill)
