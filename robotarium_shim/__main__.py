@@ -17,6 +17,7 @@ use osqp for its barrier certificates (it stands in for the testbed's cvxopt-bas
 
 from __future__ import annotations
 
+import ast
 import builtins
 import contextlib
 import importlib.abc
@@ -30,6 +31,36 @@ USAGE = (
     "usage: python -m robotarium_shim SCRIPT.py [--arena testbed|paper] [--fast] "
     "[--no-figure] [--seed S] [--strict] [--report FILE.json] [script args...]"
 )
+
+HELP = f"""{USAGE}
+
+Run an unmodified Robotarium testbed script (one that does `import rps.robotarium ...`) on the
+local simulator robotarium_shim.
+
+positional arguments:
+  SCRIPT.py           the script to run (a non-empty Python file)
+  script args...      passed to the script as sys.argv[1:]: everything after the runner's
+                      own options, or after --
+
+options:
+  -h, --help          show this help and exit
+  --arena NAME        arena profile: testbed (3.2 m x 2 m, the default) or paper (3 m x 3 m)
+                      (also RPS_SHIM_ARENA)
+  --fast              do not wait: without it a Robotarium made with sim_in_real_time=True
+                      (the testbed default) takes 0.033 s of wall time per step, as on the
+                      testbed (also RPS_SHIM_FAST=1)
+  --no-figure         no figure window, whatever the script's show_figure says (drawing goes
+                      to the headless Agg backend)
+  --seed S            seed (integer >= 0) of the simulated sensor noise and start poses
+                      (also RPS_SHIM_SEED; default 0)
+  --strict            run as the testbed would: the rps API v1 names are absent and packages
+                      the testbed lacks (osqp, cvxpy, tqdm, dask, rps_pivot, ...) cannot be
+                      imported
+  --report FILE.json  r.debug() also writes its report to FILE.json (the folder must exist)
+
+exit status: 0 when the script ran, 1 when its last r.debug() verdict is "will NOT run",
+2 for bad runner arguments or a script that is missing, empty or not Python.
+"""
 
 #: top-level packages a testbed script cannot import (the testbed has numpy, scipy,
 #: matplotlib, cvxopt, shapely, networkx, scikit-learn, joblib, opencv, torch and ``rps``)
@@ -182,7 +213,7 @@ def parse_args(argv: Sequence[str]) -> RunnerArgs:
                 raise UsageError("--report needs a value")
             if not value:
                 raise UsageError("--report needs a file name")
-            overrides["report_path"] = os.path.abspath(value)
+            overrides["report_path"] = _writable_report(value)
         elif a == "--strict":
             overrides["strict"] = True
         elif a == "--fast":
@@ -201,10 +232,114 @@ def parse_args(argv: Sequence[str]) -> RunnerArgs:
             break
         i += 1
     if script is None:
-        raise UsageError("no script given")
-    if not os.path.isfile(script):
-        raise UsageError(f"script {script!r} does not exist")
+        raise UsageError("no script given (python -m robotarium_shim --help)")
+    check_script(script)
     return RunnerArgs(script, overrides, rest)
+
+
+def _writable_report(value: str) -> str:
+    """The absolute report path; ``UsageError`` unless a file can be written there."""
+    import tempfile
+
+    path = os.path.abspath(value)
+    folder = os.path.dirname(path)
+    if os.path.isdir(path):
+        raise UsageError(f"--report {value!r} is a folder; expected a file name")
+    if not os.path.isdir(folder):
+        raise UsageError(f"--report {value!r}: folder {folder!r} does not exist")
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".report.", suffix=".probe")
+    except OSError as exc:
+        raise UsageError(
+            f"--report {value!r}: cannot create files in {folder!r} ({exc.strerror})"
+        ) from None
+    os.close(fd)
+    os.unlink(probe)
+    return path
+
+
+def check_script(script: str) -> ast.Module:
+    """The parsed script; ``UsageError`` if it is missing, empty or not Python source."""
+    if not os.path.exists(script):
+        raise UsageError(f"script {script!r} does not exist")
+    if not os.path.isfile(script):
+        raise UsageError(f"script {script!r} is not a file")
+    try:
+        with open(script, "rb") as f:
+            source = f.read()
+    except OSError as exc:
+        raise UsageError(f"script {script!r} cannot be read ({exc.strerror})") from None
+    if not source.strip():
+        raise UsageError(f"script {script!r} is empty")
+    try:
+        return ast.parse(source, filename=script)
+    except (SyntaxError, ValueError) as exc:  # ValueError: null bytes (a binary file)
+        where = f" (line {exc.lineno})" if getattr(exc, "lineno", None) else ""
+        raise UsageError(f"script {script!r} is not Python source{where}") from None
+
+
+def declared_seconds(tree: ast.Module) -> float | None:
+    """The script's ``DECLARED_DURATION_S = <number>`` (as ``rps-pivot bundle`` writes), if any."""
+    for node in tree.body:
+        if (
+            isinstance(node, ast.Assign)
+            and any(isinstance(t, ast.Name) and t.id == "DECLARED_DURATION_S" for t in node.targets)
+            and isinstance(node.value, ast.Constant)
+            and isinstance(node.value.value, (int, float))
+        ):
+            return float(node.value.value)
+    return None
+
+
+def real_time_notice(declared: float | None) -> str:
+    """The line printed when the script's steps wait for real time."""
+    estimate = f", up to about {declared:.0f} s for this script" if declared else ""
+    return (
+        "robotarium_shim: running in real time as on the testbed (0.033 s per step"
+        f"{estimate}); pass --fast to skip the waiting"
+    )
+
+
+@contextlib.contextmanager
+def step_progress(stream, declared: float | None, every: float = 0.5) -> Iterator[None]:
+    """While the block runs, redraw one status line on ``stream``: steps and wall time.
+
+    The line is ended before ``debug()`` prints its report and when the block ends.
+    """
+    import time
+
+    from robotarium_shim.robotarium import Robotarium
+
+    step, debug = Robotarium.step, Robotarium.debug
+    t0 = time.monotonic()
+    state = {"drawn": 0.0, "steps": 0, "open": False}
+    total = f" of ~{declared:.0f} s" if declared else ""
+
+    def end_line() -> None:
+        if state["open"]:
+            stream.write("\n")
+            stream.flush()
+            state["open"] = False
+
+    def timed_step(self) -> None:
+        step(self)
+        state["steps"] += 1
+        now = time.monotonic()
+        if now - state["drawn"] >= every:
+            state["drawn"], state["open"] = now, True
+            stream.write(f"\rrobotarium_shim: step {state['steps']}, {now - t0:.0f} s{total} ")
+            stream.flush()
+
+    def reported_debug(self, *args, **kwargs):
+        end_line()
+        return debug(self, *args, **kwargs)
+
+    Robotarium.step, Robotarium.debug = timed_step, reported_debug
+    try:
+        yield
+    finally:
+        Robotarium.step, Robotarium.debug = step, debug
+        end_line()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -217,7 +352,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         current_settings()  # bad environment values fail here, before the script starts
     except UsageError as exc:
         if str(exc) == "help":
-            print(USAGE)
+            print(HELP, end="")
             return 0
         print(f"robotarium_shim: error: {exc}", file=sys.stderr)
         return 2
@@ -241,6 +376,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     token = _last_report.set(None)
     try:
         with use_settings(**parsed.overrides) as settings, contextlib.ExitStack() as stack:
+            if not settings.fast:
+                declared = declared_seconds(check_script(script))
+                print(real_time_notice(declared), file=sys.stderr, flush=True)
+                if sys.stderr.isatty():
+                    stack.enter_context(step_progress(sys.stderr, declared))
             if settings.strict:
                 # The shim's certificates use osqp: load them before user code is guarded.
                 import robotarium_shim.utilities.barrier_certificates  # noqa: F401

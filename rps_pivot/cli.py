@@ -18,19 +18,22 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import shutil
+import os
 import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .config import ARENAS, SAFETY_MODES, SHAPES, ScenarioConfig, scenario_from_mapping
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
+from .config import (
+    ARENAS,
+    SAFETY_MODES,
+    SHAPES,
+    ScenarioConfig,
+    read_toml,
+    scenario_from_mapping,
+)
+from .report import check_target, staged_folder
 
 PROG = "rps-pivot"
 
@@ -42,6 +45,11 @@ COMMANDS: dict[str, str] = {
     "verify": "rps_pivot.verify",
     "compare-safety": "rps_pivot.compare",
     "reproduce": "rps_pivot.reproduce",
+}
+
+#: command name -> check of its arguments run before the command (for modules kept as they are)
+PREFLIGHT: dict[str, Any] = {
+    "bundle": lambda args: check_writable(args.output, "output"),
 }
 
 HELP = "run one scenario on the local Robotarium shim and save its metrics and figures"
@@ -58,6 +66,19 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """Help that ends each option with its default, when it has a meaningful one."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        hidden = default is None or default is False or default == argparse.SUPPRESS
+        shown = not hidden and "default" not in text
+        if shown and (action.option_strings or action.nargs in ("?", "*")):
+            text += " (default: %(default)s)"
+        return text
+
+
 def _version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -69,7 +90,11 @@ def _version() -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with one subparser per entry of :data:`COMMANDS`."""
-    parser = _Parser(prog=PROG, description="Pivot-based collective coverage on the Robotarium.")
+    parser = _Parser(
+        prog=PROG,
+        description="Pivot-based collective coverage on the Robotarium.",
+        formatter_class=HelpFormatter,
+    )
     parser.add_argument("--version", action="version", version=f"{PROG} {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, module_name in COMMANDS.items():
@@ -77,7 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
         help_text = getattr(module, "HELP", None)
         if help_text is None and module.__doc__:
             help_text = module.__doc__.strip().splitlines()[0]
-        cmd = sub.add_parser(name, help=help_text, description=help_text)
+        cmd = sub.add_parser(
+            name, help=help_text, description=help_text, formatter_class=HelpFormatter
+        )
         module.add_arguments(cmd)
         cmd.set_defaults(_run=module.run)
     return parser
@@ -92,10 +119,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = parser.parse_args(argv)
         except SystemExit as exc:  # --help / --version
             return int(exc.code or 0)
+        preflight = PREFLIGHT.get(args.command)
+        if preflight is not None:
+            preflight(args)
         return int(args._run(args))
     except (ValueError, TypeError) as exc:
         message = " ".join(str(exc).split())
         print(f"{PROG}: error: {message}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file system refusal the command did not foresee
+        where = f": {exc.filename!r}" if exc.filename else ""
+        print(f"{PROG}: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
@@ -149,17 +183,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def _read_toml(path: str) -> dict[str, Any]:
-    try:
-        return tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise ValueError(f"config file {path!r} does not exist") from None
-    except IsADirectoryError:
-        raise ValueError(f"config file {path!r} is a directory") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"config file {path!r} is not valid TOML: {exc}") from None
-
-
 def config_from_args(args: argparse.Namespace) -> ScenarioConfig:
     """The scenario preset, then the ``--config`` file, then the explicit flags."""
     from .scenarios import PRESETS
@@ -167,7 +190,7 @@ def config_from_args(args: argparse.Namespace) -> ScenarioConfig:
     data: dict[str, Any] = dict(PRESETS[args.scenario])
     where = "scenario"
     if args.config is not None:
-        data.update(_read_toml(args.config))
+        data.update(read_toml(args.config))
         where = str(args.config)
     flags = {
         "n_robots": args.n,
@@ -188,11 +211,47 @@ def default_out(scenario: str, config: ScenarioConfig) -> Path:
     return Path("runs") / name
 
 
-def _check_target(target: Path, force: bool) -> None:
-    if target.exists() and not target.is_dir():
-        raise ValueError(f"output path {str(target)!r} exists and is not a folder")
-    if target.is_dir() and any(target.iterdir()) and not force:
-        raise ValueError(f"output folder {str(target)!r} is not empty; pass --force to replace it")
+def check_writable(path: str | Path, what: str = "output", inside: bool = False) -> Path:
+    """``path`` as a Path; ``ValueError`` naming it unless it can be written, before any work.
+
+    The entry is created in ``path``'s folder (in ``path`` itself with ``inside``), or in the
+    nearest folder above that exists (missing ones are made). That folder is probed by creating
+    and removing an empty temporary folder, so permissions, read-only and pseudo file systems
+    (``/proc``) all count, for root too.
+    """
+    path = Path(path)
+    start = path if inside else path.parent
+    place = next((p for p in (start, *start.parents) if p.exists()), Path("."))
+    if not place.is_dir():
+        raise ValueError(f"cannot write {what} {str(path)!r}: {str(place)!r} is not a folder")
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=place, prefix=".rps-pivot-probe-"))
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise ValueError(
+            f"cannot write {what} {str(path)!r}: cannot create files in {str(place)!r} ({reason})"
+        ) from None
+    return path
+
+
+def check_output_folder(target: str | Path, force: bool) -> Path:
+    """``target`` as a Path, checked before any work: a folder that can be (re)placed there.
+
+    ``ValueError`` if it is a file, a non-empty folder without ``force``, or not writable.
+    """
+    return check_writable(check_target(target, force), "output folder")
+
+
+#: what ``write_run_folder`` puts into a run folder (figures are ``*.png``)
+RUN_FILES = ("summary.json", "series.npz")
+
+
+def is_run_folder(folder: Path) -> bool:
+    """Whether ``folder`` holds exactly a previous ``rps-pivot run``'s output."""
+    entries = list(folder.iterdir()) if folder.is_dir() else []
+    names = {p.name for p in entries}
+    ours = all(p.is_file() and (p.name in RUN_FILES or p.suffix == ".png") for p in entries)
+    return ours and "summary.json" in names
 
 
 def write_run_folder(result, target: Path, plots: bool = True, force: bool = False) -> list[Path]:
@@ -205,29 +264,20 @@ def write_run_folder(result, target: Path, plots: bool = True, force: bool = Fal
     from .plotting import save_run_figures
 
     target = Path(target)
-    _check_target(target, force)
-    parent = target.parent
-    made = [p for p in (parent, *parent.parents) if not p.exists()]
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{target.name}.tmp-"))
-    try:
-        tmp.chmod(0o755)  # mkdtemp makes it private; the result is an ordinary folder
+    with staged_folder(target, force) as tmp:
         result.save(tmp)
-        files = [tmp / "summary.json", tmp / "series.npz"]
+        files = [tmp / name for name in RUN_FILES]
         if plots:
             files += save_run_figures(result, tmp)
-        if target.exists():
-            shutil.rmtree(target)
-        tmp.rename(target)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        for p in made:  # parents this call created, innermost first
-            try:
-                p.rmdir()
-            except OSError:
-                break
-        raise
     return [target / f.name for f in files]
+
+
+def show_progress(quiet: bool) -> bool:
+    """Whether a command draws its progress bar: not ``--quiet`` and stderr is a terminal.
+
+    Bars redrawn with carriage returns would fill a log file or a pipe with lines.
+    """
+    return not quiet and sys.stderr.isatty()
 
 
 def summary_line(result) -> str:
@@ -249,16 +299,19 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--snapshot-every must be >= 0, got {args.snapshot_every}")
     config = config_from_args(args)
     target = Path(args.out) if args.out is not None else default_out(args.scenario, config)
-    _check_target(target, args.force)
-    quiet = args.quiet or not sys.stderr.isatty()
-    with tqdm(total=config.max_iterations, file=sys.stderr, disable=quiet, unit="it") as bar:
+    # the default folder of a run is replaced by the same run again; an explicit --out is not
+    replaces = target.is_dir() and any(target.iterdir())
+    force = args.force or (args.out is None and is_run_folder(target))
+    check_output_folder(target, force)
+    progress = show_progress(args.quiet)
+    with tqdm(total=config.max_iterations, file=sys.stderr, disable=not progress, unit="it") as bar:
         result = run_local(
             config,
             show_figure=args.figure,
             snapshot_every=args.snapshot_every,
             progress=lambda _k: bar.update(1),
         )
-    files = write_run_folder(result, target, plots=not args.no_plots, force=args.force)
+    files = write_run_folder(result, target, plots=not args.no_plots, force=force)
     metrics = [str(f) for f in files if f.suffix in (".json", ".npz")]
     figures = [str(f) for f in files if f.suffix == ".png"]
     print(f"metrics: {', '.join(metrics)}")
@@ -267,6 +320,8 @@ def run(args: argparse.Namespace) -> int:
         f"{args.scenario} {config.shape} N={config.n_robots} {config.safety} "
         f"seed={config.seed}: {summary_line(result)}"
     )
+    if replaces:
+        print(f"replaced the previous run in {target}")
     return 0
 
 

@@ -615,6 +615,9 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``rps-pivot compare-safety``: 0 on success, 1 if a run failed."""
+    from .cli import check_output_folder, show_progress
+
+    check_output_folder(args.out, args.force)
     seeds = [0] if args.quick else list(range(args.seeds))
     try:
         paths = compare_safety(
@@ -623,7 +626,7 @@ def run(args: argparse.Namespace) -> int:
             jobs=args.jobs or default_jobs(),
             max_iterations=QUICK_ITERATIONS if args.quick else None,
             force=args.force,
-            progress=not args.quiet,
+            progress=show_progress(args.quiet),
         )
     except RunFailure as exc:
         for rid, error in exc.errors.items():

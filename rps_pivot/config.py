@@ -399,32 +399,59 @@ class ScenarioConfig:
 # TOML / mapping loading
 
 
-def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
-    """Build dataclass ``cls`` from ``data``; unknown keys raise ``ValueError``."""
+def _build(cls: type, data: Any, where: str) -> Any:
+    """Build dataclass ``cls`` from ``data``; unknown keys raise ``ValueError``.
+
+    ``data`` is a table (mapping) or already an instance of ``cls`` (kept as it is), so the
+    presets' :class:`Fault` / :class:`ObstacleEvent` objects and their tables from TOML or
+    :func:`to_mapping` load alike.
+    """
+    if isinstance(data, cls):
+        return data
     if not isinstance(data, Mapping):
-        raise ValueError(f"{where} must be a table, got {type(data).__name__}")
+        raise ValueError(f"{where} must be a table, got {type(data).__name__} {data!r}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise ValueError(f"unknown key(s) {unknown} in {where}; expected some of {sorted(fields)}")
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
+        at = f"{where}.{key}"
         if cls is ScenarioConfig and key == "controller":
-            value = _build(ControllerParams, value, f"{where}.controller")
+            value = _build(ControllerParams, value, at)
         elif cls is ScenarioConfig and key == "faults":
-            value = tuple(_build(Fault, f, f"{where}.faults[{i}]") for i, f in enumerate(value))
+            value = tuple(_build(Fault, f, f"{at}[{i}]") for i, f in enumerate(_items(value, at)))
         elif cls is ScenarioConfig and key == "obstacles":
-            value = tuple(
-                _build(ObstacleEvent, o, f"{where}.obstacles[{i}]") for i, o in enumerate(value)
-            )
+            items = _items(value, at)
+            value = tuple(_build(ObstacleEvent, o, f"{at}[{i}]") for i, o in enumerate(items))
         elif cls is ObstacleEvent and key == "segments":
-            value = tuple(tuple(tuple(float(c) for c in p) for p in seg) for seg in value)
+            value = tuple(_points(seg, f"{at}[{i}]") for i, seg in enumerate(_items(value, at)))
         elif cls is ScenarioConfig and key == "spill_coords":
-            value = tuple(tuple(float(c) for c in p) for p in value)
+            value = _points(value, at)
         elif cls is ScenarioConfig and key == "spill_center":
-            value = tuple(float(c) for c in value)
+            value = _numbers(value, at)
         kwargs[key] = value
     return cls(**kwargs)
+
+
+def _items(value: Any, where: str) -> tuple[Any, ...]:
+    """``value`` as a tuple of items; ``ValueError`` unless it is a list or tuple."""
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"{where} must be a list, got {type(value).__name__} {value!r}")
+    return tuple(value)
+
+
+def _numbers(value: Any, where: str) -> tuple[float, ...]:
+    """``value`` as a tuple of floats; ``ValueError`` naming it otherwise."""
+    items = _items(value, where)
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in items):
+        raise ValueError(f"{where} must be a list of numbers, got {value!r}")
+    return tuple(float(v) for v in items)
+
+
+def _points(value: Any, where: str) -> tuple[tuple[float, ...], ...]:
+    """``value`` as a tuple of number tuples (points)."""
+    return tuple(_numbers(p, f"{where}[{i}]") for i, p in enumerate(_items(value, where)))
 
 
 def scenario_from_mapping(data: Mapping[str, Any], where: str = "scenario") -> ScenarioConfig:
@@ -432,18 +459,31 @@ def scenario_from_mapping(data: Mapping[str, Any], where: str = "scenario") -> S
     return _build(ScenarioConfig, data, where)
 
 
-def load_scenario(path: str | Path) -> ScenarioConfig:
-    """Load a :class:`ScenarioConfig` from a TOML file."""
+def read_toml(path: str | Path, what: str = "config file") -> dict[str, Any]:
+    """The parsed TOML file ``path``; ``ValueError`` naming it if it is missing or invalid."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise ValueError(f"config file {str(path)!r} does not exist") from None
+        raise ValueError(f"{what} {str(path)!r} does not exist") from None
+    except IsADirectoryError:
+        raise ValueError(f"{what} {str(path)!r} is a folder; expected a TOML file") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{what} {str(path)!r} is not a text (TOML) file") from None
+    except OSError as exc:
+        raise ValueError(f"{what} {str(path)!r} cannot be read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
-    return scenario_from_mapping(data, where=str(path))
+        raise ValueError(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
+
+
+def load_scenario(path: str | Path) -> ScenarioConfig:
+    """Load a :class:`ScenarioConfig` from a TOML file."""
+    return scenario_from_mapping(read_toml(path), where=str(path))
 
 
 def to_mapping(config: Any) -> dict[str, Any]:
-    """A JSON/TOML-friendly dict of a config dataclass (tuples become lists)."""
+    """A JSON/TOML-friendly dict of a config dataclass (nested dataclasses become dicts).
+
+    :func:`scenario_from_mapping` of it gives back an equal config.
+    """
     return dataclasses.asdict(config)

@@ -458,6 +458,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``rps-pivot reproduce``: 0 on success, 1 if a run failed (nothing is written then)."""
+    from .cli import check_output_folder, show_progress
+
+    check_output_folder(args.out, args.force)
     try:
         path = reproduce(
             args.out,
@@ -466,7 +469,7 @@ def run(args: argparse.Namespace) -> int:
             max_iterations=QUICK_ITERATIONS if args.quick else None,
             gif_frames=30 if args.quick else 100,
             force=args.force,
-            progress=not args.quiet,
+            progress=show_progress(args.quiet),
         )
     except RunFailure as exc:
         for rid, error in exc.errors.items():

@@ -11,7 +11,7 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
-from .config import Fault, ObstacleEvent, ScenarioConfig
+from .config import Fault, ObstacleEvent, ScenarioConfig, scenario_from_mapping
 from .metrics import RunResult
 
 #: Table I of the paper: k_stop and distance traveled for N = 2, 6, 11, 16 (circular packing).
@@ -73,11 +73,16 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 
 def scenario_config(name: str, **overrides: Any) -> ScenarioConfig:
-    """The :class:`ScenarioConfig` of scenario ``name`` with ``overrides`` applied."""
-    if name not in PRESETS:
+    """The :class:`ScenarioConfig` of scenario ``name`` with ``overrides`` applied.
+
+    Nested fields take objects or tables alike, as TOML does: ``controller`` a
+    :class:`~rps_pivot.config.ControllerParams` or a mapping of its fields, ``faults`` /
+    ``obstacles`` lists of :class:`Fault` / :class:`ObstacleEvent` or of mappings.
+    """
+    if not isinstance(name, str) or name not in PRESETS:
         raise ValueError(f"unknown scenario {name!r}; expected one of {sorted(PRESETS)}")
     check_options(overrides)
-    return ScenarioConfig(**{**PRESETS[name], **overrides})
+    return scenario_from_mapping({**PRESETS[name], **overrides}, where=f"scenario {name!r}")
 
 
 def check_options(overrides: dict[str, Any]) -> None:
@@ -100,6 +105,11 @@ def run_local(
     The summary gains ``verdict`` and ``verdict_reasons``: what the testbed's verifier rules say
     about the run (the shim's :meth:`~robotarium_shim.robotarium.Robotarium.report`).
     """
+    if not isinstance(config, ScenarioConfig):
+        hint = f" (e.g. run_local(scenario_config({config!r})))" if isinstance(config, str) else ""
+        raise TypeError(
+            f"run_local expects a ScenarioConfig{hint}, got {type(config).__name__} {config!r}"
+        )
     from robotarium_shim import alias
     from robotarium_shim.settings import use_settings
 

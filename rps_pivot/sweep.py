@@ -269,13 +269,10 @@ def resolve_spec_path(spec: str | Path) -> Path:
 
 def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a sweep spec from a TOML file (see :func:`parse_spec`)."""
-    from .config import tomllib
+    from .config import read_toml
 
     path = resolve_spec_path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"sweep spec {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "sweep spec")
     try:
         return parse_spec(data, name=path.stem)
     except ValueError as exc:
@@ -340,6 +337,7 @@ def read_record(path: Path, job_id_: str | None = None) -> dict[str, Any] | None
 def write_record(out: Path, record: Mapping[str, Any]) -> Path:
     """Write one run record atomically to ``out/runs/<id>.json``."""
     path = runs_dir(out) / f"{record['id']}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(record, indent=1, sort_keys=True, allow_nan=False)
     _atomic_write(path, lambda f: f.write(text.encode()))
     return path
@@ -451,8 +449,7 @@ def run_sweep(
     if jobs is not None and (not isinstance(jobs, int) or jobs < 1):
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     out = Path(out)
-    folder = runs_dir(out)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = runs_dir(out)  # made with the first record, so a failed start leaves nothing
     _clean_temporaries(out)
     _clean_temporaries(folder)
     all_jobs = spec.jobs()
@@ -597,18 +594,22 @@ def _csv_value(value: Any) -> Any:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rps-pivot sweep``."""
+    from .compare import positive_int
+
     parser.add_argument("spec", help="sweep spec TOML (or the name of a packaged example)")
-    parser.add_argument("--out", help="output folder (default: sweeps/<spec name>)")
+    parser.add_argument("--out", metavar="DIR", help="output folder (default: sweeps/<spec name>)")
     backend = parser.add_mutually_exclusive_group()
-    backend.add_argument("--jobs", type=int, help="local worker processes (default: all cores)")
+    backend.add_argument(
+        "--jobs", type=positive_int, metavar="N", help="local worker processes (default: all cores)"
+    )
     backend.add_argument("--scheduler", metavar="ADDR", help="address of a Dask scheduler")
     backend.add_argument(
         "--dask-local",
-        type=int,
+        type=positive_int,
         nargs="?",
         const=0,
         metavar="N",
-        help="start a Dask LocalCluster with N workers (default: all cores)",
+        help="start a Dask LocalCluster with N workers (no N: all cores)",
     )
     parser.add_argument(
         "--aggregate-only", action="store_true", help="rebuild results.csv from stored runs"
@@ -619,12 +620,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``sweep`` command: 0 on success, 1 if a run failed; bad input raises ValueError."""
-    if args.jobs is not None and args.jobs < 1:
-        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
-    if args.dask_local is not None and args.dask_local < 0:
-        raise ValueError(f"--dask-local must be >= 0 workers, got {args.dask_local}")
+    from .cli import check_writable, show_progress
+
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else Path("sweeps") / spec.name
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"sweep output {str(out)!r} exists and is not a folder")
+    check_writable(out, "sweep output", inside=True)
     if args.aggregate_only:
         table = aggregate(spec, out)
         if table is None:
@@ -639,7 +641,7 @@ def run(args: argparse.Namespace) -> int:
             jobs=args.jobs,
             scheduler=args.scheduler,
             dask_local=args.dask_local,
-            progress=not args.quiet,
+            progress=show_progress(args.quiet),
         )
         print(report.line())
         for jid, error in report.failed.items():
@@ -655,15 +657,9 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sweep`` as a standalone command (``python -m rps_pivot.sweep``)."""
-    parser = argparse.ArgumentParser(prog="rps-pivot sweep", description=HELP)
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except (ValueError, TypeError) as exc:
-        message = " ".join(str(exc).split())
-        print(f"rps-pivot sweep: error: {message}", file=sys.stderr)
-        return 2
+    from .cli import main as cli_main
+
+    return cli_main(["sweep", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
