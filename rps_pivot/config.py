@@ -426,9 +426,9 @@ def _build(cls: type, data: Any, where: str) -> Any:
             value = tuple(_build(ObstacleEvent, o, f"{at}[{i}]") for i, o in enumerate(items))
         elif cls is ObstacleEvent and key == "segments":
             value = tuple(_points(seg, f"{at}[{i}]") for i, seg in enumerate(_items(value, at)))
-        elif cls is ScenarioConfig and key == "spill_coords":
+        elif str(fields[key].type).startswith("tuple[tuple[float"):  # e.g. spill_coords
             value = _points(value, at)
-        elif cls is ScenarioConfig and key == "spill_center":
+        elif str(fields[key].type).startswith("tuple[float"):  # spill_center, edge_band
             value = _numbers(value, at)
         kwargs[key] = value
     return cls(**kwargs)

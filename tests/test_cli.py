@@ -10,7 +10,6 @@ import types
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from rps_pivot import cli
 
@@ -69,38 +68,7 @@ def test_run_toml_then_flags_and_no_plots(tmp_path: Path, capsys, monkeypatch):
     assert "(none, --no-plots)" in out
 
 
-BAD = [
-    (["run", "sc9"], "invalid choice: 'sc9'"),
-    (["run", "sc2", "--n", "1"], "n_robots must be an integer in 2..50"),
-    (["run", "sc2", "--n", "two"], "expected an integer"),
-    (["run", "sc2", "--shape", "blob"], "invalid choice: 'blob'"),
-    (["run", "sc2", "--config", "BAD_TOML"], "unknown key(s) ['n_robot']"),
-    (["run", "sc2", "--config", "missing.toml"], "does not exist"),
-    (["run", "sc2", "--seed", "-1"], "seed must be an integer >= 0"),
-    (["run", "sc2", "--arena", "testbed"], "does not fit the testbed arena"),
-    (["run", "sc2", "--radius", "0"], "packing_radius must be a finite number > 0"),
-    (["run", "sc2", "--snapshot-every", "-5"], "--snapshot-every must be >= 0"),
-    (["nope"], "invalid choice: 'nope'"),
-    ([], "required: COMMAND"),
-]
-
-
-@pytest.mark.parametrize(("argv", "message"), BAD)
-def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path: Path, capsys, argv, message):
-    bad = tmp_path / "bad.toml"
-    bad.write_text("n_robot = 3\n")
-    argv = [str(bad) if a == "BAD_TOML" else a for a in argv]
-    target = tmp_path / "out"
-    if argv and argv[0] == "run":
-        argv += ["--out", str(target), "--max-iterations", "20", "--quiet"]
-    rc, out, err = run_cli(capsys, *argv)
-    assert rc == 2
-    assert out == ""
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("rps-pivot: error: ")
-    assert message in lines[0]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
+# Malformed input (one line, exit 2, nothing written): the table in tests/test_user_path.py.
 
 
 def test_real_process_reports_without_traceback(tmp_path: Path):

@@ -219,3 +219,97 @@ def test_script_figure_kept_without_no_figure(tmp_path):
     res = run_shim(tmp_path, V2_SCRIPT, "--fast", "3")
     assert res.returncode == 0, res.stderr
     assert "FIG False" in res.stdout  # the script's show_figure=True is honoured (Agg)
+
+
+@pytest.mark.parametrize(
+    ("content", "args", "needle"),
+    [
+        (b"", [], "is empty"),
+        (b"\n   \n", [], "is empty"),
+        (b"hello world, not python\n", [], "is not Python source (line 1)"),
+        (b"\x89PNG\r\n\x1a\n\x00\x00", [], "is not Python source"),
+        (b"open('ran', 'w')\n", ["--report", "/proc/r.json"], "cannot create files in '/proc'"),
+        (b"open('ran', 'w')\n", ["--report", "nope/r.json"], "does not exist"),
+        (b"open('ran', 'w')\n", ["--report", "."], "is a folder"),
+    ],
+)
+def test_bad_scripts_and_reports_are_one_line_before_running(tmp_path, content, args, needle):
+    script = tmp_path / "s.py"
+    script.write_bytes(content)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RPS_SHIM_")}
+    env["PYTHONPATH"] = str(ROOT)
+    res = subprocess.run(
+        [sys.executable, "-m", "robotarium_shim", str(script), *args],
+        cwd=tmp_path, capture_output=True, text=True, env=env, timeout=60,
+    )  # fmt: skip
+    assert res.returncode == 2
+    assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
+    assert res.stderr.startswith("robotarium_shim: error: ") and needle in res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.py"]  # the script never ran
+
+
+def test_folder_is_not_a_script(tmp_path):
+    from robotarium_shim.__main__ import UsageError, parse_args
+
+    with pytest.raises(UsageError, match="is not a file"):
+        parse_args([str(tmp_path)])
+
+
+def test_help_explains_every_flag():
+    from robotarium_shim.__main__ import HELP, USAGE, main
+
+    flags = set(re.findall(r"--[a-z-]+", USAGE))
+    assert flags == {"--arena", "--fast", "--no-figure", "--seed", "--strict", "--report"}
+    for flag in flags:
+        (line,) = [ln for ln in HELP.splitlines() if ln.strip().startswith(flag)]
+        assert len(line.split(maxsplit=2)) == 3  # the flag, its argument or text, an explanation
+    assert main(["--help"]) == 0
+
+
+SLOW_SCRIPT = """
+import time
+import numpy as np
+import rps.robotarium as robotarium
+DECLARED_DURATION_S = 70
+r = robotarium.Robotarium(number_of_robots=1, show_figure=False, sim_in_real_time=True,
+                          initial_conditions=np.zeros((3, 1)), skip_initialization=True)
+t0 = time.perf_counter()
+for _ in range(6):
+    r.get_poses()
+    r.set_velocities(np.arange(1), np.zeros((2, 1)))
+    r.step()
+print("LOOP", time.perf_counter() - t0)
+"""
+
+
+def test_real_time_is_announced_and_fast_skips_the_wait(tmp_path):
+    res = run_shim(tmp_path, SLOW_SCRIPT)
+    assert res.returncode == 0, res.stderr
+    (line,) = res.stderr.splitlines()  # not a TTY: the notice, no progress line
+    assert "running in real time" in line and "about 70 s" in line and "--fast" in line
+    assert float(res.stdout.split()[-1]) >= 6 * 0.033 * 0.95  # each step waited for
+    res = run_shim(tmp_path, SLOW_SCRIPT, "--fast")
+    assert res.returncode == 0 and res.stderr == ""
+    assert float(res.stdout.split()[-1]) < 6 * 0.033 * 0.95
+
+
+def test_progress_line_on_a_terminal(tmp_path, monkeypatch, capsys):
+    import io
+
+    from robotarium_shim import robotarium as shim
+    from robotarium_shim.__main__ import step_progress
+
+    stream = io.StringIO()
+    with step_progress(stream, 70.0, every=0.0):
+        r = shim.Robotarium(
+            number_of_robots=1, show_figure=False, sim_in_real_time=False,
+            initial_conditions=np.zeros((3, 1)), skip_initialization=True,
+        )  # fmt: skip
+        for _ in range(3):
+            r.get_poses()
+            r.step()
+        assert stream.getvalue().count("\r") == 3
+        r.debug()
+    text = stream.getvalue()
+    assert "step 3, 0 s of ~70 s" in text and text.endswith("\n")
+    assert shim.Robotarium.step.__name__ == "step"  # restored
