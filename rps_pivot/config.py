@@ -1,6 +1,6 @@
 """Frozen, validated configuration dataclasses and their TOML loading.
 
-Every default here is a named reading of the paper (see ``shared/paper/reading-notes.md``); a user
+Every default here is a named reading of the paper (see ``docs/paper.md``); a user
 changes them through keyword arguments, :func:`dataclasses.replace` or a TOML file. Unknown keys
 raise, so a typo never silently falls back to a default.
 """

@@ -4,7 +4,7 @@ A :class:`PlanetController` maps one robot's :class:`~rps_pivot.sensing.Observat
 relative, body frame) to a single-integrator velocity in its body frame. Its hybrid mode is
 explicit (:class:`Mode`) and changes only inside :meth:`PlanetController.step`.
 
-Readings of the paper this module makes (``shared/paper/reading-notes.md``):
+Readings of the paper this module makes (``docs/paper.md``):
 
 * Deployment goal (State 1): ``q_pv + r_P(theta) (q - q_pv) / |q - q_pv|``.
 * Cleaning (States 3 and 4) moves counter-clockwise about the pivot with the spill on the left.
