@@ -1,6 +1,6 @@
 """The ``rps-pivot`` command.
 
-    rps-pivot run sc1|sc2|situation2 [--n N] [--shape S] [--safety apf|cbf]
+    rps-pivot run SCENARIO [--n N] [--shape S] [--safety apf|cbf]
                   [--arena paper|testbed] [--radius R] [--seed S] [--max-iterations K]
                   [--config FILE.toml] [--out DIR] [--force] [--snapshot-every K] [--figure]
                   [--no-plots] [--quiet]
@@ -11,7 +11,9 @@ optionally ``HELP`` (one line); adding a command is one line in :data:`COMMANDS`
 command lives in this module.
 
 Bad input (``ValueError``/``TypeError`` from configs or arguments) becomes one line
-``rps-pivot: error: ...`` on stderr and exit code 2, without a traceback.
+``rps-pivot: error: ...`` on stderr and exit code 2, without a traceback. Commands check their
+output paths (:func:`check_output_folder`, :func:`check_writable`) before any simulation.
+``run`` without ``--out`` replaces its own default folder when it holds only a previous run.
 """
 
 from __future__ import annotations
