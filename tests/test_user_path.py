@@ -131,6 +131,8 @@ def test_every_preset_bundles_through_its_testbed_variant(tmp_path, capsys, name
         if isinstance(n, ast.Assign) and any(getattr(t, "id", "") == "SCENARIO" for t in n.targets)
     ]
     assert scenario_from_mapping(ast.literal_eval(value)) == expected
+    if not (expected.faults or expected.obstacles):
+        return  # running a bundle is test_bundle.py's; here the nested tables must survive it
     verdict = verify_script(script, timeout=120)
     assert verdict.accepted, verdict.reasons
     assert verdict.summary["iterations"] == CAP
