@@ -272,9 +272,11 @@ def test_malformed_input_is_one_line_exit_2_nothing_written(
 
 def test_real_process_has_no_traceback_and_no_progress_bar_in_a_log(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    (tmp_path / "spec.toml").write_text(SPEC)
     for argv, code in (
         (["run", "sc2", "--out", "/proc/x"], 2),
         (["run", "sc2", "--n", "2", "--max-iterations", "30", "--no-plots"], 0),
+        (["sweep", "spec.toml", "--jobs", "1"], 0),  # stderr is a pipe: no bar
     ):
         proc = subprocess.run(
             [sys.executable, "-m", "rps_pivot.cli", *argv],
