@@ -68,6 +68,9 @@ class ControllerParams:
     boundary_offset : how far outside the spill edge a tracking robot rides, metres.
     vision_resolution : spacing of the vision samples, metres.
     pivot_range_noise, pivot_bearing_noise : std of the radio estimate of the pivot.
+    neighbour_range_noise, neighbour_bearing_noise : std of the range (m) and bearing (rad) a
+        planet measures to each robot in sight.
+    neighbour_dropout : probability that a robot in sight is missed in a step.
     projection_distance : SI-to-unicycle projection distance, metres.
     max_turn : largest angle between velocity and boundary tangent while cleaning and moving
         inward to the next lane, radians.
@@ -109,6 +112,9 @@ class ControllerParams:
     vision_resolution: float = 0.02
     pivot_range_noise: float = 0.0
     pivot_bearing_noise: float = 0.0
+    neighbour_range_noise: float = 0.0
+    neighbour_bearing_noise: float = 0.0
+    neighbour_dropout: float = 0.0
     projection_distance: float = 0.05
     max_turn: float = 0.7854
     max_turn_out: float = 1.3963
@@ -154,8 +160,14 @@ class ControllerParams:
             "boundary_offset",
             "pivot_range_noise",
             "pivot_bearing_noise",
+            "neighbour_range_noise",
+            "neighbour_bearing_noise",
         ):
             _finite_nonneg(name, getattr(self, name))
+        _check(
+            isinstance(self.neighbour_dropout, (int, float)) and 0.0 <= self.neighbour_dropout < 1,
+            f"neighbour_dropout must be a probability in [0, 1), got {self.neighbour_dropout!r}",
+        )
         _check(
             self.r_vision > self.d,
             f"r_vision must exceed the cleaning width d={self.d}, got r_vision={self.r_vision}",
@@ -288,6 +300,11 @@ class ScenarioConfig:
         spill (``None``: 0.9 x the packing radius, centred on the packing).
     coverage_target : sequential coverage ends when this share of the whole spill is cleaned.
     herd_speed : speed of the pivot when it leads the planets to the next packing, m/s.
+    processing_capacity : V, the spill area one robot can process per second (eq. 3,
+        0.075 m/s x 0.33 m); the world removes at most V x TIME_STEP per robot and step.
+    spill_threshold : a cell with at most this fraction of its spill left reads as clean (for
+        vision, for "none sees spill" and for A(t)).
+    sweep_subsamples : sub-grid points per raster-cell side that sample the swept strips.
     faults : scheduled robot faults (Sc. 3).
     obstacles : obstacles appearing during the run (Sc. 4).
     """
@@ -311,6 +328,9 @@ class ScenarioConfig:
     spill_center: tuple[float, float] = (0.0, 0.0)
     coverage_target: float = 0.99
     herd_speed: float = 0.05
+    processing_capacity: float = 0.075 * 0.33
+    spill_threshold: float = 0.05
+    sweep_subsamples: int = 4
     controller: ControllerParams = field(default_factory=ControllerParams)
     faults: tuple[Fault, ...] = ()
     obstacles: tuple[ObstacleEvent, ...] = ()
@@ -344,6 +364,15 @@ class ScenarioConfig:
             _finite_positive("spill_radius", self.spill_radius)
         _finite_positive("spill_aspect", self.spill_aspect)
         _finite_positive("herd_speed", self.herd_speed)
+        _finite_positive("processing_capacity", self.processing_capacity)
+        _check(
+            isinstance(self.spill_threshold, (int, float)) and 0.0 <= self.spill_threshold < 1.0,
+            f"spill_threshold must be a fraction in [0, 1), got {self.spill_threshold!r}",
+        )
+        _check(
+            isinstance(self.sweep_subsamples, int) and 1 <= self.sweep_subsamples <= 16,
+            f"sweep_subsamples must be an integer in 1..16, got {self.sweep_subsamples!r}",
+        )
         _check(
             0.0 < self.coverage_target <= 1.0,
             f"coverage_target must be in (0, 1], got {self.coverage_target!r}",

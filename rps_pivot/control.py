@@ -22,6 +22,7 @@ Readings of the paper this module makes (``shared/paper/reading-notes.md``):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from enum import IntEnum
@@ -374,6 +375,8 @@ class PlanetMemory:
     mode: Mode = Mode.DEPLOY
     was_in_spill: bool = False
     gathered: bool = False
+    #: compass bearing (packing frame) at which the pivot was last heard; None: never
+    pivot_bearing: float | None = None
 
 
 class PlanetController:
@@ -412,7 +415,28 @@ class PlanetController:
     def herd(self) -> None:
         """Follow the pivot to the next packing (unless stopped)."""
         if self.memory.mode != Mode.STOPPED:
-            self.memory = PlanetMemory(mode=Mode.HERD, gathered=True)
+            self.memory = PlanetMemory(
+                mode=Mode.HERD, gathered=True, pivot_bearing=self.memory.pivot_bearing
+            )
+
+    def without_fix(self, compass: float, repulsion: np.ndarray) -> np.ndarray:
+        """Velocity of a planet that does not hear the pivot (beyond r_comm).
+
+        It enters State 2 (it cleans nothing) and drives at travel speed along the compass
+        bearing at which it last heard the pivot, yielding like any State 1/2 robot, until the
+        pivot is heard again; a planet that has never heard the pivot holds still (apart from
+        yielding). Herding robots keep their mode.
+        """
+        mem = self.memory
+        if mem.mode != Mode.HERD:
+            mem.mode = Mode.TO_PIVOT
+        mem.gathered = False
+        mem.was_in_spill = False
+        if mem.pivot_bearing is None:
+            return saturate(np.asarray(repulsion, float).copy(), self.params.v_travel)
+        a = mem.pivot_bearing - compass
+        u = self.params.v_travel * np.array([math.cos(a), math.sin(a)]) + repulsion
+        return saturate(u, self.params.v_travel)
 
     def stop(self) -> None:
         """Enter the failure mode: stop and act as an obstacle (Algorithm 1's last branch)."""
@@ -536,9 +560,20 @@ def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> l
     live = [r for r, ctrl in enumerate(controllers) if ctrl.mode != Mode.STOPPED]
     if not live:
         return out
+    fix = np.ones(len(batch), bool) if batch.pivot_fix is None else batch.pivot_fix
+    if not fix.all():
+        # rows without a fix: a far placeholder keeps the shared arithmetic finite (unused)
+        pivot = np.where(fix[:, None], batch.pivot, np.array([1e3, 0.0]))
+        batch = dataclasses.replace(batch, pivot=pivot)
     k = perceive(batch, lead.params, lead.shape, lead.radius, lead.speck_area)
+    bearing = batch.compass + np.arctan2(batch.pivot[:, 1], batch.pivot[:, 0])
     for r in live:
-        out[r] = controllers[r].decide(k, r)
+        ctrl = controllers[r]
+        if fix[r]:
+            ctrl.memory.pivot_bearing = float(bearing[r])
+            out[r] = ctrl.decide(k, r)
+        else:
+            out[r] = ctrl.without_fix(float(batch.compass[r]), k.repulsion_travel[r])
     return out
 
 

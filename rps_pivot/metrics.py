@@ -110,7 +110,7 @@ class Recorder:
         rows["too_close"].append(too_close)
         rows["out_of_bounds"].append(out_of_bounds)
         rows["cleaned"].append(float(np.sum(cleaned)))
-        self.cleaned_by.append(np.asarray(cleaned, dtype=np.float32))
+        self.cleaned_by.append(np.asarray(cleaned, dtype=float))
         rows["qp_seconds"].append(qp_seconds)
         self.poses.append(poses.astype(np.float32))
         self.modes.append(modes.astype(np.int8))
@@ -127,9 +127,7 @@ class Recorder:
         poses = np.stack(self.poses) if self.poses else np.zeros((0, 3, self.n), np.float32)
         out["poses"] = poses
         out["modes"] = np.stack(self.modes) if self.modes else np.zeros((0, self.n), np.int8)
-        out["cleaned_by"] = (
-            np.stack(self.cleaned_by) if self.cleaned_by else np.zeros((0, self.n), np.float32)
-        )
+        out["cleaned_by"] = np.stack(self.cleaned_by) if self.cleaned_by else np.zeros((0, self.n))
         out.update(pose_series(poses, self.pivot_index))
         return out
 

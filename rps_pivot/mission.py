@@ -31,6 +31,8 @@ from .world import SpillWorld
 log = logging.getLogger(__name__)
 
 PIVOT = 0
+#: the Robotarium's time step (s), used when the Robotarium object does not state it
+DT = 0.033
 #: the pivot's collision centre sits this far ahead of its pose (as the certificate projects)
 PIVOT_PROJECTION = 0.03
 
@@ -82,8 +84,13 @@ def random_start_poses(
     spacing: float = 0.3,
     margin: float = 0.2,
     within: geometry.Packing | None = None,
+    max_range: float | None = None,
 ) -> np.ndarray:
-    """Random, well-spaced planet poses (3, n) away from the pivot and the walls."""
+    """Random, well-spaced planet poses (3, n) away from the pivot and the walls.
+
+    ``within`` keeps them inside a packing; ``max_range`` within that distance of the pivot
+    (a scenario puts every planet within r_comm, where it hears the pivot).
+    """
     x_min, x_max, y_min, y_max = bounds
     poses = np.zeros((3, n_planets))
     placed: list[np.ndarray] = [np.asarray(pivot_xy, float)]
@@ -91,6 +98,8 @@ def random_start_poses(
         for _ in range(20000):
             xy = rng.uniform([x_min + margin, y_min + margin], [x_max - margin, y_max - margin])
             if within is not None and not within.contains(xy[0], xy[1]):
+                continue
+            if max_range is not None and _dist(xy, pivot_xy) > max_range:
                 continue
             if min(float(np.hypot(*(xy - q))) for q in placed) >= spacing:
                 break
@@ -146,7 +155,12 @@ class CoverageMission:
         if config.tiling == "single":
             geometry.check_inside(self.packing.polygon(), config.bounds, margin=0.0)
         self.world = SpillWorld.from_geometry(
-            config.bounds, self.spill, self.packing, resolution=config.resolution
+            config.bounds,
+            self.spill,
+            self.packing,
+            resolution=config.resolution,
+            clean_below=config.spill_threshold,
+            subsamples=config.sweep_subsamples,
         )
         self.a0 = self.world.remaining_area()
         if self.a0 <= 0:
@@ -166,6 +180,10 @@ class CoverageMission:
             p.pivot_range_noise,
             p.pivot_bearing_noise,
             rng=np.random.default_rng([config.seed, 1]),
+            r_comm=self.r_comm,
+            neighbour_range_noise=p.neighbour_range_noise,
+            neighbour_bearing_noise=p.neighbour_bearing_noise,
+            neighbour_dropout=p.neighbour_dropout,
         )
         self.initial_conditions = self._initial_conditions()
 
@@ -208,6 +226,7 @@ class CoverageMission:
             self.rng,
             spacing=spacing,
             within=self.packing if inside else None,
+            max_range=self.r_comm - 0.05,
         )
         pivot = np.array([[self.packing.center[0]], [self.packing.center[1]], [0.0]])
         return np.hstack([pivot, planets])
@@ -254,6 +273,8 @@ class CoverageMission:
                 boundary_points=np.array(cfg.bounds)
             )
         max_wheel = float(r.MAX_WHEEL_VELOCITY)
+        # processing capacity per robot and step (eq. 3): a law of the world, not a choice
+        self.capacity = capacity = cfg.processing_capacity * float(getattr(r, "TIME_STEP", DT))
         wheel_r, base = float(r.WHEEL_RADIUS), float(r.BASE_LENGTH)
 
         rec = Recorder(n, PIVOT)
@@ -285,7 +306,7 @@ class CoverageMission:
             x = r.get_poses()
             cleaned = np.zeros(n)
             if prev is not None:
-                cleaned = self.world.sweep(prev, x, active, p.d)
+                cleaned = self.world.sweep(prev, x, active, p.d, capacity)
             prev = x.copy()
             area = self.world.remaining_area()
             errors = getattr(r, "last_step_errors", None)
@@ -536,6 +557,18 @@ class CoverageMission:
         d.reshape(-1)[on_pending < 1e-6] = -1.0
         return d
 
+    def _capacity_summary(self, series: dict[str, np.ndarray]) -> dict[str, Any]:
+        """Use of the processing capacity V dt: peak over robots and steps, mean while cleaning."""
+        use = series["cleaned_by"][:, 1:] / self.capacity
+        cleaning = np.isin(series["modes"][:, 1:], CLEANING_MODES)
+        return {
+            "capacity_per_step": self.capacity,
+            "capacity_peak": float(use.max()) if use.size else 0.0,
+            "capacity_mean": float(use[cleaning].mean()) if cleaning.any() else 0.0,
+            "capacity_exceeded_steps": int(np.count_nonzero(use > 1.0 + 1e-9)),
+            "residue_area": self.world.residue_area(),
+        }
+
     def _result(
         self, rec, r, k, k_stop, k_converge, wall, mode_time, extra, comm, clearance
     ) -> RunResult:
@@ -564,6 +597,11 @@ class CoverageMission:
             "epsilon": self.epsilon,
             "distance_to_k_stop": travel_to_stop,
             "distance_total": float(dist[-1][1:].sum()),
+            "distance_by_robot": [float(v) for v in dist[-1]],
+            "distance_to_k_stop_by_robot": None
+            if k_stop is None
+            else [float(v) for v in dist[k_stop]],
+            **self._capacity_summary(series),
             "overlap_ratio": self.world.overlap_ratio(),
             "min_distance": float(np.min(series["min_distance"])),
             "too_close_steps": int(np.count_nonzero(series["too_close"])),

@@ -2,9 +2,10 @@
 
 The world side (which knows every global pose) builds one :class:`Observation` per planet each
 step. An observation carries only relative, local quantities: the pivot's position estimated from
-radio signal strength, the robot's compass heading relative to the packing's compass orientation,
-spill samples of the vision disc, neighbours in sight with their light-signalled states, and the
-distance-sensor readings. No global pose is in it.
+radio signal strength (only within the radio range r_comm: farther away there is no fix), the
+robot's compass heading relative to the packing's compass orientation, spill samples of the vision
+disc, neighbours in sight with their light-signalled states (range and bearing, optionally noisy
+and with dropouts), and the distance-sensor readings. No global pose is in it.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ class Observation:
 
     Attributes
     ----------
-    pivot : (2,) estimated position of the pivot relative to the robot.
+    pivot : (2,) estimated position of the pivot relative to the robot (NaN without a fix).
     compass : robot heading minus the packing's compass heading, radians.
     vision_xy : (K, 2) positions of the vision samples (a disc of radius r_vision).
     vision_spill : (K,) whether spill is seen at each sample.
@@ -48,6 +49,7 @@ class Observation:
     neighbour_signals : (M,) their light signals: 0 pivot, -1 stopped, else the state 1-4.
     distances : (7,) distance-sensor readings (-1: no hit) or ``None`` without sensors.
     vision_ok : ``False`` when the vision sensor has failed.
+    pivot_fix : ``False`` when the pivot is beyond radio range (``pivot`` is then NaN).
     """
 
     pivot: np.ndarray
@@ -59,6 +61,7 @@ class Observation:
     neighbour_signals: np.ndarray
     distances: np.ndarray | None = None
     vision_ok: bool = True
+    pivot_fix: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,6 +85,7 @@ class ObservationBatch:
     neighbour_owner: np.ndarray  # (M,)
     distances: np.ndarray | None  # (n, 7)
     vision_ok: np.ndarray  # (n,)
+    pivot_fix: np.ndarray | None = None  # (n,) pivot within radio range (None: all)
 
     def __len__(self) -> int:
         return int(self.robots.shape[0])
@@ -100,6 +104,7 @@ class ObservationBatch:
             neighbour_signals=self.neighbour_signals[mine],
             distances=None if self.distances is None else self.distances[r],
             vision_ok=ok,
+            pivot_fix=True if self.pivot_fix is None else bool(self.pivot_fix[r]),
         )
 
     @classmethod
@@ -138,6 +143,7 @@ class ObservationBatch:
             if any(o.distances is None for o in observations)
             else np.array([o.distances for o in observations], dtype=float),
             vision_ok=np.array([o.vision_ok for o in observations], dtype=bool),
+            pivot_fix=np.array([o.pivot_fix for o in observations], dtype=bool),
         )
 
 
@@ -174,6 +180,11 @@ class ObservationBuilder:
     sample_spacing : spacing of vision samples, metres.
     range_noise, bearing_noise : std of the radio estimate of the pivot (metres, radians).
     rng : generator for the sensing noise.
+    r_comm : radio range: a planet farther than this from the pivot gets no pivot fix
+        (``None``: unlimited).
+    neighbour_range_noise, neighbour_bearing_noise : std of the range and bearing of each robot
+        in sight (metres, radians).
+    neighbour_dropout : probability that a robot in sight is missed in a step.
     """
 
     def __init__(
@@ -183,11 +194,19 @@ class ObservationBuilder:
         range_noise: float = 0.0,
         bearing_noise: float = 0.0,
         rng: np.random.Generator | None = None,
+        r_comm: float | None = None,
+        neighbour_range_noise: float = 0.0,
+        neighbour_bearing_noise: float = 0.0,
+        neighbour_dropout: float = 0.0,
     ) -> None:
         self.r_vision = float(r_vision)
         self.sample_spacing = float(sample_spacing)
         self.range_noise = float(range_noise)
         self.bearing_noise = float(bearing_noise)
+        self.r_comm = None if r_comm is None else float(r_comm)
+        self.neighbour_range_noise = float(neighbour_range_noise)
+        self.neighbour_bearing_noise = float(neighbour_bearing_noise)
+        self.neighbour_dropout = float(neighbour_dropout)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self._template: np.ndarray | None = None
         self._template_key: tuple[float, float] | None = None
@@ -272,16 +291,19 @@ class ObservationBuilder:
         inside_here = (row0 >= 0) & (row0 < ny) & (col0 >= 0) & (col0 < nx)
         here = flat_spill[np.clip(row0, 0, ny - 1) * nx + np.clip(col0, 0, nx - 1)] & inside_here
 
-        # Pivot estimate from radio signal strength: range and bearing with Gaussian noise.
+        # Pivot estimate from radio signal strength: range and bearing with Gaussian noise, only
+        # within the radio range (beyond it: no fix, NaN).
         px, py = x[pivot_index], y[pivot_index]
         rel_x, rel_y = px - x, py - y
         rng_true = np.hypot(rel_x, rel_y)
+        fix = np.ones(n, bool) if self.r_comm is None else rng_true <= self.r_comm
         bearing = np.arctan2(rel_y, rel_x) - th
         if self.range_noise > 0:
             rng_true = np.abs(rng_true + self.rng.normal(0.0, self.range_noise, n))
         if self.bearing_noise > 0:
             bearing = bearing + self.rng.normal(0.0, self.bearing_noise, n)
         pivot_body = np.stack([rng_true * np.cos(bearing), rng_true * np.sin(bearing)], axis=1)
+        pivot_body[~fix] = np.nan
 
         # Neighbours within r_vision, in each robot's frame.
         ddx = x[None, :] - x[:, None]
@@ -293,6 +315,17 @@ class ObservationBuilder:
         ci, si = c[planets, 0], s[planets, 0]
         rx, ry = ddx[planets][owner, other], ddy[planets][owner, other]
         nb = np.stack([ci[owner] * rx + si[owner] * ry, -si[owner] * rx + ci[owner] * ry], axis=1)
+        if self.neighbour_dropout > 0 and owner.size:
+            seen_now = self.rng.random(owner.size) >= self.neighbour_dropout
+            owner, other, nb = owner[seen_now], other[seen_now], nb[seen_now]
+        if (self.neighbour_range_noise > 0 or self.neighbour_bearing_noise > 0) and owner.size:
+            dist = np.hypot(nb[:, 0], nb[:, 1])
+            ang = np.arctan2(nb[:, 1], nb[:, 0])
+            if self.neighbour_range_noise > 0:
+                dist = np.abs(dist + self.rng.normal(0.0, self.neighbour_range_noise, dist.size))
+            if self.neighbour_bearing_noise > 0:
+                ang = ang + self.rng.normal(0.0, self.neighbour_bearing_noise, ang.size)
+            nb = np.stack([dist * np.cos(ang), dist * np.sin(ang)], axis=1)
         ok = (
             np.ones(planets.size, bool)
             if vision_ok is None
@@ -311,4 +344,5 @@ class ObservationBuilder:
             neighbour_owner=owner,
             distances=None if distances is None else np.asarray(distances, float).T[planets],
             vision_ok=ok,
+            pivot_fix=fix[planets],
         )

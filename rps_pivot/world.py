@@ -6,6 +6,23 @@ to the point ``d`` to its left, ``q + d (-sin th, cos th)``, i.e. the quadrilate
 centre lies in the quadrilateral under an even-odd, half-open crossing rule whose shared edges are
 evaluated bit-identically, so consecutive quadrilaterals tile the strip: no gaps, no cell twice.
 
+Laws of the world enforced by :meth:`SpillWorld.sweep`:
+
+* **Remaining fraction.** Each cell holds the fraction of its area still spilled (float, 1 at the
+  start on spilled cells). The strip is sampled on a sub-grid of ``subsamples`` x ``subsamples``
+  points per cell (rows staggered, see :func:`sweep_cells`), so a sweep covers a fraction ``f``
+  of each cell it touches; it can remove up to ``f`` of that cell's area, at most what is left.
+* **Processing capacity** (eq. 3, dC = v d dt = V dt). A robot removes at most ``capacity``
+  (V dt) of spill per step. When the spill under its strip exceeds it, every cell of the strip
+  gives up the same share (removal proportional to the spill under the strip); the rest stays.
+  When several robots sweep one cell in the same step, the cell gives at most its remainder and
+  at most the share of it swept by any of them (the union of their sub-grid points); when their
+  demands exceed that, it is split between them in proportion to their demands. No robot ever
+  removes more than its capacity.
+* **Spill threshold.** A cell whose remaining fraction is at most ``clean_below`` no longer
+  counts as spill: not for vision (:attr:`SpillWorld.spill`), hence not for "none sees spill",
+  and not for A(t). What is left below it is reported as :meth:`SpillWorld.residue_area`.
+
 Imports only numpy and shapely (inlined into testbed scripts).
 """
 
@@ -20,7 +37,13 @@ from shapely.geometry.base import BaseGeometry
 
 from rps_pivot.geometry import Packing
 
-__all__ = ["SpillWorld", "strip_quads", "sweep_cells"]
+__all__ = ["CLEAN_BELOW", "SUBSAMPLES", "SpillWorld", "strip_quads", "sweep_cells"]
+
+#: a cell with at most this fraction of its spill left reads as clean (vision, A(t))
+CLEAN_BELOW = 0.05
+#: sub-grid points per cell side sampling the swept strip
+SUBSAMPLES = 4
+_INV_GOLDEN = 0.6180339887498949
 
 
 def _check_poses(name: str, pose: np.ndarray) -> np.ndarray:
@@ -105,6 +128,7 @@ def sweep_cells(
     origin: Sequence[float],
     resolution: float,
     grid_shape: Sequence[int],
+    stagger: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Raster cells whose centres lie in each active robot's swept strip (eqs. 3-4).
 
@@ -120,6 +144,10 @@ def sweep_cells(
         ``(x_min + (i + 0.5) res, y_min + (j + 0.5) res)``.
     resolution : cell size (m).
     grid_shape : (ny, nx).
+    stagger : sample row ``j`` at ``x_min + (i + 0.5 + s_j) res`` instead, with
+        ``s_j = frac(j / golden ratio) - 0.5``: the sample points stay one per cell but no longer
+        line up along diagonals, so a strip front parallel to a diagonal does not take whole
+        lines of them at once.
 
     Returns
     -------
@@ -155,6 +183,7 @@ def sweep_cells(
     kr = np.repeat(np.arange(robots.size), n_rows)
     row_of = np.arange(total_rows) - np.repeat(np.cumsum(n_rows) - n_rows - j_lo, n_rows)
     py = (y0 + (row_of + 0.5) * res)[:, None]
+    shift = np.modf(row_of * _INV_GOLDEN)[0] - 0.5 if stagger else np.zeros(total_rows)
     e = edges[kr]  # (rows, 4, 4)
     span = (e[..., 0] <= py) & (py < e[..., 1])
     x_cut = e[..., 2] + (py - e[..., 0]) * e[..., 3]
@@ -164,15 +193,15 @@ def sweep_cells(
     hit = np.isfinite(c_min)
     c_min = np.where(hit, c_min, x0)
     c_max = np.where(hit, c_max, x0)
-    i_lo = np.maximum(np.floor((c_min - x0) / res - 0.5), 0).astype(np.intp)
-    i_hi = np.minimum(np.ceil((c_max - x0) / res - 0.5), nx - 1).astype(np.intp)
+    i_lo = np.maximum(np.floor((c_min - x0) / res - 0.5 - shift), 0).astype(np.intp)
+    i_hi = np.minimum(np.ceil((c_max - x0) / res - 0.5 - shift), nx - 1).astype(np.intp)
     n_cols = np.where(hit, np.maximum(i_hi - i_lo + 1, 0), 0)
     total = int(n_cols.sum())
     if total == 0:
         return empty, empty, empty
     rc = np.repeat(np.arange(total_rows), n_cols)
     col = np.arange(total) - np.repeat(np.cumsum(n_cols) - n_cols - i_lo, n_cols)
-    px = (x0 + (col + 0.5) * res)[:, None]
+    px = (x0 + (col + 0.5 + shift[rc]) * res)[:, None]
     # even-odd, half-open crossing rule: count crossings of the ray to +x
     cross = span[rc] & (px < x_cut[rc])
     inside = (np.count_nonzero(cross, axis=1) & 1).astype(bool)
@@ -180,19 +209,23 @@ def sweep_cells(
 
 
 class SpillWorld:
-    """Spill raster over the arena and the coverage bookkeeping.
+    """Spill raster over the arena and the coverage bookkeeping (see the module docstring).
 
     Attributes
     ----------
     bounds : (x_min, x_max, y_min, y_max) of the raster (m).
     resolution : cell size (m).
     xs, ys : cell-centre coordinates (nx,), (ny,).
-    spill : (ny, nx) bool, remaining spill anywhere (S_W).
+    remaining : (ny, nx) float, fraction of each cell's area still spilled.
+    spill : (ny, nx) bool, cells that count as spill (``remaining > clean_below``), S_W.
     initial_spill : (ny, nx) bool, spill at construction.
     in_packing : (ny, nx) bool, the current packing area P_i.
-    clean_count : (ny, nx) uint16, times each originally spilled cell was swept.
+    swept : (ny, nx) float, how many times each originally spilled cell's area was swept
+        (fractions of the cell add up: one full pass over a cell adds 1).
     initial_area : area of S_i when the current packing was set (m^2).
     packing : the current Packing.
+    clean_below : remaining fraction at or below which a cell reads as clean.
+    subsamples : sub-grid points per cell side that sample the swept strip.
     """
 
     def __init__(
@@ -201,11 +234,19 @@ class SpillWorld:
         spill: np.ndarray,
         packing: Packing,
         resolution: float = 0.01,
+        clean_below: float = CLEAN_BELOW,
+        subsamples: int = SUBSAMPLES,
     ) -> None:
         if not isinstance(packing, Packing):
             raise TypeError(f"packing must be a Packing, got {type(packing).__name__}")
         self.bounds, res, self.nx, self.ny = _grid(bounds, resolution)
         self.resolution = res
+        if not (isinstance(clean_below, (int, float)) and 0.0 <= clean_below < 1.0):
+            raise ValueError(f"clean_below must be a number in [0, 1), got {clean_below!r}")
+        if not (isinstance(subsamples, int) and 1 <= subsamples <= 16):
+            raise ValueError(f"subsamples must be an integer in 1..16, got {subsamples!r}")
+        self.clean_below = float(clean_below)
+        self.subsamples = subsamples
         x_min, _, y_min, _ = self.bounds
         self.xs = x_min + (np.arange(self.nx) + 0.5) * res
         self.ys = y_min + (np.arange(self.ny) + 0.5) * res
@@ -215,11 +256,15 @@ class SpillWorld:
                 f"spill raster must have shape {(self.ny, self.nx)} for bounds {bounds!r} at "
                 f"resolution {res}, got {spill.shape}"
             )
-        self.spill = np.ascontiguousarray(spill, dtype=bool).copy()
+        remaining = np.ascontiguousarray(spill, dtype=float).copy()
+        if not np.all((remaining >= 0.0) & (remaining <= 1.0)):
+            raise ValueError("spill raster values must be fractions in [0, 1]")
+        self.remaining = remaining
+        self.spill = remaining > self.clean_below
         self.initial_spill = self.spill.copy()
-        self.clean_count = np.zeros((self.ny, self.nx), dtype=np.uint16)
+        self.swept = np.zeros((self.ny, self.nx))
         self._cell_area = res * res
-        self._n_total = int(np.count_nonzero(self.spill))
+        self._mass_total = float(remaining[self.spill].sum())
         self.set_packing(packing)
 
     @classmethod
@@ -229,6 +274,8 @@ class SpillWorld:
         spill: BaseGeometry,
         packing: Packing,
         resolution: float = 0.01,
+        clean_below: float = CLEAN_BELOW,
+        subsamples: int = SUBSAMPLES,
     ) -> SpillWorld:
         """Rasterise a shapely spill: a cell is spilled when its centre lies inside ``spill``."""
         if not isinstance(spill, BaseGeometry):
@@ -239,7 +286,7 @@ class SpillWorld:
         gx, gy = np.meshgrid(xs, ys)
         shapely.prepare(spill)
         raster = shapely.contains_xy(spill, gx, gy)
-        return cls(b, raster, packing, res)
+        return cls(b, raster, packing, res, clean_below, subsamples)
 
     # ------------------------------------------------------------------ packings and areas
 
@@ -250,8 +297,8 @@ class SpillWorld:
         self.packing = packing
         gx, gy = np.meshgrid(self.xs, self.ys)
         self.in_packing = np.asarray(packing.contains(gx, gy), dtype=bool)
-        self._n_in = int(np.count_nonzero(self.spill & self.in_packing))
-        self.initial_area = self._n_in * self._cell_area
+        self._recount()
+        self.initial_area = self._mass_in * self._cell_area
 
     def exclude(self, mask: np.ndarray) -> None:
         """Leave the cells of ``mask`` out of the current packing's evaluated area."""
@@ -261,7 +308,10 @@ class SpillWorld:
                 f"mask shape {mask.shape} does not match the raster {self.in_packing.shape}"
             )
         self.in_packing = self.in_packing & ~mask
-        self._n_in = int(np.count_nonzero(self.spill & self.in_packing))
+        self._recount()
+
+    def _recount(self) -> None:
+        self._mass_in = float(self.remaining[self.spill & self.in_packing].sum())
 
     @property
     def cell_area(self) -> float:
@@ -269,19 +319,23 @@ class SpillWorld:
         return self._cell_area
 
     def remaining_area(self) -> float:
-        """A(t): spill area left in the current packing (m^2)."""
-        return self._n_in * self._cell_area
+        """A(t): spill area left in the current packing, cells above ``clean_below`` (m^2)."""
+        return max(self._mass_in, 0.0) * self._cell_area
 
     def total_remaining_area(self) -> float:
-        """Spill area left anywhere (m^2)."""
-        return self._n_total * self._cell_area
+        """Spill area left anywhere, cells above ``clean_below`` (m^2)."""
+        return max(self._mass_total, 0.0) * self._cell_area
+
+    def residue_area(self) -> float:
+        """Spill area left in cells at or below ``clean_below`` (not counted as spill, m^2)."""
+        return float(self.remaining[~self.spill].sum()) * self._cell_area
 
     def overlap_ratio(self) -> float:
         """Area swept more than once over area swept, over originally spilled cells (0 if none)."""
-        swept = int(np.count_nonzero(self.clean_count))
-        if swept == 0:
+        once = float(np.minimum(self.swept, 1.0).sum())
+        if once <= 0.0:
             return 0.0
-        return int(np.count_nonzero(self.clean_count > 1)) / swept
+        return float(np.clip(self.swept - 1.0, 0.0, 1.0).sum()) / once
 
     # ------------------------------------------------------------------------------ indices
 
@@ -322,20 +376,27 @@ class SpillWorld:
     # ------------------------------------------------------------------------------ coverage
 
     def sweep(
-        self, prev_pose: np.ndarray, pose: np.ndarray, active: np.ndarray, d: float
+        self,
+        prev_pose: np.ndarray,
+        pose: np.ndarray,
+        active: np.ndarray,
+        d: float,
+        capacity: float | None = None,
     ) -> np.ndarray:
-        """Apply one step of the coverage model for all robots.
+        """Apply one step of the coverage model for all robots, under the processing capacity.
 
         Parameters
         ----------
         prev_pose, pose : (3, N) poses before and after the step.
         active : (N,) bool; inactive robots clean nothing.
         d : cleaning width to each robot's left (m), > 0.
+        capacity : most spill area one robot removes in this step (V dt, m^2); ``None``: no
+            limit (pure geometry).
 
         Returns
         -------
-        (N,) spill area removed by each robot this step (m^2), anywhere in the arena. A cell swept
-        by several robots in one step is attributed to the lowest-indexed one.
+        (N,) spill area removed by each robot this step (m^2), anywhere in the arena; each entry
+        is at most ``capacity``. Sharing rules: see the module docstring.
         """
         prev_pose = _check_poses("prev_pose", prev_pose)
         pose = _check_poses("pose", pose)
@@ -350,34 +411,65 @@ class SpillWorld:
         d = float(d)
         if not math.isfinite(d) or d <= 0.0:
             raise ValueError(f"d must be a finite value > 0, got {d!r}")
-        robot, row, col = sweep_cells(
+        if capacity is not None and not (math.isfinite(capacity) and capacity >= 0.0):
+            raise ValueError(f"capacity must be None or a finite value >= 0, got {capacity!r}")
+        s = self.subsamples
+        robot, frow, fcol = sweep_cells(
             prev_pose,
             pose,
             active.astype(bool),
             d,
             (self.bounds[0], self.bounds[2]),
-            self.resolution,
-            (self.ny, self.nx),
+            self.resolution / s,
+            (self.ny * s, self.nx * s),
+            stagger=s > 1,
         )
         out = np.zeros(n)
         if robot.size == 0:
             return out
-        flat = row * self.nx + col
-        counts = self.clean_count.reshape(-1)
-        orig = self.initial_spill.reshape(-1)[flat]
-        np.add.at(counts, flat[orig], 1)
-        spill = self.spill.reshape(-1)
-        has = spill[flat]
-        cand = flat[has]
-        rid = robot[has]
-        if cand.size == 0:
+        ncell = self.nx * self.ny
+        coarse = (frow // s) * self.nx + fcol // s
+        orig = self.initial_spill.reshape(-1)[coarse]
+        np.add.at(self.swept.reshape(-1), coarse[orig], 1.0 / (s * s))
+        rem = self.remaining.reshape(-1)
+        wet = rem[coarse] > 0.0
+        if not wet.any():
             return out
-        if rid[0] != rid[-1]:
-            # several robots: keep each cell's first (lowest robot index) occurrence
-            cand, first = np.unique(cand, return_index=True)
-            rid = rid[first]
-        out += np.bincount(rid, minlength=n) * self._cell_area
-        spill[cand] = False
-        self._n_total -= cand.size
-        self._n_in -= int(np.count_nonzero(self.in_packing.reshape(-1)[cand]))
+        robot, coarse = robot[wet], coarse[wet]
+        key, hits = np.unique(robot * ncell + coarse, return_counts=True)
+        rid, flat = np.divmod(key, ncell)
+        left, frac = rem[flat], hits / (s * s)
+        # each robot's demand: up to the swept fraction of every cell, scaled to its capacity
+        demand = np.minimum(left, frac)
+        if capacity is not None:
+            want = np.bincount(rid, weights=demand, minlength=n) * self._cell_area
+            share = np.where(want > capacity, capacity / np.maximum(want, 1e-300), 1.0)
+            demand = demand * share[rid]
+        if rid[0] == rid[-1]:  # one robot: its cells are distinct
+            cells, inv = flat, np.arange(flat.size)
+        else:
+            cells, inv = np.unique(flat, return_inverse=True)
+        asked = np.bincount(inv, weights=demand)
+        before = rem[cells]
+        # what the cell can give: its remainder, at most the share of it swept by anyone
+        avail = before
+        if cells.size < flat.size:
+            pts = np.unique((frow * (self.nx * s) + fcol)[wet])
+            p_row, p_col = np.divmod(pts, self.nx * s)
+            p_cell, union = np.unique((p_row // s) * self.nx + p_col // s, return_counts=True)
+            avail = np.minimum(before, union[np.searchsorted(p_cell, cells)] / (s * s))
+        # a cell asked for more than it can give splits it in proportion to the demands
+        ratio = np.where(asked > avail, avail / np.maximum(asked, 1e-300), 1.0)
+        taken = demand * ratio[inv]
+        out += np.bincount(rid, weights=taken, minlength=n) * self._cell_area
+        after = np.maximum(before - np.minimum(asked, avail), 0.0)
+        rem[cells] = after
+        was = before > self.clean_below
+        now = after > self.clean_below
+        self.spill.reshape(-1)[cells] = now
+        old_mass = np.where(was, before, 0.0)
+        new_mass = np.where(now, after, 0.0)
+        delta = new_mass - old_mass
+        self._mass_total += float(delta.sum())
+        self._mass_in += float(delta[self.in_packing.reshape(-1)[cells]].sum())
         return out

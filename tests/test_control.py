@@ -245,7 +245,81 @@ def test_observation_carries_no_global_pose():
         "neighbour_signals",
         "distances",
         "vision_ok",
+        "pivot_fix",
     }
+
+
+def test_a_planet_beyond_r_comm_gets_no_pivot_vector():
+    world = disc_world()
+    poses = poses_of([0.8, 0.0, 0.3], [0.0, -1.2, 1.0], [1.0, 1.0, 0.0])
+    builder = ObservationBuilder(PARAMS.r_vision, PARAMS.vision_resolution, r_comm=1.25)
+    signals = np.array([0, 1, 1, 1])
+    batch = builder.build(poses, 0, 0.0, world.spill, BOUNDS, RES, signals)
+    np.testing.assert_array_equal(batch.pivot_fix, [True, True, False])  # 0.8, 1.2, 1.41 m
+    assert np.isfinite(batch.pivot[:2]).all() and np.isnan(batch.pivot[2]).all()
+    np.testing.assert_allclose(np.hypot(*batch.pivot[1]), 1.2, atol=1e-12)
+    assert not batch.row(2).pivot_fix and batch.row(0).pivot_fix
+    # unlimited radio range: everyone has a fix
+    far = ObservationBuilder(PARAMS.r_vision, PARAMS.vision_resolution)
+    assert far.build(poses, 0, 0.0, world.spill, BOUNDS, RES, signals).pivot_fix.all()
+
+
+def test_a_planet_that_loses_the_fix_heads_back_along_its_last_bearing():
+    world = disc_world()
+    builder = ObservationBuilder(PARAMS.r_vision, PARAMS.vision_resolution, r_comm=1.25)
+    signals = np.array([0, int(Mode.TRACK_PACKING)])
+    ctrl = controller(1)
+    ctrl.memory.mode = Mode.TRACK_PACKING
+    # heard at (1.2, 0) heading north: the pivot lies west, at compass bearing pi
+    near = poses_of([1.2, 0.0, math.pi / 2])
+    ctrl.step(builder.build(near, 0, 0.0, world.spill, BOUNDS, RES, signals).row(0))
+    assert ctrl.memory.pivot_bearing == pytest.approx(math.pi)
+    # drifted out to (1.3, 0.05), now heading south-east: no fix
+    far = poses_of([1.3, 0.05, -math.pi / 4])
+    obs = builder.build(far, 0, 0.0, world.spill, BOUNDS, RES, signals).row(0)
+    assert not obs.pivot_fix
+    u = ctrl.step(obs)
+    assert ctrl.mode == Mode.TO_PIVOT and not ctrl.gathered
+    # body frame of a robot heading -pi/4: west is at +3 pi/4 - ... i.e. bearing pi + pi/4
+    a = math.pi + math.pi / 4
+    np.testing.assert_allclose(u, PARAMS.v_travel * np.array([math.cos(a), math.sin(a)]), atol=1e-9)
+    # a planet that never heard the pivot holds still
+    fresh = controller(1)
+    np.testing.assert_allclose(fresh.step(obs), 0.0, atol=1e-12)
+    assert fresh.mode == Mode.TO_PIVOT
+    # back within range: Algorithm 1 again, from State 2
+    back = builder.build(near, 0, 0.0, world.spill, BOUNDS, RES, signals).row(0)
+    ctrl.step(back)
+    assert ctrl.mode in (Mode.TO_PIVOT, Mode.TRACK_SPILL, Mode.TRACK_PACKING)
+
+
+def test_neighbour_noise_and_dropout_are_seeded():
+    world = disc_world()
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(-0.3, 0.3, (2, 12))
+    poses = np.vstack([xy, rng.uniform(-3, 3, 12)])
+    signals = np.zeros(12, np.int64)
+
+    def batch(seed, **kw):
+        b = ObservationBuilder(0.4, 0.02, rng=np.random.default_rng(seed), **kw)
+        return b.build(poses, 0, 0.0, world.spill, BOUNDS, RES, signals)
+
+    clean = batch(0)
+    assert clean.neighbours.shape[0] > 60
+    dropped = batch(0, neighbour_dropout=0.5)
+    share = dropped.neighbours.shape[0] / clean.neighbours.shape[0]
+    assert 0.3 < share < 0.7
+    noisy = batch(0, neighbour_range_noise=0.02, neighbour_bearing_noise=0.05)
+    err = np.hypot(*(noisy.neighbours - clean.neighbours).T)
+    assert 0.005 < err.mean() < 0.06
+    np.testing.assert_array_equal(
+        noisy.neighbours,
+        batch(0, **{"neighbour_range_noise": 0.02, "neighbour_bearing_noise": 0.05}).neighbours,
+    )
+    with pytest.raises(ValueError, match="neighbour_dropout"):
+        ControllerParams(neighbour_dropout=1.0)
+    with pytest.raises(ValueError, match="neighbour_range_noise"):
+        ControllerParams(neighbour_range_noise=-0.1)
 
 
 def _commands(world, poses, heading):

@@ -51,8 +51,8 @@ def test_initial_area_within_half_percent(shape, res):
 def test_raster_layout_and_indices():
     w = full_world(res=0.02)
     assert (w.ny, w.nx) == (100, 160)
-    assert w.spill.shape == w.in_packing.shape == w.clean_count.shape == (100, 160)
-    assert w.spill.dtype == bool and w.clean_count.dtype == np.uint16
+    assert w.spill.shape == w.in_packing.shape == w.swept.shape == w.remaining.shape == (100, 160)
+    assert w.spill.dtype == bool and w.remaining.dtype == np.float64
     assert w.xs[0] == pytest.approx(-1.59) and w.ys[-1] == pytest.approx(0.99)
     row, col = w.world_to_index(np.array([-1.6 + 1e-9, 0.011]), np.array([-1.0 + 1e-9, 0.5]))
     np.testing.assert_array_equal(row, [0, 75])
@@ -133,7 +133,7 @@ def test_inactive_robot_cleans_nothing():
     np.testing.assert_array_equal(area, [0.0, 0.0])
 
 
-def test_overlapping_robots_attributed_once():
+def test_overlapping_robots_share_a_cell_in_proportion_to_demand():
     w = full_world()
     before = w.total_remaining_area()
     p0 = np.array([[0.0, 0.0, 0.1], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
@@ -141,12 +141,15 @@ def test_overlapping_robots_attributed_once():
     area = w.sweep(p0, p1, np.ones(3, bool), D)
     removed = before - w.total_remaining_area()
     assert area.sum() == pytest.approx(removed, rel=1e-12)
-    assert area[0] == pytest.approx(0.3 * D, abs=0.01 * (0.3 + D))
-    assert area[1] == 0.0  # same strip as robot 0
-    assert area[2] == pytest.approx(0.1 * D, abs=0.01 * (0.1 + D))
-    assert removed == pytest.approx(0.4 * D, abs=0.01 * (0.4 + D))
+    # x in [0, 0.1] asked for by robots 0 and 1 (half each), [0.1, 0.3] by all three (a third
+    # each), [0.3, 0.4] by robot 2 alone
+    tol = 0.01 * (0.4 + D)
+    assert area[0] == pytest.approx((0.1 / 2 + 0.2 / 3) * D, abs=tol)
+    assert area[1] == pytest.approx(area[0], rel=1e-12)
+    assert area[2] == pytest.approx((0.2 / 3 + 0.1) * D, abs=tol)
+    assert removed == pytest.approx(0.4 * D, abs=tol)
     # x in [0.1, 0.3] swept by all three, [0, 0.1] by two: 0.3 of 0.4 swept more than once
-    assert w.clean_count.max() == 3
+    assert w.swept.max() == pytest.approx(3.0, abs=1e-9)
     assert w.overlap_ratio() == pytest.approx(0.75, abs=0.04)
 
 
@@ -156,20 +159,20 @@ def test_gapless_strip_no_double_count(heading, turn):
     w = full_world()
     x0, y0, length = -0.4, -0.3, 0.6
     drive(w, x0, y0, heading, length, 0.0025, left_turn=turn)
-    assert w.clean_count.max() == 1
-    assert w.overlap_ratio() == 0.0
+    assert w.swept.max() == pytest.approx(1.0, abs=1e-9)
+    assert w.overlap_ratio() == pytest.approx(0.0, abs=1e-12)
     if turn == 0.0:
         gx, gy = np.meshgrid(w.xs, w.ys)
         u = (gx - x0) * math.cos(heading) + (gy - y0) * math.sin(heading)
         v = -(gx - x0) * math.sin(heading) + (gy - y0) * math.cos(heading)
-        eps = 1e-9
+        eps = 0.75 * w.resolution  # cells whose whole area lies inside (outside) the strip
         inside = (u > eps) & (u < length - eps) & (v > eps) & (v < D - eps)
         outside = (u < -eps) | (u > length + eps) | (v < -eps) | (v > D + eps)
         assert inside.sum() > 1500
-        assert not w.spill[inside].any()
-        assert w.spill[outside].all()
-        area = (~w.spill).sum() * w.cell_area
-        assert area == pytest.approx(length * D, abs=(length + D) * 0.01)
+        np.testing.assert_allclose(w.remaining[inside], 0.0, atol=1e-12)
+        assert np.all(w.remaining[outside] == 1.0)
+        area = (1.0 - w.remaining).sum() * w.cell_area
+        assert area == pytest.approx(length * D, rel=2e-3)
 
 
 def test_remaining_area_tracks_packing_and_set_packing():
@@ -290,3 +293,118 @@ def test_sweep_cells_matches_brute_force_and_shapely():
                 )
                 assert np.all(xs >= quads[i, :, 0].min() - 1e-12)
                 assert np.all(ys <= quads[i, :, 1].max() + 1e-12)
+
+
+# ---------------------------------------------------------------------------------------------
+# Processing capacity (eq. 3: a robot removes at most V dt per step) and the spill threshold
+
+DT = 0.033
+CAP = 0.075 * D * DT  # V dt
+
+
+def test_capacity_holds_driving_fast_and_turning_on_the_spot():
+    w = full_world()
+    before = w.total_remaining_area()
+    x, y, th = -0.5, 0.0, 0.3
+    removed = []
+    for _ in range(60):  # 0.2 m/s: 2.7 x the spill the capacity allows under a full strip
+        nx_, ny_ = x + 0.2 * DT * math.cos(th), y + 0.2 * DT * math.sin(th)
+        removed.append(w.sweep(poses(x, y, th), poses(nx_, ny_, th), np.array([True]), D, CAP)[0])
+        x, y = nx_, ny_
+    for _ in range(60):  # on the spot at 4 rad/s: each step's fan holds ~ 6 x V dt
+        removed.append(w.sweep(poses(x, y, th), poses(x, y, th + 4 * DT), np.array([True]), D, CAP))
+        removed[-1] = removed[-1][0]
+        th += 4 * DT
+    removed = np.array(removed)
+    assert removed.max() <= CAP * (1 + 1e-9)
+    # over full spill the capacity is the binding limit: every step removes exactly V dt
+    np.testing.assert_allclose(removed[1:60], CAP, rtol=1e-9)
+    # what exceeds the capacity stays behind, partly cleaned
+    assert before - w.total_remaining_area() == pytest.approx(removed.sum(), rel=1e-9)
+    part = (w.remaining > 0.05) & (w.remaining < 0.95)
+    assert part.sum() * w.cell_area > 0.5 * 0.2 * DT * 60 * D
+
+
+@pytest.mark.parametrize("heading", [0.0, 0.37, math.pi / 4, 1.2, math.pi / 2, 2.9])
+def test_at_capacity_speed_the_strip_is_cleaned(heading):
+    """At V/d a full strip holds V dt per step: it is cleaned (remainders below CLEAN_BELOW)."""
+    w = full_world()
+    step = 0.075 * DT
+    x, y = -0.4, -0.3
+    removed = []
+    for _ in range(round(0.6 / step)):
+        nx_, ny_ = x + step * math.cos(heading), y + step * math.sin(heading)
+        removed.append(
+            w.sweep(poses(x, y, heading), poses(nx_, ny_, heading), np.array([True]), D, CAP)[0]
+        )
+        x, y = nx_, ny_
+    assert max(removed) <= CAP * (1 + 1e-9)
+    gx, gy = np.meshgrid(w.xs, w.ys)
+    u = (gx + 0.4) * math.cos(heading) + (gy + 0.3) * math.sin(heading)
+    v = -(gx + 0.4) * math.sin(heading) + (gy + 0.3) * math.cos(heading)
+    eps = 0.75 * w.resolution
+    inside = (u > eps) & (u < 0.6 - 2 * step - eps) & (v > eps) & (v < D - eps)
+    assert not w.spill[inside].any()
+    assert w.remaining[inside].max() < 0.03
+
+
+def test_two_robots_sweeping_one_cell_share_it_in_proportion():
+    # the same strip for both robots, 2 V dt of spill under it: each takes its full capacity
+    w = full_world()
+    step = 2 * 0.075 * DT
+    p0 = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    p1 = np.array([[step, step], [0.0, 0.0], [0.0, 0.0]])
+    out = w.sweep(p0, p1, np.ones(2, bool), D, CAP)
+    np.testing.assert_allclose(out, [CAP, CAP], rtol=2e-2)
+    assert out.max() <= CAP * (1 + 1e-9)
+    # 1.5 V dt under the strip: both ask for V dt, the cells hold less, they split it evenly
+    w = full_world()
+    step = 1.5 * 0.075 * DT
+    p1 = np.array([[step, step], [0.0, 0.0], [0.0, 0.0]])
+    before = w.total_remaining_area()
+    out = w.sweep(p0, p1, np.ones(2, bool), D, CAP)
+    assert out[0] == pytest.approx(out[1], rel=1e-12)
+    assert out.sum() == pytest.approx(before - w.total_remaining_area(), rel=1e-9)
+    assert out.sum() == pytest.approx(step * D, rel=0.05)
+    assert out.max() <= CAP * (1 + 1e-9)
+    # a cell asked for more than it holds ends empty, never negative
+    assert w.remaining.min() >= 0.0
+
+
+def test_spill_threshold_for_vision_and_area():
+    raster = np.zeros((100, 160))
+    raster[50, 80], raster[50, 81], raster[50, 82] = 1.0, 0.05, 0.051
+    w = SpillWorld((-1.6, 1.6, -1.0, 1.0), raster, Packing("circle", 5.0), 0.02)
+    assert w.clean_below == 0.05
+    np.testing.assert_array_equal(np.flatnonzero(w.spill), [50 * 160 + 80, 50 * 160 + 82])
+    assert w.remaining_area() == pytest.approx(1.051 * w.cell_area, rel=1e-12)
+    assert w.residue_area() == pytest.approx(0.05 * w.cell_area, rel=1e-12)
+    # clean_below = 0: every trace of spill counts
+    w0 = SpillWorld((-1.6, 1.6, -1.0, 1.0), raster, Packing("circle", 5.0), 0.02, clean_below=0.0)
+    assert w0.spill.sum() == 3 and w0.residue_area() == 0.0
+    # a pass that leaves less than clean_below drops the cell from A(t) and from sight
+    w = full_world()
+    w.remaining[:, 250:] = 0.04
+    w = SpillWorld(w.bounds, w.remaining, w.packing, w.resolution)
+    assert not w.spill[:, 250:].any() and w.spill[:, :250].all()
+    assert w.remaining_area() == pytest.approx(250 * 200 * w.cell_area, rel=1e-9)
+    assert w.residue_area() == pytest.approx(70 * 200 * 0.04 * w.cell_area, rel=1e-9)
+    a0, r0 = w.remaining_area(), w.residue_area()
+    w.sweep(poses(0.0, 0.0, 0.0), poses(0.1, 0.0, 0.0), np.array([True]), D, 0.5 * 0.1 * D)
+    # half of each swept cell left: still spill; A(t) dropped by what was removed
+    swept = w.initial_spill & (w.remaining < 1.0)
+    assert w.spill[swept].all()
+    assert a0 - w.remaining_area() == pytest.approx(0.5 * 0.1 * D, rel=1e-9)
+    w.sweep(poses(0.0, 0.0, 0.0), poses(0.1, 0.0, 0.0), np.array([True]), D, 0.48 * 0.1 * D)
+    # 2% left in the interior cells: below clean_below, out of A(t) and out of sight
+    interior = swept & (w.remaining < 0.05)
+    assert interior.sum() > 0.8 * swept.sum() and not w.spill[interior].any()
+    left_in = w.remaining[swept & w.spill].sum() * w.cell_area
+    assert w.remaining_area() == pytest.approx(a0 - 0.1 * D + left_in, abs=1e-3 * 0.1 * D)
+    assert w.residue_area() == pytest.approx(r0 + w.remaining[interior].sum() * w.cell_area)
+    with pytest.raises(ValueError, match="clean_below"):
+        SpillWorld((-1.6, 1.6, -1.0, 1.0), raster, Packing("circle", 5.0), 0.02, clean_below=1.0)
+    with pytest.raises(ValueError, match="fractions"):
+        SpillWorld((-1.6, 1.6, -1.0, 1.0), raster + 1.0, Packing("circle", 5.0), 0.02)
+    with pytest.raises(ValueError, match="capacity"):
+        w.sweep(poses(0, 0, 0), poses(0.1, 0, 0), np.array([True]), D, -1.0)
