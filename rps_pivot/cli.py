@@ -128,6 +128,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=_int, help="seed of every random draw")
     parser.add_argument("--max-iterations", type=_int, help="iteration cap")
+    from .config import PROFILES
+
+    parser.add_argument("--profile", choices=PROFILES, help="parameter profile (default improved)")
     parser.add_argument(
         "--config", metavar="FILE.toml", help="TOML scenario keys applied over the preset"
     )
@@ -177,6 +180,7 @@ def config_from_args(args: argparse.Namespace) -> ScenarioConfig:
         "packing_radius": args.radius,
         "seed": args.seed,
         "max_iterations": args.max_iterations,
+        "profile": args.profile,
     }
     data.update({k: v for k, v in flags.items() if v is not None})
     return scenario_from_mapping(data, where=where)

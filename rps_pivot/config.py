@@ -1,6 +1,6 @@
 """Frozen, validated configuration dataclasses and their TOML loading.
 
-Every default here is a named reading of the paper (see ``shared/paper/reading-notes.md``); a user
+Every default here is a named reading of the paper (see ``docs/paper.md``); a user
 changes them through keyword arguments, :func:`dataclasses.replace` or a TOML file. Unknown keys
 raise, so a typo never silently falls back to a default.
 """
@@ -11,7 +11,7 @@ import dataclasses
 import math
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,39 @@ def _finite_nonneg(name: str, value: float) -> None:
         isinstance(value, (int, float)) and math.isfinite(value) and value >= 0,
         f"{name} must be a finite number >= 0, got {value!r}",
     )
+
+
+#: the two parameter profiles; ``improved`` is the default of every command
+PROFILES = ("paper", "improved")
+DEFAULT_PROFILE = "improved"
+
+#: what ``paper`` sets on top of the class defaults (which are ``improved``): each entry undoes
+#: one of the project's extensions. Speed V/d throughout States 3 and 4, eq. 17 as written
+#: (xi_4 l*, no gap), eq. 12 without the gathering slide, only Fig. 3's transitions, cleaning only
+#: in States 3 and 4.
+PAPER_READING: dict[str, Any] = {
+    "capacity_speed": False,
+    "spacing_gap": 0.0,
+    "gather_slide": 0.0,
+    "clean_while_deploying": False,
+    "state_2_3_transitions": False,
+}
+
+#: operator actions (decisions from global truth) a ScenarioConfig allows, per profile
+OPERATOR_DEFAULTS: dict[str, dict[str, Any]] = {
+    "paper": {
+        "operator_rounds": 0,
+        "operator_end": False,
+        "operator_stall": False,
+        "operator_revisit": False,
+    },
+    "improved": {
+        "operator_rounds": 2,
+        "operator_end": True,
+        "operator_stall": True,
+        "operator_revisit": True,
+    },
+}
 
 
 @dataclass(frozen=True)
@@ -89,7 +122,16 @@ class ControllerParams:
         the gathering ring.
     capacity_speed : bound the cleaning speed by the processing capacity V over the width of
         spill under the strip (V/d on a full strip, up to v_travel on clean ground); ``False``
-        applies V/d throughout States 3 and 4.
+        applies V/d throughout States 3 and 4. (Extension of ``improved``.)
+    capacity_target : with ``capacity_speed``, the share of the processing capacity the speed
+        bound aims at.
+    clean_while_deploying : a robot cleans what its strip sweeps in State 1 too (within the
+        capacity the world enforces). (Extension of ``improved``.)
+    state_2_3_transitions : allow direct transitions between States 2 and 3; Fig. 3 has none,
+        so without them a robot passes through State 4. (Extension of ``improved``.)
+
+    :meth:`profile` gives the two parameter sets: ``"paper"`` (the strict reading) and
+    ``"improved"`` (the class defaults: the project's extensions, see :data:`PAPER_READING`).
     """
 
     d: float = 0.33
@@ -127,7 +169,17 @@ class ControllerParams:
     min_spill_area: float | None = None
     capacity_speed: bool = True
     gather_slide: float = 0.5
+    capacity_target: float = 1.0
     repel_equal_priority: bool = True
+    clean_while_deploying: bool = True
+    state_2_3_transitions: bool = True
+
+    @classmethod
+    def profile(cls, name: str, **overrides: Any) -> ControllerParams:
+        """The parameters of profile ``name`` (``"paper"`` or ``"improved"``) with overrides."""
+        _check(name in PROFILES, f"profile must be one of {PROFILES}, got {name!r}")
+        base = PAPER_READING if name == "paper" else {}
+        return cls(**{**base, **overrides})
 
     def __post_init__(self) -> None:
         for name in (
@@ -150,6 +202,7 @@ class ControllerParams:
             "goal_tolerance",
             "packing_tolerance",
             "packing_hysteresis",
+            "capacity_target",
         ):
             _finite_positive(name, getattr(self, name))
         for name in (
@@ -304,9 +357,22 @@ class ScenarioConfig:
         0.075 m/s x 0.33 m); the world removes at most V x TIME_STEP per robot and step.
     spill_threshold : a cell with at most this fraction of its spill left reads as clean (for
         vision, for "none sees spill" and for A(t)).
-    sweep_subsamples : sub-grid points per raster-cell side that sample the swept strips.
+    sweep_lines : scanlines per raster row along which the swept strips are measured.
     faults : scheduled robot faults (Sc. 3).
     obstacles : obstacles appearing during the run (Sc. 4).
+    profile : ``"paper"`` or ``"improved"``: the defaults of ``controller`` (see
+        :meth:`ControllerParams.profile`) and of the operator options below. Applied when the
+        config is built; fields given explicitly win.
+    operator_rounds : most new rounds the operator starts in a packing when its team has ended
+        Algorithm 1 on its own (or stalled) while the true remaining area is above 1%.
+    operator_end : the operator ends a packing once the true A(t) is <= 1% and every planet is
+        within epsilon (global poses), and sequential coverage once ``coverage_target`` of the
+        whole spill is cleaned. Without it a packing ends when its team has finished on its own
+        (all planets gathered in State 2, none seeing spill).
+    operator_stall : the operator acts on a packing whose true remaining area has stopped
+        shrinking (a new round in a single packing, moving on in sequential coverage).
+    operator_revisit : sequential coverage revisits the packing with the most true spill left.
+    Every operator action is counted in the run's summary (``operator_actions``).
     """
 
     n_robots: int = 8
@@ -330,12 +396,38 @@ class ScenarioConfig:
     herd_speed: float = 0.05
     processing_capacity: float = 0.075 * 0.33
     spill_threshold: float = 0.05
-    sweep_subsamples: int = 4
-    controller: ControllerParams = field(default_factory=ControllerParams)
+    sweep_lines: int = 8
+    controller: ControllerParams | None = None
     faults: tuple[Fault, ...] = ()
     obstacles: tuple[ObstacleEvent, ...] = ()
+    profile: str = DEFAULT_PROFILE
+    operator_rounds: int | None = None
+    operator_end: bool | None = None
+    operator_stall: bool | None = None
+    operator_revisit: bool | None = None
 
     def __post_init__(self) -> None:
+        _check(self.profile in PROFILES, f"profile must be one of {PROFILES}, got {self.profile!r}")
+        if self.controller is None:
+            object.__setattr__(self, "controller", ControllerParams.profile(self.profile))
+        _check(
+            isinstance(self.controller, ControllerParams),
+            f"controller must be a ControllerParams, got {type(self.controller).__name__}",
+        )
+        for name, value in OPERATOR_DEFAULTS[self.profile].items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
+        _check(
+            isinstance(self.operator_rounds, int)
+            and not isinstance(self.operator_rounds, bool)
+            and self.operator_rounds >= 0,
+            f"operator_rounds must be an integer >= 0, got {self.operator_rounds!r}",
+        )
+        for name in ("operator_end", "operator_stall", "operator_revisit"):
+            _check(
+                isinstance(getattr(self, name), bool),
+                f"{name} must be true or false, got {getattr(self, name)!r}",
+            )
         _check(
             isinstance(self.n_robots, int) and 2 <= self.n_robots <= 50,
             f"n_robots must be an integer in 2..50 (pivot included), got {self.n_robots!r}",
@@ -370,8 +462,8 @@ class ScenarioConfig:
             f"spill_threshold must be a fraction in [0, 1), got {self.spill_threshold!r}",
         )
         _check(
-            isinstance(self.sweep_subsamples, int) and 1 <= self.sweep_subsamples <= 16,
-            f"sweep_subsamples must be an integer in 1..16, got {self.sweep_subsamples!r}",
+            isinstance(self.sweep_lines, int) and 1 <= self.sweep_lines <= 16,
+            f"sweep_lines must be an integer in 1..16, got {self.sweep_lines!r}",
         )
         _check(
             0.0 < self.coverage_target <= 1.0,
@@ -428,18 +520,26 @@ class ScenarioConfig:
 # TOML / mapping loading
 
 
-def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
-    """Build dataclass ``cls`` from ``data``; unknown keys raise ``ValueError``."""
+def _build_fields(cls: type, data: Mapping[str, Any], where: str) -> Mapping[str, Any]:
+    """``data`` checked as a table of ``cls`` fields; unknown keys raise ``ValueError``."""
     if not isinstance(data, Mapping):
         raise ValueError(f"{where} must be a table, got {type(data).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise ValueError(f"unknown key(s) {unknown} in {where}; expected some of {sorted(fields)}")
+    return data
+
+
+def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
+    """Build dataclass ``cls`` from ``data``; unknown keys raise ``ValueError``."""
+    _build_fields(cls, data, where)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if cls is ScenarioConfig and key == "controller":
-            value = _build(ControllerParams, value, f"{where}.controller")
+            profile = ControllerParams.profile(data.get("profile", DEFAULT_PROFILE))
+            table = _build_fields(ControllerParams, value, f"{where}.controller")
+            value = dataclasses.replace(profile, **table)
         elif cls is ScenarioConfig and key == "faults":
             value = tuple(_build(Fault, f, f"{where}.faults[{i}]") for i, f in enumerate(value))
         elif cls is ScenarioConfig and key == "obstacles":

@@ -4,7 +4,7 @@ A :class:`PlanetController` maps one robot's :class:`~rps_pivot.sensing.Observat
 relative, body frame) to a single-integrator velocity in its body frame. Its hybrid mode is
 explicit (:class:`Mode`) and changes only inside :meth:`PlanetController.step`.
 
-Readings of the paper this module makes (``shared/paper/reading-notes.md``):
+Readings of the paper this module makes (``docs/paper.md``):
 
 * Deployment goal (State 1): ``q_pv + r_P(theta) (q - q_pv) / |q - q_pv|``.
 * Cleaning (States 3 and 4) moves counter-clockwise about the pivot with the spill on the left.
@@ -215,7 +215,8 @@ def perceive(
     count = np.count_nonzero(spill, axis=1)
     if speck_area is None:
         speck_area = p.speck_area(Packing(shape, radius).area)
-    spill_seen = count * p.vision_resolution**2 >= speck_area
+    # min_spill_area = 0: every spill sample in sight counts (but nothing seen is not spill)
+    spill_seen = (count > 0) & (count * p.vision_resolution**2 >= speck_area)
     # clean ground of the packing in sight as well: the spill boundary is seen
     boundary_seen = spill_seen & (np.count_nonzero(in_packing, axis=1) > count)
     in_spill = batch.spill_here & (rho <= r_here)
@@ -252,15 +253,19 @@ def perceive(
         nearest_ahead[lost] = along[lost, nearest] > 0
         nearest_radius[lost] = np.sqrt(r2[lost, nearest])
 
-    # Speed bound: V/d on a full strip; with capacity_speed, V over the spill width under it.
+    # Speed bound: V/d on a full strip; with capacity_speed, the speed at which the strip sweeps
+    # spill at capacity_target x V: a point of the strip at radius r about the pivot moves at
+    # r / rho of the robot's speed, so the swept rate is v d mean(wet r / rho) (eq. 3 on a turn).
     speed_bound = np.full(n, p.v_clean)
     if p.capacity_speed:
         lo = (rho - p.d)[band_owner]
         strip = (band_radii <= rho[band_owner]) & (band_radii >= lo)
         m = np.bincount(band_owner[strip], minlength=n)
-        wet = np.bincount(band_owner[strip & band_spill], minlength=n)
-        width = p.d * wet / np.maximum(m, 1)
-        bound = np.clip(p.v_clean * p.d / np.maximum(width, 1e-9), p.v_clean, p.v_travel)
+        wet = strip & band_spill
+        reach = band_radii[wet] / np.maximum(rho[band_owner[wet]], 1e-9)
+        width = p.d * np.bincount(band_owner[wet], weights=reach, minlength=n) / np.maximum(m, 1)
+        rate = p.capacity_target * p.v_clean * p.d
+        bound = np.clip(rate / np.maximum(width, 1e-9), p.capacity_target * p.v_clean, p.v_travel)
         speed_bound = np.where(m > 0, bound, p.v_clean)
 
     spacing = _spacing_speeds(batch, pivot, rho, p)
@@ -375,6 +380,7 @@ class PlanetMemory:
     mode: Mode = Mode.DEPLOY
     was_in_spill: bool = False
     gathered: bool = False
+    sees_spill: bool = False
     #: compass bearing (packing frame) at which the pivot was last heard; None: never
     pivot_bearing: float | None = None
 
@@ -460,6 +466,7 @@ class PlanetController:
         r_here = float(k.r_here[r])
         in_spill = bool(k.in_spill[r])
         spill_seen = bool(k.spill_seen[r])
+        mem.sees_spill = spill_seen
 
         if mem.mode == Mode.HERD:
             # Follow the pivot, whatever spill is in sight: close in while outside the gathering
@@ -485,10 +492,10 @@ class PlanetController:
             mem.gathered = mem.gathered or rho <= self.epsilon - 0.5 * p.epsilon_margin
             return self._to_pivot(k, r, rho, e_r, e_t)
         mem.gathered = False
+        came_from = mem.mode
 
         if not spill_seen:
-            mem.mode = Mode.TO_PIVOT
-            return self._to_pivot(k, r, rho, e_r, e_t)
+            return self._leave_coverage(k, r, rho, e_r, e_t)
 
         # Coverage operation, riding the spill edge measured just ahead of the strip.
         speed = min(float(k.speed_bound[r]), p.xi3 * rho, float(k.spacing_speed[r]))
@@ -498,12 +505,13 @@ class PlanetController:
             # move on until the band reaches it. Spill only behind: head for the pivot, where the
             # rest of the spill lies (moving clockwise would go against the team's flow).
             if not k.nearest_ahead[r]:
-                mem.mode = Mode.TO_PIVOT
-                return self._to_pivot(k, r, rho, e_r, e_t)
+                return self._leave_coverage(k, r, rho, e_r, e_t)
             edge_radius = float(k.nearest_radius[r])
         tolerance = p.packing_hysteresis if mem.mode == Mode.TRACK_PACKING else p.packing_tolerance
         on_packing = edge_radius >= r_here - tolerance
         mem.mode = Mode.TRACK_PACKING if on_packing else Mode.TRACK_SPILL
+        if came_from == Mode.TO_PIVOT and not p.state_2_3_transitions:
+            mem.mode = Mode.TRACK_SPILL  # Fig. 3: from State 2 only to State 4 (then 4 -> 3)
         if on_packing:
             target_r = r_here + p.boundary_offset
             tangent = e_t
@@ -526,6 +534,19 @@ class PlanetController:
         u_tangent = math.sqrt(max(speed**2 - u_radial**2, 0.0))
         u = u_tangent * tangent + u_radial * e_r + k.repulsion_clean[r]
         return saturate(u, p.v_travel)
+
+    def _leave_coverage(
+        self, k: Percepts, r: int, rho: float, e_r: np.ndarray, e_t: np.ndarray
+    ) -> np.ndarray:
+        """Coverage is over for this robot: State 2. Without ``state_2_3_transitions`` (Fig. 3
+        has no 3 -> 2) a robot in State 3 first passes through State 4 (one step, holding
+        still), from which it enters State 2 at its next step."""
+        mem = self.memory
+        if mem.mode == Mode.TRACK_PACKING and not self.params.state_2_3_transitions:
+            mem.mode = Mode.TRACK_SPILL
+            return saturate(k.repulsion_clean[r].copy(), self.params.v_travel)
+        mem.mode = Mode.TO_PIVOT
+        return self._to_pivot(k, r, rho, e_r, e_t)
 
     def _to_pivot(
         self, k: Percepts, r: int, rho: float, e_r: np.ndarray, e_t: np.ndarray

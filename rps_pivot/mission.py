@@ -160,7 +160,7 @@ class CoverageMission:
             self.packing,
             resolution=config.resolution,
             clean_below=config.spill_threshold,
-            subsamples=config.sweep_subsamples,
+            lines_per_cell=config.sweep_lines,
         )
         self.a0 = self.world.remaining_area()
         if self.a0 <= 0:
@@ -292,7 +292,12 @@ class CoverageMission:
         tile, a0_tile, herding = 0, self.a0, False
         plan = list(range(len(self.packings)))  # packings in the order of the rounds
         best_area, progress_k = self.a0, 0
-        repeats = 0  # new rounds in a single packing that stalled above 1%
+        single = cfg.tiling == "single"
+        cleaning_modes = CLEANING_MODES + ((Mode.DEPLOY,) if p.clean_while_deploying else ())
+        new_rounds = 0  # operator's new rounds in the current packing
+        rounds = 1  # rounds of Algorithm 1 run, every packing entered and every new round
+        ops = dict.fromkeys(OPERATOR_ACTIONS, 0)
+        end_reason = "max_iterations"
         k_stop_tiles: list[int | None] = [None]
         k_stop = k_converge = None
         qp_time = 0.0
@@ -327,50 +332,62 @@ class CoverageMission:
             if self.snapshot_every and k % self.snapshot_every == 0:
                 rec.snapshot(k, self.world.spill)
 
-            # -- phase logic: cover a packing, then (sequential coverage) herd to the next
+            # -- phase logic: cover a packing, then (sequential coverage) herd to the next.
+            # k_stop is a measurement (from the true A(t)); decisions from the true A(t) or the
+            # global poses are operator actions, each a named option, counted in ``ops``.
             if not herding:
-                if k_stop_tiles[tile] is None and area <= STOP_FRACTION * a0_tile:
+                below = area <= STOP_FRACTION * a0_tile
+                if k_stop_tiles[tile] is None and below:
                     k_stop_tiles[tile] = k
                     rec.event(k, "k_stop", tile=tile, area=area)
                     rec.snapshot(k, self.world.spill)
-                    if cfg.tiling == "single":
+                    if single:
                         k_stop = k
-                # A packing is done at its stop condition (A <= 1% of A(0)) with every planet
-                # gathered; in sequential coverage also when the planets end Algorithm 1 on their
-                # own (no spill in sight, all gathered at the pivot) with specks left behind.
-                # The operator also moves on from a packing whose spill has stopped shrinking
-                # (specks the team keeps returning to): sequential coverage only.
                 if area < best_area - STALL_PROGRESS * a0_tile:
                     best_area, progress_k = area, k
-                stalled = k - progress_k > STALL_ITERATIONS
-                finished = k_stop_tiles[tile] is not None or (
-                    cfg.tiling != "single" and (self._team_finished() or stalled)
-                )
-                if not finished and cfg.tiling == "single" and stalled and repeats < MAX_REPEATS:
-                    # The spill has stopped shrinking above 1% (a residue out of everyone's
-                    # sight, e.g. a corner that was cut): the operator starts a new round.
-                    repeats += 1
+                # the team ends Algorithm 1 on its own: every live planet gathered in State 2,
+                # none seeing spill (their own states)
+                team_done = self._team_finished()
+                stalled = cfg.operator_stall and k - progress_k > STALL_ITERATIONS
+                op_end = cfg.operator_end and not team_done and below and self._all_gathered(x)
+                move_on = stalled and not single and not below and self._all_gathered(x)
+                if (team_done or stalled) and not below and new_rounds < cfg.operator_rounds:
+                    # The team has finished (or the spill stopped shrinking) above 1%, e.g. a
+                    # cut corner out of everyone's sight: the operator starts a new round.
+                    new_rounds += 1
+                    kind = "stall_round" if stalled and not team_done else "new_round"
+                    ops[kind] += 1
                     best_area, progress_k = area, k
                     for ctrl in self.controllers:
                         if ctrl.mode != Mode.STOPPED:
                             ctrl.reset()
-                    rec.event(k, "round", tile=tile, area=area, repeat=repeats)
-                if finished and self._all_gathered(x):
-                    rec.event(k, "tile_done", tile=tile)
+                    rounds += 1
+                    rec.event(k, "round", tile=tile, area=area, repeat=new_rounds, operator=kind)
+                elif team_done or op_end or move_on:
+                    if op_end:
+                        ops["end_test"] += 1
+                    if move_on and not team_done:
+                        ops["stall_move_on"] += 1
+                    rec.event(k, "tile_done", tile=tile, by="team" if team_done else "operator")
                     covered = 1.0 - self.world.total_remaining_area() / self.spill_area0
-                    if tile + 1 >= len(plan) and cfg.tiling != "single":
+                    if tile + 1 >= len(plan) and not single and cfg.operator_revisit:
                         # every packing visited but the target not met: a new round in the
                         # packing with the most spill left (each revisited at most once)
                         again = self._revisit(plan)
                         if again is not None and covered < cfg.coverage_target:
                             plan.append(again)
-                    if tile + 1 >= len(plan) or (
-                        cfg.tiling != "single" and covered >= cfg.coverage_target
-                    ):
-                        k_converge = k
-                        if k_stop is None:
-                            k_stop = k
-                        rec.event(k, "converged", covered=covered)
+                            ops["revisit"] += 1
+                    target_met = not single and cfg.operator_end and covered >= cfg.coverage_target
+                    if target_met and tile + 1 < len(plan):
+                        ops["end_test"] += 1
+                    if tile + 1 >= len(plan) or target_met:
+                        done = below if single else covered >= cfg.coverage_target
+                        end_reason = "team" if team_done else "operator"
+                        if done:
+                            k_converge = k
+                            if k_stop is None:
+                                k_stop = k
+                        rec.event(k, "converged" if done else "ended", covered=covered)
                         break
                     tile += 1
                     herding = True
@@ -378,18 +395,20 @@ class CoverageMission:
                     for ctrl in self.controllers:
                         ctrl.herd()
                     rec.event(k, "herd", tile=tile, to=list(station))
-            elif self._all_gathered(x) and _dist(x[:2, PIVOT], station) <= self.pivot.tolerance:
+            elif self._team_gathered() and _dist(x[:2, PIVOT], station) <= self.pivot.tolerance:
                 herding = False
                 self.packing = self.packings[plan[tile]]
                 self.world.set_packing(self.packing)
                 a0_tile = max(self.world.remaining_area(), 1e-12)
                 best_area, progress_k = a0_tile, k
                 k_stop_tiles.append(None)
+                new_rounds = 0
                 for ctrl in self.controllers:
                     if ctrl.mode != Mode.STOPPED:
                         ctrl.reset()
                 if display is not None:
                     display.set_packing(self.packing)
+                rounds += 1
                 rec.event(k, "round", tile=tile, area=a0_tile)
 
             for j, event in enumerate(cfg.obstacles):
@@ -436,7 +455,7 @@ class CoverageMission:
             mode_time[np.arange(n), modes] += 1
             signals = np.where(modes == Mode.STOPPED, FAILED_SIGNAL, modes)
             signals[PIVOT] = PIVOT_SIGNAL
-            active = np.isin(modes, CLEANING_MODES) & ~no_clean
+            active = np.isin(modes, cleaning_modes) & ~no_clean
             active[PIVOT] = False
 
             c, s = np.cos(x[2]), np.sin(x[2])
@@ -468,7 +487,11 @@ class CoverageMission:
             "tiles": len(self.packings),
             "tile_centers": [list(t.center) for t in self.packings],
             "tiles_covered": len(set(plan[: tile + 1] if k_converge is not None else plan[:tile])),
-            "rounds": tile + 1,
+            "rounds": rounds,
+            "operator_actions": ops,
+            "operator_action_count": int(sum(ops.values())),
+            "end_reason": end_reason,
+            "profile": cfg.profile,
             "covered_fraction": 1.0 - self.world.total_remaining_area() / self.spill_area0,
             "r_comm": self.r_comm,
             "max_pivot_distance": float(comm[: k + 1].max()),
@@ -531,8 +554,13 @@ class CoverageMission:
         return best
 
     def _team_finished(self) -> bool:
+        """Every live planet gathered in State 2 and seeing no spill (the robots' own states)."""
         live = [c for c in self.controllers if c.mode != Mode.STOPPED]
-        return all(c.mode == Mode.TO_PIVOT and c.gathered for c in live)
+        return all(c.mode == Mode.TO_PIVOT and c.gathered and not c.memory.sees_spill for c in live)
+
+    def _team_gathered(self) -> bool:
+        """Every live planet reports itself gathered (its own state)."""
+        return all(c.gathered for c in self.controllers if c.mode != Mode.STOPPED)
 
     def _all_gathered(self, x: np.ndarray) -> bool:
         rho = np.hypot(x[0, 1:] - x[0, PIVOT], x[1, 1:] - x[1, PIVOT])
@@ -617,8 +645,8 @@ class CoverageMission:
         return RunResult(to_mapping(cfg), summary, series, list(rec.events), dict(rec.snapshots))
 
 
-#: a single packing stalled above 1% gets at most this many new rounds
-MAX_REPEATS = 2
+#: kinds of operator action counted in a run's summary (``operator_actions``)
+OPERATOR_ACTIONS = ("new_round", "stall_round", "end_test", "stall_move_on", "revisit")
 #: after the last packing, one with more spill left than this share of its area gets a new round
 REVISIT_FRACTION = 0.002
 #: a packing whose spill has not shrunk by STALL_PROGRESS of its initial area for

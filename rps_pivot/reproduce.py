@@ -4,8 +4,9 @@ Runs Sc. 1 (four shapes, N = 8) and Sc. 2 (N = 2, 6, 11, 16) in both safety mode
 (independent runs in parallel worker processes), plus the later scenarios (``sc3``, ``sc4``,
 ``sc5``) when this version of :mod:`rps_pivot.scenarios` defines them, and writes into ``DIR``:
 
-- ``table1.md`` / ``table1.csv``: Table I (k_stop and distance) as mean ± std over seeds of the
-  barrier-certified runs beside the paper's numbers;
+- ``table1.md`` / ``table1.csv``: Table I (k_stop, completions and distance) as mean ± std over
+  seeds of the barrier-certified runs, for both profiles (``paper`` and ``improved``), beside the
+  paper's numbers and the area-rate bound 0.99 A / (n_planets V dt);
 - ``figures/``: Figs. 4, 5, 7 and 9a-c from the first seed's barrier-certified runs, and Figs.
   6c-d, 8, 9d-e when their scenario and plotting function exist;
 - ``safety/``: the APF-only against barrier-certified comparison (:mod:`rps_pivot.compare`);
@@ -32,7 +33,12 @@ import numpy as np
 
 from . import compare
 from .compare import Case, RunFailure, RunSpec, positive_int, sc1_case, sc2_case
+from .config import PROFILES
+from .metrics import STOP_FRACTION
 from .report import fmt_mean_std, markdown_table, staged_folder, write_csv, write_text
+
+#: the share of A(0) removed at k_stop
+STOP_AREA = 1.0 - STOP_FRACTION
 
 HELP = "reproduce Table I, Figs. 4-9 and the safety comparison into one folder with REPORT.md"
 
@@ -109,23 +115,56 @@ def _single_result_function(fn: Any) -> bool:
 TABLE1_HEADER = (
     "N",
     "runs",
+    "completed",
     "k_stop (ours)",
     "k_stop (paper)",
     "ours / paper",
+    "area-rate bound",
+    "ours / bound",
     "distance to k_stop, m (ours)",
     "distance, m (paper)",
 )
 
+#: one line per profile for the report: which of the project's extensions it uses
+PROFILE_LINES = {
+    "paper": "`paper`: the strict reading: speed V/d in States 3 and 4, only Fig. 3's transitions, "
+    "eq. 17 as written (no gap), eq. 12 without a slide, cleaning only in States 3 and 4, no "
+    "operator action; it ends when its robots have finished on their own.",
+    "improved": "`improved` (default): the project's extensions `capacity_speed` (up to "
+    "`capacity_target` x V of spill swept per second, faster over partly clean strips), "
+    "`clean_while_deploying`, `state_2_3_transitions`, `spacing_gap`, `gather_slide`, and the "
+    "operator actions `operator_rounds`, `operator_end`, `operator_stall`, `operator_revisit` "
+    "(counted in every summary).",
+}
 
-def table1_rows(records: Sequence[Mapping[str, Any]], sizes: Sequence[int]) -> list[dict]:
-    """Per N: n/mean/std of k_stop and distance_to_k_stop over the barrier-certified sc2 runs."""
+
+def sc2_profile_case(n_robots: int, profile: str) -> Case:
+    """Sc. 2 with ``n_robots`` in a profile (``improved`` is the default case of Sc. 2)."""
+    if profile == "improved":
+        return sc2_case(n_robots)
+    return Case(f"sc2-n{n_robots}-{profile}", "sc2", (("n_robots", n_robots), ("profile", profile)))
+
+
+def table1_rows(
+    records: Sequence[Mapping[str, Any]], sizes: Sequence[int], profile: str = "improved"
+) -> list[dict]:
+    """Per N: n/mean/std of k_stop and distance_to_k_stop over the barrier-certified sc2 runs
+    of ``profile``, their completion count and the area-rate bound 0.99 A / (n_planets V dt)."""
     from .scenarios import TABLE_I
     from .sweep import describe
 
     rows = []
     for n in sizes:
-        group = [r for r in records if r["case"] == f"sc2-n{n}" and r["safety"] == "cbf"]
-        row: dict[str, Any] = {"n_robots": n, "n_runs": len(group)}
+        label = sc2_profile_case(n, profile).label
+        group = [r for r in records if r["case"] == label and r["safety"] == "cbf"]
+        row: dict[str, Any] = {"profile": profile, "n_robots": n, "n_runs": len(group)}
+        row["completed_n"] = sum(bool(r["summary"].get("completed")) for r in group)
+        bounds = [
+            STOP_AREA * r["summary"]["a0"] / ((n - 1) * r["summary"]["capacity_per_step"])
+            for r in group
+            if r["summary"].get("capacity_per_step")
+        ]
+        row["bound_k_stop"] = float(np.mean(bounds)) if bounds else None
         for key in ("k_stop", "distance_to_k_stop"):
             # distance up to k_stop: only the runs that reached k_stop
             vals = [
@@ -165,13 +204,17 @@ def table1_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
             else "—"
         )
         dist = fmt_mean_std(r["distance_to_k_stop_mean"], r["distance_to_k_stop_std"], 2)
+        bound = r.get("bound_k_stop")
         cells.append(
             [
                 r["n_robots"],
                 n,
+                f"{r.get('completed_n', 0)}/{n}",
                 ks,
                 r["paper_k_stop"] if r["paper_k_stop"] is not None else "—",
                 ratio,
+                f"{bound:.0f}" if bound else "—",
+                f"{r['k_stop_mean'] / bound:.2f}" if bound and r["k_stop_n"] else "—",
                 dist,
                 r["paper_distance"] if r["paper_distance"] is not None else "—",
             ]
@@ -189,15 +232,20 @@ def table1_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
             notes.append(f"With N, {what} {ours} here, {agree}.")
     text = markdown_table(TABLE1_HEADER, cells)
     text += (
-        "\nThe paper's distance column is not consistent with a single speed bound (see the "
-        "reading notes), so compare it by trend, not by value. " + " ".join(notes) + "\n"
+        "\nThe area-rate bound is the fewest iterations in which the planets can clean 99% of "
+        "A(0) at full processing capacity, 0.99 A(0) / (n_planets V dt). The paper's distance "
+        "column is not consistent with a single speed bound (see docs/paper.md), so compare it "
+        "by trend, not by value. " + " ".join(notes) + "\n"
     )
     return text
 
 
 TABLE1_CSV = (
+    "profile",
     "n_robots",
     "n_runs",
+    "completed_n",
+    "bound_k_stop",
     "k_stop_n",
     "k_stop_mean",
     "k_stop_std",
@@ -260,6 +308,12 @@ def reproduce(
     extra_keys = available_extras() if extras else []
     extra_cases = {key: Case(key, key) for key in extra_keys}
     specs += [RunSpec(extra_cases[k], "cbf", first, max_iterations, True, snap) for k in extra_keys]
+    # Table I also in the paper profile (barrier-certified; the improved runs are the Sc. 2 cases)
+    specs += [
+        RunSpec(sc2_profile_case(n, "paper"), "cbf", seed, max_iterations)
+        for n in sc2_sizes
+        for seed in seeds
+    ]
     if "sc3" in extra_keys:
         specs.append(RunSpec(SC3_REFERENCE, "cbf", first, max_iterations, True, snap))
     figure_steps = 4 + 1 + len(extra_keys) + 1 + sum(k in EXTRA_ANIMATIONS for k in extra_keys)
@@ -342,9 +396,13 @@ def reproduce(
 
             (tmp / "safety").mkdir()
             safety = compare.write_outputs(tmp / "safety", cases, outcomes, seeds)
-            rows1 = table1_rows(records, sc2_sizes)
-            write_csv(tmp / "table1.csv", TABLE1_CSV, rows1)
-            write_text(tmp / "table1.md", "# Table I\n\n" + table1_markdown(rows1))
+            tables = {p: table1_rows(records, sc2_sizes, p) for p in PROFILES}
+            write_csv(tmp / "table1.csv", TABLE1_CSV, [r for p in PROFILES for r in tables[p]])
+            table1 = "".join(
+                f"### Profile `{p}`\n\n{PROFILE_LINES[p]}\n\n{table1_markdown(tables[p])}\n"
+                for p in PROFILES
+            )
+            write_text(tmp / "table1.md", "# Table I\n\n" + table1)
             bar.update(1)
             extra_lines = [_extra_line(k, outcomes[f"{k}-cbf-s{first}"].record) for k in extra_keys]
             text = _report_text(
@@ -353,7 +411,7 @@ def reproduce(
                 jobs=jobs,
                 n_runs=len(specs),
                 wall=time.perf_counter() - t0,
-                table1=table1_markdown(rows1),
+                table1=table1,
                 safety_findings=_findings_of(safety["md"]),
                 report=report,
                 extra_lines=extra_lines,
@@ -402,7 +460,11 @@ def _report_text(
         f"animations show seed {seeds[0]} with the barrier certificate; tables are mean ± std "
         "over seeds.",
         "",
-        "## Table I (Sc. 2, circular packing, barrier-certified)",
+        "## Table I (Sc. 2, circular packing, barrier-certified), both profiles",
+        "",
+        "Every run enforces the processing capacity (at most V dt removed per robot and step) "
+        "and hears the pivot only within r_comm; operator actions are counted per run in "
+        "`runs/*.json` (`operator_actions`).",
         "",
         table1,
         "Files: [table1.md](table1.md), [table1.csv](table1.csv).",
@@ -476,4 +538,12 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["DEFAULT_SEEDS", "OPTIONAL_FIGURES", "reproduce", "table1_markdown", "table1_rows"]
+__all__ = [
+    "DEFAULT_SEEDS",
+    "OPTIONAL_FIGURES",
+    "PROFILE_LINES",
+    "reproduce",
+    "sc2_profile_case",
+    "table1_markdown",
+    "table1_rows",
+]

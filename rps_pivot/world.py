@@ -9,16 +9,19 @@ evaluated bit-identically, so consecutive quadrilaterals tile the strip: no gaps
 Laws of the world enforced by :meth:`SpillWorld.sweep`:
 
 * **Remaining fraction.** Each cell holds the fraction of its area still spilled (float, 1 at the
-  start on spilled cells). The strip is sampled on a sub-grid of ``subsamples`` x ``subsamples``
-  points per cell (rows staggered, see :func:`sweep_cells`), so a sweep covers a fraction ``f``
-  of each cell it touches; it can remove up to ``f`` of that cell's area, at most what is left.
+  start on spilled cells). A step's strip covers a share ``f`` of each cell it touches, measured
+  exactly in x along ``lines_per_cell`` scanlines per raster row (:func:`sweep_coverage`); it can
+  remove up to ``f`` of that cell's area, at most what is left.
 * **Processing capacity** (eq. 3, dC = v d dt = V dt). A robot removes at most ``capacity``
-  (V dt) of spill per step. When the spill under its strip exceeds it, every cell of the strip
-  gives up the same share (removal proportional to the spill under the strip); the rest stays.
+  (V dt) of spill per step. When the spill under its strip exceeds it, the robot takes the
+  spill of the cells nearest to it first (by cell centre) until its capacity is used; the cell
+  where it runs out is cleaned in part, the farther ones stay as they were. (A strip driven too
+  fast over full spill thus cleans a narrower band along the robot, never a thin film of
+  residue over the whole strip.)
   When several robots sweep one cell in the same step, the cell gives at most its remainder and
-  at most the share of it swept by any of them (the union of their sub-grid points); when their
-  demands exceed that, it is split between them in proportion to their demands. No robot ever
-  removes more than its capacity.
+  at most the largest share of it that one of them swept (what they swept in common counts
+  once); when their demands exceed that, it is split between them in proportion to them. No
+  robot ever removes more than its capacity.
 * **Spill threshold.** A cell whose remaining fraction is at most ``clean_below`` no longer
   counts as spill: not for vision (:attr:`SpillWorld.spill`), hence not for "none sees spill",
   and not for A(t). What is left below it is reported as :meth:`SpillWorld.residue_area`.
@@ -37,13 +40,19 @@ from shapely.geometry.base import BaseGeometry
 
 from rps_pivot.geometry import Packing
 
-__all__ = ["CLEAN_BELOW", "SUBSAMPLES", "SpillWorld", "strip_quads", "sweep_cells"]
+__all__ = [
+    "CLEAN_BELOW",
+    "SWEEP_LINES",
+    "SpillWorld",
+    "strip_quads",
+    "sweep_cells",
+    "sweep_coverage",
+]
 
 #: a cell with at most this fraction of its spill left reads as clean (vision, A(t))
 CLEAN_BELOW = 0.05
-#: sub-grid points per cell side sampling the swept strip
-SUBSAMPLES = 4
-_INV_GOLDEN = 0.6180339887498949
+#: scanlines per raster row along which the swept strips are measured (exactly, in x)
+SWEEP_LINES = 8
 
 
 def _check_poses(name: str, pose: np.ndarray) -> np.ndarray:
@@ -128,7 +137,6 @@ def sweep_cells(
     origin: Sequence[float],
     resolution: float,
     grid_shape: Sequence[int],
-    stagger: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Raster cells whose centres lie in each active robot's swept strip (eqs. 3-4).
 
@@ -144,10 +152,6 @@ def sweep_cells(
         ``(x_min + (i + 0.5) res, y_min + (j + 0.5) res)``.
     resolution : cell size (m).
     grid_shape : (ny, nx).
-    stagger : sample row ``j`` at ``x_min + (i + 0.5 + s_j) res`` instead, with
-        ``s_j = frac(j / golden ratio) - 0.5``: the sample points stay one per cell but no longer
-        line up along diagonals, so a strip front parallel to a diagonal does not take whole
-        lines of them at once.
 
     Returns
     -------
@@ -183,7 +187,6 @@ def sweep_cells(
     kr = np.repeat(np.arange(robots.size), n_rows)
     row_of = np.arange(total_rows) - np.repeat(np.cumsum(n_rows) - n_rows - j_lo, n_rows)
     py = (y0 + (row_of + 0.5) * res)[:, None]
-    shift = np.modf(row_of * _INV_GOLDEN)[0] - 0.5 if stagger else np.zeros(total_rows)
     e = edges[kr]  # (rows, 4, 4)
     span = (e[..., 0] <= py) & (py < e[..., 1])
     x_cut = e[..., 2] + (py - e[..., 0]) * e[..., 3]
@@ -193,19 +196,106 @@ def sweep_cells(
     hit = np.isfinite(c_min)
     c_min = np.where(hit, c_min, x0)
     c_max = np.where(hit, c_max, x0)
-    i_lo = np.maximum(np.floor((c_min - x0) / res - 0.5 - shift), 0).astype(np.intp)
-    i_hi = np.minimum(np.ceil((c_max - x0) / res - 0.5 - shift), nx - 1).astype(np.intp)
+    i_lo = np.maximum(np.floor((c_min - x0) / res - 0.5), 0).astype(np.intp)
+    i_hi = np.minimum(np.ceil((c_max - x0) / res - 0.5), nx - 1).astype(np.intp)
     n_cols = np.where(hit, np.maximum(i_hi - i_lo + 1, 0), 0)
     total = int(n_cols.sum())
     if total == 0:
         return empty, empty, empty
     rc = np.repeat(np.arange(total_rows), n_cols)
     col = np.arange(total) - np.repeat(np.cumsum(n_cols) - n_cols - i_lo, n_cols)
-    px = (x0 + (col + 0.5 + shift[rc]) * res)[:, None]
+    px = (x0 + (col + 0.5) * res)[:, None]
     # even-odd, half-open crossing rule: count crossings of the ray to +x
     cross = span[rc] & (px < x_cut[rc])
     inside = (np.count_nonzero(cross, axis=1) & 1).astype(bool)
     return robots[kr[rc[inside]]], row_of[rc[inside]], col[inside]
+
+
+def _scanlines(
+    qx: np.ndarray, qy: np.ndarray, y0: float, h: float, n_lines: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Crossings of each quad (vertices (n, 4)) with the scanlines ``y0 + (j + 0.5) h``.
+
+    Returns the quad of each scanline row, the scanline index, the row's crossing x (rows, 4)
+    and which edges span it (even-odd, half-open: see :func:`_canonical_edges`).
+    """
+    edges = _canonical_edges(qx, qy)  # (n, 4, 4): y_lo, y_hi, x_at_y_lo, dx/dy
+    j_lo = np.maximum(np.floor((qy.min(axis=1) - y0) / h - 0.5), 0).astype(np.intp)
+    j_hi = np.minimum(np.ceil((qy.max(axis=1) - y0) / h - 0.5), n_lines - 1).astype(np.intp)
+    n_rows = np.maximum(j_hi - j_lo + 1, 0)
+    total_rows = int(n_rows.sum())
+    kr = np.repeat(np.arange(qx.shape[0]), n_rows)
+    line = np.arange(total_rows) - np.repeat(np.cumsum(n_rows) - n_rows - j_lo, n_rows)
+    py = (y0 + (line + 0.5) * h)[:, None]
+    e = edges[kr]
+    span = (e[..., 0] <= py) & (py < e[..., 1])
+    x_cut = e[..., 2] + (py - e[..., 0]) * e[..., 3]
+    return kr, line, x_cut, span
+
+
+def sweep_coverage(
+    prev_pose: np.ndarray,
+    pose: np.ndarray,
+    active: np.ndarray,
+    d: float,
+    origin: Sequence[float],
+    resolution: float,
+    grid_shape: Sequence[int],
+    lines_per_cell: int = SWEEP_LINES,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Share of each raster cell that each active robot's swept strip covers (eqs. 3-4).
+
+    The strip of a step is measured along ``lines_per_cell`` horizontal scanlines per raster
+    row: on each scanline its extent in x is exact (the even-odd intervals between the quad's
+    edge crossings), split over the cells it spans. Consecutive strips share their edges
+    bit-identically, so the shares of a pass over a cell add up to what the pass covered.
+    Vectorised over all robots; only the cells under each strip are visited.
+
+    Returns
+    -------
+    robot, cell, share : one entry per (robot, cell, scanline piece); ``cell`` is the flat
+        index ``row * nx + col``, ``share`` the covered fraction of the cell's area.
+    """
+    prev_pose = np.asarray(prev_pose, dtype=float)
+    pose = np.asarray(pose, dtype=float)
+    robots = np.flatnonzero(np.asarray(active, dtype=bool))
+    x0, y0 = float(origin[0]), float(origin[1])
+    res = float(resolution)
+    ny, nx = int(grid_shape[0]), int(grid_shape[1])
+    empty = np.zeros(0, dtype=np.intp)
+    if robots.size == 0:
+        return empty, empty, np.zeros(0)
+    a, b = prev_pose[:, robots], pose[:, robots]
+    sa, ca = np.sin(a[2]), np.cos(a[2])
+    sb, cb = np.sin(b[2]), np.cos(b[2])
+    qx = np.stack((a[0], b[0], b[0] - d * sb, a[0] - d * sa), axis=1)
+    qy = np.stack((a[1], b[1], b[1] + d * cb, a[1] + d * ca), axis=1)
+    m = int(lines_per_cell)
+    kr, line, x_cut, span = _scanlines(qx, qy, y0, res / m, ny * m)
+    if kr.size == 0:
+        return empty, empty, np.zeros(0)
+    # even-odd intervals: sorted crossings, paired (0, 1) and (2, 3)
+    xs = np.sort(np.where(span, x_cut, np.inf), axis=1)
+    lo = np.concatenate((xs[:, 0], xs[:, 2]))
+    hi = np.concatenate((xs[:, 1], xs[:, 3]))
+    owner = np.concatenate((kr, kr))
+    lines = np.concatenate((line, line))
+    x_max = x0 + nx * res
+    lo, hi = np.clip(lo, x0, x_max), np.clip(hi, x0, x_max)
+    keep = np.concatenate((np.isfinite(xs[:, 1]), np.isfinite(xs[:, 3]))) & (hi > lo)
+    lo, hi, owner, lines = lo[keep], hi[keep], owner[keep], lines[keep]
+    if lo.size == 0:
+        return empty, empty, np.zeros(0)
+    c_lo = np.minimum(np.floor((lo - x0) / res).astype(np.intp), nx - 1)
+    c_hi = np.minimum(np.floor((hi - x0) / res).astype(np.intp), nx - 1)
+    n_c = c_hi - c_lo + 1
+    piece = np.repeat(np.arange(lo.size), n_c)
+    col = np.arange(int(n_c.sum())) - np.repeat(np.cumsum(n_c) - n_c - c_lo, n_c)
+    left = np.maximum(lo[piece], x0 + col * res)
+    right = np.minimum(hi[piece], x0 + (col + 1) * res)
+    share = np.maximum(right - left, 0.0) / (res * m)
+    cell = (lines[piece] // m) * nx + col
+    return robots[owner[piece]], cell, share
 
 
 class SpillWorld:
@@ -225,7 +315,7 @@ class SpillWorld:
     initial_area : area of S_i when the current packing was set (m^2).
     packing : the current Packing.
     clean_below : remaining fraction at or below which a cell reads as clean.
-    subsamples : sub-grid points per cell side that sample the swept strip.
+    lines_per_cell : scanlines per raster row along which the swept strips are measured.
     """
 
     def __init__(
@@ -235,7 +325,7 @@ class SpillWorld:
         packing: Packing,
         resolution: float = 0.01,
         clean_below: float = CLEAN_BELOW,
-        subsamples: int = SUBSAMPLES,
+        lines_per_cell: int = SWEEP_LINES,
     ) -> None:
         if not isinstance(packing, Packing):
             raise TypeError(f"packing must be a Packing, got {type(packing).__name__}")
@@ -243,10 +333,10 @@ class SpillWorld:
         self.resolution = res
         if not (isinstance(clean_below, (int, float)) and 0.0 <= clean_below < 1.0):
             raise ValueError(f"clean_below must be a number in [0, 1), got {clean_below!r}")
-        if not (isinstance(subsamples, int) and 1 <= subsamples <= 16):
-            raise ValueError(f"subsamples must be an integer in 1..16, got {subsamples!r}")
+        if not (isinstance(lines_per_cell, int) and 1 <= lines_per_cell <= 16):
+            raise ValueError(f"lines_per_cell must be an integer in 1..16, got {lines_per_cell!r}")
         self.clean_below = float(clean_below)
-        self.subsamples = subsamples
+        self.lines_per_cell = lines_per_cell
         x_min, _, y_min, _ = self.bounds
         self.xs = x_min + (np.arange(self.nx) + 0.5) * res
         self.ys = y_min + (np.arange(self.ny) + 0.5) * res
@@ -275,7 +365,7 @@ class SpillWorld:
         packing: Packing,
         resolution: float = 0.01,
         clean_below: float = CLEAN_BELOW,
-        subsamples: int = SUBSAMPLES,
+        lines_per_cell: int = SWEEP_LINES,
     ) -> SpillWorld:
         """Rasterise a shapely spill: a cell is spilled when its centre lies inside ``spill``."""
         if not isinstance(spill, BaseGeometry):
@@ -286,7 +376,7 @@ class SpillWorld:
         gx, gy = np.meshgrid(xs, ys)
         shapely.prepare(spill)
         raster = shapely.contains_xy(spill, gx, gy)
-        return cls(b, raster, packing, res, clean_below, subsamples)
+        return cls(b, raster, packing, res, clean_below, lines_per_cell)
 
     # ------------------------------------------------------------------ packings and areas
 
@@ -413,51 +503,57 @@ class SpillWorld:
             raise ValueError(f"d must be a finite value > 0, got {d!r}")
         if capacity is not None and not (math.isfinite(capacity) and capacity >= 0.0):
             raise ValueError(f"capacity must be None or a finite value >= 0, got {capacity!r}")
-        s = self.subsamples
-        robot, frow, fcol = sweep_cells(
+        robot, cell, share = sweep_coverage(
             prev_pose,
             pose,
-            active.astype(bool),
+            active,
             d,
             (self.bounds[0], self.bounds[2]),
-            self.resolution / s,
-            (self.ny * s, self.nx * s),
-            stagger=s > 1,
+            self.resolution,
+            (self.ny, self.nx),
+            self.lines_per_cell,
         )
         out = np.zeros(n)
         if robot.size == 0:
             return out
         ncell = self.nx * self.ny
-        coarse = (frow // s) * self.nx + fcol // s
-        orig = self.initial_spill.reshape(-1)[coarse]
-        np.add.at(self.swept.reshape(-1), coarse[orig], 1.0 / (s * s))
+        orig = self.initial_spill.reshape(-1)[cell]
+        np.add.at(self.swept.reshape(-1), cell[orig], share[orig])
         rem = self.remaining.reshape(-1)
-        wet = rem[coarse] > 0.0
+        wet = rem[cell] > 0.0
         if not wet.any():
             return out
-        robot, coarse = robot[wet], coarse[wet]
-        key, hits = np.unique(robot * ncell + coarse, return_counts=True)
+        key, inv_key = np.unique(robot[wet] * ncell + cell[wet], return_inverse=True)
+        frac = np.minimum(np.bincount(inv_key, weights=share[wet]), 1.0)
         rid, flat = np.divmod(key, ncell)
-        left, frac = rem[flat], hits / (s * s)
-        # each robot's demand: up to the swept fraction of every cell, scaled to its capacity
+        left = rem[flat]
+        # each robot's demand: up to the swept share of every cell, within its capacity taken
+        # from the cells nearest to it first
         demand = np.minimum(left, frac)
         if capacity is not None:
             want = np.bincount(rid, weights=demand, minlength=n) * self._cell_area
-            share = np.where(want > capacity, capacity / np.maximum(want, 1e-300), 1.0)
-            demand = demand * share[rid]
+            if (want > capacity).any():
+                cx, cy = self.index_to_world(flat // self.nx, flat % self.nx)
+                near = np.hypot(cx - pose[0, rid], cy - pose[1, rid])
+                order = np.lexsort((near, rid))
+                cap = capacity / self._cell_area
+                dem = demand[order]
+                cum = np.cumsum(dem)
+                start = np.searchsorted(rid[order], rid[order], side="left")
+                before_me = cum - dem - (cum[start] - dem[start])
+                demand[order] = np.clip(cap - before_me, 0.0, dem)
         if rid[0] == rid[-1]:  # one robot: its cells are distinct
             cells, inv = flat, np.arange(flat.size)
         else:
             cells, inv = np.unique(flat, return_inverse=True)
         asked = np.bincount(inv, weights=demand)
         before = rem[cells]
-        # what the cell can give: its remainder, at most the share of it swept by anyone
+        # what the cell can give: its remainder, at most the largest share any one robot swept
         avail = before
         if cells.size < flat.size:
-            pts = np.unique((frow * (self.nx * s) + fcol)[wet])
-            p_row, p_col = np.divmod(pts, self.nx * s)
-            p_cell, union = np.unique((p_row // s) * self.nx + p_col // s, return_counts=True)
-            avail = np.minimum(before, union[np.searchsorted(p_cell, cells)] / (s * s))
+            most = np.zeros(cells.size)
+            np.maximum.at(most, inv, frac)
+            avail = np.minimum(before, most)
         # a cell asked for more than it can give splits it in proportion to the demands
         ratio = np.where(asked > avail, avail / np.maximum(asked, 1e-300), 1.0)
         taken = demand * ratio[inv]

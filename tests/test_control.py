@@ -27,6 +27,8 @@ from rps_pivot.world import SpillWorld
 BOUNDS = (-1.5, 1.5, -1.5, 1.5)
 RES = 0.01
 PARAMS = ControllerParams()
+#: speed V/d throughout States 3 and 4 (as in the paper profile)
+V_OVER_D = dataclasses.replace(PARAMS, capacity_speed=False)
 
 
 def observe(world: SpillWorld, poses: np.ndarray, signals=None, heading: float = 0.0):
@@ -210,7 +212,7 @@ def test_follower_slows_to_zero_as_it_closes_on_its_leader():
         leader = [rho * math.cos(gap_angle), rho * math.sin(gap_angle), math.pi / 2]
         signals = [0, int(Mode.TRACK_PACKING), int(Mode.TRACK_PACKING)]
         obs = observe(world, poses_of(follower, leader), signals=signals)[1]
-        ctrl = controller()
+        ctrl = PlanetController(V_OVER_D, "circle", 1.0, 3)
         ctrl.memory.mode = Mode.TRACK_PACKING
         speeds.append(float(np.hypot(*ctrl.step(obs))))
     # far leader (or out of sight): full cleaning speed; closing in: monotone down to zero
@@ -224,10 +226,27 @@ def test_a_robot_behind_is_not_a_leader():
     follower = [0.99, 0.0, math.pi / 2]
     behind = [0.99 * math.cos(-0.15), 0.99 * math.sin(-0.15), math.pi / 2]
     signals = [0, int(Mode.TRACK_PACKING), int(Mode.TRACK_PACKING)]
-    ctrl = controller()
+    ctrl = PlanetController(V_OVER_D, "circle", 1.0, 3)
     ctrl.memory.mode = Mode.TRACK_PACKING
     u = ctrl.step(observe(world, poses_of(follower, behind), signals=signals)[1])
     assert float(np.hypot(*u)) == pytest.approx(PARAMS.v_clean, rel=1e-6)
+
+
+@pytest.mark.parametrize("rho", [0.99, 0.6])
+def test_capacity_speed_sweeps_v_per_second_on_a_turn(rho):
+    """On a full strip circling the pivot at rho, the strip sweeps v d (1 - d / (2 rho)) per
+    second: capacity_speed drives at V over that, faster than V/d; without it, V/d."""
+    world = disc_world()
+    pose = poses_of([rho, 0.0, math.pi / 2])
+    obs = observe(world, pose, signals=[0, int(Mode.TRACK_PACKING)])[1]
+    ctrl = controller(1)
+    ctrl.memory.mode = Mode.TRACK_PACKING
+    speed = float(np.hypot(*ctrl.step(obs)))
+    expected = PARAMS.v_clean / (1.0 - PARAMS.d / (2.0 * rho))
+    assert speed == pytest.approx(expected, rel=0.04)
+    plain = PlanetController(V_OVER_D, "circle", 1.0, 1)
+    plain.memory.mode = Mode.TRACK_PACKING
+    assert float(np.hypot(*plain.step(obs))) == pytest.approx(PARAMS.v_clean, rel=1e-6)
 
 
 # -- locality ----------------------------------------------------------------------------------

@@ -59,17 +59,32 @@ def test_every_link_of_the_report_exists(tiny_report):
     assert [p.name for p in tiny_report.parent.iterdir()] == ["out"]
     for opt in reproduce.OPTIONAL_FIGURES:
         assert f"{opt.title}: not available in this version" in text
+    # both profiles' Table I, each with its one line of extensions
+    for line in reproduce.PROFILE_LINES.values():
+        assert line in text
+    assert text.count("area-rate bound") >= 2
 
 
 def test_table1_matches_records(tiny_report):
     records = [json.loads(p.read_text()) for p in (tiny_report / "runs").glob("*.json")]
-    assert len(records) == (1 + 2) * 2  # (shapes + sizes) x modes, one seed
+    # (shapes + sizes) x modes, one seed, and the sizes in the paper profile (cbf)
+    assert len(records) == (1 + 2) * 2 + 2
     with (tiny_report / "table1.csv").open() as f:
         rows = list(csv.DictReader(f))
-    assert [int(r["n_robots"]) for r in rows] == [2, 16]
+    assert [(r["profile"], int(r["n_robots"])) for r in rows] == [
+        ("paper", 2),
+        ("paper", 16),
+        ("improved", 2),
+        ("improved", 16),
+    ]
     for row in rows:
         n = int(row["n_robots"])
-        (rec,) = [r for r in records if r["case"] == f"sc2-n{n}" and r["safety"] == "cbf"]
+        label = f"sc2-n{n}" if row["profile"] == "improved" else f"sc2-n{n}-paper"
+        (rec,) = [r for r in records if r["case"] == label and r["safety"] == "cbf"]
+        assert rec["config"]["profile"] == row["profile"]
+        assert int(row["completed_n"]) == int(rec["summary"]["completed"])
+        bound = 0.99 * rec["summary"]["a0"] / ((n - 1) * 0.075 * 0.33 * 0.033)
+        assert float(row["bound_k_stop"]) == pytest.approx(bound, rel=1e-9)
         assert int(row["paper_k_stop"]) == TABLE_I[n]["k_stop"]
         assert float(row["paper_distance"]) == TABLE_I[n]["distance"]
         k_stop = rec["summary"]["k_stop"]

@@ -109,13 +109,3 @@ def test_scenario_figures_reject_other_runs(sc4):
         fig9de(sc4)
     with pytest.raises(ValueError, match="sequential"):
         fig8(sc4, [0])
-
-
-def test_a_single_packing_that_stalls_above_one_percent_gets_a_new_round():
-    """Sc. 1 triangle, seed 0: the first round leaves a cut corner out of everyone's sight."""
-    res = run_local(scenario_config("sc1", shape="triangle", seed=0))
-    repeats = [e for e in res.events if e["kind"] == "round" and e.get("repeat")]
-    assert repeats and repeats[0]["area"] > 0.01 * res.summary["a0"]
-    assert res.summary["completed"]
-    assert res.summary["final_area"] <= 0.01 * res.summary["a0"] + 1e-9
-    assert res.summary["too_close_steps"] == 0

@@ -302,27 +302,39 @@ DT = 0.033
 CAP = 0.075 * D * DT  # V dt
 
 
+def mass(w):
+    """Spill left in the raster, residue below the threshold included (m^2)."""
+    return w.remaining.sum() * w.cell_area
+
+
 def test_capacity_holds_driving_fast_and_turning_on_the_spot():
     w = full_world()
-    before = w.total_remaining_area()
+    before = mass(w)
     x, y, th = -0.5, 0.0, 0.3
     removed = []
     for _ in range(60):  # 0.2 m/s: 2.7 x the spill the capacity allows under a full strip
         nx_, ny_ = x + 0.2 * DT * math.cos(th), y + 0.2 * DT * math.sin(th)
         removed.append(w.sweep(poses(x, y, th), poses(nx_, ny_, th), np.array([True]), D, CAP)[0])
         x, y = nx_, ny_
+    # over full spill the capacity is the binding limit: every step removes exactly V dt
+    np.testing.assert_allclose(removed[1:], CAP, rtol=1e-9)
+    assert before - mass(w) == pytest.approx(sum(removed), rel=1e-9)
+    # what exceeds the capacity stays behind: the cells nearest the robot are cleaned first, so
+    # the drive cleans a band V / v = 0.124 m wide along its track, the rest of the strip stays
+    gx, gy = np.meshgrid(w.xs, w.ys)
+    u = (gx + 0.5) * math.cos(0.3) + gy * math.sin(0.3)
+    v = -(gx + 0.5) * math.sin(0.3) + gy * math.cos(0.3)
+    track = (u > 0.02) & (u < 0.2 * DT * 58)
+    assert not w.spill[track & (v > 0.01) & (v < 0.11)].any()
+    assert np.all(w.remaining[track & (v > 0.14) & (v < D - 0.01)] == 1.0)
     for _ in range(60):  # on the spot at 4 rad/s: each step's fan holds ~ 6 x V dt
-        removed.append(w.sweep(poses(x, y, th), poses(x, y, th + 4 * DT), np.array([True]), D, CAP))
-        removed[-1] = removed[-1][0]
+        out = w.sweep(poses(x, y, th), poses(x, y, th + 4 * DT), np.array([True]), D, CAP)
+        removed.append(out[0])
         th += 4 * DT
     removed = np.array(removed)
     assert removed.max() <= CAP * (1 + 1e-9)
-    # over full spill the capacity is the binding limit: every step removes exactly V dt
-    np.testing.assert_allclose(removed[1:60], CAP, rtol=1e-9)
-    # what exceeds the capacity stays behind, partly cleaned
-    assert before - w.total_remaining_area() == pytest.approx(removed.sum(), rel=1e-9)
-    part = (w.remaining > 0.05) & (w.remaining < 0.95)
-    assert part.sum() * w.cell_area > 0.5 * 0.2 * DT * 60 * D
+    assert removed[60:].max() == pytest.approx(CAP, rel=1e-9)
+    assert before - mass(w) == pytest.approx(removed.sum(), rel=1e-9)
 
 
 @pytest.mark.parametrize("heading", [0.0, 0.37, math.pi / 4, 1.2, math.pi / 2, 2.9])
@@ -349,25 +361,31 @@ def test_at_capacity_speed_the_strip_is_cleaned(heading):
 
 
 def test_two_robots_sweeping_one_cell_share_it_in_proportion():
-    # the same strip for both robots, 2 V dt of spill under it: each takes its full capacity
+    # one strip for both robots, 2 V dt of spill under it: both take the cells nearest to them
+    # first, the same cells: each of those is split evenly, each robot gets the same
     w = full_world()
     step = 2 * 0.075 * DT
     p0 = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
     p1 = np.array([[step, step], [0.0, 0.0], [0.0, 0.0]])
-    out = w.sweep(p0, p1, np.ones(2, bool), D, CAP)
-    np.testing.assert_allclose(out, [CAP, CAP], rtol=2e-2)
-    assert out.max() <= CAP * (1 + 1e-9)
-    # 1.5 V dt under the strip: both ask for V dt, the cells hold less, they split it evenly
-    w = full_world()
-    step = 1.5 * 0.075 * DT
-    p1 = np.array([[step, step], [0.0, 0.0], [0.0, 0.0]])
-    before = w.total_remaining_area()
+    before = mass(w)
     out = w.sweep(p0, p1, np.ones(2, bool), D, CAP)
     assert out[0] == pytest.approx(out[1], rel=1e-12)
-    assert out.sum() == pytest.approx(before - w.total_remaining_area(), rel=1e-9)
-    assert out.sum() == pytest.approx(step * D, rel=0.05)
     assert out.max() <= CAP * (1 + 1e-9)
-    # a cell asked for more than it holds ends empty, never negative
+    assert out.sum() == pytest.approx(before - mass(w), rel=1e-9)
+    assert CAP * (1 - 1e-9) <= out.sum() <= 2 * CAP
+    # a strip whose part near the robots is clean: they then share the far part, each within
+    # its capacity, and what they swept in common counts once
+    w = full_world()
+    w.remaining[w.ys[:, None] < 0.1 + 0 * w.xs[None, :]] = 0.0
+    w = SpillWorld(w.bounds, w.remaining, w.packing, w.resolution)
+    step = 1.5 * 0.075 * DT
+    p1 = np.array([[step, step], [0.0, 0.0], [0.0, 0.0]])
+    before = mass(w)
+    out = w.sweep(p0, p1, np.ones(2, bool), D, CAP)
+    assert out[0] == pytest.approx(out[1], rel=1e-12)
+    assert out.sum() == pytest.approx(before - mass(w), rel=1e-9)
+    assert out.sum() == pytest.approx(step * (D - 0.1), rel=0.05)  # all the wet part, once
+    assert out.max() <= CAP * (1 + 1e-9)
     assert w.remaining.min() >= 0.0
 
 
@@ -391,17 +409,22 @@ def test_spill_threshold_for_vision_and_area():
     assert w.residue_area() == pytest.approx(70 * 200 * 0.04 * w.cell_area, rel=1e-9)
     a0, r0 = w.remaining_area(), w.residue_area()
     w.sweep(poses(0.0, 0.0, 0.0), poses(0.1, 0.0, 0.0), np.array([True]), D, 0.5 * 0.1 * D)
-    # half of each swept cell left: still spill; A(t) dropped by what was removed
-    swept = w.initial_spill & (w.remaining < 1.0)
-    assert w.spill[swept].all()
-    assert a0 - w.remaining_area() == pytest.approx(0.5 * 0.1 * D, rel=1e-9)
-    w.sweep(poses(0.0, 0.0, 0.0), poses(0.1, 0.0, 0.0), np.array([True]), D, 0.48 * 0.1 * D)
-    # 2% left in the interior cells: below clean_below, out of A(t) and out of sight
-    interior = swept & (w.remaining < 0.05)
-    assert interior.sum() > 0.8 * swept.sum() and not w.spill[interior].any()
-    left_in = w.remaining[swept & w.spill].sum() * w.cell_area
-    assert w.remaining_area() == pytest.approx(a0 - 0.1 * D + left_in, abs=1e-3 * 0.1 * D)
-    assert w.residue_area() == pytest.approx(r0 + w.remaining[interior].sum() * w.cell_area)
+    # half the strip's spill taken, nearest first: the near half is clean, the far half intact
+    assert a0 - w.remaining_area() == pytest.approx(0.5 * 0.1 * D, rel=1e-6)
+    gx, gy = np.meshgrid(w.xs, w.ys)
+    along = (gx > 0.01) & (gx < 0.09)
+    assert not w.spill[along & (gy > 0.005) & (gy < D / 2 - 0.02)].any()
+    assert np.all(w.remaining[along & (gy > D / 2 + 0.02) & (gy < D - 0.005)] == 1.0)
+    # cells left with at most clean_below drop out of A(t) and out of sight, into the residue
+    w.remaining[along & (gy > D / 2 + 0.02) & (gy < D - 0.005)] = 0.03
+    w = SpillWorld(w.bounds, w.remaining, w.packing, w.resolution)
+    assert not w.spill[along & (gy > D / 2 + 0.02) & (gy < D - 0.005)].any()
+    assert w.residue_area() > r0
+    # the incremental bookkeeping matches a recount from the remaining fractions
+    w.sweep(poses(0.0, 0.2, 0.0), poses(0.3, 0.25, 0.4), np.array([True]), D, 2e-3)
+    counted = w.remaining > w.clean_below
+    assert w.remaining_area() == pytest.approx(w.remaining[counted].sum() * w.cell_area, rel=1e-12)
+    assert w.residue_area() == pytest.approx(w.remaining[~counted].sum() * w.cell_area, rel=1e-12)
     with pytest.raises(ValueError, match="clean_below"):
         SpillWorld((-1.6, 1.6, -1.0, 1.0), raster, Packing("circle", 5.0), 0.02, clean_below=1.0)
     with pytest.raises(ValueError, match="fractions"):
