@@ -29,6 +29,8 @@ from typing import Any
 
 from .config import (
     ARENAS,
+    DEFAULT_PROFILE,
+    PROFILES,
     SAFETY_MODES,
     SHAPES,
     ScenarioConfig,
@@ -165,6 +167,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=_int, help="seed of every random draw")
     parser.add_argument("--max-iterations", type=_int, help="iteration cap")
     parser.add_argument(
+        "--profile", choices=PROFILES, help=f"parameter profile (default {DEFAULT_PROFILE})"
+    )
+    parser.add_argument(
         "--config", metavar="FILE.toml", help="TOML scenario keys applied over the preset"
     )
     parser.add_argument(
@@ -202,14 +207,17 @@ def config_from_args(args: argparse.Namespace) -> ScenarioConfig:
         "packing_radius": args.radius,
         "seed": args.seed,
         "max_iterations": args.max_iterations,
+        "profile": args.profile,
     }
     data.update({k: v for k, v in flags.items() if v is not None})
     return scenario_from_mapping(data, where=where)
 
 
 def default_out(scenario: str, config: ScenarioConfig) -> Path:
-    """``runs/<scenario>-<shape>-n<N>-<safety>-s<seed>``."""
+    """``runs/<scenario>-<shape>-n<N>-<safety>-s<seed>``, ``-<profile>`` after a non-default one."""
     name = f"{scenario}-{config.shape}-n{config.n_robots}-{config.safety}-s{config.seed}"
+    if config.profile != DEFAULT_PROFILE:
+        name += f"-{config.profile}"
     return Path("runs") / name
 
 

@@ -6,6 +6,26 @@ to the point ``d`` to its left, ``q + d (-sin th, cos th)``, i.e. the quadrilate
 centre lies in the quadrilateral under an even-odd, half-open crossing rule whose shared edges are
 evaluated bit-identically, so consecutive quadrilaterals tile the strip: no gaps, no cell twice.
 
+Laws of the world enforced by :meth:`SpillWorld.sweep`:
+
+* **Remaining fraction.** Each cell holds the fraction of its area still spilled (float, 1 at the
+  start on spilled cells). A step's strip covers a share ``f`` of each cell it touches, measured
+  exactly in x along ``lines_per_cell`` scanlines per raster row (:func:`sweep_coverage`); it can
+  remove up to ``f`` of that cell's area, at most what is left.
+* **Processing capacity** (eq. 3, dC = v d dt = V dt). A robot removes at most ``capacity``
+  (V dt) of spill per step. When the spill under its strip exceeds it, the robot takes the
+  spill of the cells nearest to it first (by cell centre) until its capacity is used; the cell
+  where it runs out is cleaned in part, the farther ones stay as they were. (A strip driven too
+  fast over full spill thus cleans a narrower band along the robot, never a thin film of
+  residue over the whole strip.)
+  When several robots sweep one cell in the same step, the cell gives at most its remainder and
+  at most the largest share of it that one of them swept (what they swept in common counts
+  once); when their demands exceed that, it is split between them in proportion to them. No
+  robot ever removes more than its capacity.
+* **Spill threshold.** A cell whose remaining fraction is at most ``clean_below`` no longer
+  counts as spill: not for vision (:attr:`SpillWorld.spill`), hence not for "none sees spill",
+  and not for A(t). What is left below it is reported as :meth:`SpillWorld.residue_area`.
+
 Imports only numpy and shapely (inlined into testbed scripts).
 """
 
@@ -20,7 +40,19 @@ from shapely.geometry.base import BaseGeometry
 
 from rps_pivot.geometry import Packing
 
-__all__ = ["SpillWorld", "strip_quads", "sweep_cells"]
+__all__ = [
+    "CLEAN_BELOW",
+    "SWEEP_LINES",
+    "SpillWorld",
+    "strip_quads",
+    "sweep_cells",
+    "sweep_coverage",
+]
+
+#: a cell with at most this fraction of its spill left reads as clean (vision, A(t))
+CLEAN_BELOW = 0.05
+#: scanlines per raster row along which the swept strips are measured (exactly, in x)
+SWEEP_LINES = 8
 
 
 def _check_poses(name: str, pose: np.ndarray) -> np.ndarray:
@@ -179,20 +211,111 @@ def sweep_cells(
     return robots[kr[rc[inside]]], row_of[rc[inside]], col[inside]
 
 
+def _scanlines(
+    qx: np.ndarray, qy: np.ndarray, y0: float, h: float, n_lines: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Crossings of each quad (vertices (n, 4)) with the scanlines ``y0 + (j + 0.5) h``.
+
+    Returns the quad of each scanline row, the scanline index, the row's crossing x (rows, 4)
+    and which edges span it (even-odd, half-open: see :func:`_canonical_edges`).
+    """
+    edges = _canonical_edges(qx, qy)  # (n, 4, 4): y_lo, y_hi, x_at_y_lo, dx/dy
+    j_lo = np.maximum(np.floor((qy.min(axis=1) - y0) / h - 0.5), 0).astype(np.intp)
+    j_hi = np.minimum(np.ceil((qy.max(axis=1) - y0) / h - 0.5), n_lines - 1).astype(np.intp)
+    n_rows = np.maximum(j_hi - j_lo + 1, 0)
+    total_rows = int(n_rows.sum())
+    kr = np.repeat(np.arange(qx.shape[0]), n_rows)
+    line = np.arange(total_rows) - np.repeat(np.cumsum(n_rows) - n_rows - j_lo, n_rows)
+    py = (y0 + (line + 0.5) * h)[:, None]
+    e = edges[kr]
+    span = (e[..., 0] <= py) & (py < e[..., 1])
+    x_cut = e[..., 2] + (py - e[..., 0]) * e[..., 3]
+    return kr, line, x_cut, span
+
+
+def sweep_coverage(
+    prev_pose: np.ndarray,
+    pose: np.ndarray,
+    active: np.ndarray,
+    d: float,
+    origin: Sequence[float],
+    resolution: float,
+    grid_shape: Sequence[int],
+    lines_per_cell: int = SWEEP_LINES,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Share of each raster cell that each active robot's swept strip covers (eqs. 3-4).
+
+    The strip of a step is measured along ``lines_per_cell`` horizontal scanlines per raster
+    row: on each scanline its extent in x is exact (the even-odd intervals between the quad's
+    edge crossings), split over the cells it spans. Consecutive strips share their edges
+    bit-identically, so the shares of a pass over a cell add up to what the pass covered.
+    Vectorised over all robots; only the cells under each strip are visited.
+
+    Returns
+    -------
+    robot, cell, share : one entry per (robot, cell, scanline piece); ``cell`` is the flat
+        index ``row * nx + col``, ``share`` the covered fraction of the cell's area.
+    """
+    prev_pose = np.asarray(prev_pose, dtype=float)
+    pose = np.asarray(pose, dtype=float)
+    robots = np.flatnonzero(np.asarray(active, dtype=bool))
+    x0, y0 = float(origin[0]), float(origin[1])
+    res = float(resolution)
+    ny, nx = int(grid_shape[0]), int(grid_shape[1])
+    empty = np.zeros(0, dtype=np.intp)
+    if robots.size == 0:
+        return empty, empty, np.zeros(0)
+    a, b = prev_pose[:, robots], pose[:, robots]
+    sa, ca = np.sin(a[2]), np.cos(a[2])
+    sb, cb = np.sin(b[2]), np.cos(b[2])
+    qx = np.stack((a[0], b[0], b[0] - d * sb, a[0] - d * sa), axis=1)
+    qy = np.stack((a[1], b[1], b[1] + d * cb, a[1] + d * ca), axis=1)
+    m = int(lines_per_cell)
+    kr, line, x_cut, span = _scanlines(qx, qy, y0, res / m, ny * m)
+    if kr.size == 0:
+        return empty, empty, np.zeros(0)
+    # even-odd intervals: sorted crossings, paired (0, 1) and (2, 3)
+    xs = np.sort(np.where(span, x_cut, np.inf), axis=1)
+    lo = np.concatenate((xs[:, 0], xs[:, 2]))
+    hi = np.concatenate((xs[:, 1], xs[:, 3]))
+    owner = np.concatenate((kr, kr))
+    lines = np.concatenate((line, line))
+    x_max = x0 + nx * res
+    lo, hi = np.clip(lo, x0, x_max), np.clip(hi, x0, x_max)
+    keep = np.concatenate((np.isfinite(xs[:, 1]), np.isfinite(xs[:, 3]))) & (hi > lo)
+    lo, hi, owner, lines = lo[keep], hi[keep], owner[keep], lines[keep]
+    if lo.size == 0:
+        return empty, empty, np.zeros(0)
+    c_lo = np.minimum(np.floor((lo - x0) / res).astype(np.intp), nx - 1)
+    c_hi = np.minimum(np.floor((hi - x0) / res).astype(np.intp), nx - 1)
+    n_c = c_hi - c_lo + 1
+    piece = np.repeat(np.arange(lo.size), n_c)
+    col = np.arange(int(n_c.sum())) - np.repeat(np.cumsum(n_c) - n_c - c_lo, n_c)
+    left = np.maximum(lo[piece], x0 + col * res)
+    right = np.minimum(hi[piece], x0 + (col + 1) * res)
+    share = np.maximum(right - left, 0.0) / (res * m)
+    cell = (lines[piece] // m) * nx + col
+    return robots[owner[piece]], cell, share
+
+
 class SpillWorld:
-    """Spill raster over the arena and the coverage bookkeeping.
+    """Spill raster over the arena and the coverage bookkeeping (see the module docstring).
 
     Attributes
     ----------
     bounds : (x_min, x_max, y_min, y_max) of the raster (m).
     resolution : cell size (m).
     xs, ys : cell-centre coordinates (nx,), (ny,).
-    spill : (ny, nx) bool, remaining spill anywhere (S_W).
+    remaining : (ny, nx) float, fraction of each cell's area still spilled.
+    spill : (ny, nx) bool, cells that count as spill (``remaining > clean_below``), S_W.
     initial_spill : (ny, nx) bool, spill at construction.
     in_packing : (ny, nx) bool, the current packing area P_i.
-    clean_count : (ny, nx) uint16, times each originally spilled cell was swept.
+    swept : (ny, nx) float, how many times each originally spilled cell's area was swept
+        (fractions of the cell add up: one full pass over a cell adds 1).
     initial_area : area of S_i when the current packing was set (m^2).
     packing : the current Packing.
+    clean_below : remaining fraction at or below which a cell reads as clean.
+    lines_per_cell : scanlines per raster row along which the swept strips are measured.
     """
 
     def __init__(
@@ -201,11 +324,19 @@ class SpillWorld:
         spill: np.ndarray,
         packing: Packing,
         resolution: float = 0.01,
+        clean_below: float = CLEAN_BELOW,
+        lines_per_cell: int = SWEEP_LINES,
     ) -> None:
         if not isinstance(packing, Packing):
             raise TypeError(f"packing must be a Packing, got {type(packing).__name__}")
         self.bounds, res, self.nx, self.ny = _grid(bounds, resolution)
         self.resolution = res
+        if not (isinstance(clean_below, (int, float)) and 0.0 <= clean_below < 1.0):
+            raise ValueError(f"clean_below must be a number in [0, 1), got {clean_below!r}")
+        if not (isinstance(lines_per_cell, int) and 1 <= lines_per_cell <= 16):
+            raise ValueError(f"lines_per_cell must be an integer in 1..16, got {lines_per_cell!r}")
+        self.clean_below = float(clean_below)
+        self.lines_per_cell = lines_per_cell
         x_min, _, y_min, _ = self.bounds
         self.xs = x_min + (np.arange(self.nx) + 0.5) * res
         self.ys = y_min + (np.arange(self.ny) + 0.5) * res
@@ -215,11 +346,15 @@ class SpillWorld:
                 f"spill raster must have shape {(self.ny, self.nx)} for bounds {bounds!r} at "
                 f"resolution {res}, got {spill.shape}"
             )
-        self.spill = np.ascontiguousarray(spill, dtype=bool).copy()
+        remaining = np.ascontiguousarray(spill, dtype=float).copy()
+        if not np.all((remaining >= 0.0) & (remaining <= 1.0)):
+            raise ValueError("spill raster values must be fractions in [0, 1]")
+        self.remaining = remaining
+        self.spill = remaining > self.clean_below
         self.initial_spill = self.spill.copy()
-        self.clean_count = np.zeros((self.ny, self.nx), dtype=np.uint16)
+        self.swept = np.zeros((self.ny, self.nx))
         self._cell_area = res * res
-        self._n_total = int(np.count_nonzero(self.spill))
+        self._mass_total = float(remaining[self.spill].sum())
         self.set_packing(packing)
 
     @classmethod
@@ -229,6 +364,8 @@ class SpillWorld:
         spill: BaseGeometry,
         packing: Packing,
         resolution: float = 0.01,
+        clean_below: float = CLEAN_BELOW,
+        lines_per_cell: int = SWEEP_LINES,
     ) -> SpillWorld:
         """Rasterise a shapely spill: a cell is spilled when its centre lies inside ``spill``."""
         if not isinstance(spill, BaseGeometry):
@@ -239,7 +376,7 @@ class SpillWorld:
         gx, gy = np.meshgrid(xs, ys)
         shapely.prepare(spill)
         raster = shapely.contains_xy(spill, gx, gy)
-        return cls(b, raster, packing, res)
+        return cls(b, raster, packing, res, clean_below, lines_per_cell)
 
     # ------------------------------------------------------------------ packings and areas
 
@@ -250,8 +387,8 @@ class SpillWorld:
         self.packing = packing
         gx, gy = np.meshgrid(self.xs, self.ys)
         self.in_packing = np.asarray(packing.contains(gx, gy), dtype=bool)
-        self._n_in = int(np.count_nonzero(self.spill & self.in_packing))
-        self.initial_area = self._n_in * self._cell_area
+        self._recount()
+        self.initial_area = self._mass_in * self._cell_area
 
     def exclude(self, mask: np.ndarray) -> None:
         """Leave the cells of ``mask`` out of the current packing's evaluated area."""
@@ -261,7 +398,10 @@ class SpillWorld:
                 f"mask shape {mask.shape} does not match the raster {self.in_packing.shape}"
             )
         self.in_packing = self.in_packing & ~mask
-        self._n_in = int(np.count_nonzero(self.spill & self.in_packing))
+        self._recount()
+
+    def _recount(self) -> None:
+        self._mass_in = float(self.remaining[self.spill & self.in_packing].sum())
 
     @property
     def cell_area(self) -> float:
@@ -269,19 +409,23 @@ class SpillWorld:
         return self._cell_area
 
     def remaining_area(self) -> float:
-        """A(t): spill area left in the current packing (m^2)."""
-        return self._n_in * self._cell_area
+        """A(t): spill area left in the current packing, cells above ``clean_below`` (m^2)."""
+        return max(self._mass_in, 0.0) * self._cell_area
 
     def total_remaining_area(self) -> float:
-        """Spill area left anywhere (m^2)."""
-        return self._n_total * self._cell_area
+        """Spill area left anywhere, cells above ``clean_below`` (m^2)."""
+        return max(self._mass_total, 0.0) * self._cell_area
+
+    def residue_area(self) -> float:
+        """Spill area left in cells at or below ``clean_below`` (not counted as spill, m^2)."""
+        return float(self.remaining[~self.spill].sum()) * self._cell_area
 
     def overlap_ratio(self) -> float:
         """Area swept more than once over area swept, over originally spilled cells (0 if none)."""
-        swept = int(np.count_nonzero(self.clean_count))
-        if swept == 0:
+        once = float(np.minimum(self.swept, 1.0).sum())
+        if once <= 0.0:
             return 0.0
-        return int(np.count_nonzero(self.clean_count > 1)) / swept
+        return float(np.clip(self.swept - 1.0, 0.0, 1.0).sum()) / once
 
     # ------------------------------------------------------------------------------ indices
 
@@ -322,20 +466,27 @@ class SpillWorld:
     # ------------------------------------------------------------------------------ coverage
 
     def sweep(
-        self, prev_pose: np.ndarray, pose: np.ndarray, active: np.ndarray, d: float
+        self,
+        prev_pose: np.ndarray,
+        pose: np.ndarray,
+        active: np.ndarray,
+        d: float,
+        capacity: float | None = None,
     ) -> np.ndarray:
-        """Apply one step of the coverage model for all robots.
+        """Apply one step of the coverage model for all robots, under the processing capacity.
 
         Parameters
         ----------
         prev_pose, pose : (3, N) poses before and after the step.
         active : (N,) bool; inactive robots clean nothing.
         d : cleaning width to each robot's left (m), > 0.
+        capacity : most spill area one robot removes in this step (V dt, m^2); ``None``: no
+            limit (pure geometry).
 
         Returns
         -------
-        (N,) spill area removed by each robot this step (m^2), anywhere in the arena. A cell swept
-        by several robots in one step is attributed to the lowest-indexed one.
+        (N,) spill area removed by each robot this step (m^2), anywhere in the arena; each entry
+        is at most ``capacity``. Sharing rules: see the module docstring.
         """
         prev_pose = _check_poses("prev_pose", prev_pose)
         pose = _check_poses("pose", pose)
@@ -350,34 +501,71 @@ class SpillWorld:
         d = float(d)
         if not math.isfinite(d) or d <= 0.0:
             raise ValueError(f"d must be a finite value > 0, got {d!r}")
-        robot, row, col = sweep_cells(
+        if capacity is not None and not (math.isfinite(capacity) and capacity >= 0.0):
+            raise ValueError(f"capacity must be None or a finite value >= 0, got {capacity!r}")
+        robot, cell, share = sweep_coverage(
             prev_pose,
             pose,
-            active.astype(bool),
+            active,
             d,
             (self.bounds[0], self.bounds[2]),
             self.resolution,
             (self.ny, self.nx),
+            self.lines_per_cell,
         )
         out = np.zeros(n)
         if robot.size == 0:
             return out
-        flat = row * self.nx + col
-        counts = self.clean_count.reshape(-1)
-        orig = self.initial_spill.reshape(-1)[flat]
-        np.add.at(counts, flat[orig], 1)
-        spill = self.spill.reshape(-1)
-        has = spill[flat]
-        cand = flat[has]
-        rid = robot[has]
-        if cand.size == 0:
+        ncell = self.nx * self.ny
+        orig = self.initial_spill.reshape(-1)[cell]
+        np.add.at(self.swept.reshape(-1), cell[orig], share[orig])
+        rem = self.remaining.reshape(-1)
+        wet = rem[cell] > 0.0
+        if not wet.any():
             return out
-        if rid[0] != rid[-1]:
-            # several robots: keep each cell's first (lowest robot index) occurrence
-            cand, first = np.unique(cand, return_index=True)
-            rid = rid[first]
-        out += np.bincount(rid, minlength=n) * self._cell_area
-        spill[cand] = False
-        self._n_total -= cand.size
-        self._n_in -= int(np.count_nonzero(self.in_packing.reshape(-1)[cand]))
+        key, inv_key = np.unique(robot[wet] * ncell + cell[wet], return_inverse=True)
+        frac = np.minimum(np.bincount(inv_key, weights=share[wet]), 1.0)
+        rid, flat = np.divmod(key, ncell)
+        left = rem[flat]
+        # each robot's demand: up to the swept share of every cell, within its capacity taken
+        # from the cells nearest to it first
+        demand = np.minimum(left, frac)
+        if capacity is not None:
+            want = np.bincount(rid, weights=demand, minlength=n) * self._cell_area
+            if (want > capacity).any():
+                cx, cy = self.index_to_world(flat // self.nx, flat % self.nx)
+                near = np.hypot(cx - pose[0, rid], cy - pose[1, rid])
+                order = np.lexsort((near, rid))
+                cap = capacity / self._cell_area
+                dem = demand[order]
+                cum = np.cumsum(dem)
+                start = np.searchsorted(rid[order], rid[order], side="left")
+                before_me = cum - dem - (cum[start] - dem[start])
+                demand[order] = np.clip(cap - before_me, 0.0, dem)
+        if rid[0] == rid[-1]:  # one robot: its cells are distinct
+            cells, inv = flat, np.arange(flat.size)
+        else:
+            cells, inv = np.unique(flat, return_inverse=True)
+        asked = np.bincount(inv, weights=demand)
+        before = rem[cells]
+        # what the cell can give: its remainder, at most the largest share any one robot swept
+        avail = before
+        if cells.size < flat.size:
+            most = np.zeros(cells.size)
+            np.maximum.at(most, inv, frac)
+            avail = np.minimum(before, most)
+        # a cell asked for more than it can give splits it in proportion to the demands
+        ratio = np.where(asked > avail, avail / np.maximum(asked, 1e-300), 1.0)
+        taken = demand * ratio[inv]
+        out += np.bincount(rid, weights=taken, minlength=n) * self._cell_area
+        after = np.maximum(before - np.minimum(asked, avail), 0.0)
+        rem[cells] = after
+        was = before > self.clean_below
+        now = after > self.clean_below
+        self.spill.reshape(-1)[cells] = now
+        old_mass = np.where(was, before, 0.0)
+        new_mass = np.where(now, after, 0.0)
+        delta = new_mass - old_mass
+        self._mass_total += float(delta.sum())
+        self._mass_in += float(delta[self.in_packing.reshape(-1)[cells]].sum())
         return out
