@@ -1,11 +1,15 @@
-"""APF-only against barrier-certified safety on Sc. 1 and Sc. 2 (``rps-pivot compare-safety``).
+"""APF-only, centralized and decentralized barrier certificates on Sc. 1 and Sc. 2
+(``rps-pivot compare-safety``).
 
 Every case (Sc. 1: four packing shapes with N = 8; Sc. 2: N = 2, 6, 11, 16 on the circle) runs
-with ``safety="apf"`` (the artificial-potential repulsion of eq. 7 alone) and ``safety="cbf"``
-(the same controller behind the Robotarium's barrier certificate) for K seeds. Per case and mode
-the output holds mean ± std of the testbed's too-close steps (steps where a pair of collision
-centres is within ``COLLISION_DIAMETER``), the minimum centre distance, the out-of-bounds steps,
-the testbed verdicts, k_stop, the distance traveled up to k_stop and the QP time per step.
+with ``safety="apf"`` (the artificial-potential repulsion of eq. 7 alone), ``safety="cbf"``
+(the same controller behind the Robotarium's centralized barrier certificate) and
+``safety="cbf-local"`` (each planet behind its own certificate built from its own observation,
+:mod:`rps_pivot.local_safety`) for K seeds. Per case and mode the output holds mean ± std of the
+testbed's too-close pair counts (one per pair and step whose collision centres are within
+``COLLISION_DIAMETER``) and too-close steps, the minimum centre distance, the out-of-bounds
+steps, the testbed verdicts, k_stop, the distance traveled up to k_stop and the time per step
+spent in the safety filter.
 
 Outputs (into ``--out``, staged and renamed into place when complete):
 ``safety.md`` (table and computed findings), ``safety.csv``, ``min_distance.png`` and one JSON
@@ -32,16 +36,18 @@ import numpy as np
 from .metrics import RunResult, _jsonable
 from .report import fmt_mean_std, markdown_table, staged_folder, write_csv, write_text
 
-HELP = "compare APF-only and barrier-certified safety on Sc. 1 and Sc. 2 over seeds"
+HELP = "compare APF-only, centralized and local barrier certificates on Sc. 1 and Sc. 2"
 
-#: the two safety modes compared, in table order
-MODES = ("apf", "cbf")
-MODE_NAMES = {"apf": "APF only", "cbf": "barrier-certified"}
+#: the safety modes compared, in table order
+MODES = ("apf", "cbf", "cbf-local")
+MODE_NAMES = {"apf": "APF only", "cbf": "barrier-certified", "cbf-local": "local certificate"}
+MODE_COLOURS = {"apf": "tab:orange", "cbf": "tab:blue", "cbf-local": "tab:green"}
 #: Sc. 1 packing shapes (panel order of Fig. 4) and Sc. 2 team sizes (Table I)
 SC1_SHAPES = ("triangle", "square", "hexagon", "circle")
 SC2_SIZES = (2, 6, 11, 16)
 #: summary metrics aggregated per case and mode
 METRICS = (
+    "too_close_pairs",
     "too_close_steps",
     "min_distance",
     "out_of_bounds_steps",
@@ -152,6 +158,8 @@ def execute(spec: RunSpec) -> RunOutcome:
             "summary": result.summary,
         }
     )
+    # the testbed's too-close count: one per pair and step
+    record["summary"]["too_close_pairs"] = int(np.sum(result.series["too_close"]))
     md = np.asarray(result.series["min_distance"], dtype=np.float32)
     return RunOutcome(spec, record, md, result if spec.keep else None)
 
@@ -244,12 +252,13 @@ def comparison_specs(
     max_iterations: int | None = None,
     keep: Callable[[Case, str, int], bool] | None = None,
     snapshot_every: int = 0,
+    modes: Sequence[str] = MODES,
 ) -> list[RunSpec]:
     """Every (case, mode, seed) run; ``keep(case, mode, seed)`` marks runs returned whole."""
-    _check_inputs(cases, seeds, max_iterations)
+    _check_inputs(cases, seeds, max_iterations, modes)
     specs = []
     for case in cases:
-        for mode in MODES:
+        for mode in modes:
             for seed in seeds:
                 k = bool(keep(case, mode, seed)) if keep is not None else False
                 specs.append(
@@ -258,7 +267,11 @@ def comparison_specs(
     return specs
 
 
-def _check_inputs(cases: Sequence[Case], seeds: Sequence[int], max_iterations) -> None:
+def _check_inputs(
+    cases: Sequence[Case], seeds: Sequence[int], max_iterations, modes: Sequence[str] = MODES
+) -> None:
+    if len(modes) == 0 or any(m not in MODES for m in modes) or len(set(modes)) != len(modes):
+        raise ValueError(f"modes must be distinct values of {MODES}, got {list(modes)}")
     if len(cases) == 0:
         raise ValueError("need at least one case to compare")
     labels = [c.label for c in cases]
@@ -273,7 +286,7 @@ def _check_inputs(cases: Sequence[Case], seeds: Sequence[int], max_iterations) -
     if max_iterations is not None and (not isinstance(max_iterations, int) or max_iterations < 2):
         raise ValueError(f"max_iterations must be an integer >= 2, got {max_iterations!r}")
     for case in cases:  # a bad override fails here, before any run
-        case.config(MODES[0], seeds[0], max_iterations)
+        case.config(modes[0], seeds[0], max_iterations)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -369,10 +382,12 @@ def _table_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
                 r["case"],
                 MODE_NAMES[r["safety"]],
                 str(n),
-                f"{_mean_std_cell(r, 'too_close_steps', 1)} [{r['runs_with_too_close']}/{n} runs]",
+                f"{_mean_std_cell(r, 'too_close_pairs', 1)} [{r['runs_with_too_close']}/{n} runs]",
+                _mean_std_cell(r, "too_close_steps", 1),
                 f"{_mean_std_cell(r, 'min_distance', 3)} (min {r['min_distance_min']:.3f})",
                 _mean_std_cell(r, "out_of_bounds_steps", 1),
                 verdict,
+                f"{r['completed']}/{n}",
                 _mean_std_cell(r, "k_stop", 0),
                 _mean_std_cell(r, "distance_to_k_stop", 2),
                 _mean_std_cell(r, "qp_seconds_per_step", 3, 1000.0),
@@ -385,106 +400,116 @@ TABLE_HEADER = (
     "case",
     "mode",
     "runs",
+    "too-close pair counts",
     "too-close steps",
     "min distance (m)",
     "out-of-bounds steps",
     "testbed verdict",
+    "completed",
     "k_stop",
     "distance to k_stop (m)",
-    "QP time (ms/step)",
+    "safety filter (ms/step)",
 )
+
+
+def _k_stop_change(rows: Sequence[Mapping[str, Any]], base: str, other: str) -> str | None:
+    """A sentence on how mean k_stop of ``other`` compares with ``base`` over the cases."""
+    by = {(r["case"], r["safety"]): r for r in rows}
+    changes, one_sided = [], []
+    for case in dict.fromkeys(r["case"] for r in rows):
+        a, c = by.get((case, base)), by.get((case, other))
+        if a is None or c is None:
+            continue
+        if a["k_stop_n"] and c["k_stop_n"]:
+            changes.append((case, (c["k_stop_mean"] - a["k_stop_mean"]) / a["k_stop_mean"]))
+        elif a["k_stop_n"] or c["k_stop_n"]:
+            reached = MODE_NAMES[base] if a["k_stop_n"] else MODE_NAMES[other]
+            one_sided.append(f"{case} (reached 1% only with {reached})")
+    if not changes and not one_sided:
+        return None
+    pair = f"{MODE_NAMES[other]} against {MODE_NAMES[base]}"
+    if changes:
+        rel = np.array([c for _, c in changes])
+        lo, hi = min(changes, key=lambda t: t[1]), max(changes, key=lambda t: t[1])
+        text = (
+            f"Mean k_stop, {pair}: {100 * rel.mean():+.1f}% on average over the "
+            f"{len(changes)} cases where both reached 1% (from {100 * lo[1]:+.1f}% in {lo[0]} "
+            f"to {100 * hi[1]:+.1f}% in {hi[0]})."
+        )
+    else:
+        text = f"Mean k_stop, {pair}: no case reached 1% in both modes."
+    if one_sided:
+        text += " k_stop was reached in one mode only in: " + ", ".join(one_sided) + "."
+    return text
 
 
 def findings(rows: Sequence[Mapping[str, Any]], threshold: float) -> str:
     """A paragraph of observations computed from the aggregated rows."""
-    by = {(r["case"], r["safety"]): r for r in rows}
-    cases = list(dict.fromkeys(r["case"] for r in rows))
     sentences = []
-    for mode in MODES:
+    present = [m for m in MODES if any(r["safety"] == m for r in rows)]
+    for mode in present:
         group = [r for r in rows if r["safety"] == mode]
-        if not group:
-            continue
         runs = sum(r["n_runs"] for r in group)
         bad = sum(r["runs_with_too_close"] for r in group)
         ok = sum(r["verdict_ok"] for r in group)
+        done = sum(r["completed"] for r in group)
         closest = min(group, key=lambda r: r["min_distance_min"])
         oob = sum(r["out_of_bounds_steps_mean"] * r["n_runs"] for r in group)
+        pairs = sum(r["too_close_pairs_mean"] * r["too_close_pairs_n"] for r in group)
         name = MODE_NAMES[mode]
-        text = f"{name[0].upper()}{name[1:]}: {bad} of {runs} runs had too-close steps"
+        text = f"{name[0].upper()}{name[1:]}: {bad} of {runs} runs had too-close pair counts"
         if bad:
-            worst = max(group, key=lambda r: r["too_close_steps_mean"])
+            worst = max(group, key=lambda r: r["too_close_pairs_mean"])
             text += (
-                f" (most in {worst['case']}, {worst['too_close_steps_mean']:.1f} steps per run "
-                "on average)"
+                f" ({pairs:.0f} in all, most in {worst['case']}: "
+                f"{worst['too_close_pairs_mean']:.1f} per run on average)"
             )
         side = "below" if closest["min_distance_min"] < threshold else "above"
         text += (
             f"; the closest approach of two robot centres was {closest['min_distance_min']:.3f} m "
             f"({closest['case']}), {side} the {threshold:.3f} m collision diameter; "
-            f"{ok} of {runs} runs got the testbed "
-            f"verdict ok; {oob:.0f} out-of-bounds steps in all."
+            f"{ok} of {runs} runs got the testbed verdict ok; {done} of {runs} completed; "
+            f"{oob:.0f} out-of-bounds steps in all."
         )
         sentences.append(text)
-    changes = []
-    one_sided = []
-    for case in cases:
-        a, c = by.get((case, "apf")), by.get((case, "cbf"))
-        if a is None or c is None:
-            continue
-        ka, kc = a["k_stop_mean"], c["k_stop_mean"]
-        if a["k_stop_n"] and c["k_stop_n"]:
-            changes.append((case, (kc - ka) / ka))
-        elif a["k_stop_n"] or c["k_stop_n"]:
-            reached = "APF alone" if a["k_stop_n"] else "the barrier certificate"
-            one_sided.append(f"{case} (reached 1% only with {reached})")
-    if changes:
-        rel = np.array([c for _, c in changes])
-        lo, hi = min(changes, key=lambda t: t[1]), max(changes, key=lambda t: t[1])
-        sentences.append(
-            f"With the barrier certificate, mean k_stop changed by {100 * rel.mean():+.1f}% on "
-            f"average over the {len(changes)} cases where both modes reached 1% (from "
-            f"{100 * lo[1]:+.1f}% in {lo[0]} to {100 * hi[1]:+.1f}% in {hi[0]})."
-        )
-    else:
-        sentences.append("No case reached k_stop (1% area left) in both modes.")
-    if one_sided:
-        sentences.append("k_stop was reached in one mode only in: " + ", ".join(one_sided) + ".")
-    qp = {
-        m: np.mean([r["qp_seconds_per_step_mean"] for r in rows if r["safety"] == m])
-        for m in MODES
-        if any(r["safety"] == m for r in rows)
-    }
-    if len(qp) == 2:
-        sentences.append(
-            f"The QP took {1000 * qp['cbf']:.3f} ms per step with the barrier certificate "
-            f"against {1000 * qp['apf']:.3f} ms without it (mean over cases)."
-        )
+    for base, other in (("apf", "cbf"), ("cbf", "cbf-local")):
+        text = _k_stop_change(rows, base, other)
+        if text is not None:
+            sentences.append(text)
+    if not any(r["k_stop_n"] for r in rows):
+        sentences.append("No run reached k_stop (1% area left).")
+    if present:
+        ms = {
+            m: 1000 * np.mean([r["qp_seconds_per_step_mean"] for r in rows if r["safety"] == m])
+            for m in present
+        }
+        times = ", ".join(f"{ms[m]:.3f} ms ({MODE_NAMES[m]})" for m in present)
+        sentences.append(f"Time per step in the safety filter (mean over cases): {times}.")
     return " ".join(sentences)
 
 
 def plot_min_distance(
     outcomes: Mapping[str, RunOutcome], cases: Sequence[Case], seed: int, threshold: float
 ):
-    """Minimum centre distance over time of ``seed``'s runs, one panel per case, both modes."""
+    """Minimum centre distance over time of ``seed``'s runs, one panel per case, every mode."""
     from matplotlib.figure import Figure
 
-    panels = [c for c in cases if all(f"{c.label}-{m}-s{seed}" in outcomes for m in MODES)]
+    modes = [m for m in MODES if any(o.spec.safety == m for o in outcomes.values())]
+    panels = [c for c in cases if all(f"{c.label}-{m}-s{seed}" in outcomes for m in modes)]
     if not panels:
-        raise ValueError(f"no case has both modes of seed {seed} to plot")
+        raise ValueError(f"no case has every mode of seed {seed} to plot")
     cols = min(len(panels), 2)
     nrows = math.ceil(len(panels) / cols)
     fig = Figure(figsize=(5.5 * cols, 3.2 * nrows), layout="constrained")
     axes = np.atleast_1d(fig.subplots(nrows, cols, squeeze=False)).ravel()
-    colours = {"apf": "tab:orange", "cbf": "tab:blue"}
     for ax, case in zip(axes, panels, strict=False):
         top = 2 * threshold
-        for mode in MODES:
+        for mode in modes:
             md = outcomes[f"{case.label}-{mode}-s{seed}"].min_distance
             finite = md[np.isfinite(md)]
             top = max(top, float(finite.max()) if finite.size else top)
-            ax.plot(
-                np.arange(md.size), md, "-", lw=0.8, color=colours[mode], label=MODE_NAMES[mode]
-            )
+            colour, name = MODE_COLOURS[mode], MODE_NAMES[mode]
+            ax.plot(np.arange(md.size), md, "-", lw=0.8, color=colour, label=name)
         ax.axhline(threshold, color="red", ls="--", lw=1.0, label=f"collision {threshold:.3f} m")
         ax.set_ylim(0.0, 1.05 * top)
         ax.set_xlabel("iteration k")
@@ -507,6 +532,7 @@ def write_outputs(
     from .plotting import save_figure
 
     threshold = collision_threshold()
+    modes = [m for m in MODES if any(o.spec.safety == m for o in outcomes.values())]
     rows = aggregate(cases, [o.record for o in outcomes.values()])
     csv_path = write_csv(folder / "safety.csv", CSV_HEADER, rows)
     plot_cases = list(plot_cases) if plot_cases is not None else representative_cases(cases)
@@ -514,14 +540,16 @@ def write_outputs(
         plot_min_distance(outcomes, plot_cases, seeds[0], threshold), folder / "min_distance.png"
     )
     md = [
-        "# Safety: APF only against barrier-certified",
+        "# Safety: APF only, centralized and local barrier certificates",
         "",
-        f"{len(cases)} cases x {len(MODES)} modes x {len(seeds)} seed(s) "
-        f"(seeds {', '.join(map(str, seeds))}); mean ± std over seeds. A too-close step is a "
-        f"step where the testbed finds two collision centres ({collision_offset():.3f} m ahead "
-        f"of the robot centres) within {threshold:.3f} m. The minimum distance is between "
-        "robot centres. A bracketed (n/K) means only n of the K runs define the value "
-        "(k_stop: the run reached 1% of the initial area).",
+        f"{len(cases)} cases x {len(modes)} mode(s) ({', '.join(modes)}) x {len(seeds)} "
+        f"seed(s) (seeds {', '.join(map(str, seeds))}); mean ± std over seeds. The testbed "
+        "counts one too-close pair count per pair and step whose collision centres "
+        f"({collision_offset():.3f} m ahead of the robot centres) are within {threshold:.3f} m; "
+        "a too-close step is a step with at least one. The minimum distance is between robot "
+        "centres. A bracketed (n/K) means only n of the K runs define the value (k_stop: the "
+        "run reached 1% of the initial area). The safety filter time is per step, over the "
+        "whole team (the centralized QP, or every planet's local QP).",
         "",
         markdown_table(TABLE_HEADER, _table_rows(rows)),
         "## Findings",
@@ -557,6 +585,7 @@ def compare_safety(
     max_iterations: int | None = None,
     force: bool = False,
     progress: bool = False,
+    modes: Sequence[str] = MODES,
 ) -> dict[str, Path]:
     """Run the comparison and write its outputs into ``out`` (complete, or absent on failure).
 
@@ -566,7 +595,7 @@ def compare_safety(
 
     cases = default_cases() if cases is None else list(cases)
     seeds = list(seeds)
-    specs = comparison_specs(cases, seeds, max_iterations)
+    specs = comparison_specs(cases, seeds, max_iterations, modes=modes)
     with staged_folder(out, force) as tmp:
         with tqdm(total=len(specs), unit="run", file=sys.stderr, disable=not progress) as bar:
             outcomes = run_all(specs, jobs, tmp, on_done=lambda _s: bar.update(1))
@@ -598,7 +627,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rps-pivot compare-safety``."""
     parser.add_argument("--seeds", type=positive_int, default=10, metavar="K", help="seeds 0..K-1")
     parser.add_argument("--out", default="runs/compare-safety", metavar="DIR", help="output folder")
+    parser.add_argument(
+        "--modes",
+        type=mode_list,
+        default=MODES,
+        metavar="M[,M]",
+        help=f"safety modes to compare, comma-separated (default: {','.join(MODES)})",
+    )
     add_run_options(parser)
+
+
+def mode_list(text: str) -> tuple[str, ...]:
+    """argparse type: distinct comma-separated values of :data:`MODES`."""
+    modes = tuple(m.strip() for m in text.split(","))
+    if not modes or any(m not in MODES for m in modes) or len(set(modes)) != len(modes):
+        raise argparse.ArgumentTypeError(
+            f"expected distinct comma-separated modes of {', '.join(MODES)}, got {text!r}"
+        )
+    return modes
 
 
 def add_run_options(parser: argparse.ArgumentParser) -> None:
@@ -624,6 +670,7 @@ def run(args: argparse.Namespace) -> int:
             max_iterations=QUICK_ITERATIONS if args.quick else None,
             force=args.force,
             progress=not args.quiet,
+            modes=args.modes,
         )
     except RunFailure as exc:
         for rid, error in exc.errors.items():

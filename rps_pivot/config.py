@@ -23,7 +23,7 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 SHAPES = ("circle", "square", "triangle", "hexagon")
 SPILLS = ("packing", "partial", "blob", "polygon")
 TILINGS = ("single", "hex", "square", "hexagon")
-SAFETY_MODES = ("apf", "cbf")
+SAFETY_MODES = ("apf", "cbf", "cbf-local")
 ARENAS = {"paper": (-1.5, 1.5, -1.5, 1.5), "testbed": (-1.6, 1.6, -1.0, 1.0)}
 
 
@@ -276,7 +276,9 @@ class ScenarioConfig:
     spill_coords : polygon vertices for ``spill="polygon"``.
     partial_fraction : share of the packing the Situation II spill covers.
     arena : ``"paper"`` (3 m x 3 m) or ``"testbed"`` (3.2 m x 2 m).
-    safety : ``"apf"`` (potentials only) or ``"cbf"`` (filtered by the rps barrier certificate).
+    safety : ``"apf"`` (potentials only), ``"cbf"`` (filtered by the rps barrier certificate) or
+        ``"cbf-local"`` (each planet filtered by its own barrier certificate, from its own
+        observation: :mod:`rps_pivot.local_safety`).
     seed : seed of every random draw of the run.
     max_iterations : hard cap on iterations.
     resolution : raster cell size, metres.

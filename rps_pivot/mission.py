@@ -24,6 +24,7 @@ from shapely import affinity
 from . import geometry
 from .config import ScenarioConfig, to_mapping
 from .control import CLEANING_MODES, Mode, PivotController, PlanetController, step_team
+from .local_safety import LocalCertifier, arena_walls, certify_team
 from .metrics import STOP_FRACTION, Recorder, RunResult
 from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBuilder
 from .world import SpillWorld
@@ -253,6 +254,10 @@ class CoverageMission:
             certify = self.api.create_uni_barrier_certificate_with_boundary(
                 boundary_points=np.array(cfg.bounds)
             )
+        local = None
+        if cfg.safety == "cbf-local":
+            local = LocalCertifier.for_params(p, float(r.TIME_STEP))
+        local_failures = 0
         max_wheel = float(r.MAX_WHEEL_VELOCITY)
         wheel_r, base = float(r.WHEEL_RADIUS), float(r.BASE_LENGTH)
 
@@ -433,7 +438,15 @@ class CoverageMission:
                 t0 = time.perf_counter()
                 dxu = self._certify(certify, dxu, x, still, herding, r, distances)
                 qp_time = time.perf_counter() - t0
+            elif local is not None:  # each planet certifies itself from its own observation
+                t0 = time.perf_counter()
+                walls = arena_walls(cfg.bounds)
+                dxu, failed = certify_team(local, dxu, x, obs, ~still, walls, signals)
+                local_failures += failed
+                qp_time = time.perf_counter() - t0
             dxu = limit_wheels(dxu, max_wheel, wheel_r, base)
+            if local is not None:
+                local.sent(dxu[:, obs.robots])
             r.set_velocities(ids, dxu)
             if display is not None and k % 10 == 0:
                 display.update(x, rec)
@@ -452,6 +465,7 @@ class CoverageMission:
             "r_comm": self.r_comm,
             "max_pivot_distance": float(comm[: k + 1].max()),
             "obstacle_clearance": float(clearance[: k + 1].min()) if cfg.obstacles else None,
+            "local_qp_failures": local_failures if local is not None else None,
         }
         return self._result(rec, r, k, k_stop, k_converge, wall, mode_time, extra, comm, clearance)
 

@@ -48,6 +48,8 @@ class Observation:
     neighbour_signals : (M,) their light signals: 0 pivot, -1 stopped, else the state 1-4.
     distances : (7,) distance-sensor readings (-1: no hit) or ``None`` without sensors.
     vision_ok : ``False`` when the vision sensor has failed.
+    pivot_heading : the pivot's heading relative to the robot's (its compass reading, sent
+        with its radio beacon, minus the robot's own), radians, or ``None``.
     """
 
     pivot: np.ndarray
@@ -59,6 +61,7 @@ class Observation:
     neighbour_signals: np.ndarray
     distances: np.ndarray | None = None
     vision_ok: bool = True
+    pivot_heading: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,6 +85,7 @@ class ObservationBatch:
     neighbour_owner: np.ndarray  # (M,)
     distances: np.ndarray | None  # (n, 7)
     vision_ok: np.ndarray  # (n,)
+    pivot_heading: np.ndarray | None = None  # (n,)
 
     def __len__(self) -> int:
         return int(self.robots.shape[0])
@@ -100,6 +104,7 @@ class ObservationBatch:
             neighbour_signals=self.neighbour_signals[mine],
             distances=None if self.distances is None else self.distances[r],
             vision_ok=ok,
+            pivot_heading=None if self.pivot_heading is None else float(self.pivot_heading[r]),
         )
 
     @classmethod
@@ -138,6 +143,9 @@ class ObservationBatch:
             if any(o.distances is None for o in observations)
             else np.array([o.distances for o in observations], dtype=float),
             vision_ok=np.array([o.vision_ok for o in observations], dtype=bool),
+            pivot_heading=None
+            if any(o.pivot_heading is None for o in observations)
+            else np.array([o.pivot_heading for o in observations], dtype=float),
         )
 
 
@@ -311,4 +319,5 @@ class ObservationBuilder:
             neighbour_owner=owner,
             distances=None if distances is None else np.asarray(distances, float).T[planets],
             vision_ok=ok,
+            pivot_heading=np.angle(np.exp(1j * (th[pivot_index] - th[planets]))),
         )

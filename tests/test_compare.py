@@ -44,15 +44,17 @@ def test_outputs_exist_and_match_records(small_run):
     assert {p.name for p in paths.values()} == {"safety.csv", "safety.md", "min_distance.png"}
     assert paths["png"].read_bytes()[:8] == PNG
     records = _records(out)
-    assert len(records) == len(CASES) * 2 * 2
+    assert len(records) == len(CASES) * 3 * 2
     assert {(r["case"], r["safety"], r["seed"]) for r in records} == {
-        (c.label, m, s) for c in CASES for m in ("apf", "cbf") for s in (0, 1)
+        (c.label, m, s) for c in CASES for m in ("apf", "cbf", "cbf-local") for s in (0, 1)
     }
+    # the pair count is the testbed's: at least one per too-close step
+    assert all(r["summary"]["too_close_pairs"] >= r["summary"]["too_close_steps"] for r in records)
     assert all(r["summary"]["iterations"] == 60 for r in records)
     with paths["csv"].open() as f:
         rows = list(csv.DictReader(f))
     assert [(r["case"], r["safety"]) for r in rows] == [
-        (c.label, m) for c in CASES for m in ("apf", "cbf")
+        (c.label, m) for c in CASES for m in ("apf", "cbf", "cbf-local")
     ]
     md = paths["md"].read_text()
     for row in rows:
@@ -82,6 +84,7 @@ def test_outputs_exist_and_match_records(small_run):
 
 def _record(case: str, safety: str, seed: int, **summary) -> dict:
     base = {
+        "too_close_pairs": 0,
         "too_close_steps": 0,
         "min_distance": 0.3,
         "out_of_bounds_steps": 0,
@@ -104,25 +107,40 @@ def _record(case: str, safety: str, seed: int, **summary) -> dict:
 def test_findings_are_computed_from_numbers():
     case = Case("c1", "sc2", (("n_robots", 3),))
     records = [
-        _record("c1", "apf", 0, too_close_steps=4, min_distance=0.10, k_stop=100, verdict="bad"),
-        _record("c1", "apf", 1, too_close_steps=6, min_distance=0.12, k_stop=200),
+        _record(
+            "c1", "apf", 0, too_close_steps=4, too_close_pairs=5, min_distance=0.10, k_stop=100,
+            verdict="bad",
+        ),
+        _record("c1", "apf", 1, too_close_steps=6, too_close_pairs=9, min_distance=0.12,
+                k_stop=200),
         _record("c1", "cbf", 0, min_distance=0.20, k_stop=150, qp_seconds_per_step=0.002),
         _record("c1", "cbf", 1, min_distance=0.25, k_stop=180, qp_seconds_per_step=0.004),
-    ]
+        _record("c1", "cbf-local", 0, min_distance=0.19, k_stop=198, completed=True,
+                qp_seconds_per_step=0.001),
+        _record("c1", "cbf-local", 1, min_distance=0.21, k_stop=132, completed=True,
+                qp_seconds_per_step=0.001),
+    ]  # fmt: skip
     rows = aggregate([case], records)
-    apf, cbf = rows
+    apf, cbf, local = rows
     assert apf["too_close_steps_mean"] == 5.0 and apf["runs_with_too_close"] == 2
+    assert apf["too_close_pairs_mean"] == 7.0
     assert apf["verdict_ok"] == 1 and apf["verdicts"] == "bad:1;ok:1"
-    assert cbf["k_stop_mean"] == 165.0
+    assert cbf["k_stop_mean"] == 165.0 and local["k_stop_mean"] == 165.0
+    assert local["completed"] == 2 and cbf["completed"] == 0
     text = findings(rows, 0.135)
-    assert "APF only: 2 of 2 runs had too-close steps" in text
-    assert "5.0 steps per run" in text
+    assert "APF only: 2 of 2 runs had too-close pair counts (14 in all" in text
+    assert "7.0 per run" in text
     assert "0.100 m (c1), below the 0.135 m" in text
-    assert "Barrier-certified: 0 of 2 runs had too-close steps" in text
+    assert "Barrier-certified: 0 of 2 runs had too-close pair counts" in text
     assert "0.200 m (c1), above" in text
-    # (165 - 150) / 150
-    assert "k_stop changed by +10.0%" in text
-    assert "3.000 ms per step with the barrier certificate against 0.000 ms" in text
+    assert "Local certificate: 0 of 2 runs had too-close pair counts" in text
+    assert "2 of 2 completed" in text
+    # (165 - 150) / 150, then (165 - 165) / 165
+    assert "barrier-certified against APF only: +10.0%" in text
+    assert "local certificate against barrier-certified: +0.0%" in text
+    assert "3.000 ms (barrier-certified)" in text and "1.000 ms (local certificate)" in text
+    md_rows = compare._table_rows(rows)
+    assert md_rows[0][3] == "7.0 ± 2.8 [2/2 runs]" and md_rows[2][8] == "2/2"
 
 
 def test_aggregate_counts_undefined_k_stop():
@@ -139,8 +157,16 @@ def test_aggregate_counts_undefined_k_stop():
     # distance to k_stop only counts the run that reached k_stop
     assert apf["distance_to_k_stop_n"] == 1 and cbf["distance_to_k_stop_n"] == 0
     text = findings([apf, cbf], 0.135)
-    assert "c1 (reached 1% only with APF alone)" in text
-    assert "No case reached k_stop (1% area left) in both modes." in text
+    assert "c1 (reached 1% only with APF only)" in text
+    assert "no case reached 1% in both modes." in text
+
+
+def test_modes_subset_and_bad_modes(tmp_path):
+    specs = compare.comparison_specs([sc2_case(2)], [0, 1], 10, modes=("cbf-local",))
+    assert [s.id for s in specs] == ["sc2-n2-cbf-local-s0", "sc2-n2-cbf-local-s1"]
+    for bad in ((), ("cbf", "cbf"), ("nope",)):
+        with pytest.raises(ValueError, match="modes must be distinct values"):
+            compare.comparison_specs([sc2_case(2)], [0], 10, modes=bad)
 
 
 def test_failed_run_leaves_no_output(tmp_path, monkeypatch):
@@ -176,6 +202,8 @@ def test_bad_inputs_raise(tmp_path):
         ["compare-safety", "--seeds", "0"],
         ["compare-safety", "--bogus"],
         ["compare-safety", "--jobs", "two"],
+        ["compare-safety", "--modes", "cbf,bogus"],
+        ["compare-safety", "--modes", "cbf,cbf"],
     ],
 )
 def test_cli_bad_input_is_one_line_exit_2(capsys, tmp_path, argv):
