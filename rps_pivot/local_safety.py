@@ -72,6 +72,8 @@ HIT_ON_NEIGHBOUR = 0.09
 BOUNDARY_SHARE = 0.4
 #: a robot that is not cleaning keeps this much further from a cleaning neighbour, m
 YIELD_MARGIN = 0.05
+#: a neighbour at least this much nearer the pivot has the way over a robot of its class, m
+YIELD_GAP = 0.05
 #: a neighbour within this of where one seen a step ago would be is the same robot, m
 MATCH_RADIUS = 0.05
 #: a neighbour's measured retreat is credited less this many of its noise std
@@ -197,8 +199,14 @@ class LocalSafety:
             fix += ahead
         radius = np.full(owner.size, self.radius + self.neighbour_margin)
         if own_signals is not None:
-            mine = np.asarray(own_signals)[owner]
-            radius += YIELD_MARGIN * (~np.isin(mine, CLEANING_MODES) & np.isin(sig, CLEANING_MODES))
+            mine = np.isin(np.asarray(own_signals)[owner], CLEANING_MODES)
+            theirs = np.isin(sig, CLEANING_MODES)
+            # Within a class: cleaning, the robot nearer the pivot has the way (the last spill
+            # lies there); gathering, the one further out (it has yet to come in).
+            pv = obs.pivot[owner]
+            gap = np.hypot(*(seen - pv).T) - np.hypot(*pv.T)
+            ahead = np.where(mine, gap < -YIELD_GAP, gap > YIELD_GAP)
+            radius += YIELD_MARGIN * ((~mine & theirs) | ((mine == theirs) & ahead & ~held))
         add_points(
             owner,
             seen,
@@ -267,7 +275,8 @@ class LocalSafety:
             (see :func:`walls_in_body_frame`).
         credit : (M,) measured retreat of each neighbour (see :class:`LocalCertifier`).
             A row infeasible with it is solved again with the charges (negative credit) left
-            out, then without any credit; a row infeasible even so stops.
+            out, then without any credit, then also without the yield margin; a row
+            infeasible even so stops.
         own_signals : (n,) the rows' own states (see :meth:`constraints`).
         """
         dxu = np.asarray(dxu, float)
@@ -275,13 +284,15 @@ class LocalSafety:
         target = np.stack([dxu[0], ell * dxu[1]], axis=1)
         a, b = self.constraints(obs, wall_normals, wall_distances, credit, own_signals)
         u, ok = solve_qp_2d(target, a, b)
+        fallbacks = [(None, own_signals), (None, None)]
         if credit is not None:
-            for fallback in (np.maximum(credit, 0.0), None):
-                if ok.all():
-                    break
-                a, b = self.constraints(obs, wall_normals, wall_distances, fallback, own_signals)
-                u2, ok2 = solve_qp_2d(target, a, b)
-                u[~ok], ok[~ok] = u2[~ok], ok2[~ok]
+            fallbacks.insert(0, (np.maximum(credit, 0.0), own_signals))
+        for fb_credit, fb_signals in fallbacks:
+            if ok.all():
+                break
+            a, b = self.constraints(obs, wall_normals, wall_distances, fb_credit, fb_signals)
+            u2, ok2 = solve_qp_2d(target, a, b)
+            u[~ok], ok[~ok] = u2[~ok], ok2[~ok]
         out = np.stack([u[:, 0], u[:, 1] / ell])
         out[:, ~ok] = 0.0
         return out, ~ok
