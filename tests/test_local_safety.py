@@ -122,7 +122,8 @@ def test_a_robot_stops_short_of_a_stopped_robot_and_of_the_pivot():
 def test_a_cleaning_neighbour_pushes_a_robot_that_is_not_cleaning():
     safety = LocalSafety()
     r = safety.radius + 0.5 * local_safety.YIELD_MARGIN
-    obs = _batch([[safety.projection_distance + r, 0.0]], [Mode.TRACK_SPILL])
+    # the pivot to the side: both robots are as far from it (no priority by distance)
+    obs = _batch([[safety.projection_distance + r, 0.0]], [Mode.TRACK_SPILL], pivot=(0.0, 2.0))
     still = np.zeros((2, 1))
     out_gather, _ = safety.filter(still, obs, *_far_walls(), own_signals=np.array([Mode.TO_PIVOT]))
     out_clean, _ = safety.filter(
@@ -130,6 +131,24 @@ def test_a_cleaning_neighbour_pushes_a_robot_that_is_not_cleaning():
     )
     assert out_gather[0, 0] < -1e-3  # backs off
     assert out_clean[0, 0] == pytest.approx(0.0)
+
+
+def test_within_a_class_the_robot_nearer_the_pivot_has_the_way():
+    safety = LocalSafety()
+    walls = _far_walls()
+    r = safety.radius + 0.5 * local_safety.YIELD_MARGIN
+    nb = [[safety.projection_distance + r, 0.0]]
+    still = np.zeros((2, 1))
+    for own, pivot, backs_off in (
+        (Mode.TRACK_SPILL, (2.0, 0.0), True),  # cleaning: the neighbour is nearer the pivot
+        (Mode.TRACK_SPILL, (-2.0, 0.0), False),  # cleaning: this robot is nearer
+        (Mode.TO_PIVOT, (-2.0, 0.0), True),  # gathering: the neighbour is further out
+        (Mode.TO_PIVOT, (2.0, 0.0), False),
+    ):
+        sig = Mode.TRACK_SPILL if own == Mode.TRACK_SPILL else Mode.TO_PIVOT
+        obs = _batch(nb, [sig], pivot=pivot)
+        out, _ = safety.filter(still, obs, *walls, own_signals=np.array([own]))
+        assert (out[0, 0] < -1e-3) == backs_off, (own, pivot)
 
 
 def test_walls_keep_the_robot_inside():
