@@ -61,6 +61,8 @@ _SPEC_KEYS = {"sweep", "grid"}
 _SWEEP_KEYS = {"scenario", "seeds", "base"}
 _CONFIG_FIELDS = {f.name for f in dataclasses.fields(ScenarioConfig)}
 _CONTROLLER_FIELDS = {f.name for f in dataclasses.fields(ControllerParams)}
+#: a grid key "a+b" sets every named field to each of its values (linked axes)
+LINK = "+"
 _RESERVED = {"seed": "seeds are set by [sweep] seeds", "controller": "use controller.<field>"}
 
 
@@ -114,14 +116,17 @@ class SweepSpec:
         ):
             base["controller"] = {**mapping["controller"], **base["controller"]}
         mapping.update(base)
-        for key, value in cell:
-            if key.startswith("controller."):
-                controller = mapping.setdefault("controller", {})
-                if not isinstance(controller, Mapping):
-                    raise ValueError(f"[sweep] base controller must be a table, got {controller!r}")
-                controller[key.split(".", 1)[1]] = value
-            else:
-                mapping[key] = value
+        for linked, value in cell:
+            for key in linked.split(LINK):  # "a+b" sets both fields to the value
+                if key.startswith("controller."):
+                    controller = mapping.setdefault("controller", {})
+                    if not isinstance(controller, Mapping):
+                        raise ValueError(
+                            f"[sweep] base controller must be a table, got {controller!r}"
+                        )
+                    controller[key.split(".", 1)[1]] = value
+                else:
+                    mapping[key] = value
         mapping["seed"] = seed
         return mapping
 
@@ -163,7 +168,8 @@ def job_id(scenario: str, cell: Sequence[tuple[str, Any]], seed: int, mapping: M
         {"v": RECORD_VERSION, "config": mapping}, sort_keys=True, separators=(",", ":")
     )
     digest = hashlib.sha256(canonical.encode()).hexdigest()[:12]
-    parts = [scenario] + [f"{k.split('.')[-1]}={v}" for k, v in cell] + [f"s{seed}"]
+    names = ["+".join(p.split(".")[-1] for p in k.split(LINK)) for k, _ in cell]
+    parts = [scenario] + [f"{k}={v}" for k, (_, v) in zip(names, cell, strict=True)] + [f"s{seed}"]
     prefix = re.sub(r"[^A-Za-z0-9.=+-]+", "_", "_".join(parts))[:80]
     return f"{prefix}_{digest}"
 
@@ -222,7 +228,15 @@ def _no_unknown(table: Mapping[str, Any], allowed: set[str], where: str) -> None
         raise ValueError(f"unknown key(s) {unknown} in {where}; expected some of {sorted(allowed)}")
 
 
-def _check_grid_key(key: str) -> None:
+def _check_grid_key(linked: str) -> None:
+    keys = linked.split(LINK)
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"[grid] key {linked!r} names a field twice")
+    for key in keys:
+        _check_one_grid_key(key)
+
+
+def _check_one_grid_key(key: str) -> None:
     if key in _RESERVED:
         raise ValueError(f"[grid] key {key!r} cannot be swept: {_RESERVED[key]}")
     if key.startswith("controller."):

@@ -312,3 +312,57 @@ def test_mission_cbf_local_runs_and_counts_failures():
     assert s["qp_seconds_per_step"] > 0
     cbf = run_local(scenario_config("sc2", n_robots=6, safety="cbf", max_iterations=5))
     assert cbf.summary["local_qp_failures"] is None
+
+
+# ---------------------------------------------------------------------------------------------
+# The packaged noise sweep
+
+
+def test_linked_grid_keys_set_every_named_field():
+    from rps_pivot.sweep import parse_spec
+
+    spec = parse_spec(
+        {
+            "sweep": {"scenario": "sc2", "seeds": 1, "base": {"safety": "cbf-local"}},
+            "grid": {
+                "n_robots": [6],
+                "controller.pivot_range_noise+controller.pivot_bearing_noise": [0.0, 0.05],
+            },
+        }
+    )
+    jobs = spec.jobs()
+    assert len(jobs) == 2
+    ctrl = jobs[1].config["controller"]
+    assert ctrl["pivot_range_noise"] == ctrl["pivot_bearing_noise"] == 0.05
+    assert "pivot_range_noise+pivot_bearing_noise=0.05" in jobs[1].id
+    for key, match in (
+        ("controller.pivot_range_noise+controller.bogus", "'bogus' is not a ControllerParams"),
+        ("controller.d+controller.d", "names a field twice"),
+        ("seed+n_robots", "cannot be swept"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            parse_spec({"sweep": {"scenario": "sc2"}, "grid": {key: [0.3]}})
+
+
+def test_packaged_noise_sweep_spec():
+    import dataclasses
+
+    from rps_pivot.sweep import load_spec
+
+    names = {f.name for f in dataclasses.fields(ControllerParams)}
+    if "neighbour_range_noise" not in names:
+        # before the neighbour noise parameters exist, the spec names the missing field
+        with pytest.raises(ValueError, match="neighbour_range_noise"):
+            load_spec("noise_sweep")
+        return
+    spec = load_spec("noise_sweep")
+    jobs = spec.jobs()
+    assert len(jobs) == 3 * 4 * 4 * 10
+    assert {j.config["safety"] for j in jobs} == {"cbf-local"}
+    for j in jobs:
+        c = j.config["controller"]
+        assert c["pivot_range_noise"] == c["neighbour_range_noise"]
+        assert c["pivot_bearing_noise"] == c["neighbour_bearing_noise"]
+    cells = {(c["pivot_range_noise"], round(math.degrees(c["pivot_bearing_noise"]), 6))
+             for c in (j.config["controller"] for j in jobs)}  # fmt: skip
+    assert cells == {(r, float(t)) for r in (0.0, 0.02, 0.05, 0.1) for t in (0, 2, 5, 10)}
