@@ -565,6 +565,14 @@ def write_outputs(
     return {"csv": csv_path, "md": md_path, "png": png}
 
 
+def report_section(md_path: str | Path) -> str:
+    """The table and findings of a written ``safety.md``, for a report to include whole
+    (``reproduce`` puts it under its safety heading)."""
+    text = Path(md_path).read_text()
+    start = text.index("| case |")
+    return text[start:].split("\nData:", 1)[0].replace("## Findings", "**Findings.**").strip()
+
+
 def collision_offset() -> float:
     from robotarium_shim.robotarium import ARobotarium
 

@@ -80,6 +80,9 @@ def test_outputs_exist_and_match_records(small_run):
         n, mean, std = _stats([r["summary"]["min_distance"] for r in group])
         assert f"{mean:.3f} ± {std:.3f}" in md
     assert "## Findings" in md and "(min_distance.png)" in md and "(safety.csv)" in md
+    section = compare.report_section(paths["md"])
+    assert section.startswith("| case | mode |") and "**Findings.**" in section
+    assert "Local certificate:" in section and "Data:" not in section
 
 
 def _record(case: str, safety: str, seed: int, **summary) -> dict:
