@@ -245,6 +245,7 @@ def test_observation_carries_no_global_pose():
         "neighbour_signals",
         "distances",
         "vision_ok",
+        "pivot_heading",  # relative: the pivot's heading minus the robot's
     }
 
 

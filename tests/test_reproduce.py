@@ -63,7 +63,7 @@ def test_every_link_of_the_report_exists(tiny_report):
 
 def test_table1_matches_records(tiny_report):
     records = [json.loads(p.read_text()) for p in (tiny_report / "runs").glob("*.json")]
-    assert len(records) == (1 + 2) * 2  # (shapes + sizes) x modes, one seed
+    assert len(records) == (1 + 2) * len(reproduce.compare.MODES)  # (shapes + sizes) x modes
     with (tiny_report / "table1.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert [int(r["n_robots"]) for r in rows] == [2, 16]
