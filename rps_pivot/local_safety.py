@@ -329,7 +329,6 @@ class LocalCertifier:
         self.dt = float(dt)
         self.range_noise = float(range_noise)
         self.bearing_noise = float(bearing_noise)
-        self.failures = 0
         self._seen: tuple[np.ndarray, np.ndarray] | None = None  # neighbours, owners
         self._sent: np.ndarray | None = None  # (2, n) commands sent last step
 
