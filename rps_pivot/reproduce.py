@@ -1,7 +1,7 @@
 """Reproduce the paper's results in one command (``rps-pivot reproduce --out DIR``).
 
-Runs Sc. 1 (four shapes, N = 8) and Sc. 2 (N = 2, 6, 11, 16) in both safety modes for K seeds
-(independent runs in parallel worker processes), plus the later scenarios (``sc3``, ``sc4``,
+Runs Sc. 1 (four shapes, N = 8) and Sc. 2 (N = 2, 6, 11, 16) in the three safety modes for K
+seeds (independent runs in parallel worker processes), plus the later scenarios (``sc3``, ``sc4``,
 ``sc5``) when this version of :mod:`rps_pivot.scenarios` defines them, and writes into ``DIR``:
 
 - ``table1.md`` / ``table1.csv``: Table I (k_stop, completions and distance) as mean ± std over
@@ -9,7 +9,8 @@ Runs Sc. 1 (four shapes, N = 8) and Sc. 2 (N = 2, 6, 11, 16) in both safety mode
   paper's numbers and the area-rate bound 0.99 A / (n_planets V dt);
 - ``figures/``: Figs. 4, 5, 7 and 9a-c from the first seed's barrier-certified runs, and Figs.
   6c-d, 8, 9d-e when their scenario and plotting function exist;
-- ``safety/``: the APF-only against barrier-certified comparison (:mod:`rps_pivot.compare`);
+- ``safety/``: APF only against the centralized and the local barrier certificate
+  (:mod:`rps_pivot.compare`);
 - ``animations/``: GIFs of Sc. 1 (and Sc. 5 when it exists);
 - ``runs/``: one JSON record (config and summary) per run;
 - ``REPORT.md``, linking every table and figure.
@@ -412,7 +413,7 @@ def reproduce(
                 n_runs=len(specs),
                 wall=time.perf_counter() - t0,
                 table1=table1,
-                safety_findings=_findings_of(safety["md"]),
+                safety_findings=compare.report_section(safety["md"]),
                 report=report,
                 extra_lines=extra_lines,
             )
@@ -420,12 +421,6 @@ def reproduce(
         finally:
             bar.close()
     return Path(out) / "REPORT.md"
-
-
-def _findings_of(md_path: Path) -> str:
-    text = md_path.read_text()
-    part = text.split("## Findings", 1)[1]
-    return part.split("Data:", 1)[0].strip()
 
 
 def _extra_line(key: str, record: Mapping[str, Any]) -> str:
@@ -486,7 +481,7 @@ def _report_text(
     lines += [f"- [{title}]({rel})" for title, rel in report["animations"]]
     lines += [
         "",
-        "## Safety: APF only against barrier-certified",
+        "## Safety: APF only, centralized and local barrier certificates",
         "",
         safety_findings,
         "",

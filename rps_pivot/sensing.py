@@ -50,6 +50,9 @@ class Observation:
     distances : (7,) distance-sensor readings (-1: no hit) or ``None`` without sensors.
     vision_ok : ``False`` when the vision sensor has failed.
     pivot_fix : ``False`` when the pivot is beyond radio range (``pivot`` is then NaN).
+    pivot_heading : the pivot's heading relative to the robot's (its compass reading, sent
+        with its radio beacon, minus the robot's own), radians; NaN without a fix, ``None``
+        when not sensed.
     """
 
     pivot: np.ndarray
@@ -62,6 +65,7 @@ class Observation:
     distances: np.ndarray | None = None
     vision_ok: bool = True
     pivot_fix: bool = True
+    pivot_heading: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,6 +90,7 @@ class ObservationBatch:
     distances: np.ndarray | None  # (n, 7)
     vision_ok: np.ndarray  # (n,)
     pivot_fix: np.ndarray | None = None  # (n,) pivot within radio range (None: all)
+    pivot_heading: np.ndarray | None = None  # (n,)
 
     def __len__(self) -> int:
         return int(self.robots.shape[0])
@@ -105,6 +110,7 @@ class ObservationBatch:
             distances=None if self.distances is None else self.distances[r],
             vision_ok=ok,
             pivot_fix=True if self.pivot_fix is None else bool(self.pivot_fix[r]),
+            pivot_heading=None if self.pivot_heading is None else float(self.pivot_heading[r]),
         )
 
     @classmethod
@@ -144,6 +150,9 @@ class ObservationBatch:
             else np.array([o.distances for o in observations], dtype=float),
             vision_ok=np.array([o.vision_ok for o in observations], dtype=bool),
             pivot_fix=np.array([o.pivot_fix for o in observations], dtype=bool),
+            pivot_heading=None
+            if any(o.pivot_heading is None for o in observations)
+            else np.array([o.pivot_heading for o in observations], dtype=float),
         )
 
 
@@ -345,4 +354,8 @@ class ObservationBuilder:
             distances=None if distances is None else np.asarray(distances, float).T[planets],
             vision_ok=ok,
             pivot_fix=fix[planets],
+            # the compass reading comes with the radio beacon: none beyond r_comm
+            pivot_heading=np.where(
+                fix[planets], np.angle(np.exp(1j * (th[pivot_index] - th[planets]))), np.nan
+            ),
         )

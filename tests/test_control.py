@@ -265,6 +265,7 @@ def test_observation_carries_no_global_pose():
         "distances",
         "vision_ok",
         "pivot_fix",
+        "pivot_heading",  # relative: the pivot's heading minus the robot's
     }
 
 
