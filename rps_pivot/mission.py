@@ -25,6 +25,7 @@ from . import geometry
 from .config import ScenarioConfig, to_mapping
 from .control import CLEANING_MODES, Mode, PivotController, PlanetController, step_team
 from .metrics import STOP_FRACTION, Recorder, RunResult
+from .safety import StaticPointCertificate
 from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBuilder
 from .world import SpillWorld
 
@@ -43,12 +44,17 @@ class RpsApi:
     create_uni_barrier_certificate_with_boundary: Callable[..., Callable]
     create_si_to_uni_mapping: Callable[..., tuple[Callable, Callable]]
     create_si_to_uni_dynamics: Callable[..., Callable]
+    #: ``barrier_certificates._solve_qp(N, vhat, A, b)``, the solver of the mission's certificate
+    solve_qp: Callable[..., Any] | None = None
 
 
 def load_rps() -> RpsApi:
     """Import the ``rps`` package (the testbed's, or the shim once its alias is installed)."""
     import rps.robotarium as robotarium
-    from rps.utilities.barrier_certificates import create_uni_barrier_certificate_with_boundary
+    from rps.utilities.barrier_certificates import (
+        _solve_qp,
+        create_uni_barrier_certificate_with_boundary,
+    )
     from rps.utilities.transformations import create_si_to_uni_dynamics, create_si_to_uni_mapping
 
     return RpsApi(
@@ -56,6 +62,7 @@ def load_rps() -> RpsApi:
         create_uni_barrier_certificate_with_boundary,
         create_si_to_uni_mapping,
         create_si_to_uni_dynamics,
+        _solve_qp,
     )
 
 
@@ -250,9 +257,10 @@ class CoverageMission:
         pivot_uni = self.api.create_si_to_uni_dynamics()
         certify = None
         if cfg.safety == "cbf":
-            certify = self.api.create_uni_barrier_certificate_with_boundary(
-                boundary_points=np.array(cfg.bounds)
-            )
+            if self.api.solve_qp is None:
+                raise ValueError("safety='cbf' needs the rps API's solve_qp (RpsApi.solve_qp)")
+            certify = StaticPointCertificate(self.api.solve_qp, cfg.bounds)
+        self.certificate = certify
         max_wheel = float(r.MAX_WHEEL_VELOCITY)
         wheel_r, base = float(r.WHEEL_RADIUS), float(r.BASE_LENGTH)
 
@@ -456,11 +464,12 @@ class CoverageMission:
         return self._result(rec, r, k, k_stop, k_converge, wall, mode_time, extra, comm, clearance)
 
     def _certify(self, certify, dxu, x, still, herding, r, distances) -> np.ndarray:
-        """Barrier-certify the moving planets.
+        """Barrier-certify the moving robots (:class:`~rps_pivot.safety.StaticPointCertificate`).
 
         The pivot (holding its station, or led by its operator when herding) and stopped robots
-        are static obstacles for the certificate, so it never pushes them; so are the points
-        where the distance sensors see unknown obstacles.
+        are static points for the certificate, held still (the testbed's own certificate would
+        let them "move away"), so it never pushes them; so are the points where the distance
+        sensors see unknown obstacles. A failed QP stops the moving robots (counted).
         """
         moving = ~still
         moving[PIVOT] = herding  # a pivot on the move is certified with the planets
@@ -476,7 +485,7 @@ class CoverageMission:
             on_robot = ((gap**2).sum(axis=0) <= ROBOT_HIT_RADIUS**2).any(axis=1)
             static = np.hstack([static, pts[:, ~on_robot]])
         dxu = dxu.copy()
-        dxu[:, moving] = certify(dxu[:, moving], x[:, moving], obstacles=static)
+        dxu[:, moving] = certify(dxu[:, moving], x[:, moving], static)
         return dxu
 
     def _segments(self, on: np.ndarray) -> np.ndarray:
@@ -569,7 +578,7 @@ class CoverageMission:
             "too_close_steps": int(np.count_nonzero(series["too_close"])),
             "out_of_bounds_steps": int(np.count_nonzero(series["out_of_bounds"])),
             "actuator_steps": None if errors is None else int(errors.actuator),
-            "qp_failures": None if errors is None else int(errors.qp_failures),
+            "qp_failures": self.certificate.failures if self.certificate is not None else 0,
             "qp_seconds_per_step": float(np.mean(series["qp_seconds"])),
             "time_in_state": {m.name: int(mode_time[1:, m].sum()) for m in Mode},
             "wall_seconds": wall,
@@ -614,11 +623,26 @@ def _segment_clearance(
     return dist if per_point else float(dist.min())
 
 
+#: commands are scaled so that both wheels stay within this share of MAX_WHEEL_VELOCITY
+WHEEL_MARGIN = 0.99
+
+
+def wheel_speeds(dxu: np.ndarray, wheel_radius: float, base: float) -> np.ndarray:
+    """(left, right) wheel speeds (2, N) of commands (2, N), with the testbed's exact arithmetic."""
+    v, w = dxu[0], dxu[1]
+    left = (1 / (2 * wheel_radius)) * (2 * v - base * w)
+    right = (1 / (2 * wheel_radius)) * (2 * v + base * w)
+    return np.vstack([left, right])
+
+
 def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: float) -> np.ndarray:
-    """Scale each (v, omega) so that neither wheel exceeds ``max_wheel``; keeps the curvature."""
-    v, w = dxu
-    left = (v - 0.5 * base * w) / wheel_radius
-    right = (v + 0.5 * base * w) / wheel_radius
-    peak = np.maximum(np.abs(left), np.abs(right))
-    scale = np.where(peak > max_wheel, max_wheel / np.maximum(peak, 1e-12), 1.0)
+    """Scale each (v, omega) so that both wheels stay within ``WHEEL_MARGIN * max_wheel``.
+
+    Keeps the curvature. The 1% margin keeps the commanded wheel speeds strictly inside the
+    testbed's actuator limit whatever the rounding of its arithmetic (:func:`wheel_speeds`).
+    """
+    dxu = np.asarray(dxu, float)
+    peak = np.abs(wheel_speeds(dxu, wheel_radius, base)).max(axis=0)
+    cap = WHEEL_MARGIN * max_wheel
+    scale = np.where(peak > cap, cap / np.maximum(peak, 1e-300), 1.0)
     return dxu * scale[None, :]

@@ -1,0 +1,213 @@
+"""The mission's barrier certificate: the testbed's unicycle QP, with obstacle points held still.
+
+The testbed's ``create_uni_barrier_certificate_with_boundary()(dxu, x, obstacles)`` appends
+obstacle points to the robots as extra agents whose velocities are free decision variables, so
+a robot-obstacle constraint is shared between the two and an obstacle "moves away": it does not
+protect a robot from a pivot, a stopped robot or a wall. :class:`StaticPointCertificate` builds
+the same QP for the moving robots and holds every static point still:
+
+- each robot's command (v, omega) maps to the velocity of the point ``projection_distance`` ahead
+  of it, ``dx_i = R(theta_i) [v_i; l omega_i]``, certified with the single-integrator radius
+  ``r = safety_radius + 2 projection_distance``, and mapped back;
+- robot pairs i < j (i outer), e = p_i - p_j, h = ||e||^2 - r^2:
+  ``-2 e . (v_i - v_j) <= gamma h^3``;
+- robot i and static point o_k, e = p_i - o_k: ``-2 e . v_i <= gamma h^3`` (the point's velocity
+  is zero, so the robot takes the whole budget);
+- 4 boundary rows per robot (+y, -y, +x, -x walls, margin r/2):
+  ``v_y <= 0.4 gamma (y_max - r/2 - y)^3``, ``-v_y <= 0.4 gamma (y - y_min - r/2)^3``, same in x;
+- 8 octagon rows per robot, normals at k pi/4 (k = 0..7), bound ``magnitude_limit cos(pi/8)``.
+
+Rows come in that order (pairs, static points, boundary, octagon); robot-pair, boundary and
+octagon rows are the testbed's. A static-point row is left out when it cannot bind: the octagon
+keeps every speed <= ``magnitude_limit``, so ``-2 e . v_i <= 2 ||e|| magnitude_limit``, and a row
+whose bound ``gamma h^3`` is at least that changes nothing. The QP ``min ||v - v_hat||^2, A v <= b``
+(v stacked robot by robot: x_0, y_0, x_1, ...) is solved by the rps API's
+``barrier_certificates._solve_qp(N, vhat, A, b)`` (cvxopt on the testbed, the shim's solver
+locally), so no solver is imported here. A failed QP (``None``) stops the moving robots (zero
+commands) and is counted in :attr:`StaticPointCertificate.failures`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+#: solve_qp(N, vhat (2, N), A (rows, 2N), b (rows,)) -> (2, N) array or None
+SolveQP = Callable[[int, np.ndarray, np.ndarray, np.ndarray], "np.ndarray | None"]
+
+_OCTAGON = np.array([[math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)] for k in range(8)])
+_BOUNDARY = np.array([[0.0, 1.0], [0.0, -1.0], [1.0, 0.0], [-1.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class CertificateParams:
+    """Parameters of the certificate (defaults: the testbed's unicycle-with-boundary factory).
+
+    Attributes
+    ----------
+    safety_radius : robot radius term, m (the SI radius adds ``2 projection_distance``).
+    barrier_gain : gamma.
+    projection_distance : distance of the certified point ahead of each robot, m.
+    magnitude_limit : speed limit of the certified point, m/s.
+    boundary_gain : factor on gamma in the boundary rows.
+    """
+
+    safety_radius: float = 0.12
+    barrier_gain: float = 150.0
+    projection_distance: float = 0.03
+    magnitude_limit: float = 0.2
+    boundary_gain: float = 0.4
+
+    def __post_init__(self) -> None:
+        for name in (
+            "safety_radius",
+            "barrier_gain",
+            "projection_distance",
+            "magnitude_limit",
+            "boundary_gain",
+        ):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+
+    @property
+    def radius(self) -> float:
+        """Single-integrator safety radius between projected points, m."""
+        return self.safety_radius + 2.0 * self.projection_distance
+
+
+def project(x: np.ndarray, dxu: np.ndarray, ell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Projected points (2, N) ``ell`` ahead of poses ``x`` and their velocities under ``dxu``."""
+    c, s = np.cos(x[2]), np.sin(x[2])
+    points = x[:2] + ell * np.vstack([c, s])
+    dxi = np.vstack([c * dxu[0] - ell * s * dxu[1], s * dxu[0] + ell * c * dxu[1]])
+    return points, dxi
+
+
+def unproject(x: np.ndarray, dxi: np.ndarray, ell: float) -> np.ndarray:
+    """Unicycle commands (2, N) whose projected points move at ``dxi``."""
+    c, s = np.cos(x[2]), np.sin(x[2])
+    return np.vstack([c * dxi[0] + s * dxi[1], (-s * dxi[0] + c * dxi[1]) / ell])
+
+
+def qp_rows(
+    points: np.ndarray,
+    static: np.ndarray,
+    bounds: tuple[float, float, float, float],
+    params: CertificateParams,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``A`` (rows, 2N) and ``b`` of the certificate for projected points (2, N), static (2, M).
+
+    See the module docstring for the rows and their order.
+    """
+    n = points.shape[1]
+    r, gamma = params.radius, params.barrier_gain
+    blocks_a: list[np.ndarray] = []
+    blocks_b: list[np.ndarray] = []
+
+    iu, ju = np.triu_indices(n, k=1)
+    e = points[:, iu] - points[:, ju]  # (2, P)
+    a = np.zeros((iu.size, 2 * n))
+    rows = np.arange(iu.size)
+    a[rows, 2 * iu] = -2.0 * e[0]
+    a[rows, 2 * iu + 1] = -2.0 * e[1]
+    a[rows, 2 * ju] = 2.0 * e[0]
+    a[rows, 2 * ju + 1] = 2.0 * e[1]
+    blocks_a.append(a)
+    blocks_b.append(gamma * ((e**2).sum(axis=0) - r * r) ** 3)
+
+    if static.shape[1]:
+        e = points[:, :, None] - static[:, None, :]  # (2, N, M)
+        d2 = (e**2).sum(axis=0)
+        bound = gamma * (d2 - r * r) ** 3
+        binding = bound < 2.0 * np.sqrt(d2) * params.magnitude_limit
+        ri, _ = np.nonzero(binding)
+        es = e[:, binding]  # (2, S), robot-major order
+        a = np.zeros((ri.size, 2 * n))
+        rows = np.arange(ri.size)
+        a[rows, 2 * ri] = -2.0 * es[0]
+        a[rows, 2 * ri + 1] = -2.0 * es[1]
+        blocks_a.append(a)
+        blocks_b.append(bound[binding])
+
+    x_min, x_max, y_min, y_max = bounds
+    half, kb = r / 2.0, params.boundary_gain * gamma
+    robot = np.repeat(np.arange(n), 4)
+    a = np.zeros((4 * n, 2 * n))
+    rows = np.arange(4 * n)
+    normals = np.tile(_BOUNDARY, (n, 1))
+    a[rows, 2 * robot] = normals[:, 0]
+    a[rows, 2 * robot + 1] = normals[:, 1]
+    px, py = points
+    walls = np.stack(
+        [y_max - half - py, py - y_min - half, x_max - half - px, px - x_min - half], axis=1
+    )
+    blocks_a.append(a)
+    blocks_b.append(kb * walls.ravel() ** 3)
+
+    robot = np.repeat(np.arange(n), 8)
+    a = np.zeros((8 * n, 2 * n))
+    rows = np.arange(8 * n)
+    normals = np.tile(_OCTAGON, (n, 1))
+    a[rows, 2 * robot] = normals[:, 0]
+    a[rows, 2 * robot + 1] = normals[:, 1]
+    blocks_a.append(a)
+    blocks_b.append(np.full(8 * n, params.magnitude_limit * math.cos(math.pi / 8)))
+    return np.vstack(blocks_a), np.concatenate(blocks_b)
+
+
+class StaticPointCertificate:
+    """Certify moving robots against each other, the arena walls and static points.
+
+    Call as ``f(dxu, x, static)``: commands (2, N) and poses (3, N) of the moving robots, static
+    points (2, M) (pass ``np.zeros((2, 0))`` for none). Returns certified commands (2, N); zeros
+    when the QP fails (counted in :attr:`failures`; :attr:`calls` counts solved QPs).
+
+    Parameters
+    ----------
+    solve_qp : the rps API's ``barrier_certificates._solve_qp``.
+    bounds : arena (x_min, x_max, y_min, y_max), m.
+    params : the certificate's parameters.
+    """
+
+    def __init__(
+        self,
+        solve_qp: SolveQP,
+        bounds: tuple[float, float, float, float],
+        params: CertificateParams | None = None,
+    ) -> None:
+        if not callable(solve_qp):
+            raise TypeError(f"solve_qp must be callable, got {solve_qp!r}")
+        b = tuple(float(v) for v in bounds)
+        if len(b) != 4 or not (b[0] < b[1] and b[2] < b[3]):
+            raise ValueError(f"bounds must be (x_min, x_max, y_min, y_max), got {bounds!r}")
+        self.solve_qp = solve_qp
+        self.bounds = b
+        self.params = params if params is not None else CertificateParams()
+        self.calls = 0
+        self.failures = 0
+
+    def __call__(self, dxu: np.ndarray, x: np.ndarray, static: np.ndarray) -> np.ndarray:
+        dxu = np.asarray(dxu, float)
+        x = np.asarray(x, float)
+        static = np.asarray(static, float).reshape(2, -1)
+        n = x.shape[1]
+        if dxu.shape != (2, n) or x.shape[0] != 3:
+            raise ValueError(f"expected dxu (2, N) and x (3, N), got {dxu.shape} and {x.shape}")
+        if n == 0:
+            return dxu.copy()
+        ell = self.params.projection_distance
+        points, vhat = project(x, dxu, ell)
+        a, b = qp_rows(points, static, self.bounds, self.params)
+        self.calls += 1
+        try:
+            v = self.solve_qp(n, vhat, a, b)
+        except (ArithmeticError, ValueError):
+            v = None
+        if v is None or not np.all(np.isfinite(v)):
+            self.failures += 1
+            return np.zeros((2, n))
+        return unproject(x, np.asarray(v, float).reshape(2, n), ell)
