@@ -16,11 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import rps.robotarium as robotarium
-from rps.utilities.barrier_certificates import create_uni_barrier_certificate_with_boundary
-from rps.utilities.transformations import create_si_to_uni_dynamics, create_si_to_uni_mapping
 
 from rps_pivot.config import ARENAS, SAFETY_MODES, SHAPES
-from rps_pivot.mission import CoverageMission, RpsApi
+from rps_pivot.mission import CoverageMission, load_rps
 from rps_pivot.plotting import fig5_snapshots, save_figure, save_run_figures
 from rps_pivot.scenarios import scenario_config
 
@@ -55,12 +53,7 @@ config = scenario_config(
     # the square's sides axis-aligned, as drawn in Fig. 4
     packing_heading=np.pi / 4 if args.shape == "square" else 0.0,
 )
-api = RpsApi(
-    robotarium,
-    create_uni_barrier_certificate_with_boundary,
-    create_si_to_uni_mapping,
-    create_si_to_uni_dynamics,
-)
+api = load_rps()
 mission = CoverageMission(config, api=api, show_figure=True, snapshot_every=args.snapshot_every)
 r = mission.make_robotarium(sim_in_real_time=True)
 result = mission.run(r)

@@ -15,11 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import rps.robotarium as robotarium
-from rps.utilities.barrier_certificates import create_uni_barrier_certificate_with_boundary
-from rps.utilities.transformations import create_si_to_uni_dynamics, create_si_to_uni_mapping
 
 from rps_pivot.config import ARENAS, SAFETY_MODES
-from rps_pivot.mission import CoverageMission, RpsApi
+from rps_pivot.mission import CoverageMission, load_rps
 from rps_pivot.plotting import fig9abc, save_figure, save_run_figures
 from rps_pivot.scenarios import TABLE_I, scenario_config
 
@@ -49,12 +47,7 @@ config = scenario_config(
     arena=arena,
     packing_radius=radius,
 )
-api = RpsApi(
-    robotarium,
-    create_uni_barrier_certificate_with_boundary,
-    create_si_to_uni_mapping,
-    create_si_to_uni_dynamics,
-)
+api = load_rps()
 mission = CoverageMission(config, api=api, show_figure=True)
 r = mission.make_robotarium(sim_in_real_time=True)
 result = mission.run(r)

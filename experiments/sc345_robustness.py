@@ -19,11 +19,9 @@ from pathlib import Path
 
 import numpy as np
 import rps.robotarium as robotarium
-from rps.utilities.barrier_certificates import create_uni_barrier_certificate_with_boundary
-from rps.utilities.transformations import create_si_to_uni_dynamics, create_si_to_uni_mapping
 
 from rps_pivot.config import ARENAS
-from rps_pivot.mission import CoverageMission, RpsApi
+from rps_pivot.mission import CoverageMission, load_rps
 from rps_pivot.plotting import fig6cd, fig8, fig9de, save_figure, save_run_figures
 from rps_pivot.scenarios import scenario_config
 
@@ -38,12 +36,7 @@ boundaries = robotarium.Robotarium(number_of_robots=0, show_figure=False).BOUNDA
 arena = next(name for name, b in ARENAS.items() if np.allclose(b, boundaries))
 if arena != "paper":
     raise SystemExit("these presets are laid out for the paper arena: run with --arena paper")
-api = RpsApi(
-    robotarium,
-    create_uni_barrier_certificate_with_boundary,
-    create_si_to_uni_mapping,
-    create_si_to_uni_dynamics,
-)
+api = load_rps()
 overrides = {"seed": args.seed}
 if args.max_iterations is not None:
     overrides["max_iterations"] = args.max_iterations
