@@ -16,8 +16,8 @@ starting from an entry module and following ``from .x import ...``, ``from . imp
   aliases become ``b = a``;
 - ``module.attr`` uses of package modules imported as ``from . import module`` become ``attr``;
 - module-level imports of other packages are hoisted, merged and sorted; those outside the
-  allowed set raise ``ValueError`` (imports in a ``sys.version_info`` fallback branch get an
-  ImportError guard instead: they only run on older Pythons);
+  allowed set raise ``ValueError`` (imports of such packages in a ``sys.version_info`` fallback
+  branch are left out and their names bound to ``None``: they only run on older Pythons);
 - a name two modules define differently keeps its name in the first and becomes
   ``name_module`` in the second; identical definitions are kept once.
 
@@ -643,10 +643,11 @@ def _check_module_level_imports(stmt: ast.stmt, extra: tuple[str, ...], where: s
 
 
 def _version_block(stmt: ast.If, extra: tuple[str, ...], where: str) -> str:
-    """A ``sys.version_info`` import switch; disallowed fallback imports get an ImportError guard.
+    """A ``sys.version_info`` import switch, with its disallowed fallback imports left out.
 
-    Such a fallback (e.g. ``tomli`` for ``tomllib``) only runs on older Pythons, where the
-    testbed lacks it; the guard binds its names to ``None`` instead of failing at start-up.
+    Such a fallback (e.g. ``tomli`` for ``tomllib``) only runs on older Pythons, and the testbed
+    lacks it: the bundle binds its names to ``None`` instead (the script never loads TOML), so it
+    imports nothing the testbed lacks, reached or not.
     """
 
     def fix(stmts: list[ast.stmt]) -> list[ast.stmt]:
@@ -660,19 +661,11 @@ def _version_block(stmt: ast.If, extra: tuple[str, ...], where: str) -> str:
                 out.append(s)
                 continue
             bound = [(a.asname or a.name).partition(".")[0] for a in s.names]  # type: ignore[union-attr]
-            fallback = ast.Assign(
-                targets=[ast.Name(b, ast.Store()) for b in bound],
-                value=ast.Constant(None),
-                lineno=s.lineno,
-            )
             out.append(
-                ast.Try(
-                    body=[s],
-                    handlers=[
-                        ast.ExceptHandler(ast.Name("ImportError", ast.Load()), None, [fallback])
-                    ],
-                    orelse=[],
-                    finalbody=[],
+                ast.Assign(
+                    targets=[ast.Name(b, ast.Store()) for b in bound],
+                    value=ast.Constant(None),
+                    lineno=s.lineno,
                 )
             )
         return out

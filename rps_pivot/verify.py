@@ -1,21 +1,32 @@
-"""``rps-pivot verify``: run a testbed script as the testbed would and give the verdict.
+"""``rps-pivot verify``: run a testbed script as the testbed would, over several starts.
 
-    rps-pivot verify experiment.py [--declared-duration S] [--robots N] [--timeout S]
+    rps-pivot verify experiment.py [--starts K] [--seed S] [--solver osqp|testbed] [--jobs J]
+                     [--declared-duration S] [--robots N] [--timeout S]
 
-The script runs in a fresh process on the shim's strict testbed mode (``python -m
-robotarium_shim --strict``: testbed arena, rps API v1 names absent, importing what the testbed
-lacks fails, not in real time), in a temporary folder that receives the files it saves. The
-verdict follows the public verifier rules: more than 100 iterations with robots too close or
-with a robot outside the arena, more than 20 robots, a run over 900 s or over 1.5 x the declared
-duration, or a robot count other than declared reject the experiment (exit code 1). The
-declared values default to the script's ``ROBOTS`` / ``DECLARED_DURATION_S`` constants (what
-``rps-pivot bundle`` writes). The coverage comes from the metrics the script saved.
+The testbed draws new charger poses for every submission, so a script must be safe from every
+draw. ``verify`` runs the script K times (K charger draws: shim seeds derived from S with
+``numpy.random.SeedSequence``), each in a fresh process on the shim's strict testbed mode
+(``python -m robotarium_shim --strict``: testbed arena, rps API v1 and shim-only names absent,
+importing what the testbed lacks fails, not in real time), with the testbed's start-up drive
+from the chargers (no skipping) given up at 27,000 iterations (900 s), in a temporary folder
+that receives the files it saves.
+
+A start is rejected (exit status 1) when the shim's ``debug()`` says "will NOT run" (any
+too-close pair-count or out-of-bounds step, the start-up drive never reaching its initial
+conditions, more than 20 robots), when the script fails or never calls ``debug()``, imports at
+module level a package the testbed lacks, imports an rps API v1 name, runs over 900 s or
+over 1.5 x the declared duration, or uses a robot count other than declared. Actuator-limit
+steps are only a warning, as on the testbed. The declared values default to the script's
+``ROBOTS`` / ``DECLARED_DURATION_S`` constants (what ``rps-pivot bundle`` writes); the coverage
+comes from the metrics the script saved. ``--solver testbed`` solves the shim's barrier QPs
+with cvxopt at the testbed's loose settings (needs cvxopt), so tolerance effects show too.
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
+import importlib.util
 import json
 import os
 import subprocess
@@ -27,23 +38,24 @@ from typing import Any
 
 import numpy as np
 
-HELP = "run a testbed script in the shim's strict testbed mode and report the verdict"
+HELP = "run a testbed script in the shim's strict testbed mode over K starts; report the verdict"
 
-MAX_TOO_CLOSE = 100
-MAX_OUT_OF_BOUNDS = 100
 MAX_ROBOTS = 20
+#: the testbed's longest experiment, seconds, and its iterations (start-up included)
 MAX_DURATION = 900.0
+MAX_ITERATIONS = 27_000
 DURATION_RATIO = 1.5
+SOLVERS = ("osqp", "testbed")
+NEVER_REACHES = "never reaches its initial conditions"
 
 
 @dataclass
-class Verification:
-    """What ``verify`` found; ``reasons`` empty means the experiment would be accepted."""
+class StartResult:
+    """One start (one charger draw) of a script; ``reasons`` empty means it would run."""
 
-    script: str
-    report: dict[str, Any] | None
-    declared_duration: float | None
-    declared_robots: int | None
+    start: int
+    seed: int
+    report: dict[str, Any] | None = None
     coverage: float | None = None
     metrics_file: str | None = None
     summary: dict[str, Any] = field(default_factory=dict)
@@ -54,47 +66,114 @@ class Verification:
     def accepted(self) -> bool:
         return not self.reasons
 
+    @property
+    def verdict(self) -> str:
+        """``rejected``, ``warnings`` (actuator steps only) or ``ok``."""
+        if self.reasons:
+            return "rejected"
+        if self.report is not None and self.report.get("actuator"):
+            return "warnings"
+        return "ok"
+
+    def count(self, key: str) -> int | None:
+        return None if self.report is None else self.report.get(key)
+
+
+_VERDICT_ORDER = {"ok": 0, "warnings": 1, "rejected": 2}
+
+
+@dataclass
+class Verification:
+    """What ``verify`` found over every start; accepted only if every start is."""
+
+    script: str
+    solver: str
+    seed: int
+    declared_duration: float | None
+    declared_robots: int | None
+    starts: list[StartResult] = field(default_factory=list)
+    reasons: list[str] = field(default_factory=list)  # static, for every start
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def accepted(self) -> bool:
+        return not self.reasons and all(s.accepted for s in self.starts)
+
+    @property
+    def worst(self) -> str:
+        """The worst verdict over the starts (``rejected`` with a static reason)."""
+        if self.reasons:
+            return "rejected"
+        return max((s.verdict for s in self.starts), key=_VERDICT_ORDER.get, default="ok")
+
     def lines(self) -> list[str]:
+        """The report ``rps-pivot verify`` prints."""
         out = [
-            f"rps-pivot verify {Path(self.script).name} (strict testbed mode: testbed arena, "
-            "testbed imports only, rps API v1 names absent, not in real time)"
+            f"rps-pivot verify {Path(self.script).name}: {len(self.starts)} start(s) from seed "
+            f"{self.seed}, solver {self.solver} (strict testbed mode: testbed arena, testbed "
+            "imports only, rps API v1 and shim-only names absent, start-up drive from the "
+            f"chargers given up at {MAX_ITERATIONS} iterations, not in real time)"
         ]
-        rep = self.report
-        if rep is not None:
-            declared = "not declared" if self.declared_robots is None else self.declared_robots
-            out.append(f"robots: {rep['n_robots']} (declared {declared}; limit {MAX_ROBOTS})")
-            dur = (
-                "not declared"
-                if self.declared_duration is None
-                else f"{self.declared_duration:g} s, x {DURATION_RATIO} = "
-                f"{DURATION_RATIO * self.declared_duration:g} s"
-            )
+        robots = "not declared" if self.declared_robots is None else self.declared_robots
+        dur = (
+            "not declared"
+            if self.declared_duration is None
+            else f"{self.declared_duration:g} s (limit x {DURATION_RATIO} = "
+            f"{DURATION_RATIO * self.declared_duration:g} s)"
+        )
+        out.append(
+            f"declared: {robots} robots, {dur}; testbed limits {MAX_ROBOTS} robots, "
+            f"{MAX_DURATION:g} s"
+        )
+        header = (
+            "start  seed        start-up  run s   too-close  out-of-bounds  actuator  "
+            "qp-fail  coverage  verdict"
+        )
+        out.append(header)
+        for s in self.starts:
+            rep = s.report or {}
+            startup = rep.get("startup_iterations")
+            if any(NEVER_REACHES in r for r in s.reasons):
+                startup_text = "never"
+            else:
+                startup_text = "-" if startup is None else str(startup)
+            seconds = rep.get("estimated_seconds")
+            qp = s.summary.get("qp_failures")
             out.append(
-                f"run time: {rep['estimated_seconds']:.1f} s ({rep['iterations']} iterations; "
-                f"limit {MAX_DURATION:g} s; declared {dur})"
+                f"{s.start:>5}  {s.seed:<10}  {startup_text:>8}  "
+                f"{'-' if seconds is None else f'{seconds:.1f}':>6}  "
+                f"{_dash(s.count('too_close')):>9}  {_dash(s.count('out_of_bounds')):>13}  "
+                f"{_dash(s.count('actuator')):>8}  {_dash(qp):>7}  "
+                f"{'-' if s.coverage is None else f'{100 * s.coverage:.2f}%':>8}  {s.verdict}"
             )
-            out.append(
-                f"too-close iterations: {rep['too_close_iterations']} "
-                f"({rep['too_close']} pair counts; limit {MAX_TOO_CLOSE})"
-            )
-            out.append(
-                f"out-of-bounds iterations: {rep['out_of_bounds']} (limit {MAX_OUT_OF_BOUNDS})"
-            )
-            out.append(f"actuator-limit iterations: {rep['actuator']} (warning only)")
-        if self.coverage is not None:
-            s = self.summary
-            out.append(
-                f"coverage: {100 * self.coverage:.2f}% (from {self.metrics_file}; "
-                f"k_stop={s.get('k_stop')}, k_converge={s.get('k_converge')})"
-            )
+        for s in self.starts:
+            for r in s.reasons:
+                out.append(f"start {s.start}: REJECTED: {r}")
+            for w in s.warnings:
+                out.append(f"start {s.start}: warning: {w}")
+        out.extend(f"REJECTED: {r}" for r in self.reasons)
+        out.extend(f"warning: {w}" for w in self.warnings)
+        covs = [s.coverage for s in self.starts if s.coverage is not None]
+        if covs:
+            out.append(f"coverage: min {100 * min(covs):.2f}%, max {100 * max(covs):.2f}%")
         else:
             out.append("coverage: n/a (the script saved no metrics with a 'coverage' entry)")
-        out.extend(f"warning: {w}" for w in self.warnings)
-        if self.accepted:
-            out.append("verdict: accepted")
-        else:
-            out.append("verdict: REJECTED: " + "; ".join(self.reasons))
+        bad = sum(not s.accepted for s in self.starts)
+        out.append(
+            f"verdict: {'accepted' if self.accepted else 'REJECTED'} (worst over "
+            f"{len(self.starts)} start(s): {self.worst}; {bad} rejected)"
+        )
         return out
+
+
+def _dash(value: Any) -> str:
+    return "-" if value is None else str(value)
+
+
+def start_seeds(seed: int, starts: int) -> list[int]:
+    """Shim seeds of ``starts`` charger draws, derived from ``seed``."""
+    children = np.random.SeedSequence(seed).spawn(starts)
+    return [int(c.generate_state(1, dtype=np.uint32)[0]) for c in children]
 
 
 def _declared_constants(tree: ast.Module) -> dict[str, Any]:
@@ -138,6 +217,23 @@ def static_imports(tree: ast.Module) -> tuple[list[str], list[str]]:
     return sorted(set(top)), sorted(set(nested) - set(top))
 
 
+def v1_names(tree: ast.Module) -> list[str]:
+    """rps API v1 names the script imports from ``rps.utilities``, and ``call_at_scripts_end``.
+
+    The testbed runs API v2 only: these fail there, reached or not at verify time.
+    """
+    from robotarium_shim.utilities._deprecation import V1_NAMES
+
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("rps.utilities"):
+            sub = (node.module or "").rpartition(".")[2]
+            found |= {a.name for a in node.names if a.name in V1_NAMES.get(sub, ())}
+        elif isinstance(node, ast.Attribute) and node.attr == "call_at_scripts_end":
+            found.add(node.attr)
+    return sorted(found)
+
+
 def _load_metrics(folder: Path) -> tuple[str | None, dict[str, Any] | None]:
     for path in sorted(folder.glob("*.npy")):
         try:
@@ -153,47 +249,25 @@ def _load_metrics(folder: Path) -> tuple[str | None, dict[str, Any] | None]:
     return None, None
 
 
-def verify_script(
-    script: str | Path,
+def run_start(
+    script: Path,
+    start: int,
+    seed: int,
     *,
-    declared_duration: float | None = None,
-    declared_robots: int | None = None,
-    timeout: float = 3600.0,
-) -> Verification:
-    """Run ``script`` in strict testbed mode and judge it (see the module doc)."""
-    script = Path(script)
-    if not script.is_file():
-        raise ValueError(f"script {str(script)!r} does not exist or is not a file")
-    if script.suffix != ".py":
-        raise ValueError(f"script {str(script)!r} is not a .py file")
-    try:
-        tree = ast.parse(script.read_text(), filename=str(script))
-    except (SyntaxError, UnicodeDecodeError) as exc:
-        raise ValueError(f"script {str(script)!r} is not valid Python: {exc}") from None
-    if declared_duration is not None and not declared_duration > 0:
-        raise ValueError(f"--declared-duration must be > 0 seconds, got {declared_duration!r}")
-    if declared_robots is not None and not 0 < declared_robots:
-        raise ValueError(f"--robots must be a positive integer, got {declared_robots!r}")
-    constants = _declared_constants(tree)
-    if declared_duration is None and isinstance(constants.get("DECLARED_DURATION_S"), (int, float)):
-        declared_duration = float(constants["DECLARED_DURATION_S"])
-    if declared_robots is None and isinstance(constants.get("ROBOTS"), int):
-        declared_robots = int(constants["ROBOTS"])
-
-    result = Verification(str(script), None, declared_duration, declared_robots)
-    top, nested = static_imports(tree)
-    for name in top:
-        result.reasons.append(f"imports {name}, which the testbed does not have")
-    for name in nested:
-        result.warnings.append(
-            f"imports {name} in a function or ImportError guard (fails if reached)"
-        )
-
+    solver: str,
+    declared_duration: float | None,
+    declared_robots: int | None,
+    timeout: float,
+) -> StartResult:
+    """Run ``script`` once in strict testbed mode with shim seed ``seed`` and judge it."""
+    result = StartResult(start, seed)
     with tempfile.TemporaryDirectory(prefix="rps-verify-") as tmp:
         folder = Path(tmp)
         report_path = folder / ".debug-report.json"
         env = {k: v for k, v in os.environ.items() if not k.startswith("RPS_SHIM_")}
         env["MPLBACKEND"] = "Agg"
+        env["RPS_SHIM_SOLVER"] = solver
+        env["RPS_SHIM_STARTUP_LIMIT"] = str(MAX_ITERATIONS)
         cmd = [
             sys.executable,
             "-m",
@@ -202,6 +276,8 @@ def verify_script(
             "--fast",
             "--arena",
             "testbed",
+            "--seed",
+            str(seed),
             "--report",
             str(report_path),
             str(script.resolve()),
@@ -229,33 +305,103 @@ def verify_script(
             result.coverage = float(cov) if cov is not None else None
 
     rep = result.report
-    if rep is not None:
-        if rep["too_close_iterations"] > MAX_TOO_CLOSE:
-            result.reasons.append(
-                f"{rep['too_close_iterations']} iterations with robots too close (limit "
-                f"{MAX_TOO_CLOSE})"
+    if rep is None:
+        return result
+    if rep.get("verdict") == "will_not_run":
+        result.reasons.extend(str(r) for r in rep.get("reasons", ()) if "QP failure" not in r)
+    if declared_robots is not None and rep["n_robots"] != declared_robots:
+        result.reasons.append(f"{rep['n_robots']} robots used but {declared_robots} declared")
+    seconds = float(rep["estimated_seconds"])
+    if seconds > MAX_DURATION:
+        result.reasons.append(f"run time {seconds:.1f} s exceeds {MAX_DURATION:g} s")
+    if declared_duration is not None and seconds > DURATION_RATIO * declared_duration:
+        result.reasons.append(
+            f"run time {seconds:.1f} s exceeds {DURATION_RATIO} x the declared "
+            f"{declared_duration:g} s"
+        )
+    if rep.get("skip_initialization"):
+        result.warnings.append("skip_initialization=True: the testbed drives from the chargers")
+    if rep.get("actuator"):
+        result.warnings.append(
+            f"{rep['actuator']} steps with commands over the actuator limit (a testbed warning)"
+        )
+    return result
+
+
+def verify_script(
+    script: str | Path,
+    *,
+    starts: int = 1,
+    seed: int = 0,
+    solver: str = "osqp",
+    jobs: int = 1,
+    declared_duration: float | None = None,
+    declared_robots: int | None = None,
+    timeout: float = 3600.0,
+) -> Verification:
+    """Run ``script`` over ``starts`` charger draws in strict testbed mode and judge it."""
+    script = Path(script)
+    if not script.is_file():
+        raise ValueError(f"script {str(script)!r} does not exist or is not a file")
+    if script.suffix != ".py":
+        raise ValueError(f"script {str(script)!r} is not a .py file")
+    try:
+        tree = ast.parse(script.read_text(), filename=str(script))
+    except (SyntaxError, UnicodeDecodeError) as exc:
+        raise ValueError(f"script {str(script)!r} is not valid Python: {exc}") from None
+    if isinstance(starts, bool) or not isinstance(starts, int) or starts < 1:
+        raise ValueError(f"--starts must be a positive integer, got {starts!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"--seed must be a non-negative integer, got {seed!r}")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"--jobs must be a positive integer, got {jobs!r}")
+    if solver not in SOLVERS:
+        raise ValueError(f"--solver must be one of {list(SOLVERS)}, got {solver!r}")
+    if solver == "testbed" and importlib.util.find_spec("cvxopt") is None:
+        raise ValueError(
+            "--solver testbed needs cvxopt, which is not installed (pip install cvxopt)"
+        )
+    if not timeout > 0:
+        raise ValueError(f"--timeout must be > 0 seconds, got {timeout!r}")
+    if declared_duration is not None and not declared_duration > 0:
+        raise ValueError(f"--declared-duration must be > 0 seconds, got {declared_duration!r}")
+    if declared_robots is not None and not 0 < declared_robots:
+        raise ValueError(f"--robots must be a positive integer, got {declared_robots!r}")
+    constants = _declared_constants(tree)
+    if declared_duration is None and isinstance(constants.get("DECLARED_DURATION_S"), (int, float)):
+        declared_duration = float(constants["DECLARED_DURATION_S"])
+    if declared_robots is None and isinstance(constants.get("ROBOTS"), int):
+        declared_robots = int(constants["ROBOTS"])
+
+    result = Verification(str(script), solver, seed, declared_duration, declared_robots)
+    top, nested = static_imports(tree)
+    for name in top:
+        result.reasons.append(f"imports {name}, which the testbed does not have")
+    for name in nested:
+        result.warnings.append(
+            f"imports {name} in a function or ImportError guard (fails if reached)"
+        )
+    for name in v1_names(tree):
+        result.reasons.append(f"uses {name}, an rps API v1 name the testbed (API v2) lacks")
+
+    seeds = start_seeds(seed, starts)
+    kwargs = {
+        "solver": solver,
+        "declared_duration": declared_duration,
+        "declared_robots": declared_robots,
+        "timeout": timeout,
+    }
+    if jobs == 1 or starts == 1:
+        result.starts = [run_start(script, k, s, **kwargs) for k, s in enumerate(seeds)]
+    else:
+        from joblib import Parallel, delayed
+
+        # each start is its own process: threads only wait for them
+        result.starts = list(
+            Parallel(n_jobs=min(jobs, starts), backend="threading")(
+                delayed(run_start)(script, k, s, **kwargs) for k, s in enumerate(seeds)
             )
-        if rep["out_of_bounds"] > MAX_OUT_OF_BOUNDS:
-            result.reasons.append(
-                f"{rep['out_of_bounds']} iterations with robots outside the arena (limit "
-                f"{MAX_OUT_OF_BOUNDS})"
-            )
-        if rep["n_robots"] > MAX_ROBOTS:
-            result.reasons.append(
-                f"{rep['n_robots']} robots (the testbed runs at most {MAX_ROBOTS})"
-            )
-        if declared_robots is not None and rep["n_robots"] != declared_robots:
-            result.reasons.append(f"{rep['n_robots']} robots used but {declared_robots} declared")
-        seconds = float(rep["estimated_seconds"])
-        if seconds > MAX_DURATION:
-            result.reasons.append(f"run time {seconds:.1f} s exceeds {MAX_DURATION:g} s")
-        if declared_duration is not None and seconds > DURATION_RATIO * declared_duration:
-            result.reasons.append(
-                f"run time {seconds:.1f} s exceeds {DURATION_RATIO} x the declared "
-                f"{declared_duration:g} s"
-            )
-        if rep.get("skip_initialization"):
-            result.warnings.append("skip_initialization=True: the testbed drives from the chargers")
+        )
     return result
 
 
@@ -270,20 +416,47 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rps-pivot verify``."""
     parser.add_argument("script", help="the testbed script (e.g. from rps-pivot bundle)")
     parser.add_argument(
-        "--declared-duration", type=float, metavar="S", help="declared duration, seconds"
+        "--starts", type=_int, default=1, metavar="K", help="charger draws to run (default 1)"
     )
-    parser.add_argument("--robots", type=_int, metavar="N", help="declared robot count")
     parser.add_argument(
-        "--timeout", type=float, default=3600.0, metavar="S", help="wall-time limit, seconds"
+        "--seed", type=_int, default=0, metavar="S", help="seed of the draws (default 0)"
+    )
+    parser.add_argument(
+        "--solver",
+        choices=SOLVERS,
+        default="osqp",
+        help="barrier QP solver of the shim: osqp (default) or testbed (cvxopt at the "
+        "testbed's settings; needs cvxopt)",
+    )
+    parser.add_argument(
+        "--jobs", type=_int, default=1, metavar="J", help="starts run at once (default 1)"
+    )
+    parser.add_argument(
+        "--declared-duration",
+        type=float,
+        metavar="S",
+        help="declared duration, seconds (default: the script's DECLARED_DURATION_S)",
+    )
+    parser.add_argument(
+        "--robots", type=_int, metavar="N", help="declared robot count (default: ROBOTS)"
+    )
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=3600.0,
+        metavar="S",
+        help="wall-time limit per start, seconds (default 3600)",
     )
 
 
 def run(args: argparse.Namespace) -> int:
-    """``rps-pivot verify``: print the report; exit 1 if the testbed would reject the script."""
-    if not args.timeout > 0:
-        raise ValueError(f"--timeout must be > 0 seconds, got {args.timeout!r}")
+    """``rps-pivot verify``: print the report; exit 1 if the testbed would reject a start."""
     result = verify_script(
         args.script,
+        starts=args.starts,
+        seed=args.seed,
+        solver=args.solver,
+        jobs=args.jobs,
         declared_duration=args.declared_duration,
         declared_robots=args.robots,
         timeout=args.timeout,

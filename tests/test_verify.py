@@ -1,0 +1,165 @@
+"""rps-pivot verify: strict testbed mode over several charger draws, and its verdict."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+import rps_pivot.verify as verify
+from rps_pivot.cli import main
+from rps_pivot.verify import StartResult, Verification, start_seeds
+
+
+def _script(tmp_path: Path, body: str, name: str = "crafted.py") -> Path:
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(body))
+    return path
+
+
+_STEPS = """
+import numpy as np
+import rps.robotarium as robotarium
+
+N = {n}
+x0 = np.vstack([np.linspace(-1.4, 1.4, N), np.zeros(N), np.zeros(N)]) if N <= 20 else None
+if x0 is None:
+    x0 = np.vstack([np.tile(np.linspace(-1.4, 1.4, 11), 3)[:N],
+                    np.repeat([-0.6, 0.0, 0.6], 11)[:N], np.zeros(N)])
+r = robotarium.Robotarium(number_of_robots=N, initial_conditions=x0, skip_initialization=True)
+for _ in range({steps}):
+    r.get_poses()
+    r.set_velocities(np.arange(N), np.zeros((2, N)))
+    r.step()
+r.debug()
+"""
+
+
+def test_verify_rejects_osqp_import(tmp_path, capsys):
+    path = _script(tmp_path, "import osqp\n" + _STEPS.format(n=2, steps=5))
+    assert main(["verify", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "REJECTED" in out and "imports osqp" in out and "the script failed" in out
+
+
+def test_verify_rejects_more_than_20_robots(tmp_path, capsys):
+    path = _script(tmp_path, _STEPS.format(n=22, steps=5))
+    assert main(["verify", str(path), "--robots", "22"]) == 1
+    out = capsys.readouterr().out
+    assert "22 robots (the testbed runs at most 20)" in out
+
+
+def test_verify_rejects_run_over_declared_duration(tmp_path, capsys):
+    path = _script(tmp_path, _STEPS.format(n=2, steps=100))  # 100 x 0.033 = 3.3 s
+    assert main(["verify", str(path), "--declared-duration", "2", "--robots", "2"]) == 1
+    out = capsys.readouterr().out
+    assert "run time 3.3 s exceeds 1.5 x the declared 2 s" in out
+    assert main(["verify", str(path), "--declared-duration", "3", "--robots", "2"]) == 0
+    assert main(["verify", str(path), "--declared-duration", "3", "--robots", "3"]) == 1
+    assert "2 robots used but 3 declared" in capsys.readouterr().out
+
+
+def test_verify_rejects_v1_names(tmp_path, capsys):
+    body = _STEPS.format(n=2, steps=3).replace("r.debug()", "r.call_at_scripts_end()")
+    assert main(["verify", str(_script(tmp_path, body))]) == 1
+    assert "call_at_scripts_end" in capsys.readouterr().out
+
+
+_DRIVE = """
+import numpy as np
+import rps.robotarium as robotarium
+
+x0 = np.array({goals})
+r = robotarium.Robotarium(number_of_robots=x0.shape[1], initial_conditions=x0)
+for _ in range(3):
+    r.get_poses()
+    r.set_velocities(np.arange(x0.shape[1]), np.zeros((2, x0.shape[1])))
+    r.step()
+r.debug()
+"""
+
+
+def test_start_seeds_are_distinct_and_reproducible():
+    seeds = start_seeds(7, 10)
+    assert seeds == start_seeds(7, 10) and len(set(seeds)) == 10
+    assert start_seeds(7, 3) == seeds[:3] and start_seeds(8, 3) != seeds[:3]
+
+
+def test_starts_use_different_charger_draws_and_run_the_start_up_drive(tmp_path, capsys):
+    goals = [[-0.5, 0.5], [0.0, 0.0], [0.0, 0.0]]
+    path = _script(tmp_path, _DRIVE.format(goals=goals))
+    assert main(["verify", str(path), "--starts", "3", "--seed", "1", "--jobs", "2"]) == 0
+    out = capsys.readouterr().out
+    rows = [ln.split() for ln in out.splitlines()[3:6]]
+    assert [r[0] for r in rows] == ["0", "1", "2"]
+    assert [int(r[1]) for r in rows] == start_seeds(1, 3)
+    startup = [int(r[2]) for r in rows]
+    assert all(s > 10 for s in startup) and len(set(startup)) > 1, out  # different draws
+    assert "verdict: accepted (worst over 3 start(s): ok; 0 rejected)" in out
+
+
+def test_start_up_that_never_ends_is_a_hard_error(tmp_path, capsys, monkeypatch):
+    # two goals 2 cm apart: the drive's certificate keeps the points ahead >= 0.25 m apart
+    monkeypatch.setattr(verify, "MAX_ITERATIONS", 400)
+    path = _script(tmp_path, _DRIVE.format(goals=[[0.0, 0.02], [0.0, 0.0], [0.0, 0.0]]))
+    assert main(["verify", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert "never reaches its initial conditions" in out
+    assert out.splitlines()[3].split()[2] == "never"
+    assert "worst over 1 start(s): rejected" in out
+
+
+def test_v1_name_in_an_unreached_function_is_a_hard_error(tmp_path, capsys):
+    body = _STEPS.format(n=2, steps=3) + (
+        "\ndef unused():\n    from rps.utilities.misc import at_pose\n    return at_pose\n"
+    )
+    assert main(["verify", str(_script(tmp_path, body))]) == 1
+    assert "uses at_pose, an rps API v1 name" in capsys.readouterr().out
+
+
+def test_worst_verdict_over_starts():
+    ok = StartResult(0, 1, report={"actuator": 0})
+    warn = StartResult(1, 2, report={"actuator": 3})
+    bad = StartResult(2, 3, report={"actuator": 0}, reasons=["x"])
+    v = Verification("s.py", "osqp", 0, None, None, starts=[ok, warn])
+    assert v.accepted and v.worst == "warnings"
+    v.starts.append(bad)
+    assert not v.accepted and v.worst == "rejected"
+    assert Verification("s.py", "osqp", 0, None, None, starts=[ok], reasons=["y"]).worst == (
+        "rejected"
+    )
+
+
+def test_solver_testbed_without_cvxopt_is_one_clear_error(tmp_path, monkeypatch):
+    path = _script(tmp_path, _STEPS.format(n=2, steps=3))
+    real = verify.importlib.util.find_spec
+    monkeypatch.setattr(
+        verify.importlib.util, "find_spec", lambda n, *a: None if n == "cvxopt" else real(n, *a)
+    )
+    with pytest.raises(ValueError, match="--solver testbed needs cvxopt"):
+        verify.verify_script(path, solver="testbed")
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--starts", "0"], "--starts must be a positive integer"),
+        (["--starts", "x"], "expected an integer"),
+        (["--seed", "-1"], "--seed must be a non-negative integer"),
+        (["--jobs", "0"], "--jobs must be a positive integer"),
+        (["--solver", "gurobi"], "invalid choice"),
+        (["--timeout", "0"], "--timeout must be > 0"),
+    ],
+)
+def test_bad_verify_options_exit_2_with_one_line(tmp_path, extra, match):
+    path = _script(tmp_path, "x = 1\n", name="ok.py")
+    done = subprocess.run(
+        [sys.executable, "-m", "rps_pivot.cli", "verify", str(path), *extra],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert done.stderr.count("\n") == 1 and match in done.stderr, done.stderr
