@@ -111,6 +111,63 @@ def random_start_poses(
     return poses
 
 
+#: lattice spacings (x, y) of testbed start layouts, widest first, metres
+START_SPACINGS = ((0.9, 0.7), (0.6, 0.5), (0.5, 0.5), (0.5, 0.4), (0.45, 0.4), (0.42, 0.42))
+#: start layouts keep planets within this share of r_comm of the pivot, this far from the walls
+START_COMM_SHARE = 0.97
+START_WALL_MARGIN = 0.2
+
+
+def lattice_start_poses(
+    n_planets: int,
+    bounds: tuple[float, float, float, float],
+    pivot_xy: tuple[float, float],
+    r_comm: float,
+    within: geometry.Packing | None = None,
+) -> np.ndarray:
+    """Planet poses (3, n) on a wide rectangular lattice through the pivot, all facing +x.
+
+    The planets take lattice points (the pivot itself on one) within ``START_COMM_SHARE *
+    r_comm`` of the pivot and ``START_WALL_MARGIN`` inside the walls (and inside ``within`` if
+    given; without it if nothing fits), with the widest spacing of :data:`START_SPACINGS` that
+    fits them: first the pivot's own row (robots reach it from either charger row without
+    passing another pose), then the nearest rows. Same headings keep the points 5 cm ahead as far
+    apart as the robots (>= 0.42 m, well over the 0.25 m the testbed's start-up drive keeps
+    them), and the straight lanes between rows and columns let robots pass to inner poses.
+    """
+    x_min, x_max, y_min, y_max = bounds
+    px, py = (float(v) for v in pivot_xy)
+    options = [(sp, within) for sp in START_SPACINGS]
+    if within is not None:
+        options += [(sp, None) for sp in START_SPACINGS]
+    k = np.arange(-8, 9)
+    for (sx, sy), inside in options:
+        gx, gy = np.meshgrid(px + sx * k, py + sy * k)
+        cand = np.stack([gx.ravel(), gy.ravel()])
+        d = np.hypot(cand[0] - px, cand[1] - py)
+        ok = (
+            (d > 1e-9)
+            & (d <= START_COMM_SHARE * r_comm)
+            & (cand[0] >= x_min + START_WALL_MARGIN)
+            & (cand[0] <= x_max - START_WALL_MARGIN)
+            & (cand[1] >= y_min + START_WALL_MARGIN)
+            & (cand[1] <= y_max - START_WALL_MARGIN)
+        )
+        if inside is not None:
+            ok &= np.asarray(inside.contains(cand[0], cand[1]), dtype=bool)
+        if np.count_nonzero(ok) < n_planets:
+            continue
+        angle = np.arctan2(cand[1] - py, cand[0] - px)
+        row = np.round(np.abs(cand[1] - py), 9)
+        order = np.lexsort((angle[ok], np.round(d[ok], 9), row[ok]))[:n_planets]
+        xy = cand[:, ok][:, order]
+        return np.vstack([xy, np.zeros(n_planets)])
+    raise ValueError(
+        f"cannot lay out {n_planets} planets on a lattice of spacing >= {START_SPACINGS[-1]} m "
+        f"within r_comm={r_comm:g} m of the pivot at {pivot_xy} in the arena {bounds}"
+    )
+
+
 class CoverageMission:
     """Coverage of one packing, or of several in turn, by a pivot (robot 0) and its planets.
 
@@ -203,19 +260,34 @@ class CoverageMission:
         return self.spill.intersection(tile.polygon()).area > 0.01 * tile.area
 
     def _initial_conditions(self) -> np.ndarray:
+        """Start poses: pivot on the first packing's centre, planets around it.
+
+        In the testbed arena the planets take a wide lattice within r_comm of the pivot
+        (:func:`lattice_start_poses`), which the testbed's start-up drive reaches from any
+        charger draw; elsewhere random well-spaced poses (:func:`random_start_poses`).
+        """
         cfg = self.config
         inside = cfg.start == "inside" or cfg.tiling != "single"
-        spacing = 0.3 if cfg.n_robots <= 20 else 0.22
-        if inside:  # a small packing holds its team only closer together (still > 0.135 m)
-            spacing = min(spacing, max(0.18, 0.6 * cfg.packing_radius))
-        planets = random_start_poses(
-            cfg.n_planets,
-            cfg.bounds,
-            self.packing.center,
-            self.rng,
-            spacing=spacing,
-            within=self.packing if inside else None,
-        )
+        if cfg.arena == "testbed":
+            planets = lattice_start_poses(
+                cfg.n_planets,
+                cfg.bounds,
+                self.packing.center,
+                self.r_comm,
+                within=self.packing if inside else None,
+            )
+        else:
+            spacing = 0.3 if cfg.n_robots <= 20 else 0.22
+            if inside:  # a small packing holds its team only closer together (still > 0.135 m)
+                spacing = min(spacing, max(0.18, 0.6 * cfg.packing_radius))
+            planets = random_start_poses(
+                cfg.n_planets,
+                cfg.bounds,
+                self.packing.center,
+                self.rng,
+                spacing=spacing,
+                within=self.packing if inside else None,
+            )
         pivot = np.array([[self.packing.center[0]], [self.packing.center[1]], [0.0]])
         return np.hstack([pivot, planets])
 

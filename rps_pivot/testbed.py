@@ -67,6 +67,21 @@ TESTBED_PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
+#: every bundle scenario of the testbed study: (label, scenario, overrides)
+BUNDLE_SCENARIOS: tuple[tuple[str, str, dict[str, Any]], ...] = (
+    ("sc1-circle", "sc1", {"shape": "circle"}),
+    ("sc1-square", "sc1", {"shape": "square"}),
+    ("sc1-triangle", "sc1", {"shape": "triangle"}),
+    ("sc1-hexagon", "sc1", {"shape": "hexagon"}),
+    ("sc2-n6", "sc2", {"n_robots": 6}),
+    ("sc2-n16", "sc2", {"n_robots": 16}),
+    ("sc3", "sc3", {}),
+    ("sc4", "sc4", {}),
+    ("sc5", "sc5", {}),
+    ("situation2", "situation2", {}),
+)
+
+
 def testbed_config(name: str, **overrides: Any) -> ScenarioConfig:
     """The testbed :class:`ScenarioConfig` of scenario ``name`` with ``overrides`` applied.
 

@@ -131,3 +131,31 @@ def main_raises(argv):
     parser = argparse.ArgumentParser()
     bundle.add_arguments(parser)
     return bundle.run(parser.parse_args(argv[1:]))
+
+
+def _start_poses(scenario: str, overrides: dict):
+    from robotarium_shim import alias
+
+    alias.install()
+    from rps_pivot.mission import CoverageMission
+    from rps_pivot.testbed import testbed_config
+
+    mission = CoverageMission(testbed_config(scenario, **overrides))
+    return mission.initial_conditions, mission.r_comm, mission.config.bounds
+
+
+def test_testbed_start_poses_are_wide_apart_and_within_r_comm():
+    import numpy as np
+
+    from rps_pivot.testbed import BUNDLE_SCENARIOS
+
+    for label, scenario, overrides in BUNDLE_SCENARIOS:
+        ic, r_comm, (x0, x1, y0, y1) = _start_poses(scenario, overrides)
+        ahead = ic[:2] + 0.05 * np.vstack([np.cos(ic[2]), np.sin(ic[2])])
+        gap = np.hypot(*(ahead[:, :, None] - ahead[:, None, :]))
+        np.fill_diagonal(gap, np.inf)
+        assert gap.min() >= 0.4, (label, gap.min())  # the drive keeps them >= 0.25 m apart
+        assert np.hypot(*(ic[:2, 1:] - ic[:2, :1])).max() <= r_comm, label
+        assert np.all((ic[0] >= x0 + 0.2) & (ic[0] <= x1 - 0.2)), label
+        assert np.all((ic[1] >= y0 + 0.2) & (ic[1] <= y1 - 0.2)), label
+        assert np.all(ic[2] == 0.0), label
