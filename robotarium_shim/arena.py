@@ -93,8 +93,10 @@ class ArenaProfile:
         n = _check_count(n)
         pairs = max(1, math.ceil(n / (2 * CHARGERS_PER_ROW)))
         _, cy = self.center
-        cell = self.width / CHARGERS_PER_ROW
-        xs = self.boundaries[0] + cell * (np.arange(CHARGERS_PER_ROW) + 0.5)
+        # The testbed's generate_initial_poses(N, width - d, height - d): 11 x positions evenly
+        # spread over the width less one diameter, rows half a diameter in from the walls.
+        half = 0.5 * robot_diameter
+        xs = np.linspace(self.boundaries[0] + half, self.boundaries[1] - half, CHARGERS_PER_ROW)
         outer = 0.5 * (self.height - robot_diameter)
         blocks = []
         for k in range(pairs):

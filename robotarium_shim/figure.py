@@ -150,3 +150,17 @@ class ArenaFigure:
 
             self.fig.canvas.draw_idle()
             plt.pause(1e-6)
+
+
+def robot_scalar_mappable(n: int):
+    """A ``matplotlib.cm.ScalarMappable`` over 0..n-1 whose colours are :func:`robot_colormap`'s.
+
+    ``to_rgba(k)`` gives robot ``k``'s colour (the v2 ``robot_colormap()`` return type).
+    """
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import ListedColormap, Normalize
+
+    colours = robot_colormap(max(n, 1))
+    return ScalarMappable(
+        norm=Normalize(vmin=-0.5, vmax=max(n, 1) - 0.5), cmap=ListedColormap(colours)
+    )

@@ -48,28 +48,25 @@ __all__ = [
     "DebugReport",
     "ErrorCounts",
     "Robotarium",
+    "RobotariumHarness",
     "RobotariumTypeError",
     "RobotariumValueError",
     "StepErrors",
+    "active_robotarium",
+    "harness",
     "last_debug_report",
     "record_qp_failure",
 ]
 
 log = logging.getLogger(__name__)
 
-#: Verifier limits (public rules of the testbed).
-MAX_TOO_CLOSE_ITERATIONS = 100
-MAX_OUT_OF_BOUNDS_ITERATIONS = 100
+#: Shim checks beyond the public simulator's ``debug()`` (public rules of the testbed).
 MAX_TESTBED_ROBOTS = 20
 MAX_DURATION_RATIO = 1.5
-
-#: Start-up drive: a robot counts as placed within these tolerances of its initial condition.
-_INIT_POSITION_TOL = 0.05
-_INIT_ROTATION_TOL = 0.1
-_INIT_MAX_ITERATIONS = 6000
-_STALL_ITERATIONS = 90
-_STALL_PROGRESS = 0.01
-_DETOUR_ITERATIONS = 60
+#: The testbed stops an experiment after 900 s: about 27,000 iterations, start-up included.
+TESTBED_MAX_ITERATIONS = 27_000
+#: The hard error recorded when the start-up drive hits ``startup_limit``.
+NEVER_REACHES = "never reaches its initial conditions"
 
 
 class RobotariumValueError(AssertionError, ValueError):
@@ -124,7 +121,15 @@ class StepErrors:
 
 @dataclass(frozen=True)
 class DebugReport:
-    """Verdict of :meth:`Robotarium.debug` under the public verifier rules."""
+    """Verdict of :meth:`Robotarium.debug`, counted and worded as the public v2 simulator does.
+
+    ``verdict`` is ``"ok"`` (no counts), ``"warnings"`` (actuator counts only) or
+    ``"will_not_run"`` (any too-close or out-of-bounds count, or a shim check: more than 20
+    robots, a declared count or duration broken, a start-up drive stopped at its cap).
+    ``lines`` are the non-empty lines ``debug()`` prints and ``stdout`` all of it.
+    ``too_close`` is in pair counts; ``too_close_iterations`` (steps with any pair) is kept for
+    information and plays no part in the verdict.
+    """
 
     iterations: int
     estimated_seconds: float
@@ -136,6 +141,9 @@ class DebugReport:
     verdict: str
     reasons: tuple[str, ...]
     too_close_iterations: int = 0
+    lines: tuple[str, ...] = ()
+    stdout: str = ""
+    startup_iterations: int | None = None
 
     def __post_init__(self) -> None:
         if self.verdict not in ("ok", "warnings", "will_not_run"):
@@ -174,7 +182,13 @@ def last_debug_report() -> DebugReport | None:
 
 
 class ARobotarium:
-    """Robotarium constants (API v2 class attributes)."""
+    """Robotarium constants and unit conversions (the API v2 ``rps.robotarium_abc.ARobotarium``).
+
+    The names and values are the v2 package's; ``DISTANCE_SENSOR_NOISE``,
+    ``DISTANCE_SENSOR_DROPOUT``, ``DISTANCE_SENSOR_OUTLIER``, ``DISTANCE_SENSOR_MOUNTS``,
+    ``NUMBER_OF_DISTANCE_SENSORS``, ``ENCODER_COUNTS_PER_REV`` and ``ENCODER_GEAR_RATIO`` are
+    older shim spellings kept as aliases (absent in strict mode).
+    """
 
     TIME_STEP = 0.033
     MAX_LINEAR_VELOCITY = 0.2
@@ -183,32 +197,55 @@ class ARobotarium:
     BASE_LENGTH = 0.11
     COLLISION_DIAMETER = 0.135
     COLLISION_OFFSET = 0.025
+    BOUNDARIES = np.array([-1.6, 1.6, -1.0, 1.0])
     CENTER_OFFSET = 0.01
-    BOUNDARIES = [-1.6, 1.6, -1.0, 1.0]  # noqa: RUF012  (a list, as in the testbed's rps)
+    DISTANCE_SENSOR_ERROR = 0.03
+    DISTANCE_SENSOR_DROPOUT_PROB = 0.035
+    DISTANCE_SENSOR_OUTLIER_PROB = 0.014
+    DISTANCE_SENSOR_RANGE = 1.2
+    DISTANCE_SENSORS_ORIENTATION = DISTANCE_SENSOR_MOUNTS.T.copy()
+    ENCODER_COUNTS_PER_REVOLUTION = ENCODER_COUNTS_PER_REV
+    MOTOR_GEAR_RATIO = ENCODER_GEAR_RATIO
+    IMU_ORIENTATION = np.array([0.05621, -0.013037, 0.0])
+    ENCODER_NOISE_STD = 0.25
+    ACCELEROMETER_NOISE_STDS = np.array([0.012929, 0.012127, 0.052979])
+    GYRO_NOISE_STDS = np.array([0.001663, 0.001216, 0.002372])
+    MAGNETOMETER_NOISE_STDS = np.array([3.275843, 2.365798, 5.232685])
+    MAGNETOMETER_Z_AVG = -39.8594
+    MAGNETOMETER_XY_AVG = 6.0712
+    ORIENTATION_NOISE_STD = 0.31083
     MAX_WHEEL_VELOCITY = MAX_LINEAR_VELOCITY / WHEEL_RADIUS
     MAX_ANGULAR_VELOCITY = (
         2 * (WHEEL_RADIUS / ROBOT_DIAMETER) * (MAX_LINEAR_VELOCITY / WHEEL_RADIUS)
     )
+    # Older shim spellings (aliases; hidden in strict mode).
     NUMBER_OF_DISTANCE_SENSORS = 7
-    DISTANCE_SENSOR_RANGE = 1.2
-    DISTANCE_SENSOR_NOISE = 0.03
-    DISTANCE_SENSOR_DROPOUT = 0.035
-    DISTANCE_SENSOR_OUTLIER = 0.014
+    DISTANCE_SENSOR_NOISE = DISTANCE_SENSOR_ERROR
+    DISTANCE_SENSOR_DROPOUT = DISTANCE_SENSOR_DROPOUT_PROB
+    DISTANCE_SENSOR_OUTLIER = DISTANCE_SENSOR_OUTLIER_PROB
     DISTANCE_SENSOR_MOUNTS = DISTANCE_SENSOR_MOUNTS
     ENCODER_COUNTS_PER_REV = ENCODER_COUNTS_PER_REV
     ENCODER_GEAR_RATIO = ENCODER_GEAR_RATIO
 
-    @classmethod
-    def _uni_to_diff(cls, dxu: np.ndarray) -> np.ndarray:
-        """Unicycle [v; omega] to wheel speeds [left; right] in rad/s."""
-        r, L = cls.WHEEL_RADIUS, cls.BASE_LENGTH
-        return np.vstack([(dxu[0] - 0.5 * L * dxu[1]) / r, (dxu[0] + 0.5 * L * dxu[1]) / r])
+    def _uni_to_diff(self, dxu: np.ndarray) -> np.ndarray:
+        """Unicycle [v; omega] to wheel speeds [left; right] in rad/s (the testbed's arithmetic)."""
+        r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
+        return np.vstack(
+            [
+                (1 / (2 * r)) * (2 * dxu[0] - L * dxu[1]),
+                (1 / (2 * r)) * (2 * dxu[0] + L * dxu[1]),
+            ]
+        )
 
-    @classmethod
-    def _diff_to_uni(cls, dxdd: np.ndarray) -> np.ndarray:
+    def _diff_to_uni(self, dxdd: np.ndarray) -> np.ndarray:
         """Wheel speeds [left; right] to unicycle [v; omega]."""
-        r, L = cls.WHEEL_RADIUS, cls.BASE_LENGTH
-        return np.vstack([0.5 * r * (dxdd[0] + dxdd[1]), r / L * (dxdd[1] - dxdd[0])])
+        r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
+        return np.vstack([r / 2 * (dxdd[0] + dxdd[1]), r / L * (dxdd[1] - dxdd[0])])
+
+    def _threshold(self, dxu: np.ndarray) -> np.ndarray:
+        """Clip each wheel of ``dxu`` to +-``MAX_WHEEL_VELOCITY`` and map back to [v; omega]."""
+        limit = self.MAX_WHEEL_VELOCITY
+        return self._diff_to_uni(np.clip(self._uni_to_diff(dxu), -limit, limit))
 
 
 def _require_bool(name: str, value: object) -> bool:
@@ -217,14 +254,30 @@ def _require_bool(name: str, value: object) -> bool:
     return bool(value)
 
 
+_KWARGS_DEFAULTS: dict[str, object] = {
+    "number_of_robots": -1,
+    "show_figure": False,
+    "sim_in_real_time": True,
+    "initial_conditions": None,
+    "use_distance_sensors": False,
+    "obstacles": None,
+    "skip_initialization": False,
+    "show_arena_boundaries": True,
+    "show_robot_patches": True,
+    "show_distance_endpoints": True,
+    "show_distance_rays": False,
+    "show_obstacles": True,
+}
+
+
 class Robotarium(ARobotarium):
-    """Simulated Robotarium.
+    """Simulated Robotarium; keyword arguments only, as the API v2 ``rps.robotarium.Robotarium``.
 
     Parameters
     ----------
     number_of_robots : int
         0..50 (the testbed runs at most 20). ``-1`` (v1 default) takes the count from
-        ``initial_conditions``.
+        ``initial_conditions`` (not in strict mode).
     show_figure : bool
         Draw the arena (overridden by the ``show_figure`` / ``RPS_SHIM_NO_FIGURE`` setting).
     sim_in_real_time : bool
@@ -236,33 +289,28 @@ class Robotarium(ARobotarium):
     obstacles : array_like or None
         M x 2 x 2 line segments seen by the distance sensors.
     skip_initialization : bool
-        Start at ``initial_conditions`` instead of driving there from the chargers.
+        Start at ``initial_conditions`` instead of driving there from the chargers with
+        :meth:`initialize` (the testbed always drives).
     show_arena_boundaries, show_robot_patches, show_distance_endpoints, show_distance_rays,
     show_obstacles : bool
         Figure layers.
     """
 
-    def __init__(
-        self,
-        number_of_robots: int = -1,
-        show_figure: bool = False,
-        sim_in_real_time: bool = True,
-        initial_conditions: np.ndarray | None = None,
-        *,
-        use_distance_sensors: bool = False,
-        obstacles: np.ndarray | None = None,
-        skip_initialization: bool = False,
-        show_arena_boundaries: bool = True,
-        show_robot_patches: bool = True,
-        show_distance_endpoints: bool = True,
-        show_distance_rays: bool = False,
-        show_obstacles: bool = True,
-    ) -> None:
+    def __init__(self, **kwargs) -> None:
+        unknown = sorted(set(kwargs) - set(_KWARGS_DEFAULTS))
+        if unknown:
+            raise TypeError(
+                f"Robotarium() got unexpected keyword argument(s) {unknown}; expected some of "
+                f"{sorted(_KWARGS_DEFAULTS)}"
+            )
+        opts = {**_KWARGS_DEFAULTS, **kwargs}
         settings = current_settings()
-        self.settings: ShimSettings = settings
-        self.profile = get_profile(settings.arena)
-        self.BOUNDARIES = list(self.profile.boundaries)
+        self._settings: ShimSettings = settings
+        self._profile = get_profile(settings.arena)
+        self.BOUNDARIES = np.array(self._profile.boundaries, dtype=float)
 
+        number_of_robots = opts["number_of_robots"]
+        initial_conditions = opts["initial_conditions"]
         if initial_conditions is None:
             initial_conditions = np.array([])
         if isinstance(number_of_robots, bool) or not isinstance(
@@ -277,18 +325,22 @@ class Robotarium(ARobotarium):
                 f"initial_conditions must be a numpy ndarray, got "
                 f"{type(initial_conditions).__name__}"
             )
-        show_figure = _require_bool("show_figure", show_figure)
-        self.sim_in_real_time = _require_bool("sim_in_real_time", sim_in_real_time)
-        self.use_distance_sensors = _require_bool("use_distance_sensors", use_distance_sensors)
-        self.skip_initialization = _require_bool("skip_initialization", skip_initialization)
+        show_figure = _require_bool("show_figure", opts["show_figure"])
+        self.sim_in_real_time = _require_bool("sim_in_real_time", opts["sim_in_real_time"])
+        self.use_distance_sensors = _require_bool(
+            "use_distance_sensors", opts["use_distance_sensors"]
+        )
+        self.skip_initialization = _require_bool("skip_initialization", opts["skip_initialization"])
         layers = {
-            "show_arena_boundaries": show_arena_boundaries,
-            "show_robot_patches": show_robot_patches,
-            "show_distance_endpoints": show_distance_endpoints,
-            "show_distance_rays": show_distance_rays,
-            "show_obstacles": show_obstacles,
+            k: _require_bool(k, opts[k])
+            for k in (
+                "show_arena_boundaries",
+                "show_robot_patches",
+                "show_distance_endpoints",
+                "show_distance_rays",
+                "show_obstacles",
+            )
         }
-        layers = {k: _require_bool(k, v) for k, v in layers.items()}
 
         if int(number_of_robots) == -1 and settings.strict:
             raise RobotariumValueError(
@@ -309,7 +361,7 @@ class Robotarium(ARobotarium):
             )
         self.number_of_robots = n
 
-        self.rng = np.random.default_rng(settings.seed)
+        self._rng = np.random.default_rng(settings.seed)
         if initial_conditions.size > 0:
             if initial_conditions.shape != (3, n):
                 raise RobotariumValueError(
@@ -321,14 +373,16 @@ class Robotarium(ARobotarium):
                     f"initial_conditions contains non-finite values: {ic[~np.isfinite(ic)]!r}"
                 )
         else:
-            ic = self.profile.random_poses(n, self.rng)
+            ic = self._profile.random_poses(n, self._rng)
         self.initial_conditions = ic
-        self.obstacles = self._check_obstacles(obstacles)
+        self.obstacles = self._check_obstacles(opts["obstacles"])
 
         self.velocities = np.zeros((2, n))
-        self.errors = ErrorCounts()
-        self.last_step_errors = StepErrors()
-        self.iterations = 0
+        self._errors = ErrorCounts()
+        self._last_step_errors = StepErrors()
+        self._iterations = 0
+        self._startup_iterations: int | None = None
+        self._startup_error: str | None = None
         self._pending_qp_failures = 0
         self._initializing = False
         self._called_step_already = True
@@ -339,10 +393,10 @@ class Robotarium(ARobotarium):
         if self.skip_initialization or n == 0:
             self.poses = ic.copy()
         else:
-            self.poses = self.profile.charger_poses(n, self.rng, self.ROBOT_DIAMETER)
+            self.poses = self._profile.charger_poses(n, self._rng, self.ROBOT_DIAMETER)
         self.poses[2] = wrap_angle(self.poses[2])
 
-        self._sensors = SensorSuite(n, self.rng, self, self.obstacles)
+        self._sensors = SensorSuite(n, self._rng, self, self.obstacles)
         if self.use_distance_sensors:
             self._sensors.update_distances(self.poses)
 
@@ -350,23 +404,52 @@ class Robotarium(ARobotarium):
         self._figure = None
         self._fig = None
         self._axes_handle = None
+        self._layers = layers
         if self.show_figure:
-            from robotarium_shim.figure import ArenaFigure
-
-            self._figure = ArenaFigure(
-                self.BOUNDARIES,
-                self.poses,
-                self.ROBOT_DIAMETER,
-                self.obstacles,
-                **layers,
-            )
-            self._fig = self._figure.fig
-            self._axes_handle = self._figure.axes
+            self._initialize_visualization()
 
         _active_robotarium.set(weakref.ref(self))
+        if settings.strict:
+            self.__class__ = _StrictRobotarium
 
         if not self.skip_initialization and n > 0:
-            self._drive_to_initial_conditions()
+            self.initialize(ic)
+
+    # ------------------------------------------------------------------ shim-only state
+    @property
+    def settings(self) -> ShimSettings:
+        """The shim settings this Robotarium was built with (shim only)."""
+        return self._settings
+
+    @property
+    def profile(self):
+        """The arena profile (shim only)."""
+        return self._profile
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """The Robotarium's seeded generator: charger draw, waypoints, sensor noise (shim only)."""
+        return self._rng
+
+    @property
+    def errors(self) -> ErrorCounts:
+        """Run totals of the counted errors (shim only; see the module docstring)."""
+        return self._errors
+
+    @property
+    def last_step_errors(self) -> StepErrors:
+        """What the most recent ``step()`` counted (shim only)."""
+        return self._last_step_errors
+
+    @property
+    def iterations(self) -> int:
+        """Iterations so far, start-up drive included (shim only; the testbed's ``_iterations``)."""
+        return self._iterations
+
+    @property
+    def startup_iterations(self) -> int | None:
+        """Iterations the start-up drive took (None: skipped, or stopped at the cap)."""
+        return self._startup_iterations
 
     # ------------------------------------------------------------------ validation
     @staticmethod
@@ -452,149 +535,133 @@ class Robotarium(ARobotarium):
             )
         self._called_step_already = True
         self._checked_poses_already = False
+        self._advance()
 
-        wheels = self._uni_to_diff(self.velocities)
-        limit = self.MAX_WHEEL_VELOCITY
+    def _advance(self) -> None:
+        """Count errors (not while initializing), threshold, integrate, sense, draw, pace."""
         if not self._initializing:
-            self._count_errors(wheels)
+            self._count_errors()
         else:
-            self.last_step_errors = StepErrors()
+            self._last_step_errors = StepErrors()
             self._pending_qp_failures = 0
 
-        clipped = np.clip(wheels, -limit, limit)
-        applied = self._diff_to_uni(clipped)
+        wheels = np.clip(
+            self._uni_to_diff(self.velocities), -self.MAX_WHEEL_VELOCITY, self.MAX_WHEEL_VELOCITY
+        )
+        applied = self._diff_to_uni(wheels)
         p = self.poses
         th = p[2]
         dt = self.TIME_STEP
         p[0] = p[0] + dt * applied[0] * np.cos(th)
         p[1] = p[1] + dt * applied[0] * np.sin(th)
         p[2] = wrap_angle(th + dt * applied[1])
-        self._sensors.record_motion(applied, clipped)
+        self._sensors.record_motion(applied, wheels)
         if self.use_distance_sensors:
             self._sensors.update_distances(p)
-        self.iterations += 1
+        self._iterations += 1
 
         if self._figure is not None:
-            if self.use_distance_sensors:
-                from robotarium_shim.sensors import sensor_rays
+            self._draw_robots()
 
-                origins, _ = sensor_rays(p, self.CENTER_OFFSET)
-                self._figure.update(p, self._sensors.endpoints(p), origins)
-            else:
-                self._figure.update(p)
-
-        if self.sim_in_real_time and not self.settings.fast:
+        if self.sim_in_real_time and not self._settings.fast:
             remaining = self._previous_step_time + dt - time.perf_counter()
             if remaining > 0:
                 time.sleep(remaining)
         self._previous_step_time = time.perf_counter()
 
-    def _count_errors(self, wheels: np.ndarray) -> None:
+    def _validate(self, errors: dict | None = None) -> dict:
+        """Count this step's errors into ``errors`` (the testbed's dict keys) and return it.
+
+        Keys as the public simulator's: ``robots_too_close`` (pair counts),
+        ``robots_outside_boundaries`` (steps), ``exceeded_actuator_limits`` (steps); a key is
+        present only once its count is non-zero.
+        """
+        errors = {} if errors is None else errors
+        n_close, n_out, n_act = self._step_counts()
+        for key, count in (
+            ("robots_too_close", n_close),
+            ("robots_outside_boundaries", int(n_out > 0)),
+            ("exceeded_actuator_limits", int(n_act > 0)),
+        ):
+            if count:
+                errors[key] = errors.get(key, 0) + count
+        return errors
+
+    def _step_counts(self) -> tuple[int, int, int]:
+        """(too-close pairs, robots outside, robots over the wheel limit) at this step."""
         p = self.poses
         x0, x1, y0, y1 = self.BOUNDARIES
         outside = (p[0] < x0) | (p[0] > x1) | (p[1] < y0) | (p[1] > y1)
         n_out = int(np.count_nonzero(outside))
-        over = np.abs(wheels) > self.MAX_WHEEL_VELOCITY * (1 + 1e-9)
-        n_act = int(np.count_nonzero(over.any(axis=0)))
+        v, w = self.velocities
+        r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
+        left = (1 / (2 * r)) * (2 * v - L * w)
+        right = (1 / (2 * r)) * (2 * v + L * w)
+        limit = self.MAX_WHEEL_VELOCITY
+        n_act = int(np.count_nonzero((np.abs(left) > limit) | (np.abs(right) > limit)))
         n_close = 0
-        if self.number_of_robots > 1:
+        n = self.number_of_robots
+        if n > 1:
             c = p[:2] + self.COLLISION_OFFSET * np.vstack([np.cos(p[2]), np.sin(p[2])])
-            d = c[:, :, None] - c[:, None, :]
-            d2 = d[0] ** 2 + d[1] ** 2
-            iu = np.triu_indices(self.number_of_robots, 1)
-            n_close = int(np.count_nonzero(d2[iu] <= self.COLLISION_DIAMETER**2))
-        e = self.errors
+            iu, ju = np.triu_indices(n, 1)
+            d = np.hypot(c[0, iu] - c[0, ju], c[1, iu] - c[1, ju])
+            n_close = int(np.count_nonzero(d <= self.COLLISION_DIAMETER))
+        return n_close, n_out, n_act
+
+    def _count_errors(self) -> None:
+        n_close, n_out, n_act = self._step_counts()
+        e = self._errors
         e.too_close += n_close
         e.too_close_iterations += int(n_close > 0)
         e.out_of_bounds += int(n_out > 0)
         e.actuator += int(n_act > 0)
-        self.last_step_errors = StepErrors(n_close, n_out, n_act, self._pending_qp_failures)
+        self._last_step_errors = StepErrors(n_close, n_out, n_act, self._pending_qp_failures)
         self._pending_qp_failures = 0
-        if self.settings.fail_fast and (n_close or n_out):
+        if self._settings.fail_fast and (n_close or n_out):
             raise RuntimeError(
-                f"fail-fast mode: iteration {self.iterations} has {n_close} too-close pair(s) and "
-                f"{n_out} robot(s) outside the boundaries"
+                f"fail-fast mode: iteration {self._iterations} has {n_close} too-close pair(s) "
+                f"and {n_out} robot(s) outside the boundaries"
             )
 
     def _record_qp_failure(self, count: int) -> None:
         if self._initializing:
             return
-        self.errors.qp_failures += count
+        self._errors.qp_failures += count
         self._pending_qp_failures += count
 
     # ------------------------------------------------------------------ start-up drive
-    def _drive_to_initial_conditions(self) -> None:
-        from robotarium_shim.utilities.barrier_certificates import (
-            create_uni_barrier_certificate_with_boundary,
-        )
-        from robotarium_shim.utilities.controllers import create_pose_controller_hybrid
+    def initialize(self, initial_conditions: np.ndarray) -> None:
+        """Drive the robots from the chargers to ``initial_conditions`` (the testbed's drive).
 
-        barrier = create_uni_barrier_certificate_with_boundary(
-            boundary_points=np.array(self.BOUNDARIES)
-        )
-        controller = create_pose_controller_hybrid()
-        goals = self.initial_conditions
-        n = self.number_of_robots
-        ids = np.arange(n)
-        x0, x1, y0, y1 = self.BOUNDARIES
-        best = np.full(n, np.inf)
-        stall = np.zeros(n, dtype=int)
-        detour_left = np.zeros(n, dtype=int)
-        waypoints = goals.copy()
+        See :mod:`robotarium_shim.startup`. No errors are counted meanwhile; the iterations
+        count toward the run time. With the ``startup_limit`` setting (read at call time), a
+        drive that needs more iterations stops there and records the hard error "never
+        reaches its initial conditions" (shown by :meth:`debug`).
+        """
+        from robotarium_shim.startup import drive_to_initial_conditions
+
+        goals = np.asarray(initial_conditions, dtype=float)
+        if goals.shape != (3, self.number_of_robots):
+            raise RobotariumValueError(
+                f"initial_conditions has shape {goals.shape}; expected (3, {self.number_of_robots})"
+            )
+        limit = current_settings().startup_limit
         self._initializing = True
         try:
-            for _ in range(_INIT_MAX_ITERATIONS):
-                x = self.get_poses()
-                dist = np.hypot(*(x[:2] - goals[:2]))
-                ang = np.abs(wrap_angle(x[2] - goals[2]))
-                done = (dist <= _INIT_POSITION_TOL) & (ang <= _INIT_ROTATION_TOL)
-                if done.all():
-                    break
-                # Rotation counts as progress too (0.1 m per radian).
-                err = dist + 0.1 * ang
-                improved = err < best - _STALL_PROGRESS
-                best = np.where(improved, err, best)
-                stall = np.where(improved | done | (detour_left > 0), 0, stall + 1)
-                stuck = (stall > _STALL_ITERATIONS) & (dist > _INIT_POSITION_TOL)
-                if stuck.any():
-                    k = int(stuck.sum())
-                    heading = self.rng.uniform(-np.pi, np.pi, k)
-                    reach = self.rng.uniform(0.2, 0.4, k)
-                    pts = x[:2, stuck] + reach * np.vstack([np.cos(heading), np.sin(heading)])
-                    margin = 0.2
-                    pts[0] = np.clip(pts[0], x0 + margin, x1 - margin)
-                    pts[1] = np.clip(pts[1], y0 + margin, y1 - margin)
-                    waypoints[:2, stuck] = pts
-                    waypoints[2, stuck] = heading
-                    detour_left[stuck] = _DETOUR_ITERATIONS
-                    stall[stuck] = 0
-                    best[stuck] = np.inf
-                targets = np.where(detour_left > 0, waypoints, goals)
-                dxu = np.asarray(controller(x, targets), dtype=float)
-                dxu[:, done & (detour_left == 0)] = 0.0
-                # In position but not yet aligned: turn in place (the hybrid controller only
-                # rotates inside its own, tighter position error).
-                align = ~done & (detour_left == 0) & (dist <= _INIT_POSITION_TOL)
-                if align.any():
-                    turn = wrap_angle(goals[2, align] - x[2, align])
-                    dxu[0, align] = 0.0
-                    dxu[1, align] = np.clip(2.0 * turn, -2.0, 2.0)
-                dxu = np.asarray(barrier(dxu, x), dtype=float)
-                detour_left = np.maximum(detour_left - 1, 0)
-                self.set_velocities(ids, dxu)
-                self.step()
-            else:
-                log.warning(
-                    "start-up drive stopped after %d iterations with robots %s not at their "
-                    "initial conditions",
-                    _INIT_MAX_ITERATIONS,
-                    np.flatnonzero(~done).tolist(),
-                )
+            reached = drive_to_initial_conditions(self, goals, self._rng, limit)
         finally:
             self._initializing = False
             self.velocities[:] = 0.0
             self._called_step_already = True
             self._checked_poses_already = False
+        if reached:
+            self._startup_iterations = self._iterations
+        else:
+            self._startup_error = (
+                f"the start-up drive {NEVER_REACHES} within {self._iterations} iterations "
+                f"(startup_limit={limit})"
+            )
+            log.warning("%s", self._startup_error)
 
     # ------------------------------------------------------------------ report
     def debug(
@@ -603,40 +670,16 @@ class Robotarium(ARobotarium):
         declared_duration: float | None = None,
         declared_robots: int | None = None,
     ) -> DebugReport:
-        """Print the testbed-style verdict and return it as a :class:`DebugReport`.
+        """Print the public simulator's verdict, word for word, and return it.
 
-        Parameters
-        ----------
-        declared_duration : float, optional
-            Declared experiment duration in seconds; a run over 1.5 x this will not run.
-        declared_robots : int, optional
-            Declared robot count; any other count will not run.
+        The shim's own checks (robot count over 20, the declared duration or robot count, a
+        start-up drive stopped at ``startup_limit``) add lines to the error block.
         """
-        report, fatal, warn = self._assess(declared_duration, declared_robots)
-        seconds = report.estimated_seconds
-        verdict = report.verdict
-        print("##### DEBUG OUTPUT #####")
-        print(
-            f"Your simulation will take approximately {seconds:.2f} real seconds when deployed "
-            "on the Robotarium."
-        )
-        if verdict == "ok":
-            print("No errors in your simulation! Acceptance of your experiment is likely!")
-        elif verdict == "warnings":
-            print("Your simulation has warnings (it may still be accepted):")
-            for line in warn:
-                print(f"\t{line}")
-        else:
-            print(
-                "Please fix the following errors; your simulation will NOT run on the Robotarium:"
-            )
-            for line in fatal:
-                print(f"\t{line}")
-            for line in warn:
-                print(f"\t(warning) {line}")
+        report = self._assess(declared_duration, declared_robots)
+        print(report.stdout, end="")
         _last_report.set(report)
-        if self.settings.report_path is not None:
-            self._write_report(report, self.settings.report_path)
+        if self._settings.report_path is not None:
+            self._write_report(report, self._settings.report_path)
         return report
 
     def _write_report(self, report: DebugReport, path: str) -> None:
@@ -647,10 +690,11 @@ class Robotarium(ARobotarium):
 
         doc = dataclasses.asdict(report)
         doc["reasons"] = list(report.reasons)
+        doc["lines"] = list(report.lines)
         doc["too_close_pairs"] = report.too_close
         doc["skip_initialization"] = self.skip_initialization
         doc["sim_in_real_time"] = self.sim_in_real_time
-        doc["strict"] = self.settings.strict
+        doc["strict"] = self._settings.strict
         folder = os.path.dirname(os.path.abspath(path))
         fd, tmp = tempfile.mkstemp(dir=folder, prefix=".report.", suffix=".tmp")
         try:
@@ -668,56 +712,90 @@ class Robotarium(ARobotarium):
         declared_duration: float | None = None,
         declared_robots: int | None = None,
     ) -> DebugReport:
-        """The :class:`DebugReport` that :meth:`debug` would print, without printing."""
-        return self._assess(declared_duration, declared_robots)[0]
+        """The :class:`DebugReport` that :meth:`debug` would print, without printing (shim only)."""
+        return self._assess(declared_duration, declared_robots)
 
-    def _assess(
-        self, declared_duration: float | None, declared_robots: int | None
-    ) -> tuple[DebugReport, list[str], list[str]]:
-        e = self.errors
-        iters = self.iterations
+    def _assess(self, declared_duration: float | None, declared_robots: int | None) -> DebugReport:
+        e = self._errors
+        iters = self._iterations
         seconds = iters * self.TIME_STEP
         fatal: list[str] = []
-        warn: list[str] = []
-        if e.too_close_iterations > MAX_TOO_CLOSE_ITERATIONS:
+        if e.too_close:
             fatal.append(
-                f"{e.too_close_iterations} iterations with robots too close "
-                f"({e.too_close} pair counts; limit {MAX_TOO_CLOSE_ITERATIONS} iterations)"
+                f"\t Simulation had {e.too_close} time steps where robots were too close "
+                "(potential collision)."
             )
-        elif e.too_close_iterations:
-            warn.append(
-                f"{e.too_close_iterations} iterations with robots too close "
-                f"({e.too_close} pair counts; the verifier rejects over "
-                f"{MAX_TOO_CLOSE_ITERATIONS})"
-            )
-        if e.out_of_bounds > MAX_OUT_OF_BOUNDS_ITERATIONS:
+        if e.out_of_bounds:
             fatal.append(
-                f"{e.out_of_bounds} iterations with robots outside the boundaries "
-                f"(limit {MAX_OUT_OF_BOUNDS_ITERATIONS})"
+                f"\t Simulation had {e.out_of_bounds} time steps where robots were outside "
+                "boundaries."
             )
-        elif e.out_of_bounds:
-            warn.append(
-                f"{e.out_of_bounds} iterations with robots outside the boundaries (the verifier "
-                f"rejects over {MAX_OUT_OF_BOUNDS_ITERATIONS})"
-            )
+        # The shim's own checks (the public simulator's debug() does not make these).
+        if self._startup_error is not None:
+            fatal.append(f"\t Simulation {NEVER_REACHES} ({self._startup_error}).")
         if self.number_of_robots > MAX_TESTBED_ROBOTS:
             fatal.append(
-                f"{self.number_of_robots} robots (the testbed runs at most {MAX_TESTBED_ROBOTS})"
+                f"\t Simulation used {self.number_of_robots} robots (the testbed runs at most "
+                f"{MAX_TESTBED_ROBOTS})."
             )
         if declared_robots is not None and declared_robots != self.number_of_robots:
-            fatal.append(f"{self.number_of_robots} robots used but {declared_robots} declared")
+            fatal.append(
+                f"\t Simulation used {self.number_of_robots} robots but {declared_robots} "
+                "were declared."
+            )
         if declared_duration is not None and seconds > MAX_DURATION_RATIO * declared_duration:
             fatal.append(
-                f"estimated run time {seconds:.1f} s exceeds {MAX_DURATION_RATIO} x the declared "
-                f"{declared_duration:.1f} s"
+                f"\t Simulation ran {seconds:.1f} s, over {MAX_DURATION_RATIO} x the declared "
+                f"{declared_duration:.1f} s."
             )
-        if e.actuator:
+        blocks: list[list[str]] = [
+            [f"Your simulation took approximately {seconds:.2f} real seconds to execute."]
+        ]
+        warn: list[str] = []
+        if fatal:
+            verdict = "will_not_run"
+            blocks += [
+                ["Errors detected, your script will NOT run on the Robotarium!"],
+                ["Errors:", *fatal],
+                [
+                    "Please fix the noted errors in your simulation; otherwise, your experiment "
+                    "will be rejected."
+                ],
+            ]
+        elif e.actuator:
+            verdict = "warnings"
             pct = 100.0 * e.actuator / max(iters, 1)
-            warn.append(f"actuator limits exceeded in {e.actuator} iterations ({pct:.2f}%)")
+            warn.append(
+                f"WARNING: {e.actuator} out of {iters} (~{pct:.0f}%) timesteps had velocity "
+                "command(s) exceed actuator limits."
+            )
+            blocks += [
+                ["No hard errors detected, your script will run on the Robotarium!"],
+                [
+                    *warn,
+                    "         A large percentage of exceeded actuator commands will cause "
+                    "noticeable",
+                    "         differences between this simulation and the physical Robotarium.",
+                ],
+            ]
+        else:
+            verdict = "ok"
+            blocks += [
+                [
+                    "No errors or warnings in your simulation!  Your script will run on the "
+                    "Robotarium!"
+                ]
+            ]
+        # The public simulator ends its no-error verdict with one blank line more.
+        tail = "\n\n" if verdict == "ok" else "\n"
+        stdout = "\n\n".join("\n".join(b) for b in blocks) + tail
+        notes = []
         if e.qp_failures:
-            warn.append(f"{e.qp_failures} barrier QP failure(s)")
-        verdict = "will_not_run" if fatal else ("warnings" if warn else "ok")
-        report = DebugReport(
+            notes.append(
+                f"{e.qp_failures} barrier QP failure(s) (the certificate commanded zeros; "
+                "counted by the shim only)"
+            )
+        return DebugReport(
             iterations=iters,
             estimated_seconds=seconds,
             too_close=e.too_close,
@@ -726,10 +804,12 @@ class Robotarium(ARobotarium):
             qp_failures=e.qp_failures,
             n_robots=self.number_of_robots,
             verdict=verdict,
-            reasons=tuple(fatal + warn),
+            reasons=tuple(line.strip() for line in fatal + warn) + tuple(notes),
             too_close_iterations=e.too_close_iterations,
+            lines=tuple(line for line in stdout.splitlines() if line),
+            stdout=stdout,
+            startup_iterations=self._startup_iterations,
         )
-        return report, fatal, warn
 
     # ------------------------------------------------------------------ sensors
     def _need_distance_sensors(self) -> None:
@@ -768,16 +848,77 @@ class Robotarium(ARobotarium):
         """Length-N headings in (-pi, pi], noisy."""
         return self._sensors.orientations(self.poses)
 
-    def robot_colormap(self) -> np.ndarray:
-        """N x 3 RGB colours, one per robot (the figure uses the same)."""
-        from robotarium_shim.figure import robot_colormap
+    def robot_colormap(self):
+        """A ``ScalarMappable`` whose ``to_rgba(k)`` is robot ``k``'s colour (figure colours)."""
+        from robotarium_shim.figure import robot_scalar_mappable
 
-        return robot_colormap(self.number_of_robots)
+        return robot_scalar_mappable(self.number_of_robots)
+
+    # ------------------------------------------------------------------ v2 sensor hooks
+    def simulate_encoder_readings(self) -> None:
+        """Refresh the encoder readings (the shim integrates them every step; nothing to do)."""
+
+    def simulate_accelerations(self) -> None:
+        """Refresh the accelerometer readings (the shim draws them on request)."""
+
+    def simulate_gyros(self) -> None:
+        """Refresh the gyro readings (the shim draws them on request)."""
+
+    def simulate_magnetometers(self) -> None:
+        """Refresh the magnetometer readings (the shim draws them on request)."""
+
+    def simulate_orientations(self) -> None:
+        """Refresh the heading readings (the shim draws them on request)."""
+
+    def _calculate_endpoints(self, distances: np.ndarray) -> np.ndarray:
+        """2 x 7 x N world points of ``distances`` (7 x N, -1 for none) at the current poses."""
+        from robotarium_shim.utilities.sensors import distance_endpoints
+
+        return distance_endpoints(self.poses, distances, self.CENTER_OFFSET)
+
+    # ------------------------------------------------------------------ figure
+    def _initialize_visualization(self) -> None:
+        """Open the arena figure (``_fig``, ``_axes_handle``) with the chosen layers."""
+        from robotarium_shim.figure import ArenaFigure
+
+        self._figure = ArenaFigure(
+            self.BOUNDARIES,
+            self.poses,
+            self.ROBOT_DIAMETER,
+            self.obstacles,
+            **self._layers,
+        )
+        self._fig = self._figure.fig
+        self._axes_handle = self._figure.axes
+
+    def _draw_robots(self) -> None:
+        """Redraw robots (and distance readings) at the current poses."""
+        if self._figure is None:
+            return
+        if self.use_distance_sensors:
+            from robotarium_shim.sensors import sensor_rays
+
+            origins, _ = sensor_rays(self.poses, self.CENTER_OFFSET)
+            self._figure.update(self.poses, self._sensors.endpoints(self.poses), origins)
+        else:
+            self._figure.update(self.poses)
+
+    def _draw_distance_rays(self, endpoints: np.ndarray) -> None:
+        """Draw the distance rays ending at ``endpoints`` (2 x 7 x N)."""
+        if self._figure is not None:
+            from robotarium_shim.sensors import sensor_rays
+
+            origins, _ = sensor_rays(self.poses, self.CENTER_OFFSET)
+            self._figure.update(self.poses, endpoints, origins)
+
+    def _draw_distance_endpoints(self, endpoints: np.ndarray) -> None:
+        """Draw the distance readings' ``endpoints`` (2 x 7 x N)."""
+        self._draw_distance_rays(endpoints)
 
     # ------------------------------------------------------------------ v1 names
     def _v1(self, name: str, new: str) -> None:
         """Refuse a v1 name in strict (testbed) mode, as the API v2 testbed does."""
-        if self.settings.strict:
+        if self._settings.strict:
             raise AttributeError(
                 f"'Robotarium' object has no attribute {name!r} (rps API v1 name; the testbed "
                 f"runs API v2: use {new})"
@@ -823,3 +964,106 @@ class Robotarium(ARobotarium):
         """v1 name of ``TIME_STEP``."""
         self._v1("time_step", "TIME_STEP")
         return self.TIME_STEP
+
+
+#: Instance names the shim adds beyond the v2 ``Robotarium``: absent in strict (testbed) mode.
+SHIM_ONLY_NAMES = frozenset(
+    {
+        "settings",
+        "profile",
+        "rng",
+        "errors",
+        "last_step_errors",
+        "iterations",
+        "startup_iterations",
+        "report",
+        "call_at_scripts_end",
+        "figure",
+        "axes",
+        "boundaries",
+        "time_step",
+        "NUMBER_OF_DISTANCE_SENSORS",
+        "DISTANCE_SENSOR_NOISE",
+        "DISTANCE_SENSOR_DROPOUT",
+        "DISTANCE_SENSOR_OUTLIER",
+        "DISTANCE_SENSOR_MOUNTS",
+        "ENCODER_COUNTS_PER_REV",
+        "ENCODER_GEAR_RATIO",
+    }
+)
+
+
+class _StrictRobotarium(Robotarium):
+    """A Robotarium built in strict mode: the shim-only and v1 names raise ``AttributeError``.
+
+    Strict mode swaps an instance's class to this one at the end of ``__init__``, so a user's
+    script sees the v2 surface only. The verifier reads the shim's counts from outside through
+    :func:`harness`.
+    """
+
+    def __getattribute__(self, name: str):
+        if name in SHIM_ONLY_NAMES:
+            raise AttributeError(
+                f"'Robotarium' object has no attribute {name!r} (not in the testbed's rps API v2)"
+            )
+        return object.__getattribute__(self, name)
+
+
+_StrictRobotarium.__name__ = _StrictRobotarium.__qualname__ = "Robotarium"
+
+
+class RobotariumHarness:
+    """The verifier's view of a Robotarium: the shim's counts and verdict, in any mode.
+
+    Parameters
+    ----------
+    robotarium : Robotarium
+        A Robotarium, strict or not.
+    """
+
+    def __init__(self, robotarium: Robotarium) -> None:
+        self._r = robotarium
+
+    @property
+    def errors(self) -> ErrorCounts:
+        """Run totals of the counted errors."""
+        return self._r._errors
+
+    @property
+    def last_step_errors(self) -> StepErrors:
+        """What the most recent ``step()`` counted."""
+        return self._r._last_step_errors
+
+    @property
+    def iterations(self) -> int:
+        """Iterations so far, start-up drive included."""
+        return self._r._iterations
+
+    @property
+    def startup_iterations(self) -> int | None:
+        """Iterations of the start-up drive (None: skipped or stopped at its cap)."""
+        return self._r._startup_iterations
+
+    @property
+    def startup_error(self) -> str | None:
+        """The "never reaches its initial conditions" hard error, if recorded."""
+        return self._r._startup_error
+
+    def report(
+        self, *, declared_duration: float | None = None, declared_robots: int | None = None
+    ) -> DebugReport:
+        """The verdict :meth:`Robotarium.debug` would print, without printing."""
+        return Robotarium._assess(self._r, declared_duration, declared_robots)
+
+
+def harness(robotarium: Robotarium) -> RobotariumHarness:
+    """The verifier's :class:`RobotariumHarness` of ``robotarium`` (works in strict mode)."""
+    if not isinstance(robotarium, Robotarium):
+        raise TypeError(f"harness() needs a Robotarium, got {type(robotarium).__name__}")
+    return RobotariumHarness(robotarium)
+
+
+def active_robotarium() -> Robotarium | None:
+    """The most recently constructed Robotarium still alive in this context (None if none)."""
+    ref = _active_robotarium.get()
+    return ref() if ref is not None else None

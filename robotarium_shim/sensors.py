@@ -42,7 +42,7 @@ ENCODER_GEAR_RATIO = 100.37
 GRAVITY = 9.81
 #: Earth field in the world frame (microtesla); +x is taken as magnetic north.
 EARTH_FIELD_UT = np.array([20.0, 0.0, -45.0])
-
+# The shim's own IMU model (not the testbed's noise constants, which ARobotarium lists).
 ACCEL_NOISE_SIGMA = 0.05  # m/s^2
 GYRO_NOISE_SIGMA = 0.01  # rad/s
 MAG_NOISE_SIGMA = 0.5  # microtesla
@@ -230,9 +230,9 @@ class SensorSuite:
             d,
             self.rng,
             sensor_range=c.DISTANCE_SENSOR_RANGE,
-            noise_ratio=c.DISTANCE_SENSOR_NOISE,
-            dropout=c.DISTANCE_SENSOR_DROPOUT,
-            outlier=c.DISTANCE_SENSOR_OUTLIER,
+            noise_ratio=c.DISTANCE_SENSOR_ERROR,
+            dropout=c.DISTANCE_SENSOR_DROPOUT_PROB,
+            outlier=c.DISTANCE_SENSOR_OUTLIER_PROB,
         )
 
     def endpoints(self, poses: np.ndarray) -> np.ndarray:

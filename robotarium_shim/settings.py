@@ -12,6 +12,10 @@ Environment variables
 ``RPS_SHIM_STRICT``     boolean; testbed mode: v1 names are absent (errors are still only counted)
 ``RPS_SHIM_FAIL_FAST``  boolean; when true, the first too-close or out-of-bounds step raises
 ``RPS_SHIM_REPORT``     path; ``debug()`` also writes its report there as JSON
+``RPS_SHIM_SOLVER``     barrier QP solver: ``osqp`` (default, fast) or ``testbed`` (cvxopt, the
+                        testbed's settings)
+``RPS_SHIM_STARTUP_LIMIT``  integer; the start-up drive gives up after this many iterations
+                        (unset: no cap, as on the testbed)
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import os
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
-__all__ = ["ENV_VARS", "ShimSettings", "current_settings", "use_settings"]
+__all__ = ["ENV_VARS", "SOLVERS", "ShimSettings", "current_settings", "use_settings"]
 
 ENV_VARS = {
     "arena": "RPS_SHIM_ARENA",
@@ -33,7 +37,12 @@ ENV_VARS = {
     "strict": "RPS_SHIM_STRICT",
     "fail_fast": "RPS_SHIM_FAIL_FAST",
     "report_path": "RPS_SHIM_REPORT",
+    "solver": "RPS_SHIM_SOLVER",
+    "startup_limit": "RPS_SHIM_STARTUP_LIMIT",
 }
+
+#: Barrier QP solvers: OSQP (set up once, updated in place) or the testbed's cvxopt settings.
+SOLVERS = ("osqp", "testbed")
 
 _TRUE = {"1", "true", "yes", "on"}
 _FALSE = {"0", "false", "no", "off", ""}
@@ -62,6 +71,12 @@ class ShimSettings:
     report_path : str or None
         Where ``debug()`` also writes its :class:`~robotarium_shim.robotarium.DebugReport` as
         JSON (``None``: nowhere).
+    solver : str
+        Barrier QP solver: ``"osqp"`` (default) or ``"testbed"`` (cvxopt with the testbed's
+        reltol = feastol = 1e-2, maxiters = 50; needs the ``testbed`` extra).
+    startup_limit : int or None
+        Iterations after which the start-up drive gives up and the Robotarium records the hard
+        error "never reaches its initial conditions" (``None``: no cap, as on the testbed).
     """
 
     arena: str = "testbed"
@@ -71,8 +86,20 @@ class ShimSettings:
     strict: bool = False
     fail_fast: bool = False
     report_path: str | None = None
+    solver: str = "osqp"
+    startup_limit: int | None = None
 
     def __post_init__(self) -> None:
+        if self.solver not in SOLVERS:
+            raise ValueError(
+                f"solver={self.solver!r} is not a barrier solver; expected one of {SOLVERS}"
+            )
+        if self.startup_limit is not None and (
+            isinstance(self.startup_limit, bool)
+            or not isinstance(self.startup_limit, int)
+            or self.startup_limit < 1
+        ):
+            raise ValueError(f"startup_limit={self.startup_limit!r} must be a positive int or None")
         from robotarium_shim.arena import PROFILES
 
         if not isinstance(self.arena, str) or self.arena not in PROFILES:
@@ -145,6 +172,23 @@ def _from_env(environ: Mapping[str, str]) -> dict[str, object]:
         values["fail_fast"] = _parse_bool(ENV_VARS["fail_fast"], raw)
     if (raw := environ.get(ENV_VARS["report_path"])) is not None and raw.strip():
         values["report_path"] = raw.strip()
+    if (raw := environ.get(ENV_VARS["solver"])) is not None and raw.strip():
+        name = raw.strip().lower()
+        if name not in SOLVERS:
+            raise ValueError(
+                f"{ENV_VARS['solver']}={raw!r} is not a barrier solver; expected one of {SOLVERS}"
+            )
+        values["solver"] = name
+    if (raw := environ.get(ENV_VARS["startup_limit"])) is not None and raw.strip():
+        try:
+            limit = int(raw.strip())
+        except ValueError:
+            raise ValueError(
+                f"{ENV_VARS['startup_limit']}={raw!r} is not an integer; expected a positive int"
+            ) from None
+        if limit < 1:
+            raise ValueError(f"{ENV_VARS['startup_limit']}={raw!r} must be a positive int")
+        values["startup_limit"] = limit
     return values
 
 

@@ -14,6 +14,7 @@ from robotarium_shim.robotarium import (
     CallOrderError,
     DebugReport,
     Robotarium,
+    harness,
     last_debug_report,
     record_qp_failure,
 )
@@ -164,11 +165,15 @@ def test_strict_mode_counts_to_the_end_and_hides_v1_names():
     with use_settings(strict=True):
         r = make([[1.7], [0.0], [0.0]])
         run(r, np.zeros((2, 1)), 5)  # no raise: the testbed counts errors
-        assert r.errors.out_of_bounds == 5
+        assert harness(r).errors.out_of_bounds == 5
         for name in ("figure", "axes", "boundaries", "time_step", "call_at_scripts_end"):
-            with pytest.raises(AttributeError, match="v1"):
+            with pytest.raises(AttributeError, match="API v2"):
                 getattr(r, name)
-        assert r.debug().verdict == "warnings"
+        for name in ("errors", "last_step_errors", "report", "iterations", "rng", "settings"):
+            with pytest.raises(AttributeError, match="no attribute"):
+                getattr(r, name)
+        # Any out-of-bounds count is a hard error (no 100-step threshold).
+        assert r.debug().verdict == "will_not_run"
         with pytest.raises(ValueError, match="v1 default"):
             Robotarium(number_of_robots=-1, initial_conditions=np.zeros((3, 1)))
     assert make([[0.0], [0.0], [0.0]]).boundaries == [-1.6, -1.0, 3.2, 2.0]
@@ -288,12 +293,12 @@ def test_arena_profile_from_env_changes_boundaries_and_counting(monkeypatch):
     poses = [[1.55], [1.3], [0.0]]  # inside "paper" (|y| <= 1.5), outside the testbed (y > 1)
     r = make(poses)
     run(r, np.zeros((2, 1)), 2)
-    assert r.BOUNDARIES == [-1.6, 1.6, -1.0, 1.0]
+    assert list(r.BOUNDARIES) == [-1.6, 1.6, -1.0, 1.0]
     assert r.errors.out_of_bounds == 2
     monkeypatch.setenv("RPS_SHIM_ARENA", "paper")
     p = make([[1.45], [1.3], [0.0]])
     run(p, np.zeros((2, 1)), 2)
-    assert p.BOUNDARIES == [-1.5, 1.5, -1.5, 1.5]
+    assert list(p.BOUNDARIES) == [-1.5, 1.5, -1.5, 1.5]
     assert p.errors.out_of_bounds == 0
     assert p.boundaries == [-1.5, -1.5, 3.0, 3.0]
 
@@ -302,10 +307,10 @@ def test_arena_profile_via_use_settings_overrides_env(monkeypatch):
     monkeypatch.setenv("RPS_SHIM_ARENA", "testbed")
     with use_settings(arena="paper"):
         r = make([[0.0], [1.2], [0.0]])
-    assert r.BOUNDARIES == [-1.5, 1.5, -1.5, 1.5]
+    assert list(r.BOUNDARIES) == [-1.5, 1.5, -1.5, 1.5]
     run(r, np.zeros((2, 1)), 3)
     assert r.errors.out_of_bounds == 0
-    assert make([[0.0], [0.0], [0.0]]).BOUNDARIES == [-1.6, 1.6, -1.0, 1.0]
+    assert list(make([[0.0], [0.0], [0.0]]).BOUNDARIES) == [-1.6, 1.6, -1.0, 1.0]
 
 
 def test_arena_profiles_geometry():
@@ -358,7 +363,7 @@ def test_debug_actuator_warnings(capsys):
     assert rep.verdict == "warnings"
     assert rep.actuator == 3
     out = capsys.readouterr().out
-    assert "75.00%" in out and "NOT run" not in out
+    assert "WARNING: 3 out of 4 (~75%) timesteps" in out and "NOT run" not in out
 
 
 def test_debug_will_not_run_on_collisions(capsys):
@@ -371,10 +376,12 @@ def test_debug_will_not_run_on_collisions(capsys):
     assert "will NOT run on the Robotarium" in capsys.readouterr().out
 
 
-def test_debug_100_collision_iterations_is_only_a_warning():
+def test_debug_one_collision_pair_count_will_not_run():
+    # The testbed has no threshold: a single too-close pair-count rejects the script.
     r = make([[0.0, 0.1], [0.0, 0.0], [0.0, 0.0]])
-    run(r, np.zeros((2, 2)), 100)
-    assert r.debug().verdict == "warnings"
+    run(r, np.zeros((2, 2)), 1)
+    rep = r.debug()
+    assert rep.too_close == 1 and rep.verdict == "will_not_run"
 
 
 def test_debug_will_not_run_out_of_bounds_and_robot_count():
@@ -410,7 +417,9 @@ def test_qp_failures_are_recorded_on_latest_robotarium():
     r.step()
     assert r.last_step_errors.qp_failures == 0
     rep = r.debug()
-    assert rep.qp_failures == 3 and rep.verdict == "warnings"
+    # QP failures are the shim's count only: noted in the reasons, no verdict change.
+    assert rep.qp_failures == 3 and rep.verdict == "ok"
+    assert any("QP failure" in s for s in rep.reasons)
     del r, old
     import gc
 
@@ -466,7 +475,7 @@ def test_initialization_drive_reaches_initial_conditions():
     p = r.get_poses()
     assert np.all(np.hypot(*(p[:2] - ic[:2])) <= 0.05)
     dth = np.angle(np.exp(1j * (p[2] - ic[2])))
-    assert np.all(np.abs(dth) <= 0.1)
+    assert np.all(np.abs(dth) <= 0.2)  # the testbed's done test: create_at_pose(0.05, 0.2)
     assert r.iterations > 0  # the drive counts toward run time
     assert r.errors.too_close == 0 and r.errors.out_of_bounds == 0 and r.errors.actuator == 0
     r.step()
@@ -485,7 +494,8 @@ def test_initialization_drive_breaks_head_on_deadlock():
         skip_initialization=True,
     )
     r.poses = np.array([[-0.4, 0.4], [0.0, 0.0], [0.0, np.pi]])
-    r._drive_to_initial_conditions()
+    with use_settings(startup_limit=6000):
+        r.initialize(goals)
     p = r.get_poses()
     assert np.all(np.hypot(*(p[:2] - goals[:2])) <= 0.05)
     assert r.iterations < 6000

@@ -200,7 +200,8 @@ def test_imu_encoder_shapes_and_values():
     assert ori.shape == (2,)
     assert ori == pytest.approx(r.poses[2], abs=0.05)
     cols = r.robot_colormap()
-    assert cols.shape == (2, 3) and np.all((cols >= 0) & (cols <= 1))
+    rgba = np.array([cols.to_rgba(k) for k in range(2)])
+    assert rgba.shape == (2, 4) and np.all((rgba >= 0) & (rgba <= 1))
 
 
 def test_distance_sensors_off_raises():

@@ -181,7 +181,7 @@ def test_initial_poses_are_distinct_charger_slots() -> None:
     slots = {(round(x, 9), round(y, 9)) for x, y in p[:2].T}
     assert len(slots) == 22
     np.testing.assert_allclose(np.sort(np.unique(np.round(p[0], 9))), np.linspace(-1.5, 1.5, 11))
-    np.testing.assert_allclose(np.abs(p[1]), (1.0 - 0.11) / 2)
+    np.testing.assert_allclose(np.abs(p[1]), 1.0 / 2)  # rows at +-height/2 (v2)
     np.testing.assert_allclose(p[2], -np.sign(p[1]) * np.pi / 2)  # facing into the arena
     with pytest.raises(ValueError, match="at most 22"):
         misc.generate_initial_poses(23)

@@ -159,13 +159,15 @@ def create_pose_controller_hybrid(
     position_epsilon: float = 0.01,
     rotation_error: float = 0.05,
 ) -> Controller:
-    """Return ``f(states, poses) -> dxu``: approach the position, then rotate in place.
+    """Return ``f(states, poses) -> dxu``: approach the position, then rotate in place (v2 law).
 
-    A robot approaches (proportional SI command, clipped to ``velocity_magnitude_limit``, mapped
-    with :func:`create_si_to_uni_dynamics`) while farther than ``position_error`` from its goal.
-    Within it, it rotates in place toward the goal heading (zero once within
-    ``rotation_error``); it only resumes approaching once farther than
-    ``position_error + position_epsilon`` (hysteresis, kept per robot between calls).
+    Each robot keeps an approach flag between calls (initially set). While the flag is set and
+    the robot is farther than ``position_error - position_epsilon`` from its goal, it approaches:
+    the goal offset, clipped to ``velocity_magnitude_limit``, mapped with
+    :func:`create_si_to_uni_dynamics` (``linear_velocity_gain``, ``angular_velocity_limit``).
+    Otherwise, while its heading error exceeds ``rotation_error``, it turns in place with
+    ``omega = 2 * heading_error`` and its flag becomes ``distance > position_error``; else it
+    stops.
     """
     k = _pos("linear_velocity_gain", linear_velocity_gain)
     w_lim = _pos("angular_velocity_limit", angular_velocity_limit)
@@ -173,25 +175,27 @@ def create_pose_controller_hybrid(
     pe = _pos("position_error", position_error)
     eps = _pos("position_epsilon", position_epsilon)
     re = _pos("rotation_error", rotation_error)
-    si_to_uni = create_si_to_uni_dynamics(angular_velocity_limit=w_lim)
-    rotating: dict[str, np.ndarray] = {}
+    si_to_uni = create_si_to_uni_dynamics(linear_velocity_gain=k, angular_velocity_limit=w_lim)
+    state: dict[str, np.ndarray] = {}
 
     def pose_controller_hybrid(states: np.ndarray, poses: np.ndarray) -> np.ndarray:
         s = as_matrix("states", states, 3)
         p = as_matrix("poses", poses, 3, s.shape[1])
         n = s.shape[1]
-        dist = np.linalg.norm(p[:2] - s[:2], axis=0)
-        prev = rotating.get("mask")
-        if prev is None or prev.size != n:
-            prev = np.zeros(n, dtype=bool)
-        mode_rotate = np.where(prev, dist <= pe + eps, dist <= pe)
-        rotating["mask"] = mode_rotate
-        dxu = si_to_uni(_clip_norm(k * (p[:2] - s[:2]), v_lim), s)
+        approach = state.get("approach")
+        if approach is None or approach.size != n:
+            approach = np.ones(n, dtype=bool)
+        offset = p[:2] - s[:2]
+        dist = np.hypot(offset[0], offset[1])
         heading_err = wrap_angle(p[2] - s[2])
-        turn = np.clip(w_lim * heading_err / (np.pi / 2.0), -w_lim, w_lim)
-        turn = np.where(np.abs(heading_err) <= re, 0.0, turn)
-        dxu[0] = np.where(mode_rotate, 0.0, dxu[0])
-        dxu[1] = np.where(mode_rotate, turn, dxu[1])
+        approaching = approach & (dist > pe - eps)
+        rotating = ~approaching & (np.abs(heading_err) > re)
+        dxu = si_to_uni(_clip_norm(offset, v_lim), s)
+        dxu[:, ~approaching] = 0.0
+        dxu[1, rotating] = 2.0 * heading_err[rotating]
+        approach = approach.copy()
+        approach[rotating] = dist[rotating] > pe
+        state["approach"] = approach
         return dxu
 
     return pose_controller_hybrid

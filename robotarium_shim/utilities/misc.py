@@ -13,7 +13,6 @@ from ._deprecation import warn_once
 
 # Facts of the testbed (see the API notes): used by the charger-pose generator.
 _CHARGER_COLUMNS = 11
-_ROBOT_DIAMETER = 0.11
 
 RngLike = int | np.random.Generator | None
 
@@ -93,7 +92,8 @@ def wrap_angle(theta: np.ndarray) -> np.ndarray:
 def generate_initial_poses(
     N: int, width: float = 3.0, height: float = 1.0, rng: RngLike = None
 ) -> np.ndarray:
-    """Charger poses: N of 22 slots (11 columns across ``width``, rows at +-(height - d)/2).
+    """Charger poses: N of 22 slots (x in ``linspace(-width/2, width/2, 11)``, rows at
+    ``y = +-height/2``; the testbed calls it with the arena less one robot diameter).
 
     Robots in the upper row face down (-pi/2), in the lower row up (pi/2). Slots are drawn
     without replacement from ``rng`` (see :func:`resolve_rng`).
@@ -110,7 +110,7 @@ def generate_initial_poses(
     if N > slots:
         raise ValueError(f"N must be at most {slots} (charger slots), got {N}")
     xs = np.linspace(-width / 2.0, width / 2.0, _CHARGER_COLUMNS)
-    y_row = (height - _ROBOT_DIAMETER) / 2.0
+    y_row = height / 2.0
     all_x = np.concatenate([xs, xs])
     all_y = np.concatenate([np.full(_CHARGER_COLUMNS, y_row), np.full(_CHARGER_COLUMNS, -y_row)])
     all_t = np.concatenate(
