@@ -111,8 +111,15 @@ def random_start_poses(
     return poses
 
 
-#: lattice spacings (x, y) of testbed start layouts, widest first, metres
-START_SPACINGS = ((0.9, 0.7), (0.6, 0.5), (0.5, 0.5), (0.5, 0.4), (0.45, 0.4), (0.42, 0.42))
+#: lattices of testbed start layouts, widest first: (x spacing, row spacing in m, whether
+#: every other row is shifted by half the x spacing)
+START_LATTICES = (
+    (0.9, 0.7, False),
+    (0.6, 0.5, False),
+    (0.5, 0.5, False),
+    (0.45, 0.38, True),
+    (0.42, 0.42, False),
+)
 #: start layouts keep planets within this share of r_comm of the pivot, this far from the walls
 START_COMM_SHARE = 0.97
 START_WALL_MARGIN = 0.2
@@ -125,25 +132,26 @@ def lattice_start_poses(
     r_comm: float,
     within: geometry.Packing | None = None,
 ) -> np.ndarray:
-    """Planet poses (3, n) on a wide rectangular lattice through the pivot, all facing +x.
+    """Planet poses (3, n) on a wide lattice through the pivot, all facing +x.
 
     The planets take lattice points (the pivot itself on one) within ``START_COMM_SHARE *
     r_comm`` of the pivot and ``START_WALL_MARGIN`` inside the walls (and inside ``within`` if
-    given; without it if nothing fits), with the widest spacing of :data:`START_SPACINGS` that
-    fits them: first the pivot's own row (robots reach it from either charger row without
-    passing another pose), then the nearest rows. Same headings keep the points 5 cm ahead as far
+    given; without it if nothing fits), on the widest of :data:`START_LATTICES` that fits them:
+    first the pivot's own row (robots reach it from either charger row without passing another
+    pose), then the nearest rows. Same headings keep the points 5 cm ahead as far
     apart as the robots (>= 0.42 m, well over the 0.25 m the testbed's start-up drive keeps
-    them), and the straight lanes between rows and columns let robots pass to inner poses.
+    them), and the lanes between rows and columns let robots pass to inner poses.
     """
     x_min, x_max, y_min, y_max = bounds
     px, py = (float(v) for v in pivot_xy)
-    options = [(sp, within) for sp in START_SPACINGS]
+    options = [(lattice, within) for lattice in START_LATTICES]
     if within is not None:
-        options += [(sp, None) for sp in START_SPACINGS]
+        options += [(lattice, None) for lattice in START_LATTICES]
     k = np.arange(-8, 9)
-    for (sx, sy), inside in options:
-        gx, gy = np.meshgrid(px + sx * k, py + sy * k)
-        cand = np.stack([gx.ravel(), gy.ravel()])
+    for (sx, sy, stagger), inside in options:
+        ki, kj = np.meshgrid(k, k)
+        shift = 0.5 * (kj % 2) if stagger else 0.0
+        cand = np.stack([(px + sx * (ki + shift)).ravel(), (py + sy * kj).ravel()])
         d = np.hypot(cand[0] - px, cand[1] - py)
         ok = (
             (d > 1e-9)
@@ -163,7 +171,7 @@ def lattice_start_poses(
         xy = cand[:, ok][:, order]
         return np.vstack([xy, np.zeros(n_planets)])
     raise ValueError(
-        f"cannot lay out {n_planets} planets on a lattice of spacing >= {START_SPACINGS[-1]} m "
+        f"cannot lay out {n_planets} planets on any of the lattices {START_LATTICES} "
         f"within r_comm={r_comm:g} m of the pivot at {pivot_xy} in the arena {bounds}"
     )
 
