@@ -126,7 +126,8 @@ def test_si_with_boundary_matches_cvxpy_and_meets_constraints(n: int) -> None:
         with warnings.catch_warnings():
             warnings.simplefilter("error", RuntimeWarning)
             v = cert(dxi, x)
-        v_ref = ref.solve(x, _clip(dxi))
+        # The testbed puts the nominal into the QP as it is (no clipping first).
+        v_ref = ref.solve(x, dxi)
         worst_diff = max(worst_diff, float(np.max(np.abs(v - v_ref))))
         worst_viol = max(worst_viol, _max_violation(x, v))
         active += int(np.max(np.abs(v - _clip(dxi))) > 1e-3)
@@ -205,25 +206,14 @@ def test_fewer_than_two_robots_returns_input_unchanged() -> None:
         assert f.stats.calls == 0
 
 
-def test_single_robot_with_obstacle_is_certified() -> None:
+def test_single_robot_with_obstacle_is_returned_unchanged() -> None:
+    # The testbed returns the input for N < 2 robots, also when obstacle points are given.
     cert = bc.create_uni_barrier_certificate_with_boundary()
-    x = np.array([[0.0], [0.0], [0.0]])
-    obstacle = np.array([[0.3], [0.0]])
-    r_si = 0.12 + 2 * 0.03
-    closest = np.inf
-    for _ in range(300):
-        dxu = cert(np.array([[0.2], [0.0]]), x, obstacle)
-        x = x + 0.033 * np.vstack([dxu[0] * np.cos(x[2]), dxu[0] * np.sin(x[2]), dxu[1]])
-        point = x[:2] + 0.03 * np.vstack([np.cos(x[2]), np.sin(x[2])])
-        closest = min(closest, float(np.linalg.norm(point - obstacle)))
-    assert closest >= r_si - 1e-3
-    assert cert.stats.calls == 300
-    # It drove toward the obstacle from 0.27 m (the cubic barrier slows the approach, then the
-    # robot slides around it) rather than freezing in place.
-    assert closest < 0.25
-    assert np.linalg.norm(x[:2, 0]) > 0.3
+    dxu = np.array([[0.2], [0.0]])
+    assert cert(dxu, np.zeros((3, 1)), np.array([[0.2], [0.0]])) is dxu
+    assert cert.stats.calls == 0
     with pytest.raises(ValueError, match="obstacles"):
-        bc.create_uni_barrier_certificate()(np.zeros((2, 2)), np.zeros((3, 2)), obstacle)
+        bc.create_uni_barrier_certificate()(np.zeros((2, 2)), np.zeros((3, 2)), dxu)
 
 
 def _count_failures(monkeypatch) -> list[int]:

@@ -1,25 +1,41 @@
-"""Barrier certificates of ``rps.utilities.barrier_certificates`` (API v2 + v1 aliases), on OSQP.
+"""Barrier certificates of ``rps.utilities.barrier_certificates`` (API v2 + v1 aliases).
 
 Every factory returns a callable certificate ``f(dx, x)`` that solves, per call, the testbed's QP
-over the stacked single-integrator velocities ``v`` (2N):
+over the stacked single-integrator velocities ``v`` (2N), nominal ``v_hat`` as given (no clipping):
 
-    minimise ||v - v_hat||^2
-    s.t.  -2 e_ij . (v_i - v_j) <= gamma h_ij^3,  e_ij = x_i - x_j, h_ij = ||e_ij||^2 - r^2, i < j
-          -2 e_ik . v_i <= gamma h_ik^3  (static obstacle points o_k; unicycle + boundary only)
-          v_y <= 0.4 gamma (y_max - r/2 - y)^3,  -v_y <= 0.4 gamma (y - y_min - r/2)^3, same in x
-          n_k . v_i <= magnitude_limit cos(pi/8),  n_k every 45 degrees (octagon)
+    minimise ||v - v_hat||^2  subject to ``A v <= b`` with rows, in this order,
+    - every pair i < j (i outer): ``-2 e_ij . (v_i - v_j) <= gamma h_ij^3``, ``e_ij = x_i - x_j``,
+      ``h_ij = ||e_ij||^2 - r^2``;
+    - with a boundary, 4 rows per agent: ``v_y <= 0.4 gamma (y_max - r/2 - y)^3``,
+      ``-v_y <= 0.4 gamma (y - y_min - r/2)^3``, then the same for x;
+    - 8 octagon rows per agent, normals at k pi/4 (k = 0..7), bound ``magnitude_limit cos(pi/8)``;
+      without a boundary the first (``v_x``) row is bounded by ``magnitude_limit`` itself.
 
-``v_hat`` is the nominal command with each robot's speed first clipped to ``magnitude_limit``
-(as the testbed does). Internally every row is divided by its norm and velocities by
-``magnitude_limit``; this is the same feasible set and minimiser, just better conditioned.
+The unicycle versions certify the point ``projection_distance`` ahead of each robot with radius
+``safety_radius + 2 projection_distance``. ``create_uni_barrier_certificate_with_boundary()(dxu,
+x, obstacles)`` appends the obstacle points as extra agents with nominal velocity 0 and their own
+boundary and octagon rows, solves over all of them, and drops their columns: the obstacles'
+velocities are free, as on the testbed, so an obstacle point is **not** held still. With N < 2
+robots the input is returned unchanged, obstacles or not. A failed QP warns, is counted on the
+live Robotarium (:func:`robotarium_shim.robotarium.record_qp_failure`) and commands zeros.
 
-One OSQP solver is kept per certificate and problem size (N robots, M obstacles) and updated in
-place every call (q, A data, l, u; fixed sparsity pattern), warm-started from the last solution.
-Pair rows are provably redundant beyond an activation distance (their bound exceeds what the
-octagon lets any pair reach), so the pattern holds only pairs within that distance plus a
-margin; it is rebuilt (one new OSQP setup, counted in ``stats.setups``) only when a pair
-without a row comes within the activation distance. Bounds are backed off by a small amount so
-that a solution accurate to OSQP's tolerance meets the exact constraints.
+Solvers (setting ``solver`` / ``RPS_SHIM_SOLVER``, read when a certificate is built):
+
+``"osqp"`` (default)
+    One OSQP problem per certificate and agent count, set up once and updated in place (q, A
+    data, l, u), warm-started. Rows are divided by their norms and velocities by
+    ``magnitude_limit`` (same feasible set and minimiser, better conditioned); opposite octagon
+    half-planes share a row with lower and upper bounds and the boundary rows are intersected
+    into them. Pair rows are provably redundant beyond an activation distance (their bound then
+    exceeds what the octagon lets any pair reach), so only pairs within it plus a margin get
+    rows; the pattern is rebuilt only when a pair without a row comes within that distance.
+    Bounds are backed off slightly so a solution accurate to OSQP's tolerance meets the exact
+    constraints. A primal-infeasible QP is a failure (zeros), like the testbed's.
+``"testbed"``
+    The testbed's own: dense ``A, b`` in the row order above and ``cvxopt.solvers.qp`` with
+    ``reltol = feastol = 1e-2``, ``maxiters = 50``, no progress output, passed per call as
+    ``options=`` (the testbed sets these as cvxopt's *global* options at import; the shim
+    leaves cvxopt's globals alone). A status other than ``optimal`` is a failure.
 """
 
 from __future__ import annotations
@@ -31,15 +47,17 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import osqp
 import scipy.sparse as sp
 
 from ._deprecation import warn_once
 from .misc import as_matrix
 from .misc import check_positive as _positive
 
-# Bounds are clipped to +-10 for conditioning: a unit-norm row can reach at most sqrt(2) when
-# every robot's scaled speed is at most 1 (the octagon's circumradius), so this changes nothing.
+#: cvxopt options of the testbed (set globally there at import of barrier_certificates).
+TESTBED_CVXOPT_OPTIONS = {"show_progress": False, "reltol": 1e-2, "feastol": 1e-2, "maxiters": 50}
+
+# Bounds are clipped to +-10 for conditioning: a unit-norm row can reach at most about 1.5 when
+# every agent's scaled speed is within the octagon, so this changes nothing.
 _BOUND_CAP = 10.0
 # Back-off (scaled units) on every bound so a solution accurate to the solver tolerance still
 # satisfies the unshifted constraints.
@@ -60,9 +78,9 @@ _OSQP_SETTINGS = {
 # Candidate pairs reach this much beyond the activation distance: at 0.2 m/s per robot a pair
 # needs at least 0.5 s (about 15 steps) to close it, so new OSQP setups are rare.
 _PAIR_MARGIN = 0.2
-_OK_STATUS = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _COS_PI_8 = float(np.cos(np.pi / 8.0))
 _INV_SQRT2 = float(1.0 / np.sqrt(2.0))
+_OCTAGON = np.array([[np.cos(k * np.pi / 4), np.sin(k * np.pi / 4)] for k in range(8)])
 
 
 @dataclass
@@ -72,7 +90,7 @@ class BarrierStats:
     Attributes
     ----------
     calls
-        Calls that solved a QP (calls with N < 2 and no obstacles are not counted).
+        Calls that solved a QP (calls with N < 2 are not counted).
     failures
         Calls whose QP failed or was infeasible (the certificate returned zeros).
     solve_seconds
@@ -80,9 +98,9 @@ class BarrierStats:
     last_solve_seconds
         Wall time of the latest QP call.
     iterations
-        Total OSQP iterations.
+        Total solver iterations (OSQP only).
     setups
-        OSQP setups (one per problem size seen).
+        OSQP setups (one per agent count and pair pattern).
     """
 
     calls: int = 0
@@ -114,17 +132,129 @@ def _report_failure(message: str) -> None:
         record()
 
 
-class _Problem:
-    """OSQP problem of one size (N robots, M obstacle points) with its fixed sparsity pattern.
+def _selected_solver() -> str:
+    try:
+        from robotarium_shim.settings import current_settings
+    except ImportError:
+        return "osqp"
+    return current_settings().solver
 
-    Row layout: one row per candidate pair (``sel`` indexes ``np.triu_indices(N, 1)``), then
-    N*M obstacle rows, then 4 rows per robot (x, y, two diagonals): the octagon's opposite
-    half-planes share a row with lower and upper bounds, and the boundary half-planes are
-    intersected into the x and y rows.
+
+def testbed_rows(
+    points: np.ndarray,
+    safety_radius: float,
+    barrier_gain: float,
+    magnitude_limit: float,
+    boundary_points: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Dense ``(A, b)`` of the testbed's QP over ``points`` (2 x N agents), rows in its order.
+
+    Pairs (i < j, i outer), then 4 boundary rows per agent (+y, -y, +x, -x; only with
+    ``boundary_points``), then 8 octagon rows per agent (the first bounded by
+    ``magnitude_limit`` when there is no boundary).
+    """
+    n = points.shape[1]
+    r, gamma = safety_radius, barrier_gain
+    iu, ju = np.triu_indices(n, 1)
+    npair = iu.size
+    nb = 4 * n if boundary_points is not None else 0
+    A = np.zeros((npair + nb + 8 * n, 2 * n))
+    b = np.empty(npair + nb + 8 * n)
+    e = points[:, iu] - points[:, ju]
+    rows = np.arange(npair)
+    A[rows, 2 * iu] = -2 * e[0]
+    A[rows, 2 * iu + 1] = -2 * e[1]
+    A[rows, 2 * ju] = 2 * e[0]
+    A[rows, 2 * ju + 1] = 2 * e[1]
+    b[:npair] = gamma * (e[0] * e[0] + e[1] * e[1] - r * r) ** 3
+    agents = np.arange(n)
+    if boundary_points is not None:
+        xmin, xmax, ymin, ymax = boundary_points
+        base = npair + 4 * agents
+        A[base, 2 * agents + 1] = 1.0
+        A[base + 1, 2 * agents + 1] = -1.0
+        A[base + 2, 2 * agents] = 1.0
+        A[base + 3, 2 * agents] = -1.0
+        k = 0.4 * gamma
+        b[base] = k * (ymax - r / 2 - points[1]) ** 3
+        b[base + 1] = k * (points[1] - ymin - r / 2) ** 3
+        b[base + 2] = k * (xmax - r / 2 - points[0]) ** 3
+        b[base + 3] = k * (points[0] - xmin - r / 2) ** 3
+    base = npair + nb + 8 * agents
+    for k in range(8):
+        A[base + k, 2 * agents] = _OCTAGON[k, 0]
+        A[base + k, 2 * agents + 1] = _OCTAGON[k, 1]
+    b[npair + nb :] = magnitude_limit * _COS_PI_8
+    if boundary_points is None:
+        b[base] = magnitude_limit
+    return A, b
+
+
+def _solve_qp_cvxopt(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    from cvxopt import matrix, solvers, sparse
+
+    H = sparse(matrix(2.0 * np.identity(2 * n)))
+    f = matrix(-2.0 * np.reshape(vhat, 2 * n, order="F"))
+    try:
+        res = solvers.qp(
+            H,
+            f,
+            matrix(np.asarray(A, dtype=float)),
+            matrix(np.asarray(b, dtype=float).reshape(-1)),
+            options=dict(TESTBED_CVXOPT_OPTIONS),
+        )
+    except (ValueError, ArithmeticError, TypeError):
+        return None
+    if res["status"] != "optimal":
+        return None
+    return np.reshape(np.array(res["x"]), (2, n), order="F")
+
+
+def _solve_qp_osqp(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    import osqp
+
+    solver = osqp.OSQP()
+    solver.setup(
+        sp.identity(2 * n, format="csc"),
+        -np.reshape(vhat, 2 * n, order="F"),
+        sp.csc_matrix(np.asarray(A, dtype=float)),
+        np.full(len(b), -np.inf),
+        np.asarray(b, dtype=float).reshape(-1),
+        **{**_OSQP_SETTINGS, "eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 20000},
+    )
+    res = solver.solve(raise_error=False)
+    if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED or res.x is None:
+        return None
+    return np.reshape(res.x, (2, n), order="F")
+
+
+def _solve_qp(N: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """Solve ``min ||v - vhat||^2 s.t. A v <= b`` over 2N velocities; 2 x N, or None if it fails.
+
+    Uses the selected solver (setting ``solver``): ``"testbed"`` is the testbed's call
+    (``cvxopt.solvers.qp`` with ``H = 2 I``, ``f = -2 vhat`` column by column, its options),
+    ``"osqp"`` an OSQP solve of the same QP. ``vhat`` is 2 x N (or 2N long, robot by robot).
+    """
+    n = int(N)
+    v = np.asarray(vhat, dtype=float)
+    if v.size != 2 * n:
+        raise ValueError(f"vhat has {v.size} entries; expected 2*N = {2 * n}")
+    v = v.reshape((2, n), order="F") if v.ndim == 1 else v.reshape(2, n)
+    if _selected_solver() == "testbed":
+        return _solve_qp_cvxopt(n, v, A, b)
+    return _solve_qp_osqp(n, v, A, b)
+
+
+class _Problem:
+    """OSQP problem of one agent count with its fixed sparsity pattern and work buffers.
+
+    Row layout: one row per candidate pair (``sel`` indexes ``np.triu_indices(n, 1)``), then 4
+    rows per agent (x, y, two diagonals): the octagon's opposite half-planes share a row with
+    lower and upper bounds, and the boundary half-planes are intersected into the x and y rows.
     """
 
-    def __init__(self, n: int, m: int, sel: np.ndarray) -> None:
-        self.n, self.m = n, m
+    def __init__(self, n: int, sel: np.ndarray) -> None:
+        self.n = n
         iu, ju = np.triu_indices(n, k=1)
         self.sel = sel
         self.in_set = np.zeros(iu.size, dtype=bool)
@@ -132,42 +262,28 @@ class _Problem:
         self.ii, self.jj = iu[sel], ju[sel]
         npair = sel.size
         self.npair = npair
-        self.oi = np.repeat(np.arange(n), m)  # obstacle rows: robot index
-        self.ok = np.tile(np.arange(m), n)  # obstacle rows: obstacle index
-        nobs = self.oi.size
-        self.nobs = nobs
-        self.row_robot = npair + nobs  # first per-robot row
-        self.n_rows = self.row_robot + 4 * n
-
+        self.n_rows = npair + 4 * n
         pr = np.arange(npair)
-        orow = npair + np.arange(nobs)
-        rb = self.row_robot + 4 * np.arange(n)
-        robot = np.arange(n)
-        rows_a = np.concatenate(
-            [pr, pr, pr, pr, orow, orow, rb, rb + 1, rb + 2, rb + 2, rb + 3, rb + 3]
-        )
+        rb = npair + 4 * np.arange(n)
+        agent = np.arange(n)
+        rows_a = np.concatenate([pr, pr, pr, pr, rb, rb + 1, rb + 2, rb + 2, rb + 3, rb + 3])
         cols_a = np.concatenate(
             [
                 2 * self.ii,
                 2 * self.ii + 1,
                 2 * self.jj,
                 2 * self.jj + 1,
-                2 * self.oi,
-                2 * self.oi + 1,
-                2 * robot,
-                2 * robot + 1,
-                2 * robot,
-                2 * robot + 1,
-                2 * robot,
-                2 * robot + 1,
+                2 * agent,
+                2 * agent + 1,
+                2 * agent,
+                2 * agent + 1,
+                2 * agent,
+                2 * agent + 1,
             ]
         )
-        self.n_var_nz = 4 * npair + 2 * nobs
         self.coo_values = np.empty(rows_a.size)
-        # Fixed entries, in the order above: x row, y row, d1 = (1, 1)/sqrt2, d2 = (-1, 1)/sqrt2.
         h = _INV_SQRT2
-        self.coo_values[self.n_var_nz :] = np.repeat([1.0, 1.0, h, h, -h, h], n)
-        # Map COO order to CSC data order once, by converting entry ids.
+        self.coo_values[4 * npair :] = np.repeat([1.0, 1.0, h, h, -h, h], n)
         ids = sp.csc_matrix(
             (np.arange(1, rows_a.size + 1, dtype=float), (rows_a, cols_a)),
             shape=(self.n_rows, 2 * n),
@@ -176,19 +292,22 @@ class _Problem:
         self.perm = ids.data.astype(np.int64) - 1
         self.indices = ids.indices.copy()
         self.indptr = ids.indptr.copy()
-        self.solver: osqp.OSQP | None = None
+        self.Ax = np.empty(self.perm.size)
+        self.lower = np.empty(self.n_rows)
+        self.upper = np.empty(self.n_rows)
+        self.q = np.empty(2 * n)
+        self.solver = None
 
-    def matrix(self, coo_values: np.ndarray) -> sp.csc_matrix:
-        return sp.csc_matrix(
-            (coo_values[self.perm], self.indices, self.indptr), shape=(self.n_rows, 2 * self.n)
-        )
+    def matrix(self) -> sp.csc_matrix:
+        return sp.csc_matrix((self.Ax, self.indices, self.indptr), shape=(self.n_rows, 2 * self.n))
 
 
 class BarrierCertificate:
     """Single-integrator barrier certificate; call as ``f(dxi, x)`` (2xN each) -> 2xN.
 
     Use the factories (:func:`create_si_barrier_certificate` and friends) to build one.
-    ``stats`` (:class:`BarrierStats`) counts calls, failures and solve time.
+    ``stats`` (:class:`BarrierStats`) counts calls, failures and solve time; ``solver`` is
+    ``"osqp"`` or ``"testbed"`` (default: the ``solver`` setting when built).
     """
 
     def __init__(
@@ -198,17 +317,35 @@ class BarrierCertificate:
         magnitude_limit: float,
         boundary_points: Any,
         boundary_gain_factor: float = 0.4,
+        solver: str | None = None,
     ) -> None:
         self.safety_radius = _positive("safety_radius", safety_radius)
         self.barrier_gain = _positive("barrier_gain", barrier_gain)
         self.magnitude_limit = _positive("magnitude_limit", magnitude_limit)
         self.boundary_points = None if boundary_points is None else _boundary(boundary_points)
         self.boundary_gain_factor = float(boundary_gain_factor)
+        self.solver = _selected_solver() if solver is None else solver
+        if self.solver not in ("osqp", "testbed"):
+            raise ValueError(f"solver={self.solver!r}; expected 'osqp' or 'testbed'")
+        if self.solver == "testbed":
+            try:
+                import cvxopt  # noqa: F401
+            except ImportError as exc:
+                raise ImportError(
+                    "solver='testbed' needs cvxopt (pip install 'rps-pivot[testbed]')"
+                ) from exc
         self.stats = BarrierStats()
-        self._problems: dict[tuple[int, int], _Problem] = {}
+        self._problems: dict[int, _Problem] = {}
         self._triu_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # The scaled octagon reaches 1 (all rows at cos(pi/8)); relaxing the v_x row to the full
+        # limit (no boundary) moves its two vertices out to sqrt(1 + (sqrt2 cos(pi/8) - 1)^2).
+        reach = (
+            1.0
+            if self.boundary_points is not None
+            else float(np.hypot(1.0, np.sqrt(2.0) * _COS_PI_8 - 1.0))
+        )
         self._d_need = _activation_distance(
-            self.safety_radius, self.barrier_gain, self.magnitude_limit
+            self.safety_radius, self.barrier_gain, self.magnitude_limit, reach
         )
 
     def __call__(self, dxi: Any, x: Any) -> np.ndarray:
@@ -218,23 +355,37 @@ class BarrierCertificate:
         dxi = as_matrix("dxi", dxi, 2, n)
         if n < 2:
             return dxi_in if isinstance(dxi_in, np.ndarray) else dxi
-        return self._solve(x, dxi, np.zeros((2, 0)))
+        return self._solve(x, dxi)
 
-    def _candidates(self, d: np.ndarray, key: tuple[int, int]) -> _Problem:
-        """The problem for this size whose pair set holds every pair that can be active.
+    def _solve(self, x: np.ndarray, dxi: np.ndarray) -> np.ndarray:
+        """Certified velocities (2 x n) for agents at ``x`` (2 x n) with nominal ``dxi``."""
+        t0 = time.perf_counter()
+        self.stats.calls += 1
+        n = x.shape[1]
+        if self.solver == "testbed":
+            A, b = testbed_rows(
+                x, self.safety_radius, self.barrier_gain, self.magnitude_limit, self.boundary_points
+            )
+            out = _solve_qp_cvxopt(n, dxi, A, b)
+            if out is None:
+                return self._fail(t0, n, "cvxopt status not optimal")
+        else:
+            out = self._solve_osqp(x, dxi, t0)
+            if out is None:
+                return np.zeros((2, n))
+        dt = time.perf_counter() - t0
+        self.stats.solve_seconds += dt
+        self.stats.last_solve_seconds = dt
+        return out
 
-        A unit-norm pair row can be active only if its bound is below sqrt(2) (each robot's
-        scaled speed is at most 1 under the octagon), i.e. only if the pair is closer than
-        ``self._d_need``. Pairs up to ``_d_need + _PAIR_MARGIN`` get rows; the pattern is rebuilt
-        (one new OSQP setup) only when a pair without a row comes within ``_d_need``.
-        """
-        prob = self._problems.get(key)
+    def _candidates(self, d: np.ndarray, n: int) -> _Problem:
+        """The problem for ``n`` agents whose pair set holds every pair that can be active."""
+        prob = self._problems.get(n)
         need = d < self._d_need
         if prob is not None and not np.any(need & ~prob.in_set):
             return prob
-        sel = np.flatnonzero(d < self._d_need + _PAIR_MARGIN)
-        prob = _Problem(key[0], key[1], sel)
-        self._problems[key] = prob
+        prob = _Problem(n, np.flatnonzero(d < self._d_need + _PAIR_MARGIN))
+        self._problems[n] = prob
         return prob
 
     def _triu(self, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -244,76 +395,69 @@ class BarrierCertificate:
             self._triu_cache[n] = cached
         return cached
 
-    def _solve(self, x: np.ndarray, dxi: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        t0 = time.perf_counter()
-        n, m = x.shape[1], obs.shape[1]
+    def _solve_osqp(self, x: np.ndarray, dxi: np.ndarray, t0: float) -> np.ndarray | None:
+        import osqp
+
+        n = x.shape[1]
         scale = self.magnitude_limit
         gamma = self.barrier_gain
         r = self.safety_radius
         iu, ju = self._triu(n)
-        e_all = x[:, iu] - x[:, ju]
-        d2_all = e_all[0] * e_all[0] + e_all[1] * e_all[1]
-        d_all = np.sqrt(d2_all)
-        prob = self._candidates(d_all, (n, m))
-
-        # Nominal: clip each robot's speed to the limit, then scale to units of the limit.
-        norms = np.sqrt(dxi[0] * dxi[0] + dxi[1] * dxi[1])
-        shrink = np.minimum(1.0, scale / np.maximum(norms, 1e-300))
-        q = -(dxi * (shrink / scale)).ravel(order="F")
-
-        vals = prob.coo_values
-        lower = np.full(prob.n_rows, -np.inf)
-        upper = np.empty(prob.n_rows)
-        # Pairs: -2e.(v_i - v_j) <= gamma h^3, divided by its norm 2 sqrt(2) ||e|| and by scale.
-        sel = prob.sel
+        ex = x[0, iu] - x[0, ju]
+        ey = x[1, iu] - x[1, ju]
+        d2 = ex * ex + ey * ey
+        d = np.sqrt(d2)
+        prob = self._candidates(d, n)
         npair = prob.npair
-        dn = np.maximum(d_all[sel], 1e-12)
-        upper[:npair] = gamma * (d2_all[sel] - r * r) ** 3 / (2.0 * np.sqrt(2.0) * dn * scale)
-        c = e_all[:, sel] / (np.sqrt(2.0) * dn)
-        vals[0:npair] = -c[0]
-        vals[npair : 2 * npair] = -c[1]
-        vals[2 * npair : 3 * npair] = c[0]
-        vals[3 * npair : 4 * npair] = c[1]
-        # Obstacle points: -2e.v_i <= gamma h^3, divided by 2 ||e|| and by scale.
-        if m:
-            eo = x[:, prob.oi] - obs[:, prob.ok]
-            do2 = eo[0] * eo[0] + eo[1] * eo[1]
-            do = np.maximum(np.sqrt(do2), 1e-12)
-            nobs = prob.nobs
-            off = 4 * npair
-            vals[off : off + nobs] = -eo[0] / do
-            vals[off + nobs : off + 2 * nobs] = -eo[1] / do
-            upper[npair : npair + nobs] = gamma * (do2 - r * r) ** 3 / (2.0 * do * scale)
-        # Per robot: octagon (bound cos(pi/8) in scaled units) intersected with the boundary.
-        rb = prob.row_robot
-        lo = np.full((n, 4), -_COS_PI_8)
-        hi = np.full((n, 4), _COS_PI_8)
-        if self.boundary_points is not None:
+
+        q = prob.q
+        np.multiply(dxi.T.reshape(-1), -1.0 / scale, out=q)
+        vals = prob.coo_values
+        lower, upper = prob.lower, prob.upper
+        # Pairs: -2e.(v_i - v_j) <= gamma h^3, divided by its norm 2 sqrt(2) ||e|| and by scale.
+        if npair:
+            sel = prob.sel
+            dn = np.maximum(d[sel], 1e-12)
+            upper[:npair] = gamma * (d2[sel] - r * r) ** 3 / ((2.0 * np.sqrt(2.0) * scale) * dn)
+            k = 1.0 / (np.sqrt(2.0) * dn)
+            cx = ex[sel] * k
+            cy = ey[sel] * k
+            vals[0:npair] = -cx
+            vals[npair : 2 * npair] = -cy
+            vals[2 * npair : 3 * npair] = cx
+            vals[3 * npair : 4 * npair] = cy
+            lower[:npair] = -np.inf
+        # Per agent: octagon (cos(pi/8) in scaled units; v_x up to 1 without a boundary)
+        # intersected with the boundary rows.
+        lo = lower[npair:].reshape(n, 4)
+        hi = upper[npair:].reshape(n, 4)
+        lo[:] = -_COS_PI_8
+        hi[:] = _COS_PI_8
+        if self.boundary_points is None:
+            hi[:, 0] = 1.0
+        else:
             xmin, xmax, ymin, ymax = self.boundary_points
             kb = self.boundary_gain_factor * gamma / scale
             half = r / 2.0
-            hi[:, 0] = np.minimum(hi[:, 0], kb * (xmax - half - x[0]) ** 3)
-            lo[:, 0] = np.maximum(lo[:, 0], -kb * (x[0] - xmin - half) ** 3)
-            hi[:, 1] = np.minimum(hi[:, 1], kb * (ymax - half - x[1]) ** 3)
-            lo[:, 1] = np.maximum(lo[:, 1], -kb * (x[1] - ymin - half) ** 3)
-        lower[rb:] = lo.ravel()
-        upper[rb:] = hi.ravel()
+            np.minimum(hi[:, 0], kb * (xmax - half - x[0]) ** 3, out=hi[:, 0])
+            np.maximum(lo[:, 0], -kb * (x[0] - xmin - half) ** 3, out=lo[:, 0])
+            np.minimum(hi[:, 1], kb * (ymax - half - x[1]) ** 3, out=hi[:, 1])
+            np.maximum(lo[:, 1], -kb * (x[1] - ymin - half) ** 3, out=lo[:, 1])
         np.minimum(upper, _BOUND_CAP, out=upper)
         upper -= _BACKOFF
         lower += _BACKOFF
         np.maximum(lower, -_BOUND_CAP, out=lower)
 
-        self.stats.calls += 1
         if not np.all(lower <= upper):
             return self._fail(t0, n, "the QP is infeasible (conflicting bounds)")
 
-        Ax = vals[prob.perm]
+        np.take(vals, prob.perm, out=prob.Ax)
         if prob.solver is None:
             solver = osqp.OSQP()
             solver.setup(
                 sp.identity(2 * n, format="csc"),
                 q,
-                sp.csc_matrix((Ax, prob.indices, prob.indptr), shape=(prob.n_rows, 2 * n)),
+                prob.matrix(),
                 lower,
                 upper,
                 **_OSQP_SETTINGS,
@@ -321,46 +465,49 @@ class BarrierCertificate:
             prob.solver = solver
             self.stats.setups += 1
         else:
-            prob.solver.update(q=q, Ax=Ax, l=lower, u=upper)
+            prob.solver.update(q=q, Ax=prob.Ax, l=lower, u=upper)
         res = prob.solver.solve(raise_error=False)
         info = res.info
         self.stats.iterations += int(info.iter)
         status = info.status_val
         w = res.x
-        if status not in _OK_STATUS or w is None or not np.all(np.isfinite(w)):
-            return self._fail(t0, n, f"OSQP status {info.status!r}")
-        if status != osqp.SolverStatus.OSQP_SOLVED:
+        if status == osqp.SolverStatus.OSQP_SOLVED:
+            pass
+        elif status == osqp.SolverStatus.OSQP_SOLVED_INACCURATE and w is not None:
             # Accept an inaccurate solution only if it still meets the constraints.
-            Aw = prob.matrix(vals) @ w
+            Aw = prob.matrix() @ w
             if np.max(Aw - upper - _BACKOFF) > 0.0 or np.max(lower - _BACKOFF - Aw) > 0.0:
                 return self._fail(t0, n, f"OSQP status {info.status!r}")
-        out = (w * scale).reshape((2, n), order="F")
-        dt = time.perf_counter() - t0
-        self.stats.solve_seconds += dt
-        self.stats.last_solve_seconds = dt
-        return out
+        else:
+            return self._fail(t0, n, f"OSQP status {info.status!r}")
+        return (w * scale).reshape((n, 2)).T
 
-    def _fail(self, t0: float, n: int, why: str) -> np.ndarray:
+    def _fail(self, t0: float, n: int, why: str) -> np.ndarray | None:
         self.stats.failures += 1
         dt = time.perf_counter() - t0
         self.stats.solve_seconds += dt
         self.stats.last_solve_seconds = dt
         _report_failure(f"barrier certificate QP failed ({why}); returning zero velocities")
-        return np.zeros((2, n))
+        return None if self.solver == "osqp" else np.zeros((2, n))
 
 
-def _activation_distance(r: float, gamma: float, scale: float) -> float:
-    """Distance beyond which a pair's unit-norm row bound exceeds sqrt(2) (so it is redundant)."""
+def _activation_distance(r: float, gamma: float, scale: float, reach: float = 1.0) -> float:
+    """Distance beyond which a pair's unit-norm row bound exceeds ``sqrt(2) reach`` (redundant).
+
+    ``reach`` is the largest scaled speed the per-agent rows allow, so a unit pair row is at
+    most ``2 reach / sqrt(2)`` on any feasible point.
+    """
+    top = np.sqrt(2.0) * reach
 
     def bound(d: float) -> float:
         return gamma * (d * d - r * r) ** 3 / (2.0 * np.sqrt(2.0) * d * scale)
 
     lo, hi = r, max(2.0 * r, 1.0)
-    while bound(hi) < np.sqrt(2.0):
+    while bound(hi) < top:
         hi *= 2.0
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if bound(mid) < np.sqrt(2.0):
+        if bound(mid) < top:
             lo = mid
         else:
             hi = mid
@@ -371,8 +518,8 @@ class UnicycleBarrierCertificate:
     """Unicycle barrier certificate; call as ``f(dxu, x)`` or ``f(dxu, x, obstacles)``.
 
     Maps [v; omega] to the velocity of the point ``projection_distance`` ahead of each robot,
-    certifies that with the inner :class:`BarrierCertificate`, and maps back.
-    ``stats`` is the inner certificate's :class:`BarrierStats`.
+    certifies that with the inner :class:`BarrierCertificate` (obstacle points appended as free
+    agents with nominal velocity 0), and maps back. ``stats`` is the inner certificate's.
     """
 
     def __init__(
@@ -399,14 +546,20 @@ class UnicycleBarrierCertificate:
         n = x.shape[1]
         dxu_in = dxu
         dxu = as_matrix("dxu", dxu, 2, n)
-        obs = np.zeros((2, 0)) if obstacles is None else as_matrix("obstacles", obstacles, 2)
-        if n == 0 or (n < 2 and obs.shape[1] == 0):
+        if n < 2:
+            if obstacles is not None:
+                as_matrix("obstacles", obstacles, 2)
             return dxu_in if isinstance(dxu_in, np.ndarray) else dxu
         ell = self.projection_distance
         c, s = np.cos(x[2]), np.sin(x[2])
         points = x[:2] + ell * np.vstack([c, s])
         dxi = np.vstack([c * dxu[0] - ell * s * dxu[1], s * dxu[0] + ell * c * dxu[1]])
-        safe = self.si._solve(points, dxi, obs)
+        if obstacles is not None:
+            obs = as_matrix("obstacles", obstacles, 2)
+            if obs.shape[1]:
+                points = np.hstack([points, obs])
+                dxi = np.hstack([dxi, np.zeros_like(obs)])
+        safe = self.si._solve(points, dxi)[:, :n]
         return np.vstack([c * safe[0] + s * safe[1], (-s * safe[0] + c * safe[1]) / ell])
 
 
@@ -488,9 +641,10 @@ def create_uni_barrier_certificate_with_boundary(
     velocity_magnitude_limit: float = 0.2,
     boundary_points: Any = None,
 ) -> Callable[..., np.ndarray]:
-    """Unicycle certificate ``f(dxu, x, obstacles=None)`` with boundary and static obstacles.
+    """Unicycle certificate ``f(dxu, x, obstacles=None)`` with boundary and obstacle points.
 
-    ``obstacles`` is a 2xM array of points treated as robots that do not move.
+    ``obstacles`` is a 2xM array of points appended as free agents (nominal velocity 0, their
+    velocities free in the QP, as on the testbed: they are not held still).
     ``boundary_points=None`` means the active arena (testbed: [-1.6, 1.6, -1, 1]).
     """
     d = _positive("projection_distance", projection_distance)
