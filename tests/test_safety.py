@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -141,3 +142,28 @@ def test_limit_wheels_stays_strictly_inside_the_testbed_limit():
     np.testing.assert_allclose(
         out[1, scaled] / out[0, scaled], raw[1, scaled] / raw[0, scaled], rtol=1e-12
     )
+
+
+GOLDEN = Path(__file__).parent / "data" / "golden" / "certificates.npz"
+
+
+def test_rows_reproduce_the_testbed_certificate_without_obstacles():
+    # The testbed's create_uni_barrier_certificate_with_boundary() outputs recorded on the public
+    # simulator (cases without obstacle points): same rows + its cvxopt settings -> same answer.
+    pytest.importorskip("cvxopt")
+    from robotarium_shim.settings import use_settings
+    from robotarium_shim.utilities.barrier_certificates import _solve_qp
+
+    data = np.load(GOLDEN)
+    cert = StaticPointCertificate(_solve_qp, BOUNDS)
+    checked = 0
+    with use_settings(solver="testbed"):
+        for n in (2, 6, 16):
+            x, dxu = data[f"uni_boundary_n{n}_x"], data[f"uni_boundary_n{n}_dxu"]
+            out, obstacles = data[f"uni_boundary_n{n}_out"], data[f"uni_boundary_n{n}_obstacles"]
+            for c in range(x.shape[0]):
+                if np.isnan(obstacles[c]).all():
+                    got = cert(dxu[c], x[c], np.zeros((2, 0)))
+                    np.testing.assert_allclose(got, out[c], atol=1e-4, err_msg=f"n={n} case {c}")
+                    checked += 1
+    assert checked == 120 and cert.failures == 0
