@@ -271,8 +271,8 @@ class CoverageMission:
         """Start poses: pivot on the first packing's centre, planets around it.
 
         In the testbed arena the planets take a wide lattice within r_comm of the pivot
-        (:func:`lattice_start_poses`), which the testbed's start-up drive reaches from any
-        charger draw; elsewhere random well-spaced poses (:func:`random_start_poses`).
+        (:func:`lattice_start_poses`), laid out for the testbed's start-up drive from the
+        chargers; elsewhere random well-spaced poses (:func:`random_start_poses`).
         """
         cfg = self.config
         inside = cfg.start == "inside" or cfg.tiling != "single"
