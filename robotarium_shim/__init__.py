@@ -7,4 +7,14 @@ imported eagerly: submodules load on first use.
 
 from __future__ import annotations
 
-__all__ = ["alias", "arena", "figure", "robotarium", "sensors", "settings", "utilities"]
+__all__ = [
+    "alias",
+    "arena",
+    "figure",
+    "robotarium",
+    "robotarium_abc",
+    "sensors",
+    "settings",
+    "startup",
+    "utilities",
+]

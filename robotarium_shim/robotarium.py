@@ -28,6 +28,7 @@ import logging
 import time
 import warnings
 import weakref
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
@@ -181,7 +182,7 @@ def last_debug_report() -> DebugReport | None:
     return _last_report.get()
 
 
-class ARobotarium:
+class ARobotarium(ABC):
     """Robotarium constants and unit conversions (the API v2 ``rps.robotarium_abc.ARobotarium``).
 
     The names and values are the v2 package's; ``DISTANCE_SENSOR_NOISE``,
@@ -227,76 +228,8 @@ class ARobotarium:
     ENCODER_COUNTS_PER_REV = ENCODER_COUNTS_PER_REV
     ENCODER_GEAR_RATIO = ENCODER_GEAR_RATIO
 
-    def _uni_to_diff(self, dxu: np.ndarray) -> np.ndarray:
-        """Unicycle [v; omega] to wheel speeds [left; right] in rad/s (the testbed's arithmetic)."""
-        r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
-        return np.vstack(
-            [
-                (1 / (2 * r)) * (2 * dxu[0] - L * dxu[1]),
-                (1 / (2 * r)) * (2 * dxu[0] + L * dxu[1]),
-            ]
-        )
-
-    def _diff_to_uni(self, dxdd: np.ndarray) -> np.ndarray:
-        """Wheel speeds [left; right] to unicycle [v; omega]."""
-        r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
-        return np.vstack([r / 2 * (dxdd[0] + dxdd[1]), r / L * (dxdd[1] - dxdd[0])])
-
-    def _threshold(self, dxu: np.ndarray) -> np.ndarray:
-        """Clip each wheel of ``dxu`` to +-``MAX_WHEEL_VELOCITY`` and map back to [v; omega]."""
-        limit = self.MAX_WHEEL_VELOCITY
-        return self._diff_to_uni(np.clip(self._uni_to_diff(dxu), -limit, limit))
-
-
-def _require_bool(name: str, value: object) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise RobotariumTypeError(f"{name}={value!r} must be a bool, got {type(value).__name__}")
-    return bool(value)
-
-
-_KWARGS_DEFAULTS: dict[str, object] = {
-    "number_of_robots": -1,
-    "show_figure": False,
-    "sim_in_real_time": True,
-    "initial_conditions": None,
-    "use_distance_sensors": False,
-    "obstacles": None,
-    "skip_initialization": False,
-    "show_arena_boundaries": True,
-    "show_robot_patches": True,
-    "show_distance_endpoints": True,
-    "show_distance_rays": False,
-    "show_obstacles": True,
-}
-
-
-class Robotarium(ARobotarium):
-    """Simulated Robotarium; keyword arguments only, as the API v2 ``rps.robotarium.Robotarium``.
-
-    Parameters
-    ----------
-    number_of_robots : int
-        0..50 (the testbed runs at most 20). ``-1`` (v1 default) takes the count from
-        ``initial_conditions`` (not in strict mode).
-    show_figure : bool
-        Draw the arena (overridden by the ``show_figure`` / ``RPS_SHIM_NO_FIGURE`` setting).
-    sim_in_real_time : bool
-        Sleep so each step takes at least ``TIME_STEP`` of wall time (never in fast mode).
-    initial_conditions : numpy.ndarray
-        3 x N poses, or empty for random well-spaced poses.
-    use_distance_sensors : bool
-        Simulate the 7 distance sensors each step.
-    obstacles : array_like or None
-        M x 2 x 2 line segments seen by the distance sensors.
-    skip_initialization : bool
-        Start at ``initial_conditions`` instead of driving there from the chargers with
-        :meth:`initialize` (the testbed always drives).
-    show_arena_boundaries, show_robot_patches, show_distance_endpoints, show_distance_rays,
-    show_obstacles : bool
-        Figure layers.
-    """
-
     def __init__(self, **kwargs) -> None:
+        """Validate the keyword arguments, seat the robots and open the figure (no drive)."""
         unknown = sorted(set(kwargs) - set(_KWARGS_DEFAULTS))
         if unknown:
             raise TypeError(
@@ -409,11 +342,267 @@ class Robotarium(ARobotarium):
             self._initialize_visualization()
 
         _active_robotarium.set(weakref.ref(self))
-        if settings.strict:
-            self.__class__ = _StrictRobotarium
 
-        if not self.skip_initialization and n > 0:
-            self.initialize(ic)
+    @abstractmethod
+    def get_poses(self) -> np.ndarray:
+        """3 x N poses [x; y; theta]."""
+
+    @abstractmethod
+    def initialize(self, initial_conditions: np.ndarray) -> None:
+        """Drive the robots from the chargers to ``initial_conditions``."""
+
+    @abstractmethod
+    def step(self) -> None:
+        """Advance one ``TIME_STEP``."""
+
+    @abstractmethod
+    def debug(self):
+        """Print the verdict."""
+
+    def set_velocities(self, ids, velocities) -> None:
+        """Write unicycle commands into columns ``ids``.
+
+        Parameters
+        ----------
+        ids : array_like of int
+            M robot indices in ``0..N-1``.
+        velocities : array_like
+            2 x M commands [v; omega] (finite).
+        """
+        n = self.number_of_robots
+        idx = np.asarray(ids)
+        if idx.ndim == 0:
+            idx = idx.reshape(1)
+        if idx.ndim != 1 or not (idx.size == 0 or np.issubdtype(idx.dtype, np.integer)):
+            raise RobotariumValueError(
+                f"ids={ids!r} must be a 1-D sequence of integer robot indices"
+            )
+        if idx.size and (idx.min() < 0 or idx.max() >= n):
+            bad = idx[(idx < 0) | (idx >= n)]
+            raise RobotariumValueError(
+                f"ids contains {bad.tolist()!r}; expected indices 0..{n - 1}"
+            )
+        try:
+            vel = np.asarray(velocities, dtype=float)
+        except (TypeError, ValueError):
+            raise RobotariumTypeError(
+                f"velocities={velocities!r} must be a numeric 2 x M array"
+            ) from None
+        if vel.ndim == 1 and vel.shape == (2,) and idx.size == 1:
+            vel = vel.reshape(2, 1)
+        if vel.shape != (2, idx.size):
+            raise RobotariumValueError(
+                f"velocities has shape {vel.shape}; expected (2, {idx.size}) for {idx.size} ids"
+            )
+        if not np.all(np.isfinite(vel)):
+            bad = vel[~np.isfinite(vel)]
+            raise RobotariumValueError(
+                f"velocities contains non-finite value(s) {bad.tolist()!r}; expected finite "
+                "[v; omega]"
+            )
+        self.velocities[:, idx] = vel
+
+    def _validate(self, errors: dict) -> dict:
+        """Count this step's errors into ``errors`` (the testbed's dict keys) and return it.
+
+        Keys as the public simulator's: ``robots_too_close`` (pair counts),
+        ``robots_outside_boundaries`` (steps), ``exceeded_actuator_limits`` (steps); a key is
+        present only once its count is non-zero.
+        """
+        n_close, n_out, n_act = self._step_counts()
+        for key, count in (
+            ("robots_too_close", n_close),
+            ("robots_outside_boundaries", int(n_out > 0)),
+            ("exceeded_actuator_limits", int(n_act > 0)),
+        ):
+            if count:
+                errors[key] = errors.get(key, 0) + count
+        return errors
+
+    def _step_counts(self) -> tuple[int, int, int]:
+        """(too-close pairs, robots outside, robots over the wheel limit) at this step."""
+        p = self.poses
+        x0, x1, y0, y1 = self.BOUNDARIES
+        outside = (p[0] < x0) | (p[0] > x1) | (p[1] < y0) | (p[1] > y1)
+        n_out = int(np.count_nonzero(outside))
+        v, w = self.velocities
+        r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
+        left = (1 / (2 * r)) * (2 * v - L * w)
+        right = (1 / (2 * r)) * (2 * v + L * w)
+        limit = self.MAX_WHEEL_VELOCITY
+        n_act = int(np.count_nonzero((np.abs(left) > limit) | (np.abs(right) > limit)))
+        n_close = 0
+        n = self.number_of_robots
+        if n > 1:
+            c = p[:2] + self.COLLISION_OFFSET * np.vstack([np.cos(p[2]), np.sin(p[2])])
+            iu, ju = np.triu_indices(n, 1)
+            d = np.hypot(c[0, iu] - c[0, ju], c[1, iu] - c[1, ju])
+            n_close = int(np.count_nonzero(d <= self.COLLISION_DIAMETER))
+        return n_close, n_out, n_act
+
+    # ------------------------------------------------------------------ sensors
+    def _need_distance_sensors(self) -> None:
+        if not self.use_distance_sensors:
+            raise RuntimeError(
+                "distance sensors are off; construct the Robotarium with use_distance_sensors=True"
+            )
+
+    def get_distances(self) -> np.ndarray:
+        """7 x N distance readings in metres (-1: nothing within range or dropout)."""
+        self._need_distance_sensors()
+        return self._sensors.distances.copy()
+
+    def get_distance_endpoints(self) -> np.ndarray:
+        """2 x 7 x N world points of the readings (NaN where a reading is -1)."""
+        self._need_distance_sensors()
+        return self._sensors.endpoints(self.poses)
+
+    def get_encoders(self) -> np.ndarray:
+        """2 x N cumulative (left, right) encoder counts (28 counts/rev x gear ratio 100.37)."""
+        return self._sensors.encoders()
+
+    def get_accelerations(self) -> np.ndarray:
+        """3 x N body-frame accelerations (forward, left, up) in m/s^2, noisy."""
+        return self._sensors.accelerations()
+
+    def get_gyros(self) -> np.ndarray:
+        """3 x N body-frame angular rates in rad/s, noisy."""
+        return self._sensors.gyros()
+
+    def get_magnetic_fields(self) -> np.ndarray:
+        """3 x N body-frame magnetic field in microtesla, noisy."""
+        return self._sensors.magnetic_fields(self.poses)
+
+    def get_orientations(self) -> np.ndarray:
+        """Length-N headings in (-pi, pi], noisy."""
+        return self._sensors.orientations(self.poses)
+
+    def robot_colormap(self):
+        """A ``ScalarMappable`` whose ``to_rgba(k)`` is robot ``k``'s colour (figure colours)."""
+        from robotarium_shim.figure import robot_scalar_mappable
+
+        return robot_scalar_mappable(self.number_of_robots)
+
+    def _calculate_endpoints(self, distances: np.ndarray) -> np.ndarray:
+        """2 x 7 x N world points of ``distances`` (7 x N, -1 for none) at the current poses."""
+        from robotarium_shim.utilities.sensors import distance_endpoints
+
+        return distance_endpoints(self.poses, distances, self.CENTER_OFFSET)
+
+    # ------------------------------------------------------------------ figure
+    def _initialize_visualization(self) -> None:
+        """Open the arena figure (``_fig``, ``_axes_handle``) with the chosen layers."""
+        from robotarium_shim.figure import ArenaFigure
+
+        self._figure = ArenaFigure(
+            self.BOUNDARIES,
+            self.poses,
+            self.ROBOT_DIAMETER,
+            self.obstacles,
+            **self._layers,
+        )
+        self._fig = self._figure.fig
+        self._axes_handle = self._figure.axes
+
+    def _draw_robots(self) -> None:
+        """Redraw robots (and distance readings) at the current poses."""
+        if self._figure is None:
+            return
+        if self.use_distance_sensors:
+            from robotarium_shim.sensors import sensor_rays
+
+            origins, _ = sensor_rays(self.poses, self.CENTER_OFFSET)
+            self._figure.update(self.poses, self._sensors.endpoints(self.poses), origins)
+        else:
+            self._figure.update(self.poses)
+
+    def _draw_distance_rays(self, endpoints: np.ndarray) -> None:
+        """Draw the distance rays ending at ``endpoints`` (2 x 7 x N)."""
+        if self._figure is not None:
+            from robotarium_shim.sensors import sensor_rays
+
+            origins, _ = sensor_rays(self.poses, self.CENTER_OFFSET)
+            self._figure.update(self.poses, endpoints, origins)
+
+    def _draw_distance_endpoints(self, endpoints: np.ndarray) -> None:
+        """Draw the distance readings' ``endpoints`` (2 x 7 x N)."""
+        self._draw_distance_rays(endpoints)
+
+    def _uni_to_diff(self, dxu: np.ndarray) -> np.ndarray:
+        """Unicycle [v; omega] to wheel speeds [left; right] in rad/s (the testbed's arithmetic)."""
+        r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
+        return np.vstack(
+            [
+                (1 / (2 * r)) * (2 * dxu[0] - L * dxu[1]),
+                (1 / (2 * r)) * (2 * dxu[0] + L * dxu[1]),
+            ]
+        )
+
+    def _diff_to_uni(self, dxdd: np.ndarray) -> np.ndarray:
+        """Wheel speeds [left; right] to unicycle [v; omega]."""
+        r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
+        return np.vstack([r / 2 * (dxdd[0] + dxdd[1]), r / L * (dxdd[1] - dxdd[0])])
+
+    def _threshold(self, dxu: np.ndarray) -> np.ndarray:
+        """Clip each wheel of ``dxu`` to +-``MAX_WHEEL_VELOCITY`` and map back to [v; omega]."""
+        limit = self.MAX_WHEEL_VELOCITY
+        return self._diff_to_uni(np.clip(self._uni_to_diff(dxu), -limit, limit))
+
+
+def _require_bool(name: str, value: object) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise RobotariumTypeError(f"{name}={value!r} must be a bool, got {type(value).__name__}")
+    return bool(value)
+
+
+_KWARGS_DEFAULTS: dict[str, object] = {
+    "number_of_robots": -1,
+    "show_figure": False,
+    "sim_in_real_time": True,
+    "initial_conditions": None,
+    "use_distance_sensors": False,
+    "obstacles": None,
+    "skip_initialization": False,
+    "show_arena_boundaries": True,
+    "show_robot_patches": True,
+    "show_distance_endpoints": True,
+    "show_distance_rays": False,
+    "show_obstacles": True,
+}
+
+
+class Robotarium(ARobotarium):
+    """Simulated Robotarium; keyword arguments only, as the API v2 ``rps.robotarium.Robotarium``.
+
+    Parameters
+    ----------
+    number_of_robots : int
+        0..50 (the testbed runs at most 20). ``-1`` (v1 default) takes the count from
+        ``initial_conditions`` (not in strict mode).
+    show_figure : bool
+        Draw the arena (overridden by the ``show_figure`` / ``RPS_SHIM_NO_FIGURE`` setting).
+    sim_in_real_time : bool
+        Sleep so each step takes at least ``TIME_STEP`` of wall time (never in fast mode).
+    initial_conditions : numpy.ndarray
+        3 x N poses, or empty for random well-spaced poses.
+    use_distance_sensors : bool
+        Simulate the 7 distance sensors each step.
+    obstacles : array_like or None
+        M x 2 x 2 line segments seen by the distance sensors.
+    skip_initialization : bool
+        Start at ``initial_conditions`` instead of driving there from the chargers with
+        :meth:`initialize` (the testbed always drives).
+    show_arena_boundaries, show_robot_patches, show_distance_endpoints, show_distance_rays,
+    show_obstacles : bool
+        Figure layers.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        if self._settings.strict:
+            self.__class__ = _StrictRobotarium
+        if not self.skip_initialization and self.number_of_robots > 0:
+            self.initialize(self.initial_conditions)
 
     # ------------------------------------------------------------------ shim-only state
     @property
@@ -483,49 +672,6 @@ class Robotarium(ARobotarium):
         self._called_step_already = False
         return self.poses.copy()
 
-    def set_velocities(self, ids, velocities) -> None:
-        """Write unicycle commands into columns ``ids``.
-
-        Parameters
-        ----------
-        ids : array_like of int
-            M robot indices in ``0..N-1``.
-        velocities : array_like
-            2 x M commands [v; omega] (finite).
-        """
-        n = self.number_of_robots
-        idx = np.asarray(ids)
-        if idx.ndim == 0:
-            idx = idx.reshape(1)
-        if idx.ndim != 1 or not (idx.size == 0 or np.issubdtype(idx.dtype, np.integer)):
-            raise RobotariumValueError(
-                f"ids={ids!r} must be a 1-D sequence of integer robot indices"
-            )
-        if idx.size and (idx.min() < 0 or idx.max() >= n):
-            bad = idx[(idx < 0) | (idx >= n)]
-            raise RobotariumValueError(
-                f"ids contains {bad.tolist()!r}; expected indices 0..{n - 1}"
-            )
-        try:
-            vel = np.asarray(velocities, dtype=float)
-        except (TypeError, ValueError):
-            raise RobotariumTypeError(
-                f"velocities={velocities!r} must be a numeric 2 x M array"
-            ) from None
-        if vel.ndim == 1 and vel.shape == (2,) and idx.size == 1:
-            vel = vel.reshape(2, 1)
-        if vel.shape != (2, idx.size):
-            raise RobotariumValueError(
-                f"velocities has shape {vel.shape}; expected (2, {idx.size}) for {idx.size} ids"
-            )
-        if not np.all(np.isfinite(vel)):
-            bad = vel[~np.isfinite(vel)]
-            raise RobotariumValueError(
-                f"velocities contains non-finite value(s) {bad.tolist()!r}; expected finite "
-                "[v; omega]"
-            )
-        self.velocities[:, idx] = vel
-
     def step(self) -> None:
         """Advance the simulation by one ``TIME_STEP`` (see the module docstring for errors)."""
         if self._called_step_already:
@@ -568,45 +714,6 @@ class Robotarium(ARobotarium):
             if remaining > 0:
                 time.sleep(remaining)
         self._previous_step_time = time.perf_counter()
-
-    def _validate(self, errors: dict | None = None) -> dict:
-        """Count this step's errors into ``errors`` (the testbed's dict keys) and return it.
-
-        Keys as the public simulator's: ``robots_too_close`` (pair counts),
-        ``robots_outside_boundaries`` (steps), ``exceeded_actuator_limits`` (steps); a key is
-        present only once its count is non-zero.
-        """
-        errors = {} if errors is None else errors
-        n_close, n_out, n_act = self._step_counts()
-        for key, count in (
-            ("robots_too_close", n_close),
-            ("robots_outside_boundaries", int(n_out > 0)),
-            ("exceeded_actuator_limits", int(n_act > 0)),
-        ):
-            if count:
-                errors[key] = errors.get(key, 0) + count
-        return errors
-
-    def _step_counts(self) -> tuple[int, int, int]:
-        """(too-close pairs, robots outside, robots over the wheel limit) at this step."""
-        p = self.poses
-        x0, x1, y0, y1 = self.BOUNDARIES
-        outside = (p[0] < x0) | (p[0] > x1) | (p[1] < y0) | (p[1] > y1)
-        n_out = int(np.count_nonzero(outside))
-        v, w = self.velocities
-        r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
-        left = (1 / (2 * r)) * (2 * v - L * w)
-        right = (1 / (2 * r)) * (2 * v + L * w)
-        limit = self.MAX_WHEEL_VELOCITY
-        n_act = int(np.count_nonzero((np.abs(left) > limit) | (np.abs(right) > limit)))
-        n_close = 0
-        n = self.number_of_robots
-        if n > 1:
-            c = p[:2] + self.COLLISION_OFFSET * np.vstack([np.cos(p[2]), np.sin(p[2])])
-            iu, ju = np.triu_indices(n, 1)
-            d = np.hypot(c[0, iu] - c[0, ju], c[1, iu] - c[1, ju])
-            n_close = int(np.count_nonzero(d <= self.COLLISION_DIAMETER))
-        return n_close, n_out, n_act
 
     def _count_errors(self) -> None:
         n_close, n_out, n_act = self._step_counts()
@@ -664,18 +771,14 @@ class Robotarium(ARobotarium):
             log.warning("%s", self._startup_error)
 
     # ------------------------------------------------------------------ report
-    def debug(
-        self,
-        *,
-        declared_duration: float | None = None,
-        declared_robots: int | None = None,
-    ) -> DebugReport:
+    def debug(self) -> DebugReport:
         """Print the public simulator's verdict, word for word, and return it.
 
-        The shim's own checks (robot count over 20, the declared duration or robot count, a
-        start-up drive stopped at ``startup_limit``) add lines to the error block.
+        The shim's own checks (robot count over 20, a start-up drive stopped at
+        ``startup_limit``) add lines to the error block; a declared duration or robot count is
+        checked by :meth:`report` / :func:`harness` instead.
         """
-        report = self._assess(declared_duration, declared_robots)
+        report = self._assess(None, None)
         print(report.stdout, end="")
         _last_report.set(report)
         if self._settings.report_path is not None:
@@ -811,49 +914,6 @@ class Robotarium(ARobotarium):
             startup_iterations=self._startup_iterations,
         )
 
-    # ------------------------------------------------------------------ sensors
-    def _need_distance_sensors(self) -> None:
-        if not self.use_distance_sensors:
-            raise RuntimeError(
-                "distance sensors are off; construct the Robotarium with use_distance_sensors=True"
-            )
-
-    def get_distances(self) -> np.ndarray:
-        """7 x N distance readings in metres (-1: nothing within range or dropout)."""
-        self._need_distance_sensors()
-        return self._sensors.distances.copy()
-
-    def get_distance_endpoints(self) -> np.ndarray:
-        """2 x 7 x N world points of the readings (NaN where a reading is -1)."""
-        self._need_distance_sensors()
-        return self._sensors.endpoints(self.poses)
-
-    def get_encoders(self) -> np.ndarray:
-        """2 x N cumulative (left, right) encoder counts (28 counts/rev x gear ratio 100.37)."""
-        return self._sensors.encoders()
-
-    def get_accelerations(self) -> np.ndarray:
-        """3 x N body-frame accelerations (forward, left, up) in m/s^2, noisy."""
-        return self._sensors.accelerations()
-
-    def get_gyros(self) -> np.ndarray:
-        """3 x N body-frame angular rates in rad/s, noisy."""
-        return self._sensors.gyros()
-
-    def get_magnetic_fields(self) -> np.ndarray:
-        """3 x N body-frame magnetic field in microtesla, noisy."""
-        return self._sensors.magnetic_fields(self.poses)
-
-    def get_orientations(self) -> np.ndarray:
-        """Length-N headings in (-pi, pi], noisy."""
-        return self._sensors.orientations(self.poses)
-
-    def robot_colormap(self):
-        """A ``ScalarMappable`` whose ``to_rgba(k)`` is robot ``k``'s colour (figure colours)."""
-        from robotarium_shim.figure import robot_scalar_mappable
-
-        return robot_scalar_mappable(self.number_of_robots)
-
     # ------------------------------------------------------------------ v2 sensor hooks
     def simulate_encoder_readings(self) -> None:
         """Refresh the encoder readings (the shim integrates them every step; nothing to do)."""
@@ -869,51 +929,6 @@ class Robotarium(ARobotarium):
 
     def simulate_orientations(self) -> None:
         """Refresh the heading readings (the shim draws them on request)."""
-
-    def _calculate_endpoints(self, distances: np.ndarray) -> np.ndarray:
-        """2 x 7 x N world points of ``distances`` (7 x N, -1 for none) at the current poses."""
-        from robotarium_shim.utilities.sensors import distance_endpoints
-
-        return distance_endpoints(self.poses, distances, self.CENTER_OFFSET)
-
-    # ------------------------------------------------------------------ figure
-    def _initialize_visualization(self) -> None:
-        """Open the arena figure (``_fig``, ``_axes_handle``) with the chosen layers."""
-        from robotarium_shim.figure import ArenaFigure
-
-        self._figure = ArenaFigure(
-            self.BOUNDARIES,
-            self.poses,
-            self.ROBOT_DIAMETER,
-            self.obstacles,
-            **self._layers,
-        )
-        self._fig = self._figure.fig
-        self._axes_handle = self._figure.axes
-
-    def _draw_robots(self) -> None:
-        """Redraw robots (and distance readings) at the current poses."""
-        if self._figure is None:
-            return
-        if self.use_distance_sensors:
-            from robotarium_shim.sensors import sensor_rays
-
-            origins, _ = sensor_rays(self.poses, self.CENTER_OFFSET)
-            self._figure.update(self.poses, self._sensors.endpoints(self.poses), origins)
-        else:
-            self._figure.update(self.poses)
-
-    def _draw_distance_rays(self, endpoints: np.ndarray) -> None:
-        """Draw the distance rays ending at ``endpoints`` (2 x 7 x N)."""
-        if self._figure is not None:
-            from robotarium_shim.sensors import sensor_rays
-
-            origins, _ = sensor_rays(self.poses, self.CENTER_OFFSET)
-            self._figure.update(self.poses, endpoints, origins)
-
-    def _draw_distance_endpoints(self, endpoints: np.ndarray) -> None:
-        """Draw the distance readings' ``endpoints`` (2 x 7 x N)."""
-        self._draw_distance_rays(endpoints)
 
     # ------------------------------------------------------------------ v1 names
     def _v1(self, name: str, new: str) -> None:

@@ -49,7 +49,9 @@ MAG_NOISE_SIGMA = 0.5  # microtesla
 HEADING_NOISE_SIGMA = 0.01  # rad
 
 
-def sensor_rays(poses: np.ndarray, center_offset: float) -> tuple[np.ndarray, np.ndarray]:
+def sensor_rays(
+    poses: np.ndarray, center_offset: float, mounts: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """World-frame ray origins and unit directions of all sensors.
 
     Parameters
@@ -58,19 +60,22 @@ def sensor_rays(poses: np.ndarray, center_offset: float) -> tuple[np.ndarray, np
         3 x N poses.
     center_offset : float
         Forward shift of the pose before the mounts apply.
+    mounts : numpy.ndarray, optional
+        K x 3 body-frame mounts (x, y, heading); default :data:`DISTANCE_SENSOR_MOUNTS`.
 
     Returns
     -------
     origins, directions : numpy.ndarray
-        Both 2 x 7 x N.
+        Both 2 x K x N.
     """
+    m = DISTANCE_SENSOR_MOUNTS if mounts is None else mounts
     x, y, th = poses[0], poses[1], poses[2]
     c, s = np.cos(th), np.sin(th)
-    mx = DISTANCE_SENSOR_MOUNTS[:, 0:1] + center_offset  # 7 x 1
-    my = DISTANCE_SENSOR_MOUNTS[:, 1:2]
+    mx = m[:, 0:1] + center_offset  # K x 1
+    my = m[:, 1:2]
     ox = x + c * mx - s * my
     oy = y + s * mx + c * my
-    ang = th + DISTANCE_SENSOR_MOUNTS[:, 2:3]
+    ang = th + m[:, 2:3]
     return np.stack([ox, oy]), np.stack([np.cos(ang), np.sin(ang)])
 
 
@@ -148,16 +153,19 @@ def true_distances(
     obstacles: np.ndarray | None,
     *,
     center_offset: float,
-    robot_diameter: float,
+    robot_diameter: float | None,
     sensor_range: float,
+    mounts: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Noise-free readings: 7 x N distances within range, -1 where nothing is hit."""
-    origins, directions = sensor_rays(poses, center_offset)
-    centres = poses[:2] + center_offset * np.vstack([np.cos(poses[2]), np.sin(poses[2])])
-    d = np.minimum(
-        ray_segment_distances(origins, directions, obstacles),
-        ray_disc_distances(origins, directions, centres, robot_diameter / 2),
-    )
+    """Noise-free readings: K x N distances within range, -1 where nothing is hit.
+
+    ``robot_diameter=None`` ignores the other robots (only the segments are seen).
+    """
+    origins, directions = sensor_rays(poses, center_offset, mounts)
+    d = ray_segment_distances(origins, directions, obstacles)
+    if robot_diameter is not None:
+        centres = poses[:2] + center_offset * np.vstack([np.cos(poses[2]), np.sin(poses[2])])
+        d = np.minimum(d, ray_disc_distances(origins, directions, centres, robot_diameter / 2))
     return np.where(d <= sensor_range, d, -1.0)
 
 

@@ -8,9 +8,12 @@ The drive, as the testbed's (see ``docs/shim.md``):
 
 - one ``step()`` before the loop (zero commands);
 - each iteration reads the poses, commands ``create_pose_controller_hybrid(angular_velocity_limit
-  = pi/3, position_epsilon=0.03, position_error=0.05, rotation_error=0.1)`` toward each robot's
+  = pi/3, position_epsilon=0.03, position_error=0.05, rotation_error=0.1)`` (built afresh each
+  iteration, so its approach flags never persist) toward each robot's
   goal (or its deadlock waypoint), certifies with ``create_uni_barrier_certificate()`` at its
-  defaults (no boundary terms), sets the velocities and steps;
+  defaults (no boundary terms) solved with the testbed's cvxopt settings whenever cvxopt is
+  installed (whatever the ``solver`` setting: the loose solver's answers decide whether tight
+  goal sets finish), sets the velocities and steps;
 - deadlocks: a robot whose timer reaches 150 steps having moved less than 0.1 m since the timer
   started gets a waypoint within 0.25 m of it (per axis, clipped to the arena) with a uniform
   heading, re-drawn every 150 steps while it waypoints; it returns to its goal once 0.1 m from
@@ -78,13 +81,26 @@ def drive_to_initial_conditions(
     from robotarium_shim.utilities.misc import create_at_pose
 
     n = r.number_of_robots
-    controller = create_pose_controller_hybrid(
-        angular_velocity_limit=np.pi / 3,
-        position_epsilon=0.03,
-        position_error=0.05,
-        rotation_error=0.1,
-    )
+
+    def controller(states: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        # A fresh controller every step, as the testbed's loop builds it: its approach flags
+        # start set each time, so a robot pushed off its goal always approaches again.
+        return create_pose_controller_hybrid(
+            angular_velocity_limit=np.pi / 3,
+            position_epsilon=0.03,
+            position_error=0.05,
+            rotation_error=0.1,
+        )(states, poses)
+
     certificate = create_uni_barrier_certificate()
+    if certificate.si.solver != "testbed" and _have_cvxopt():
+        # The drive is the testbed's own code with its own solver: OSQP's exact projections onto
+        # the speed octagon slide a robot turning in place off its goal, the loose cvxopt answer
+        # does not, and that decides whether tight sets (e.g. a 4 x 4 grid) ever finish.
+        from robotarium_shim.settings import use_settings
+
+        with use_settings(solver="testbed"):
+            certificate = create_uni_barrier_certificate()
     at_pose = create_at_pose(position_error=0.05, rotation_error=0.2)
     x_min, x_max, y_min, y_max = (float(v) for v in r.BOUNDARIES)
     everyone = np.arange(n)
@@ -141,6 +157,14 @@ def drive_to_initial_conditions(
         r._advance()
         if done:
             return True
+
+
+def _have_cvxopt() -> bool:
+    try:
+        import cvxopt  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def startup_iterations(

@@ -400,8 +400,8 @@ def test_debug_will_not_run_out_of_bounds_and_robot_count():
 def test_debug_declared_duration():
     r = make([[0.0], [0.0], [0.0]])
     run(r, np.zeros((2, 1)), 100)  # 3.3 s
-    assert r.debug(declared_duration=3.0).verdict == "ok"
-    assert r.debug(declared_duration=2.0).verdict == "will_not_run"
+    assert r.report(declared_duration=3.0).verdict == "ok"
+    assert r.report(declared_duration=2.0).verdict == "will_not_run"
 
 
 def test_qp_failures_are_recorded_on_latest_robotarium():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import warnings
 
@@ -98,7 +99,13 @@ def test_uni_position_controller_converges() -> None:
 
 @pytest.mark.parametrize(
     "make",
-    [ctl.create_pose_controller_clf, ctl.create_pose_parking_controller_clf],
+    [
+        ctl.create_pose_controller_clf,
+        # v2 parking defaults stop within 0.05 m / 0.2 rad: ask for tighter ones.
+        functools.partial(
+            ctl.create_pose_parking_controller_clf, position_error=0.03, rotation_error=0.05
+        ),
+    ],
 )
 def test_clf_pose_controllers_converge_within_wheel_limits(make) -> None:
     f = make()
@@ -114,7 +121,14 @@ def test_clf_pose_controllers_converge_within_wheel_limits(make) -> None:
 
 
 @pytest.mark.parametrize(
-    "make", [ctl.create_pose_controller_hybrid, ctl.create_pose_parking_controller_hybrid]
+    "make",
+    [
+        ctl.create_pose_controller_hybrid,
+        # v2 parking defaults stop within 0.05 m / 0.2 rad: ask for the hybrid's tolerances.
+        functools.partial(
+            ctl.create_pose_parking_controller_hybrid, position_error=0.03, rotation_error=0.05
+        ),
+    ],
 )
 def test_hybrid_pose_controllers_approach_then_rotate(make) -> None:
     f = make()

@@ -78,6 +78,7 @@ _OSQP_SETTINGS = {
 # Candidate pairs reach this much beyond the activation distance: at 0.2 m/s per robot a pair
 # needs at least 0.5 s (about 15 steps) to close it, so new OSQP setups are rare.
 _PAIR_MARGIN = 0.2
+_SOLVED = 1  # osqp.SolverStatus.OSQP_SOLVED
 _COS_PI_8 = float(np.cos(np.pi / 8.0))
 _INV_SQRT2 = float(1.0 / np.sqrt(2.0))
 _OCTAGON = np.array([[np.cos(k * np.pi / 4), np.sin(k * np.pi / 4)] for k in range(8)])
@@ -297,6 +298,7 @@ class _Problem:
         self.upper = np.empty(self.n_rows)
         self.q = np.empty(2 * n)
         self.solver = None
+        self.ext = None
 
     def matrix(self) -> sp.csc_matrix:
         return sp.csc_matrix((self.Ax, self.indices, self.indptr), shape=(self.n_rows, 2 * self.n))
@@ -452,6 +454,19 @@ class BarrierCertificate:
             return self._fail(t0, n, "the QP is infeasible (conflicting bounds)")
 
         np.take(vals, prob.perm, out=prob.Ax)
+        if prob.solver is not None and prob.ext is not None:
+            # The compiled solver directly: the Python wrapper's update() copies and caches.
+            ext = prob.ext
+            ext.update_data_vec(q=q, l=lower, u=upper)
+            ext.update_data_mat(P_x=None, P_i=None, A_x=prob.Ax, A_i=None)
+            ext.solve()
+            info = ext.info
+            status = info.status_val
+            self.stats.iterations += int(info.iter)
+            if status == _SOLVED:
+                return (ext.solution.x * scale).reshape((n, 2)).T
+            w = np.array(ext.solution.x)
+            return self._osqp_fallback(prob, status, info.status, w, t0, n, scale)
         if prob.solver is None:
             solver = osqp.OSQP()
             solver.setup(
@@ -463,24 +478,40 @@ class BarrierCertificate:
                 **_OSQP_SETTINGS,
             )
             prob.solver = solver
+            ext = getattr(solver, "_solver", None)
+            if all(
+                hasattr(ext, name)
+                for name in ("update_data_vec", "update_data_mat", "solve", "info", "solution")
+            ):
+                prob.ext = ext
             self.stats.setups += 1
         else:
             prob.solver.update(q=q, Ax=prob.Ax, l=lower, u=upper)
         res = prob.solver.solve(raise_error=False)
         info = res.info
         self.stats.iterations += int(info.iter)
-        status = info.status_val
-        w = res.x
-        if status == osqp.SolverStatus.OSQP_SOLVED:
-            pass
-        elif status == osqp.SolverStatus.OSQP_SOLVED_INACCURATE and w is not None:
-            # Accept an inaccurate solution only if it still meets the constraints.
+        if info.status_val == _SOLVED:
+            return (res.x * scale).reshape((n, 2)).T
+        return self._osqp_fallback(prob, info.status_val, info.status, res.x, t0, n, scale)
+
+    def _osqp_fallback(
+        self, prob: _Problem, status: int, name: str, w, t0: float, n: int, scale: float
+    ) -> np.ndarray | None:
+        """Accept an inaccurate OSQP solution only if it meets the constraints; else fail."""
+        import osqp
+
+        if (
+            status == osqp.SolverStatus.OSQP_SOLVED_INACCURATE
+            and w is not None
+            and np.all(np.isfinite(w))
+        ):
             Aw = prob.matrix() @ w
-            if np.max(Aw - upper - _BACKOFF) > 0.0 or np.max(lower - _BACKOFF - Aw) > 0.0:
-                return self._fail(t0, n, f"OSQP status {info.status!r}")
-        else:
-            return self._fail(t0, n, f"OSQP status {info.status!r}")
-        return (w * scale).reshape((n, 2)).T
+            if (
+                np.max(Aw - prob.upper - _BACKOFF) <= 0.0
+                and np.max(prob.lower - _BACKOFF - Aw) <= 0.0
+            ):
+                return (w * scale).reshape((n, 2)).T
+        return self._fail(t0, n, f"OSQP status {name!r}")
 
     def _fail(self, t0: float, n: int, why: str) -> np.ndarray | None:
         self.stats.failures += 1

@@ -119,9 +119,7 @@ def _parking(ctrl: Controller, position_error: float, rotation_error: float) -> 
     def parking(states: np.ndarray, poses: np.ndarray) -> np.ndarray:
         dxu = ctrl(states, poses)
         s, p = np.asarray(states, float), np.asarray(poses, float)
-        done = (np.linalg.norm(p[:2] - s[:2], axis=0) <= pe) & (
-            np.abs(wrap_angle(p[2] - s[2])) <= re
-        )
+        done = (np.linalg.norm(p[:2] - s[:2], axis=0) < pe) & (np.abs(wrap_angle(p[2] - s[2])) < re)
         dxu[:, done] = 0.0
         return dxu
 
@@ -135,8 +133,8 @@ def create_pose_parking_controller_clf(
     wheel_velocity_limit: float = 10.0,
     wheel_radius: float = 0.016,
     base_length: float = 0.105,
-    position_error: float = 0.03,
-    rotation_error: float = 0.05,
+    position_error: float = 0.05,
+    rotation_error: float = 0.2,
 ) -> Controller:
     """:func:`create_pose_controller_clf`, zeroing robots within ``position_error`` and
     ``rotation_error`` of their pose."""
@@ -205,9 +203,9 @@ def create_pose_parking_controller_hybrid(
     linear_velocity_gain: float = 0.8,
     angular_velocity_limit: float = np.pi,
     velocity_magnitude_limit: float = 0.15,
-    position_error: float = 0.03,
+    position_error: float = 0.05,
     position_epsilon: float = 0.01,
-    rotation_error: float = 0.05,
+    rotation_error: float = 0.2,
 ) -> Controller:
     """:func:`create_pose_controller_hybrid`, zeroing robots within ``position_error`` and
     ``rotation_error`` of their pose."""

@@ -10,7 +10,12 @@ from typing import Any
 
 import numpy as np
 
-from robotarium_shim.sensors import DISTANCE_SENSOR_MOUNTS, sensor_rays
+from robotarium_shim.sensors import (
+    DISTANCE_SENSOR_MOUNTS,
+    apply_distance_noise,
+    sensor_rays,
+    true_distances,
+)
 
 from .misc import as_matrix
 
@@ -18,6 +23,8 @@ __all__ = [
     "DISTANCE_SENSOR_MOUNTS",
     "distance_endpoints",
     "sensor_rays",
+    "simulate_distance_sensors",
+    "simulate_distance_sensors_without_robots",
     "valid_distances",
 ]
 
@@ -46,3 +53,104 @@ def distance_endpoints(
     ok = valid_distances(d)
     origins, directions = sensor_rays(p, center_offset)
     return origins + directions * np.where(ok, d, np.nan)
+
+
+def _noise_rng() -> np.random.Generator:
+    """The live Robotarium's generator, else one seeded with the shim seed."""
+    try:
+        from robotarium_shim.robotarium import active_robotarium
+    except ImportError:
+        active_robotarium = None
+    r = active_robotarium() if active_robotarium is not None else None
+    if r is not None:
+        return r._rng
+    from .misc import resolve_rng
+
+    return resolve_rng(None)
+
+
+def _segments(obstacles: Any) -> np.ndarray | None:
+    if obstacles is None:
+        return None
+    obs = np.asarray(obstacles, dtype=float)
+    if obs.size == 0:
+        return None
+    if obs.ndim != 3 or obs.shape[1:] != (2, 2):
+        raise ValueError(f"obstacles must be an M x 2 x 2 array of segments, got shape {obs.shape}")
+    keep = np.all(np.isfinite(obs.reshape(obs.shape[0], -1)), axis=1)
+    return obs[keep]
+
+
+def _mounts(distance_sensors_orientation: Any) -> np.ndarray:
+    m = np.asarray(distance_sensors_orientation, dtype=float)
+    if m.ndim != 2 or m.shape[0] != 3:
+        raise ValueError(
+            f"distance_sensors_orientation must be 3 x K (x; y; heading), got shape {m.shape}"
+        )
+    return m.T
+
+
+def simulate_distance_sensors(
+    poses: np.ndarray,
+    obstacles: np.ndarray,
+    distance_sensors_orientation: np.ndarray,
+    robot_diameter: float,
+    robot_center_offset: float,
+    distance_sensor_range: float,
+    distance_sensor_error: float,
+    distance_sensor_dropout_prob: float,
+    distance_sensor_outlier_prob: float,
+) -> np.ndarray:
+    """Noisy K x N distance readings (-1: no hit or dropout) off segments and other robots.
+
+    Rays start at the body-frame mounts (columns of ``distance_sensors_orientation``) of each
+    pose shifted ``robot_center_offset`` forward; other robots are discs of ``robot_diameter``.
+    Noise as the Robotarium's (sigma ``distance_sensor_error x distance``, dropouts, outliers),
+    drawn from the live Robotarium's generator.
+    """
+    p = as_matrix("poses", poses, 3)
+    d = true_distances(
+        p,
+        _segments(obstacles),
+        center_offset=float(robot_center_offset),
+        robot_diameter=float(robot_diameter),
+        sensor_range=float(distance_sensor_range),
+        mounts=_mounts(distance_sensors_orientation),
+    )
+    return apply_distance_noise(
+        d,
+        _noise_rng(),
+        sensor_range=float(distance_sensor_range),
+        noise_ratio=float(distance_sensor_error),
+        dropout=float(distance_sensor_dropout_prob),
+        outlier=float(distance_sensor_outlier_prob),
+    )
+
+
+def simulate_distance_sensors_without_robots(
+    poses: np.ndarray,
+    obstacles: np.ndarray,
+    distance_sensors_orientation: np.ndarray,
+    distance_sensor_range: float,
+    distance_sensor_error: float,
+    distance_sensor_dropout_prob: float,
+    distance_sensor_outlier_prob: float,
+) -> np.ndarray:
+    """:func:`simulate_distance_sensors` seeing the segments only (no robots, no centre offset)."""
+    p = as_matrix("poses", poses, 3)
+    d = true_distances(
+        p,
+        _segments(obstacles),
+        center_offset=0.0,
+        robot_diameter=None,
+        sensor_range=float(distance_sensor_range),
+        mounts=_mounts(distance_sensors_orientation),
+    )
+    return apply_distance_noise(
+        d,
+        _noise_rng(),
+        sensor_range=float(distance_sensor_range),
+        noise_ratio=float(distance_sensor_error),
+        dropout=float(distance_sensor_dropout_prob),
+        outlier=float(distance_sensor_outlier_prob),
+    )
