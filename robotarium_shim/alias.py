@@ -3,6 +3,10 @@
 ``install()`` puts a finder at the front of ``sys.meta_path``: ``rps`` maps to
 ``robotarium_shim`` and ``rps.X.Y`` to ``robotarium_shim.X.Y``. Installing twice is a no-op;
 ``uninstall()`` removes the finder and the ``rps`` entries of ``sys.modules``.
+
+In strict (testbed) mode, read when a module is first imported through the alias, ``rps.X``
+is instead a facade holding only the v2 names (:mod:`robotarium_shim.surface`): v1 names and
+the shim's own helpers are then ``ImportError`` / ``AttributeError``, as on the testbed.
 """
 
 from __future__ import annotations
@@ -33,6 +37,14 @@ class _AliasLoader(importlib.abc.Loader):
         self._original_spec = None
 
     def create_module(self, spec):
+        from robotarium_shim.settings import current_settings
+
+        if current_settings().strict:
+            from robotarium_shim.surface import facade
+
+            module = facade(self.target, spec.name)
+            if module is not None:
+                return module
         module = importlib.import_module(self.target)
         self._original_spec = module.__spec__
         return module

@@ -971,7 +971,7 @@ class Robotarium(ARobotarium):
     def boundaries(self) -> list[float]:
         """v1 boundaries ``[x_min, y_min, width, height]``."""
         self._v1("boundaries", "BOUNDARIES")
-        x0, x1, y0, y1 = self.BOUNDARIES
+        x0, x1, y0, y1 = (float(v) for v in self.BOUNDARIES)
         return [x0, y0, x1 - x0, y1 - y0]
 
     @property

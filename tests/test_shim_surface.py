@@ -186,3 +186,60 @@ def test_module_distance_sensor_functions():
         poses, wall, A.DISTANCE_SENSORS_ORIENTATION, *common
     )
     assert d_free[3, 0] == pytest.approx(1.0 - 0.05, abs=1e-9)  # the wall, through robot 1
+
+
+def test_facades_list_exactly_the_surface_functions():
+    from robotarium_shim.surface import V2_NAMES
+
+    listed: dict[str, set[str]] = {}
+    for _kind, module, owner, name, _ in ENTRIES:
+        if owner is None:
+            target = "robotarium_shim" + module[len("rps") :]
+            listed.setdefault(target, set()).add(name)
+    modules = {k: set(v) for k, v in V2_NAMES.items() if v}
+    assert modules == listed
+
+
+def test_strict_mode_imports_only_the_v2_surface():
+    import sys
+
+    from robotarium_shim import alias
+    from robotarium_shim.settings import use_settings
+
+    alias.uninstall()
+    alias.install()
+    try:
+        with use_settings(strict=True):
+            from rps.robotarium import Robotarium
+            from rps.utilities import barrier_certificates, misc
+
+            assert callable(barrier_certificates.create_uni_barrier_certificate_with_boundary)
+            assert callable(barrier_certificates._solve_qp)
+            for module, name in (
+                (misc, "at_pose"),
+                (misc, "as_matrix"),
+                (barrier_certificates, "create_unicycle_barrier_certificate"),
+                (barrier_certificates, "testbed_rows"),
+                (sys.modules["rps.robotarium"], "harness"),
+            ):
+                assert not hasattr(module, name)
+            with pytest.raises(ImportError):
+                from rps.utilities.misc import generate_initial_conditions  # noqa: F401
+            r = Robotarium(
+                number_of_robots=1,
+                initial_conditions=np.zeros((3, 1)),
+                skip_initialization=True,
+                sim_in_real_time=False,
+            )
+            with pytest.raises(AttributeError):
+                r.report()
+    finally:
+        alias.uninstall()
+    # Outside strict mode the full modules come back, v1 aliases included.
+    alias.install()
+    try:
+        from rps.utilities import misc as full
+
+        assert hasattr(full, "at_pose")
+    finally:
+        alias.uninstall()
