@@ -28,7 +28,8 @@ Solvers (setting ``solver`` / ``RPS_SHIM_SOLVER``, read when a certificate is bu
     half-planes share a row with lower and upper bounds and the boundary rows are intersected
     into them. Pair rows are provably redundant beyond an activation distance (their bound then
     exceeds what the octagon lets any pair reach), so only pairs within it plus a margin get
-    rows; the pattern is rebuilt only when a pair without a row comes within that distance.
+    rows; the pattern grows (a new OSQP setup) only when a pair without a row comes within that
+    distance.
     Bounds are backed off slightly so a solution accurate to OSQP's tolerance meets the exact
     constraints. A primal-infeasible QP is a failure (zeros), like the testbed's.
 ``"testbed"``
@@ -74,13 +75,19 @@ _OSQP_SETTINGS = {
     "warm_starting": True,
     "adaptive_rho": True,
     "check_termination": 10,
+    # Rows are unit-norm and velocities in units of the limit already: OSQP's own scaling only
+    # costs time.
+    "scaling": 0,
 }
 # Candidate pairs reach this much beyond the activation distance: at 0.2 m/s per robot a pair
-# needs at least 0.5 s (about 15 steps) to close it, so new OSQP setups are rare.
-_PAIR_MARGIN = 0.2
+# needs at least 1.25 s (about 38 steps) to close it, so new OSQP setups are rare.
+_PAIR_MARGIN = 0.5
 _SOLVED = 1  # osqp.SolverStatus.OSQP_SOLVED
 _COS_PI_8 = float(np.cos(np.pi / 8.0))
 _INV_SQRT2 = float(1.0 / np.sqrt(2.0))
+# Wall rows of the OSQP form: t_k = sign_k * x[axis_k] + offset_k for +x, -x, +y, -y.
+_WALL_AXES = np.array([0, 0, 1, 1])
+_WALL_SIGNS = np.array([[-1.0], [1.0], [-1.0], [1.0]])
 _OCTAGON = np.array([[np.cos(k * np.pi / 4), np.sin(k * np.pi / 4)] for k in range(8)])
 
 
@@ -260,6 +267,7 @@ class _Problem:
         self.sel = sel
         self.in_set = np.zeros(iu.size, dtype=bool)
         self.in_set[sel] = True
+        self.out_set = np.flatnonzero(~self.in_set)
         self.ii, self.jj = iu[sel], ju[sel]
         npair = sel.size
         self.npair = npair
@@ -349,6 +357,16 @@ class BarrierCertificate:
         self._d_need = _activation_distance(
             self.safety_radius, self.barrier_gain, self.magnitude_limit, reach
         )
+        self._d_need2 = self._d_need * self._d_need
+        # Scaled gains of the OSQP rows (pair rows divided by 2 sqrt(2) ||e|| and the limit).
+        self._pair_gain = self.barrier_gain / (2.0 * np.sqrt(2.0) * self.magnitude_limit)
+        self._wall_gain = self.boundary_gain_factor * self.barrier_gain / self.magnitude_limit
+        if self.boundary_points is not None:
+            xmin, xmax, ymin, ymax = self.boundary_points
+            half = self.safety_radius / 2.0
+            self._wall_offsets = np.array(
+                [[xmax - half], [-xmin - half], [ymax - half], [-ymin - half]]
+            )
 
     def __call__(self, dxi: Any, x: Any) -> np.ndarray:
         x = as_matrix("x", x, (2, 3))[:2]
@@ -380,13 +398,28 @@ class BarrierCertificate:
         self.stats.last_solve_seconds = dt
         return out
 
-    def _candidates(self, d: np.ndarray, n: int) -> _Problem:
-        """The problem for ``n`` agents whose pair set holds every pair that can be active."""
+    def _candidates(self, d2: np.ndarray, n: int) -> _Problem:
+        """The problem for ``n`` agents whose pair set holds every pair that can be active.
+
+        ``d2`` are the squared distances of all pairs (``np.triu_indices(n, 1)`` order).
+        """
         prob = self._problems.get(n)
-        need = d < self._d_need
-        if prob is not None and not np.any(need & ~prob.in_set):
+        if prob is not None and not np.any(d2[prob.out_set] < self._d_need2):
             return prob
-        prob = _Problem(n, np.flatnonzero(d < self._d_need + _PAIR_MARGIN))
+        reach = self._d_need + _PAIR_MARGIN
+        wanted = d2 < reach * reach
+        if prob is not None:
+            # Grow the pair set (never shrink it): each rebuild is a new OSQP setup.
+            wanted |= prob.in_set
+        prob = _Problem(n, np.flatnonzero(wanted))
+        # Constant bounds, scaled and backed off: pair rows from below, the octagon rows (the
+        # first at the full limit without a boundary); wall rows are refreshed every call.
+        prob.lower[: prob.npair] = -_BOUND_CAP
+        block_u = prob.upper[prob.npair :].reshape(n, 4)
+        block_u[:] = _COS_PI_8 - _BACKOFF
+        prob.lower[prob.npair :] = _BACKOFF - _COS_PI_8
+        if self.boundary_points is None:
+            block_u[:, 0] = 1.0 - _BACKOFF
         self._problems[n] = prob
         return prob
 
@@ -402,57 +435,40 @@ class BarrierCertificate:
 
         n = x.shape[1]
         scale = self.magnitude_limit
-        gamma = self.barrier_gain
-        r = self.safety_radius
         iu, ju = self._triu(n)
-        ex = x[0, iu] - x[0, ju]
-        ey = x[1, iu] - x[1, ju]
+        e = x[:, iu] - x[:, ju]
+        ex, ey = e
         d2 = ex * ex + ey * ey
-        d = np.sqrt(d2)
-        prob = self._candidates(d, n)
+        prob = self._candidates(d2, n)
         npair = prob.npair
-
         q = prob.q
-        np.multiply(dxi.T.reshape(-1), -1.0 / scale, out=q)
-        vals = prob.coo_values
-        lower, upper = prob.lower, prob.upper
-        # Pairs: -2e.(v_i - v_j) <= gamma h^3, divided by its norm 2 sqrt(2) ||e|| and by scale.
+        np.multiply(dxi.T, -1.0 / scale, out=q.reshape(n, 2))
+        vals, upper, lower = prob.coo_values, prob.upper, prob.lower
         if npair:
+            # -2e.(v_i - v_j) <= gamma h^3, divided by its norm 2 sqrt(2) ||e|| and by scale.
             sel = prob.sel
-            dn = np.maximum(d[sel], 1e-12)
-            upper[:npair] = gamma * (d2[sel] - r * r) ** 3 / ((2.0 * np.sqrt(2.0) * scale) * dn)
-            k = 1.0 / (np.sqrt(2.0) * dn)
-            cx = ex[sel] * k
-            cy = ey[sel] * k
-            vals[0:npair] = -cx
-            vals[npair : 2 * npair] = -cy
-            vals[2 * npair : 3 * npair] = cx
-            vals[3 * npair : 4 * npair] = cy
-            lower[:npair] = -np.inf
-        # Per agent: octagon (cos(pi/8) in scaled units; v_x up to 1 without a boundary)
-        # intersected with the boundary rows.
-        lo = lower[npair:].reshape(n, 4)
-        hi = upper[npair:].reshape(n, 4)
-        lo[:] = -_COS_PI_8
-        hi[:] = _COS_PI_8
-        if self.boundary_points is None:
-            hi[:, 0] = 1.0
-        else:
-            xmin, xmax, ymin, ymax = self.boundary_points
-            kb = self.boundary_gain_factor * gamma / scale
-            half = r / 2.0
-            np.minimum(hi[:, 0], kb * (xmax - half - x[0]) ** 3, out=hi[:, 0])
-            np.maximum(lo[:, 0], -kb * (x[0] - xmin - half) ** 3, out=lo[:, 0])
-            np.minimum(hi[:, 1], kb * (ymax - half - x[1]) ** 3, out=hi[:, 1])
-            np.maximum(lo[:, 1], -kb * (x[1] - ymin - half) ** 3, out=lo[:, 1])
-        np.minimum(upper, _BOUND_CAP, out=upper)
-        upper -= _BACKOFF
-        lower += _BACKOFF
-        np.maximum(lower, -_BOUND_CAP, out=lower)
-
-        if not np.all(lower <= upper):
-            return self._fail(t0, n, "the QP is infeasible (conflicting bounds)")
-
+            d2s = d2[sel]
+            dn = np.sqrt(np.maximum(d2s, 1e-24))
+            h = d2s - self.safety_radius**2
+            up = upper[:npair]
+            np.divide(h * h * h * self._pair_gain, dn, out=up)
+            np.minimum(up, _BOUND_CAP, out=up)
+            up -= _BACKOFF
+            c = e[:, sel] * (_INV_SQRT2 / dn)
+            vals[: 2 * npair] = -c.ravel()
+            vals[2 * npair : 4 * npair] = c.ravel()
+        if self.boundary_points is not None:
+            # Walls, already scaled and backed off: rows x then y of the per-agent block.
+            t = x[_WALL_AXES] * _WALL_SIGNS + self._wall_offsets
+            tb = t * t * t * self._wall_gain - _BACKOFF
+            hi = np.minimum(tb[0::2], _COS_PI_8 - _BACKOFF)
+            lo = np.maximum(-tb[1::2], _BACKOFF - _COS_PI_8)
+            if np.any(lo > hi):
+                return self._fail(t0, n, "the QP is infeasible (conflicting bounds)")
+            block_u = upper[npair:].reshape(n, 4)
+            block_l = lower[npair:].reshape(n, 4)
+            block_u[:, :2] = hi.T
+            block_l[:, :2] = lo.T
         np.take(vals, prob.perm, out=prob.Ax)
         if prob.solver is not None and prob.ext is not None:
             # The compiled solver directly: the Python wrapper's update() copies and caches.
@@ -562,6 +578,7 @@ class UnicycleBarrierCertificate:
         self.si = si_certificate
         self.projection_distance = _positive("projection_distance", projection_distance)
         self.accepts_obstacles = accepts_obstacles
+        self._buffers: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
 
     @property
     def stats(self) -> BarrierStats:
@@ -573,25 +590,54 @@ class UnicycleBarrierCertificate:
                 "obstacles are accepted only by create_uni_barrier_certificate_with_boundary, "
                 f"got obstacles={obstacles!r}"
             )
-        x = as_matrix("x", x, 3)
-        n = x.shape[1]
         dxu_in = dxu
-        dxu = as_matrix("dxu", dxu, 2, n)
+        x, dxu = _checked_pair(x, dxu)
+        n = x.shape[1]
         if n < 2:
             if obstacles is not None:
                 as_matrix("obstacles", obstacles, 2)
             return dxu_in if isinstance(dxu_in, np.ndarray) else dxu
+        obs = None if obstacles is None else as_matrix("obstacles", obstacles, 2)
+        m = 0 if obs is None else obs.shape[1]
+        buf = self._buffers.get((n, m))
+        if buf is None:
+            buf = (np.zeros((2, n + m)), np.zeros((2, n + m)), np.empty((2, n)), np.empty((2, n)))
+            self._buffers[(n, m)] = buf
+        points, dxi, cs, out = buf
         ell = self.projection_distance
-        c, s = np.cos(x[2]), np.sin(x[2])
-        points = x[:2] + ell * np.vstack([c, s])
-        dxi = np.vstack([c * dxu[0] - ell * s * dxu[1], s * dxu[0] + ell * c * dxu[1]])
-        if obstacles is not None:
-            obs = as_matrix("obstacles", obstacles, 2)
-            if obs.shape[1]:
-                points = np.hstack([points, obs])
-                dxi = np.hstack([dxi, np.zeros_like(obs)])
-        safe = self.si._solve(points, dxi)[:, :n]
-        return np.vstack([c * safe[0] + s * safe[1], (-s * safe[0] + c * safe[1]) / ell])
+        np.cos(x[2], out=cs[0])
+        np.sin(x[2], out=cs[1])
+        c, s = cs
+        # Point ell ahead and its velocity (agents n.. are obstacle points, nominal 0).
+        np.multiply(cs, ell, out=points[:, :n])
+        points[:, :n] += x[:2]
+        v, w = dxu[0], dxu[1] * ell
+        dxi[0, :n] = c * v - s * w
+        dxi[1, :n] = s * v + c * w
+        if m:
+            points[:, n:] = obs
+        safe = self.si._solve(points, dxi)
+        sx, sy = safe[0, :n], safe[1, :n]
+        out[0] = c * sx + s * sy
+        out[1] = (c * sy - s * sx) / ell
+        return out.copy()
+
+
+def _checked_pair(x: Any, dxu: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``x`` (3 x N) and ``dxu`` (2 x N) as finite float arrays, or ValueError naming them."""
+    if (
+        type(x) is np.ndarray
+        and type(dxu) is np.ndarray
+        and x.dtype == np.float64
+        and dxu.dtype == np.float64
+        and x.ndim == 2
+        and x.shape[0] == 3
+        and dxu.shape == (2, x.shape[1])
+        and np.isfinite(x.sum() + dxu.sum())
+    ):
+        return x, dxu
+    x = as_matrix("x", x, 3)
+    return x, as_matrix("dxu", dxu, 2, x.shape[1])
 
 
 def _boundary(points: Any) -> np.ndarray:
