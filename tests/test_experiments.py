@@ -29,7 +29,7 @@ def test_sc1_shapes_script(tmp_path: Path):
         "--max-iterations", "120", "--snapshot-every", "40", "--out", str(out),
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    assert "##### DEBUG OUTPUT #####" in proc.stdout
+    assert "Your simulation took approximately" in proc.stdout  # the v2 debug() verdict
     names = sorted(p.name for p in out.iterdir())
     assert names == ["area.png", "series.npz", "snapshots.png", "summary.json", "trajectories.png"]
     doc = json.loads((out / "summary.json").read_text())
@@ -66,7 +66,8 @@ def test_sc345_script_runs_the_fault_scenario_with_its_reference(tmp_path: Path)
         "--max-iterations", "600", "--out", str(out),
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.count("##### DEBUG OUTPUT #####") == 2  # faulty run and reference
+    # faulty run and reference: two v2 debug() verdicts
+    assert proc.stdout.count("Your simulation took approximately") == 2
     assert (out / "fig9de.png").stat().st_size > 10_000
     faulty = json.loads((out / "summary.json").read_text())["config"]["faults"]
     nominal = json.loads((out / "without-failure" / "summary.json").read_text())["config"]
