@@ -358,6 +358,7 @@ class BarrierCertificate:
             self.safety_radius, self.barrier_gain, self.magnitude_limit, reach
         )
         self._d_need2 = self._d_need * self._d_need
+        self._r2 = self.safety_radius * self.safety_radius
         # Scaled gains of the OSQP rows (pair rows divided by 2 sqrt(2) ||e|| and the limit).
         self._pair_gain = self.barrier_gain / (2.0 * np.sqrt(2.0) * self.magnitude_limit)
         self._wall_gain = self.boundary_gain_factor * self.barrier_gain / self.magnitude_limit
@@ -404,7 +405,9 @@ class BarrierCertificate:
         ``d2`` are the squared distances of all pairs (``np.triu_indices(n, 1)`` order).
         """
         prob = self._problems.get(n)
-        if prob is not None and not np.any(d2[prob.out_set] < self._d_need2):
+        if prob is not None and (
+            not prob.out_set.size or not (d2[prob.out_set] < self._d_need2).any()
+        ):
             return prob
         reach = self._d_need + _PAIR_MARGIN
         wanted = d2 < reach * reach
@@ -448,10 +451,10 @@ class BarrierCertificate:
             # -2e.(v_i - v_j) <= gamma h^3, divided by its norm 2 sqrt(2) ||e|| and by scale.
             sel = prob.sel
             d2s = d2[sel]
-            dn = np.sqrt(np.maximum(d2s, 1e-24))
-            h = d2s - self.safety_radius**2
+            dn = np.sqrt(d2s) + 1e-12
+            h = d2s - self._r2
             up = upper[:npair]
-            np.divide(h * h * h * self._pair_gain, dn, out=up)
+            np.divide(h * h * (h * self._pair_gain), dn, out=up)
             np.minimum(up, _BOUND_CAP, out=up)
             up -= _BACKOFF
             c = e[:, sel] * (_INV_SQRT2 / dn)
