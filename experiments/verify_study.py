@@ -6,9 +6,10 @@
 For every scenario of :data:`rps_pivot.testbed.BUNDLE_SCENARIOS` it writes the bundle
 (``FOLDER/<label>.py``, as ``rps-pivot bundle`` does), runs :func:`rps_pivot.verify.verify_script`
 on it over ``--starts`` draws, saves the report (``FOLDER/<label>.verify.txt``) and prints one
-Markdown row: start-up iterations (max; "never" when a draw never reaches its initial
-conditions), too-close pair-counts, out-of-bounds and actuator steps (worst start), failed QPs
-of the mission's certificate, the minimum coverage and the worst verdict. The table is also
+Markdown row: start-up iterations (max over the draws that reach their initial conditions,
+and on how many draws the drive never does), too-close pair-counts, out-of-bounds and actuator
+steps (worst start), failed QPs of the mission's certificate, the minimum coverage and the
+worst verdict. The table is also
 written to ``FOLDER/verify_table.md``. CPU heavy: one full run per start and scenario.
 """
 
@@ -38,8 +39,10 @@ def _worst(values) -> str:
 def table_row(label: str, result) -> str:
     """The study's Markdown row for one :class:`~rps_pivot.verify.Verification`."""
     starts = result.starts
-    never = any(NEVER_REACHES in r for s in starts for r in s.reasons)
-    startup = "never" if never else _worst(s.count("startup_iterations") for s in starts)
+    never = sum(any(NEVER_REACHES in r for r in s.reasons) for s in starts)
+    startup = _worst(s.count("startup_iterations") for s in starts)
+    if never:
+        startup += f"; never on {never}"
     covs = [s.coverage for s in starts if s.coverage is not None]
     cov = f"{100 * min(covs):.2f}%" if covs else "-"
     return (
