@@ -731,7 +731,10 @@ METRICS_FILE = {metrics_file!r}
 def testbed_metrics(result, a0: float) -> dict:
     """Summary and key time series of the run, as saved to METRICS_FILE."""
     summary = dict(result.summary)
-    summary["coverage"] = 1.0 - float(summary["final_area"]) / a0 if a0 > 0 else None
+    if summary.get("scenario") == "sequential":  # the whole spill, over every packing
+        summary["coverage"] = float(summary["covered_fraction"])
+    else:  # the packing's spill (its reachable part when an obstacle appears)
+        summary["coverage"] = 1.0 - float(summary["final_area"]) / a0 if a0 > 0 else None
     keep = ("area", "total_area", "min_distance", "too_close", "out_of_bounds", "poses", "modes")
     series = {{k: np.asarray(v) for k, v in result.series.items() if k in keep}}
     events = list(result.events)
