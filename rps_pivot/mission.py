@@ -26,6 +26,7 @@ from .config import ScenarioConfig, to_mapping
 from .control import CLEANING_MODES, Mode, PivotController, PlanetController, step_team
 from .local_safety import LocalCertifier, arena_walls, certify_team
 from .metrics import STOP_FRACTION, Recorder, RunResult
+from .safety import StaticPointCertificate
 from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBuilder
 from .world import SpillWorld
 
@@ -46,12 +47,17 @@ class RpsApi:
     create_uni_barrier_certificate_with_boundary: Callable[..., Callable]
     create_si_to_uni_mapping: Callable[..., tuple[Callable, Callable]]
     create_si_to_uni_dynamics: Callable[..., Callable]
+    #: ``barrier_certificates._solve_qp(N, vhat, A, b)``, the solver of the mission's certificate
+    solve_qp: Callable[..., Any] | None = None
 
 
 def load_rps() -> RpsApi:
     """Import the ``rps`` package (the testbed's, or the shim once its alias is installed)."""
     import rps.robotarium as robotarium
-    from rps.utilities.barrier_certificates import create_uni_barrier_certificate_with_boundary
+    from rps.utilities.barrier_certificates import (
+        _solve_qp,
+        create_uni_barrier_certificate_with_boundary,
+    )
     from rps.utilities.transformations import create_si_to_uni_dynamics, create_si_to_uni_mapping
 
     return RpsApi(
@@ -59,6 +65,7 @@ def load_rps() -> RpsApi:
         create_uni_barrier_certificate_with_boundary,
         create_si_to_uni_mapping,
         create_si_to_uni_dynamics,
+        _solve_qp,
     )
 
 
@@ -112,6 +119,71 @@ def random_start_poses(
         poses[:2, i] = xy
         poses[2, i] = rng.uniform(-math.pi, math.pi)
     return poses
+
+
+#: lattices of testbed start layouts, widest first: (x spacing, row spacing in m, whether
+#: every other row is shifted by half the x spacing)
+START_LATTICES = (
+    (0.9, 0.7, False),
+    (0.6, 0.5, False),
+    (0.5, 0.5, False),
+    (0.45, 0.38, True),
+    (0.42, 0.42, False),
+)
+#: start layouts keep planets within this share of r_comm of the pivot, this far from the walls
+START_COMM_SHARE = 0.97
+START_WALL_MARGIN = 0.2
+
+
+def lattice_start_poses(
+    n_planets: int,
+    bounds: tuple[float, float, float, float],
+    pivot_xy: tuple[float, float],
+    r_comm: float,
+    within: geometry.Packing | None = None,
+) -> np.ndarray:
+    """Planet poses (3, n) on a wide lattice through the pivot, all facing +x.
+
+    The planets take lattice points (the pivot itself on one) within ``START_COMM_SHARE *
+    r_comm`` of the pivot and ``START_WALL_MARGIN`` inside the walls (and inside ``within`` if
+    given; without it if nothing fits), on the widest of :data:`START_LATTICES` that fits them:
+    first the pivot's own row (robots reach it from either charger row without passing another
+    pose), then the nearest rows. Same headings keep the points 5 cm ahead as far
+    apart as the robots (>= 0.42 m, well over the 0.25 m the testbed's start-up drive keeps
+    them), and the lanes between rows and columns let robots pass to inner poses.
+    """
+    x_min, x_max, y_min, y_max = bounds
+    px, py = (float(v) for v in pivot_xy)
+    options = [(lattice, within) for lattice in START_LATTICES]
+    if within is not None:
+        options += [(lattice, None) for lattice in START_LATTICES]
+    k = np.arange(-8, 9)
+    for (sx, sy, stagger), inside in options:
+        ki, kj = np.meshgrid(k, k)
+        shift = 0.5 * (kj % 2) if stagger else 0.0
+        cand = np.stack([(px + sx * (ki + shift)).ravel(), (py + sy * kj).ravel()])
+        d = np.hypot(cand[0] - px, cand[1] - py)
+        ok = (
+            (d > 1e-9)
+            & (d <= START_COMM_SHARE * r_comm)
+            & (cand[0] >= x_min + START_WALL_MARGIN)
+            & (cand[0] <= x_max - START_WALL_MARGIN)
+            & (cand[1] >= y_min + START_WALL_MARGIN)
+            & (cand[1] <= y_max - START_WALL_MARGIN)
+        )
+        if inside is not None:
+            ok &= np.asarray(inside.contains(cand[0], cand[1]), dtype=bool)
+        if np.count_nonzero(ok) < n_planets:
+            continue
+        angle = np.arctan2(cand[1] - py, cand[0] - px)
+        row = np.round(np.abs(cand[1] - py), 9)
+        order = np.lexsort((angle[ok], np.round(d[ok], 9), row[ok]))[:n_planets]
+        xy = cand[:, ok][:, order]
+        return np.vstack([xy, np.zeros(n_planets)])
+    raise ValueError(
+        f"cannot lay out {n_planets} planets on any of the lattices {START_LATTICES} "
+        f"within r_comm={r_comm:g} m of the pivot at {pivot_xy} in the arena {bounds}"
+    )
 
 
 class CoverageMission:
@@ -215,20 +287,35 @@ class CoverageMission:
         return self.spill.intersection(tile.polygon()).area > 0.01 * tile.area
 
     def _initial_conditions(self) -> np.ndarray:
+        """Start poses: pivot on the first packing's centre, planets around it.
+
+        In the testbed arena the planets take a wide lattice within r_comm of the pivot
+        (:func:`lattice_start_poses`), laid out for the testbed's start-up drive from the
+        chargers; elsewhere random well-spaced poses (:func:`random_start_poses`).
+        """
         cfg = self.config
         inside = cfg.start == "inside" or cfg.tiling != "single"
-        spacing = 0.3 if cfg.n_robots <= 20 else 0.22
-        if inside:  # a small packing holds its team only closer together (still > 0.135 m)
-            spacing = min(spacing, max(0.18, 0.6 * cfg.packing_radius))
-        planets = random_start_poses(
-            cfg.n_planets,
-            cfg.bounds,
-            self.packing.center,
-            self.rng,
-            spacing=spacing,
-            within=self.packing if inside else None,
-            max_range=self.r_comm - 0.05,
-        )
+        if cfg.arena == "testbed":
+            planets = lattice_start_poses(
+                cfg.n_planets,
+                cfg.bounds,
+                self.packing.center,
+                self.r_comm,
+                within=self.packing if inside else None,
+            )
+        else:
+            spacing = 0.3 if cfg.n_robots <= 20 else 0.22
+            if inside:  # a small packing holds its team only closer together (still > 0.135 m)
+                spacing = min(spacing, max(0.18, 0.6 * cfg.packing_radius))
+            planets = random_start_poses(
+                cfg.n_planets,
+                cfg.bounds,
+                self.packing.center,
+                self.rng,
+                spacing=spacing,
+                within=self.packing if inside else None,
+                max_range=self.r_comm - 0.05,
+            )
         pivot = np.array([[self.packing.center[0]], [self.packing.center[1]], [0.0]])
         return np.hstack([pivot, planets])
 
@@ -270,9 +357,10 @@ class CoverageMission:
         pivot_uni = self.api.create_si_to_uni_dynamics()
         certify = None
         if cfg.safety == "cbf":
-            certify = self.api.create_uni_barrier_certificate_with_boundary(
-                boundary_points=np.array(cfg.bounds)
-            )
+            if self.api.solve_qp is None:
+                raise ValueError("safety='cbf' needs the rps API's solve_qp (RpsApi.solve_qp)")
+            certify = StaticPointCertificate(self.api.solve_qp, cfg.bounds)
+        self.certificate = certify
         local = None
         if cfg.safety == "cbf-local":
             local = LocalCertifier.for_params(p, float(r.TIME_STEP))
@@ -514,11 +602,12 @@ class CoverageMission:
         return self._result(rec, r, k, k_stop, k_converge, wall, mode_time, extra, comm, clearance)
 
     def _certify(self, certify, dxu, x, still, herding, r, distances) -> np.ndarray:
-        """Barrier-certify the moving planets.
+        """Barrier-certify the moving robots (:class:`~rps_pivot.safety.StaticPointCertificate`).
 
         The pivot (holding its station, or led by its operator when herding) and stopped robots
-        are static obstacles for the certificate, so it never pushes them; so are the points
-        where the distance sensors see unknown obstacles.
+        are static points for the certificate, held still (the testbed's own certificate would
+        let them "move away"), so it never pushes them; so are the points where the distance
+        sensors see unknown obstacles. A failed QP stops the moving robots (counted).
         """
         moving = ~still
         moving[PIVOT] = herding  # a pivot on the move is certified with the planets
@@ -534,7 +623,7 @@ class CoverageMission:
             on_robot = ((gap**2).sum(axis=0) <= ROBOT_HIT_RADIUS**2).any(axis=1)
             static = np.hstack([static, pts[:, ~on_robot]])
         dxu = dxu.copy()
-        dxu[:, moving] = certify(dxu[:, moving], x[:, moving], obstacles=static)
+        dxu[:, moving] = certify(dxu[:, moving], x[:, moving], static)
         return dxu
 
     def _segments(self, on: np.ndarray) -> np.ndarray:
@@ -649,7 +738,7 @@ class CoverageMission:
             "too_close_steps": int(np.count_nonzero(series["too_close"])),
             "out_of_bounds_steps": int(np.count_nonzero(series["out_of_bounds"])),
             "actuator_steps": None if errors is None else int(errors.actuator),
-            "qp_failures": None if errors is None else int(errors.qp_failures),
+            "qp_failures": self.certificate.failures if self.certificate is not None else 0,
             "qp_seconds_per_step": float(np.mean(series["qp_seconds"])),
             "time_in_state": {m.name: int(mode_time[1:, m].sum()) for m in Mode},
             "wall_seconds": wall,
@@ -694,11 +783,26 @@ def _segment_clearance(
     return dist if per_point else float(dist.min())
 
 
+#: commands are scaled so that both wheels stay within this share of MAX_WHEEL_VELOCITY
+WHEEL_MARGIN = 0.99
+
+
+def wheel_speeds(dxu: np.ndarray, wheel_radius: float, base: float) -> np.ndarray:
+    """(left, right) wheel speeds (2, N) of commands (2, N), with the testbed's exact arithmetic."""
+    v, w = dxu[0], dxu[1]
+    left = (1 / (2 * wheel_radius)) * (2 * v - base * w)
+    right = (1 / (2 * wheel_radius)) * (2 * v + base * w)
+    return np.vstack([left, right])
+
+
 def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: float) -> np.ndarray:
-    """Scale each (v, omega) so that neither wheel exceeds ``max_wheel``; keeps the curvature."""
-    v, w = dxu
-    left = (v - 0.5 * base * w) / wheel_radius
-    right = (v + 0.5 * base * w) / wheel_radius
-    peak = np.maximum(np.abs(left), np.abs(right))
-    scale = np.where(peak > max_wheel, max_wheel / np.maximum(peak, 1e-12), 1.0)
+    """Scale each (v, omega) so that both wheels stay within ``WHEEL_MARGIN * max_wheel``.
+
+    Keeps the curvature. The 1% margin keeps the commanded wheel speeds strictly inside the
+    testbed's actuator limit whatever the rounding of its arithmetic (:func:`wheel_speeds`).
+    """
+    dxu = np.asarray(dxu, float)
+    peak = np.abs(wheel_speeds(dxu, wheel_radius, base)).max(axis=0)
+    cap = WHEEL_MARGIN * max_wheel
+    scale = np.where(peak > cap, cap / np.maximum(peak, 1e-300), 1.0)
     return dxu * scale[None, :]

@@ -60,7 +60,7 @@ for t in range(int(sys.argv[1])):
     r.set_velocities(np.arange(N), dxu)
     r.step()
 np.save("poses.npy", r.get_poses())
-print("FIG", r._fig is None, r.BOUNDARIES)
+print("FIG", r._fig is None, list(map(float, r.BOUNDARIES)))
 r.debug()
 """
 
@@ -68,7 +68,7 @@ r.debug()
 def test_v2_script_runs_unchanged(tmp_path):
     res = run_shim(tmp_path, V2_SCRIPT, "--fast", "--no-figure", "80")
     assert res.returncode == 0, res.stderr
-    assert "##### DEBUG OUTPUT #####" in res.stdout
+    assert "Your simulation took approximately" in res.stdout
     assert "FIG True [-1.6, 1.6, -1.0, 1.0]" in res.stdout
     poses = np.load(tmp_path / "poses.npy")
     assert poses.shape == (3, 5)
@@ -127,7 +127,7 @@ def test_v1_script_runs_unchanged(tmp_path):
     res = run_shim(tmp_path, V1_SCRIPT, "--fast", "--no-figure")
     assert res.returncode == 0, res.stderr
     assert "BOUNDS [-1.6, -1.0, 3.2, 2.0] None None" in res.stdout
-    assert "##### DEBUG OUTPUT #####" in res.stdout
+    assert "Your simulation took approximately" in res.stdout
     seconds = float(re.search(r"approximately ([0-9.]+) real seconds", res.stdout).group(1))
     # 30 loop steps of 0.033 s, plus the start-up drive's iterations when it runs.
     if HAVE_CONTROLLERS:

@@ -135,7 +135,7 @@ def test_every_preset_bundles_through_its_testbed_variant(tmp_path, capsys, name
         return  # running a bundle is test_bundle.py's; here the nested tables must survive it
     verdict = verify_script(script, timeout=120)
     assert verdict.accepted, verdict.reasons
-    assert verdict.summary["iterations"] == CAP
+    assert [s.summary["iterations"] for s in verdict.starts] == [CAP]
 
 
 # ---------------------------------------------------------------------------------------------
