@@ -108,22 +108,14 @@ def simulate_distance_sensors(
     Noise as the Robotarium's (sigma ``distance_sensor_error x distance``, dropouts, outliers),
     drawn from the live Robotarium's generator.
     """
-    p = as_matrix("poses", poses, 3)
-    d = true_distances(
-        p,
-        _segments(obstacles),
-        center_offset=float(robot_center_offset),
-        robot_diameter=float(robot_diameter),
-        sensor_range=float(distance_sensor_range),
-        mounts=_mounts(distance_sensors_orientation),
-    )
-    return apply_distance_noise(
-        d,
-        _noise_rng(),
-        sensor_range=float(distance_sensor_range),
-        noise_ratio=float(distance_sensor_error),
-        dropout=float(distance_sensor_dropout_prob),
-        outlier=float(distance_sensor_outlier_prob),
+    return _noisy_readings(
+        poses,
+        obstacles,
+        distance_sensors_orientation,
+        float(robot_center_offset),
+        float(robot_diameter),
+        (distance_sensor_range, distance_sensor_error),
+        (distance_sensor_dropout_prob, distance_sensor_outlier_prob),
     )
 
 
@@ -137,20 +129,42 @@ def simulate_distance_sensors_without_robots(
     distance_sensor_outlier_prob: float,
 ) -> np.ndarray:
     """:func:`simulate_distance_sensors` seeing the segments only (no robots, no centre offset)."""
-    p = as_matrix("poses", poses, 3)
+    return _noisy_readings(
+        poses,
+        obstacles,
+        distance_sensors_orientation,
+        0.0,
+        None,
+        (distance_sensor_range, distance_sensor_error),
+        (distance_sensor_dropout_prob, distance_sensor_outlier_prob),
+    )
+
+
+def _noisy_readings(
+    poses: np.ndarray,
+    obstacles: np.ndarray,
+    orientation: np.ndarray,
+    center_offset: float,
+    robot_diameter: float | None,
+    range_error: tuple[float, float],
+    dropout_outlier: tuple[float, float],
+) -> np.ndarray:
+    """True distances off the segments (and robot discs unless ``robot_diameter`` is None)."""
+    sensor_range, error = (float(v) for v in range_error)
+    dropout, outlier = (float(v) for v in dropout_outlier)
     d = true_distances(
-        p,
+        as_matrix("poses", poses, 3),
         _segments(obstacles),
-        center_offset=0.0,
-        robot_diameter=None,
-        sensor_range=float(distance_sensor_range),
-        mounts=_mounts(distance_sensors_orientation),
+        center_offset=center_offset,
+        robot_diameter=robot_diameter,
+        sensor_range=sensor_range,
+        mounts=_mounts(orientation),
     )
     return apply_distance_noise(
         d,
         _noise_rng(),
-        sensor_range=float(distance_sensor_range),
-        noise_ratio=float(distance_sensor_error),
-        dropout=float(distance_sensor_dropout_prob),
-        outlier=float(distance_sensor_outlier_prob),
+        sensor_range=sensor_range,
+        noise_ratio=error,
+        dropout=dropout,
+        outlier=outlier,
     )
