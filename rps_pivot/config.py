@@ -58,6 +58,7 @@ PAPER_READING: dict[str, Any] = {
     "capacity_speed": False,
     "spacing_gap": 0.0,
     "gather_slide": 0.0,
+    "obstacle_slide": False,
     "clean_while_deploying": False,
     "state_2_3_transitions": False,
 }
@@ -120,6 +121,9 @@ class ControllerParams:
     repel_equal_priority : robots in States 1/2 are also repelled by each other (eq. 7 text).
     gather_slide : counter-clockwise slide, relative to the approach speed, of a robot nearing
         the gathering ring.
+    obstacle_slide : a robot in State 2 whose distance sensors see an unknown obstacle on its
+        way to the pivot moves counter-clockwise about the pivot, round the obstacle, instead
+        of straight at the pivot (eq. 12 stalls behind a wall). (Extension of ``improved``.)
     capacity_speed : bound the cleaning speed by the processing capacity V over the width of
         spill under the strip (V/d on a full strip, up to v_travel on clean ground); ``False``
         applies V/d throughout States 3 and 4. (Extension of ``improved``.)
@@ -169,6 +173,7 @@ class ControllerParams:
     min_spill_area: float | None = None
     capacity_speed: bool = True
     gather_slide: float = 0.5
+    obstacle_slide: bool = True
     capacity_target: float = 1.0
     repel_equal_priority: bool = True
     clean_while_deploying: bool = True

@@ -47,6 +47,8 @@ class Mode(IntEnum):
 
 
 CLEANING_MODES = (Mode.TRACK_PACKING, Mode.TRACK_SPILL)
+#: a distance-sensor hit this close to a robot in sight is that robot (its disc has radius 0.055)
+ROBOT_HIT_RADIUS = 0.09
 # plain ints for comparisons with signal arrays (an IntEnum operand makes numpy slow)
 _S3, _S4 = int(Mode.TRACK_PACKING), int(Mode.TRACK_SPILL)
 
@@ -176,6 +178,7 @@ class Percepts:
     spacing_speed: np.ndarray  # eq. 17 speed from the leader in sight
     repulsion_travel: np.ndarray  # (n, 2) eq. 9 repulsion for States 1/2
     repulsion_clean: np.ndarray  # (n, 2) repulsion for States 3/4 (obstacles only)
+    blocked: np.ndarray  # an unknown obstacle seen on the way to the pivot
 
 
 def perceive(
@@ -269,7 +272,18 @@ def perceive(
         speed_bound = np.where(m > 0, bound, p.v_clean)
 
     spacing = _spacing_speeds(batch, pivot, rho, p)
-    rep_travel, rep_clean = _repulsions(batch, pivot, p)
+    hits, hit_owner = _obstacle_hits(batch)
+    rep_travel, rep_clean = _repulsions(batch, pivot, p, hits, hit_owner)
+    # The way to the pivot is blocked: a hit within 45 degrees of the pivot's bearing, nearer
+    # than the pivot and than r_vision - 0.09 (a robot with a point that near is in sight, so
+    # its hits were dropped: the hit is an unknown obstacle, not a robot out of sight).
+    hit_range = np.hypot(hits[:, 0], hits[:, 1])
+    cos_off = np.einsum("ij,ij->i", hits, pivot[hit_owner]) / np.maximum(
+        hit_range * rho[hit_owner], 1e-12
+    )
+    near = hit_range < np.minimum(rho[hit_owner], p.r_vision - ROBOT_HIT_RADIUS)
+    on_way = (cos_off >= math.cos(math.pi / 4)) & near
+    blocked = np.bincount(hit_owner[on_way], minlength=n) > 0
     return Percepts(
         rho=rho,
         e_r=e_r,
@@ -285,6 +299,7 @@ def perceive(
         spacing_speed=spacing,
         repulsion_travel=rep_travel,
         repulsion_clean=rep_clean,
+        blocked=blocked,
     )
 
 
@@ -323,24 +338,28 @@ def _obstacle_hits(batch: ObservationBatch) -> tuple[np.ndarray, np.ndarray]:
         mine = batch.neighbours[batch.neighbour_owner == r]
         if hits.size and mine.size:
             gap = hits[:, None, :] - mine[None, :, :]
-            hits = hits[~(np.einsum("ijk,ijk->ij", gap, gap) <= 0.09**2).any(axis=1)]
+            hits = hits[~(np.einsum("ijk,ijk->ij", gap, gap) <= ROBOT_HIT_RADIUS**2).any(axis=1)]
         pts.append(hits)
         owner.append(np.full(hits.shape[0], r))
     return np.concatenate(pts), np.concatenate(owner)
 
 
 def _repulsions(
-    batch: ObservationBatch, pivot: np.ndarray, p: ControllerParams
+    batch: ObservationBatch,
+    pivot: np.ndarray,
+    p: ControllerParams,
+    hits: np.ndarray,
+    hit_owner: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 9's repulsive sums (eq. 7 terms within d0) for both priority classes.
 
     Robots in States 1/2 yield to the pivot and to robots in States 3/4 and, with
     ``repel_equal_priority``, also to each other (eq. 7: "higher or equal priority"). Cleaning
-    robots (States 3/4, top priority) yield only to obstacles and stopped robots.
+    robots (States 3/4, top priority) yield only to obstacles and stopped robots. ``hits``
+    and ``hit_owner`` are :func:`_obstacle_hits`.
     """
     n = pivot.shape[0]
     sig = batch.neighbour_signals
-    hits, hit_owner = _obstacle_hits(batch)
     if p.repel_equal_priority:
         travel_mask = sig != PIVOT_SIGNAL
     else:
@@ -553,7 +572,12 @@ class PlanetController:
     ) -> np.ndarray:
         """State 2, eq. 12. Near the gathering ring a counter-clockwise slide is added so that
         a robot arriving behind gathered ones moves round them into a free gap instead of
-        stalling head-on."""
+        stalling head-on. Farther out, a robot whose distance sensors see an unknown obstacle
+        on its way to the pivot (a hit within 45 degrees of the pivot's bearing, nearer than
+        the pivot and within sight) moves counter-clockwise about the pivot instead, at the
+        same speed (``obstacle_slide``): behind a wall, eq. 12's pull, the wall's repulsion
+        (eq. 7) and the certificate cancel; moving round the pivot takes it along the wall and
+        past its end, after which eq. 12 applies again."""
         p = self.params
         u = attractive_velocity(rho * e_r, np.zeros(2), p.xi3)
         if self.memory.gathered:
@@ -561,6 +585,8 @@ class PlanetController:
             u = u * (p.v_clean / max(math.hypot(u[0], u[1]), 1e-9))
         elif rho <= self.epsilon + p.d0:
             u = u + p.gather_slide * math.hypot(u[0], u[1]) * e_t
+        elif p.obstacle_slide and k.blocked[r]:
+            u = math.hypot(u[0], u[1]) * e_t
         return saturate(u + k.repulsion_travel[r], p.v_travel)
 
 

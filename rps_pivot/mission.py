@@ -23,7 +23,14 @@ from shapely import affinity
 
 from . import geometry
 from .config import ScenarioConfig, to_mapping
-from .control import CLEANING_MODES, Mode, PivotController, PlanetController, step_team
+from .control import (
+    CLEANING_MODES,
+    ROBOT_HIT_RADIUS,
+    Mode,
+    PivotController,
+    PlanetController,
+    step_team,
+)
 from .local_safety import LocalCertifier, arena_walls, certify_team
 from .metrics import STOP_FRACTION, Recorder, RunResult
 from .safety import StaticPointCertificate
@@ -607,7 +614,8 @@ class CoverageMission:
         The pivot (holding its station, or led by its operator when herding) and stopped robots
         are static points for the certificate, held still (the testbed's own certificate would
         let them "move away"), so it never pushes them; so are the points where the distance
-        sensors see unknown obstacles. A failed QP stops the moving robots (counted).
+        sensors see unknown obstacles, as wall points (a wall is not a robot: the certificate's
+        smaller wall radius). A failed QP stops the moving robots (counted).
         """
         moving = ~still
         moving[PIVOT] = herding  # a pivot on the move is certified with the planets
@@ -615,15 +623,16 @@ class CoverageMission:
             return dxu
         heading = np.vstack([np.cos(x[2]), np.sin(x[2])])
         static = x[:2, ~moving] + PIVOT_PROJECTION * heading[:, ~moving]
+        walls = None
         if distances is not None:
             ends = np.asarray(r.get_distance_endpoints(), float)  # (2, 7, N)
             pts = ends[:, np.isfinite(ends).all(axis=0) & (distances >= 0)]
             # hits on robots are the robots themselves, already in the certificate
             gap = pts[:, :, None] - x[:2, None, :]
             on_robot = ((gap**2).sum(axis=0) <= ROBOT_HIT_RADIUS**2).any(axis=1)
-            static = np.hstack([static, pts[:, ~on_robot]])
+            walls = pts[:, ~on_robot]
         dxu = dxu.copy()
-        dxu[:, moving] = certify(dxu[:, moving], x[:, moving], static)
+        dxu[:, moving] = certify(dxu[:, moving], x[:, moving], static, walls)
         return dxu
 
     def _segments(self, on: np.ndarray) -> np.ndarray:
@@ -757,8 +766,6 @@ REVISIT_FRACTION = 0.002
 #: gathered), a single packing gets a new round
 STALL_ITERATIONS = 600
 STALL_PROGRESS = 0.001
-#: a distance-sensor hit this close to a robot centre is that robot (its disc has radius 0.055)
-ROBOT_HIT_RADIUS = 0.09
 #: cells nearer than this to an obstacle segment count as unreachable (robot radius + margin)
 OBSTACLE_CLEARANCE = 0.12
 

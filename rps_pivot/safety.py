@@ -12,16 +12,24 @@ the same QP for the moving robots and holds every static point still:
 - robot pairs i < j (i outer), e = p_i - p_j, h = ||e||^2 - r^2:
   ``-2 e . (v_i - v_j) <= gamma h^3``;
 - robot i and static point o_k, e = p_i - o_k: ``-2 e . v_i <= gamma h^3`` (the point's velocity
-  is zero, so the robot takes the whole budget);
+  is zero, so the robot takes the whole budget); a static robot (the pivot, a stopped planet)
+  keeps the robot-pair radius r, a wall point (a distance-sensor hit on an obstacle) the wall
+  radius ``r_w = wall_clearance + projection_distance``: a wall is not a robot, so only the moving
+  robot's disc and the shift of its own projected point count, not a second disc and a second
+  shift. ``wall_clearance`` (0.10 m: robot radius 0.055 + a 0.045 margin for the wall between
+  the rays of the sensors and for the step) is the nearest a robot centre comes to a wall point.
+  With the robot-pair radius r = 0.18 a robot centre kept 0.15 m from a wall: a planet riding
+  its lane past the end of a wall 0.18 m away stalled against it;
 - 4 boundary rows per robot (+y, -y, +x, -x walls, margin r/2):
   ``v_y <= 0.4 gamma (y_max - r/2 - y)^3``, ``-v_y <= 0.4 gamma (y - y_min - r/2)^3``, same in x;
 - 8 octagon rows per robot, normals at k pi/4 (k = 0..7), bound ``magnitude_limit cos(pi/8)``.
 
-Rows come in that order (pairs, static points, boundary, octagon); robot-pair, boundary and
-octagon rows are the testbed's. A static-point row is left out when it cannot bind: the octagon
-keeps every speed <= ``magnitude_limit``, so ``-2 e . v_i <= 2 ||e|| magnitude_limit``, and a row
-whose bound ``gamma h^3`` is at least that changes nothing. The QP ``min ||v - v_hat||^2, A v <= b``
-(v stacked robot by robot: x_0, y_0, x_1, ...) is solved by the rps API's
+Rows come in that order (pairs, static robots then wall points, boundary, octagon); robot-pair,
+boundary and octagon rows are the testbed's. A static-point row is left out when it cannot bind:
+the octagon keeps every speed <= ``magnitude_limit``, so ``-2 e . v_i <= 2 ||e|| magnitude_limit``,
+and a row whose bound ``gamma h^3`` is at least that changes nothing. The QP
+``min ||v - v_hat||^2, A v <= b`` (v stacked robot by robot: x_0, y_0, x_1, ...) is solved by
+the rps API's
 ``barrier_certificates._solve_qp(N, vhat, A, b)`` (cvxopt on the testbed, the shim's solver
 locally), so no solver is imported here. A failed QP (``None``) stops the moving robots (zero
 commands) and is counted in :attr:`StaticPointCertificate.failures`.
@@ -49,6 +57,8 @@ class CertificateParams:
     Attributes
     ----------
     safety_radius : robot radius term, m (the SI radius adds ``2 projection_distance``).
+    wall_clearance : nearest distance of a robot centre to a wall point, m (the wall radius
+        adds ``projection_distance``).
     barrier_gain : gamma.
     projection_distance : distance of the certified point ahead of each robot, m.
     magnitude_limit : speed limit of the certified point, m/s.
@@ -56,6 +66,7 @@ class CertificateParams:
     """
 
     safety_radius: float = 0.12
+    wall_clearance: float = 0.10
     barrier_gain: float = 150.0
     projection_distance: float = 0.03
     magnitude_limit: float = 0.2
@@ -64,6 +75,7 @@ class CertificateParams:
     def __post_init__(self) -> None:
         for name in (
             "safety_radius",
+            "wall_clearance",
             "barrier_gain",
             "projection_distance",
             "magnitude_limit",
@@ -77,6 +89,11 @@ class CertificateParams:
     def radius(self) -> float:
         """Single-integrator safety radius between projected points, m."""
         return self.safety_radius + 2.0 * self.projection_distance
+
+    @property
+    def wall_radius(self) -> float:
+        """Single-integrator safety radius between a projected point and a wall point, m."""
+        return self.wall_clearance + self.projection_distance
 
 
 def project(x: np.ndarray, dxu: np.ndarray, ell: float) -> tuple[np.ndarray, np.ndarray]:
@@ -98,10 +115,12 @@ def qp_rows(
     static: np.ndarray,
     bounds: tuple[float, float, float, float],
     params: CertificateParams,
+    walls: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``A`` (rows, 2N) and ``b`` of the certificate for projected points (2, N), static (2, M).
+    """``A`` (rows, 2N) and ``b`` of the certificate for projected points (2, N).
 
-    See the module docstring for the rows and their order.
+    ``static`` (2, M) are static robots (robot-pair radius), ``walls`` (2, W) wall points (wall
+    radius). See the module docstring for the rows and their order.
     """
     n = points.shape[1]
     r, gamma = params.radius, params.barrier_gain
@@ -119,10 +138,12 @@ def qp_rows(
     blocks_a.append(a)
     blocks_b.append(gamma * ((e**2).sum(axis=0) - r * r) ** 3)
 
-    if static.shape[1]:
-        e = points[:, :, None] - static[:, None, :]  # (2, N, M)
+    walls = np.zeros((2, 0)) if walls is None else walls
+    if static.shape[1] or walls.shape[1]:
+        radii = np.r_[np.full(static.shape[1], r), np.full(walls.shape[1], params.wall_radius)]
+        e = points[:, :, None] - np.hstack([static, walls])[:, None, :]  # (2, N, M + W)
         d2 = (e**2).sum(axis=0)
-        bound = gamma * (d2 - r * r) ** 3
+        bound = gamma * (d2 - radii * radii) ** 3
         binding = bound < 2.0 * np.sqrt(d2) * params.magnitude_limit
         ri, _ = np.nonzero(binding)
         es = e[:, binding]  # (2, S), robot-major order
@@ -162,8 +183,9 @@ def qp_rows(
 class StaticPointCertificate:
     """Certify moving robots against each other, the arena walls and static points.
 
-    Call as ``f(dxu, x, static)``: commands (2, N) and poses (3, N) of the moving robots, static
-    points (2, M) (pass ``np.zeros((2, 0))`` for none). Returns certified commands (2, N); zeros
+    Call as ``f(dxu, x, static, walls=None)``: commands (2, N) and poses (3, N) of the moving
+    robots, static robots (2, M) (pass ``np.zeros((2, 0))`` for none) and wall points (2, W).
+    Returns certified commands (2, N); zeros
     when the QP fails (counted in :attr:`failures`; :attr:`calls` counts solved QPs).
 
     Parameters
@@ -190,10 +212,13 @@ class StaticPointCertificate:
         self.calls = 0
         self.failures = 0
 
-    def __call__(self, dxu: np.ndarray, x: np.ndarray, static: np.ndarray) -> np.ndarray:
+    def __call__(
+        self, dxu: np.ndarray, x: np.ndarray, static: np.ndarray, walls: np.ndarray | None = None
+    ) -> np.ndarray:
         dxu = np.asarray(dxu, float)
         x = np.asarray(x, float)
         static = np.asarray(static, float).reshape(2, -1)
+        walls = np.zeros((2, 0)) if walls is None else np.asarray(walls, float).reshape(2, -1)
         n = x.shape[1]
         if dxu.shape != (2, n) or x.shape[0] != 3:
             raise ValueError(f"expected dxu (2, N) and x (3, N), got {dxu.shape} and {x.shape}")
@@ -201,7 +226,7 @@ class StaticPointCertificate:
             return dxu.copy()
         ell = self.params.projection_distance
         points, vhat = project(x, dxu, ell)
-        a, b = qp_rows(points, static, self.bounds, self.params)
+        a, b = qp_rows(points, static, self.bounds, self.params, walls)
         self.calls += 1
         try:
             v = self.solve_qp(n, vhat, a, b)

@@ -160,6 +160,36 @@ def test_to_pivot_until_spill_boundary_seen_then_state_4():
     assert ctrl.mode == Mode.TRACK_SPILL
 
 
+def test_to_pivot_blocked_by_an_unknown_obstacle_moves_round_the_pivot():
+    # robot 0.6 m below the pivot facing it (body +x at the pivot), no spill in sight
+    world = disc_world(spill=box(-1.0, 0.6, -0.9, 0.7))
+    plain = observe(world, poses_of([0.0, -0.6, math.pi / 2]))[1]
+    ahead = np.full(7, -1.0)
+    ahead[3] = 0.1  # the front sensor sees a wall 0.16 m ahead, between the robot and the pivot
+    behind = np.full(7, -1.0)
+    behind[0] = 0.1  # the rear sensor sees one behind: not on the way
+
+    def step(obs, params=PARAMS):
+        ctrl = PlanetController(params, "circle", 1.0, 3)
+        ctrl.memory.mode = Mode.TO_PIVOT
+        u = ctrl.step(obs)
+        assert ctrl.mode == Mode.TO_PIVOT
+        return u
+
+    u = step(plain)
+    assert u[0] > 0.99 * float(np.hypot(*u))  # eq. 12: straight at the pivot
+    # blocked: counter-clockwise about the pivot (world +x = body -y), at about the same
+    # speed, no longer toward the pivot (eq. 7 pushes it back from the wall)
+    blocked = step(dataclasses.replace(plain, distances=ahead))
+    assert blocked[1] < -0.95 * float(np.hypot(*u)) and blocked[0] < 0
+    # an obstacle behind, or the paper profile: straight at the pivot (plus eq. 7 repulsion)
+    back = step(dataclasses.replace(plain, distances=behind))
+    assert back[0] > 0.99 * float(np.hypot(*back))
+    paper = ControllerParams.profile("paper")
+    strict = step(dataclasses.replace(plain, distances=ahead), paper)
+    assert abs(strict[1]) < 1e-9
+
+
 def test_state_3_to_state_4_when_edge_ahead_is_inside_the_packing():
     # The outer ring [0.67, 1] is clean: the spill edge ahead is at 0.67 < r_P.
     world = disc_world(spill=Point(0, 0).buffer(0.67, 256))

@@ -90,6 +90,29 @@ def test_static_point_stops_a_robot_before_the_radius_unlike_the_testbed_semanti
     assert t_speeds[np.argmax(t_gaps < 0.2)] > 0.08
 
 
+def test_wall_points_take_the_smaller_wall_radius_after_the_static_robots(solve_qp):
+    # robot at the origin facing +x: projected point (0.03, 0); a static robot and a wall point
+    # both 0.2 m from it; the wall radius is wall_clearance + l = 0.13 (robot pairs: 0.18)
+    params = CertificateParams()
+    assert params.wall_radius == pytest.approx(0.10 + 0.03)
+    x = np.array([[0.0], [0.0], [0.0]])
+    points, _ = project(x, np.zeros((2, 1)), 0.03)
+    robot, wall = np.array([[0.23], [0.0]]), np.array([[0.03], [0.2]])
+    a, b = qp_rows(points, robot, BOUNDS, params, wall)
+    g = params.barrier_gain
+    assert a.shape == (2 + 4 + 8, 2)
+    np.testing.assert_allclose(a[:2], [[0.4, 0.0], [0.0, 0.4]], atol=1e-12)
+    np.testing.assert_allclose(b[:2], g * (0.2**2 - np.array([0.18, 0.13]) ** 2) ** 3, rtol=1e-12)
+    # driven straight at a wall point, a robot stops outside the wall radius, nearer than it
+    # stops before a static robot at the same place
+    cert = StaticPointCertificate(solve_qp, BOUNDS)
+    point = np.array([[0.3], [0.0]])
+    wall_gaps, wall_speeds = _drive_at_point(lambda u, x: cert(u, x, np.zeros((2, 0)), point))
+    robot_gaps, _ = _drive_at_point(lambda u, x: cert(u, x, point))
+    assert params.wall_radius < wall_gaps.min() < robot_gaps.min() - 0.02
+    assert wall_speeds[-1] < 0.015 and cert.failures == 0
+
+
 def test_failed_qp_stops_the_robots_and_is_counted():
     calls = []
 
