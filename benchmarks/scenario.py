@@ -1,28 +1,47 @@
 """Scenario speed: steps per second of Sc. 2 at N = 16 (cbf, headless), and Table I wall time.
 
-Run ``python benchmarks/scenario.py [--steps K] [--seeds S] [--skip-table]``.
+Run ``python benchmarks/scenario.py [--steps K] [--seeds S] [--table] [--profile P]``.
 
 Printed against baselines measured in the same process:
 
-* the bare loop (Robotarium stepping with the unicycle barrier certificate, no coverage), which
-  bounds what the mission can reach on this machine;
+* the bare loop: Robotarium stepping with the unicycle barrier certificate and nothing else
+  (no coverage, sensing or controllers), *replaying the mission's own poses*: each step the
+  robots are put where the mission had them and driven with the mission's recorded motion, so
+  the certificate sees the same close pairs (active pair constraints) as in the mission, not a
+  spread-out ring. It bounds what the mission can reach on this machine, and the ratio to it
+  does not depend on how busy the machine is;
 * real time on the testbed (1 / TIME_STEP = 30.3 steps/s).
 
-Target: at least 500 steps/s for the mission at N = 16.
+Target: at least 1500 steps/s for the mission at N = 16 (absolute, so the load average is
+printed beside it). Both loops are timed ``--repeat`` times, interleaved; the best of each is
+used.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
 
 from rps_pivot.scenarios import TABLE_I, run_local, scenario_config
 
+TARGET = 1500.0
+DT = 0.033
 
-def bare_loop_steps_per_second(n: int, steps: int) -> float:
-    """Robotarium + barrier certificate alone, driving robots round a circle."""
+
+def replay_velocities(poses: np.ndarray) -> np.ndarray:
+    """Unicycle commands (K - 1, 2, N) that move ``poses`` (K, 3, N) from step to step."""
+    step = np.diff(poses.astype(float), axis=0)
+    th = poses[:-1, 2].astype(float)
+    v = (step[:, 0] * np.cos(th) + step[:, 1] * np.sin(th)) / DT
+    w = np.angle(np.exp(1j * step[:, 2])) / DT
+    return np.stack([v, w], axis=1)
+
+
+def bare_loop_steps_per_second(poses: np.ndarray) -> float:
+    """Steps/s of the Robotarium + barrier certificate alone, replaying ``poses`` (K, 3, N)."""
     from robotarium_shim import alias
     from robotarium_shim.settings import use_settings
 
@@ -30,28 +49,37 @@ def bare_loop_steps_per_second(n: int, steps: int) -> float:
     import rps.robotarium as robotarium
     from rps.utilities.barrier_certificates import create_uni_barrier_certificate_with_boundary
 
+    poses = np.asarray(poses, float)
+    n = poses.shape[2]
+    dxu_all = replay_velocities(poses)
     with use_settings(arena="paper", fast=True, show_figure=False):
-        angles = np.linspace(0, 2 * np.pi, n, endpoint=False)
-        ic = np.vstack([0.9 * np.cos(angles), 0.9 * np.sin(angles), angles + np.pi / 2])
         r = robotarium.Robotarium(
-            number_of_robots=n, initial_conditions=ic, skip_initialization=True
+            number_of_robots=n, initial_conditions=poses[0].copy(), skip_initialization=True
         )
         certify = create_uni_barrier_certificate_with_boundary()
         ids = np.arange(n)
         t0 = time.perf_counter()
-        for _ in range(steps):
+        for k in range(dxu_all.shape[0]):
+            r.poses[:] = poses[k]  # where the mission had them
             x = r.get_poses()
-            dxu = np.vstack([np.full(n, 0.075), np.full(n, 0.075 / 0.9)])
-            r.set_velocities(ids, certify(dxu, x))
+            r.set_velocities(ids, certify(dxu_all[k], x))
             r.step()
-        return steps / (time.perf_counter() - t0)
+        wall = time.perf_counter() - t0
+    return dxu_all.shape[0] / wall
 
 
-def mission_steps_per_second(n: int, steps: int, seed: int = 0) -> tuple[float, int]:
+def close_pairs(poses: np.ndarray, within: float = 0.25) -> float:
+    """Mean number of robot pairs closer than ``within`` per step of ``poses`` (K, 3, N)."""
+    xy = poses[:, :2, :]
+    gap = np.hypot(*(xy[:, :, :, None] - xy[:, :, None, :]).transpose(1, 0, 2, 3))
+    iu = np.triu_indices(poses.shape[2], 1)
+    return float((gap[:, iu[0], iu[1]] < within).sum(axis=1).mean())
+
+
+def mission_run(n: int, steps: int, seed: int = 0, profile: str = "improved"):
     """Sc. 2 mission loop (coverage, sensing, controllers, certificate, metrics)."""
-    config = scenario_config("sc2", n_robots=n, seed=seed, max_iterations=steps)
-    result = run_local(config)
-    return float(result.summary["steps_per_second"]), int(result.summary["iterations"])
+    config = scenario_config("sc2", n_robots=n, seed=seed, max_iterations=steps, profile=profile)
+    return run_local(config)
 
 
 def table_wall_time(seeds: int) -> tuple[float, dict[int, list[int | None]]]:
@@ -68,19 +96,38 @@ def table_wall_time(seeds: int) -> tuple[float, dict[int, list[int | None]]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=600, help="iterations timed (default 600)")
+    parser.add_argument("--n", type=int, default=16, help="robots (default 16)")
+    parser.add_argument("--profile", default="improved", help="controller profile (default)")
+    parser.add_argument("--repeat", type=int, default=3, help="interleaved repetitions")
     parser.add_argument("--seeds", type=int, default=5, help="seeds per Table I case")
-    parser.add_argument("--skip-table", action="store_true", help="only the N = 16 speed")
+    parser.add_argument("--table", action="store_true", help="also time Table I sequentially")
     args = parser.parse_args()
 
-    bare = bare_loop_steps_per_second(16, args.steps)
-    mission, iters = mission_steps_per_second(16, args.steps)
-    real_time = 1.0 / 0.033
-    print(f"bare Robotarium + certificate, N=16: {bare:8.1f} steps/s")
-    print(f"Sc. 2 mission, N=16, cbf, headless : {mission:8.1f} steps/s ({iters} iterations)")
-    print(f"  ratio to the bare loop           : {mission / bare:8.2f}")
-    print(f"  ratio to testbed real time       : {mission / real_time:8.1f}x")
-    print(f"  target 500 steps/s               : {'met' if mission >= 500 else 'NOT met'}")
-    if not args.skip_table:
+    print("load average before: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+    mission_run(args.n, 30, profile=args.profile)  # imports and caches warm
+    best_mission, best_bare, iters, pairs = 0.0, 0.0, 0, 0.0
+    for _ in range(args.repeat):
+        res = mission_run(args.n, args.steps, profile=args.profile)
+        best_mission = max(best_mission, float(res.summary["steps_per_second"]))
+        iters = int(res.summary["iterations"])
+        poses = res.series["poses"]
+        pairs = close_pairs(poses)
+        bare = bare_loop_steps_per_second(poses)
+        best_bare = max(best_bare, bare)
+    real_time = 1.0 / DT
+    n = args.n
+    print("load average after : {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+    print(
+        f"bare Robotarium + certificate, N={n} (mission's poses replayed): {best_bare:8.1f} steps/s"
+    )
+    print(f"  robot pairs closer than 0.25 m per step (mission and replay): {pairs:.2f}")
+    print(f"Sc. 2 mission, N={n}, cbf, headless, {args.profile}: {best_mission:8.1f} steps/s")
+    print(f"  ({iters} iterations timed)")
+    print(f"  ratio to the bare loop           : {best_mission / best_bare:8.2f}")
+    print(f"  ratio to testbed real time       : {best_mission / real_time:8.1f}x")
+    verdict = "met" if best_mission >= TARGET else "NOT met"
+    print(f"  target {TARGET:.0f} steps/s             : {verdict}")
+    if args.table:
         wall, k_stop = table_wall_time(args.seeds)
         print(f"Table I, 4 cases x {args.seeds} seeds, sequential: {wall:.1f} s")
         for n, ks in k_stop.items():
