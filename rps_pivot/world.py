@@ -213,11 +213,12 @@ def sweep_cells(
 
 def _scanlines(
     qx: np.ndarray, qy: np.ndarray, y0: float, h: float, n_lines: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, ...]:
     """Crossings of each quad (vertices (n, 4)) with the scanlines ``y0 + (j + 0.5) h``.
 
-    Returns the quad of each scanline row, the scanline index, the row's crossing x (rows, 4)
-    and which edges span it (even-odd, half-open: see :func:`_canonical_edges`).
+    Returns the quad of each scanline row, the scanline index, the row's crossing x (rows, 4),
+    which edges span it (even-odd, half-open: see :func:`_canonical_edges`) and each quad's
+    first and last scanline.
     """
     edges = _canonical_edges(qx, qy)  # (n, 4, 4): y_lo, y_hi, x_at_y_lo, dx/dy
     j_lo = np.maximum(np.floor((qy.min(axis=1) - y0) / h - 0.5), 0).astype(np.intp)
@@ -227,10 +228,23 @@ def _scanlines(
     kr = np.repeat(np.arange(qx.shape[0]), n_rows)
     line = np.arange(total_rows) - np.repeat(np.cumsum(n_rows) - n_rows - j_lo, n_rows)
     py = (y0 + (line + 0.5) * h)[:, None]
-    e = edges[kr]
-    span = (e[..., 0] <= py) & (py < e[..., 1])
-    x_cut = e[..., 2] + (py - e[..., 0]) * e[..., 3]
-    return kr, line, x_cut, span
+    # one field at a time, gathered into contiguous (rows, 4) arrays
+    fields = np.ascontiguousarray(np.moveaxis(edges, 2, 0)).take(kr, axis=1)
+    y_lo = fields[0]
+    span = (y_lo <= py) & (py < fields[1])
+    x_cut = fields[2] + (py - y_lo) * fields[3]
+    return kr, line, x_cut, span, j_lo, j_hi
+
+
+def _sort4(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The four columns of ``a`` (rows, 4) sorted per row (a sorting network: exact)."""
+    c0, c1, c2, c3 = a[:, 0], a[:, 1], a[:, 2], a[:, 3]
+    c0, c1 = np.minimum(c0, c1), np.maximum(c0, c1)
+    c2, c3 = np.minimum(c2, c3), np.maximum(c2, c3)
+    c0, c2 = np.minimum(c0, c2), np.maximum(c0, c2)
+    c1, c3 = np.minimum(c1, c3), np.maximum(c1, c3)
+    c1, c2 = np.minimum(c1, c2), np.maximum(c1, c2)
+    return c0, c1, c2, c3
 
 
 def sweep_coverage(
@@ -256,6 +270,25 @@ def sweep_coverage(
     robot, cell, share : one entry per (robot, cell, scanline piece); ``cell`` is the flat
         index ``row * nx + col``, ``share`` the covered fraction of the cell's area.
     """
+    slot, cell, share, robots, _ = _strip_pieces(
+        prev_pose, pose, active, d, origin, resolution, grid_shape, lines_per_cell
+    )
+    return robots[slot], cell, share
+
+
+def _strip_pieces(
+    prev_pose: np.ndarray,
+    pose: np.ndarray,
+    active: np.ndarray,
+    d: float,
+    origin: Sequence[float],
+    resolution: float,
+    grid_shape: Sequence[int],
+    lines_per_cell: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple | None]:
+    """:func:`sweep_coverage`'s pieces: the active robot (its position in ``robots``) of each
+    piece, its cell and share, the active robots, and each strip's box of cells
+    ``(row0, col0, height, width)`` (``None`` when there are no pieces)."""
     prev_pose = np.asarray(prev_pose, dtype=float)
     pose = np.asarray(pose, dtype=float)
     robots = np.flatnonzero(np.asarray(active, dtype=bool))
@@ -263,29 +296,30 @@ def sweep_coverage(
     res = float(resolution)
     ny, nx = int(grid_shape[0]), int(grid_shape[1])
     empty = np.zeros(0, dtype=np.intp)
+    none = (empty, empty, np.zeros(0), robots, None)
     if robots.size == 0:
-        return empty, empty, np.zeros(0)
+        return none
     a, b = prev_pose[:, robots], pose[:, robots]
     sa, ca = np.sin(a[2]), np.cos(a[2])
     sb, cb = np.sin(b[2]), np.cos(b[2])
     qx = np.stack((a[0], b[0], b[0] - d * sb, a[0] - d * sa), axis=1)
     qy = np.stack((a[1], b[1], b[1] + d * cb, a[1] + d * ca), axis=1)
     m = int(lines_per_cell)
-    kr, line, x_cut, span = _scanlines(qx, qy, y0, res / m, ny * m)
+    kr, line, x_cut, span, j_lo, j_hi = _scanlines(qx, qy, y0, res / m, ny * m)
     if kr.size == 0:
-        return empty, empty, np.zeros(0)
+        return none
     # even-odd intervals: sorted crossings, paired (0, 1) and (2, 3)
-    xs = np.sort(np.where(span, x_cut, np.inf), axis=1)
-    lo = np.concatenate((xs[:, 0], xs[:, 2]))
-    hi = np.concatenate((xs[:, 1], xs[:, 3]))
+    x_0, x_1, x_2, x_3 = _sort4(np.where(span, x_cut, np.inf))
+    lo = np.concatenate((x_0, x_2))
+    hi = np.concatenate((x_1, x_3))
     owner = np.concatenate((kr, kr))
     lines = np.concatenate((line, line))
     x_max = x0 + nx * res
     lo, hi = np.clip(lo, x0, x_max), np.clip(hi, x0, x_max)
-    keep = np.concatenate((np.isfinite(xs[:, 1]), np.isfinite(xs[:, 3]))) & (hi > lo)
+    keep = np.concatenate((np.isfinite(x_1), np.isfinite(x_3))) & (hi > lo)
     lo, hi, owner, lines = lo[keep], hi[keep], owner[keep], lines[keep]
     if lo.size == 0:
-        return empty, empty, np.zeros(0)
+        return none
     c_lo = np.minimum(np.floor((lo - x0) / res).astype(np.intp), nx - 1)
     c_hi = np.minimum(np.floor((hi - x0) / res).astype(np.intp), nx - 1)
     n_c = c_hi - c_lo + 1
@@ -295,7 +329,14 @@ def sweep_coverage(
     right = np.minimum(hi[piece], x0 + (col + 1) * res)
     share = np.maximum(right - left, 0.0) / (res * m)
     cell = (lines[piece] // m) * nx + col
-    return robots[owner[piece]], cell, share
+    # each strip's box of cells (rows of its scanlines; columns of its vertices, one spare
+    # column each side for the rounding of the crossings): every piece lies in its box
+    r0 = j_lo // m
+    height = np.maximum(j_hi // m - r0 + 1, 0)
+    c0 = np.clip(np.floor((qx.min(axis=1) - x0) / res).astype(np.intp) - 1, 0, nx - 1)
+    c1 = np.clip(np.floor((qx.max(axis=1) - x0) / res).astype(np.intp) + 1, 0, nx - 1)
+    width = c1 - c0 + 1
+    return owner[piece], cell, share, robots, (r0, c0, height, width)
 
 
 class SpillWorld:
@@ -503,7 +544,7 @@ class SpillWorld:
             raise ValueError(f"d must be a finite value > 0, got {d!r}")
         if capacity is not None and not (math.isfinite(capacity) and capacity >= 0.0):
             raise ValueError(f"capacity must be None or a finite value >= 0, got {capacity!r}")
-        robot, cell, share = sweep_coverage(
+        slot, cell, share, robots, box = _strip_pieces(
             prev_pose,
             pose,
             active,
@@ -514,18 +555,28 @@ class SpillWorld:
             self.lines_per_cell,
         )
         out = np.zeros(n)
-        if robot.size == 0:
+        if cell.size == 0:
             return out
-        ncell = self.nx * self.ny
+        nx = self.nx
         orig = self.initial_spill.reshape(-1)[cell]
         np.add.at(self.swept.reshape(-1), cell[orig], share[orig])
         rem = self.remaining.reshape(-1)
         wet = rem[cell] > 0.0
         if not wet.any():
             return out
-        key, inv_key = np.unique(robot[wet] * ncell + cell[wet], return_inverse=True)
-        frac = np.minimum(np.bincount(inv_key, weights=share[wet]), 1.0)
-        rid, flat = np.divmod(key, ncell)
+        # (robot, cell) pairs in (robot, row, col) order, each strip's share of each summed in
+        # the order of its pieces: a dense count over each strip's box of cells
+        slot, cell = slot[wet], cell[wet]
+        r0, c0, height, width = box
+        start = np.cumsum(height * width) - height * width
+        row, col = np.divmod(cell, nx)
+        local = start[slot] + (row - r0[slot]) * width[slot] + (col - c0[slot])
+        size = int(start[-1] + height[-1] * width[-1])
+        pair = np.flatnonzero(np.bincount(local, minlength=size))
+        frac = np.minimum(np.bincount(local, weights=share[wet], minlength=size)[pair], 1.0)
+        k = np.searchsorted(start, pair, side="right") - 1
+        dr, dc = np.divmod(pair - start[k], width[k])
+        rid, flat = robots[k], (r0[k] + dr) * nx + c0[k] + dc
         left = rem[flat]
         # each robot's demand: up to the swept share of every cell, within its capacity taken
         # from the cells nearest to it first
