@@ -128,7 +128,8 @@ def edge_radii(
     n = rho.shape[0]
     nbins = math.ceil(2 * reach / bin_width) + 1
     k0 = min(int(reach // bin_width), nbins - 1)
-    idx = np.clip(((radii - (rho - reach)[owner]) / bin_width).astype(np.int64), 0, nbins - 1)
+    idx = ((radii - (rho - reach)[owner]) / bin_width).astype(np.int64)
+    idx = np.minimum(np.maximum(idx, 0), nbins - 1)
     flat = owner * nbins + idx
     total = np.bincount(flat, minlength=n * nbins).reshape(n, nbins).astype(float)
     spilled = np.bincount(flat, weights=spill, minlength=n * nbins).reshape(n, nbins)
@@ -227,11 +228,12 @@ def perceive(
     # a robot see an outward step coming and climb to it before it gets there (inward steps
     # are taken only once reached).
     reach = max(p.edge_band[1], p.edge_lookahead)
-    owner, kk = np.nonzero((along >= p.edge_band[0]) & (along <= reach))
-    is_far = along[owner, kk] > p.edge_band[1]
+    sample = np.flatnonzero((along >= p.edge_band[0]) & (along <= reach))
+    owner = sample // along.shape[1]
+    is_far = along.reshape(-1)[sample] > p.edge_band[1]
     owner = owner + n * is_far
-    band_radii = np.sqrt(r2[owner % n, kk])
-    band_spill = spill[owner % n, kk]
+    band_radii = np.sqrt(r2.reshape(-1)[sample])
+    band_spill = spill.reshape(-1)[sample]
     edges, _ = edge_radii(
         owner, band_radii, band_spill, np.concatenate([rho, rho]), p.edge_bin, p.r_vision
     )

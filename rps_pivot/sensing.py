@@ -210,6 +210,8 @@ class ObservationBuilder:
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self._template: np.ndarray | None = None
         self._template_key: tuple[float, float] | None = None
+        self._reach = 0
+        self._scaled: tuple[np.ndarray, np.ndarray] = (np.zeros((1, 0)), np.zeros((1, 0)))
         self._flat: np.ndarray | None = None
         self._flat_key: tuple[int, int] | None = None
 
@@ -224,8 +226,19 @@ class ObservationBuilder:
         if self._template_key != key:
             self._template = vision_template(self.r_vision, resolution, self.sample_spacing)
             self._template_key = key
+            self._reach = int(np.abs(self._template).max())
+            scaled = self._template * resolution
+            self._scaled = (
+                scaled[None, :, 1].astype(np.float32),
+                scaled[None, :, 0].astype(np.float32),
+            )
         assert self._template is not None
         return self._template
+
+    def _scaled_offsets(self, resolution: float) -> tuple[np.ndarray, np.ndarray]:
+        """(1, K) float32 x and y offsets of the vision samples, metres (cached)."""
+        self._offsets(resolution)
+        return self._scaled
 
     def build(
         self,
@@ -258,13 +271,17 @@ class ObservationBuilder:
         x_min, _, y_min, _ = bounds
         ny, nx = spill.shape
         offsets = self._offsets(resolution)
-        reach = int(np.abs(offsets).max())
+        reach = self._reach
+        planets = np.flatnonzero(np.arange(n) != pivot_index)
+        xp, yp = x[planets], y[planets]
 
-        # Vision samples of all robots at once: cell indices, then body-frame coordinates.
-        col0 = np.floor((x - x_min) / resolution).astype(np.int64)
-        row0 = np.floor((y - y_min) / resolution).astype(np.int64)
+        # Vision samples of all planets at once: cell indices, then body-frame coordinates.
+        col0 = np.floor((xp - x_min) / resolution).astype(np.int64)
+        row0 = np.floor((yp - y_min) / resolution).astype(np.int64)
         flat_spill = spill.reshape(-1)
-        if (
+        if planets.size == 0:
+            seen = np.zeros((0, offsets.shape[0]), bool)
+        elif (
             row0.min() >= reach
             and col0.min() >= reach
             and (row0.max() < ny - reach and col0.max() < nx - reach)
@@ -278,15 +295,14 @@ class ObservationBuilder:
             flat = np.clip(rows, 0, ny - 1) * nx + np.clip(cols, 0, nx - 1)
             seen = flat_spill[flat] & inside
         # body = R(-theta) (centre of the robot's cell - robot + offset of the sample)
-        cx = x_min + (col0 + 0.5) * resolution - x
-        cy = y_min + (row0 + 0.5) * resolution - y
-        ox, oy = offsets[None, :, 1] * resolution, offsets[None, :, 0] * resolution
-        c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+        cx = x_min + (col0 + 0.5) * resolution - xp
+        cy = y_min + (row0 + 0.5) * resolution - yp
+        ci, si = np.cos(th[planets]), np.sin(th[planets])
         # float32: the samples are 2 cm apart, and half the bytes make the team's pass faster
-        c32, s32 = c.astype(np.float32), s.astype(np.float32)
-        ox32, oy32 = ox.astype(np.float32), oy.astype(np.float32)
-        body_x = (c[:, 0] * cx + s[:, 0] * cy).astype(np.float32)[:, None] + c32 * ox32 + s32 * oy32
-        body_y = (c[:, 0] * cy - s[:, 0] * cx).astype(np.float32)[:, None] + c32 * oy32 - s32 * ox32
+        c32, s32 = ci.astype(np.float32)[:, None], si.astype(np.float32)[:, None]
+        ox32, oy32 = self._scaled_offsets(resolution)
+        body_x = (ci * cx + si * cy).astype(np.float32)[:, None] + c32 * ox32 + s32 * oy32
+        body_y = (ci * cy - si * cx).astype(np.float32)[:, None] + c32 * oy32 - s32 * ox32
 
         inside_here = (row0 >= 0) & (row0 < ny) & (col0 >= 0) & (col0 < nx)
         here = flat_spill[np.clip(row0, 0, ny - 1) * nx + np.clip(col0, 0, nx - 1)] & inside_here
@@ -309,10 +325,8 @@ class ObservationBuilder:
         ddx = x[None, :] - x[:, None]
         ddy = y[None, :] - y[:, None]
         in_sight = (ddx**2 + ddy**2 <= self.r_vision**2) & ~np.eye(n, dtype=bool)
-        planets = np.flatnonzero(np.arange(n) != pivot_index)
         in_sight = in_sight[planets]
         owner, other = np.nonzero(in_sight)
-        ci, si = c[planets, 0], s[planets, 0]
         rx, ry = ddx[planets][owner, other], ddy[planets][owner, other]
         nb = np.stack([ci[owner] * rx + si[owner] * ry, -si[owner] * rx + ci[owner] * ry], axis=1)
         if self.neighbour_dropout > 0 and owner.size:
@@ -335,10 +349,10 @@ class ObservationBuilder:
             robots=planets,
             pivot=pivot_body[planets],
             compass=th[planets] - packing_heading,
-            vision_x=body_x[planets],
-            vision_y=body_y[planets],
-            vision_spill=seen[planets] & ok[:, None],
-            spill_here=here[planets] & ok,
+            vision_x=body_x,
+            vision_y=body_y,
+            vision_spill=seen & ok[:, None],
+            spill_here=here & ok,
             neighbours=nb,
             neighbour_signals=np.asarray(signals)[other],
             neighbour_owner=owner,
