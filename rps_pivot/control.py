@@ -165,6 +165,7 @@ class Percepts:
 
     rho: np.ndarray  # distance to the pivot
     e_r: np.ndarray  # (n, 2) unit vector from the pivot to the robot (body frame)
+    e_t: np.ndarray  # (n, 2) e_r turned a quarter turn counter-clockwise
     phi: np.ndarray  # robot's angle about the pivot in the packing frame
     r_here: np.ndarray  # r_P at that angle
     in_spill: np.ndarray  # spill under the robot, inside the packing
@@ -275,6 +276,7 @@ def perceive(
     return Percepts(
         rho=rho,
         e_r=e_r,
+        e_t=e_t,
         phi=phi,
         r_here=r_here,
         in_spill=in_spill,
@@ -464,7 +466,7 @@ class PlanetController:
         p = self.params
         rho = float(k.rho[r])
         e_r = k.e_r[r]
-        e_t = np.array([-e_r[1], e_r[0]])
+        e_t = k.e_t[r]
         r_here = float(k.r_here[r])
         in_spill = bool(k.in_spill[r])
         spill_seen = bool(k.spill_seen[r])

@@ -294,6 +294,13 @@ class CoverageMission:
         best_area, progress_k = self.a0, 0
         single = cfg.tiling == "single"
         cleaning_modes = CLEANING_MODES + ((Mode.DEPLOY,) if p.clean_while_deploying else ())
+        # per-step work without per-step lookups: mode -> cleans, rows of the team
+        cleans = np.zeros(len(Mode), dtype=bool)
+        cleans[list(cleaning_modes)] = True
+        rows = np.arange(n)
+        no_faults = (np.ones(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool))
+        stopped = int(Mode.STOPPED)
+        modes = np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers])
         new_rounds = 0  # operator's new rounds in the current packing
         rounds = 1  # rounds of Algorithm 1 run, every packing entered and every new round
         ops = dict.fromkeys(OPERATOR_ACTIONS, 0)
@@ -315,7 +322,6 @@ class CoverageMission:
             prev = x.copy()
             area = self.world.remaining_area()
             errors = getattr(r, "last_step_errors", None)
-            modes = np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers])
             rec.record(
                 x,
                 modes,
@@ -419,9 +425,9 @@ class CoverageMission:
                     rec.event(k, "obstacle", segments=[list(map(list, s)) for s in event.segments])
             distances = self._distances(r, obstacles_on)
 
-            vision_ok = np.ones(n, dtype=bool)
-            frozen = np.zeros(n, dtype=bool)
-            no_clean = np.zeros(n, dtype=bool)
+            vision_ok, frozen, no_clean = no_faults  # read only unless a fault is active
+            if cfg.faults:
+                vision_ok, frozen, no_clean = (a.copy() for a in no_faults)
             for fault in cfg.faults:
                 if fault.active(k):
                     if fault.kind == "coverage":
@@ -452,10 +458,10 @@ class CoverageMission:
                 if ctrl.mode != mode:
                     rec.event(k, "mode", robot=i, mode=int(ctrl.mode), previous=int(mode))
             modes = np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers])
-            mode_time[np.arange(n), modes] += 1
-            signals = np.where(modes == Mode.STOPPED, FAILED_SIGNAL, modes)
+            mode_time[rows, modes] += 1
+            signals = np.where(modes == stopped, FAILED_SIGNAL, modes)
             signals[PIVOT] = PIVOT_SIGNAL
-            active = np.isin(modes, cleaning_modes) & ~no_clean
+            active = cleans[modes] & ~no_clean
             active[PIVOT] = False
 
             c, s = np.cos(x[2]), np.sin(x[2])
@@ -466,7 +472,7 @@ class CoverageMission:
             pivot_speed = cfg.herd_speed if herding else self.pivot.speed_limit
             pivot_si = self.pivot.step(x[:2, PIVOT], station, pivot_speed)
             dxu[:, PIVOT] = pivot_uni(pivot_si[:, None], x[:, PIVOT : PIVOT + 1])[:, 0]
-            still = frozen | (modes == Mode.STOPPED)
+            still = frozen | (modes == stopped)
             still[PIVOT] = False  # its signal code equals STOPPED's, but the pivot drives
             dxu[:, still] = 0.0
             if certify is not None:
