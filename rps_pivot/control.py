@@ -268,7 +268,8 @@ def perceive(
         reach = band_radii[wet] / np.maximum(rho[band_owner[wet]], 1e-9)
         width = p.d * np.bincount(band_owner[wet], weights=reach, minlength=n) / np.maximum(m, 1)
         rate = p.capacity_target * p.v_clean * p.d
-        bound = np.clip(rate / np.maximum(width, 1e-9), p.capacity_target * p.v_clean, p.v_travel)
+        bound = np.maximum(rate / np.maximum(width, 1e-9), p.capacity_target * p.v_clean)
+        bound = np.minimum(bound, p.v_travel)
         speed_bound = np.where(m > 0, bound, p.v_clean)
 
     spacing = _spacing_speeds(batch, pivot, rho, p)

@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 
 STOP_FRACTION = 0.01
+#: robot pairs x steps per chunk of the pairwise pose series (bounds their temporaries)
+POSE_CHUNK_ELEMENTS = 1 << 20
 
 
 def lyapunov_pairwise(planets_xy: np.ndarray) -> np.ndarray:
@@ -57,10 +59,16 @@ def pose_series(poses: np.ndarray, pivot_index: int = 0) -> dict[str, np.ndarray
     steps = np.zeros(xy.shape[:2])
     if xy.shape[0] > 1:
         steps[1:] = np.sqrt((np.diff(xy, axis=0) ** 2).sum(axis=-1))
+    # the pairwise series in chunks of steps, so that their (steps, n, n) temporaries stay
+    # small for large teams and long runs (each step's value does not depend on the chunk)
+    chunk = max(1, POSE_CHUNK_ELEMENTS // max(1, xy.shape[1] ** 2))
+    parts = range(0, xy.shape[0], chunk)
+    pairwise = [lyapunov_pairwise(planets[i : i + chunk]) for i in parts]
+    closest = [min_pair_distance(xy[i : i + chunk]) for i in parts]
     return {
-        "lyapunov_pairwise": lyapunov_pairwise(planets),
+        "lyapunov_pairwise": np.concatenate(pairwise) if pairwise else np.zeros(0),
         "lyapunov_pivot": lyapunov_pivot(planets, xy[:, pivot_index]),
-        "min_distance": min_pair_distance(xy),
+        "min_distance": np.concatenate(closest) if closest else min_pair_distance(xy),
         "distance": np.cumsum(steps, axis=0),
     }
 

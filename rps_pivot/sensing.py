@@ -305,7 +305,10 @@ class ObservationBuilder:
         body_y = (ci * cy - si * cx).astype(np.float32)[:, None] + c32 * oy32 - s32 * ox32
 
         inside_here = (row0 >= 0) & (row0 < ny) & (col0 >= 0) & (col0 < nx)
-        here = flat_spill[np.clip(row0, 0, ny - 1) * nx + np.clip(col0, 0, nx - 1)] & inside_here
+        cell = np.minimum(np.maximum(row0, 0), ny - 1) * nx + np.minimum(
+            np.maximum(col0, 0), nx - 1
+        )
+        here = flat_spill[cell] & inside_here
 
         # Pivot estimate from radio signal strength: range and bearing with Gaussian noise, only
         # within the radio range (beyond it: no fix, NaN).

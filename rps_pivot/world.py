@@ -315,7 +315,9 @@ def _strip_pieces(
     owner = np.concatenate((kr, kr))
     lines = np.concatenate((line, line))
     x_max = x0 + nx * res
-    lo, hi = np.clip(lo, x0, x_max), np.clip(hi, x0, x_max)
+    # (np.minimum/np.maximum: np.clip's Python wrapper costs more than the clipping)
+    lo = np.minimum(np.maximum(lo, x0), x_max)
+    hi = np.minimum(np.maximum(hi, x0), x_max)
     keep = np.concatenate((np.isfinite(x_1), np.isfinite(x_3))) & (hi > lo)
     lo, hi, owner, lines = lo[keep], hi[keep], owner[keep], lines[keep]
     if lo.size == 0:
@@ -333,8 +335,9 @@ def _strip_pieces(
     # column each side for the rounding of the crossings): every piece lies in its box
     r0 = j_lo // m
     height = np.maximum(j_hi // m - r0 + 1, 0)
-    c0 = np.clip(np.floor((qx.min(axis=1) - x0) / res).astype(np.intp) - 1, 0, nx - 1)
-    c1 = np.clip(np.floor((qx.max(axis=1) - x0) / res).astype(np.intp) + 1, 0, nx - 1)
+    c0 = np.floor((qx.min(axis=1) - x0) / res).astype(np.intp) - 1
+    c1 = np.floor((qx.max(axis=1) - x0) / res).astype(np.intp) + 1
+    c0, c1 = np.minimum(np.maximum(c0, 0), nx - 1), np.minimum(np.maximum(c1, 0), nx - 1)
     width = c1 - c0 + 1
     return owner[piece], cell, share, robots, (r0, c0, height, width)
 
