@@ -364,12 +364,14 @@ def _repulsions(
         return out
 
     nb, own = batch.neighbours, batch.neighbour_owner
+    # without hits (no distance sensors, or nothing hit) the sums skip the empty arrays
+    extra, extra_owner = ([hits], [hit_owner]) if hits.shape[0] else ([], [])
     travel = summed(
-        np.concatenate([nb[travel_mask], hits, pivot]),
-        np.concatenate([own[travel_mask], hit_owner, np.arange(n)]),
+        np.concatenate([nb[travel_mask], *extra, pivot]),
+        np.concatenate([own[travel_mask], *extra_owner, np.arange(n)]),
     )
     clean = summed(
-        np.concatenate([nb[clean_mask], hits]), np.concatenate([own[clean_mask], hit_owner])
+        np.concatenate([nb[clean_mask], *extra]), np.concatenate([own[clean_mask], *extra_owner])
     )
     return travel, clean
 
