@@ -1,11 +1,13 @@
 """Sweep throughput: the same batch of runs with 1 worker and with 2 workers, in one process.
 
     python benchmarks/sweep.py [--runs 8] [--n 6] [--iterations 800] [--workers 2] [--repeat 2]
+    python benchmarks/sweep.py --table1 [--workers 2]
+
 
 Both passes go through :func:`rps_pivot.sweep.run_sweep` end to end (job building, worker
 processes, atomic record writes, aggregation) into fresh temporary folders. The 1-worker pass
 runs in-process and is the baseline; the first 2-worker pass includes starting the loky pool.
-The target is a speed-up of at least 1.7x with 2 workers on 2 cores.
+The target is a speed-up of at least 1.8x with 2 workers on 2 cores.
 
 The runs are capped by ``--iterations`` below the scenario's k_stop, so every job has the same
 length and the batch balances. All passes must give identical per-run summaries (wall-clock
@@ -13,6 +15,11 @@ fields aside). The passes are interleaved ``--repeat`` times; each repeat's rati
 (the first with a cold pool, later ones reuse joblib's worker pool) and the verdict uses the best
 wall time of each, which damps other load on the machine (the load average is printed: a ratio
 measured on a busy machine means little).
+
+``--table1`` instead times the packaged ``table1_sweep`` (Table I: 4 N x 10 seeds, 40 runs,
+default profile) end to end with ``--workers`` workers, as ``rps-pivot sweep table1_sweep
+--jobs 2`` runs it; target: at most 45 s wall on 2 cores (absolute: read it with the load
+average printed beside it).
 """
 
 from __future__ import annotations
@@ -25,9 +32,28 @@ import tempfile
 import time
 from pathlib import Path
 
-from rps_pivot.sweep import WALL_CLOCK_FIELDS, parse_spec, run_sweep
+from rps_pivot.sweep import WALL_CLOCK_FIELDS, load_spec, parse_spec, run_sweep
 
-TARGET = 1.7
+TARGET = 1.8
+TABLE1_TARGET_SECONDS = 45.0
+
+
+def table1_wall(workers: int) -> int:
+    """Time the packaged Table I sweep end to end; 0 if within the target."""
+    spec = load_spec("table1_sweep")
+    print(f"table1_sweep: {len(spec.jobs())} runs, {workers} workers, {os.cpu_count()} cores")
+    print("load average before: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        report = run_sweep(spec, Path(tmp) / "table1", jobs=workers, progress=False)
+        wall = time.perf_counter() - t0
+        runs = [json.loads(p.read_text()) for p in (Path(tmp) / "table1" / "runs").glob("*.json")]
+    print("load average after : {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+    busy = sum(d["summary"]["wall_seconds"] for d in runs)
+    print(f"{report.line()}")
+    print(f"wall {wall:.1f} s (target <= {TABLE1_TARGET_SECONDS:.0f} s)")
+    print(f"sum of the runs' own wall times: {busy:.1f} s")
+    return 0 if not report.failed and wall <= TABLE1_TARGET_SECONDS else 1
 
 
 def _summaries(out: Path) -> dict[str, dict]:
@@ -45,7 +71,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--iterations", type=int, default=800, help="iterations per run")
     parser.add_argument("--workers", type=int, default=2, help="workers of the parallel pass")
     parser.add_argument("--repeat", type=int, default=2, help="interleaved repetitions")
+    parser.add_argument("--table1", action="store_true", help="time the Table I sweep instead")
     args = parser.parse_args(argv)
+    if args.table1:
+        return table1_wall(args.workers)
 
     spec = parse_spec(
         {
