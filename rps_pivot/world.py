@@ -112,7 +112,8 @@ def strip_quads(prev_pose: np.ndarray, pose: np.ndarray, d: float) -> np.ndarray
 
 
 def _canonical_edges(qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
-    """(N, 4, 4) edges (y_lo, y_hi, x_at_y_lo, dx/dy) of quads with vertices (qx, qy) (N, 4).
+    """(4, N, 4) edges of quads with vertices (qx, qy) (N, 4): the fields y_lo, y_hi, x_at_y_lo
+    and dx/dy (first axis) of each quad's four edges.
 
     Endpoints are ordered by (y, x), so an edge shared by two quadrilaterals evaluates to the same
     floats whichever quadrilateral it belongs to: the crossing rule then partitions the plane
@@ -126,7 +127,7 @@ def _canonical_edges(qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
     x_lo = np.where(swap, nx_, qx)
     dy = y_hi - y_lo
     slope = (np.where(swap, qx, nx_) - x_lo) / np.where(dy > 0.0, dy, 1.0)
-    return np.stack((y_lo, y_hi, x_lo, slope), axis=-1)
+    return np.stack((y_lo, y_hi, x_lo, slope))
 
 
 def sweep_cells(
@@ -176,7 +177,7 @@ def sweep_cells(
     sb, cb = np.sin(b[2]), np.cos(b[2])
     qx = np.stack((a[0], b[0], b[0] - d * sb, a[0] - d * sa), axis=1)
     qy = np.stack((a[1], b[1], b[1] + d * cb, a[1] + d * ca), axis=1)
-    edges = _canonical_edges(qx, qy)  # (n, 4, 4): y_lo, y_hi, x_at_y_lo, dx/dy
+    edges = _canonical_edges(qx, qy)  # (4, n, 4): y_lo, y_hi, x_at_y_lo, dx/dy
     # scanline: rows of each robot's bounding box (one spare row each side)
     j_lo = np.maximum(np.floor((qy.min(axis=1) - y0) / res - 0.5), 0).astype(np.intp)
     j_hi = np.minimum(np.ceil((qy.max(axis=1) - y0) / res - 0.5), ny - 1).astype(np.intp)
@@ -187,9 +188,9 @@ def sweep_cells(
     kr = np.repeat(np.arange(robots.size), n_rows)
     row_of = np.arange(total_rows) - np.repeat(np.cumsum(n_rows) - n_rows - j_lo, n_rows)
     py = (y0 + (row_of + 0.5) * res)[:, None]
-    e = edges[kr]  # (rows, 4, 4)
-    span = (e[..., 0] <= py) & (py < e[..., 1])
-    x_cut = e[..., 2] + (py - e[..., 0]) * e[..., 3]
+    e = edges[:, kr]  # (4, rows, 4)
+    span = (e[0] <= py) & (py < e[1])
+    x_cut = e[2] + (py - e[0]) * e[3]
     # candidate columns between the row's extreme crossings (one spare column each side)
     c_min = np.where(span, x_cut, np.inf).min(axis=1)
     c_max = np.where(span, x_cut, -np.inf).max(axis=1)
@@ -220,7 +221,7 @@ def _scanlines(
     which edges span it (even-odd, half-open: see :func:`_canonical_edges`) and each quad's
     first and last scanline.
     """
-    edges = _canonical_edges(qx, qy)  # (n, 4, 4): y_lo, y_hi, x_at_y_lo, dx/dy
+    edges = _canonical_edges(qx, qy)  # (4, n, 4): y_lo, y_hi, x_at_y_lo, dx/dy
     j_lo = np.maximum(np.floor((qy.min(axis=1) - y0) / h - 0.5), 0).astype(np.intp)
     j_hi = np.minimum(np.ceil((qy.max(axis=1) - y0) / h - 0.5), n_lines - 1).astype(np.intp)
     n_rows = np.maximum(j_hi - j_lo + 1, 0)
@@ -228,8 +229,7 @@ def _scanlines(
     kr = np.repeat(np.arange(qx.shape[0]), n_rows)
     line = np.arange(total_rows) - np.repeat(np.cumsum(n_rows) - n_rows - j_lo, n_rows)
     py = (y0 + (line + 0.5) * h)[:, None]
-    # one field at a time, gathered into contiguous (rows, 4) arrays
-    fields = np.ascontiguousarray(np.moveaxis(edges, 2, 0)).take(kr, axis=1)
+    fields = edges.take(kr, axis=1)  # each field a contiguous (rows, 4) array
     y_lo = fields[0]
     span = (y_lo <= py) & (py < fields[1])
     x_cut = fields[2] + (py - y_lo) * fields[3]
