@@ -431,3 +431,35 @@ def test_spill_threshold_for_vision_and_area():
         SpillWorld((-1.6, 1.6, -1.0, 1.0), raster + 1.0, Packing("circle", 5.0), 0.02)
     with pytest.raises(ValueError, match="capacity"):
         w.sweep(poses(0, 0, 0), poses(0.1, 0, 0), np.array([True]), D, -1.0)
+
+
+def test_sort4_sorts_rows_exactly():
+    from rps_pivot.world import _sort4
+
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(500, 4))
+    a[rng.random(a.shape) < 0.3] = np.inf
+    a[::7, 1] = a[::7, 0]  # ties
+    assert np.array_equal(np.stack(_sort4(a), axis=1), np.sort(a, axis=1))
+
+
+def test_strip_pieces_lie_in_their_boxes():
+    """The sweep's dense (robot, cell) count relies on every piece lying in its strip's box."""
+    from rps_pivot.world import _strip_pieces
+
+    rng = np.random.default_rng(11)
+    origin, res, shape = (-1.5, -1.5), 0.01, (300, 300)
+    for _ in range(30):
+        n = 6
+        p0 = np.vstack([rng.uniform(-1.7, 1.7, (2, n)), rng.uniform(-np.pi, np.pi, n)])
+        p1 = p0 + np.vstack([rng.normal(0, 0.05, (2, n)), rng.normal(0, 0.5, n)])
+        active = rng.random(n) < 0.8
+        slot, cell, share, robots, box = _strip_pieces(p0, p1, active, D, origin, res, shape, 8)
+        assert np.array_equal(robots, np.flatnonzero(active))
+        if cell.size == 0:
+            continue
+        r0, c0, height, width = box
+        row, col = np.divmod(cell, shape[1])
+        assert np.all((row >= r0[slot]) & (row < r0[slot] + height[slot]))
+        assert np.all((col >= c0[slot]) & (col < c0[slot] + width[slot]))
+        assert np.all(share >= 0.0) and np.all(share <= 1.0 / 8 + 1e-12)
