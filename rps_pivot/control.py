@@ -130,7 +130,8 @@ def edge_radii(
     n = rho.shape[0]
     nbins = math.ceil(2 * reach / bin_width) + 1
     k0 = min(int(reach // bin_width), nbins - 1)
-    idx = np.clip(((radii - (rho - reach)[owner]) / bin_width).astype(np.int64), 0, nbins - 1)
+    idx = ((radii - (rho - reach)[owner]) / bin_width).astype(np.int64)
+    idx = np.minimum(np.maximum(idx, 0), nbins - 1)
     flat = owner * nbins + idx
     total = np.bincount(flat, minlength=n * nbins).reshape(n, nbins).astype(float)
     spilled = np.bincount(flat, weights=spill, minlength=n * nbins).reshape(n, nbins)
@@ -166,6 +167,7 @@ class Percepts:
 
     rho: np.ndarray  # distance to the pivot
     e_r: np.ndarray  # (n, 2) unit vector from the pivot to the robot (body frame)
+    e_t: np.ndarray  # (n, 2) e_r turned a quarter turn counter-clockwise
     phi: np.ndarray  # robot's angle about the pivot in the packing frame
     r_here: np.ndarray  # r_P at that angle
     in_spill: np.ndarray  # spill under the robot, inside the packing
@@ -230,11 +232,12 @@ def perceive(
     # a robot see an outward step coming and climb to it before it gets there (inward steps
     # are taken only once reached).
     reach = max(p.edge_band[1], p.edge_lookahead)
-    owner, kk = np.nonzero((along >= p.edge_band[0]) & (along <= reach))
-    is_far = along[owner, kk] > p.edge_band[1]
+    sample = np.flatnonzero((along >= p.edge_band[0]) & (along <= reach))
+    owner = sample // along.shape[1]
+    is_far = along.reshape(-1)[sample] > p.edge_band[1]
     owner = owner + n * is_far
-    band_radii = np.sqrt(r2[owner % n, kk])
-    band_spill = spill[owner % n, kk]
+    band_radii = np.sqrt(r2.reshape(-1)[sample])
+    band_spill = spill.reshape(-1)[sample]
     edges, _ = edge_radii(
         owner, band_radii, band_spill, np.concatenate([rho, rho]), p.edge_bin, p.r_vision
     )
@@ -268,7 +271,8 @@ def perceive(
         reach = band_radii[wet] / np.maximum(rho[band_owner[wet]], 1e-9)
         width = p.d * np.bincount(band_owner[wet], weights=reach, minlength=n) / np.maximum(m, 1)
         rate = p.capacity_target * p.v_clean * p.d
-        bound = np.clip(rate / np.maximum(width, 1e-9), p.capacity_target * p.v_clean, p.v_travel)
+        bound = np.maximum(rate / np.maximum(width, 1e-9), p.capacity_target * p.v_clean)
+        bound = np.minimum(bound, p.v_travel)
         speed_bound = np.where(m > 0, bound, p.v_clean)
 
     spacing = _spacing_speeds(batch, pivot, rho, p)
@@ -287,6 +291,7 @@ def perceive(
     return Percepts(
         rho=rho,
         e_r=e_r,
+        e_t=e_t,
         phi=phi,
         r_here=r_here,
         in_spill=in_spill,
@@ -378,12 +383,14 @@ def _repulsions(
         return out
 
     nb, own = batch.neighbours, batch.neighbour_owner
+    # without hits (no distance sensors, or nothing hit) the sums skip the empty arrays
+    extra, extra_owner = ([hits], [hit_owner]) if hits.shape[0] else ([], [])
     travel = summed(
-        np.concatenate([nb[travel_mask], hits, pivot]),
-        np.concatenate([own[travel_mask], hit_owner, np.arange(n)]),
+        np.concatenate([nb[travel_mask], *extra, pivot]),
+        np.concatenate([own[travel_mask], *extra_owner, np.arange(n)]),
     )
     clean = summed(
-        np.concatenate([nb[clean_mask], hits]), np.concatenate([own[clean_mask], hit_owner])
+        np.concatenate([nb[clean_mask], *extra]), np.concatenate([own[clean_mask], *extra_owner])
     )
     return travel, clean
 
@@ -481,7 +488,7 @@ class PlanetController:
         p = self.params
         rho = float(k.rho[r])
         e_r = k.e_r[r]
-        e_t = np.array([-e_r[1], e_r[0]])
+        e_t = k.e_t[r]
         r_here = float(k.r_here[r])
         in_spill = bool(k.in_spill[r])
         spill_seen = bool(k.spill_seen[r])
