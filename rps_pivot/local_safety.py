@@ -50,8 +50,14 @@ The QP has two unknowns, so it is solved exactly by enumeration (:func:`solve_qp
 optimum is the nominal point or lies on one or two active constraints, so the feasible candidate
 of least cost among the nominal point, its projections onto each constraint line and the
 pairwise intersections is the solution. Numpy only (it runs inside a testbed bundle), vectorised
-over robots. A robot whose QP is infeasible (even with the credit dropped) stops (zero command)
-and is counted.
+over robots. A robot whose QP is infeasible (even with the credit and the yield margin dropped)
+holds every row that asks for a retreat at rate 0 ("do not approach"; then ``u = 0`` is
+feasible) and is counted.
+
+Gathering deadlock breaker (:class:`LocalCertifier`): a robot in State 2 outside the gathered
+radius whose certified command stays below ``BLOCKED_SHARE`` of its nominal one for
+``BLOCKED_STEPS`` steps sidesteps round the pivot for ``SIDESTEP_STEPS`` steps (certified like
+any command), turning round if the sidestep is blocked too; counted.
 """
 
 from __future__ import annotations
@@ -61,7 +67,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .control import CLEANING_MODES
+from .control import CLEANING_MODES, Mode
 from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBatch, sensor_hit_points
 
 #: k of the noise margin ``k * sigma`` on robot-robot and pivot radii
@@ -82,6 +88,15 @@ CREDIT_K = 3.0
 CREDIT_SHARE = 0.5
 #: feasibility tolerance of the exact QP (relative to 1 + |b|)
 FEAS_TOL = 1e-9
+#: a certified command below this share of the nominal one is blocked
+BLOCKED_SHARE = 0.25
+#: a gathering robot blocked this many steps in a row outside the ring sidesteps
+BLOCKED_STEPS = 45
+#: steps a sidestep lasts
+SIDESTEP_STEPS = 60
+#: speed of the certified point while sidestepping, m/s; and its outward share
+SIDESTEP_SPEED = 0.1
+SIDESTEP_OUTWARD = 0.3
 
 
 @dataclass(frozen=True)
@@ -276,7 +291,8 @@ class LocalSafety:
         credit : (M,) measured retreat of each neighbour (see :class:`LocalCertifier`).
             A row infeasible with it is solved again with the charges (negative credit) left
             out, then without any credit, then also without the yield margin; a row
-            infeasible even so stops.
+            infeasible even so holds every retreat row at rate 0 ("do not approach"). The
+            second output flags the rows that needed that last fallback.
         own_signals : (n,) the rows' own states (see :meth:`constraints`).
         """
         dxu = np.asarray(dxu, float)
@@ -293,9 +309,16 @@ class LocalSafety:
             a, b = self.constraints(obs, wall_normals, wall_distances, fb_credit, fb_signals)
             u2, ok2 = solve_qp_2d(target, a, b)
             u[~ok], ok[~ok] = u2[~ok], ok2[~ok]
+        failed = ~ok
+        if failed.any():
+            # Do not approach: every row that asks for a retreat (b < 0) is held at rate 0.
+            # Then u = 0 is feasible, so the robot keeps every gap from closing and may still
+            # slide along its neighbours instead of standing wedged.
+            u2, ok2 = solve_qp_2d(target[failed], a[failed], np.maximum(b[failed], 0.0))
+            u[failed], ok[failed] = u2, ok2
         out = np.stack([u[:, 0], u[:, 1] / ell])
         out[:, ~ok] = 0.0
-        return out, ~ok
+        return out, failed
 
 
 class LocalCertifier:
@@ -316,6 +339,9 @@ class LocalCertifier:
     safety : the filter.
     dt : time step, s.
     range_noise, bearing_noise : std of the neighbour measurements (m, rad).
+    gather_threshold : the controller's gathered radius, m; with it a robot in State 2
+        outside that radius that stays blocked sidesteps round the pivot (the gathering
+        deadlock breaker, counted in ``sidesteps`` and ``sidestep_steps``); ``None``: off.
     """
 
     def __init__(
@@ -324,22 +350,39 @@ class LocalCertifier:
         dt: float,
         range_noise: float = 0.0,
         bearing_noise: float = 0.0,
+        gather_threshold: float | None = None,
     ) -> None:
         self.safety = safety
         self.dt = float(dt)
         self.range_noise = float(range_noise)
         self.bearing_noise = float(bearing_noise)
+        self.gather_threshold = gather_threshold
         self._seen: tuple[np.ndarray, np.ndarray] | None = None  # neighbours, owners
         self._sent: np.ndarray | None = None  # (2, n) commands sent last step
+        # per robot id: steps blocked in a row, steps of sidestep left, its direction (+1 ccw)
+        self._blocked = np.zeros(0, np.int64)
+        self._sidestep = np.zeros(0, np.int64)
+        self._side = np.zeros(0)
+        #: robot-steps spent sidestepping (the deadlock breaker), and sidesteps started
+        self.sidestep_steps = 0
+        self.sidesteps = 0
 
     @classmethod
-    def for_params(cls, params, dt: float) -> LocalCertifier:
-        """The certifier for a robot with the sensing noise of ``params`` (ControllerParams)."""
+    def for_params(cls, params, dt: float, n_planets: int | None = None) -> LocalCertifier:
+        """The certifier for a robot with the sensing noise of ``params`` (ControllerParams).
+
+        With ``n_planets`` the gathering deadlock breaker is on, outside the radius at which
+        the controller counts a planet as gathered (``epsilon - epsilon_margin / 2``).
+        """
+        threshold = None
+        if n_planets is not None:
+            threshold = params.gather_radius(n_planets) - 0.5 * params.epsilon_margin
         return cls(
             LocalSafety.from_params(params),
             dt,
             float(getattr(params, "neighbour_range_noise", 0.0)),
             float(getattr(params, "neighbour_bearing_noise", 0.0)),
+            threshold,
         )
 
     def credit(self, obs: ObservationBatch) -> np.ndarray | None:
@@ -379,13 +422,79 @@ class LocalCertifier:
         wall_distances: np.ndarray,
         own_signals: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`LocalSafety.filter` with the credit; remembers what it saw and sent."""
+        """:meth:`LocalSafety.filter` with the credit and the gathering deadlock breaker;
+        remembers what it saw and sent."""
+        dxu = np.array(dxu, float, copy=True)
+        side = self._sidestepping(obs, own_signals)
+        if side.any():
+            dxu[:, side] = self._sidestep_command(obs, side)
         out, failed = self.safety.filter(
             dxu, obs, wall_normals, wall_distances, self.credit(obs), own_signals
         )
+        self._update_blocked(obs, own_signals, dxu, out, side)
         self._seen = (obs.neighbours.copy(), obs.neighbour_owner.copy())
         self._sent = out.copy()
         return out, failed
+
+    # -- gathering deadlock breaker -----------------------------------------------------------
+
+    def _grow(self, ids: np.ndarray) -> None:
+        size = int(ids.max()) + 1 if ids.size else 0
+        if size > self._blocked.size:
+            extra = size - self._blocked.size
+            self._blocked = np.concatenate([self._blocked, np.zeros(extra, np.int64)])
+            self._sidestep = np.concatenate([self._sidestep, np.zeros(extra, np.int64)])
+            self._side = np.concatenate([self._side, np.ones(extra)])
+
+    def _outside_ring(self, obs: ObservationBatch, own_signals) -> np.ndarray:
+        """Rows in State 2 whose pivot fix is outside the gathered radius."""
+        if self.gather_threshold is None or own_signals is None:
+            return np.zeros(len(obs), bool)
+        rho = np.hypot(obs.pivot[:, 0], obs.pivot[:, 1])
+        heard = np.isfinite(rho)
+        return (
+            (np.asarray(own_signals) == Mode.TO_PIVOT)
+            & heard
+            & (np.where(heard, rho, 0.0) > self.gather_threshold)
+        )
+
+    def _sidestepping(self, obs: ObservationBatch, own_signals) -> np.ndarray:
+        ids = np.asarray(obs.robots)
+        self._grow(ids)
+        side = (self._sidestep[ids] > 0) & self._outside_ring(obs, own_signals)
+        self._sidestep[ids[~side]] = 0
+        return side
+
+    def _sidestep_command(self, obs: ObservationBatch, side: np.ndarray) -> np.ndarray:
+        """(v, omega) that moves the certified point round the pivot, a little outward."""
+        ids = np.asarray(obs.robots)[side]
+        p = obs.pivot[side]
+        p_hat = p / np.hypot(p[:, 0], p[:, 1])[:, None]
+        # counter-clockwise round the pivot (seen from the robot at -p): rot90(-p)
+        tangent = np.stack([p_hat[:, 1], -p_hat[:, 0]], axis=1) * self._side[ids, None]
+        u = SIDESTEP_SPEED * (tangent - SIDESTEP_OUTWARD * p_hat)
+        u *= SIDESTEP_SPEED / np.hypot(u[:, 0], u[:, 1])[:, None]
+        return np.stack([u[:, 0], u[:, 1] / self.safety.projection_distance])
+
+    def _update_blocked(self, obs, own_signals, nominal, out, side) -> None:
+        ids = np.asarray(obs.robots)
+        ell = self.safety.projection_distance
+        want = np.hypot(nominal[0], ell * nominal[1])
+        got = np.hypot(out[0], ell * out[1])
+        blocked = self._outside_ring(obs, own_signals) & (want > 1e-3)
+        blocked &= got < BLOCKED_SHARE * want
+        # a sidestep that is itself blocked turns round
+        turn = side & blocked & (self._sidestep[ids] < SIDESTEP_STEPS - 10)
+        self._side[ids[turn]] *= -1.0
+        self._sidestep[ids[turn]] = SIDESTEP_STEPS
+        self._sidestep[ids[side]] -= 1
+        self.sidestep_steps += int(np.count_nonzero(side))
+        count = np.where(blocked & ~side, self._blocked[ids] + 1, 0)
+        start = count >= BLOCKED_STEPS
+        self._sidestep[ids[start]] = SIDESTEP_STEPS
+        self.sidesteps += int(np.count_nonzero(start))
+        count[start] = 0
+        self._blocked[ids] = count
 
     def sent(self, dxu: np.ndarray) -> None:
         """Record the commands (2, n) the rows really sent (after any further scaling)."""
@@ -483,7 +592,7 @@ def certify_team(
 
     ``poses`` only places the map's walls relative to each robot (:func:`walls_in_body_frame`);
     the filter itself reads ``obs`` and those relative walls. Returns the commands (2, N) and
-    the number of robots whose QP failed (they stop).
+    the number of robots whose QP was infeasible (they do not approach anything).
     """
     rows = obs.robots
     go = np.asarray(moving, bool)[rows]

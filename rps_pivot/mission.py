@@ -363,7 +363,7 @@ class CoverageMission:
         self.certificate = certify
         local = None
         if cfg.safety == "cbf-local":
-            local = LocalCertifier.for_params(p, float(r.TIME_STEP))
+            local = LocalCertifier.for_params(p, float(r.TIME_STEP), cfg.n_planets)
         local_failures = 0
         max_wheel = float(r.MAX_WHEEL_VELOCITY)
         # processing capacity per robot and step (eq. 3): a law of the world, not a choice
@@ -598,6 +598,8 @@ class CoverageMission:
             "max_pivot_distance": float(comm[: k + 1].max()),
             "obstacle_clearance": float(clearance[: k + 1].min()) if cfg.obstacles else None,
             "local_qp_failures": local_failures if local is not None else None,
+            "local_sidesteps": local.sidesteps if local is not None else None,
+            "local_sidestep_steps": local.sidestep_steps if local is not None else None,
         }
         return self._result(rec, r, k, k_stop, k_converge, wall, mode_time, extra, comm, clearance)
 

@@ -301,6 +301,57 @@ def test_credit_follows_a_neighbour_that_drives_away():
     assert noisy.credit(obs)[0] == 0.0
 
 
+def test_an_infeasible_robot_does_not_approach_instead_of_stopping():
+    """Wedged between two held-still robots inside its radius (no command satisfies both
+    retreats), the robot holds both gaps (no approach) but keeps its turn: it is not stopped."""
+    safety = LocalSafety()
+    obs = _batch([[0.17, 0.0], [-0.12, 0.0]], [FAILED_SIGNAL, FAILED_SIGNAL])
+    a, b = safety.constraints(obs, *_far_walls())
+    assert not solve_qp_2d(np.zeros((1, 2)), a, b)[1][0]  # infeasible as posed
+    out, failed = safety.filter(np.array([[0.1], [2.0]]), obs, *_far_walls())
+    assert failed.tolist() == [True]
+    u = np.array([out[0, 0], safety.projection_distance * out[1, 0]])
+    for c in ([0.17, 0.0], [-0.12, 0.0]):
+        e = np.array([safety.projection_distance, 0.0]) - c
+        assert -2.0 * e @ u <= 1e-12  # neither gap closes
+    assert out[0, 0] == pytest.approx(0.0, abs=1e-12)
+    assert out[1, 0] == pytest.approx(2.0, rel=1e-9)  # the turn is kept
+
+
+def _blocked_gatherer(cert, pivot_x, steps):
+    """A State-2 robot with a stopped robot across its way to the pivot, ``steps`` times."""
+    walls = _far_walls()
+    outs = []
+    for _ in range(steps):
+        obs = _batch([[0.21, 0.0]], [FAILED_SIGNAL], pivot=(pivot_x, 0.0))
+        out, _ = cert.filter(np.array([[0.2], [0.0]]), obs, *walls, np.array([Mode.TO_PIVOT]))
+        cert.sent(out)
+        outs.append(out[:, 0].copy())
+    return np.array(outs)
+
+
+def test_a_blocked_gathering_robot_sidesteps_round_the_pivot():
+    cert = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
+    outs = _blocked_gatherer(cert, 1.0, local_safety.BLOCKED_STEPS + 5)
+    blocked = outs[: local_safety.BLOCKED_STEPS]
+    np.testing.assert_allclose(blocked[:, 0], 0.0, atol=1e-9)  # certified: no closer
+    assert cert.sidesteps == 1 and cert.sidestep_steps == 5
+    # the sidestep turns the robot (its certified point moves sideways, not closer)
+    side = outs[local_safety.BLOCKED_STEPS :]
+    assert (side[:, 0] <= 1e-9).all()
+    assert (np.abs(side[:, 1]) > 1.0).all()
+
+
+def test_a_gathered_robot_never_sidesteps():
+    """Inside the gathered radius (or without the breaker) a blocked robot just waits."""
+    inside = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
+    outs = _blocked_gatherer(inside, 0.25, 2 * local_safety.BLOCKED_STEPS)
+    off = LocalCertifier(LocalSafety(), DT)
+    outs_off = _blocked_gatherer(off, 1.0, 2 * local_safety.BLOCKED_STEPS)
+    assert inside.sidesteps == 0 and off.sidesteps == 0
+    np.testing.assert_allclose(np.r_[outs, outs_off], 0.0, atol=1e-9)
+
+
 def test_mission_cbf_local_runs_and_counts_failures():
     from rps_pivot.scenarios import run_local, scenario_config
 
@@ -308,10 +359,13 @@ def test_mission_cbf_local_runs_and_counts_failures():
     s = res.summary
     assert s["safety"] == "cbf-local"
     assert isinstance(s["local_qp_failures"], int) and s["local_qp_failures"] >= 0
+    assert isinstance(s["local_sidesteps"], int) and s["local_sidesteps"] >= 0
+    assert isinstance(s["local_sidestep_steps"], int)
     assert s["too_close_steps"] == 0 and s["out_of_bounds_steps"] == 0
     assert s["qp_seconds_per_step"] > 0
     cbf = run_local(scenario_config("sc2", n_robots=6, safety="cbf", max_iterations=5))
     assert cbf.summary["local_qp_failures"] is None
+    assert cbf.summary["local_sidesteps"] is None
 
 
 # ---------------------------------------------------------------------------------------------
