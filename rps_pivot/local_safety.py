@@ -78,6 +78,8 @@ HIT_ON_NEIGHBOUR = 0.09
 BOUNDARY_SHARE = 0.4
 #: a robot that is not cleaning keeps this much further from a cleaning neighbour, m
 YIELD_MARGIN = 0.05
+#: a robot whose nominal certified-point speed is below this is idle and yields to all, m/s
+IDLE_SPEED = 0.01
 #: a neighbour at least this much nearer the pivot has the way over a robot of its class, m
 YIELD_GAP = 0.05
 #: a neighbour within this of where one seen a step ago would be is the same robot, m
@@ -176,13 +178,16 @@ class LocalSafety:
         wall_distances: np.ndarray,
         credit: np.ndarray | None = None,
         own_signals: np.ndarray | None = None,
+        idle: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Halfspaces ``A u <= b`` of every row of ``obs``: ``A`` (n, M, 2), ``b`` (n, M).
 
         ``own_signals`` (n,) are the rows' own states: a robot that is not cleaning keeps
         ``YIELD_MARGIN`` further from a cleaning neighbour (priority to the cleaning states,
         as the paper's repulsion gives it), so that a cleaning robot coming closer pushes it
-        aside. ``credit`` (M,) is added to the bound of each neighbour's row (see
+        aside. A row flagged ``idle`` (n,) (its own nominal command is all but zero) keeps
+        that margin from every moving neighbour: a robot with nowhere to go makes room for
+        one that has. ``credit`` (M,) is added to the bound of each neighbour's row (see
         :class:`LocalCertifier`). Rows implied by the speed limit are dropped (padded with
         ``0 . u <= 1``).
         """
@@ -221,7 +226,12 @@ class LocalSafety:
             pv = obs.pivot[owner]
             gap = np.hypot(*(seen - pv).T) - np.hypot(*pv.T)
             ahead = np.where(mine, gap < -YIELD_GAP, gap > YIELD_GAP)
-            radius += YIELD_MARGIN * ((~mine & theirs) | ((mine == theirs) & ahead & ~held))
+            yields = (~mine & theirs) | ((mine == theirs) & ahead & ~held)
+        else:
+            yields = np.zeros(owner.size, bool)
+        if idle is not None:
+            yields |= np.asarray(idle, bool)[owner] & ~held
+        radius += YIELD_MARGIN * yields
         add_points(
             owner,
             seen,
@@ -298,15 +308,18 @@ class LocalSafety:
         dxu = np.asarray(dxu, float)
         ell = self.projection_distance
         target = np.stack([dxu[0], ell * dxu[1]], axis=1)
-        a, b = self.constraints(obs, wall_normals, wall_distances, credit, own_signals)
+        idle = np.hypot(target[:, 0], target[:, 1]) < IDLE_SPEED
+        a, b = self.constraints(obs, wall_normals, wall_distances, credit, own_signals, idle)
         u, ok = solve_qp_2d(target, a, b)
-        fallbacks = [(None, own_signals), (None, None)]
+        fallbacks = [(None, own_signals, idle), (None, None, None)]
         if credit is not None:
-            fallbacks.insert(0, (np.maximum(credit, 0.0), own_signals))
-        for fb_credit, fb_signals in fallbacks:
+            fallbacks.insert(0, (np.maximum(credit, 0.0), own_signals, idle))
+        for fb_credit, fb_signals, fb_idle in fallbacks:
             if ok.all():
                 break
-            a, b = self.constraints(obs, wall_normals, wall_distances, fb_credit, fb_signals)
+            a, b = self.constraints(
+                obs, wall_normals, wall_distances, fb_credit, fb_signals, fb_idle
+            )
             u2, ok2 = solve_qp_2d(target, a, b)
             u[~ok], ok[~ok] = u2[~ok], ok2[~ok]
         failed = ~ok

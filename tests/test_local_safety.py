@@ -124,10 +124,12 @@ def test_a_cleaning_neighbour_pushes_a_robot_that_is_not_cleaning():
     r = safety.radius + 0.5 * local_safety.YIELD_MARGIN
     # the pivot to the side: both robots are as far from it (no priority by distance)
     obs = _batch([[safety.projection_distance + r, 0.0]], [Mode.TRACK_SPILL], pivot=(0.0, 2.0))
-    still = np.zeros((2, 1))
-    out_gather, _ = safety.filter(still, obs, *_far_walls(), own_signals=np.array([Mode.TO_PIVOT]))
+    turning = np.array([[0.0], [1.0]])  # not idle (an idle robot yields to everyone)
+    out_gather, _ = safety.filter(
+        turning, obs, *_far_walls(), own_signals=np.array([Mode.TO_PIVOT])
+    )
     out_clean, _ = safety.filter(
-        still, obs, *_far_walls(), own_signals=np.array([Mode.TRACK_SPILL])
+        turning, obs, *_far_walls(), own_signals=np.array([Mode.TRACK_SPILL])
     )
     assert out_gather[0, 0] < -1e-3  # backs off
     assert out_clean[0, 0] == pytest.approx(0.0)
@@ -138,7 +140,7 @@ def test_within_a_class_the_robot_nearer_the_pivot_has_the_way():
     walls = _far_walls()
     r = safety.radius + 0.5 * local_safety.YIELD_MARGIN
     nb = [[safety.projection_distance + r, 0.0]]
-    still = np.zeros((2, 1))
+    turning = np.array([[0.0], [1.0]])
     for own, pivot, backs_off in (
         (Mode.TRACK_SPILL, (2.0, 0.0), True),  # cleaning: the neighbour is nearer the pivot
         (Mode.TRACK_SPILL, (-2.0, 0.0), False),  # cleaning: this robot is nearer
@@ -147,8 +149,24 @@ def test_within_a_class_the_robot_nearer_the_pivot_has_the_way():
     ):
         sig = Mode.TRACK_SPILL if own == Mode.TRACK_SPILL else Mode.TO_PIVOT
         obs = _batch(nb, [sig], pivot=pivot)
-        out, _ = safety.filter(still, obs, *walls, own_signals=np.array([own]))
+        out, _ = safety.filter(turning, obs, *walls, own_signals=np.array([own]))
         assert (out[0, 0] < -1e-3) == backs_off, (own, pivot)
+
+
+def test_an_idle_robot_makes_room_for_a_moving_neighbour():
+    """With a nominal command below IDLE_SPEED a robot keeps the yield margin from a moving
+    neighbour (whatever the states) but not from a held-still one."""
+    safety = LocalSafety()
+    r = safety.radius + 0.5 * local_safety.YIELD_MARGIN
+    nb = [[safety.projection_distance + r, 0.0]]
+    own = np.array([Mode.TRACK_SPILL])
+    still = np.zeros((2, 1))
+    moving = _batch(nb, [Mode.TRACK_SPILL], pivot=(-2.0, 0.0))  # this robot has the way
+    held = _batch(nb, [FAILED_SIGNAL], pivot=(-2.0, 0.0))
+    assert safety.filter(still, moving, *_far_walls(), own_signals=own)[0][0, 0] < -1e-3
+    np.testing.assert_allclose(safety.filter(still, held, *_far_walls(), own_signals=own)[0], 0.0)
+    slow = np.array([[0.5 * local_safety.IDLE_SPEED], [0.0]])
+    assert safety.filter(slow, moving, *_far_walls(), own_signals=own)[0][0, 0] < -1e-3
 
 
 def test_walls_keep_the_robot_inside():
