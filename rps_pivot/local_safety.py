@@ -30,6 +30,7 @@ pivot's certified point is its centre moved ``l`` along its heading, known from 
 reading sent with its beacon (``Observation.pivot_heading``), as the testbed projects it.
 A robot that is not cleaning keeps ``YIELD_MARGIN`` more from a cleaning neighbour (priority
 to States 3-4, as the paper's repulsion gives it): a cleaning robot closing in pushes it aside.
+An idle robot (nominal speed below ``IDLE_SPEED``) keeps that margin from every moving neighbour.
 
 Noise margin: ``R`` of the neighbours (and of the pivot fix) grows by
 ``k sqrt(sigma_r^2 + (R sigma_theta)^2)``, ``k = NOISE_MARGIN_K``: the std of a measured
@@ -54,10 +55,10 @@ over robots. A robot whose QP is infeasible (even with the credit and the yield 
 holds every row that asks for a retreat at rate 0 ("do not approach"; then ``u = 0`` is
 feasible) and is counted.
 
-Gathering deadlock breaker (:class:`LocalCertifier`): a robot in State 2 outside the gathered
-radius whose certified command stays below ``BLOCKED_SHARE`` of its nominal one for
-``BLOCKED_STEPS`` steps sidesteps round the pivot for ``SIDESTEP_STEPS`` steps (certified like
-any command), turning round if the sidestep is blocked too; counted.
+Deadlock breaker (:class:`LocalCertifier`): a robot cleaning (States 3-4), or in State 2
+outside the gathered radius, whose certified command stays below ``BLOCKED_SHARE`` of its
+nominal one for ``BLOCKED_STEPS`` steps sidesteps round the pivot for ``SIDESTEP_STEPS`` steps
+(certified like any command), turning round if the sidestep is blocked too; counted.
 """
 
 from __future__ import annotations
@@ -92,8 +93,8 @@ CREDIT_SHARE = 0.5
 FEAS_TOL = 1e-9
 #: a certified command below this share of the nominal one is blocked
 BLOCKED_SHARE = 0.25
-#: a gathering robot blocked this many steps in a row outside the ring sidesteps
-BLOCKED_STEPS = 45
+#: a robot blocked this many steps in a row (cleaning, or gathering outside the ring) sidesteps
+BLOCKED_STEPS = 30
 #: steps a sidestep lasts
 SIDESTEP_STEPS = 60
 #: speed of the certified point while sidestepping, m/s; and its outward share
@@ -352,8 +353,8 @@ class LocalCertifier:
     safety : the filter.
     dt : time step, s.
     range_noise, bearing_noise : std of the neighbour measurements (m, rad).
-    gather_threshold : the controller's gathered radius, m; with it a robot in State 2
-        outside that radius that stays blocked sidesteps round the pivot (the gathering
+    gather_threshold : the controller's gathered radius, m; with it a cleaning robot, or one
+        in State 2 outside that radius, that stays blocked sidesteps round the pivot (the
         deadlock breaker, counted in ``sidesteps`` and ``sidestep_steps``); ``None``: off.
     """
 
@@ -384,8 +385,8 @@ class LocalCertifier:
     def for_params(cls, params, dt: float, n_planets: int | None = None) -> LocalCertifier:
         """The certifier for a robot with the sensing noise of ``params`` (ControllerParams).
 
-        With ``n_planets`` the gathering deadlock breaker is on, outside the radius at which
-        the controller counts a planet as gathered (``epsilon - epsilon_margin / 2``).
+        With ``n_planets`` the deadlock breaker is on; in State 2 only outside the radius at
+        which the controller counts a planet as gathered (``epsilon - epsilon_margin / 2``).
         """
         threshold = None
         if n_planets is not None:
@@ -435,7 +436,7 @@ class LocalCertifier:
         wall_distances: np.ndarray,
         own_signals: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`LocalSafety.filter` with the credit and the gathering deadlock breaker;
+        """:meth:`LocalSafety.filter` with the credit and the deadlock breaker;
         remembers what it saw and sent."""
         dxu = np.array(dxu, float, copy=True)
         side = self._sidestepping(obs, own_signals)
@@ -449,7 +450,7 @@ class LocalCertifier:
         self._sent = out.copy()
         return out, failed
 
-    # -- gathering deadlock breaker -----------------------------------------------------------
+    # -- deadlock breaker -----------------------------------------------------------
 
     def _grow(self, ids: np.ndarray) -> None:
         size = int(ids.max()) + 1 if ids.size else 0
@@ -459,22 +460,21 @@ class LocalCertifier:
             self._sidestep = np.concatenate([self._sidestep, np.zeros(extra, np.int64)])
             self._side = np.concatenate([self._side, np.ones(extra)])
 
-    def _outside_ring(self, obs: ObservationBatch, own_signals) -> np.ndarray:
-        """Rows in State 2 whose pivot fix is outside the gathered radius."""
+    def _may_sidestep(self, obs: ObservationBatch, own_signals) -> np.ndarray:
+        """Rows that hear the pivot and are cleaning (States 3-4), or in State 2 with the
+        pivot fix outside the gathered radius."""
         if self.gather_threshold is None or own_signals is None:
             return np.zeros(len(obs), bool)
         rho = np.hypot(obs.pivot[:, 0], obs.pivot[:, 1])
         heard = np.isfinite(rho)
-        return (
-            (np.asarray(own_signals) == Mode.TO_PIVOT)
-            & heard
-            & (np.where(heard, rho, 0.0) > self.gather_threshold)
-        )
+        sig = np.asarray(own_signals)
+        outside = heard & (np.where(heard, rho, 0.0) > self.gather_threshold)
+        return ((sig == Mode.TO_PIVOT) & outside) | (np.isin(sig, CLEANING_MODES) & heard)
 
     def _sidestepping(self, obs: ObservationBatch, own_signals) -> np.ndarray:
         ids = np.asarray(obs.robots)
         self._grow(ids)
-        side = (self._sidestep[ids] > 0) & self._outside_ring(obs, own_signals)
+        side = (self._sidestep[ids] > 0) & self._may_sidestep(obs, own_signals)
         self._sidestep[ids[~side]] = 0
         return side
 
@@ -494,7 +494,7 @@ class LocalCertifier:
         ell = self.safety.projection_distance
         want = np.hypot(nominal[0], ell * nominal[1])
         got = np.hypot(out[0], ell * out[1])
-        blocked = self._outside_ring(obs, own_signals) & (want > 1e-3)
+        blocked = self._may_sidestep(obs, own_signals) & (want > 1e-3)
         blocked &= got < BLOCKED_SHARE * want
         # a sidestep that is itself blocked turns round
         turn = side & blocked & (self._sidestep[ids] < SIDESTEP_STEPS - 10)

@@ -336,13 +336,14 @@ def test_an_infeasible_robot_does_not_approach_instead_of_stopping():
     assert out[1, 0] == pytest.approx(2.0, rel=1e-9)  # the turn is kept
 
 
-def _blocked_gatherer(cert, pivot_x, steps):
-    """A State-2 robot with a stopped robot across its way to the pivot, ``steps`` times."""
+def _blocked_gatherer(cert, pivot_x, steps, mode=Mode.TO_PIVOT):
+    """A robot (State 2 by default) with a stopped robot across its way to the pivot,
+    ``steps`` times."""
     walls = _far_walls()
     outs = []
     for _ in range(steps):
         obs = _batch([[0.21, 0.0]], [FAILED_SIGNAL], pivot=(pivot_x, 0.0))
-        out, _ = cert.filter(np.array([[0.2], [0.0]]), obs, *walls, np.array([Mode.TO_PIVOT]))
+        out, _ = cert.filter(np.array([[0.2], [0.0]]), obs, *walls, np.array([mode]))
         cert.sent(out)
         outs.append(out[:, 0].copy())
     return np.array(outs)
@@ -360,8 +361,16 @@ def test_a_blocked_gathering_robot_sidesteps_round_the_pivot():
     assert (np.abs(side[:, 1]) > 1.0).all()
 
 
+def test_a_blocked_cleaning_robot_sidesteps_even_near_the_pivot():
+    cert = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
+    outs = _blocked_gatherer(cert, 0.25, local_safety.BLOCKED_STEPS + 3, Mode.TRACK_SPILL)
+    assert cert.sidesteps == 1 and cert.sidestep_steps == 3
+    assert (np.abs(outs[local_safety.BLOCKED_STEPS :, 1]) > 1.0).all()
+
+
 def test_a_gathered_robot_never_sidesteps():
-    """Inside the gathered radius (or without the breaker) a blocked robot just waits."""
+    """Inside the gathered radius (or without the breaker) a blocked robot in State 2 just
+    waits."""
     inside = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
     outs = _blocked_gatherer(inside, 0.25, 2 * local_safety.BLOCKED_STEPS)
     off = LocalCertifier(LocalSafety(), DT)
