@@ -124,10 +124,12 @@ def test_a_cleaning_neighbour_pushes_a_robot_that_is_not_cleaning():
     r = safety.radius + 0.5 * local_safety.YIELD_MARGIN
     # the pivot to the side: both robots are as far from it (no priority by distance)
     obs = _batch([[safety.projection_distance + r, 0.0]], [Mode.TRACK_SPILL], pivot=(0.0, 2.0))
-    still = np.zeros((2, 1))
-    out_gather, _ = safety.filter(still, obs, *_far_walls(), own_signals=np.array([Mode.TO_PIVOT]))
+    turning = np.array([[0.0], [1.0]])  # not idle (an idle robot yields to everyone)
+    out_gather, _ = safety.filter(
+        turning, obs, *_far_walls(), own_signals=np.array([Mode.TO_PIVOT])
+    )
     out_clean, _ = safety.filter(
-        still, obs, *_far_walls(), own_signals=np.array([Mode.TRACK_SPILL])
+        turning, obs, *_far_walls(), own_signals=np.array([Mode.TRACK_SPILL])
     )
     assert out_gather[0, 0] < -1e-3  # backs off
     assert out_clean[0, 0] == pytest.approx(0.0)
@@ -138,7 +140,7 @@ def test_within_a_class_the_robot_nearer_the_pivot_has_the_way():
     walls = _far_walls()
     r = safety.radius + 0.5 * local_safety.YIELD_MARGIN
     nb = [[safety.projection_distance + r, 0.0]]
-    still = np.zeros((2, 1))
+    turning = np.array([[0.0], [1.0]])
     for own, pivot, backs_off in (
         (Mode.TRACK_SPILL, (2.0, 0.0), True),  # cleaning: the neighbour is nearer the pivot
         (Mode.TRACK_SPILL, (-2.0, 0.0), False),  # cleaning: this robot is nearer
@@ -147,8 +149,24 @@ def test_within_a_class_the_robot_nearer_the_pivot_has_the_way():
     ):
         sig = Mode.TRACK_SPILL if own == Mode.TRACK_SPILL else Mode.TO_PIVOT
         obs = _batch(nb, [sig], pivot=pivot)
-        out, _ = safety.filter(still, obs, *walls, own_signals=np.array([own]))
+        out, _ = safety.filter(turning, obs, *walls, own_signals=np.array([own]))
         assert (out[0, 0] < -1e-3) == backs_off, (own, pivot)
+
+
+def test_an_idle_robot_makes_room_for_a_moving_neighbour():
+    """With a nominal command below IDLE_SPEED a robot keeps the yield margin from a moving
+    neighbour (whatever the states) but not from a held-still one."""
+    safety = LocalSafety()
+    r = safety.radius + 0.5 * local_safety.YIELD_MARGIN
+    nb = [[safety.projection_distance + r, 0.0]]
+    own = np.array([Mode.TRACK_SPILL])
+    still = np.zeros((2, 1))
+    moving = _batch(nb, [Mode.TRACK_SPILL], pivot=(-2.0, 0.0))  # this robot has the way
+    held = _batch(nb, [FAILED_SIGNAL], pivot=(-2.0, 0.0))
+    assert safety.filter(still, moving, *_far_walls(), own_signals=own)[0][0, 0] < -1e-3
+    np.testing.assert_allclose(safety.filter(still, held, *_far_walls(), own_signals=own)[0], 0.0)
+    slow = np.array([[0.5 * local_safety.IDLE_SPEED], [0.0]])
+    assert safety.filter(slow, moving, *_far_walls(), own_signals=own)[0][0, 0] < -1e-3
 
 
 def test_walls_keep_the_robot_inside():
@@ -301,6 +319,66 @@ def test_credit_follows_a_neighbour_that_drives_away():
     assert noisy.credit(obs)[0] == 0.0
 
 
+def test_an_infeasible_robot_does_not_approach_instead_of_stopping():
+    """Wedged between two held-still robots inside its radius (no command satisfies both
+    retreats), the robot holds both gaps (no approach) but keeps its turn: it is not stopped."""
+    safety = LocalSafety()
+    obs = _batch([[0.17, 0.0], [-0.12, 0.0]], [FAILED_SIGNAL, FAILED_SIGNAL])
+    a, b = safety.constraints(obs, *_far_walls())
+    assert not solve_qp_2d(np.zeros((1, 2)), a, b)[1][0]  # infeasible as posed
+    out, failed = safety.filter(np.array([[0.1], [2.0]]), obs, *_far_walls())
+    assert failed.tolist() == [True]
+    u = np.array([out[0, 0], safety.projection_distance * out[1, 0]])
+    for c in ([0.17, 0.0], [-0.12, 0.0]):
+        e = np.array([safety.projection_distance, 0.0]) - c
+        assert -2.0 * e @ u <= 1e-12  # neither gap closes
+    assert out[0, 0] == pytest.approx(0.0, abs=1e-12)
+    assert out[1, 0] == pytest.approx(2.0, rel=1e-9)  # the turn is kept
+
+
+def _blocked_gatherer(cert, pivot_x, steps, mode=Mode.TO_PIVOT):
+    """A robot (State 2 by default) with a stopped robot across its way to the pivot,
+    ``steps`` times."""
+    walls = _far_walls()
+    outs = []
+    for _ in range(steps):
+        obs = _batch([[0.21, 0.0]], [FAILED_SIGNAL], pivot=(pivot_x, 0.0))
+        out, _ = cert.filter(np.array([[0.2], [0.0]]), obs, *walls, np.array([mode]))
+        cert.sent(out)
+        outs.append(out[:, 0].copy())
+    return np.array(outs)
+
+
+def test_a_blocked_gathering_robot_sidesteps_round_the_pivot():
+    cert = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
+    outs = _blocked_gatherer(cert, 1.0, local_safety.BLOCKED_STEPS + 5)
+    blocked = outs[: local_safety.BLOCKED_STEPS]
+    np.testing.assert_allclose(blocked[:, 0], 0.0, atol=1e-9)  # certified: no closer
+    assert cert.sidesteps == 1 and cert.sidestep_steps == 5
+    # the sidestep turns the robot (its certified point moves sideways, not closer)
+    side = outs[local_safety.BLOCKED_STEPS :]
+    assert (side[:, 0] <= 1e-9).all()
+    assert (np.abs(side[:, 1]) > 1.0).all()
+
+
+def test_a_blocked_cleaning_robot_sidesteps_even_near_the_pivot():
+    cert = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
+    outs = _blocked_gatherer(cert, 0.25, local_safety.BLOCKED_STEPS + 3, Mode.TRACK_SPILL)
+    assert cert.sidesteps == 1 and cert.sidestep_steps == 3
+    assert (np.abs(outs[local_safety.BLOCKED_STEPS :, 1]) > 1.0).all()
+
+
+def test_a_gathered_robot_never_sidesteps():
+    """Inside the gathered radius (or without the breaker) a blocked robot in State 2 just
+    waits."""
+    inside = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
+    outs = _blocked_gatherer(inside, 0.25, 2 * local_safety.BLOCKED_STEPS)
+    off = LocalCertifier(LocalSafety(), DT)
+    outs_off = _blocked_gatherer(off, 1.0, 2 * local_safety.BLOCKED_STEPS)
+    assert inside.sidesteps == 0 and off.sidesteps == 0
+    np.testing.assert_allclose(np.r_[outs, outs_off], 0.0, atol=1e-9)
+
+
 def test_mission_cbf_local_runs_and_counts_failures():
     from rps_pivot.scenarios import run_local, scenario_config
 
@@ -308,10 +386,13 @@ def test_mission_cbf_local_runs_and_counts_failures():
     s = res.summary
     assert s["safety"] == "cbf-local"
     assert isinstance(s["local_qp_failures"], int) and s["local_qp_failures"] >= 0
+    assert isinstance(s["local_sidesteps"], int) and s["local_sidesteps"] >= 0
+    assert isinstance(s["local_sidestep_steps"], int)
     assert s["too_close_steps"] == 0 and s["out_of_bounds_steps"] == 0
     assert s["qp_seconds_per_step"] > 0
     cbf = run_local(scenario_config("sc2", n_robots=6, safety="cbf", max_iterations=5))
     assert cbf.summary["local_qp_failures"] is None
+    assert cbf.summary["local_sidesteps"] is None
 
 
 # ---------------------------------------------------------------------------------------------
