@@ -148,8 +148,8 @@ def lattice_start_poses(
     r_comm`` of the pivot and ``START_WALL_MARGIN`` inside the walls (and inside ``within`` if
     given; without it if nothing fits), on the widest of :data:`START_LATTICES` that fits them:
     first the pivot's own row (robots reach it from either charger row without passing another
-    pose), then the nearest rows. Same headings keep the points 5 cm ahead as far
-    apart as the robots (>= 0.42 m, well over the 0.25 m the testbed's start-up drive keeps
+    pose), then the nearest rows; they are returned outermost first. Same headings keep the
+    points 5 cm ahead as far apart as the robots (>= 0.42 m, well over the 0.25 m the testbed's start-up drive keeps
     them), and the lanes between rows and columns let robots pass to inner poses.
     """
     x_min, x_max, y_min, y_max = bounds
@@ -178,6 +178,9 @@ def lattice_start_poses(
         angle = np.arctan2(cand[1] - py, cand[0] - px)
         row = np.round(np.abs(cand[1] - py), 9)
         order = np.lexsort((angle[ok], np.round(d[ok], 9), row[ok]))[:n_planets]
+        # robot 1 (the first planet) gets an outermost pose: the testbed's drive never gives
+        # it a deadlock waypoint once some robot holds its pose, and no pose lies beyond it
+        order = order[np.argsort(-np.round(d[ok][order], 9), kind="stable")]
         xy = cand[:, ok][:, order]
         return np.vstack([xy, np.zeros(n_planets)])
     raise ValueError(

@@ -7,6 +7,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import rps_pivot.verify as verify
@@ -163,3 +164,30 @@ def test_bad_verify_options_exit_2_with_one_line(tmp_path, extra, match):
     )
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert done.stderr.count("\n") == 1 and match in done.stderr, done.stderr
+
+
+@pytest.mark.parametrize("n_planets", [3, 7, 15])
+def test_lattice_start_poses_reachable_layout(n_planets):
+    from rps_pivot.mission import START_COMM_SHARE, START_WALL_MARGIN, lattice_start_poses
+
+    bounds, pivot, r_comm = (-1.6, 1.6, -1.0, 1.0), (0.0, 0.0), 1.0
+    poses = lattice_start_poses(n_planets, bounds, pivot, r_comm)
+    assert poses.shape == (3, n_planets)
+    d = np.hypot(poses[0] - pivot[0], poses[1] - pivot[1])
+    assert d.max() <= START_COMM_SHARE * r_comm + 1e-12
+    assert d.min() > 0.4  # no planet on or next to the pivot's pose
+    assert np.all(np.abs(poses[0]) <= 1.6 - START_WALL_MARGIN + 1e-12)
+    assert np.all(np.abs(poses[1]) <= 1.0 - START_WALL_MARGIN + 1e-12)
+    gap = np.hypot(*(poses[:2, :, None] - poses[:2, None, :]))
+    np.fill_diagonal(gap, np.inf)
+    assert gap.min() >= 0.42 - 1e-9
+    assert np.all(poses[2] == 0.0)
+    # outermost first: robot 1 (the first planet) takes a pose nothing lies beyond
+    assert np.all(np.diff(np.round(d, 9)) <= 0.0)
+
+
+def test_lattice_start_poses_that_cannot_fit_raise():
+    from rps_pivot.mission import lattice_start_poses
+
+    with pytest.raises(ValueError, match="cannot lay out 40 planets"):
+        lattice_start_poses(40, (-1.6, 1.6, -1.0, 1.0), (0.0, 0.0), 1.0)
