@@ -149,8 +149,9 @@ def lattice_start_poses(
     given; without it if nothing fits), on the widest of :data:`START_LATTICES` that fits them:
     first the pivot's own row (robots reach it from either charger row without passing another
     pose), then the nearest rows; they are returned outermost first. Same headings keep the
-    points 5 cm ahead as far apart as the robots (>= 0.42 m, well over the 0.25 m the testbed's start-up drive keeps
-    them), and the lanes between rows and columns let robots pass to inner poses.
+    points 5 cm ahead as far apart as the robots (>= 0.42 m, well over the 0.25 m the
+    testbed's start-up drive keeps them), and the lanes between rows and columns let robots
+    pass to inner poses.
     """
     x_min, x_max, y_min, y_max = bounds
     px, py = (float(v) for v in pivot_xy)
