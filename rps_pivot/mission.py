@@ -760,6 +760,7 @@ class CoverageMission:
             "out_of_bounds_steps": int(np.count_nonzero(series["out_of_bounds"])),
             "actuator_steps": None if errors is None else int(errors.actuator),
             "qp_failures": self.certificate.failures if self.certificate is not None else 0,
+            "qp_fallbacks": self.certificate.fallbacks if self.certificate is not None else 0,
             "qp_seconds_per_step": float(np.mean(series["qp_seconds"])),
             "time_in_state": {m.name: int(mode_time[1:, m].sum()) for m in Mode},
             "wall_seconds": wall,

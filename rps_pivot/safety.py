@@ -185,8 +185,9 @@ class StaticPointCertificate:
 
     Call as ``f(dxu, x, static, walls=None)``: commands (2, N) and poses (3, N) of the moving
     robots, static robots (2, M) (pass ``np.zeros((2, 0))`` for none) and wall points (2, W).
-    Returns certified commands (2, N); zeros
-    when the QP fails (counted in :attr:`failures`; :attr:`calls` counts solved QPs).
+    Returns certified commands (2, N). A QP infeasible as posed is solved again with every
+    barrier row at "do not approach" (counted in :attr:`fallbacks`); zeros when that fails too
+    (counted in :attr:`failures`; :attr:`calls` counts the certificate's calls).
 
     Parameters
     ----------
@@ -210,6 +211,7 @@ class StaticPointCertificate:
         self.bounds = b
         self.params = params if params is not None else CertificateParams()
         self.calls = 0
+        self.fallbacks = 0
         self.failures = 0
 
     def __call__(
@@ -228,11 +230,26 @@ class StaticPointCertificate:
         points, vhat = project(x, dxu, ell)
         a, b = qp_rows(points, static, self.bounds, self.params, walls)
         self.calls += 1
+        v = self._solve(n, vhat, a, b)
+        if v is None:
+            # Infeasible as posed (a pair already inside its radius must separate faster than
+            # the speed limit allows, e.g. a crowd gathering round the still pivot). Retry with
+            # every barrier row at "do not approach" (bound floored at 0, the speed octagon
+            # kept): stopping is then feasible, so the QP is, and robots may still slide along
+            # each other instead of freezing in place for good.
+            barrier = np.arange(b.size) < b.size - 8 * n
+            v = self._solve(n, vhat, a, np.where(barrier, np.maximum(b, 0.0), b))
+            if v is None:
+                self.failures += 1
+                return np.zeros((2, n))
+            self.fallbacks += 1
+        return unproject(x, v, ell)
+
+    def _solve(self, n: int, vhat: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
         try:
             v = self.solve_qp(n, vhat, a, b)
         except (ArithmeticError, ValueError):
-            v = None
+            return None
         if v is None or not np.all(np.isfinite(v)):
-            self.failures += 1
-            return np.zeros((2, n))
-        return unproject(x, np.asarray(v, float).reshape(2, n), ell)
+            return None
+        return np.asarray(v, float).reshape(2, n)

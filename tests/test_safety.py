@@ -124,8 +124,29 @@ def test_failed_qp_stops_the_robots_and_is_counted():
     x = np.array([[0.0, 0.5], [0.0, 0.0], [0.0, 1.0]])
     out = cert(np.array([[0.1, 0.2], [0.5, -0.5]]), x, np.zeros((2, 0)))
     np.testing.assert_array_equal(out, np.zeros((2, 2)))
-    assert cert.failures == 1 and cert.calls == 1
-    assert calls == [(2, (2, 2), (1 + 8 + 16, 4), (25,))]
+    assert cert.failures == 1 and cert.calls == 1 and cert.fallbacks == 0
+    # the QP as posed, then once more with the barrier rows at "do not approach"
+    assert calls == [(2, (2, 2), (1 + 8 + 16, 4), (25,))] * 2
+
+
+def test_infeasible_qp_falls_back_to_do_not_approach(solve_qp):
+    # two robots whose projected points are well inside the radius, and a static point
+    # crowding one of them: separating at the barrier's rate is beyond the speed limit
+    x = np.array([[0.0, 0.06], [0.0, 0.0], [0.0, math.pi]])
+    static = np.array([[-0.08], [0.0]])
+    params = CertificateParams()
+    points, vhat = project(x, np.array([[0.2, 0.2], [0.0, 0.0]]), params.projection_distance)
+    a, b = qp_rows(points, static, BOUNDS, params)
+    assert solve_qp(2, vhat, a, b) is None  # infeasible as posed
+    cert = StaticPointCertificate(solve_qp, BOUNDS)
+    out = cert(np.array([[0.2, 0.2], [0.0, 0.0]]), x, static)
+    assert cert.fallbacks == 1 and cert.failures == 0
+    # no pair and no robot-static gap closes (first order): every barrier row holds with b = 0
+    v = np.vstack([np.cos(x[2]) * out[0], np.sin(x[2]) * out[0]])
+    v += params.projection_distance * out[1] * np.vstack([-np.sin(x[2]), np.cos(x[2])])
+    flat = v.T.reshape(-1)
+    barrier = a[: b.size - 16]
+    assert np.all(barrier @ flat <= np.maximum(b[: b.size - 16], 0.0) + 1e-6)
 
 
 def test_certificate_rejects_bad_input():
