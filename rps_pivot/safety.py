@@ -156,12 +156,7 @@ def qp_rows(
 
     x_min, x_max, y_min, y_max = bounds
     half, kb = r / 2.0, params.boundary_gain * gamma
-    robot = np.repeat(np.arange(n), 4)
-    a = np.zeros((4 * n, 2 * n))
-    rows = np.arange(4 * n)
-    normals = np.tile(_BOUNDARY, (n, 1))
-    a[rows, 2 * robot] = normals[:, 0]
-    a[rows, 2 * robot + 1] = normals[:, 1]
+    a = _per_robot_rows(_BOUNDARY, n)
     px, py = points
     walls = np.stack(
         [y_max - half - py, py - y_min - half, x_max - half - px, px - x_min - half], axis=1
@@ -169,15 +164,21 @@ def qp_rows(
     blocks_a.append(a)
     blocks_b.append(kb * walls.ravel() ** 3)
 
-    robot = np.repeat(np.arange(n), 8)
-    a = np.zeros((8 * n, 2 * n))
-    rows = np.arange(8 * n)
-    normals = np.tile(_OCTAGON, (n, 1))
-    a[rows, 2 * robot] = normals[:, 0]
-    a[rows, 2 * robot + 1] = normals[:, 1]
-    blocks_a.append(a)
+    blocks_a.append(_per_robot_rows(_OCTAGON, n))
     blocks_b.append(np.full(8 * n, params.magnitude_limit * math.cos(math.pi / 8)))
     return np.vstack(blocks_a), np.concatenate(blocks_b)
+
+
+def _per_robot_rows(normals: np.ndarray, n: int) -> np.ndarray:
+    """Rows ``normal . v_i`` of every normal (K, 2) for every robot i: (K n, 2 n), robot-major."""
+    k = normals.shape[0]
+    robot = np.repeat(np.arange(n), k)
+    tiled = np.tile(normals, (n, 1))
+    a = np.zeros((k * n, 2 * n))
+    rows = np.arange(k * n)
+    a[rows, 2 * robot] = tiled[:, 0]
+    a[rows, 2 * robot + 1] = tiled[:, 1]
+    return a
 
 
 class StaticPointCertificate:
