@@ -31,8 +31,10 @@ and a row whose bound ``gamma h^3`` is at least that changes nothing. The QP
 ``min ||v - v_hat||^2, A v <= b`` (v stacked robot by robot: x_0, y_0, x_1, ...) is solved by
 the rps API's
 ``barrier_certificates._solve_qp(N, vhat, A, b)`` (cvxopt on the testbed, the shim's solver
-locally), so no solver is imported here. A failed QP (``None``) stops the moving robots (zero
-commands) and is counted in :attr:`StaticPointCertificate.failures`.
+locally), so no solver is imported here. A QP infeasible as posed is solved with every barrier
+bound floored at 0 ("do not approach"; counted in :attr:`StaticPointCertificate.fallbacks`), and
+so are the calls after it while a bound stays negative; a failed relaxed QP (``None``) stops the
+moving robots (zero commands) and is counted in :attr:`StaticPointCertificate.failures`.
 """
 
 from __future__ import annotations
@@ -187,7 +189,8 @@ class StaticPointCertificate:
     Call as ``f(dxu, x, static, walls=None)``: commands (2, N) and poses (3, N) of the moving
     robots, static robots (2, M) (pass ``np.zeros((2, 0))`` for none) and wall points (2, W).
     Returns certified commands (2, N). A QP infeasible as posed is solved again with every
-    barrier row at "do not approach" (counted in :attr:`fallbacks`); zeros when that fails too
+    barrier row at "do not approach" (counted in :attr:`fallbacks`), and later calls go straight
+    to that relaxed QP until no barrier bound is negative; zeros when the relaxed QP fails too
     (counted in :attr:`failures`; :attr:`calls` counts the certificate's calls).
 
     Parameters
@@ -214,6 +217,7 @@ class StaticPointCertificate:
         self.calls = 0
         self.fallbacks = 0
         self.failures = 0
+        self._relaxing = False
 
     def __call__(
         self, dxu: np.ndarray, x: np.ndarray, static: np.ndarray, walls: np.ndarray | None = None
@@ -231,19 +235,30 @@ class StaticPointCertificate:
         points, vhat = project(x, dxu, ell)
         a, b = qp_rows(points, static, self.bounds, self.params, walls)
         self.calls += 1
-        v = self._solve(n, vhat, a, b)
+        barrier = np.arange(b.size) < b.size - 8 * n
+        # With every barrier bound >= 0, stopping is feasible, so the QP as posed is.
+        relaxed = np.where(barrier, np.maximum(b, 0.0), b)
+        v = None
+        if not (self._relaxing and np.any(relaxed != b)):
+            v = self._solve(n, vhat, a, b)
+        if v is None and not np.any(relaxed != b):
+            self.failures += 1  # nothing to relax: the solver failed on a QP stopping satisfies
+            return np.zeros((2, n))
         if v is None:
-            # Infeasible as posed (a pair already inside its radius must separate faster than
-            # the speed limit allows, e.g. a crowd gathering round the still pivot). Retry with
-            # every barrier row at "do not approach" (bound floored at 0, the speed octagon
-            # kept): stopping is then feasible, so the QP is, and robots may still slide along
-            # each other instead of freezing in place for good.
-            barrier = np.arange(b.size) < b.size - 8 * n
-            v = self._solve(n, vhat, a, np.where(barrier, np.maximum(b, 0.0), b))
+            # Infeasible as posed (e.g. a crowd wedged round the still pivot, every pair a
+            # hair inside its radius). Solve with every barrier row at "do not approach"
+            # (bound floored at 0, the speed octagon kept): feasible, and robots may still
+            # slide along each other instead of freezing for good. The certificate stays in
+            # this mode while any bound is negative: proving infeasibility again each step is
+            # the expensive part of a solve (thousands of iterations for a local solver).
+            v = self._solve(n, vhat, a, relaxed)
             if v is None:
                 self.failures += 1
                 return np.zeros((2, n))
             self.fallbacks += 1
+            self._relaxing = True
+        else:
+            self._relaxing = False
         return unproject(x, v, ell)
 
     def _solve(self, n: int, vhat: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:

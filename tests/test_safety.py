@@ -125,8 +125,32 @@ def test_failed_qp_stops_the_robots_and_is_counted():
     out = cert(np.array([[0.1, 0.2], [0.5, -0.5]]), x, np.zeros((2, 0)))
     np.testing.assert_array_equal(out, np.zeros((2, 2)))
     assert cert.failures == 1 and cert.calls == 1 and cert.fallbacks == 0
-    # the QP as posed, then once more with the barrier rows at "do not approach"
-    assert calls == [(2, (2, 2), (1 + 8 + 16, 4), (25,))] * 2
+    # every bound >= 0: nothing to relax, so the QP as posed is the only solve
+    assert calls == [(2, (2, 2), (1 + 8 + 16, 4), (25,))]
+    # a pair inside its radius (a negative bound): once more with "do not approach" rows
+    calls.clear()
+    near = np.array([[0.0, 0.1], [0.0, 0.0], [0.0, 1.0]])
+    cert(np.array([[0.1, 0.2], [0.5, -0.5]]), near, np.zeros((2, 0)))
+    assert len(calls) == 2 and cert.failures == 2
+
+
+def test_a_stalled_feasible_qp_still_gets_an_answer():
+    # Recorded from a Sc. 2 N = 16 run (paper profile, seed 0): 15 planets crowding the still
+    # pivot, every bound > 0, OSQP stalls at its tight tolerance (20,000 iterations). Before,
+    # the zero command kept the same QP for 10,000 steps; now the near-feasible iterate is used.
+    from robotarium_shim.settings import use_settings
+    from robotarium_shim.utilities.barrier_certificates import _STALLED_TOLERANCE, _solve_qp
+
+    data = np.load(Path(__file__).parent / "data" / "osqp_stalled_qp.npz")
+    n, vhat, a, b = int(data["n"]), data["vhat"], data["a"], data["b"]
+    assert b.min() > 0.0
+    with use_settings(solver="osqp"):
+        v = _solve_qp(n, vhat, a, b)
+    assert v is not None
+    assert np.max(a @ v.reshape(-1, order="F") - b) <= _STALLED_TOLERANCE
+    with use_settings(solver="testbed"):
+        w = _solve_qp(n, vhat, a, b)
+    np.testing.assert_allclose(v, w, atol=1e-3)  # cvxopt's loose answer
 
 
 def test_infeasible_qp_falls_back_to_do_not_approach(solve_qp):
@@ -147,6 +171,31 @@ def test_infeasible_qp_falls_back_to_do_not_approach(solve_qp):
     flat = v.T.reshape(-1)
     barrier = a[: b.size - 16]
     assert np.all(barrier @ flat <= np.maximum(b[: b.size - 16], 0.0) + 1e-6)
+
+
+def test_relaxed_mode_lasts_while_a_bound_is_negative(solve_qp):
+    # after a fallback, calls with a negative barrier bound skip the (infeasible) QP as posed;
+    # the first call with every bound >= 0 solves the QP as posed again
+    seen = []
+
+    def counting(n, vhat, a, b):
+        seen.append(float(b.min()))
+        return solve_qp(n, vhat, a, b)
+
+    x = np.array([[0.0, 0.06], [0.0, 0.0], [0.0, math.pi]])
+    static = np.array([[-0.08], [0.0]])
+    cmd = np.array([[0.2, 0.2], [0.0, 0.0]])
+    cert = StaticPointCertificate(counting, BOUNDS)
+    cert(cmd, x, static)
+    assert len(seen) == 2 and seen[0] < 0.0 and seen[1] >= 0.0  # as posed, then relaxed
+    again = cert(cmd, x, static)
+    assert len(seen) == 3 and seen[2] >= 0.0 and cert.fallbacks == 2  # relaxed only
+    np.testing.assert_allclose(again, cert(cmd, x, static), atol=1e-9)
+    far = np.array([[-0.6, 0.6], [0.0, 0.0], [0.0, math.pi]])
+    cert(cmd, far, np.zeros((2, 0)))
+    assert len(seen) == 5 and seen[4] >= 0.0 and cert.fallbacks == 3  # as posed (feasible)
+    cert(cmd, x, static)
+    assert len(seen) == 7 and seen[5] < 0.0  # out of the relaxed mode: as posed first again
 
 
 def test_certificate_rejects_bad_input():

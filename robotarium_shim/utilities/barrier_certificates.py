@@ -218,6 +218,10 @@ def _solve_qp_cvxopt(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> 
     return np.reshape(np.array(res["x"]), (2, n), order="F")
 
 
+#: Largest row violation (A v - b) of a stalled OSQP iterate that _solve_qp still returns.
+_STALLED_TOLERANCE = 1e-6
+
+
 def _solve_qp_osqp(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     import osqp
 
@@ -231,8 +235,15 @@ def _solve_qp_osqp(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np
         **{**_OSQP_SETTINGS, "eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 20000},
     )
     res = solver.solve(raise_error=False)
-    if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED or res.x is None:
+    if res.x is None or not np.all(np.isfinite(res.x)):
         return None
+    if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+        # A feasible but degenerate QP (many rows active at once, e.g. a crowd round a still
+        # point) can stall short of the tight tolerance; its last iterate is kept when it meets
+        # every row to _STALLED_TOLERANCE (cvxopt, the testbed's solver, answers such QPs).
+        # Otherwise the robots would get zero commands, stay put, and stall on the same QP.
+        if np.max(np.asarray(A, dtype=float) @ res.x - np.reshape(b, -1)) > _STALLED_TOLERANCE:
+            return None
     return np.reshape(res.x, (2, n), order="F")
 
 
