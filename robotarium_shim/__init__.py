@@ -10,11 +10,14 @@ from __future__ import annotations
 __all__ = [
     "alias",
     "arena",
+    "errors",
     "figure",
     "robotarium",
     "robotarium_abc",
     "sensors",
     "settings",
     "startup",
+    "startup_drive",
     "utilities",
+    "verdict",
 ]

@@ -366,7 +366,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         matplotlib.use("Agg")
 
     from robotarium_shim import alias
-    from robotarium_shim.robotarium import _last_report
+    from robotarium_shim.verdict import _last_report
 
     alias.install()
     script = os.path.abspath(parsed.script)
@@ -382,7 +382,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if sys.stderr.isatty():
                     stack.enter_context(step_progress(sys.stderr, declared))
             if settings.strict:
-                # The shim's certificates use osqp: load them before user code is guarded.
+                # Load the shim's modules before user code is guarded: the certificates use
+                # osqp, and the alias cannot look up a shim module once imports are guarded.
+                import robotarium_shim.robotarium
                 import robotarium_shim.utilities.barrier_certificates  # noqa: F401
                 from robotarium_shim.utilities._deprecation import hidden_v1_names
 

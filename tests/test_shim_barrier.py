@@ -217,10 +217,10 @@ def test_single_robot_with_obstacle_is_returned_unchanged() -> None:
 
 
 def _count_failures(monkeypatch) -> list[int]:
-    from robotarium_shim import robotarium
+    from robotarium_shim import errors
 
     calls: list[int] = []
-    monkeypatch.setattr(robotarium, "record_qp_failure", lambda count=1: calls.append(count))
+    monkeypatch.setattr(errors, "record_qp_failure", lambda count=1: calls.append(count))
     return calls
 
 

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from robotarium_shim.errors import active_robotarium
 from robotarium_shim.sensors import (
     DISTANCE_SENSOR_MOUNTS,
     apply_distance_noise,
@@ -57,11 +58,7 @@ def distance_endpoints(
 
 def _noise_rng() -> np.random.Generator:
     """The live Robotarium's generator, else one seeded with the shim seed."""
-    try:
-        from robotarium_shim.robotarium import active_robotarium
-    except ImportError:
-        active_robotarium = None
-    r = active_robotarium() if active_robotarium is not None else None
+    r = active_robotarium()
     if r is not None:
         return r._rng
     from .misc import resolve_rng
