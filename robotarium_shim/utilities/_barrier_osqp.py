@@ -32,7 +32,9 @@ OSQP_SETTINGS = {
     "eps_rel": 1e-5,
     "eps_prim_inf": 1e-6,
     "eps_dual_inf": 1e-6,
-    "rho": 1.0,
+    # OSQP's own default step: on the certificates' warm-started problems it needs about a
+    # third fewer iterations than 1.0 at N = 11-20 (benchmarks/barrier.py workloads).
+    "rho": 0.1,
     "max_iter": 4000,
     "polishing": False,
     "warm_starting": True,
@@ -52,6 +54,11 @@ _WALL_AXES = np.array([0, 0, 1, 1])
 _WALL_SIGNS = np.array([[-1.0], [1.0], [-1.0], [1.0]])
 
 
+# The one-shot solve of ``_solve_qp`` (the mission's certificate): tight tolerances, and the
+# step it has always used (its answers are pinned by tests/test_pinned.py).
+_DENSE_SETTINGS = {**OSQP_SETTINGS, "rho": 1.0, "eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 20000}
+
+
 def solve_qp_osqp(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     """OSQP solve (tight tolerances) of ``min ||v - vhat||^2 s.t. A v <= b``; 2 x n, or None."""
     import osqp
@@ -63,7 +70,7 @@ def solve_qp_osqp(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.
         sp.csc_matrix(np.asarray(A, dtype=float)),
         np.full(len(b), -np.inf),
         np.asarray(b, dtype=float).reshape(-1),
-        **{**OSQP_SETTINGS, "eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 20000},
+        **_DENSE_SETTINGS,
     )
     res = solver.solve(raise_error=False)
     if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED or res.x is None:
@@ -122,6 +129,11 @@ class _Problem:
         self.Ax = np.empty(self.perm.size)
         self.lower = np.empty(self.n_rows)
         self.upper = np.empty(self.n_rows)
+        # Views written in place every call: the pair rows' values ([0]: of v_i, [1]: of v_j;
+        # each 2 x npair, x then y) and the bounds of the x and y rows (2 x n) of every agent.
+        self.coo_pairs = self.coo_values[: 4 * npair].reshape(2, 2, npair)
+        self.wall_upper = self.upper[npair:].reshape(n, 4)[:, :2].T
+        self.wall_lower = self.lower[npair:].reshape(n, 4)[:, :2].T
         self.q = np.empty(2 * n)
         self.solver = None
         self.ext = None
@@ -206,7 +218,7 @@ class OsqpBackend:
         """
         prob = self._problems.get(n)
         if prob is not None and (
-            not prob.out_set.size or not (d2[prob.out_set] < self._d_need2).any()
+            not prob.out_set.size or not (d2.take(prob.out_set) < self._d_need2).any()
         ):
             return prob
         reach = self._d_need + _PAIR_MARGIN
@@ -230,7 +242,7 @@ class OsqpBackend:
         cached = self._triu_cache.get(n)
         if cached is None:
             cached = np.triu_indices(n, k=1)
-
+            self._triu_cache[n] = cached
         return cached
 
     def solve(self, x: np.ndarray, dxi: np.ndarray) -> np.ndarray:
@@ -241,12 +253,11 @@ class OsqpBackend:
         QpFailure
             The QP is infeasible or OSQP did not solve it to tolerance.
         """
-        import osqp
-
         n = x.shape[1]
         scale = self.magnitude_limit
         iu, ju = self._triu(n)
-        e = x[:, iu] - x[:, ju]
+        # take() rather than fancy indexing: the same values, a few microseconds less per call.
+        e = x.take(iu, axis=1) - x.take(ju, axis=1)
         ex, ey = e
         d2 = ex * ex + ey * ey
         prob = self._candidates(d2, n)
@@ -257,29 +268,31 @@ class OsqpBackend:
         if npair:
             # -2e.(v_i - v_j) <= gamma h^3, divided by its norm 2 sqrt(2) ||e|| and by scale.
             sel = prob.sel
-            d2s = d2[sel]
-            dn = np.sqrt(d2s) + 1e-12
+            d2s = d2.take(sel)
+            dn = np.sqrt(d2s)
+            dn += 1e-12
             h = d2s - self._r2
             up = upper[:npair]
             np.divide(h * h * (h * self._pair_gain), dn, out=up)
             np.minimum(up, _BOUND_CAP, out=up)
             up -= _BACKOFF
-            c = e[:, sel] * (_INV_SQRT2 / dn)
-            vals[: 2 * npair] = -c.ravel()
-            vals[2 * npair : 4 * npair] = c.ravel()
+            # Row values of v_j (+c), then of v_i (-c): c = e / (sqrt 2 ||e||).
+            c = prob.coo_pairs
+            np.multiply(e.take(sel, axis=1), _INV_SQRT2 / dn, out=c[1])
+            np.negative(c[1], out=c[0])
         if self.has_boundary:
-            # Walls, already scaled and backed off: rows x then y of the per-agent block.
-            t = x[_WALL_AXES] * _WALL_SIGNS + self._wall_offsets
+            # Walls, already scaled and backed off, written straight into the x and y rows of
+            # each agent's block (bounds of the wall rows are rewritten every call).
+            t = x.take(_WALL_AXES, axis=0) * _WALL_SIGNS + self._wall_offsets
             tb = t * t * t * self._wall_gain - _BACKOFF
-            hi = np.minimum(tb[0::2], COS_PI_8 - _BACKOFF)
-            lo = np.maximum(-tb[1::2], _BACKOFF - COS_PI_8)
-            if np.any(lo > hi):
+            hi = prob.wall_upper
+            lo = prob.wall_lower
+            np.minimum(tb[0::2], COS_PI_8 - _BACKOFF, out=hi)
+            np.negative(tb[1::2], out=lo)
+            np.maximum(lo, _BACKOFF - COS_PI_8, out=lo)
+            if (lo > hi).any():
                 raise QpFailure("the QP is infeasible (conflicting bounds)")
-            block_u = upper[npair:].reshape(n, 4)
-            block_l = lower[npair:].reshape(n, 4)
-            block_u[:, :2] = hi.T
-            block_l[:, :2] = lo.T
-        np.take(vals, prob.perm, out=prob.Ax)
+        vals.take(prob.perm, out=prob.Ax, mode="clip")
         if prob.solver is not None and prob.ext is not None:
             # The compiled solver directly: the Python wrapper's update() copies and caches.
             ext = prob.ext
@@ -294,6 +307,8 @@ class OsqpBackend:
             w = np.array(ext.solution.x)
             return self._inaccurate(prob, status, info.status, w, n, scale)
         if prob.solver is None:
+            import osqp
+
             solver = osqp.OSQP()
             solver.setup(
                 sp.identity(2 * n, format="csc"),

@@ -171,24 +171,30 @@ class UnicycleBarrierCertificate:
         if buf is None:
             buf = (np.zeros((2, n + m)), np.zeros((2, n + m)), np.empty((2, n)), np.empty((2, n)))
             self._buffers[(n, m)] = buf
-        points, dxi, cs, out = buf
+        points, dxi, cs, turn = buf
         ell = self.projection_distance
         np.cos(x[2], out=cs[0])
         np.sin(x[2], out=cs[1])
-        c, s = cs
+        # turn = [-sin; cos]: the heading turned by pi/2 (a sign flip is exact, so the rows
+        # below are c v - s w and s v + c w to the bit).
+        np.negative(cs[1], out=turn[0])
+        turn[1] = cs[0]
         # Point ell ahead and its velocity (agents n.. are obstacle points, nominal 0).
-        np.multiply(cs, ell, out=points[:, :n])
-        points[:, :n] += x[:2]
-        v, w = dxu[0], dxu[1] * ell
-        dxi[0, :n] = c * v - s * w
-        dxi[1, :n] = s * v + c * w
+        pts, vel = points[:, :n], dxi[:, :n]
+        np.multiply(cs, ell, out=pts)
+        pts += x[:2]
+        np.multiply(cs, dxu[0], out=vel)
+        vel += turn * (dxu[1] * ell)
         if m:
             points[:, n:] = obs
         safe = self.si._solve(points, dxi)
         sx, sy = safe[0, :n], safe[1, :n]
-        out[0] = c * sx + s * sy
-        out[1] = (c * sy - s * sx) / ell
-        return out.copy()
+        out = cs * sx
+        out[0] += cs[1] * sy
+        np.multiply(cs[0], sy, out=out[1])
+        out[1] += turn[0] * sx
+        out[1] /= ell
+        return out
 
 
 def _checked_pair(x: Any, dxu: Any) -> tuple[np.ndarray, np.ndarray]:
