@@ -139,7 +139,8 @@ def test_a_stalled_feasible_qp_still_gets_an_answer():
     # pivot, every bound > 0, OSQP stalls at its tight tolerance (20,000 iterations). Before,
     # the zero command kept the same QP for 10,000 steps; now the near-feasible iterate is used.
     from robotarium_shim.settings import use_settings
-    from robotarium_shim.utilities.barrier_certificates import _STALLED_TOLERANCE, _solve_qp
+    from robotarium_shim.utilities._barrier_osqp import STALLED_TOLERANCE
+    from robotarium_shim.utilities.barrier_certificates import _solve_qp
 
     data = np.load(Path(__file__).parent / "data" / "osqp_stalled_qp.npz")
     n, vhat, a, b = int(data["n"]), data["vhat"], data["a"], data["b"]
@@ -147,7 +148,7 @@ def test_a_stalled_feasible_qp_still_gets_an_answer():
     with use_settings(solver="osqp"):
         v = _solve_qp(n, vhat, a, b)
     assert v is not None
-    assert np.max(a @ v.reshape(-1, order="F") - b) <= _STALLED_TOLERANCE
+    assert np.max(a @ v.reshape(-1, order="F") - b) <= STALLED_TOLERANCE
     with use_settings(solver="testbed"):
         w = _solve_qp(n, vhat, a, b)
     np.testing.assert_allclose(v, w, atol=1e-3)  # cvxopt's loose answer
