@@ -15,7 +15,7 @@ import sys
 import time
 import tracemalloc
 
-from rps_pivot.scenarios import run_local, scenario_config
+from rps_pivot.studies.scenarios import run_local, scenario_config
 
 TARGET_BYTES = 1 << 30
 

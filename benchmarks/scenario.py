@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from rps_pivot.scenarios import TABLE_I, run_local, scenario_config
+from rps_pivot.studies.scenarios import TABLE_I, run_local, scenario_config
 
 TARGET = 1500.0
 DT = 0.033

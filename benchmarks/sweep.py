@@ -4,7 +4,7 @@
     python benchmarks/sweep.py --table1 [--workers 2]
 
 
-Both passes go through :func:`rps_pivot.sweep.run_sweep` end to end (job building, worker
+Both passes go through :func:`rps_pivot.studies.sweep.run_sweep` end to end (job building, worker
 processes, atomic record writes, aggregation) into fresh temporary folders. The 1-worker pass
 runs in-process and is the baseline; the first 2-worker pass includes starting the loky pool.
 The target is a speed-up of at least 1.8x with 2 workers on 2 cores.
@@ -32,7 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from rps_pivot.sweep import WALL_CLOCK_FIELDS, load_spec, parse_spec, run_sweep
+from rps_pivot.studies.sweep import WALL_CLOCK_FIELDS, load_spec, parse_spec, run_sweep
 
 TARGET = 1.8
 TABLE1_TARGET_SECONDS = 45.0

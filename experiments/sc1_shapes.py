@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import rps.robotarium as robotarium
 
-from rps_pivot.config import ARENAS, SAFETY_MODES, SHAPES
-from rps_pivot.mission import CoverageMission, load_rps
-from rps_pivot.plotting import fig5_snapshots, save_figure, save_run_figures
-from rps_pivot.scenarios import scenario_config
+from rps_pivot.mission.loop import CoverageMission, load_rps
+from rps_pivot.model.config import ARENAS, SAFETY_MODES, SHAPES
+from rps_pivot.studies.plotting import fig5_snapshots, save_figure, save_run_figures
+from rps_pivot.studies.scenarios import scenario_config
 
 parser = argparse.ArgumentParser(description="Sc. 1: coverage of one packing shape")
 parser.add_argument("--shape", choices=SHAPES, default="circle")

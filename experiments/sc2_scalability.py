@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 import rps.robotarium as robotarium
 
-from rps_pivot.config import ARENAS, SAFETY_MODES
-from rps_pivot.mission import CoverageMission, load_rps
-from rps_pivot.plotting import fig9abc, save_figure, save_run_figures
-from rps_pivot.scenarios import TABLE_I, scenario_config
+from rps_pivot.mission.loop import CoverageMission, load_rps
+from rps_pivot.model.config import ARENAS, SAFETY_MODES
+from rps_pivot.studies.plotting import fig9abc, save_figure, save_run_figures
+from rps_pivot.studies.scenarios import TABLE_I, scenario_config
 
 parser = argparse.ArgumentParser(description="Sc. 2: coverage of the circular packing by N robots")
 parser.add_argument("--n", type=int, default=6, help="robots, pivot included")

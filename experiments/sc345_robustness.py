@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import rps.robotarium as robotarium
 
-from rps_pivot.config import ARENAS
-from rps_pivot.mission import CoverageMission, load_rps
-from rps_pivot.plotting import fig6cd, fig8, fig9de, save_figure, save_run_figures
-from rps_pivot.scenarios import scenario_config
+from rps_pivot.mission.loop import CoverageMission, load_rps
+from rps_pivot.model.config import ARENAS
+from rps_pivot.studies.plotting import fig6cd, fig8, fig9de, save_figure, save_run_figures
+from rps_pivot.studies.scenarios import scenario_config
 
 parser = argparse.ArgumentParser(description="Sc. 3-5: faults, obstacle, sequential coverage")
 parser.add_argument("--scenario", choices=("sc3", "sc3-mobility", "sc4", "sc5"), default="sc3")

@@ -2,8 +2,8 @@
 
     python experiments/startup_study.py [--seeds 10] [--limit 27000] [--jobs 2] [--out FILE.md]
 
-For every scenario of :data:`rps_pivot.testbed.BUNDLE_SCENARIOS` it lays out the mission's start
-poses (``CoverageMission.initial_conditions``: the pivot on the first packing's centre, the
+For every scenario of :data:`rps_pivot.testbed.presets.BUNDLE_SCENARIOS` it lays out the mission's
+start poses (``CoverageMission.initial_conditions``: the pivot on the first packing's centre, the
 planets on a wide lattice within r_comm of it) and times the shim's copy of the testbed's
 start-up drive (``robotarium_shim.startup.startup_iterations``: charger draw, hybrid pose
 controller, certificate, deadlock waypoints) over ``--seeds`` charger draws, given up at
@@ -26,8 +26,8 @@ from robotarium_shim import alias
 alias.install()
 
 from robotarium_shim.startup import startup_iterations  # noqa: E402
-from rps_pivot.mission import CoverageMission  # noqa: E402
-from rps_pivot.testbed import BUNDLE_SCENARIOS, testbed_config  # noqa: E402
+from rps_pivot.mission.loop import CoverageMission  # noqa: E402
+from rps_pivot.testbed.presets import BUNDLE_SCENARIOS, testbed_config  # noqa: E402
 
 
 def start_poses(scenario: str, overrides: dict) -> tuple[np.ndarray, float]:

@@ -3,8 +3,9 @@
     python experiments/verify_study.py --out FOLDER [--starts 10] [--seed 0] [--solver testbed]
                                        [--jobs 2] [--only LABEL ...]
 
-For every scenario of :data:`rps_pivot.testbed.BUNDLE_SCENARIOS` it writes the bundle
-(``FOLDER/<label>.py``, as ``rps-pivot bundle`` does), runs :func:`rps_pivot.verify.verify_script`
+For every scenario of :data:`rps_pivot.testbed.presets.BUNDLE_SCENARIOS` it writes the bundle
+(``FOLDER/<label>.py``, as ``rps-pivot bundle`` does), runs
+:func:`rps_pivot.testbed.verify.verify_script`
 on it over ``--starts`` draws, saves the report (``FOLDER/<label>.verify.txt``) and prints one
 Markdown row: start-up iterations (max over the draws that reach their initial conditions,
 and on how many draws the drive never does), too-close pair-counts, out-of-bounds and actuator
@@ -20,9 +21,9 @@ import sys
 import time
 from pathlib import Path
 
-from rps_pivot.bundle import write_bundle
-from rps_pivot.testbed import BUNDLE_SCENARIOS, testbed_config
-from rps_pivot.verify import NEVER_REACHES, verify_script
+from rps_pivot.testbed.bundle import write_bundle
+from rps_pivot.testbed.presets import BUNDLE_SCENARIOS, testbed_config
+from rps_pivot.testbed.verify import NEVER_REACHES, verify_script
 
 HEADER = [
     "| bundle | starts | start-up it. (max) | too-close (worst) | out-of-bounds (worst) | "
@@ -37,7 +38,7 @@ def _worst(values) -> str:
 
 
 def table_row(label: str, result) -> str:
-    """The study's Markdown row for one :class:`~rps_pivot.verify.Verification`."""
+    """The study's Markdown row for one :class:`~rps_pivot.testbed.verify.Verification`."""
     starts = result.starts
     never = sum(any(NEVER_REACHES in r for r in s.reasons) for s in starts)
     startup = _worst(s.count("startup_iterations") for s in starts)

@@ -27,7 +27,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .config import (
+from rps_pivot.model.config import (
     ARENAS,
     DEFAULT_PROFILE,
     PROFILES,
@@ -37,18 +37,18 @@ from .config import (
     read_toml,
     scenario_from_mapping,
 )
-from .report import check_target, staged_folder
+from rps_pivot.studies.report import check_target, staged_folder
 
 PROG = "rps-pivot"
 
 #: command name -> module exposing ``add_arguments(parser)`` and ``run(args) -> int``
 COMMANDS: dict[str, str] = {
     "run": "rps_pivot.cli",
-    "sweep": "rps_pivot.sweep",
-    "bundle": "rps_pivot.bundle",
-    "verify": "rps_pivot.verify",
-    "compare-safety": "rps_pivot.compare",
-    "reproduce": "rps_pivot.reproduce",
+    "sweep": "rps_pivot.studies.sweep",
+    "bundle": "rps_pivot.testbed.bundle",
+    "verify": "rps_pivot.testbed.verify",
+    "compare-safety": "rps_pivot.studies.compare",
+    "reproduce": "rps_pivot.studies.reproduce",
 }
 
 #: command name -> check of its arguments run before the command (for modules kept as they are)
@@ -154,7 +154,7 @@ def _int(text: str) -> int:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rps-pivot run``."""
-    from .scenarios import PRESETS
+    from rps_pivot.studies.scenarios import PRESETS
 
     parser.add_argument("scenario", choices=sorted(PRESETS), help="named scenario of the paper")
     parser.add_argument("--n", type=_int, help="robots, pivot included (2..50)")
@@ -192,7 +192,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace) -> ScenarioConfig:
     """The scenario preset, then the ``--config`` file, then the explicit flags."""
-    from .scenarios import PRESETS
+    from rps_pivot.studies.scenarios import PRESETS
 
     data: dict[str, Any] = dict(PRESETS[args.scenario])
     where = "scenario"
@@ -271,7 +271,7 @@ def write_run_folder(result, target: Path, plots: bool = True, force: bool = Fal
     so an error never leaves a half-written output folder. Returns the written files (their
     final paths).
     """
-    from .plotting import save_run_figures
+    from rps_pivot.studies.plotting import save_run_figures
 
     target = Path(target)
     with staged_folder(target, force) as tmp:
@@ -303,7 +303,7 @@ def run(args: argparse.Namespace) -> int:
     """``rps-pivot run``: simulate, save metrics and figures, print where they went."""
     from tqdm import tqdm
 
-    from .scenarios import run_local
+    from rps_pivot.studies.scenarios import run_local
 
     if args.snapshot_every < 0:
         raise ValueError(f"--snapshot-every must be >= 0, got {args.snapshot_every}")

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from rps_pivot.bundle import TESTBED_PACKAGES, allowed_module, estimated_duration
 from rps_pivot.cli import main
+from rps_pivot.testbed.bundle import TESTBED_PACKAGES, allowed_module, estimated_duration
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +100,7 @@ def test_bundle_refuses_existing_output_and_disallowed_module_level_import(tmp_p
         main_raises(["bundle", "sc1", "-o", str(out)])
     assert out.read_text() == "keep\n"
 
-    import rps_pivot.bundle as bundle
+    import rps_pivot.testbed.bundle as bundle
 
     fake = tmp_path / "pkg"
     fake.mkdir()
@@ -126,7 +126,7 @@ def main_raises(argv):
     """Run a command module directly so its ValueError propagates."""
     import argparse
 
-    import rps_pivot.bundle as bundle
+    import rps_pivot.testbed.bundle as bundle
 
     parser = argparse.ArgumentParser()
     bundle.add_arguments(parser)
@@ -137,8 +137,8 @@ def _start_poses(scenario: str, overrides: dict):
     from robotarium_shim import alias
 
     alias.install()
-    from rps_pivot.mission import CoverageMission
-    from rps_pivot.testbed import testbed_config
+    from rps_pivot.mission.loop import CoverageMission
+    from rps_pivot.testbed.presets import testbed_config
 
     mission = CoverageMission(testbed_config(scenario, **overrides))
     return mission.initial_conditions, mission.r_comm, mission.config.bounds
@@ -147,7 +147,7 @@ def _start_poses(scenario: str, overrides: dict):
 def test_testbed_start_poses_are_wide_apart_and_within_r_comm():
     import numpy as np
 
-    from rps_pivot.testbed import BUNDLE_SCENARIOS
+    from rps_pivot.testbed.presets import BUNDLE_SCENARIOS
 
     for label, scenario, overrides in BUNDLE_SCENARIOS:
         ic, r_comm, (x0, x1, y0, y1) = _start_poses(scenario, overrides)
@@ -163,7 +163,7 @@ def test_testbed_start_poses_are_wide_apart_and_within_r_comm():
 
 def test_start_up_drive_reaches_the_sc3_start_poses_from_the_first_verify_draws():
     from robotarium_shim.startup import startup_iterations
-    from rps_pivot.verify import start_seeds
+    from rps_pivot.testbed.verify import start_seeds
 
     ic, _, _ = _start_poses("sc3", {})
     reached = [startup_iterations(ic, seed=s, limit=6000) for s in start_seeds(0, 2)]

@@ -97,7 +97,7 @@ def test_existing_output_needs_force(tmp_path: Path, capsys):
 
 
 def test_failure_while_writing_leaves_nothing(tmp_path: Path, capsys, monkeypatch):
-    from rps_pivot import plotting
+    from rps_pivot.studies import plotting
 
     def broken(result, folder):
         (Path(folder) / "trajectories.png").write_bytes(b"half")

@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rps_pivot import cli, compare
-from rps_pivot.compare import Case, aggregate, compare_safety, findings, sc1_case, sc2_case
-from rps_pivot.report import fmt_mean_std, markdown_table
+from rps_pivot import cli
+from rps_pivot.studies import compare
+from rps_pivot.studies.compare import Case, aggregate, compare_safety, findings, sc1_case, sc2_case
+from rps_pivot.studies.report import fmt_mean_std, markdown_table
 
 PNG = b"\x89PNG\r\n\x1a\n"
 CASES = [sc2_case(2), sc1_case("square", n_robots=3)]

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from shapely.geometry import Point, box
 
-from rps_pivot.config import ControllerParams
-from rps_pivot.control import (
+from rps_pivot.model.config import ControllerParams
+from rps_pivot.model.control import (
     Mode,
     PlanetController,
     attractive_potential,
@@ -20,9 +20,9 @@ from rps_pivot.control import (
     repulsive_potential,
     repulsive_velocity,
 )
-from rps_pivot.geometry import Packing
-from rps_pivot.sensing import Observation, ObservationBuilder
-from rps_pivot.world import SpillWorld
+from rps_pivot.model.geometry import Packing
+from rps_pivot.model.sensing import Observation, ObservationBuilder
+from rps_pivot.model.world import SpillWorld
 
 BOUNDS = (-1.5, 1.5, -1.5, 1.5)
 RES = 0.01

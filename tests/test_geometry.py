@@ -8,7 +8,7 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 
-from rps_pivot.geometry import (
+from rps_pivot.model.geometry import (
     SHAPES,
     Packing,
     blob_spill,

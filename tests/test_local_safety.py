@@ -7,17 +7,22 @@ import math
 import numpy as np
 import pytest
 
-from rps_pivot import local_safety
-from rps_pivot.config import ControllerParams
-from rps_pivot.control import Mode
-from rps_pivot.local_safety import (
+from rps_pivot.model import local_safety
+from rps_pivot.model.config import ControllerParams
+from rps_pivot.model.control import Mode
+from rps_pivot.model.local_safety import (
     LocalCertifier,
     LocalSafety,
     arena_walls,
     solve_qp_2d,
     walls_in_body_frame,
 )
-from rps_pivot.sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBatch, ObservationBuilder
+from rps_pivot.model.sensing import (
+    FAILED_SIGNAL,
+    PIVOT_SIGNAL,
+    ObservationBatch,
+    ObservationBuilder,
+)
 
 BOUNDS = (-1.5, 1.5, -1.5, 1.5)
 DT = 0.033
@@ -380,7 +385,7 @@ def test_a_gathered_robot_never_sidesteps():
 
 
 def test_mission_cbf_local_runs_and_counts_failures():
-    from rps_pivot.scenarios import run_local, scenario_config
+    from rps_pivot.studies.scenarios import run_local, scenario_config
 
     res = run_local(scenario_config("sc2", n_robots=6, safety="cbf-local", max_iterations=300))
     s = res.summary
@@ -400,7 +405,7 @@ def test_mission_cbf_local_runs_and_counts_failures():
 
 
 def test_linked_grid_keys_set_every_named_field():
-    from rps_pivot.sweep import parse_spec
+    from rps_pivot.studies.sweep import parse_spec
 
     spec = parse_spec(
         {
@@ -428,7 +433,7 @@ def test_linked_grid_keys_set_every_named_field():
 def test_packaged_noise_sweep_spec():
     import dataclasses
 
-    from rps_pivot.sweep import load_spec
+    from rps_pivot.studies.sweep import load_spec
 
     names = {f.name for f in dataclasses.fields(ControllerParams)}
     if "neighbour_range_noise" not in names:

@@ -3,8 +3,8 @@
 The three summaries below were recorded on main at 26eafec (the still-point certificate in,
 before the speed work of issue #12, which gives the same values) and are compared field by
 field: integers, strings and flags exactly, floats to 1e-9 relative (1e-12 absolute near zero).
-Only the wall-clock fields (``rps_pivot.sweep.WALL_CLOCK_FIELDS``) are left out. A change that
-moves any of them changes results, not only speed.
+Only the wall-clock fields (``rps_pivot.studies.sweep.WALL_CLOCK_FIELDS``) are left out. A change
+that moves any of them changes results, not only speed.
 """
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ import math
 
 import pytest
 
-from rps_pivot.metrics import _jsonable
-from rps_pivot.scenarios import run_local, scenario_config
-from rps_pivot.sweep import WALL_CLOCK_FIELDS
+from rps_pivot.model.metrics import _jsonable
+from rps_pivot.studies.scenarios import run_local, scenario_config
+from rps_pivot.studies.sweep import WALL_CLOCK_FIELDS
 
 REL = 1e-9
 ABS = 1e-12

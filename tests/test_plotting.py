@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from rps_pivot import plotting
-from rps_pivot.display import MissionDisplay, robot_colours, spill_rgba
-from rps_pivot.geometry import Packing, spill_from_packing
-from rps_pivot.scenarios import run_local, scenario_config
-from rps_pivot.world import SpillWorld
+from rps_pivot.mission.display import MissionDisplay, robot_colours, spill_rgba
+from rps_pivot.model.geometry import Packing, spill_from_packing
+from rps_pivot.model.world import SpillWorld
+from rps_pivot.studies import plotting
+from rps_pivot.studies.scenarios import run_local, scenario_config
 
 ITERATIONS = 300
 

@@ -7,7 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rps_pivot.config import (
+from rps_pivot.mission.loop import OPERATOR_ACTIONS
+from rps_pivot.model.config import (
     OPERATOR_DEFAULTS,
     PAPER_READING,
     ControllerParams,
@@ -15,12 +16,11 @@ from rps_pivot.config import (
     load_scenario,
     scenario_from_mapping,
 )
-from rps_pivot.control import Mode, perceive
-from rps_pivot.geometry import Packing
-from rps_pivot.mission import OPERATOR_ACTIONS
-from rps_pivot.scenarios import run_local, scenario_config
-from rps_pivot.sensing import ObservationBuilder
-from rps_pivot.world import SpillWorld
+from rps_pivot.model.control import Mode, perceive
+from rps_pivot.model.geometry import Packing
+from rps_pivot.model.sensing import ObservationBuilder
+from rps_pivot.model.world import SpillWorld
+from rps_pivot.studies.scenarios import run_local, scenario_config
 
 
 def test_profiles_differ_exactly_by_the_paper_reading():
@@ -57,7 +57,7 @@ def test_scenario_profile_sets_controller_and_operator_defaults(tmp_path):
     assert cfg.controller == ControllerParams.profile("paper", xi4=2.0)
     assert cfg.operator_end is False
     # a round trip through the mapping keeps everything
-    from rps_pivot.config import to_mapping
+    from rps_pivot.model.config import to_mapping
 
     assert scenario_from_mapping(to_mapping(cfg)) == cfg
     with pytest.raises(ValueError, match="profile must be one of"):

@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from rps_pivot import cli, reproduce
-from rps_pivot.animation import frame_iterations, write_gif
-from rps_pivot.metrics import RunResult
-from rps_pivot.scenarios import PRESETS, TABLE_I
+from rps_pivot import cli
+from rps_pivot.model.metrics import RunResult
+from rps_pivot.studies import reproduce
+from rps_pivot.studies.animation import frame_iterations, write_gif
+from rps_pivot.studies.scenarios import PRESETS, TABLE_I
 
 LINK = re.compile(r"\]\(([^)\s]+)\)")
 

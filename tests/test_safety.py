@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rps_pivot.mission import WHEEL_MARGIN, limit_wheels, wheel_speeds
-from rps_pivot.safety import CertificateParams, StaticPointCertificate, project, qp_rows
+from rps_pivot.mission.loop import WHEEL_MARGIN, limit_wheels, wheel_speeds
+from rps_pivot.model.safety import CertificateParams, StaticPointCertificate, project, qp_rows
 
 BOUNDS = (-1.6, 1.6, -1.0, 1.0)
 WHEEL_RADIUS, BASE_LENGTH, MAX_WHEEL = 0.016, 0.11, 0.2 / 0.016

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rps_pivot.plotting import fig6cd, fig8, fig9de, save_figure
-from rps_pivot.scenarios import PRESETS, run_local, scenario_config
+from rps_pivot.studies.plotting import fig6cd, fig8, fig9de, save_figure
+from rps_pivot.studies.scenarios import PRESETS, run_local, scenario_config
 
 
 @pytest.fixture(scope="module")

@@ -17,8 +17,8 @@ import pytest
 from matplotlib.figure import Figure
 from scipy import stats
 
-from rps_pivot import sweep, sweep_plots
-from rps_pivot.sweep import WALL_CLOCK_FIELDS, load_spec, parse_spec, run_sweep
+from rps_pivot.studies import sweep, sweep_plots
+from rps_pivot.studies.sweep import WALL_CLOCK_FIELDS, load_spec, parse_spec, run_sweep
 
 SMALL = """
 [sweep]
@@ -38,7 +38,7 @@ def _cli_prefix() -> list[str]:
     if "sweep" in getattr(cli, "COMMANDS", {}):
         code = "import sys; from rps_pivot.cli import main; sys.exit(main())"
         return [sys.executable, "-c", code, "sweep"]
-    return [sys.executable, "-m", "rps_pivot.sweep"]
+    return [sys.executable, "-m", "rps_pivot.studies.sweep"]
 
 
 def _cli(*args: str | Path, **kwargs) -> subprocess.CompletedProcess:

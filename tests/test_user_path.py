@@ -11,9 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from rps_pivot import cli, compare, sweep, testbed
-from rps_pivot.config import load_scenario, scenario_from_mapping, to_mapping
-from rps_pivot.scenarios import PRESETS, run_local, scenario_config
+from rps_pivot import cli
+from rps_pivot.model.config import load_scenario, scenario_from_mapping, to_mapping
+from rps_pivot.studies import compare, sweep
+from rps_pivot.studies.scenarios import PRESETS, run_local, scenario_config
+from rps_pivot.testbed import presets as testbed
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = sorted(PRESETS)
@@ -111,7 +113,7 @@ def test_every_preset_sweeps(tmp_path, capsys, name):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_every_preset_bundles_through_its_testbed_variant(tmp_path, capsys, name):
-    from rps_pivot.verify import verify_script
+    from rps_pivot.testbed.verify import verify_script
 
     script = tmp_path / "experiment.py"
     argv = ("bundle", name, "--max-iterations", CAP, "-o", script)
@@ -235,7 +237,7 @@ def test_malformed_input_is_one_line_exit_2_nothing_written(
     def no_simulation(*_args, **_kwargs):
         raise AssertionError("simulated although the input is bad")
 
-    monkeypatch.setattr("rps_pivot.scenarios.run_local", no_simulation)
+    monkeypatch.setattr("rps_pivot.studies.scenarios.run_local", no_simulation)
     monkeypatch.setattr(compare, "run_all", no_simulation)
     monkeypatch.setattr(sweep, "execute", no_simulation)
     monkeypatch.chdir(tmp_path)

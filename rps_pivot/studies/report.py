@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from .metrics import _atomic_write
+from rps_pivot.model.metrics import _atomic_write
 
 __all__ = [
     "check_target",

@@ -4,7 +4,8 @@
                      [--max-iterations K] -o experiment.py [--force]
 
 The script inlines the rps_pivot modules a mission needs (:func:`inline_modules`), runs the
-scenario's testbed configuration (:mod:`rps_pivot.testbed`) from the chargers, draws the spill
+scenario's testbed configuration (:mod:`rps_pivot.testbed.presets`) from the chargers, draws the
+spill
 for the projector, saves its metrics with ``np.save`` and ends with ``r.debug()``. It imports only
 numpy, scipy, matplotlib, shapely, the standard library and the testbed's ``rps``.
 
@@ -45,7 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .config import ScenarioConfig, to_mapping
+from rps_pivot.model.config import ScenarioConfig, to_mapping
 
 PACKAGE = "rps_pivot"
 
@@ -93,26 +94,45 @@ def _module_path(name: str) -> Path:
     return Path(spec.origin)
 
 
-def _package_target(node: ast.ImportFrom) -> tuple[str | None, bool]:
-    """For a ``from`` import: (package submodule it names or None, whether it is the package)."""
-    if node.level == 1:
-        return node.module, node.module is None
-    if node.level > 1:
-        raise ValueError(
-            f"line {node.lineno}: relative import with level {node.level} is not supported"
-        )
-    mod = node.module or ""
-    if mod == PACKAGE:
-        return None, True
-    if mod.startswith(PACKAGE + "."):
-        return mod[len(PACKAGE) + 1 :], False
-    return None, False
+def _is_subpackage(name: str) -> bool:
+    """Whether ``name`` (dotted, below the package; ``""`` the package itself) is a package."""
+    if not name:
+        return True
+    spec = importlib.util.find_spec(f"{PACKAGE}.{name}")
+    return spec is not None and spec.submodule_search_locations is not None
 
 
-def _is_package_import(node: ast.stmt) -> bool:
+def _package_target(node: ast.ImportFrom, module: str) -> tuple[str | None, bool]:
+    """For a ``from`` import in ``module``: (what it names below the package, or None; whether
+    that is a package, so that the imported names are its submodules).
+
+    Relative imports are resolved against ``module``'s own package (``from .x``, ``from ..x``);
+    absolute ones count when they name the package (``from rps_pivot.model import world``).
+    """
+    if node.level:
+        parts = module.split(".")[:-1]
+        if node.level - 1 > len(parts):
+            raise ValueError(
+                f"{PACKAGE}.{module} line {node.lineno}: relative import beyond the package"
+            )
+        parts = parts[: len(parts) - (node.level - 1)]
+        base = ".".join([*parts, node.module] if node.module else parts)
+    elif node.module == PACKAGE:
+        base = ""
+    elif (node.module or "").startswith(PACKAGE + "."):
+        base = (node.module or "")[len(PACKAGE) + 1 :]
+    else:
+        return None, False
+    return base, _is_subpackage(base)
+
+
+def _submodule(package: str, name: str) -> str:
+    return f"{package}.{name}" if package else name
+
+
+def _is_package_import(node: ast.stmt, module: str) -> bool:
     if isinstance(node, ast.ImportFrom):
-        sub, whole = _package_target(node)
-        return sub is not None or whole
+        return _package_target(node, module)[0] is not None
     if isinstance(node, ast.Import):
         return any(a.name == PACKAGE or a.name.startswith(PACKAGE + ".") for a in node.names)
     return False
@@ -141,13 +161,13 @@ def _package_edges(module: str, tree: ast.Module) -> tuple[list[str], list[str]]
     for node, in_func, _ in _walk_with_depth(tree):
         targets: list[str] = []
         if isinstance(node, ast.ImportFrom):
-            sub, whole = _package_target(node)
-            if any(a.name == "*" for a in node.names) and (sub or whole):
+            base, whole = _package_target(node, module)
+            if any(a.name == "*" for a in node.names) and base is not None:
                 raise ValueError(f"{PACKAGE}.{module}: star imports cannot be inlined")
-            if whole:
-                targets = [a.name for a in node.names]
-            elif sub is not None:
-                targets = [sub.partition(".")[0]]
+            if base is not None and whole:
+                targets = [_submodule(base, a.name) for a in node.names]
+            elif base is not None:
+                targets = [base]
         elif isinstance(node, ast.Import):
             for a in node.names:
                 if a.name == PACKAGE:
@@ -159,9 +179,9 @@ def _package_edges(module: str, tree: ast.Module) -> tuple[list[str], list[str]]
                     if a.asname is None:
                         raise ValueError(
                             f"{PACKAGE}.{module}: 'import {a.name}' without 'as' cannot be "
-                            f"inlined; use 'from {PACKAGE} import {a.name.split('.')[1]}'"
+                            f"inlined; use 'from ... import {a.name.rpartition('.')[2]}'"
                         )
-                    targets.append(a.name.split(".")[1])
+                    targets.append(a.name[len(PACKAGE) + 1 :])
         for t in targets:
             (lazy if in_func else eager).append(t)
     dedupe = lambda xs: list(dict.fromkeys(xs))  # noqa: E731
@@ -274,10 +294,9 @@ class _Edits(ast.NodeVisitor):
         """The assignments replacing a package import (aliases only)."""
         out: list[str] = []
         if isinstance(node, ast.ImportFrom):
-            sub, whole = _package_target(node)
-            if whole:
+            target, whole = _package_target(node, self.module)
+            if whole or target is None:
                 return []  # module aliases; uses are rewritten
-            target = sub.partition(".")[0] if sub else ""
             for a in node.names:
                 if a.name not in self.exports.get(target, set()):
                     raise ValueError(
@@ -292,7 +311,7 @@ class _Edits(ast.NodeVisitor):
 
     def _body(self, stmts: list[ast.stmt]) -> None:
         for stmt in stmts:
-            if _is_package_import(stmt):
+            if _is_package_import(stmt, self.module):
                 assigns = self.strip_import(stmt)  # type: ignore[arg-type]
                 indent = " " * self._col(stmt.lineno, stmt.col_offset)
                 if assigns:
@@ -371,14 +390,14 @@ def _module_aliases(mod: _Module) -> dict[str, str]:
     aliases: dict[str, str] = {}
     for node in ast.walk(mod.tree):
         if isinstance(node, ast.ImportFrom):
-            _sub, whole = _package_target(node)
-            if whole:
+            base, whole = _package_target(node, mod.name)
+            if base is not None and whole:
                 for a in node.names:
-                    aliases[a.asname or a.name] = a.name
+                    aliases[a.asname or a.name] = _submodule(base, a.name)
         elif isinstance(node, ast.Import):
             for a in node.names:
                 if a.name.startswith(PACKAGE + ".") and a.asname:
-                    aliases[a.asname] = a.name.split(".")[1]
+                    aliases[a.asname] = a.name[len(PACKAGE) + 1 :]
     return aliases
 
 
@@ -445,7 +464,7 @@ def _plan_names(
                         f"{PACKAGE}.{mod.name} redefines {name!r} (also defined by another "
                         "inlined module) and uses it as a local name too; rename one"
                     )
-                new = f"{name}_{mod.name}"
+                new = f"{name}_{mod.name.rpartition('.')[2]}"
                 while new in owner:
                     new += "_"
                 owner[new] = stmt
@@ -461,11 +480,11 @@ def _renames(mod: _Module, global_name: dict[tuple[str, str], str]) -> dict[str,
             out[name] = glob
     for node in ast.walk(mod.tree):
         if isinstance(node, ast.ImportFrom):
-            sub, whole = _package_target(node)
+            sub, whole = _package_target(node, mod.name)
             if sub is None or whole:
                 continue
             for a in node.names:
-                glob = global_name.get((sub.partition(".")[0], a.name), a.name)
+                glob = global_name.get((sub, a.name), a.name)
                 local = a.asname or a.name
                 if glob != local:
                     if _locally_bound(mod.tree, local):
@@ -508,7 +527,7 @@ def _render_imports(plain: dict[tuple[str, str | None], None], froms: dict[str, 
     return "\n\n".join(blocks)
 
 
-def inline_modules(entry: str = "mission", extra_allowed: Iterable[str] = ()) -> Inlined:
+def inline_modules(entry: str = "mission.loop", extra_allowed: Iterable[str] = ()) -> Inlined:
     """Inline ``rps_pivot.<entry>`` and the package modules it needs (see the module doc)."""
     extra = tuple(extra_allowed)
     modules = collect_modules(entry)
@@ -526,7 +545,7 @@ def inline_modules(entry: str = "mission", extra_allowed: Iterable[str] = ()) ->
         where = f"{PACKAGE}.{mod.name}"
         for node, in_func, fname in _walk_with_depth(mod.tree):
             if in_func and isinstance(node, (ast.Import, ast.ImportFrom)):
-                if _is_package_import(node) or getattr(node, "level", 0):
+                if _is_package_import(node, mod.name):
                     continue
                 for a in node.names if isinstance(node, ast.Import) else [None]:
                     target = a.name if a is not None else (node.module or "")
@@ -551,7 +570,7 @@ def inline_modules(entry: str = "mission", extra_allowed: Iterable[str] = ()) ->
             if isinstance(stmt, ast.ImportFrom) and stmt.module == "__future__":
                 drop_stmt(stmt)
                 continue
-            if _is_package_import(stmt):
+            if _is_package_import(stmt, mod.name):
                 assigns = edits.strip_import(stmt)  # type: ignore[arg-type]
                 edits.replaced[stmt.lineno] = (
                     stmt.end_lineno or stmt.lineno,
@@ -631,7 +650,7 @@ def _check_module_level_imports(stmt: ast.stmt, extra: tuple[str, ...], where: s
     for node, in_func, _ in _walk_with_depth(stmt):
         if in_func or not isinstance(node, (ast.Import, ast.ImportFrom)):
             continue
-        if _is_package_import(node) or getattr(node, "level", 0):
+        if getattr(node, "level", 0) or _is_package_import(node, where[len(PACKAGE) + 1 :]):
             continue
         for a in node.names:
             target = a.name if isinstance(node, ast.Import) else (node.module or "")
@@ -766,7 +785,7 @@ if __name__ == "__main__":
 
 def bundle_source(config: ScenarioConfig, command: str, scenario: str) -> tuple[str, Inlined]:
     """The text of the testbed script for ``config`` (not yet formatted)."""
-    inlined = inline_modules("mission")
+    inlined = inline_modules("mission.loop")
     for needed in ("CoverageMission", "scenario_from_mapping"):
         if not re.search(rf"^(class|def) {needed}\b", inlined.body, flags=re.MULTILINE):
             raise ValueError(f"the inlined modules do not define {needed!r} at module level")
@@ -873,8 +892,9 @@ def _int(text: str) -> int:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rps-pivot bundle``."""
-    from .config import SAFETY_MODES, SHAPES
-    from .testbed import testbed_scenarios
+    from rps_pivot.model.config import SAFETY_MODES, SHAPES
+
+    from .presets import testbed_scenarios
 
     parser.add_argument("scenario", choices=testbed_scenarios(), help="scenario to run")
     parser.add_argument("--n", type=_int, help="robots, pivot included (2..20)")
@@ -889,7 +909,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``rps-pivot bundle``: write the script, print what to declare."""
-    from .testbed import testbed_config
+    from .presets import testbed_config
 
     flags = {
         "n_robots": args.n,

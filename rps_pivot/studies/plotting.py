@@ -1,4 +1,4 @@
-"""Figures of the paper from :class:`~rps_pivot.metrics.RunResult` objects.
+"""Figures of the paper from :class:`~rps_pivot.model.metrics.RunResult` objects.
 
 Every function here only reads results and returns a matplotlib :class:`~matplotlib.figure.Figure`;
 nothing is shown. :func:`save_figure` writes a PNG atomically. The packing outline is rebuilt from
@@ -18,10 +18,10 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from .config import ARENAS
-from .display import robot_colours, spill_rgba
-from .geometry import Packing
-from .metrics import RunResult
+from rps_pivot.mission.display import robot_colours, spill_rgba
+from rps_pivot.model.config import ARENAS
+from rps_pivot.model.geometry import Packing
+from rps_pivot.model.metrics import RunResult
 
 __all__ = [
     "PAPER_SHAPE_ORDER",

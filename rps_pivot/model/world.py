@@ -38,7 +38,7 @@ import numpy as np
 import shapely
 from shapely.geometry.base import BaseGeometry
 
-from rps_pivot.geometry import Packing
+from rps_pivot.model.geometry import Packing
 
 __all__ = [
     "CLEAN_BELOW",

@@ -3,7 +3,7 @@
 :class:`CoverageMission` owns everything that knows global state: the spill raster, the packing,
 the observation builder, faults and obstacles, and the metrics recorder. Each step it reads the
 poses from the Robotarium, sweeps the spill (eqs. 3-4), builds every planet's local observation,
-asks each :class:`~rps_pivot.control.PlanetController` for a body-frame velocity, maps it to
+asks each :class:`~rps_pivot.model.control.PlanetController` for a body-frame velocity, maps it to
 unicycle commands with the rps mapping, optionally certifies it with the rps barrier
 certificate, and sends it. Only the ``rps`` API is used, so the same loop runs on the shim or on
 the testbed.
@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 from shapely import affinity
 
-from . import geometry
-from .config import ScenarioConfig, to_mapping
-from .control import (
+from rps_pivot.model import geometry
+from rps_pivot.model.config import ScenarioConfig, to_mapping
+from rps_pivot.model.control import (
     CLEANING_MODES,
     ROBOT_HIT_RADIUS,
     Mode,
@@ -31,11 +31,11 @@ from .control import (
     PlanetController,
     step_team,
 )
-from .local_safety import LocalCertifier, arena_walls, certify_team
-from .metrics import STOP_FRACTION, Recorder, RunResult
-from .safety import StaticPointCertificate
-from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBuilder
-from .world import SpillWorld
+from rps_pivot.model.local_safety import LocalCertifier, arena_walls, certify_team
+from rps_pivot.model.metrics import STOP_FRACTION, Recorder, RunResult
+from rps_pivot.model.safety import StaticPointCertificate
+from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBuilder
+from rps_pivot.model.world import SpillWorld
 
 log = logging.getLogger(__name__)
 
@@ -621,7 +621,8 @@ class CoverageMission:
         return self._result(rec, r, k, k_stop, k_converge, wall, mode_time, extra, comm, clearance)
 
     def _certify(self, certify, dxu, x, still, herding, r, distances) -> np.ndarray:
-        """Barrier-certify the moving robots (:class:`~rps_pivot.safety.StaticPointCertificate`).
+        """Barrier-certify the moving robots
+        (:class:`~rps_pivot.model.safety.StaticPointCertificate`).
 
         The pivot (holding its station, or led by its operator when herding) and stopped robots
         are static points for the certificate, held still (the testbed's own certificate would

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from .metrics import _atomic_write
+from rps_pivot.model.metrics import _atomic_write
 
 
 def read_table(path: str | Path) -> list[dict[str, Any]]:

@@ -1,19 +1,19 @@
 """Testbed-scaled configurations of the paper's scenarios (3.2 m x 2.0 m arena, <= 20 robots).
 
-:data:`TESTBED_PRESETS` maps a scenario name to the :class:`~rps_pivot.config.ScenarioConfig`
+:data:`TESTBED_PRESETS` maps a scenario name to the :class:`~rps_pivot.model.config.ScenarioConfig`
 fields that fit it on the testbed: the ``testbed`` arena, packings of circumradius 0.8 m (every
 shape then fits the 2 m height with a 0.2 m margin), at most 20 robots and an iteration cap
 whose run time stays well under the testbed's 900 s. Scenarios 3 and 4 use the
-:class:`~rps_pivot.config.Fault` and :class:`~rps_pivot.config.ObstacleEvent` fields;
+:class:`~rps_pivot.model.config.Fault` and :class:`~rps_pivot.model.config.ObstacleEvent` fields;
 :func:`testbed_config` lays them over the scenario's own preset when
-:data:`rps_pivot.scenarios.PRESETS` has one.
+:data:`rps_pivot.studies.scenarios.PRESETS` has one.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from .config import Fault, ObstacleEvent, ScenarioConfig
+from rps_pivot.model.config import Fault, ObstacleEvent, ScenarioConfig
 
 #: packing circumradius used on the testbed, metres
 TESTBED_RADIUS = 0.8
@@ -85,10 +85,10 @@ BUNDLE_SCENARIOS: tuple[tuple[str, str, dict[str, Any]], ...] = (
 def testbed_config(name: str, **overrides: Any) -> ScenarioConfig:
     """The testbed :class:`ScenarioConfig` of scenario ``name`` with ``overrides`` applied.
 
-    Scenarios in :data:`rps_pivot.scenarios.PRESETS` but not in :data:`TESTBED_PRESETS` (e.g.
-    ones added later) get the testbed arena, radius and iteration cap over their own preset.
+    Scenarios in :data:`rps_pivot.studies.scenarios.PRESETS` but not in :data:`TESTBED_PRESETS`
+    (e.g. ones added later) get the testbed arena, radius and iteration cap over their own preset.
     """
-    from .scenarios import PRESETS, check_options
+    from rps_pivot.studies.scenarios import PRESETS, check_options
 
     names = sorted(set(TESTBED_PRESETS) | set(PRESETS))
     if name not in names:
@@ -105,6 +105,6 @@ def testbed_config(name: str, **overrides: Any) -> ScenarioConfig:
 
 def testbed_scenarios() -> list[str]:
     """Every scenario name :func:`testbed_config` accepts."""
-    from .scenarios import PRESETS
+    from rps_pivot.studies.scenarios import PRESETS
 
     return sorted(set(TESTBED_PRESETS) | set(PRESETS))

@@ -1,7 +1,7 @@
 """The pivot-based coverage controller: Algorithm 1 and the potential-field laws of eqs. 6-17.
 
-A :class:`PlanetController` maps one robot's :class:`~rps_pivot.sensing.Observation` (local and
-relative, body frame) to a single-integrator velocity in its body frame. Its hybrid mode is
+A :class:`PlanetController` maps one robot's :class:`~rps_pivot.model.sensing.Observation` (local
+and relative, body frame) to a single-integrator velocity in its body frame. Its hybrid mode is
 explicit (:class:`Mode`) and changes only inside :meth:`PlanetController.step`.
 
 Readings of the paper this module makes (``docs/paper.md``):

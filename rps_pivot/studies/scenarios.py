@@ -1,8 +1,8 @@
 """The paper's scenarios as named configurations, and running a configuration locally.
 
-``run_local`` runs a :class:`~rps_pivot.config.ScenarioConfig` on the local Robotarium shim
+``run_local`` runs a :class:`~rps_pivot.model.config.ScenarioConfig` on the local Robotarium shim
 (``rps`` resolved to :mod:`robotarium_shim`, the scenario's arena profile, no real-time waiting)
-and returns the :class:`~rps_pivot.metrics.RunResult` with the shim's verdict in its summary.
+and returns the :class:`~rps_pivot.model.metrics.RunResult` with the shim's verdict in its summary.
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
-from .config import Fault, ObstacleEvent, ScenarioConfig, scenario_from_mapping
-from .metrics import RunResult
+from rps_pivot.model.config import Fault, ObstacleEvent, ScenarioConfig, scenario_from_mapping
+from rps_pivot.model.metrics import RunResult
 
 #: Table I of the paper: k_stop and distance traveled for N = 2, 6, 11, 16 (circular packing).
 TABLE_I = {
@@ -76,7 +76,7 @@ def scenario_config(name: str, **overrides: Any) -> ScenarioConfig:
     """The :class:`ScenarioConfig` of scenario ``name`` with ``overrides`` applied.
 
     Nested fields take objects or tables alike, as TOML does: ``controller`` a
-    :class:`~rps_pivot.config.ControllerParams` or a mapping of its fields, ``faults`` /
+    :class:`~rps_pivot.model.config.ControllerParams` or a mapping of its fields, ``faults`` /
     ``obstacles`` lists of :class:`Fault` / :class:`ObstacleEvent` or of mappings.
     """
     if not isinstance(name, str) or name not in PRESETS:
@@ -112,8 +112,7 @@ def run_local(
         )
     from robotarium_shim import alias
     from robotarium_shim.settings import use_settings
-
-    from .mission import CoverageMission
+    from rps_pivot.mission.loop import CoverageMission
 
     alias.install()
     with use_settings(arena=config.arena, fast=True, show_figure=show_figure):

@@ -3,7 +3,7 @@
 A sweep spec (see ``docs/sweeps.md``)::
 
     [sweep]
-    scenario = "sc2"            # a preset of rps_pivot.scenarios
+    scenario = "sc2"            # a preset of rps_pivot.studies.scenarios
     seeds = 10                  # seeds 0..9, or an explicit list [0, 5, 7]
     [sweep.base]                # optional ScenarioConfig overrides for every run
     max_iterations = 6000
@@ -43,8 +43,13 @@ from typing import Any
 
 import numpy as np
 
-from .config import ControllerParams, ScenarioConfig, scenario_from_mapping, to_mapping
-from .metrics import _atomic_write, _jsonable
+from rps_pivot.model.config import (
+    ControllerParams,
+    ScenarioConfig,
+    scenario_from_mapping,
+    to_mapping,
+)
+from rps_pivot.model.metrics import _atomic_write, _jsonable
 
 logger = logging.getLogger(__name__)
 
@@ -275,7 +280,7 @@ def resolve_spec_path(spec: str | Path) -> Path:
     path = Path(spec)
     if path.exists():
         return path
-    packaged = Path(__file__).parent / "configs" / f"{path.stem}.toml"
+    packaged = Path(__file__).parent.parent / "configs" / f"{path.stem}.toml"
     if path.suffix in ("", ".toml") and path.parent == Path(".") and packaged.exists():
         return packaged
     raise ValueError(f"sweep spec {str(spec)!r} does not exist")
@@ -283,7 +288,7 @@ def resolve_spec_path(spec: str | Path) -> Path:
 
 def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a sweep spec from a TOML file (see :func:`parse_spec`)."""
-    from .config import read_toml
+    from rps_pivot.model.config import read_toml
 
     path = resolve_spec_path(path)
     data = read_toml(path, "sweep spec")
@@ -634,7 +639,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``sweep`` command: 0 on success, 1 if a run failed; bad input raises ValueError."""
-    from .cli import check_writable, show_progress
+    from rps_pivot.cli import check_writable, show_progress
 
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else Path("sweeps") / spec.name
@@ -670,8 +675,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``sweep`` as a standalone command (``python -m rps_pivot.sweep``)."""
-    from .cli import main as cli_main
+    """Run ``sweep`` as a standalone command (``python -m rps_pivot.studies.sweep``)."""
+    from rps_pivot.cli import main as cli_main
 
     return cli_main(["sweep", *(sys.argv[1:] if argv is None else argv)])
 

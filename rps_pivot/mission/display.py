@@ -57,9 +57,9 @@ class MissionDisplay:
     Parameters
     ----------
     axes : the Robotarium's ``_axes_handle`` (a matplotlib Axes).
-    world : the mission's :class:`~rps_pivot.world.SpillWorld` (``spill``, ``in_packing``,
+    world : the mission's :class:`~rps_pivot.model.world.SpillWorld` (``spill``, ``in_packing``,
         ``bounds``).
-    packing : the :class:`~rps_pivot.geometry.Packing` being covered.
+    packing : the :class:`~rps_pivot.model.geometry.Packing` being covered.
     pivot_index : the pivot robot (no trajectory line).
     trail_length : number of latest positions each trajectory shows.
     """
@@ -117,7 +117,7 @@ class MissionDisplay:
         Parameters
         ----------
         poses : (3, N) current poses.
-        recorder : the mission's :class:`~rps_pivot.metrics.Recorder`; its per-step ``poses``
+        recorder : the mission's :class:`~rps_pivot.model.metrics.Recorder`; its per-step ``poses``
             give the trails. Without it the trails join the poses passed to each update.
         """
         poses = np.asarray(poses, dtype=float)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import RunResult
+from rps_pivot.model.metrics import RunResult
 
 __all__ = ["frame_iterations", "write_gif"]
 
@@ -53,7 +53,8 @@ def write_gif(
     from matplotlib.animation import PillowWriter
     from matplotlib.figure import Figure
 
-    from .display import robot_colours, spill_rgba
+    from rps_pivot.mission.display import robot_colours, spill_rgba
+
     from .plotting import PIVOT, arena_bounds, packing_of
 
     path = Path(path)

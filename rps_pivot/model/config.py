@@ -348,7 +348,7 @@ class ScenarioConfig:
     arena : ``"paper"`` (3 m x 3 m) or ``"testbed"`` (3.2 m x 2 m).
     safety : ``"apf"`` (potentials only), ``"cbf"`` (filtered by the rps barrier certificate) or
         ``"cbf-local"`` (each planet filtered by its own barrier certificate, from its own
-        observation: :mod:`rps_pivot.local_safety`).
+        observation: :mod:`rps_pivot.model.local_safety`).
     seed : seed of every random draw of the run.
     max_iterations : hard cap on iterations.
     resolution : raster cell size, metres.

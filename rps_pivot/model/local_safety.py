@@ -2,8 +2,8 @@
 
 The Robotarium's certificate (``create_uni_barrier_certificate_with_boundary``) solves one QP over
 every robot's global pose. Here each planet solves its own 2-D QP, built from nothing but its own
-:class:`~rps_pivot.sensing.Observation` (body frame: x forward, y left), its own state and last
-command, and the arena walls, which are map knowledge every robot has (given to it relative to
+:class:`~rps_pivot.model.sensing.Observation` (body frame: x forward, y left), its own state and
+last command, and the arena walls, which are map knowledge every robot has (given to it relative to
 itself by :func:`walls_in_body_frame`: the one world-side input, a stand-in for localisation
 against the map).
 

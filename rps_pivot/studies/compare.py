@@ -5,8 +5,8 @@ Every case (Sc. 1: four packing shapes with N = 8; Sc. 2: N = 2, 6, 11, 16 on th
 with ``safety="apf"`` (the artificial-potential repulsion of eq. 7 alone), ``safety="cbf"``
 (the same controller behind the Robotarium's centralized barrier certificate) and
 ``safety="cbf-local"`` (each planet behind its own certificate built from its own observation,
-:mod:`rps_pivot.local_safety`) for K seeds. Per case and mode the output holds mean ± std of the
-testbed's too-close pair counts (one per pair and step whose collision centres are within
+:mod:`rps_pivot.model.local_safety`) for K seeds. Per case and mode the output holds mean ± std of
+the testbed's too-close pair counts (one per pair and step whose collision centres are within
 ``COLLISION_DIAMETER``) and too-close steps, the minimum centre distance, the out-of-bounds
 steps, the testbed verdicts, k_stop, the distance traveled up to k_stop and the time per step
 spent in the safety filter.
@@ -16,8 +16,8 @@ Outputs (into ``--out``, staged and renamed into place when complete):
 record per run in ``runs/`` (config and summary).
 
 Runs are independent jobs executed in worker processes with joblib's loky backend, as
-:mod:`rps_pivot.sweep` runs its jobs; per-run records are written with
-:func:`rps_pivot.sweep.write_record`.
+:mod:`rps_pivot.studies.sweep` runs its jobs; per-run records are written with
+:func:`rps_pivot.studies.sweep.write_record`.
 """
 
 from __future__ import annotations
@@ -33,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from .metrics import RunResult, _jsonable
+from rps_pivot.model.metrics import RunResult, _jsonable
+
 from .report import fmt_mean_std, markdown_table, staged_folder, write_csv, write_text
 
 HELP = "compare APF-only, centralized and local barrier certificates on Sc. 1 and Sc. 2"
@@ -76,7 +77,7 @@ class Case:
     overrides: tuple[tuple[str, Any], ...] = ()
 
     def config(self, safety: str, seed: int, max_iterations: int | None = None):
-        """The :class:`~rps_pivot.config.ScenarioConfig` of this case for one mode and seed."""
+        """The :class:`~rps_pivot.model.config.ScenarioConfig` of this case (one mode, seed)."""
         from .scenarios import scenario_config
 
         extra: dict[str, Any] = {"safety": safety, "seed": seed}
@@ -175,7 +176,7 @@ def iter_runs(specs: Sequence[RunSpec], jobs: int) -> Iterator[tuple]:
     """Yield ``(spec, outcome or None, error or None)`` as runs finish.
 
     ``jobs == 1`` runs in this process; otherwise in ``jobs`` loky worker processes (the
-    backend :mod:`rps_pivot.sweep` uses; each run owns its process, the shim holds state).
+    backend :mod:`rps_pivot.studies.sweep` uses; each run owns its process, the shim holds state).
     Longest-expected runs are submitted first so the pool stays busy to the end.
     """
     if not isinstance(jobs, int) or jobs < 1:
@@ -669,7 +670,7 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``rps-pivot compare-safety``: 0 on success, 1 if a run failed."""
-    from .cli import check_output_folder, show_progress
+    from rps_pivot.cli import check_output_folder, show_progress
 
     check_output_folder(args.out, args.force)
     seeds = [0] if args.quick else list(range(args.seeds))

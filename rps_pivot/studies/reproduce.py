@@ -2,7 +2,8 @@
 
 Runs Sc. 1 (four shapes, N = 8) and Sc. 2 (N = 2, 6, 11, 16) in the three safety modes for K
 seeds (independent runs in parallel worker processes), plus the later scenarios (``sc3``, ``sc4``,
-``sc5``) when this version of :mod:`rps_pivot.scenarios` defines them, and writes into ``DIR``:
+``sc5``) when this version of :mod:`rps_pivot.studies.scenarios` defines them, and writes into
+``DIR``:
 
 - ``table1.md`` / ``table1.csv``: Table I (k_stop, completions and distance) as mean ± std over
   seeds of the barrier-certified runs, for both profiles (``paper`` and ``improved``), beside the
@@ -10,7 +11,7 @@ seeds (independent runs in parallel worker processes), plus the later scenarios 
 - ``figures/``: Figs. 4, 5, 7 and 9a-c from the first seed's barrier-certified runs, and Figs.
   6c-d, 8, 9d-e when their scenario and plotting function exist;
 - ``safety/``: APF only against the centralized and the local barrier certificate
-  (:mod:`rps_pivot.compare`);
+  (:mod:`rps_pivot.studies.compare`);
 - ``animations/``: GIFs of Sc. 1 (and Sc. 5 when it exists);
 - ``runs/``: one JSON record (config and summary) per run;
 - ``REPORT.md``, linking every table and figure.
@@ -32,10 +33,11 @@ from typing import Any
 
 import numpy as np
 
+from rps_pivot.model.config import PROFILES
+from rps_pivot.model.metrics import STOP_FRACTION
+
 from . import compare
 from .compare import Case, RunFailure, RunSpec, positive_int, sc1_case, sc2_case
-from .config import PROFILES
-from .metrics import STOP_FRACTION
 from .report import fmt_mean_std, markdown_table, staged_folder, write_csv, write_text
 
 #: the share of A(0) removed at k_stop
@@ -444,7 +446,7 @@ def _report_text(
     report: Mapping[str, Any],
     extra_lines: Sequence[str],
 ) -> str:
-    from .cli import _version
+    from rps_pivot.cli import _version
 
     cap = "each scenario's own" if max_iterations is None else str(max_iterations)
     lines = [
@@ -515,7 +517,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``rps-pivot reproduce``: 0 on success, 1 if a run failed (nothing is written then)."""
-    from .cli import check_output_folder, show_progress
+    from rps_pivot.cli import check_output_folder, show_progress
 
     check_output_folder(args.out, args.force)
     try:
