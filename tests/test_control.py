@@ -16,11 +16,11 @@ from rps_pivot.model.control import (
     PlanetController,
     attractive_potential,
     attractive_velocity,
-    edge_radii,
     repulsive_potential,
     repulsive_velocity,
 )
 from rps_pivot.model.geometry import Packing
+from rps_pivot.model.perception import edge_radii
 from rps_pivot.model.sensing import Observation, ObservationBuilder
 from rps_pivot.model.world import SpillWorld
 

@@ -14,12 +14,14 @@ from rps_pivot.model.geometry import (
     blob_spill,
     check_inside,
     half_plane_spill,
-    hex_lattice_packings,
-    hexagon_tiling_packings,
     partial_disc_spill,
     polygon_spill,
     radial_function,
     spill_from_packing,
+)
+from rps_pivot.model.tiling import (
+    hex_lattice_packings,
+    hexagon_tiling_packings,
     square_tiling_packings,
     visit_order,
 )

@@ -7,16 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from rps_pivot.model import local_safety
+from rps_pivot.model import local_certifier, local_safety
 from rps_pivot.model.config import ControllerParams
 from rps_pivot.model.control import Mode
-from rps_pivot.model.local_safety import (
-    LocalCertifier,
-    LocalSafety,
-    arena_walls,
-    solve_qp_2d,
-    walls_in_body_frame,
-)
+from rps_pivot.model.local_certifier import LocalCertifier, arena_walls, walls_in_body_frame
+from rps_pivot.model.local_safety import LocalSafety, solve_qp_2d
 from rps_pivot.model.sensing import (
     FAILED_SIGNAL,
     PIVOT_SIGNAL,
@@ -313,7 +308,7 @@ def test_credit_follows_a_neighbour_that_drives_away():
     obs = _batch([[gap + 0.1 * DT, 0.0]], [Mode.TRACK_SPILL])
     credit = cert.credit(obs)
     e = LocalSafety().projection_distance - (gap + 0.1 * DT)
-    assert credit[0] == pytest.approx(local_safety.CREDIT_SHARE * 2 * abs(e) * 0.1, rel=1e-6)
+    assert credit[0] == pytest.approx(local_certifier.CREDIT_SHARE * 2 * abs(e) * 0.1, rel=1e-6)
     plain, _ = LocalSafety().filter(np.array([[0.2], [0.0]]), obs, *walls)
     with_credit, _ = cert.filter(np.array([[0.2], [0.0]]), obs, *walls)
     assert with_credit[0, 0] > plain[0, 0] + 0.01
@@ -356,30 +351,30 @@ def _blocked_gatherer(cert, pivot_x, steps, mode=Mode.TO_PIVOT):
 
 def test_a_blocked_gathering_robot_sidesteps_round_the_pivot():
     cert = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
-    outs = _blocked_gatherer(cert, 1.0, local_safety.BLOCKED_STEPS + 5)
-    blocked = outs[: local_safety.BLOCKED_STEPS]
+    outs = _blocked_gatherer(cert, 1.0, local_certifier.BLOCKED_STEPS + 5)
+    blocked = outs[: local_certifier.BLOCKED_STEPS]
     np.testing.assert_allclose(blocked[:, 0], 0.0, atol=1e-9)  # certified: no closer
     assert cert.sidesteps == 1 and cert.sidestep_steps == 5
     # the sidestep turns the robot (its certified point moves sideways, not closer)
-    side = outs[local_safety.BLOCKED_STEPS :]
+    side = outs[local_certifier.BLOCKED_STEPS :]
     assert (side[:, 0] <= 1e-9).all()
     assert (np.abs(side[:, 1]) > 1.0).all()
 
 
 def test_a_blocked_cleaning_robot_sidesteps_even_near_the_pivot():
     cert = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
-    outs = _blocked_gatherer(cert, 0.25, local_safety.BLOCKED_STEPS + 3, Mode.TRACK_SPILL)
+    outs = _blocked_gatherer(cert, 0.25, local_certifier.BLOCKED_STEPS + 3, Mode.TRACK_SPILL)
     assert cert.sidesteps == 1 and cert.sidestep_steps == 3
-    assert (np.abs(outs[local_safety.BLOCKED_STEPS :, 1]) > 1.0).all()
+    assert (np.abs(outs[local_certifier.BLOCKED_STEPS :, 1]) > 1.0).all()
 
 
 def test_a_gathered_robot_never_sidesteps():
     """Inside the gathered radius (or without the breaker) a blocked robot in State 2 just
     waits."""
     inside = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
-    outs = _blocked_gatherer(inside, 0.25, 2 * local_safety.BLOCKED_STEPS)
+    outs = _blocked_gatherer(inside, 0.25, 2 * local_certifier.BLOCKED_STEPS)
     off = LocalCertifier(LocalSafety(), DT)
-    outs_off = _blocked_gatherer(off, 1.0, 2 * local_safety.BLOCKED_STEPS)
+    outs_off = _blocked_gatherer(off, 1.0, 2 * local_certifier.BLOCKED_STEPS)
     assert inside.sidesteps == 0 and off.sidesteps == 0
     np.testing.assert_allclose(np.r_[outs, outs_off], 0.0, atol=1e-9)
 

@@ -10,14 +10,15 @@ import pytest
 from rps_pivot.mission.loop import OPERATOR_ACTIONS
 from rps_pivot.model.config import (
     OPERATOR_DEFAULTS,
-    PAPER_READING,
     ControllerParams,
     ScenarioConfig,
     load_scenario,
     scenario_from_mapping,
 )
-from rps_pivot.model.control import Mode, perceive
+from rps_pivot.model.control import Mode
 from rps_pivot.model.geometry import Packing
+from rps_pivot.model.params import PAPER_READING
+from rps_pivot.model.perception import perceive
 from rps_pivot.model.sensing import ObservationBuilder
 from rps_pivot.model.world import SpillWorld
 from rps_pivot.studies.scenarios import run_local, scenario_config

@@ -7,7 +7,8 @@ import pytest
 from shapely.geometry import Polygon
 
 from rps_pivot.model.geometry import SHAPES, Packing, spill_from_packing
-from rps_pivot.model.world import SpillWorld, strip_quads, sweep_cells
+from rps_pivot.model.raster import strip_quads, sweep_cells
+from rps_pivot.model.world import SpillWorld
 
 BOUNDS = (-1.6, 1.6, -1.0, 1.0)
 D = 0.33
@@ -434,7 +435,7 @@ def test_spill_threshold_for_vision_and_area():
 
 
 def test_sort4_sorts_rows_exactly():
-    from rps_pivot.model.world import _sort4
+    from rps_pivot.model.raster import _sort4
 
     rng = np.random.default_rng(5)
     a = rng.normal(size=(500, 4))
@@ -445,7 +446,7 @@ def test_sort4_sorts_rows_exactly():
 
 def test_strip_pieces_lie_in_their_boxes():
     """The sweep's dense (robot, cell) count relies on every piece lying in its strip's box."""
-    from rps_pivot.model.world import _strip_pieces
+    from rps_pivot.model.raster import _strip_pieces
 
     rng = np.random.default_rng(11)
     origin, res, shape = (-1.5, -1.5), 0.01, (300, 300)

@@ -21,18 +21,13 @@ from typing import Any
 import numpy as np
 from shapely import affinity
 
-from rps_pivot.model import geometry
+from rps_pivot.model import geometry, tiling
 from rps_pivot.model.config import ScenarioConfig, to_mapping
-from rps_pivot.model.control import (
-    CLEANING_MODES,
-    ROBOT_HIT_RADIUS,
-    Mode,
-    PivotController,
-    PlanetController,
-    step_team,
-)
-from rps_pivot.model.local_safety import LocalCertifier, arena_walls, certify_team
+from rps_pivot.model.control import PivotController, PlanetController, step_team
+from rps_pivot.model.local_certifier import LocalCertifier, arena_walls, certify_team
 from rps_pivot.model.metrics import STOP_FRACTION, Recorder, RunResult
+from rps_pivot.model.modes import CLEANING_MODES, Mode
+from rps_pivot.model.perception import ROBOT_HIT_RADIUS
 from rps_pivot.model.safety import StaticPointCertificate
 from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBuilder
 from rps_pivot.model.world import SpillWorld
@@ -279,9 +274,9 @@ class CoverageMission:
         if cfg.tiling == "single":
             return [base]
         tile = {
-            "hex": geometry.hex_lattice_packings,
-            "square": geometry.square_tiling_packings,
-            "hexagon": geometry.hexagon_tiling_packings,
+            "hex": tiling.hex_lattice_packings,
+            "square": tiling.square_tiling_packings,
+            "hexagon": tiling.hexagon_tiling_packings,
         }[cfg.tiling]
         tiles = [t for t in tile(self.spill, cfg.packing_radius) if self._worth_covering(t)]
         if not tiles:
@@ -290,7 +285,7 @@ class CoverageMission:
             geometry.check_inside(t, cfg.bounds, margin=0.0)
         centroid = self.spill.centroid
         first = min(range(len(tiles)), key=lambda i: _dist(tiles[i].center, centroid.coords[0]))
-        order = geometry.visit_order(tiles, tiles[first].center)
+        order = tiling.visit_order(tiles, tiles[first].center)
         return [tiles[i] for i in order]
 
     def _worth_covering(self, tile: geometry.Packing) -> bool:
