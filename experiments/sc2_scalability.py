@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import rps.robotarium as robotarium
 
-from rps_pivot.mission.loop import CoverageMission, load_rps
+from rps_pivot.mission.api import load_rps
+from rps_pivot.mission.loop import CoverageMission
 from rps_pivot.model.config import ARENAS, SAFETY_MODES
 from rps_pivot.studies.plotting import fig9abc, save_figure, save_run_figures
 from rps_pivot.studies.scenarios import TABLE_I, scenario_config

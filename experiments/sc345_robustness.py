@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 import rps.robotarium as robotarium
 
-from rps_pivot.mission.loop import CoverageMission, load_rps
+from rps_pivot.mission.api import load_rps
+from rps_pivot.mission.loop import CoverageMission
 from rps_pivot.model.config import ARENAS
 from rps_pivot.studies.plotting import fig6cd, fig8, fig9de, save_figure, save_run_figures
 from rps_pivot.studies.scenarios import scenario_config

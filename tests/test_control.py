@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Point, box
 
+from robotarium_shim.robotarium_abc import ARobotarium
 from rps_pivot.model.config import ControllerParams
 from rps_pivot.model.control import (
     Mode,
@@ -21,8 +22,13 @@ from rps_pivot.model.control import (
 )
 from rps_pivot.model.geometry import Packing
 from rps_pivot.model.perception import edge_radii
-from rps_pivot.model.sensing import Observation, ObservationBuilder
+from rps_pivot.model.sensing import DistanceSensors, Observation, ObservationBuilder
 from rps_pivot.model.world import SpillWorld
+
+#: the distance sensors' layout as the rps API states it (the mission reads it from there)
+SENSORS = DistanceSensors.from_orientation(
+    ARobotarium.DISTANCE_SENSORS_ORIENTATION, ARobotarium.CENTER_OFFSET
+)
 
 BOUNDS = (-1.5, 1.5, -1.5, 1.5)
 RES = 0.01
@@ -170,7 +176,7 @@ def test_to_pivot_blocked_by_an_unknown_obstacle_moves_round_the_pivot():
     behind[0] = 0.1  # the rear sensor sees one behind: not on the way
 
     def step(obs, params=PARAMS):
-        ctrl = PlanetController(params, "circle", 1.0, 3)
+        ctrl = PlanetController(params, "circle", 1.0, 3, sensors=SENSORS)
         ctrl.memory.mode = Mode.TO_PIVOT
         u = ctrl.step(obs)
         assert ctrl.mode == Mode.TO_PIVOT

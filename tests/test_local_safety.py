@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from robotarium_shim.robotarium_abc import ARobotarium
 from rps_pivot.model import local_certifier, local_safety
 from rps_pivot.model.config import ControllerParams
 from rps_pivot.model.control import Mode
@@ -15,8 +16,14 @@ from rps_pivot.model.local_safety import LocalSafety, solve_qp_2d
 from rps_pivot.model.sensing import (
     FAILED_SIGNAL,
     PIVOT_SIGNAL,
+    DistanceSensors,
     ObservationBatch,
     ObservationBuilder,
+)
+
+#: the distance sensors' layout as the rps API states it (the mission reads it from there)
+SENSORS = DistanceSensors.from_orientation(
+    ARobotarium.DISTANCE_SENSORS_ORIENTATION, ARobotarium.CENTER_OFFSET
 )
 
 BOUNDS = (-1.5, 1.5, -1.5, 1.5)
@@ -79,6 +86,7 @@ def _batch(neighbours, signals, pivot=(2.0, 0.0), pivot_heading=0.0, distances=N
         distances=None if distances is None else np.asarray(distances, float)[None],
         vision_ok=np.ones(1, bool),
         pivot_heading=np.array([pivot_heading]),
+        sensors=None if distances is None else SENSORS,
     )
 
 

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rps_pivot.mission.loop import OPERATOR_ACTIONS
+from rps_pivot.mission.rounds import OPERATOR_ACTIONS
 from rps_pivot.model.config import (
     OPERATOR_DEFAULTS,
     ControllerParams,

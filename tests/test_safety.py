@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rps_pivot.mission.loop import WHEEL_MARGIN, limit_wheels, wheel_speeds
+from rps_pivot.mission.commands import WHEEL_MARGIN, limit_wheels, wheel_speeds
 from rps_pivot.model.safety import CertificateParams, StaticPointCertificate, project, qp_rows
 
 BOUNDS = (-1.6, 1.6, -1.0, 1.0)

@@ -168,7 +168,7 @@ def test_bad_verify_options_exit_2_with_one_line(tmp_path, extra, match):
 
 @pytest.mark.parametrize("n_planets", [3, 7, 15])
 def test_lattice_start_poses_reachable_layout(n_planets):
-    from rps_pivot.mission.loop import START_COMM_SHARE, START_WALL_MARGIN, lattice_start_poses
+    from rps_pivot.mission.start import START_COMM_SHARE, START_WALL_MARGIN, lattice_start_poses
 
     bounds, pivot, r_comm = (-1.6, 1.6, -1.0, 1.0), (0.0, 0.0), 1.0
     poses = lattice_start_poses(n_planets, bounds, pivot, r_comm)
@@ -187,7 +187,7 @@ def test_lattice_start_poses_reachable_layout(n_planets):
 
 
 def test_lattice_start_poses_that_cannot_fit_raise():
-    from rps_pivot.mission.loop import lattice_start_poses
+    from rps_pivot.mission.start import lattice_start_poses
 
     with pytest.raises(ValueError, match="cannot lay out 40 planets"):
         lattice_start_poses(40, (-1.6, 1.6, -1.0, 1.0), (0.0, 0.0), 1.0)

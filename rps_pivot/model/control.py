@@ -32,7 +32,7 @@ from .geometry import Packing, radial_function
 from .modes import Mode
 from .params import ControllerParams
 from .perception import Percepts, perceive
-from .sensing import Observation, ObservationBatch
+from .sensing import DistanceSensors, Observation, ObservationBatch
 
 # ---------------------------------------------------------------------------------------------
 # Potentials (pure functions; positions are relative vectors in any common frame)
@@ -102,10 +102,20 @@ class PlanetController:
     shape : packing shape (known to every robot, as is the packing's compass orientation).
     radius : packing circumradius r_P.
     n_planets : team size, which sizes the gathering threshold epsilon.
+    sensors : where its distance sensors sit (the robot's own geometry), for :meth:`step` on a
+        single observation with distance readings; a stacked batch brings its own.
     """
 
-    def __init__(self, params: ControllerParams, shape: str, radius: float, n_planets: int) -> None:
+    def __init__(
+        self,
+        params: ControllerParams,
+        shape: str,
+        radius: float,
+        n_planets: int,
+        sensors: DistanceSensors | None = None,
+    ) -> None:
         self.params = params
+        self.sensors = sensors
         self.shape = shape
         self.radius = float(radius)
         self.epsilon = params.gather_radius(n_planets)
@@ -162,7 +172,7 @@ class PlanetController:
 
     def step(self, obs: Observation) -> np.ndarray:
         """One control step: update the mode from ``obs`` and return the body-frame velocity."""
-        return step_team([self], ObservationBatch.stack([obs]))[0]
+        return step_team([self], ObservationBatch.stack([obs], self.sensors))[0]
 
     def decide(self, k: Percepts, r: int) -> np.ndarray:
         """Mode update and velocity of Algorithm 1 from this robot's percepts (row ``r``)."""

@@ -62,7 +62,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .modes import CLEANING_MODES
-from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBatch, sensor_hit_points
+from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBatch
 
 #: k of the noise margin ``k * sigma`` on robot-robot and pivot radii
 NOISE_MARGIN_K = 1.0
@@ -225,7 +225,7 @@ class LocalSafety:
         add_points(rows, fix[rows], self.radius + self.pivot_margin, 1.0)
         if obs.distances is not None:
             for r in range(n):
-                hits = sensor_hit_points(obs.distances[r])
+                hits = obs.hit_points(r)
                 mine = obs.neighbours[owner == r]
                 if hits.size and mine.size:
                     gap = hits[:, None, :] - mine[None, :, :]

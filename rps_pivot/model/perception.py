@@ -18,7 +18,7 @@ import numpy as np
 from .geometry import Packing, radial_function
 from .modes import Mode
 from .params import ControllerParams
-from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBatch, sensor_hit_points
+from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBatch
 
 #: a distance-sensor hit this close to a robot in sight is that robot (its disc has radius 0.055)
 ROBOT_HIT_RADIUS = 0.09
@@ -265,7 +265,7 @@ def _obstacle_hits(batch: ObservationBatch) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros((0, 2)), np.zeros(0, np.int64)
     pts, owner = [], []
     for r in range(len(batch)):
-        hits = sensor_hit_points(batch.distances[r])
+        hits = batch.hit_points(r)
         mine = batch.neighbours[batch.neighbour_owner == r]
         if hits.size and mine.size:
             gap = hits[:, None, :] - mine[None, :, :]

@@ -14,24 +14,43 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# Distance-sensor mounts of the GRITSbot (x, y, heading) in the body frame, and the forward shift
-# of the pose before the rays start (facts of the Robotarium hardware).
-SENSOR_MOUNTS = np.array(
-    [
-        [-0.04, 0.04, np.pi],
-        [0.0, 0.06, np.pi / 2],
-        [0.04, 0.05, np.pi / 4],
-        [0.05, 0.0, 0.0],
-        [0.04, -0.05, -np.pi / 4],
-        [0.0, -0.06, -np.pi / 2],
-        [-0.04, -0.04, -np.pi],
-    ]
-)
-SENSOR_CENTER_OFFSET = 0.01
-
 #: Light-signal code of the pivot robot and of a stopped (failed) robot.
 PIVOT_SIGNAL = 0
 FAILED_SIGNAL = -1
+
+
+@dataclass(frozen=True, eq=False)
+class DistanceSensors:
+    """Where a robot's distance sensors sit and look (body frame: x forward, y left).
+
+    The layout is a fact of the robot that the ``rps`` API states; the mission reads it from
+    the Robotarium (:func:`rps_pivot.mission.api.distance_sensors`) and hands it in here.
+
+    Attributes
+    ----------
+    mounts : (K, 3) each sensor's (x, y, heading) in the body frame.
+    center_offset : forward shift of the pose before the rays start, metres.
+    """
+
+    mounts: np.ndarray
+    center_offset: float
+
+    @classmethod
+    def from_orientation(cls, orientation: np.ndarray, center_offset: float) -> DistanceSensors:
+        """From v2's ``DISTANCE_SENSORS_ORIENTATION`` layout: rows x, y, heading; a column each."""
+        o = np.asarray(orientation, dtype=float)
+        if o.ndim != 2 or o.shape[0] != 3:
+            raise ValueError(f"sensor orientation must be (3, K) rows x, y, heading; got {o.shape}")
+        return cls(np.ascontiguousarray(o.T), float(center_offset))
+
+    def hit_points(self, distances: np.ndarray) -> np.ndarray:
+        """Body-frame points (H, 2) where the rays with readings ``distances`` (K,) hit."""
+        hit = distances >= 0
+        mounts = self.mounts[hit]
+        rng = distances[hit]
+        x = mounts[:, 0] + self.center_offset + rng * np.cos(mounts[:, 2])
+        y = mounts[:, 1] + rng * np.sin(mounts[:, 2])
+        return np.stack([x, y], axis=1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,9 +110,21 @@ class ObservationBatch:
     vision_ok: np.ndarray  # (n,)
     pivot_fix: np.ndarray | None = None  # (n,) pivot within radio range (None: all)
     pivot_heading: np.ndarray | None = None  # (n,)
+    sensors: DistanceSensors | None = None  # the layout behind ``distances``
 
     def __len__(self) -> int:
         return int(self.robots.shape[0])
+
+    def hit_points(self, r: int) -> np.ndarray:
+        """Body-frame points (H, 2) where row ``r``'s distance-sensor rays hit something."""
+        if self.distances is None:
+            return np.zeros((0, 2))
+        if self.sensors is None:
+            raise ValueError(
+                "distance readings without the sensors' layout: build the observations with "
+                "ObservationBuilder(sensors=DistanceSensors...) (the mission reads it from rps)"
+            )
+        return self.sensors.hit_points(self.distances[r])
 
     def row(self, r: int) -> Observation:
         """The :class:`Observation` of row ``r``."""
@@ -114,8 +145,13 @@ class ObservationBatch:
         )
 
     @classmethod
-    def stack(cls, observations: list[Observation]) -> ObservationBatch:
-        """Stack single observations (a robot whose vision failed gets empty vision rows)."""
+    def stack(
+        cls, observations: list[Observation], sensors: DistanceSensors | None = None
+    ) -> ObservationBatch:
+        """Stack single observations (a robot whose vision failed gets empty vision rows).
+
+        ``sensors`` is the layout behind their distance readings (the robots' own knowledge).
+        """
         k = max((o.vision_xy.shape[0] for o in observations), default=0)
 
         def padded(a: np.ndarray, shape: tuple[int, ...], dtype) -> np.ndarray:
@@ -153,6 +189,7 @@ class ObservationBatch:
             pivot_heading=None
             if any(o.pivot_heading is None for o in observations)
             else np.array([o.pivot_heading for o in observations], dtype=float),
+            sensors=sensors,
         )
 
 
@@ -170,16 +207,6 @@ def vision_template(r_vision: float, resolution: float, sample_spacing: float) -
     return np.stack([rows[keep], cols[keep]], axis=1)
 
 
-def sensor_hit_points(distances: np.ndarray) -> np.ndarray:
-    """Body-frame points (H, 2) where the distance-sensor rays hit something."""
-    hit = distances >= 0
-    mounts = SENSOR_MOUNTS[hit]
-    rng = distances[hit]
-    x = mounts[:, 0] + SENSOR_CENTER_OFFSET + rng * np.cos(mounts[:, 2])
-    y = mounts[:, 1] + rng * np.sin(mounts[:, 2])
-    return np.stack([x, y], axis=1)
-
-
 class ObservationBuilder:
     """World-side builder of every planet's :class:`Observation` from global state.
 
@@ -194,6 +221,8 @@ class ObservationBuilder:
     neighbour_range_noise, neighbour_bearing_noise : std of the range and bearing of each robot
         in sight (metres, radians).
     neighbour_dropout : probability that a robot in sight is missed in a step.
+    sensors : the distance sensors' layout (read from the rps API by the mission), stamped on
+        the observations that carry distance readings.
     """
 
     def __init__(
@@ -207,6 +236,7 @@ class ObservationBuilder:
         neighbour_range_noise: float = 0.0,
         neighbour_bearing_noise: float = 0.0,
         neighbour_dropout: float = 0.0,
+        sensors: DistanceSensors | None = None,
     ) -> None:
         self.r_vision = float(r_vision)
         self.sample_spacing = float(sample_spacing)
@@ -216,6 +246,7 @@ class ObservationBuilder:
         self.neighbour_range_noise = float(neighbour_range_noise)
         self.neighbour_bearing_noise = float(neighbour_bearing_noise)
         self.neighbour_dropout = float(neighbour_dropout)
+        self.sensors = sensors
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self._template: np.ndarray | None = None
         self._template_key: tuple[float, float] | None = None
@@ -375,4 +406,5 @@ class ObservationBuilder:
             pivot_heading=np.where(
                 fix[planets], np.angle(np.exp(1j * (th[pivot_index] - th[planets]))), np.nan
             ),
+            sensors=self.sensors,
         )

@@ -1,0 +1,41 @@
+"""From body-frame velocities to the unicycle commands the Robotarium takes, within its limits.
+
+:func:`to_world` turns each planet's body-frame single-integrator velocity into the world frame;
+the rps mapping (``create_si_to_uni_mapping``) makes unicycle commands of it. Before they are
+sent, :func:`limit_wheels` keeps both wheels within the actuator limit with the testbed's exact
+arithmetic (:func:`wheel_speeds`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: commands are scaled so that both wheels stay within this share of MAX_WHEEL_VELOCITY
+WHEEL_MARGIN = 0.99
+
+
+def to_world(body: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Body-frame velocities (2, N) of robots at ``poses`` (3, N) in the world frame."""
+    c, s = np.cos(poses[2]), np.sin(poses[2])
+    return np.vstack([c * body[0] - s * body[1], s * body[0] + c * body[1]])
+
+
+def wheel_speeds(dxu: np.ndarray, wheel_radius: float, base: float) -> np.ndarray:
+    """(left, right) wheel speeds (2, N) of commands (2, N), with the testbed's exact arithmetic."""
+    v, w = dxu[0], dxu[1]
+    left = (1 / (2 * wheel_radius)) * (2 * v - base * w)
+    right = (1 / (2 * wheel_radius)) * (2 * v + base * w)
+    return np.vstack([left, right])
+
+
+def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: float) -> np.ndarray:
+    """Scale each (v, omega) so that both wheels stay within ``WHEEL_MARGIN * max_wheel``.
+
+    Keeps the curvature. The 1% margin keeps the commanded wheel speeds strictly inside the
+    testbed's actuator limit whatever the rounding of its arithmetic (:func:`wheel_speeds`).
+    """
+    dxu = np.asarray(dxu, float)
+    peak = np.abs(wheel_speeds(dxu, wheel_radius, base)).max(axis=0)
+    cap = WHEEL_MARGIN * max_wheel
+    scale = np.where(peak > cap, cap / np.maximum(peak, 1e-300), 1.0)
+    return dxu * scale[None, :]

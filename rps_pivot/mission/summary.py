@@ -1,0 +1,110 @@
+"""The run's summary: what a finished mission measured, as a :class:`RunResult`.
+
+Every field is a measurement of the run (the recorder's series, the rounds' counts, the
+certificates' failures); ``wall_seconds`` and ``steps_per_second`` are its only timings.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rps_pivot.model.config import to_mapping
+from rps_pivot.model.metrics import RunResult
+from rps_pivot.model.modes import CLEANING_MODES, Mode
+
+
+def capacity_summary(mission, series: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Use of the processing capacity V dt: peak over robots and steps, mean while cleaning."""
+    use = series["cleaned_by"][:, 1:] / mission.capacity
+    cleaning = np.isin(series["modes"][:, 1:], CLEANING_MODES)
+    return {
+        "capacity_per_step": mission.capacity,
+        "capacity_peak": float(use.max()) if use.size else 0.0,
+        "capacity_mean": float(use[cleaning].mean()) if cleaning.any() else 0.0,
+        "capacity_exceeded_steps": int(np.count_nonzero(use > 1.0 + 1e-9)),
+        "residue_area": mission.world.residue_area(),
+    }
+
+
+def summarise(mission, st, r, wall: float) -> RunResult:
+    """The :class:`RunResult` of ``mission`` whose loop state ``st`` ended at step ``st.k``.
+
+    ``r`` is the Robotarium (its ``errors`` counts, when it keeps them); ``wall`` the run's
+    wall-clock seconds.
+    """
+    cfg, k, comm, clearance = mission.config, st.k, st.comm, st.clearance
+    k_stop, k_converge, rec, mode_time = (
+        st.rounds.k_stop,
+        st.rounds.k_converge,
+        st.rec,
+        st.mode_time,
+    )
+    extra = _rounds_summary(mission, st)
+    errors = getattr(r, "errors", None)
+    series = rec.series()
+    series["max_pivot_distance"] = comm[: k + 1]
+    if cfg.obstacles:
+        series["obstacle_clearance"] = clearance[: k + 1]
+    series_area = series["area"]
+    dist = series["distance"]
+    travel_to_stop = float(dist[k_stop][1:].sum()) if k_stop is not None else None
+    iterations = k + 1
+    summary = {
+        "scenario": "single-packing" if cfg.tiling == "single" else "sequential",
+        "n_robots": cfg.n_robots,
+        "shape": cfg.shape,
+        "safety": cfg.safety,
+        "seed": cfg.seed,
+        "a0": mission.a0,
+        "final_area": float(series_area[-1]),
+        "k_stop": k_stop,
+        "k_converge": k_converge,
+        "completed": k_converge is not None,
+        "iterations": iterations,
+        "epsilon": mission.epsilon,
+        "distance_to_k_stop": travel_to_stop,
+        "distance_total": float(dist[-1][1:].sum()),
+        "distance_by_robot": [float(v) for v in dist[-1]],
+        "distance_to_k_stop_by_robot": None if k_stop is None else [float(v) for v in dist[k_stop]],
+        **capacity_summary(mission, series),
+        "overlap_ratio": mission.world.overlap_ratio(),
+        "min_distance": float(np.min(series["min_distance"])),
+        "too_close_steps": int(np.count_nonzero(series["too_close"])),
+        "out_of_bounds_steps": int(np.count_nonzero(series["out_of_bounds"])),
+        "actuator_steps": None if errors is None else int(errors.actuator),
+        "qp_failures": mission.certificate.failures if mission.certificate is not None else 0,
+        "qp_fallbacks": mission.certificate.fallbacks if mission.certificate is not None else 0,
+        "qp_seconds_per_step": float(np.mean(series["qp_seconds"])),
+        "time_in_state": {m.name: int(mode_time[1:, m].sum()) for m in Mode},
+        "wall_seconds": wall,
+        "steps_per_second": iterations / wall if wall > 0 else None,
+        **extra,
+    }
+    return RunResult(to_mapping(cfg), summary, series, list(rec.events), dict(rec.snapshots))
+
+
+def _rounds_summary(mission, st) -> dict[str, Any]:
+    """The rounds, operator actions and safety-filter counts of a run (the summary's tail)."""
+    cfg, rounds, local, k = mission.config, st.rounds, st.local, st.k
+    comm, clearance = st.comm, st.clearance
+    ops = rounds.ops
+    return {
+        "k_stop_tiles": rounds.k_stop_tiles,
+        "tiles": len(mission.packings),
+        "tile_centers": [list(t.center) for t in mission.packings],
+        "tiles_covered": rounds.tiles_covered(),
+        "rounds": rounds.rounds,
+        "operator_actions": ops,
+        "operator_action_count": int(sum(ops.values())),
+        "end_reason": rounds.end_reason,
+        "profile": cfg.profile,
+        "covered_fraction": mission.covered_fraction(),
+        "r_comm": mission.r_comm,
+        "max_pivot_distance": float(comm[: k + 1].max()),
+        "obstacle_clearance": float(clearance[: k + 1].min()) if cfg.obstacles else None,
+        "local_qp_failures": st.local_failures if local is not None else None,
+        "local_sidesteps": local.sidesteps if local is not None else None,
+        "local_sidestep_steps": local.sidestep_steps if local is not None else None,
+    }
