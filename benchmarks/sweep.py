@@ -32,7 +32,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from rps_pivot.studies.sweep import WALL_CLOCK_FIELDS, load_spec, parse_spec, run_sweep
+from rps_pivot.studies.sweep import WALL_CLOCK_FIELDS, run_sweep
+from rps_pivot.studies.sweep_spec import load_spec, parse_spec
 
 TARGET = 1.8
 TABLE1_TARGET_SECONDS = 45.0

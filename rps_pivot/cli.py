@@ -20,9 +20,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -37,7 +35,14 @@ from rps_pivot.model.config import (
     read_toml,
     scenario_from_mapping,
 )
-from rps_pivot.studies.report import check_target, staged_folder
+from rps_pivot.studies.cmdline import (
+    check_output_folder,
+    check_writable,
+    integer,
+    show_progress,
+    version,
+)
+from rps_pivot.studies.report import staged_folder
 
 PROG = "rps-pivot"
 
@@ -83,15 +88,6 @@ class HelpFormatter(argparse.HelpFormatter):
         return text
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("rps-pivot")
-    except PackageNotFoundError:
-        return "unknown"
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with one subparser per entry of :data:`COMMANDS`."""
     parser = _Parser(
@@ -99,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Pivot-based collective coverage on the Robotarium.",
         formatter_class=HelpFormatter,
     )
-    parser.add_argument("--version", action="version", version=f"{PROG} {_version()}")
+    parser.add_argument("--version", action="version", version=f"{PROG} {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, module_name in COMMANDS.items():
         module = importlib.import_module(module_name)
@@ -144,28 +140,20 @@ def main(argv: Sequence[str] | None = None) -> int:
 # the `run` command
 
 
-def _int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rps-pivot run``."""
     from rps_pivot.studies.scenarios import PRESETS
 
     parser.add_argument("scenario", choices=sorted(PRESETS), help="named scenario of the paper")
-    parser.add_argument("--n", type=_int, help="robots, pivot included (2..50)")
+    parser.add_argument("--n", type=integer, help="robots, pivot included (2..50)")
     parser.add_argument("--shape", choices=SHAPES, help="packing shape")
     parser.add_argument("--safety", choices=SAFETY_MODES, help="safety mode")
     parser.add_argument("--arena", choices=tuple(ARENAS), help="arena profile")
     parser.add_argument(
         "--radius", type=float, help="packing circumradius, m (the testbed arena takes <= 0.95)"
     )
-    parser.add_argument("--seed", type=_int, help="seed of every random draw")
-    parser.add_argument("--max-iterations", type=_int, help="iteration cap")
+    parser.add_argument("--seed", type=integer, help="seed of every random draw")
+    parser.add_argument("--max-iterations", type=integer, help="iteration cap")
     parser.add_argument(
         "--profile", choices=PROFILES, help=f"parameter profile (default {DEFAULT_PROFILE})"
     )
@@ -180,7 +168,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--force", action="store_true", help="replace an existing output folder")
     parser.add_argument(
         "--snapshot-every",
-        type=_int,
+        type=integer,
         default=0,
         metavar="K",
         help="store the remaining-spill raster every K iterations (0: never)",
@@ -221,37 +209,6 @@ def default_out(scenario: str, config: ScenarioConfig) -> Path:
     return Path("runs") / name
 
 
-def check_writable(path: str | Path, what: str = "output", inside: bool = False) -> Path:
-    """``path`` as a Path; ``ValueError`` naming it unless it can be written, before any work.
-
-    The entry is created in ``path``'s folder (in ``path`` itself with ``inside``), or in the
-    nearest folder above that exists (missing ones are made). That folder is probed by creating
-    and removing an empty temporary folder, so permissions, read-only and pseudo file systems
-    (``/proc``) all count, for root too.
-    """
-    path = Path(path)
-    start = path if inside else path.parent
-    place = next((p for p in (start, *start.parents) if p.exists()), Path("."))
-    if not place.is_dir():
-        raise ValueError(f"cannot write {what} {str(path)!r}: {str(place)!r} is not a folder")
-    try:
-        os.rmdir(tempfile.mkdtemp(dir=place, prefix=".rps-pivot-probe-"))
-    except OSError as exc:
-        reason = exc.strerror or type(exc).__name__
-        raise ValueError(
-            f"cannot write {what} {str(path)!r}: cannot create files in {str(place)!r} ({reason})"
-        ) from None
-    return path
-
-
-def check_output_folder(target: str | Path, force: bool) -> Path:
-    """``target`` as a Path, checked before any work: a folder that can be (re)placed there.
-
-    ``ValueError`` if it is a file, a non-empty folder without ``force``, or not writable.
-    """
-    return check_writable(check_target(target, force), "output folder")
-
-
 #: what ``write_run_folder`` puts into a run folder (figures are ``*.png``)
 RUN_FILES = ("summary.json", "series.npz")
 
@@ -280,14 +237,6 @@ def write_run_folder(result, target: Path, plots: bool = True, force: bool = Fal
         if plots:
             files += save_run_figures(result, tmp)
     return [target / f.name for f in files]
-
-
-def show_progress(quiet: bool) -> bool:
-    """Whether a command draws its progress bar: not ``--quiet`` and stderr is a terminal.
-
-    Bars redrawn with carriage returns would fill a log file or a pipe with lines.
-    """
-    return not quiet and sys.stderr.isatty()
 
 
 def summary_line(result) -> str:

@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from rps_pivot.cli import main
-from rps_pivot.testbed.bundle import TESTBED_PACKAGES, allowed_module, estimated_duration
+from rps_pivot.testbed.bundle import estimated_duration
+from rps_pivot.testbed.imports import TESTBED_PACKAGES, allowed_module
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +101,7 @@ def test_bundle_refuses_existing_output_and_disallowed_module_level_import(tmp_p
         main_raises(["bundle", "sc1", "-o", str(out)])
     assert out.read_text() == "keep\n"
 
-    import rps_pivot.testbed.bundle as bundle
+    import rps_pivot.testbed.inline as bundle
 
     fake = tmp_path / "pkg"
     fake.mkdir()

@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 
 from rps_pivot import cli
-from rps_pivot.studies import compare
-from rps_pivot.studies.compare import Case, aggregate, compare_safety, findings, sc1_case, sc2_case
+from rps_pivot.studies import compare, compare_cases, compare_report
+from rps_pivot.studies.compare import compare_safety
+from rps_pivot.studies.compare_cases import Case, sc1_case, sc2_case
+from rps_pivot.studies.compare_report import aggregate, findings
 from rps_pivot.studies.report import fmt_mean_std, markdown_table
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -68,7 +70,7 @@ def test_outputs_exist_and_match_records(small_run):
         assert float(row["min_distance_min"]) == pytest.approx(
             min(r["summary"]["min_distance"] for r in group), rel=1e-12
         )
-        for metric in compare.METRICS:
+        for metric in compare_cases.METRICS:
             need = "k_stop" if metric == "distance_to_k_stop" else metric
             vals = [r["summary"][metric] for r in group if r["summary"][need] is not None]
             n, mean, std = _stats(vals) if vals else (0, math.nan, math.nan)
@@ -81,7 +83,7 @@ def test_outputs_exist_and_match_records(small_run):
         n, mean, std = _stats([r["summary"]["min_distance"] for r in group])
         assert f"{mean:.3f} ± {std:.3f}" in md
     assert "## Findings" in md and "(min_distance.png)" in md and "(safety.csv)" in md
-    section = compare.report_section(paths["md"])
+    section = compare_report.report_section(paths["md"])
     assert section.startswith("| case | mode |") and "**Findings.**" in section
     assert "Local certificate:" in section and "Data:" not in section
 
@@ -143,7 +145,7 @@ def test_findings_are_computed_from_numbers():
     assert "barrier-certified against APF only: +10.0%" in text
     assert "local certificate against barrier-certified: +0.0%" in text
     assert "3.000 ms (barrier-certified)" in text and "1.000 ms (local certificate)" in text
-    md_rows = compare._table_rows(rows)
+    md_rows = compare_report._table_rows(rows)
     assert md_rows[0][3] == "7.0 ± 2.8 [2/2 runs]" and md_rows[2][8] == "2/2"
 
 

@@ -408,7 +408,7 @@ def test_mission_cbf_local_runs_and_counts_failures():
 
 
 def test_linked_grid_keys_set_every_named_field():
-    from rps_pivot.studies.sweep import parse_spec
+    from rps_pivot.studies.sweep_spec import parse_spec
 
     spec = parse_spec(
         {
@@ -436,7 +436,7 @@ def test_linked_grid_keys_set_every_named_field():
 def test_packaged_noise_sweep_spec():
     import dataclasses
 
-    from rps_pivot.studies.sweep import load_spec
+    from rps_pivot.studies.sweep_spec import load_spec
 
     names = {f.name for f in dataclasses.fields(ControllerParams)}
     if "neighbour_range_noise" not in names:

@@ -17,8 +17,9 @@ import pytest
 from matplotlib.figure import Figure
 from scipy import stats
 
-from rps_pivot.studies import sweep, sweep_plots
-from rps_pivot.studies.sweep import WALL_CLOCK_FIELDS, load_spec, parse_spec, run_sweep
+from rps_pivot.studies import sweep, sweep_plots, sweep_records
+from rps_pivot.studies.sweep import WALL_CLOCK_FIELDS, run_sweep
+from rps_pivot.studies.sweep_spec import load_spec, parse_spec
 
 SMALL = """
 [sweep]
@@ -187,14 +188,14 @@ def test_cli_spec_errors_are_one_stderr_line_exit_2(tmp_path, text, needle):
 
 
 def test_describe_matches_textbook_t_interval():
-    d = sweep.describe([1.0, 2.0, 3.0])
+    d = sweep_records.describe([1.0, 2.0, 3.0])
     assert d["n"] == 3 and d["mean"] == 2.0 and d["std"] == pytest.approx(1.0, abs=1e-15)
     # t_{0.975, 2} = 4.3027 (printed t tables), half-width t * s / sqrt(n)
     assert d["ci95_high"] - 2.0 == pytest.approx(4.3027 / math.sqrt(3), rel=2e-5)
     assert d["ci95_low"] == pytest.approx(4.0 - d["ci95_high"], rel=1e-14)
-    one = sweep.describe([5.0])
+    one = sweep_records.describe([5.0])
     assert one["mean"] == 5.0 and math.isnan(one["std"]) and math.isnan(one["ci95_low"])
-    assert sweep.describe([])["n"] == 0
+    assert sweep_records.describe([])["n"] == 0
 
 
 # ---------------------------------------------------------------------------------------------

@@ -13,7 +13,7 @@ import pytest
 
 from rps_pivot import cli
 from rps_pivot.model.config import load_scenario, scenario_from_mapping, to_mapping
-from rps_pivot.studies import compare, sweep
+from rps_pivot.studies import compare, sweep, sweep_spec
 from rps_pivot.studies.scenarios import PRESETS, run_local, scenario_config
 from rps_pivot.testbed import presets as testbed
 
@@ -290,7 +290,7 @@ def test_real_process_has_no_traceback_and_no_progress_bar_in_a_log(tmp_path):
 
 
 def test_a_failed_dask_start_leaves_no_runs_folder(tmp_path, monkeypatch):
-    spec = sweep.parse_spec(
+    spec = sweep_spec.parse_spec(
         {"sweep": {"scenario": "sc2", "seeds": 1, "base": {"max_iterations": 20}}}
     )
 

@@ -34,14 +34,13 @@ from typing import Any
 import numpy as np
 
 from rps_pivot.model.config import PROFILES
-from rps_pivot.model.metrics import STOP_FRACTION
 
-from . import compare
-from .compare import Case, RunFailure, RunSpec, positive_int, sc1_case, sc2_case
-from .report import fmt_mean_std, markdown_table, staged_folder, write_csv, write_text
-
-#: the share of A(0) removed at k_stop
-STOP_AREA = 1.0 - STOP_FRACTION
+from . import compare, compare_cases, compare_report
+from .cmdline import default_jobs, positive_int
+from .compare import RunFailure
+from .compare_cases import Case, RunSpec, sc1_case, sc2_case
+from .report import staged_folder, write_csv, write_text
+from .reproduce_table1 import PROFILE_LINES, sc2_profile_case, table1_markdown, table1_rows
 
 HELP = "reproduce Table I, Figs. 4-9 and the safety comparison into one folder with REPORT.md"
 
@@ -115,134 +114,6 @@ def _single_result_function(fn: Any) -> bool:
 # Table I
 
 
-TABLE1_HEADER = (
-    "N",
-    "runs",
-    "completed",
-    "k_stop (ours)",
-    "k_stop (paper)",
-    "ours / paper",
-    "area-rate bound",
-    "ours / bound",
-    "distance to k_stop, m (ours)",
-    "distance, m (paper)",
-)
-
-#: one line per profile for the report: which of the project's extensions it uses
-PROFILE_LINES = {
-    "paper": "`paper`: the strict reading: speed V/d in States 3 and 4, only Fig. 3's transitions, "
-    "eq. 17 as written (no gap), eq. 12 without a slide, cleaning only in States 3 and 4, no "
-    "operator action; it ends when its robots have finished on their own.",
-    "improved": "`improved` (default): the project's extensions `capacity_speed` (up to "
-    "`capacity_target` x V of spill swept per second, faster over partly clean strips), "
-    "`clean_while_deploying`, `state_2_3_transitions`, `spacing_gap`, `gather_slide`, and the "
-    "operator actions `operator_rounds`, `operator_end`, `operator_stall`, `operator_revisit` "
-    "(counted in every summary).",
-}
-
-
-def sc2_profile_case(n_robots: int, profile: str) -> Case:
-    """Sc. 2 with ``n_robots`` in a profile (``improved`` is the default case of Sc. 2)."""
-    if profile == "improved":
-        return sc2_case(n_robots)
-    return Case(f"sc2-n{n_robots}-{profile}", "sc2", (("n_robots", n_robots), ("profile", profile)))
-
-
-def table1_rows(
-    records: Sequence[Mapping[str, Any]], sizes: Sequence[int], profile: str = "improved"
-) -> list[dict]:
-    """Per N: n/mean/std of k_stop and distance_to_k_stop over the barrier-certified sc2 runs
-    of ``profile``, their completion count and the area-rate bound 0.99 A / (n_planets V dt)."""
-    from .scenarios import TABLE_I
-    from .sweep import describe
-
-    rows = []
-    for n in sizes:
-        label = sc2_profile_case(n, profile).label
-        group = [r for r in records if r["case"] == label and r["safety"] == "cbf"]
-        row: dict[str, Any] = {"profile": profile, "n_robots": n, "n_runs": len(group)}
-        row["completed_n"] = sum(bool(r["summary"].get("completed")) for r in group)
-        bounds = [
-            STOP_AREA * r["summary"]["a0"] / ((n - 1) * r["summary"]["capacity_per_step"])
-            for r in group
-            if r["summary"].get("capacity_per_step")
-        ]
-        row["bound_k_stop"] = float(np.mean(bounds)) if bounds else None
-        for key in ("k_stop", "distance_to_k_stop"):
-            # distance up to k_stop: only the runs that reached k_stop
-            vals = [
-                float(r["summary"][key]) for r in group if r["summary"].get("k_stop") is not None
-            ]
-            d = describe(vals)
-            row.update({f"{key}_n": d["n"], f"{key}_mean": d["mean"], f"{key}_std": d["std"]})
-        paper = TABLE_I.get(n, {})
-        row["paper_k_stop"] = paper.get("k_stop")
-        row["paper_distance"] = paper.get("distance")
-        rows.append(row)
-    return rows
-
-
-def _trend(values: Sequence[float]) -> str:
-    diffs = np.diff(np.asarray(values, dtype=float))
-    if diffs.size == 0 or np.isnan(diffs).any():
-        return "undetermined"
-    if (diffs > 0).all():
-        return "rises"
-    if (diffs < 0).all():
-        return "falls"
-    return "is not monotonic"
-
-
-def table1_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
-    """Table I in Markdown with a computed comparison of the trends with N."""
-    cells = []
-    for r in rows:
-        n = r["n_runs"]
-        ks = fmt_mean_std(r["k_stop_mean"], r["k_stop_std"], 0)
-        if r["k_stop_n"] != n:
-            ks += f" ({r['k_stop_n']}/{n} reached 1%)"
-        ratio = (
-            f"{r['k_stop_mean'] / r['paper_k_stop']:.2f}"
-            if r["paper_k_stop"] and r["k_stop_n"]
-            else "—"
-        )
-        dist = fmt_mean_std(r["distance_to_k_stop_mean"], r["distance_to_k_stop_std"], 2)
-        bound = r.get("bound_k_stop")
-        cells.append(
-            [
-                r["n_robots"],
-                n,
-                f"{r.get('completed_n', 0)}/{n}",
-                ks,
-                r["paper_k_stop"] if r["paper_k_stop"] is not None else "—",
-                ratio,
-                f"{bound:.0f}" if bound else "—",
-                f"{r['k_stop_mean'] / bound:.2f}" if bound and r["k_stop_n"] else "—",
-                dist,
-                r["paper_distance"] if r["paper_distance"] is not None else "—",
-            ]
-        )
-    with_paper = [r for r in rows if r["paper_k_stop"] is not None]
-    notes = []
-    if len(with_paper) >= 2:
-        for key, paper_key, what in (
-            ("k_stop_mean", "paper_k_stop", "k_stop"),
-            ("distance_to_k_stop_mean", "paper_distance", "the distance traveled"),
-        ):
-            ours = _trend([r[key] for r in with_paper])
-            theirs = _trend([r[paper_key] for r in with_paper])
-            agree = "as in the paper" if ours == theirs else f"while in the paper it {theirs}"
-            notes.append(f"With N, {what} {ours} here, {agree}.")
-    text = markdown_table(TABLE1_HEADER, cells)
-    text += (
-        "\nThe area-rate bound is the fewest iterations in which the planets can clean 99% of "
-        "A(0) at full processing capacity, 0.99 A(0) / (n_planets V dt). The paper's distance "
-        "column is not consistent with a single speed bound (see docs/paper.md), so compare it "
-        "by trend, not by value. " + " ".join(notes) + "\n"
-    )
-    return text
-
-
 TABLE1_CSV = (
     "profile",
     "n_robots",
@@ -269,8 +140,8 @@ def reproduce(
     seeds: Sequence[int] = tuple(range(DEFAULT_SEEDS)),
     jobs: int = 2,
     max_iterations: int | None = None,
-    sc1_shapes: Sequence[str] = compare.SC1_SHAPES,
-    sc2_sizes: Sequence[int] = compare.SC2_SIZES,
+    sc1_shapes: Sequence[str] = compare_cases.SC1_SHAPES,
+    sc2_sizes: Sequence[int] = compare_cases.SC2_SIZES,
     extras: bool = True,
     gif_frames: int = 100,
     force: bool = False,
@@ -398,7 +269,7 @@ def reproduce(
                 )
 
             (tmp / "safety").mkdir()
-            safety = compare.write_outputs(tmp / "safety", cases, outcomes, seeds)
+            safety = compare_report.write_outputs(tmp / "safety", cases, outcomes, seeds)
             tables = {p: table1_rows(records, sc2_sizes, p) for p in PROFILES}
             write_csv(tmp / "table1.csv", TABLE1_CSV, [r for p in PROFILES for r in tables[p]])
             table1 = "".join(
@@ -415,7 +286,7 @@ def reproduce(
                 n_runs=len(specs),
                 wall=time.perf_counter() - t0,
                 table1=table1,
-                safety_findings=compare.report_section(safety["md"]),
+                safety_findings=compare_report.report_section(safety["md"]),
                 report=report,
                 extra_lines=extra_lines,
             )
@@ -446,13 +317,13 @@ def _report_text(
     report: Mapping[str, Any],
     extra_lines: Sequence[str],
 ) -> str:
-    from rps_pivot.cli import _version
+    from .cmdline import version
 
     cap = "each scenario's own" if max_iterations is None else str(max_iterations)
     lines = [
         "# rps-pivot: reproduction report",
         "",
-        f"rps-pivot {_version()}; seeds {', '.join(map(str, seeds))}; iteration cap {cap}; "
+        f"rps-pivot {version()}; seeds {', '.join(map(str, seeds))}; iteration cap {cap}; "
         f"{n_runs} runs on {jobs} worker process(es); wall time {wall:.0f} s. Figures and "
         f"animations show seed {seeds[0]} with the barrier certificate; tables are mean ± std "
         "over seeds.",
@@ -517,14 +388,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``rps-pivot reproduce``: 0 on success, 1 if a run failed (nothing is written then)."""
-    from rps_pivot.cli import check_output_folder, show_progress
+    from .cmdline import check_output_folder, show_progress
 
     check_output_folder(args.out, args.force)
     try:
         path = reproduce(
             args.out,
             seeds=[0] if args.quick else list(range(args.seeds)),
-            jobs=args.jobs or compare.default_jobs(),
+            jobs=args.jobs or default_jobs(),
             max_iterations=QUICK_ITERATIONS if args.quick else None,
             gif_frames=30 if args.quick else 100,
             force=args.force,
@@ -541,9 +412,5 @@ def run(args: argparse.Namespace) -> int:
 __all__ = [
     "DEFAULT_SEEDS",
     "OPTIONAL_FIGURES",
-    "PROFILE_LINES",
     "reproduce",
-    "sc2_profile_case",
-    "table1_markdown",
-    "table1_rows",
 ]

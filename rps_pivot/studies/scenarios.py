@@ -76,7 +76,7 @@ def scenario_config(name: str, **overrides: Any) -> ScenarioConfig:
     """The :class:`ScenarioConfig` of scenario ``name`` with ``overrides`` applied.
 
     Nested fields take objects or tables alike, as TOML does: ``controller`` a
-    :class:`~rps_pivot.model.config.ControllerParams` or a mapping of its fields, ``faults`` /
+    :class:`~rps_pivot.model.params.ControllerParams` or a mapping of its fields, ``faults`` /
     ``obstacles`` lists of :class:`Fault` / :class:`ObstacleEvent` or of mappings.
     """
     if not isinstance(name, str) or name not in PRESETS:

@@ -172,7 +172,7 @@ def save_png(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
 
 def write_plots(spec: Any, out: str | Path) -> list[Path]:
     """Write the sweep's plots into ``out``: ``coverage.png`` and, with N swept, ``k_stop.png``."""
-    from .sweep import aggregate, load_records
+    from .sweep_records import aggregate, load_records
 
     out = Path(out)
     records = load_records(spec, out)

@@ -38,6 +38,8 @@ from typing import Any
 
 import numpy as np
 
+from rps_pivot.studies.cmdline import integer
+
 HELP = "run a testbed script in the shim's strict testbed mode over K starts; report the verdict"
 
 MAX_ROBOTS = 20
@@ -405,21 +407,14 @@ def verify_script(
     return result
 
 
-def _int(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rps-pivot verify``."""
     parser.add_argument("script", help="the testbed script (e.g. from rps-pivot bundle)")
     parser.add_argument(
-        "--starts", type=_int, default=1, metavar="K", help="charger draws to run (default 1)"
+        "--starts", type=integer, default=1, metavar="K", help="charger draws to run (default 1)"
     )
     parser.add_argument(
-        "--seed", type=_int, default=0, metavar="S", help="seed of the draws (default 0)"
+        "--seed", type=integer, default=0, metavar="S", help="seed of the draws (default 0)"
     )
     parser.add_argument(
         "--solver",
@@ -429,7 +424,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "testbed's settings; needs cvxopt)",
     )
     parser.add_argument(
-        "--jobs", type=_int, default=1, metavar="J", help="starts run at once (default 1)"
+        "--jobs", type=integer, default=1, metavar="J", help="starts run at once (default 1)"
     )
     parser.add_argument(
         "--declared-duration",
@@ -438,7 +433,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="declared duration, seconds (default: the script's DECLARED_DURATION_S)",
     )
     parser.add_argument(
-        "--robots", type=_int, metavar="N", help="declared robot count (default: ROBOTS)"
+        "--robots", type=integer, metavar="N", help="declared robot count (default: ROBOTS)"
     )
     parser.add_argument(
         "--timeout",

@@ -1,0 +1,229 @@
+"""The shape of the tree, read from the sources (ast; nothing is imported).
+
+Every module of ``rps_pivot/`` and ``robotarium_shim/``: at most 500 lines, no import cycle
+between modules (lazy imports inside functions count), the layers of ``rps_pivot`` importing only
+downwards (docs/DEVELOPING.md draws them), and no function over 80 lines in the mission loop.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("rps_pivot", "robotarium_shim")
+MAX_LINES = 500
+MAX_MISSION_FUNCTION = 80
+
+#: modules allowed over MAX_LINES, with the reason
+LONG_MODULES: dict[str, str] = {}
+
+#: Known offenders in robotarium_shim/, restructured on another branch at the same time: the
+#: integrator empties these two after merging it (then the shim is held to the same rules).
+KNOWN_SHIM_LONG_MODULES = {
+    "robotarium_shim/robotarium.py",
+    "robotarium_shim/utilities/barrier_certificates.py",
+}
+#: (lazy imports count: robotarium <-> startup and robotarium <-> utilities.sensors are lazy)
+KNOWN_SHIM_CYCLES = [
+    {
+        "robotarium_shim.robotarium",
+        "robotarium_shim.startup",
+        "robotarium_shim.utilities.barrier_certificates",
+        "robotarium_shim.utilities.sensors",
+    },
+]
+
+#: layer of rps_pivot -> the layers it may import (its own included); cli.py sits on top
+LAYERS = {
+    "model": {"model"},
+    "mission": {"model", "mission"},
+    "studies": {"model", "mission", "studies"},
+    "testbed": {"model", "mission", "studies", "testbed"},
+}
+
+
+def _sources() -> dict[str, Path]:
+    """Dotted module name -> file, for every module of the two packages."""
+    out = {}
+    for package in PACKAGES:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            parts = list(path.relative_to(ROOT).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            out[".".join(parts)] = path
+    return out
+
+
+SOURCES = _sources()
+
+
+def _resolve(module: str, node: ast.ImportFrom) -> str:
+    """The absolute module a ``from`` import names, relative imports resolved."""
+    if not node.level:
+        return node.module or ""
+    is_package = SOURCES[module].name == "__init__.py"
+    parts = module.split(".") if is_package else module.split(".")[:-1]
+    parts = parts[: len(parts) - (node.level - 1)]
+    return ".".join([*parts, node.module] if node.module else parts)
+
+
+def _imports(module: str) -> set[str]:
+    """The modules of the two packages that ``module`` imports (anywhere in it)."""
+    tree = ast.parse(SOURCES[module].read_text())
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = _resolve(module, node)
+            names = [
+                f"{base}.{a.name}" if f"{base}.{a.name}" in SOURCES else base for a in node.names
+            ]
+        else:
+            continue
+        for name in names:
+            while name and name not in SOURCES:  # `import a.b.c` binds a; the file is the deepest
+                name = name.rpartition(".")[0]
+            if name and name != module:
+                found.add(name)
+    return found
+
+
+GRAPH = {m: _imports(m) for m in SOURCES}
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[set[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out: list[set[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = set()
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.add(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                out.append(component)
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def _path_through(component: set[str]) -> str:
+    """One cycle inside ``component``, as ``a -> b -> a``."""
+    start = min(component)
+    path, seen = [start], {start}
+    while True:
+        nxt = sorted(GRAPH[path[-1]] & component)
+        back = [n for n in nxt if n in seen]
+        if back:
+            return " -> ".join([*path[path.index(back[0]) :], back[0]])
+        path.append(nxt[0])
+        seen.add(nxt[0])
+
+
+def test_the_graph_sees_the_imports():
+    # a known edge of each kind: absolute, relative, lazy (inside a function), subpackage import
+    assert "rps_pivot.model.geometry" in GRAPH["rps_pivot.mission.loop"]
+    assert "rps_pivot.mission.rounds" in GRAPH["rps_pivot.mission.loop"]
+    assert "rps_pivot.mission.display" in GRAPH["rps_pivot.mission.loop"]
+    assert "rps_pivot.model.tiling" in GRAPH["rps_pivot.mission.start"]
+    assert "robotarium_shim.alias" in GRAPH["rps_pivot.studies.scenarios"]
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [{"a", "b", "c"}]
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_no_module_over_500_lines(package):
+    allowed = set(LONG_MODULES) | KNOWN_SHIM_LONG_MODULES
+    long = {
+        str(path.relative_to(ROOT)): len(path.read_text().splitlines())
+        for name, path in SOURCES.items()
+        if name.split(".")[0] == package
+    }
+    over = {p: n for p, n in long.items() if n > MAX_LINES and p not in allowed}
+    assert not over, f"modules over {MAX_LINES} lines: {over}"
+
+
+def test_known_shim_offenders_are_still_offenders():
+    # once the shim's own restructuring is merged these fail: empty the two lists above
+    for path in KNOWN_SHIM_LONG_MODULES:
+        assert len((ROOT / path).read_text().splitlines()) > MAX_LINES, path
+    cycles = _cycles(GRAPH)
+    for known in KNOWN_SHIM_CYCLES:
+        assert any(c <= known for c in cycles), f"no cycle left in {sorted(known)}"
+
+
+def test_no_import_cycle():
+    # a known shim cycle may shrink, not grow or spread
+    cycles = [c for c in _cycles(GRAPH) if not any(c <= k for k in KNOWN_SHIM_CYCLES)]
+    assert not cycles, "import cycles: " + "; ".join(_path_through(c) for c in cycles)
+
+
+def test_layers_import_only_downwards():
+    wrong = []
+    for module, deps in GRAPH.items():
+        parts = module.split(".")
+        if parts[0] != "rps_pivot" or len(parts) < 3:
+            continue  # rps_pivot itself and cli.py (on top) import anything
+        allowed = LAYERS[parts[1]]
+        for dep in sorted(deps):
+            dparts = dep.split(".")
+            if dparts[0] == "rps_pivot" and (len(dparts) < 3 or dparts[1] not in allowed):
+                wrong.append(f"{module} -> {dep}")
+            if dparts[0] == "robotarium_shim" and parts[1] in ("model", "mission"):
+                wrong.append(f"{module} -> {dep} (the model and the mission use the rps API)")
+    assert not wrong, "imports against the layers: " + ", ".join(wrong)
+
+
+def _functions(tree: ast.AST):
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            yield node
+
+
+def test_no_function_over_80_lines_in_the_mission_loop():
+    long = []
+    for name, path in SOURCES.items():
+        if not name.startswith("rps_pivot.mission."):
+            continue
+        for fn in _functions(ast.parse(path.read_text())):
+            first = min([fn.lineno] + [d.lineno for d in fn.decorator_list])
+            lines = fn.end_lineno - first + 1
+            if lines > MAX_MISSION_FUNCTION:
+                long.append(f"{path.relative_to(ROOT)}:{fn.lineno} {fn.name} ({lines} lines)")
+    assert not long, f"functions over {MAX_MISSION_FUNCTION} lines: {long}"
+
+
+def test_the_run_loop_is_a_sequence_of_named_phases():
+    tree = ast.parse(SOURCES["rps_pivot.mission.loop"].read_text())
+    run = next(f for f in _functions(tree) if f.name == "run")
+    calls = [n for n in ast.walk(run) if isinstance(n, ast.Call)]
+    called = [
+        n.func.attr
+        for n in sorted(calls, key=lambda n: (n.lineno, n.col_offset))
+        if isinstance(n.func, ast.Attribute)
+    ]
+    phases = ["record", "operator", "sense", "decide", "certify", "actuate"]
+    assert [c for c in called if c in phases] == phases
+    assert run.end_lineno - run.lineno + 1 <= 25
