@@ -1,4 +1,4 @@
-"""The shape of the tree, read from the sources (ast; nothing is imported).
+"""The shape of the tree, read from the sources (ast; nothing is imported but in a subprocess).
 
 Every module of ``rps_pivot/`` and ``robotarium_shim/``: at most 500 lines, no import cycle
 between modules (lazy imports inside functions count), the layers of ``rps_pivot`` importing only
@@ -8,6 +8,8 @@ downwards (docs/DEVELOPING.md draws them), and no function over 80 lines in the 
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -227,3 +229,16 @@ def test_the_run_loop_is_a_sequence_of_named_phases():
     phases = ["record", "operator", "sense", "decide", "certify", "actuate"]
     assert [c for c in called if c in phases] == phases
     assert run.end_lineno - run.lineno + 1 <= 25
+
+
+def test_public_names_are_re_exported_lazily():
+    code = (
+        "import sys, rps_pivot\n"
+        "before = sorted(m for m in sys.modules if m.startswith('rps_pivot'))\n"
+        "missing = [n for n in rps_pivot.EXPORTS if getattr(rps_pivot, n) is None]\n"
+        "print(before, missing, rps_pivot.run_local.__module__)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
+    ).stdout.split()
+    assert out == ["['rps_pivot']", "[]", "rps_pivot.studies.scenarios"]

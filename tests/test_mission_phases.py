@@ -13,7 +13,7 @@ from rps_pivot.mission.loop import PIVOT, CoverageMission
 from rps_pivot.model.config import Fault, ObstacleEvent
 from rps_pivot.model.metrics import STOP_FRACTION
 from rps_pivot.model.modes import Mode
-from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL
+from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL, DistanceSensors
 from rps_pivot.studies.scenarios import scenario_config
 
 
@@ -194,3 +194,13 @@ def test_run_is_the_phases_in_turn():
     assert result.summary["iterations"] == 30
     assert result.series["area"].shape == (30,)
     assert result.series["area"][-1] < result.series["area"][0]
+
+
+def test_distance_sensors_take_the_v2_layout_and_place_the_hits():
+    orientation = np.array([[0.05, 0.0], [0.0, 0.06], [0.0, math.pi / 2]])  # (3, K): x, y, heading
+    sensors = DistanceSensors.from_orientation(orientation, 0.01)
+    np.testing.assert_array_equal(sensors.mounts, orientation.T)
+    hits = sensors.hit_points(np.array([0.2, -1.0]))  # the second ray sees nothing
+    np.testing.assert_allclose(hits, [[0.05 + 0.01 + 0.2, 0.0]], atol=1e-15)
+    with pytest.raises(ValueError, match=r"\(3, K\)"):
+        DistanceSensors.from_orientation(orientation.T, 0.01)
