@@ -7,17 +7,24 @@ import math
 import numpy as np
 import pytest
 
-from rps_pivot import local_safety
-from rps_pivot.config import ControllerParams
-from rps_pivot.control import Mode
-from rps_pivot.local_safety import (
-    LocalCertifier,
-    LocalSafety,
-    arena_walls,
-    solve_qp_2d,
-    walls_in_body_frame,
+from robotarium_shim.robotarium_abc import ARobotarium
+from rps_pivot.model import local_certifier, local_safety
+from rps_pivot.model.config import ControllerParams
+from rps_pivot.model.control import Mode
+from rps_pivot.model.local_certifier import LocalCertifier, arena_walls, walls_in_body_frame
+from rps_pivot.model.local_safety import LocalSafety, solve_qp_2d
+from rps_pivot.model.sensing import (
+    FAILED_SIGNAL,
+    PIVOT_SIGNAL,
+    DistanceSensors,
+    ObservationBatch,
+    ObservationBuilder,
 )
-from rps_pivot.sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBatch, ObservationBuilder
+
+#: the distance sensors' layout as the rps API states it (the mission reads it from there)
+SENSORS = DistanceSensors.from_orientation(
+    ARobotarium.DISTANCE_SENSORS_ORIENTATION, ARobotarium.CENTER_OFFSET
+)
 
 BOUNDS = (-1.5, 1.5, -1.5, 1.5)
 DT = 0.033
@@ -79,6 +86,7 @@ def _batch(neighbours, signals, pivot=(2.0, 0.0), pivot_heading=0.0, distances=N
         distances=None if distances is None else np.asarray(distances, float)[None],
         vision_ok=np.ones(1, bool),
         pivot_heading=np.array([pivot_heading]),
+        sensors=None if distances is None else SENSORS,
     )
 
 
@@ -308,7 +316,7 @@ def test_credit_follows_a_neighbour_that_drives_away():
     obs = _batch([[gap + 0.1 * DT, 0.0]], [Mode.TRACK_SPILL])
     credit = cert.credit(obs)
     e = LocalSafety().projection_distance - (gap + 0.1 * DT)
-    assert credit[0] == pytest.approx(local_safety.CREDIT_SHARE * 2 * abs(e) * 0.1, rel=1e-6)
+    assert credit[0] == pytest.approx(local_certifier.CREDIT_SHARE * 2 * abs(e) * 0.1, rel=1e-6)
     plain, _ = LocalSafety().filter(np.array([[0.2], [0.0]]), obs, *walls)
     with_credit, _ = cert.filter(np.array([[0.2], [0.0]]), obs, *walls)
     assert with_credit[0, 0] > plain[0, 0] + 0.01
@@ -351,36 +359,36 @@ def _blocked_gatherer(cert, pivot_x, steps, mode=Mode.TO_PIVOT):
 
 def test_a_blocked_gathering_robot_sidesteps_round_the_pivot():
     cert = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
-    outs = _blocked_gatherer(cert, 1.0, local_safety.BLOCKED_STEPS + 5)
-    blocked = outs[: local_safety.BLOCKED_STEPS]
+    outs = _blocked_gatherer(cert, 1.0, local_certifier.BLOCKED_STEPS + 5)
+    blocked = outs[: local_certifier.BLOCKED_STEPS]
     np.testing.assert_allclose(blocked[:, 0], 0.0, atol=1e-9)  # certified: no closer
     assert cert.sidesteps == 1 and cert.sidestep_steps == 5
     # the sidestep turns the robot (its certified point moves sideways, not closer)
-    side = outs[local_safety.BLOCKED_STEPS :]
+    side = outs[local_certifier.BLOCKED_STEPS :]
     assert (side[:, 0] <= 1e-9).all()
     assert (np.abs(side[:, 1]) > 1.0).all()
 
 
 def test_a_blocked_cleaning_robot_sidesteps_even_near_the_pivot():
     cert = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
-    outs = _blocked_gatherer(cert, 0.25, local_safety.BLOCKED_STEPS + 3, Mode.TRACK_SPILL)
+    outs = _blocked_gatherer(cert, 0.25, local_certifier.BLOCKED_STEPS + 3, Mode.TRACK_SPILL)
     assert cert.sidesteps == 1 and cert.sidestep_steps == 3
-    assert (np.abs(outs[local_safety.BLOCKED_STEPS :, 1]) > 1.0).all()
+    assert (np.abs(outs[local_certifier.BLOCKED_STEPS :, 1]) > 1.0).all()
 
 
 def test_a_gathered_robot_never_sidesteps():
     """Inside the gathered radius (or without the breaker) a blocked robot in State 2 just
     waits."""
     inside = LocalCertifier(LocalSafety(), DT, gather_threshold=0.3)
-    outs = _blocked_gatherer(inside, 0.25, 2 * local_safety.BLOCKED_STEPS)
+    outs = _blocked_gatherer(inside, 0.25, 2 * local_certifier.BLOCKED_STEPS)
     off = LocalCertifier(LocalSafety(), DT)
-    outs_off = _blocked_gatherer(off, 1.0, 2 * local_safety.BLOCKED_STEPS)
+    outs_off = _blocked_gatherer(off, 1.0, 2 * local_certifier.BLOCKED_STEPS)
     assert inside.sidesteps == 0 and off.sidesteps == 0
     np.testing.assert_allclose(np.r_[outs, outs_off], 0.0, atol=1e-9)
 
 
 def test_mission_cbf_local_runs_and_counts_failures():
-    from rps_pivot.scenarios import run_local, scenario_config
+    from rps_pivot.studies.scenarios import run_local, scenario_config
 
     res = run_local(scenario_config("sc2", n_robots=6, safety="cbf-local", max_iterations=300))
     s = res.summary
@@ -400,7 +408,7 @@ def test_mission_cbf_local_runs_and_counts_failures():
 
 
 def test_linked_grid_keys_set_every_named_field():
-    from rps_pivot.sweep import parse_spec
+    from rps_pivot.studies.sweep_spec import parse_spec
 
     spec = parse_spec(
         {
@@ -428,7 +436,7 @@ def test_linked_grid_keys_set_every_named_field():
 def test_packaged_noise_sweep_spec():
     import dataclasses
 
-    from rps_pivot.sweep import load_spec
+    from rps_pivot.studies.sweep_spec import load_spec
 
     names = {f.name for f in dataclasses.fields(ControllerParams)}
     if "neighbour_range_noise" not in names:
