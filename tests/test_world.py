@@ -7,7 +7,7 @@ import pytest
 from shapely.geometry import Polygon
 
 from rps_pivot.model.geometry import SHAPES, Packing, spill_from_packing
-from rps_pivot.model.raster import strip_quads, sweep_cells
+from rps_pivot.model.raster import strip_quads, sweep_coverage
 from rps_pivot.model.world import SpillWorld
 
 BOUNDS = (-1.6, 1.6, -1.0, 1.0)
@@ -204,17 +204,22 @@ def test_remaining_area_tracks_packing_and_set_packing():
     assert left < math.pi * 0.25 - 0.05
 
 
-def test_sweep_cells_pure_and_bounded():
+def test_sweep_coverage_pure_and_bounded():
+    # robot 0 drives 0.1 m inside the raster; robot 1 runs off its east edge at x = 1.6
     p0 = np.array([[0.0, 1.55], [0.0, 0.0], [0.0, 0.0]])
     p1 = np.array([[0.1, 1.7], [0.0, 0.0], [0.0, 0.0]])
-    robot, row, col = sweep_cells(p0, p1, np.array([True, True]), D, (-1.6, -1.0), 0.01, (200, 320))
-    assert set(robot.tolist()) == {0, 1}
-    assert row.min() >= 0 and col.max() <= 319
-    n0 = np.count_nonzero(robot == 0)
-    assert n0 == pytest.approx(10 * 33, abs=10 + 33)
-    # robot 1 runs off the east wall: only cells inside the raster
-    assert np.count_nonzero(robot == 1) == pytest.approx(5 * 33, abs=5 + 33)
-    assert np.all(np.diff(robot) >= 0)
+    before = (p0.copy(), p1.copy())
+    shape, res = (200, 320), 0.01
+    robot, cell, share = sweep_coverage(p0, p1, np.array([True, True]), D, (-1.6, -1.0), res, shape)
+    assert np.array_equal(p0, before[0]) and np.array_equal(p1, before[1])  # inputs untouched
+    assert set(robot.tolist()) == {0, 1} and np.all(np.diff(robot) >= 0)
+    assert cell.min() >= 0 and cell.max() < shape[0] * shape[1]
+    assert np.all((share > 0.0) & (share <= 1.0 + 1e-12))
+    # covered area = length x d (to the scanline resolution), only what lies inside the raster
+    area = np.bincount(robot, weights=share, minlength=2) * res * res
+    assert area[0] == pytest.approx(0.1 * D, rel=1e-6)
+    assert area[1] == pytest.approx(0.05 * D, rel=1e-6)
+    assert np.all(cell[robot == 1] % shape[1] <= shape[1] - 1)
 
 
 @pytest.mark.parametrize(
@@ -266,7 +271,9 @@ def _reference_cells(quad, x0, y0, res, shape):
 ARENA_BOX = Polygon([(-0.6, -0.5), (0.6, -0.5), (0.6, 0.5), (-0.6, 0.5)])
 
 
-def test_sweep_cells_matches_brute_force_and_shapely():
+def test_sweep_coverage_matches_shapely():
+    # each robot's covered area is its strip's (valid quads), cut to the raster, to within the
+    # scanline resolution; no cell is covered more than once by one robot's strip
     rng = np.random.default_rng(11)
     n = 12
     shape, origin, res = (100, 120), (-0.6, -0.5), 0.01
@@ -276,23 +283,19 @@ def test_sweep_cells_matches_brute_force_and_shapely():
         step = rng.uniform(0.0, 0.08, n) * (1 if trial % 2 else -1)  # even trials: backwards
         dth = rng.uniform(-1.2, 1.2, n)
         p1 = p0 + np.vstack([step * np.cos(p0[2]), step * np.sin(p0[2]), dth])
-        robot, row, col = sweep_cells(p0, p1, np.ones(n, bool), D, origin, res, shape)
+        robot, cell, share = sweep_coverage(p0, p1, np.ones(n, bool), D, origin, res, shape)
         quads = strip_quads(p0, p1, D)
         for i in range(n):
-            got = np.zeros(shape, dtype=bool)
-            got[row[robot == i], col[robot == i]] = True
-            assert np.count_nonzero(robot == i) == got.sum()  # each cell once per robot
-            ref = _reference_cells(quads[i], *origin, res, shape)
-            assert np.array_equal(got, ref)
+            per_cell = np.bincount(cell[robot == i], weights=share[robot == i])
+            assert per_cell.max(initial=0.0) <= 1.0 + 1e-12
             poly = Polygon(quads[i])
             if poly.is_valid and poly.area > 0:
                 poly = poly.intersection(ARENA_BOX)
-                xs = origin[0] + (col[robot == i] + 0.5) * res
-                ys = origin[1] + (row[robot == i] + 0.5) * res
-                assert got.sum() * res * res == pytest.approx(
-                    poly.area, abs=poly.length * res + 4 * res * res
+                assert per_cell.sum() * res * res == pytest.approx(
+                    poly.area, abs=poly.length * res / 8 + 4 * res * res
                 )
-                assert np.all(xs >= quads[i, :, 0].min() - 1e-12)
+                rows = np.flatnonzero(per_cell) // shape[1]
+                ys = origin[1] + rows * res
                 assert np.all(ys <= quads[i, :, 1].max() + 1e-12)
 
 

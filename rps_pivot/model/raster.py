@@ -2,12 +2,11 @@
 
 Between two poses a robot cleans the region swept by the segment from its centre to the point
 ``d`` to its left, ``q + d (-sin th, cos th)``, i.e. the quadrilateral ``A, B, B + d left(th_B),
-A + d left(th_A)`` (eq. 3, with D from eq. 4; :func:`strip_quads`). A cell is cleaned when its
-centre lies in the quadrilateral under an even-odd, half-open crossing rule whose shared edges are
-evaluated bit-identically, so consecutive quadrilaterals tile the strip: no gaps, no cell twice
-(:func:`sweep_cells`). The share of each cell a strip covers is measured exactly in x along
-``lines_per_cell`` scanlines per raster row (:func:`sweep_coverage`). The bookkeeping of what is
-left is :class:`~rps_pivot.model.world.SpillWorld`'s.
+A + d left(th_A)`` (eq. 3, with D from eq. 4; :func:`strip_quads`). The share of each cell a
+strip covers is measured exactly in x along ``lines_per_cell`` scanlines per raster row
+(:func:`sweep_coverage`), under an even-odd, half-open crossing rule whose shared edges are
+evaluated bit-identically, so consecutive quadrilaterals tile the strip: no gaps, nothing twice.
+The bookkeeping of what is left is :class:`~rps_pivot.model.world.SpillWorld`'s.
 
 Imports only numpy (inlined into testbed scripts).
 """
@@ -100,88 +99,6 @@ def _canonical_edges(qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
     dy = y_hi - y_lo
     slope = (np.where(swap, qx, nx_) - x_lo) / np.where(dy > 0.0, dy, 1.0)
     return np.stack((y_lo, y_hi, x_lo, slope))
-
-
-def sweep_cells(
-    prev_pose: np.ndarray,
-    pose: np.ndarray,
-    active: np.ndarray,
-    d: float,
-    origin: Sequence[float],
-    resolution: float,
-    grid_shape: Sequence[int],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Raster cells whose centres lie in each active robot's swept strip (eqs. 3-4).
-
-    Pure function: only the cells in each robot's bounding box are tested, vectorised over all
-    robots at once.
-
-    Parameters
-    ----------
-    prev_pose, pose : (3, N) poses (x, y, theta) before and after the step.
-    active : (N,) bool, robots that clean this step.
-    d : cleaning width to the left (m), > 0.
-    origin : (x_min, y_min) of the raster; cell (row j, col i) has centre
-        ``(x_min + (i + 0.5) res, y_min + (j + 0.5) res)``.
-    resolution : cell size (m).
-    grid_shape : (ny, nx).
-
-    Returns
-    -------
-    robot, row, col : int arrays, one entry per (robot, cell) pair; entries are grouped by robot
-        in increasing robot order. A cell appears at most once per robot.
-    """
-    prev_pose = np.asarray(prev_pose, dtype=float)
-    pose = np.asarray(pose, dtype=float)
-    active = np.asarray(active, dtype=bool)
-    x0, y0 = float(origin[0]), float(origin[1])
-    res = float(resolution)
-    ny, nx = int(grid_shape[0]), int(grid_shape[1])
-    empty = np.zeros(0, dtype=np.intp)
-    robots = np.flatnonzero(active)
-    if robots.size == 0:
-        return empty, empty, empty
-    if robots.size == active.size:
-        a, b = prev_pose, pose
-    else:
-        a, b = prev_pose[:, robots], pose[:, robots]
-    sa, ca = np.sin(a[2]), np.cos(a[2])
-    sb, cb = np.sin(b[2]), np.cos(b[2])
-    qx = np.stack((a[0], b[0], b[0] - d * sb, a[0] - d * sa), axis=1)
-    qy = np.stack((a[1], b[1], b[1] + d * cb, a[1] + d * ca), axis=1)
-    edges = _canonical_edges(qx, qy)  # (4, n, 4): y_lo, y_hi, x_at_y_lo, dx/dy
-    # scanline: rows of each robot's bounding box (one spare row each side)
-    j_lo = np.maximum(np.floor((qy.min(axis=1) - y0) / res - 0.5), 0).astype(np.intp)
-    j_hi = np.minimum(np.ceil((qy.max(axis=1) - y0) / res - 0.5), ny - 1).astype(np.intp)
-    n_rows = np.maximum(j_hi - j_lo + 1, 0)
-    total_rows = int(n_rows.sum())
-    if total_rows == 0:
-        return empty, empty, empty
-    kr = np.repeat(np.arange(robots.size), n_rows)
-    row_of = np.arange(total_rows) - np.repeat(np.cumsum(n_rows) - n_rows - j_lo, n_rows)
-    py = (y0 + (row_of + 0.5) * res)[:, None]
-    e = edges[:, kr]  # (4, rows, 4)
-    span = (e[0] <= py) & (py < e[1])
-    x_cut = e[2] + (py - e[0]) * e[3]
-    # candidate columns between the row's extreme crossings (one spare column each side)
-    c_min = np.where(span, x_cut, np.inf).min(axis=1)
-    c_max = np.where(span, x_cut, -np.inf).max(axis=1)
-    hit = np.isfinite(c_min)
-    c_min = np.where(hit, c_min, x0)
-    c_max = np.where(hit, c_max, x0)
-    i_lo = np.maximum(np.floor((c_min - x0) / res - 0.5), 0).astype(np.intp)
-    i_hi = np.minimum(np.ceil((c_max - x0) / res - 0.5), nx - 1).astype(np.intp)
-    n_cols = np.where(hit, np.maximum(i_hi - i_lo + 1, 0), 0)
-    total = int(n_cols.sum())
-    if total == 0:
-        return empty, empty, empty
-    rc = np.repeat(np.arange(total_rows), n_cols)
-    col = np.arange(total) - np.repeat(np.cumsum(n_cols) - n_cols - i_lo, n_cols)
-    px = (x0 + (col + 0.5) * res)[:, None]
-    # even-odd, half-open crossing rule: count crossings of the ray to +x
-    cross = span[rc] & (px < x_cut[rc])
-    inside = (np.count_nonzero(cross, axis=1) & 1).astype(bool)
-    return robots[kr[rc[inside]]], row_of[rc[inside]], col[inside]
 
 
 def _scanlines(
