@@ -181,7 +181,7 @@ def parse_args(argv: Sequence[str]) -> RunnerArgs:
             rest.extend(args[i + 1 :])
             break
         key, eq, inline = a.partition("=")
-        if key in ("--arena", "--seed"):
+        if key in ("--arena", "--seed", "--report"):
             if eq:
                 value = inline
             elif i + 1 < len(args):
@@ -189,7 +189,11 @@ def parse_args(argv: Sequence[str]) -> RunnerArgs:
                 value = args[i]
             else:
                 raise UsageError(f"{key} needs a value")
-            if key == "--arena":
+            if key == "--report":
+                if not value:
+                    raise UsageError("--report needs a file name")
+                overrides["report_path"] = _writable_report(value)
+            elif key == "--arena":
                 if value not in PROFILES:
                     raise UsageError(
                         f"--arena {value!r} is unknown; expected one of {sorted(PROFILES)}"
@@ -203,17 +207,6 @@ def parse_args(argv: Sequence[str]) -> RunnerArgs:
                 if seed < 0:
                     raise UsageError(f"--seed {value!r} must be a non-negative integer")
                 overrides["seed"] = seed
-        elif key == "--report":
-            if eq:
-                value = inline
-            elif i + 1 < len(args):
-                i += 1
-                value = args[i]
-            else:
-                raise UsageError("--report needs a value")
-            if not value:
-                raise UsageError("--report needs a file name")
-            overrides["report_path"] = _writable_report(value)
         elif a == "--strict":
             overrides["strict"] = True
         elif a == "--fast":

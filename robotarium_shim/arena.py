@@ -139,24 +139,11 @@ class ArenaProfile:
         return slots[:, idx]
 
     def random_poses(self, n: int, rng: np.random.Generator, spacing: float = 0.5) -> np.ndarray:
-        """Random well-spaced poses on a grid in the centred :attr:`random_box`.
+        """3 x ``n`` random well-spaced poses on a grid in the centred :attr:`random_box`.
 
-        Grid cells of side ``spacing`` are drawn without replacement; when the box holds fewer
-        than ``n`` cells the spacing shrinks until it does. Headings are uniform in (-pi, pi].
-
-        Parameters
-        ----------
-        n : int
-            Number of robots (0..50).
-        rng : numpy.random.Generator
-            The run's generator.
-        spacing : float
-            Wanted spacing between robot centres in metres.
-
-        Returns
-        -------
-        numpy.ndarray
-            3 x n poses.
+        Grid cells of side ``spacing`` (m, between robot centres) are drawn with ``rng`` without
+        replacement; when the box holds fewer than ``n`` cells (0..50) the spacing shrinks until
+        it does. Headings are uniform in (-pi, pi].
         """
         n = _check_count(n)
         if not (math.isfinite(spacing) and spacing > 0):

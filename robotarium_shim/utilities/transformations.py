@@ -25,17 +25,7 @@ def create_si_to_uni_dynamics(
 
     ``dxi`` is 2xN, ``poses`` 3xN, the result 2xN [v; omega].
     """
-    k = _gain("linear_velocity_gain", linear_velocity_gain)
-    limit = _gain("angular_velocity_limit", angular_velocity_limit)
-
-    def si_to_uni_dyn(dxi: np.ndarray, poses: np.ndarray) -> np.ndarray:
-        d, s = _check_pair(dxi, poses, "dxi")
-        c, sn = np.cos(s[2]), np.sin(s[2])
-        forward = c * d[0] + sn * d[1]
-        left = -sn * d[0] + c * d[1]
-        return np.vstack([k * forward, limit * np.arctan2(left, forward) / (np.pi / 2.0)])
-
-    return si_to_uni_dyn
+    return _si_to_uni(linear_velocity_gain, angular_velocity_limit, backwards=False)
 
 
 def create_si_to_uni_dynamics_with_backwards_motion(
@@ -43,6 +33,12 @@ def create_si_to_uni_dynamics_with_backwards_motion(
 ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     """Like :func:`create_si_to_uni_dynamics`, but drives backwards when ``dxi`` points more
     than 90 degrees off the heading (the turn is then measured from the reversed heading)."""
+    return _si_to_uni(linear_velocity_gain, angular_velocity_limit, backwards=True)
+
+
+def _si_to_uni(
+    linear_velocity_gain: float, angular_velocity_limit: float, backwards: bool
+) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     k = _gain("linear_velocity_gain", linear_velocity_gain)
     limit = _gain("angular_velocity_limit", angular_velocity_limit)
 
@@ -51,12 +47,13 @@ def create_si_to_uni_dynamics_with_backwards_motion(
         c, sn = np.cos(s[2]), np.sin(s[2])
         forward = c * d[0] + sn * d[1]
         left = -sn * d[0] + c * d[1]
-        backwards = forward < 0
-        # Reversed heading: forward and left components both change sign.
-        f_eff = np.where(backwards, -forward, forward)
-        l_eff = np.where(backwards, -left, left)
-        omega = limit * np.arctan2(l_eff, f_eff) / (np.pi / 2.0)
-        return np.vstack([k * forward, omega])
+        if backwards:
+            # Reversed heading: forward and left components both change sign.
+            reverse = forward < 0
+            turn = np.arctan2(np.where(reverse, -left, left), np.where(reverse, -forward, forward))
+        else:
+            turn = np.arctan2(left, forward)
+        return np.vstack([k * forward, limit * turn / (np.pi / 2.0)])
 
     return si_to_uni_dyn
 
