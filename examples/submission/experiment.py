@@ -10,9 +10,12 @@ with r.debug().
 
 Declare 8 robots and about 450 s (an upper bound: a start-up allowance plus the iteration cap).
 
-Inlined rps_pivot modules: geometry, world, sensing, safety, metrics, config, control, mission,
-display. Imports only numpy, scipy, matplotlib, shapely, the standard library and the testbed's
-rps.
+Inlined rps_pivot modules: model.modes, model.metrics, model.params, model.config,
+mission.summary, model.geometry, model.tiling, mission.start, mission.rounds, mission.obstacles,
+mission.commands, model.sensing, mission.api, model.raster, model.world, model.safety,
+model.perception, model.local_safety, model.local_certifier, model.control, mission.loop,
+mission.display. Imports only numpy, scipy, matplotlib, shapely, the standard library and the
+testbed's rps.
 """
 
 from __future__ import annotations
@@ -43,9 +46,946 @@ if sys.version_info >= (3, 11):
 else:
     tomllib = None
 
-# -------------------- inlined from rps_pivot.geometry (geometry.py)
+# -------------------- inlined from rps_pivot.model.modes (modes.py)
 
-SHAPES: tuple[str, ...] = ("circle", "square", "triangle", "hexagon")
+
+class Mode(IntEnum):
+    """Hybrid state of a planet robot: States 1-4 of Fig. 3, ``STOPPED`` (the failure mode of
+    Algorithm 1) and ``HERD`` (being led to the next packing)."""
+
+    STOPPED = 0
+    DEPLOY = 1
+    TO_PIVOT = 2
+    TRACK_PACKING = 3
+    TRACK_SPILL = 4
+    HERD = 5  # following the pivot to the next packing (Sec. II-D); not a coverage state
+
+
+CLEANING_MODES = (Mode.TRACK_PACKING, Mode.TRACK_SPILL)
+
+
+# -------------------- inlined from rps_pivot.model.metrics (metrics.py)
+
+STOP_FRACTION = 0.01
+#: robot pairs x steps per chunk of the pairwise pose series (bounds their temporaries)
+POSE_CHUNK_ELEMENTS = 1 << 20
+
+
+def lyapunov_pairwise(planets_xy: np.ndarray) -> np.ndarray:
+    """Eq. 18, first form: sum over ordered pairs i != j of planet distances.
+
+    ``planets_xy`` is (..., n, 2); the result has the leading shape (one value per step).
+    """
+    diff = planets_xy[..., :, None, :] - planets_xy[..., None, :, :]
+    return np.sqrt((diff**2).sum(axis=-1)).sum(axis=(-2, -1))
+
+
+def lyapunov_pivot(planets_xy: np.ndarray, pivot_xy: np.ndarray) -> np.ndarray:
+    """Eq. 18, second form: sum of planet distances to the pivot (``pivot_xy`` is (..., 2))."""
+    diff = planets_xy - pivot_xy[..., None, :]
+    return np.sqrt((diff**2).sum(axis=-1)).sum(axis=-1)
+
+
+def min_pair_distance(xy: np.ndarray) -> np.ndarray:
+    """Smallest distance between two robot centres for (..., n, 2) positions (inf for n < 2)."""
+    n = xy.shape[-2]
+    if n < 2:
+        return np.full(xy.shape[:-2], math.inf)
+    diff = xy[..., :, None, :] - xy[..., None, :, :]
+    dist = np.sqrt((diff**2).sum(axis=-1))
+    iu = np.triu_indices(n, 1)
+    return dist[..., iu[0], iu[1]].min(axis=-1)
+
+
+def pose_series(poses: np.ndarray, pivot_index: int = 0) -> dict[str, np.ndarray]:
+    """Series derived from the poses (K, 3, N): Lyapunov candidates, min distance, distance.
+
+    ``distance`` is (K, N), the cumulative path length of each robot.
+    """
+    xy = np.swapaxes(np.asarray(poses, float)[:, :2, :], 1, 2)  # (K, N, 2)
+    planets = np.delete(xy, pivot_index, axis=1)
+    steps = np.zeros(xy.shape[:2])
+    if xy.shape[0] > 1:
+        steps[1:] = np.sqrt((np.diff(xy, axis=0) ** 2).sum(axis=-1))
+    # the pairwise series in chunks of steps, so that their (steps, n, n) temporaries stay
+    # small for large teams and long runs (each step's value does not depend on the chunk)
+    chunk = max(1, POSE_CHUNK_ELEMENTS // max(1, xy.shape[1] ** 2))
+    parts = range(0, xy.shape[0], chunk)
+    pairwise = [lyapunov_pairwise(planets[i : i + chunk]) for i in parts]
+    closest = [min_pair_distance(xy[i : i + chunk]) for i in parts]
+    return {
+        "lyapunov_pairwise": np.concatenate(pairwise) if pairwise else np.zeros(0),
+        "lyapunov_pivot": lyapunov_pivot(planets, xy[:, pivot_index]),
+        "min_distance": np.concatenate(closest) if closest else min_pair_distance(xy),
+        "distance": np.cumsum(steps, axis=0),
+    }
+
+
+SERIES = (
+    "area",  # A(t) in the current packing, m^2
+    "total_area",  # spill left anywhere, m^2
+    "too_close",  # too-close pairs counted by the Robotarium at this step
+    "out_of_bounds",  # 1 if the Robotarium counted an out-of-bounds step
+    "cleaned",  # area removed at this step, m^2
+    "qp_seconds",  # time in the barrier certificate this step
+)
+
+
+class Recorder:
+    """Accumulates per-step metrics; :meth:`result` freezes them into a :class:`RunResult`.
+
+    Per step it stores only what the step produced (scalars, poses, modes); the series that
+    follow from the poses (:func:`pose_series`) are computed once, vectorised, at the end.
+    """
+
+    def __init__(self, n_robots: int, pivot_index: int = 0) -> None:
+        self.n = n_robots
+        self.pivot_index = pivot_index
+        self.rows: dict[str, list[float]] = {name: [] for name in SERIES}
+        self.poses: list[np.ndarray] = []
+        self.modes: list[np.ndarray] = []
+        self.cleaned_by: list[np.ndarray] = []
+        self.events: list[dict[str, Any]] = []
+        self.snapshots: dict[int, np.ndarray] = {}
+
+    def record(
+        self,
+        poses: np.ndarray,
+        modes: np.ndarray,
+        area: float,
+        total_area: float,
+        cleaned: np.ndarray,
+        too_close: int,
+        out_of_bounds: int,
+        qp_seconds: float,
+    ) -> None:
+        """Store one step; ``cleaned`` is the area (N,) each robot removed in it."""
+        rows = self.rows
+        rows["area"].append(area)
+        rows["total_area"].append(total_area)
+        rows["too_close"].append(too_close)
+        rows["out_of_bounds"].append(out_of_bounds)
+        rows["cleaned"].append(float(np.sum(cleaned)))
+        self.cleaned_by.append(np.asarray(cleaned, dtype=float))
+        rows["qp_seconds"].append(qp_seconds)
+        self.poses.append(poses.astype(np.float32))
+        self.modes.append(modes.astype(np.int8))
+
+    def event(self, k: int, kind: str, **detail: Any) -> None:
+        self.events.append({"k": int(k), "kind": kind, **detail})
+
+    def snapshot(self, k: int, spill: np.ndarray) -> None:
+        self.snapshots[int(k)] = spill.copy()
+
+    def series(self) -> dict[str, np.ndarray]:
+        """All series recorded so far, the pose-derived ones included."""
+        out = {name: np.asarray(vals, dtype=float) for name, vals in self.rows.items()}
+        poses = np.stack(self.poses) if self.poses else np.zeros((0, 3, self.n), np.float32)
+        out["poses"] = poses
+        out["modes"] = np.stack(self.modes) if self.modes else np.zeros((0, self.n), np.int8)
+        out["cleaned_by"] = np.stack(self.cleaned_by) if self.cleaned_by else np.zeros((0, self.n))
+        out.update(pose_series(poses, self.pivot_index))
+        return out
+
+    def result(self, config: dict[str, Any], summary: dict[str, Any]) -> RunResult:
+        return RunResult(
+            config=config,
+            summary=summary,
+            series=self.series(),
+            events=list(self.events),
+            snapshots=dict(self.snapshots),
+        )
+
+
+@dataclass
+class RunResult:
+    """What a simulation returns: its config, a summary, time series, events and snapshots.
+
+    ``series`` maps names to arrays indexed by iteration: the scalars of :data:`SERIES`,
+    ``lyapunov_pairwise``, ``lyapunov_pivot``, ``min_distance``, ``poses`` (K, 3, N),
+    ``modes`` (K, N), ``cleaned_by`` (K, N) area each robot removed at each step and
+    cumulative ``distance`` (K, N).
+    ``snapshots`` maps an iteration to the remaining-spill raster at that iteration.
+    """
+
+    config: dict[str, Any]
+    summary: dict[str, Any]
+    series: dict[str, np.ndarray]
+    events: list[dict[str, Any]] = field(default_factory=list)
+    snapshots: dict[int, np.ndarray] = field(default_factory=dict)
+
+    def save(self, folder: str | Path) -> Path:
+        """Write ``summary.json`` and ``series.npz`` into ``folder`` atomically."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        arrays = dict(self.series)
+        for k, snap in self.snapshots.items():
+            arrays[f"snapshot_{k}"] = snap
+        _atomic_write(folder / "series.npz", lambda f: np.savez_compressed(f, **arrays))
+        doc = {"config": self.config, "summary": self.summary, "events": self.events}
+        text = json.dumps(_jsonable(doc), indent=2, sort_keys=True)
+        _atomic_write(folder / "summary.json", lambda f: f.write(text.encode()))
+        return folder
+
+    @classmethod
+    def load(cls, folder: str | Path) -> RunResult:
+        """Read a result written by :meth:`save`."""
+        folder = Path(folder)
+        doc = json.loads((folder / "summary.json").read_text())
+        with np.load(folder / "series.npz") as data:
+            series = {k: data[k] for k in data.files if not k.startswith("snapshot_")}
+            snaps = {int(k.split("_")[1]): data[k] for k in data.files if k.startswith("snapshot_")}
+        return cls(doc["config"], doc["summary"], series, doc.get("events", []), snaps)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _atomic_write(path: Path, write) -> None:
+    """Write through a temporary file in the same folder, then rename: never half a file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes the file private; results are meant to be shared
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+# -------------------- inlined from rps_pivot.model.params (params.py)
+
+if sys.version_info >= (3, 11):
+    pass
+else:  # pragma: no cover - exercised on Python 3.10 only
+    pass
+
+
+def _check(condition: bool, message: str) -> None:
+    if not condition:
+        raise ValueError(message)
+
+
+def _finite_positive(name: str, value: float) -> None:
+    _check(
+        isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
+        f"{name} must be a finite number > 0, got {value!r}",
+    )
+
+
+def _finite_nonneg(name: str, value: float) -> None:
+    _check(
+        isinstance(value, (int, float)) and math.isfinite(value) and value >= 0,
+        f"{name} must be a finite number >= 0, got {value!r}",
+    )
+
+
+#: the two parameter profiles; ``improved`` is the default of every command
+PROFILES = ("paper", "improved")
+
+
+DEFAULT_PROFILE = "improved"
+
+
+#: what ``paper`` sets on top of the class defaults (which are ``improved``): each entry undoes
+#: one of the project's extensions. Speed V/d throughout States 3 and 4, eq. 17 as written
+#: (xi_4 l*, no gap), eq. 12 without the gathering slide, only Fig. 3's transitions, cleaning only
+#: in States 3 and 4.
+PAPER_READING: dict[str, Any] = {
+    "capacity_speed": False,
+    "spacing_gap": 0.0,
+    "gather_slide": 0.0,
+    "obstacle_slide": False,
+    "clean_while_deploying": False,
+    "state_2_3_transitions": False,
+}
+
+
+#: operator actions (decisions from global truth) a ScenarioConfig allows, per profile
+OPERATOR_DEFAULTS: dict[str, dict[str, Any]] = {
+    "paper": {
+        "operator_rounds": 0,
+        "operator_end": False,
+        "operator_stall": False,
+        "operator_revisit": False,
+    },
+    "improved": {
+        "operator_rounds": 2,
+        "operator_end": True,
+        "operator_stall": True,
+        "operator_revisit": True,
+    },
+}
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Parameters of the planet controller (Algorithm 1, eqs. 6-17).
+
+    Attributes
+    ----------
+    d : cleaning width to the robot's left (eq. 3), metres.
+    v_clean : speed bound V/d while cleaning (States 3 and 4), m/s.
+    v_travel : speed bound in States 1 and 2 (not cleaning), m/s.
+    r_vision : radius of the vision disc, metres; must exceed ``d``.
+    r_comm : radio range; ``None`` means 1.25 x the packing's circumradius.
+    d0 : range of the repulsive potential (eq. 7), metres.
+    xi1, xi2, xi3, xi4 : gains of eqs. 6, 7, 10/13 and 16/17.
+    k_radial : gain holding the robot on the boundary it tracks (State 3 radial term), 1/s.
+    lane_width : radial band within which a robot ahead counts as the leader (eq. 14).
+    spacing_gap : arc length kept free in front of a follower; eq. 17 acts on l - gap.
+    safety_spacing : centre spacing used to size the gathering ring.
+    epsilon : gathering threshold; ``None`` derives it from the ring that fits all planets.
+    epsilon_margin : margin added to that ring radius.
+    boundary_offset : how far outside the spill edge a tracking robot rides, metres.
+    vision_resolution : spacing of the vision samples, metres.
+    pivot_range_noise, pivot_bearing_noise : std of the radio estimate of the pivot.
+    neighbour_range_noise, neighbour_bearing_noise : std of the range (m) and bearing (rad) a
+        planet measures to each robot in sight.
+    neighbour_dropout : probability that a robot in sight is missed in a step.
+    projection_distance : SI-to-unicycle projection distance, metres.
+    max_turn : largest angle between velocity and boundary tangent while cleaning and moving
+        inward to the next lane, radians.
+    max_turn_out : the same when moving outward (the spill edge ahead lies further out).
+    edge_band : (near, far) distance ahead of the robot of the band that measures the edge.
+    edge_lookahead : far end of a second band beyond it, where an outward step of the edge is
+        seen early; 0 or anything up to ``edge_band[1]`` disables it.
+    edge_bin : radial bin width of the edge estimate, metres.
+    goal_tolerance : a deploying robot has arrived within this distance of its goal.
+    packing_tolerance : an edge within this of r_P is the packing boundary (enter State 3).
+    packing_hysteresis : a robot leaves State 3 when the edge is this far inside r_P.
+    min_spill_area : spill seen in a smaller amount than this (m^2) is ignored as specks;
+        ``None`` means 0.1% of the packing's area.
+    repel_equal_priority : robots in States 1/2 are also repelled by each other (eq. 7 text).
+    gather_slide : counter-clockwise slide, relative to the approach speed, of a robot nearing
+        the gathering ring.
+    obstacle_slide : a robot in State 2 whose distance sensors see an unknown obstacle on its
+        way to the pivot moves counter-clockwise about the pivot, round the obstacle, instead
+        of straight at the pivot (eq. 12 stalls behind a wall). (Extension of ``improved``.)
+    capacity_speed : bound the cleaning speed by the processing capacity V over the width of
+        spill under the strip (V/d on a full strip, up to v_travel on clean ground); ``False``
+        applies V/d throughout States 3 and 4. (Extension of ``improved``.)
+    capacity_target : with ``capacity_speed``, the share of the processing capacity the speed
+        bound aims at.
+    clean_while_deploying : a robot cleans what its strip sweeps in State 1 too (within the
+        capacity the world enforces). (Extension of ``improved``.)
+    state_2_3_transitions : allow direct transitions between States 2 and 3; Fig. 3 has none,
+        so without them a robot passes through State 4. (Extension of ``improved``.)
+
+    :meth:`profile` gives the two parameter sets: ``"paper"`` (the strict reading) and
+    ``"improved"`` (the class defaults: the project's extensions, see :data:`PAPER_READING`).
+    """
+
+    d: float = 0.33
+    v_clean: float = 0.075
+    v_travel: float = 0.2
+    r_vision: float = 0.4
+    r_comm: float | None = None
+    d0: float = 0.2
+    xi1: float = 1.0
+    xi2: float = 0.002
+    xi3: float = 1.0
+    xi4: float = 1.0
+    k_radial: float = 1.5
+    lane_width: float = 0.2
+    spacing_gap: float = 0.14
+    safety_spacing: float = 0.2
+    epsilon: float | None = None
+    epsilon_margin: float = 0.12
+    boundary_offset: float = 0.004
+    vision_resolution: float = 0.02
+    pivot_range_noise: float = 0.0
+    pivot_bearing_noise: float = 0.0
+    neighbour_range_noise: float = 0.0
+    neighbour_bearing_noise: float = 0.0
+    neighbour_dropout: float = 0.0
+    projection_distance: float = 0.05
+    max_turn: float = 0.7854
+    max_turn_out: float = 1.3963
+    edge_band: tuple[float, float] = (0.005, 0.045)
+    edge_lookahead: float = 0.12
+    edge_bin: float = 0.02
+    goal_tolerance: float = 0.03
+    packing_tolerance: float = 0.02
+    packing_hysteresis: float = 0.05
+    min_spill_area: float | None = None
+    capacity_speed: bool = True
+    gather_slide: float = 0.5
+    obstacle_slide: bool = True
+    capacity_target: float = 1.0
+    repel_equal_priority: bool = True
+    clean_while_deploying: bool = True
+    state_2_3_transitions: bool = True
+
+    @classmethod
+    def profile(cls, name: str, **overrides: Any) -> ControllerParams:
+        """The parameters of profile ``name`` (``"paper"`` or ``"improved"``) with overrides."""
+        _check(name in PROFILES, f"profile must be one of {PROFILES}, got {name!r}")
+        base = PAPER_READING if name == "paper" else {}
+        return cls(**{**base, **overrides})
+
+    def __post_init__(self) -> None:
+        for name in (
+            "d",
+            "v_clean",
+            "v_travel",
+            "r_vision",
+            "d0",
+            "xi1",
+            "xi3",
+            "xi4",
+            "k_radial",
+            "lane_width",
+            "safety_spacing",
+            "vision_resolution",
+            "projection_distance",
+            "max_turn",
+            "max_turn_out",
+            "edge_bin",
+            "goal_tolerance",
+            "packing_tolerance",
+            "packing_hysteresis",
+            "capacity_target",
+        ):
+            _finite_positive(name, getattr(self, name))
+        for name in (
+            "xi2",
+            "spacing_gap",
+            "gather_slide",
+            "epsilon_margin",
+            "boundary_offset",
+            "pivot_range_noise",
+            "pivot_bearing_noise",
+            "neighbour_range_noise",
+            "neighbour_bearing_noise",
+        ):
+            _finite_nonneg(name, getattr(self, name))
+        _check(
+            isinstance(self.neighbour_dropout, (int, float)) and 0.0 <= self.neighbour_dropout < 1,
+            f"neighbour_dropout must be a probability in [0, 1), got {self.neighbour_dropout!r}",
+        )
+        _check(
+            self.r_vision > self.d,
+            f"r_vision must exceed the cleaning width d={self.d}, got r_vision={self.r_vision}",
+        )
+        for name in ("max_turn", "max_turn_out"):
+            _check(
+                getattr(self, name) <= math.pi / 2,
+                f"{name} must be at most pi/2 (a right angle), got {getattr(self, name)!r}",
+            )
+        near, far = self.edge_band
+        _check(
+            0 <= near < far <= self.r_vision,
+            f"edge_band must satisfy 0 <= near < far <= r_vision, got {self.edge_band!r}",
+        )
+        _check(
+            0 <= self.edge_lookahead <= self.r_vision,
+            f"edge_lookahead must be in [0, r_vision], got {self.edge_lookahead!r}",
+        )
+        _check(
+            self.packing_hysteresis >= self.packing_tolerance,
+            f"packing_hysteresis ({self.packing_hysteresis}) must be >= packing_tolerance "
+            f"({self.packing_tolerance})",
+        )
+        if self.r_comm is not None:
+            _finite_positive("r_comm", self.r_comm)
+        if self.epsilon is not None:
+            _finite_positive("epsilon", self.epsilon)
+        if self.min_spill_area is not None:
+            _finite_nonneg("min_spill_area", self.min_spill_area)
+
+    def comm_range(self, packing_radius: float) -> float:
+        """Radio range for a packing of the given circumradius."""
+        return 1.25 * packing_radius if self.r_comm is None else self.r_comm
+
+    def speck_area(self, packing_area: float) -> float:
+        """Spill area below which what a robot sees is ignored as specks."""
+        return 0.001 * packing_area if self.min_spill_area is None else self.min_spill_area
+
+    def gather_radius(self, n_planets: int) -> float:
+        """Gathering threshold epsilon: a ring fitting ``n_planets`` at the safety spacing."""
+        if self.epsilon is not None:
+            return self.epsilon
+        s = self.safety_spacing
+        ring = s if n_planets <= 1 else max(s, s / (2.0 * math.sin(math.pi / n_planets)))
+        return ring + self.epsilon_margin
+
+
+# -------------------- inlined from rps_pivot.model.config (config.py)
+
+SHAPES = ("circle", "square", "triangle", "hexagon")
+SPILLS = ("packing", "partial", "blob", "polygon")
+TILINGS = ("single", "hex", "square", "hexagon")
+SAFETY_MODES = ("apf", "cbf", "cbf-local")
+ARENAS = {"paper": (-1.5, 1.5, -1.5, 1.5), "testbed": (-1.6, 1.6, -1.0, 1.0)}
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A scheduled robot fault.
+
+    ``kind`` is ``"coverage"`` (the robot stops cleaning but moves on), ``"mobility"`` (it stops
+    and becomes an obstacle) or ``"sensing"`` (vision fails: it stops, as Algorithm 1 says).
+    ``robot`` is the robot index (0 is the pivot, which cannot fail). Active for
+    ``start <= k < end`` (``end=None``: for good).
+    """
+
+    kind: str
+    robot: int
+    start: int
+    end: int | None = None
+
+    def __post_init__(self) -> None:
+        _check(
+            self.kind in ("coverage", "mobility", "sensing"),
+            f"fault kind must be one of coverage, mobility, sensing, got {self.kind!r}",
+        )
+        _check(
+            isinstance(self.robot, int) and self.robot >= 1,
+            f"fault robot must be a planet index >= 1, got {self.robot!r}",
+        )
+        _check(
+            isinstance(self.start, int) and self.start >= 0,
+            f"fault start must be an iteration >= 0, got {self.start!r}",
+        )
+        _check(
+            self.end is None or (isinstance(self.end, int) and self.end > self.start),
+            f"fault end must be None or an iteration > start={self.start}, got {self.end!r}",
+        )
+
+    def active(self, k: int) -> bool:
+        return self.start <= k and (self.end is None or k < self.end)
+
+
+@dataclass(frozen=True)
+class ObstacleEvent:
+    """Line-segment obstacles that appear at iteration ``start`` (Sc. 4).
+
+    ``segments`` is a tuple of ((x0, y0), (x1, y1)) pairs in arena coordinates.
+    """
+
+    start: int
+    segments: tuple[tuple[tuple[float, float], tuple[float, float]], ...]
+
+    def __post_init__(self) -> None:
+        _check(
+            isinstance(self.start, int) and self.start >= 0,
+            f"obstacle start must be an iteration >= 0, got {self.start!r}",
+        )
+        _check(len(self.segments) > 0, "obstacle event needs at least one segment")
+        for seg in self.segments:
+            flat = [float(v) for point in seg for v in point]
+            _check(
+                len(flat) == 4 and all(math.isfinite(v) for v in flat),
+                f"obstacle segment must be ((x0, y0), (x1, y1)) of finite numbers, got {seg!r}",
+            )
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """One coverage run of a single packing.
+
+    Attributes
+    ----------
+    n_robots : all robots, pivot included (N = 2 is one planet).
+    shape, packing_radius, packing_heading : the packing (circumradius, compass heading).
+    spill : ``"packing"`` (Situation I), ``"partial"`` (Situation II), ``"blob"`` or ``"polygon"``.
+    spill_coords : polygon vertices for ``spill="polygon"``.
+    partial_fraction : share of the packing the Situation II spill covers.
+    arena : ``"paper"`` (3 m x 3 m) or ``"testbed"`` (3.2 m x 2 m).
+    safety : ``"apf"`` (potentials only), ``"cbf"`` (filtered by the rps barrier certificate) or
+        ``"cbf-local"`` (each planet filtered by its own barrier certificate, from its own
+        observation: :mod:`rps_pivot.model.local_safety`).
+    seed : seed of every random draw of the run.
+    max_iterations : hard cap on iterations.
+    resolution : raster cell size, metres.
+    start : ``"random"`` random well-spaced start poses, or ``"inside"`` inside the packing.
+    tiling : ``"single"`` one packing centred in the arena; ``"hex"`` (circles on a hexagonal
+        lattice), ``"square"`` or ``"hexagon"`` tiles of a spill larger than one packing,
+        covered one after the other (Sc. 5).
+    spill_radius, spill_aspect, spill_center : size, x/y stretch and centre of a ``"blob"``
+        spill (``None``: 0.9 x the packing radius, centred on the packing).
+    coverage_target : sequential coverage ends when this share of the whole spill is cleaned.
+    herd_speed : speed of the pivot when it leads the planets to the next packing, m/s.
+    processing_capacity : V, the spill area one robot can process per second (eq. 3,
+        0.075 m/s x 0.33 m); the world removes at most V x TIME_STEP per robot and step.
+    spill_threshold : a cell with at most this fraction of its spill left reads as clean (for
+        vision, for "none sees spill" and for A(t)).
+    sweep_lines : scanlines per raster row along which the swept strips are measured.
+    faults : scheduled robot faults (Sc. 3).
+    obstacles : obstacles appearing during the run (Sc. 4).
+    profile : ``"paper"`` or ``"improved"``: the defaults of ``controller`` (see
+        :meth:`ControllerParams.profile`) and of the operator options below. Applied when the
+        config is built; fields given explicitly win.
+    operator_rounds : most new rounds the operator starts in a packing when its team has ended
+        Algorithm 1 on its own (or stalled) while the true remaining area is above 1%.
+    operator_end : the operator ends a packing once the true A(t) is <= 1% and every planet is
+        within epsilon (global poses), and sequential coverage once ``coverage_target`` of the
+        whole spill is cleaned. Without it a packing ends when its team has finished on its own
+        (all planets gathered in State 2, none seeing spill).
+    operator_stall : the operator acts on a packing whose true remaining area has stopped
+        shrinking (a new round in a single packing, moving on in sequential coverage).
+    operator_revisit : sequential coverage revisits the packing with the most true spill left.
+    Every operator action is counted in the run's summary (``operator_actions``).
+    """
+
+    n_robots: int = 8
+    shape: str = "circle"
+    packing_radius: float = 1.0
+    packing_heading: float = 0.0
+    spill: str = "packing"
+    spill_coords: tuple[tuple[float, float], ...] = ()
+    partial_fraction: float = 0.6
+    arena: str = "paper"
+    safety: str = "cbf"
+    seed: int = 0
+    max_iterations: int = 12000
+    resolution: float = 0.01
+    start: str = "random"
+    tiling: str = "single"
+    spill_radius: float | None = None
+    spill_aspect: float = 1.0
+    spill_center: tuple[float, float] = (0.0, 0.0)
+    coverage_target: float = 0.99
+    herd_speed: float = 0.05
+    processing_capacity: float = 0.075 * 0.33
+    spill_threshold: float = 0.05
+    sweep_lines: int = 8
+    controller: ControllerParams | None = None
+    faults: tuple[Fault, ...] = ()
+    obstacles: tuple[ObstacleEvent, ...] = ()
+    profile: str = DEFAULT_PROFILE
+    operator_rounds: int | None = None
+    operator_end: bool | None = None
+    operator_stall: bool | None = None
+    operator_revisit: bool | None = None
+
+    def __post_init__(self) -> None:
+        _check(self.profile in PROFILES, f"profile must be one of {PROFILES}, got {self.profile!r}")
+        if self.controller is None:
+            object.__setattr__(self, "controller", ControllerParams.profile(self.profile))
+        _check(
+            isinstance(self.controller, ControllerParams),
+            f"controller must be a ControllerParams, got {type(self.controller).__name__}",
+        )
+        for name, value in OPERATOR_DEFAULTS[self.profile].items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
+        _check(
+            isinstance(self.operator_rounds, int)
+            and not isinstance(self.operator_rounds, bool)
+            and self.operator_rounds >= 0,
+            f"operator_rounds must be an integer >= 0, got {self.operator_rounds!r}",
+        )
+        for name in ("operator_end", "operator_stall", "operator_revisit"):
+            _check(
+                isinstance(getattr(self, name), bool),
+                f"{name} must be true or false, got {getattr(self, name)!r}",
+            )
+        _check(
+            isinstance(self.n_robots, int) and 2 <= self.n_robots <= 50,
+            f"n_robots must be an integer in 2..50 (pivot included), got {self.n_robots!r}",
+        )
+        _check(self.shape in SHAPES, f"shape must be one of {SHAPES}, got {self.shape!r}")
+        _check(self.spill in SPILLS, f"spill must be one of {SPILLS}, got {self.spill!r}")
+        _check(self.arena in ARENAS, f"arena must be one of {tuple(ARENAS)}, got {self.arena!r}")
+        _check(
+            self.safety in SAFETY_MODES,
+            f"safety must be one of {SAFETY_MODES}, got {self.safety!r}",
+        )
+        _check(
+            self.start in ("random", "inside"),
+            f"start must be 'random' or 'inside', got {self.start!r}",
+        )
+        _check(
+            isinstance(self.seed, int) and self.seed >= 0,
+            f"seed must be an integer >= 0, got {self.seed!r}",
+        )
+        _check(
+            isinstance(self.max_iterations, int) and self.max_iterations > 0,
+            f"max_iterations must be a positive integer, got {self.max_iterations!r}",
+        )
+        _check(self.tiling in TILINGS, f"tiling must be one of {TILINGS}, got {self.tiling!r}")
+        if self.spill_radius is not None:
+            _finite_positive("spill_radius", self.spill_radius)
+        _finite_positive("spill_aspect", self.spill_aspect)
+        _finite_positive("herd_speed", self.herd_speed)
+        _finite_positive("processing_capacity", self.processing_capacity)
+        _check(
+            isinstance(self.spill_threshold, (int, float)) and 0.0 <= self.spill_threshold < 1.0,
+            f"spill_threshold must be a fraction in [0, 1), got {self.spill_threshold!r}",
+        )
+        _check(
+            isinstance(self.sweep_lines, int) and 1 <= self.sweep_lines <= 16,
+            f"sweep_lines must be an integer in 1..16, got {self.sweep_lines!r}",
+        )
+        _check(
+            0.0 < self.coverage_target <= 1.0,
+            f"coverage_target must be in (0, 1], got {self.coverage_target!r}",
+        )
+        _check(
+            len(self.spill_center) == 2 and all(math.isfinite(v) for v in self.spill_center),
+            f"spill_center must be a finite (x, y) pair, got {self.spill_center!r}",
+        )
+        _finite_positive("packing_radius", self.packing_radius)
+        _finite_positive("resolution", self.resolution)
+        _check(
+            math.isfinite(self.packing_heading),
+            f"packing_heading must be finite, got {self.packing_heading!r}",
+        )
+        _check(
+            0.0 < self.partial_fraction < 1.0,
+            f"partial_fraction must be in (0, 1), got {self.partial_fraction!r}",
+        )
+        if self.spill == "polygon":
+            _check(
+                len(self.spill_coords) >= 3,
+                f"spill='polygon' needs at least 3 spill_coords, got {len(self.spill_coords)}",
+            )
+        r_comm = self.controller.comm_range(self.packing_radius)
+        _check(
+            self.packing_radius <= r_comm,
+            f"packing_radius {self.packing_radius} exceeds r_comm {r_comm}: planets would lose "
+            "the pivot",
+        )
+        x_min, x_max, y_min, y_max = ARENAS[self.arena]
+        half = min(x_max - x_min, y_max - y_min) / 2.0
+        _check(
+            self.packing_radius <= half - 0.05,
+            f"packing_radius {self.packing_radius} does not fit the {self.arena} arena "
+            f"(at most {half - 0.05:.2f} m)",
+        )
+        for fault in self.faults:
+            _check(
+                fault.robot < self.n_robots,
+                f"fault robot {fault.robot} is not a planet of a {self.n_robots}-robot team",
+            )
+
+    @property
+    def n_planets(self) -> int:
+        return self.n_robots - 1
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        return ARENAS[self.arena]
+
+
+# ---------------------------------------------------------------------------------------------
+# TOML / mapping loading
+
+
+def _fields_of(cls: type, data: Any, where: str) -> dict[str, Any]:
+    """The keyword arguments of ``cls`` read from table ``data``; unknown keys raise ``ValueError``.
+
+    Nested tables (faults, obstacles) may also be given as instances of their classes, so the
+    presets' :class:`Fault` / :class:`ObstacleEvent` objects and their tables from TOML or
+    :func:`to_mapping` load alike.
+    """
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{where} must be a table, got {type(data).__name__} {data!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ValueError(f"unknown key(s) {unknown} in {where}; expected some of {sorted(fields)}")
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        at = f"{where}.{key}"
+        if cls is ScenarioConfig and key == "controller":
+            if not isinstance(value, ControllerParams):
+                # a [controller] table applies on top of the scenario's profile
+                profile = ControllerParams.profile(data.get("profile", DEFAULT_PROFILE))
+                value = dataclasses.replace(profile, **_fields_of(ControllerParams, value, at))
+        elif cls is ScenarioConfig and key == "faults":
+            value = tuple(_build(Fault, f, f"{at}[{i}]") for i, f in enumerate(_items(value, at)))
+        elif cls is ScenarioConfig and key == "obstacles":
+            items = _items(value, at)
+            value = tuple(_build(ObstacleEvent, o, f"{at}[{i}]") for i, o in enumerate(items))
+        elif cls is ObstacleEvent and key == "segments":
+            value = tuple(_points(seg, f"{at}[{i}]") for i, seg in enumerate(_items(value, at)))
+        elif str(fields[key].type).startswith("tuple[tuple[float"):  # e.g. spill_coords
+            value = _points(value, at)
+        elif str(fields[key].type).startswith("tuple[float"):  # spill_center, edge_band
+            value = _numbers(value, at)
+        kwargs[key] = value
+    return kwargs
+
+
+def _build(cls: type, data: Any, where: str) -> Any:
+    """Build dataclass ``cls`` from table ``data`` (an instance of ``cls`` is kept as it is)."""
+    if isinstance(data, cls):
+        return data
+    return cls(**_fields_of(cls, data, where))
+
+
+def _items(value: Any, where: str) -> tuple[Any, ...]:
+    """``value`` as a tuple of items; ``ValueError`` unless it is a list or tuple."""
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"{where} must be a list, got {type(value).__name__} {value!r}")
+    return tuple(value)
+
+
+def _numbers(value: Any, where: str) -> tuple[float, ...]:
+    """``value`` as a tuple of floats; ``ValueError`` naming it otherwise."""
+    items = _items(value, where)
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in items):
+        raise ValueError(f"{where} must be a list of numbers, got {value!r}")
+    return tuple(float(v) for v in items)
+
+
+def _points(value: Any, where: str) -> tuple[tuple[float, ...], ...]:
+    """``value`` as a tuple of number tuples (points)."""
+    return tuple(_numbers(p, f"{where}[{i}]") for i, p in enumerate(_items(value, where)))
+
+
+def scenario_from_mapping(data: Mapping[str, Any], where: str = "scenario") -> ScenarioConfig:
+    """Build a :class:`ScenarioConfig` from a (TOML-like) mapping."""
+    return _build(ScenarioConfig, data, where)
+
+
+def read_toml(path: str | Path, what: str = "config file") -> dict[str, Any]:
+    """The parsed TOML file ``path``; ``ValueError`` naming it if it is missing or invalid."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{what} {str(path)!r} does not exist") from None
+    except IsADirectoryError:
+        raise ValueError(f"{what} {str(path)!r} is a folder; expected a TOML file") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{what} {str(path)!r} is not a text (TOML) file") from None
+    except OSError as exc:
+        raise ValueError(f"{what} {str(path)!r} cannot be read: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
+
+
+def load_scenario(path: str | Path) -> ScenarioConfig:
+    """Load a :class:`ScenarioConfig` from a TOML file."""
+    return scenario_from_mapping(read_toml(path), where=str(path))
+
+
+def to_mapping(config: Any) -> dict[str, Any]:
+    """A JSON/TOML-friendly dict of a config dataclass (nested dataclasses become dicts).
+
+    :func:`scenario_from_mapping` of it gives back an equal config.
+    """
+    return dataclasses.asdict(config)
+
+
+# -------------------- inlined from rps_pivot.mission.summary (summary.py)
+
+
+def capacity_summary(mission, series: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Use of the processing capacity V dt: peak over robots and steps, mean while cleaning."""
+    use = series["cleaned_by"][:, 1:] / mission.capacity
+    cleaning = np.isin(series["modes"][:, 1:], CLEANING_MODES)
+    return {
+        "capacity_per_step": mission.capacity,
+        "capacity_peak": float(use.max()) if use.size else 0.0,
+        "capacity_mean": float(use[cleaning].mean()) if cleaning.any() else 0.0,
+        "capacity_exceeded_steps": int(np.count_nonzero(use > 1.0 + 1e-9)),
+        "residue_area": mission.world.residue_area(),
+    }
+
+
+def summarise(mission, st, r, wall: float) -> RunResult:
+    """The :class:`RunResult` of ``mission`` whose loop state ``st`` ended at step ``st.k``.
+
+    ``r`` is the Robotarium (its ``errors`` counts, when it keeps them); ``wall`` the run's
+    wall-clock seconds.
+    """
+    cfg, k, comm, clearance = mission.config, st.k, st.comm, st.clearance
+    k_stop, k_converge, rec, mode_time = (
+        st.rounds.k_stop,
+        st.rounds.k_converge,
+        st.rec,
+        st.mode_time,
+    )
+    extra = _rounds_summary(mission, st)
+    errors = getattr(r, "errors", None)
+    series = rec.series()
+    series["max_pivot_distance"] = comm[: k + 1]
+    if cfg.obstacles:
+        series["obstacle_clearance"] = clearance[: k + 1]
+    series_area = series["area"]
+    dist = series["distance"]
+    travel_to_stop = float(dist[k_stop][1:].sum()) if k_stop is not None else None
+    iterations = k + 1
+    summary = {
+        "scenario": "single-packing" if cfg.tiling == "single" else "sequential",
+        "n_robots": cfg.n_robots,
+        "shape": cfg.shape,
+        "safety": cfg.safety,
+        "seed": cfg.seed,
+        "a0": mission.a0,
+        "final_area": float(series_area[-1]),
+        "k_stop": k_stop,
+        "k_converge": k_converge,
+        "completed": k_converge is not None,
+        "iterations": iterations,
+        "epsilon": mission.epsilon,
+        "distance_to_k_stop": travel_to_stop,
+        "distance_total": float(dist[-1][1:].sum()),
+        "distance_by_robot": [float(v) for v in dist[-1]],
+        "distance_to_k_stop_by_robot": None if k_stop is None else [float(v) for v in dist[k_stop]],
+        **capacity_summary(mission, series),
+        "overlap_ratio": mission.world.overlap_ratio(),
+        "min_distance": float(np.min(series["min_distance"])),
+        "too_close_steps": int(np.count_nonzero(series["too_close"])),
+        "out_of_bounds_steps": int(np.count_nonzero(series["out_of_bounds"])),
+        "actuator_steps": None if errors is None else int(errors.actuator),
+        "qp_failures": mission.certificate.failures if mission.certificate is not None else 0,
+        "qp_fallbacks": mission.certificate.fallbacks if mission.certificate is not None else 0,
+        "qp_seconds_per_step": float(np.mean(series["qp_seconds"])),
+        "time_in_state": {m.name: int(mode_time[1:, m].sum()) for m in Mode},
+        "wall_seconds": wall,
+        "steps_per_second": iterations / wall if wall > 0 else None,
+        **extra,
+    }
+    return RunResult(to_mapping(cfg), summary, series, list(rec.events), dict(rec.snapshots))
+
+
+def _rounds_summary(mission, st) -> dict[str, Any]:
+    """The rounds, operator actions and safety-filter counts of a run (the summary's tail)."""
+    cfg, rounds, local, k = mission.config, st.rounds, st.local, st.k
+    comm, clearance = st.comm, st.clearance
+    ops = rounds.ops
+    return {
+        "k_stop_tiles": rounds.k_stop_tiles,
+        "tiles": len(mission.packings),
+        "tile_centers": [list(t.center) for t in mission.packings],
+        "tiles_covered": rounds.tiles_covered(),
+        "rounds": rounds.rounds,
+        "operator_actions": ops,
+        "operator_action_count": int(sum(ops.values())),
+        "end_reason": rounds.end_reason,
+        "profile": cfg.profile,
+        "covered_fraction": mission.covered_fraction(),
+        "r_comm": mission.r_comm,
+        "max_pivot_distance": float(comm[: k + 1].max()),
+        "obstacle_clearance": float(clearance[: k + 1].min()) if cfg.obstacles else None,
+        "local_qp_failures": st.local_failures if local is not None else None,
+        "local_sidesteps": local.sidesteps if local is not None else None,
+        "local_sidestep_steps": local.sidestep_steps if local is not None else None,
+    }
+
+
+# -------------------- inlined from rps_pivot.model.geometry (geometry.py)
 
 _N_SIDES = {"square": 4, "triangle": 3, "hexagon": 6}
 
@@ -383,7 +1323,48 @@ def partial_disc_spill(packing: Packing, fraction: float = 0.5, direction: float
     return half_plane_spill(packing, (s * nvec[0], s * nvec[1]), nvec)
 
 
-# ------------------------------------------------------------------------------- partitions
+def check_inside(
+    geometry: Packing | BaseGeometry,
+    bounds: Sequence[float],
+    margin: float = 0.0,
+) -> None:
+    """Raise ``ValueError`` unless ``geometry`` lies inside the arena shrunk by ``margin``.
+
+    Parameters
+    ----------
+    geometry : a Packing or a shapely geometry.
+    bounds : arena (x_min, x_max, y_min, y_max).
+    margin : required clearance to the arena walls (m), >= 0.
+    """
+    try:
+        x_min, x_max, y_min, y_max = (float(b) for b in bounds)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be (x_min, x_max, y_min, y_max), got {bounds!r}") from None
+    if not (x_min < x_max and y_min < y_max):
+        raise ValueError(f"bounds must satisfy x_min < x_max and y_min < y_max, got {bounds!r}")
+    margin = _check_finite("margin", margin)
+    if margin < 0.0:
+        raise ValueError(f"margin must be >= 0, got {margin!r}")
+    if isinstance(geometry, Packing):
+        gx0, gy0, gx1, gy1 = geometry.polygon().bounds
+        if geometry.shape == "circle":
+            cx, cy = geometry.center
+            r = geometry.radius
+            gx0, gy0, gx1, gy1 = cx - r, cy - r, cx + r, cy + r
+        name = f"packing {geometry}"
+    elif isinstance(geometry, BaseGeometry):
+        gx0, gy0, gx1, gy1 = geometry.bounds
+        name = f"{geometry.geom_type}"
+    else:
+        raise TypeError(f"geometry must be a Packing or shapely geometry, got {geometry!r}")
+    if gx0 < x_min + margin or gx1 > x_max - margin or gy0 < y_min + margin or gy1 > y_max - margin:
+        raise ValueError(
+            f"{name} with bounds x [{gx0:.4f}, {gx1:.4f}], y [{gy0:.4f}, {gy1:.4f}] does not fit "
+            f"in the arena x [{x_min}, {x_max}], y [{y_min}, {y_max}] with margin {margin}"
+        )
+
+
+# -------------------- inlined from rps_pivot.model.tiling (tiling.py)
 
 
 def _check_spill(spill: BaseGeometry) -> BaseGeometry:
@@ -501,48 +1482,871 @@ def visit_order(packings: Sequence[Packing], start_xy: Sequence[float]) -> list[
     return order
 
 
-def check_inside(
-    geometry: Packing | BaseGeometry,
-    bounds: Sequence[float],
-    margin: float = 0.0,
-) -> None:
-    """Raise ``ValueError`` unless ``geometry`` lies inside the arena shrunk by ``margin``.
+# -------------------- inlined from rps_pivot.mission.start (start.py)
+
+
+def build_spill(config: ScenarioConfig, packing: Packing, rng: np.random.Generator):
+    """The spill polygon a scenario asks for."""
+    if config.spill == "packing":
+        return spill_from_packing(packing)
+    if config.spill == "partial":
+        return partial_disc_spill(packing, fraction=config.partial_fraction)
+    if config.spill == "blob":
+        radius = config.spill_radius if config.spill_radius is not None else 0.9 * packing.radius
+        blob = blob_spill(config.spill_center, radius, rng)
+        if config.spill_aspect != 1.0:
+            blob = affinity.scale(blob, xfact=config.spill_aspect, origin=config.spill_center)
+        return blob
+    return polygon_spill(config.spill_coords)
+
+
+def packings_to_cover(config: ScenarioConfig, spill, base: Packing) -> list[Packing]:
+    """The packings to cover, in the order of visit (one, ``base``, for a single packing)."""
+    cfg = config
+    if cfg.tiling == "single":
+        return [base]
+    tile = {
+        "hex": hex_lattice_packings,
+        "square": square_tiling_packings,
+        "hexagon": hexagon_tiling_packings,
+    }[cfg.tiling]
+    tiles = [t for t in tile(spill, cfg.packing_radius) if _worth_covering(spill, t)]
+    if not tiles:
+        raise ValueError(f"no packing of radius {cfg.packing_radius} covers the spill")
+    for t in tiles:
+        check_inside(t, cfg.bounds, margin=0.0)
+    centroid = spill.centroid
+    first = min(range(len(tiles)), key=lambda i: math.dist(tiles[i].center, centroid.coords[0]))
+    order = visit_order(tiles, tiles[first].center)
+    return [tiles[i] for i in order]
+
+
+def _worth_covering(spill, tile: Packing) -> bool:
+    # a tile holding less spill than 1% of its own area is left: it is within the 1% slack
+    return spill.intersection(tile.polygon()).area > 0.01 * tile.area
+
+
+def random_start_poses(
+    n_planets: int,
+    bounds: tuple[float, float, float, float],
+    pivot_xy: tuple[float, float],
+    rng: np.random.Generator,
+    spacing: float = 0.3,
+    margin: float = 0.2,
+    within: Packing | None = None,
+    max_range: float | None = None,
+) -> np.ndarray:
+    """Random, well-spaced planet poses (3, n) away from the pivot and the walls.
+
+    ``within`` keeps them inside a packing; ``max_range`` within that distance of the pivot
+    (a scenario puts every planet within r_comm, where it hears the pivot).
+    """
+    x_min, x_max, y_min, y_max = bounds
+    poses = np.zeros((3, n_planets))
+    placed: list[np.ndarray] = [np.asarray(pivot_xy, float)]
+    for i in range(n_planets):
+        for _ in range(20000):
+            xy = rng.uniform([x_min + margin, y_min + margin], [x_max - margin, y_max - margin])
+            if within is not None and not within.contains(xy[0], xy[1]):
+                continue
+            if max_range is not None and math.dist(xy, pivot_xy) > max_range:
+                continue
+            if min(float(np.hypot(*(xy - q))) for q in placed) >= spacing:
+                break
+        else:
+            raise ValueError(
+                f"cannot place {n_planets} robots {spacing} m apart in the arena {bounds}"
+            )
+        placed.append(xy)
+        poses[:2, i] = xy
+        poses[2, i] = rng.uniform(-math.pi, math.pi)
+    return poses
+
+
+#: lattices of testbed start layouts, widest first: (x spacing, row spacing in m, whether
+#: every other row is shifted by half the x spacing)
+START_LATTICES = (
+    (0.9, 0.7, False),
+    (0.6, 0.5, False),
+    (0.5, 0.5, False),
+    (0.45, 0.38, True),
+    (0.42, 0.42, False),
+)
+#: start layouts keep planets within this share of r_comm of the pivot, this far from the walls
+START_COMM_SHARE = 0.97
+START_WALL_MARGIN = 0.2
+
+
+def lattice_start_poses(
+    n_planets: int,
+    bounds: tuple[float, float, float, float],
+    pivot_xy: tuple[float, float],
+    r_comm: float,
+    within: Packing | None = None,
+) -> np.ndarray:
+    """Planet poses (3, n) on a wide lattice through the pivot, all facing +x.
+
+    The planets take lattice points (the pivot itself on one) within ``START_COMM_SHARE *
+    r_comm`` of the pivot and ``START_WALL_MARGIN`` inside the walls (and inside ``within`` if
+    given; without it if nothing fits), on the widest of :data:`START_LATTICES` that fits them:
+    first the pivot's own row (robots reach it from either charger row without passing another
+    pose), then the nearest rows; they are returned outermost first. Same headings keep the
+    points 5 cm ahead as far apart as the robots (>= 0.42 m, well over the 0.25 m the
+    testbed's start-up drive keeps them), and the lanes between rows and columns let robots
+    pass to inner poses.
+    """
+    x_min, x_max, y_min, y_max = bounds
+    px, py = (float(v) for v in pivot_xy)
+    options = [(lattice, within) for lattice in START_LATTICES]
+    if within is not None:
+        options += [(lattice, None) for lattice in START_LATTICES]
+    k = np.arange(-8, 9)
+    for (sx, sy, stagger), inside in options:
+        ki, kj = np.meshgrid(k, k)
+        shift = 0.5 * (kj % 2) if stagger else 0.0
+        cand = np.stack([(px + sx * (ki + shift)).ravel(), (py + sy * kj).ravel()])
+        d = np.hypot(cand[0] - px, cand[1] - py)
+        ok = (
+            (d > 1e-9)
+            & (d <= START_COMM_SHARE * r_comm)
+            & (cand[0] >= x_min + START_WALL_MARGIN)
+            & (cand[0] <= x_max - START_WALL_MARGIN)
+            & (cand[1] >= y_min + START_WALL_MARGIN)
+            & (cand[1] <= y_max - START_WALL_MARGIN)
+        )
+        if inside is not None:
+            ok &= np.asarray(inside.contains(cand[0], cand[1]), dtype=bool)
+        if np.count_nonzero(ok) < n_planets:
+            continue
+        angle = np.arctan2(cand[1] - py, cand[0] - px)
+        row = np.round(np.abs(cand[1] - py), 9)
+        order = np.lexsort((angle[ok], np.round(d[ok], 9), row[ok]))[:n_planets]
+        # robot 1 (the first planet) gets an outermost pose: the testbed's drive never gives
+        # it a deadlock waypoint once some robot holds its pose, and no pose lies beyond it
+        order = order[np.argsort(-np.round(d[ok][order], 9), kind="stable")]
+        xy = cand[:, ok][:, order]
+        return np.vstack([xy, np.zeros(n_planets)])
+    raise ValueError(
+        f"cannot lay out {n_planets} planets on any of the lattices {START_LATTICES} "
+        f"within r_comm={r_comm:g} m of the pivot at {pivot_xy} in the arena {bounds}"
+    )
+
+
+def initial_conditions(
+    config: ScenarioConfig, packing: Packing, r_comm: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Start poses: pivot on the first packing's centre, planets around it.
+
+    In the testbed arena the planets take a wide lattice within r_comm of the pivot
+    (:func:`lattice_start_poses`), laid out for the testbed's start-up drive from the
+    chargers; elsewhere random well-spaced poses (:func:`random_start_poses`).
+    """
+    cfg = config
+    inside = cfg.start == "inside" or cfg.tiling != "single"
+    if cfg.arena == "testbed":
+        planets = lattice_start_poses(
+            cfg.n_planets,
+            cfg.bounds,
+            packing.center,
+            r_comm,
+            within=packing if inside else None,
+        )
+    else:
+        spacing = 0.3 if cfg.n_robots <= 20 else 0.22
+        if inside:  # a small packing holds its team only closer together (still > 0.135 m)
+            spacing = min(spacing, max(0.18, 0.6 * cfg.packing_radius))
+        planets = random_start_poses(
+            cfg.n_planets,
+            cfg.bounds,
+            packing.center,
+            rng,
+            spacing=spacing,
+            within=packing if inside else None,
+            max_range=r_comm - 0.05,
+        )
+    pivot = np.array([[packing.center[0]], [packing.center[1]], [0.0]])
+    return np.hstack([pivot, planets])
+
+
+# -------------------- inlined from rps_pivot.mission.rounds (rounds.py)
+
+PIVOT = 0
+#: kinds of operator action counted in a run's summary (``operator_actions``)
+OPERATOR_ACTIONS = ("new_round", "stall_round", "end_test", "stall_move_on", "revisit")
+#: after the last packing, one with more spill left than this share of its area gets a new round
+REVISIT_FRACTION = 0.002
+#: a packing whose spill has not shrunk by STALL_PROGRESS of its initial area for
+#: STALL_ITERATIONS iterations has stalled: sequential coverage moves on (with the team
+#: gathered), a single packing gets a new round
+STALL_ITERATIONS = 600
+STALL_PROGRESS = 0.001
+
+
+class Rounds:
+    """Where the mission is in its rounds: the packing, herding or not, and what was measured.
 
     Parameters
     ----------
-    geometry : a Packing or a shapely geometry.
-    bounds : arena (x_min, x_max, y_min, y_max).
-    margin : required clearance to the arena walls (m), >= 0.
+    mission : the :class:`~rps_pivot.mission.loop.CoverageMission` (its config, world,
+        packings, controllers and pivot).
+    rec : the run's :class:`~rps_pivot.model.metrics.Recorder` (events go there).
+    display : the figure's spill layer, or ``None``.
     """
-    try:
-        x_min, x_max, y_min, y_max = (float(b) for b in bounds)
-    except (TypeError, ValueError):
-        raise ValueError(f"bounds must be (x_min, x_max, y_min, y_max), got {bounds!r}") from None
-    if not (x_min < x_max and y_min < y_max):
-        raise ValueError(f"bounds must satisfy x_min < x_max and y_min < y_max, got {bounds!r}")
-    margin = _check_finite("margin", margin)
-    if margin < 0.0:
-        raise ValueError(f"margin must be >= 0, got {margin!r}")
-    if isinstance(geometry, Packing):
-        gx0, gy0, gx1, gy1 = geometry.polygon().bounds
-        if geometry.shape == "circle":
-            cx, cy = geometry.center
-            r = geometry.radius
-            gx0, gy0, gx1, gy1 = cx - r, cy - r, cx + r, cy + r
-        name = f"packing {geometry}"
-    elif isinstance(geometry, BaseGeometry):
-        gx0, gy0, gx1, gy1 = geometry.bounds
-        name = f"{geometry.geom_type}"
-    else:
-        raise TypeError(f"geometry must be a Packing or shapely geometry, got {geometry!r}")
-    if gx0 < x_min + margin or gx1 > x_max - margin or gy0 < y_min + margin or gy1 > y_max - margin:
-        raise ValueError(
-            f"{name} with bounds x [{gx0:.4f}, {gx1:.4f}], y [{gy0:.4f}, {gy1:.4f}] does not fit "
-            f"in the arena x [{x_min}, {x_max}], y [{y_min}, {y_max}] with margin {margin}"
+
+    def __init__(self, mission: Any, rec: Any, display: Any = None) -> None:
+        self.mission = mission
+        self.rec = rec
+        self.display = display
+        self.station = np.array(mission.packing.center, float)
+        self.tile, self.a0_tile, self.herding = 0, mission.a0, False
+        self.plan = list(range(len(mission.packings)))  # packings in the order of the rounds
+        self.best_area, self.progress_k = mission.a0, 0
+        self.single = mission.config.tiling == "single"
+        self.new_rounds = 0  # operator's new rounds in the current packing
+        self.rounds = 1  # rounds of Algorithm 1 run, every packing entered and every new round
+        self.ops = dict.fromkeys(OPERATOR_ACTIONS, 0)
+        self.end_reason = "max_iterations"
+        self.k_stop_tiles: list[int | None] = [None]
+        self.k_stop: int | None = None
+        self.k_converge: int | None = None
+
+    def step(self, k: int, x: np.ndarray, area: float) -> bool:
+        """The operator phase of step ``k``: measure, end or start rounds; ``True`` ends the run."""
+        if not self.herding:
+            return self._covering(k, x, area)
+        m = self.mission
+        if m._team_gathered() and math.dist(x[:2, PIVOT], self.station) <= m.pivot.tolerance:
+            self._arrive(k)
+        return False
+
+    def _covering(self, k: int, x: np.ndarray, area: float) -> bool:
+        m, cfg, rec = self.mission, self.mission.config, self.rec
+        below = area <= STOP_FRACTION * self.a0_tile
+        if self.k_stop_tiles[self.tile] is None and below:
+            self.k_stop_tiles[self.tile] = k
+            rec.event(k, "k_stop", tile=self.tile, area=area)
+            rec.snapshot(k, m.world.spill)
+            if self.single:
+                self.k_stop = k
+        if area < self.best_area - STALL_PROGRESS * self.a0_tile:
+            self.best_area, self.progress_k = area, k
+        # the team ends Algorithm 1 on its own: every live planet gathered in State 2, none
+        # seeing spill (their own states)
+        team_done = m._team_finished()
+        stalled = cfg.operator_stall and k - self.progress_k > STALL_ITERATIONS
+        op_end = cfg.operator_end and not team_done and below and m._all_gathered(x)
+        move_on = stalled and not self.single and not below and m._all_gathered(x)
+        if (team_done or stalled) and not below and self.new_rounds < cfg.operator_rounds:
+            # The team has finished (or the spill stopped shrinking) above 1%, e.g. a cut
+            # corner out of everyone's sight: the operator starts a new round.
+            self.new_rounds += 1
+            kind = "stall_round" if stalled and not team_done else "new_round"
+            self.ops[kind] += 1
+            self.best_area, self.progress_k = area, k
+            m._reset_live()
+            self.rounds += 1
+            rec.event(k, "round", tile=self.tile, area=area, repeat=self.new_rounds, operator=kind)
+        elif team_done or op_end or move_on:
+            if op_end:
+                self.ops["end_test"] += 1
+            if move_on and not team_done:
+                self.ops["stall_move_on"] += 1
+            return self._packing_done(k, below, team_done)
+        return False
+
+    def _packing_done(self, k: int, below: bool, team_done: bool) -> bool:
+        """The current packing is done: end the run, or herd to the next packing."""
+        m, cfg, rec = self.mission, self.mission.config, self.rec
+        rec.event(k, "tile_done", tile=self.tile, by="team" if team_done else "operator")
+        covered = m.covered_fraction()
+        plan = self.plan
+        if self.tile + 1 >= len(plan) and not self.single and cfg.operator_revisit:
+            # every packing visited but the target not met: a new round in the packing with
+            # the most spill left (each revisited at most once)
+            again = m._revisit(plan)
+            if again is not None and covered < cfg.coverage_target:
+                plan.append(again)
+                self.ops["revisit"] += 1
+        target_met = not self.single and cfg.operator_end and covered >= cfg.coverage_target
+        if target_met and self.tile + 1 < len(plan):
+            self.ops["end_test"] += 1
+        if self.tile + 1 >= len(plan) or target_met:
+            done = below if self.single else covered >= cfg.coverage_target
+            self.end_reason = "team" if team_done else "operator"
+            if done:
+                self.k_converge = k
+                if self.k_stop is None:
+                    self.k_stop = k
+            rec.event(k, "converged" if done else "ended", covered=covered)
+            return True
+        self.tile += 1
+        self.herding = True
+        self.station = np.array(m.packings[plan[self.tile]].center, float)
+        for ctrl in m.controllers:
+            ctrl.herd()
+        rec.event(k, "herd", tile=self.tile, to=list(self.station))
+        return False
+
+    def _arrive(self, k: int) -> None:
+        """The team is gathered at the next packing's centre: a new round starts there."""
+        m = self.mission
+        self.herding = False
+        m.packing = m.packings[self.plan[self.tile]]
+        m.world.set_packing(m.packing)
+        self.a0_tile = max(m.world.remaining_area(), 1e-12)
+        self.best_area, self.progress_k = self.a0_tile, k
+        self.k_stop_tiles.append(None)
+        self.new_rounds = 0
+        m._reset_live()
+        if self.display is not None:
+            self.display.set_packing(m.packing)
+        self.rounds += 1
+        self.rec.event(k, "round", tile=self.tile, area=self.a0_tile)
+
+    def tiles_covered(self) -> int:
+        """Packings covered: those entered, the current one only once converged."""
+        plan, tile = self.plan, self.tile
+        return len(set(plan[: tile + 1] if self.k_converge is not None else plan[:tile]))
+
+
+# -------------------- inlined from rps_pivot.mission.obstacles (obstacles.py)
+
+#: cells nearer than this to an obstacle segment count as unreachable (robot radius + margin)
+OBSTACLE_CLEARANCE = 0.12
+
+
+def segment_clearance(
+    points: np.ndarray, segments: np.ndarray, per_point: bool = False
+) -> np.ndarray | float:
+    """Distance from points (2, P) to the nearest of the segments (M, 2, 2).
+
+    Returns the per-point distances with ``per_point``, else their minimum.
+    """
+    pts = np.asarray(points, float).T  # (P, 2)
+    a, b = segments[:, 0], segments[:, 1]
+    ab = b - a
+    t = np.einsum("pmk,mk->pm", pts[:, None, :] - a[None], ab) / np.maximum((ab**2).sum(1), 1e-12)
+    closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+    dist = np.sqrt(((pts[:, None, :] - closest) ** 2).sum(axis=2)).min(axis=1)
+    return dist if per_point else float(dist.min())
+
+
+def segments_of(events, on: np.ndarray) -> np.ndarray:
+    """The segments (M, 2, 2) of the obstacle events flagged in ``on``."""
+    segs = [s for j, e in enumerate(events) if on[j] for s in e.segments]
+    return np.asarray(segs, float).reshape(-1, 2, 2)
+
+
+def unreachable_cells(world, segments) -> np.ndarray:
+    """Cells of ``world`` too close to the segments for a robot to reach (raster-shaped mask)."""
+    gx, gy = np.meshgrid(world.xs, world.ys)
+    pts = np.stack([gx.ravel(), gy.ravel()])
+    segs = np.asarray(segments, float).reshape(-1, 2, 2)
+    near = segment_clearance(pts, segs, per_point=True) <= OBSTACLE_CLEARANCE
+    return near.reshape(world.in_packing.shape)
+
+
+def mask_pending(distances: np.ndarray, endpoints: np.ndarray, pending: np.ndarray) -> np.ndarray:
+    """Readings (7, N) with the hits on obstacles not yet "appeared" turned into no-hits (-1).
+
+    ``endpoints`` (2, 7, N) are the rays' end points (``get_distance_endpoints``); ``pending``
+    the segments (M, 2, 2) that are not there yet. Readings explained by robots are kept.
+    """
+    pts = np.asarray(endpoints, float).reshape(2, -1)
+    on_pending = segment_clearance(np.nan_to_num(pts, nan=1e9), pending, per_point=True)
+    d = distances.copy()
+    d.reshape(-1)[on_pending < 1e-6] = -1.0
+    return d
+
+
+# -------------------- inlined from rps_pivot.mission.commands (commands.py)
+
+#: commands are scaled so that both wheels stay within this share of MAX_WHEEL_VELOCITY
+WHEEL_MARGIN = 0.99
+
+
+def to_world(body: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Body-frame velocities (2, N) of robots at ``poses`` (3, N) in the world frame."""
+    c, s = np.cos(poses[2]), np.sin(poses[2])
+    return np.vstack([c * body[0] - s * body[1], s * body[0] + c * body[1]])
+
+
+def wheel_speeds(dxu: np.ndarray, wheel_radius: float, base: float) -> np.ndarray:
+    """(left, right) wheel speeds (2, N) of commands (2, N), with the testbed's exact arithmetic."""
+    v, w = dxu[0], dxu[1]
+    left = (1 / (2 * wheel_radius)) * (2 * v - base * w)
+    right = (1 / (2 * wheel_radius)) * (2 * v + base * w)
+    return np.vstack([left, right])
+
+
+def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: float) -> np.ndarray:
+    """Scale each (v, omega) so that both wheels stay within ``WHEEL_MARGIN * max_wheel``.
+
+    Keeps the curvature. The 1% margin keeps the commanded wheel speeds strictly inside the
+    testbed's actuator limit whatever the rounding of its arithmetic (:func:`wheel_speeds`).
+    """
+    dxu = np.asarray(dxu, float)
+    peak = np.abs(wheel_speeds(dxu, wheel_radius, base)).max(axis=0)
+    cap = WHEEL_MARGIN * max_wheel
+    scale = np.where(peak > cap, cap / np.maximum(peak, 1e-300), 1.0)
+    return dxu * scale[None, :]
+
+
+# -------------------- inlined from rps_pivot.model.sensing (sensing.py)
+
+#: Light-signal code of the pivot robot and of a stopped (failed) robot.
+PIVOT_SIGNAL = 0
+FAILED_SIGNAL = -1
+
+
+@dataclass(frozen=True, eq=False)
+class DistanceSensors:
+    """Where a robot's distance sensors sit and look (body frame: x forward, y left).
+
+    The layout is a fact of the robot that the ``rps`` API states; the mission reads it from
+    the Robotarium (:func:`rps_pivot.mission.api.distance_sensors`) and hands it in here.
+
+    Attributes
+    ----------
+    mounts : (K, 3) each sensor's (x, y, heading) in the body frame.
+    center_offset : forward shift of the pose before the rays start, metres.
+    """
+
+    mounts: np.ndarray
+    center_offset: float
+
+    @classmethod
+    def from_orientation(cls, orientation: np.ndarray, center_offset: float) -> DistanceSensors:
+        """From v2's ``DISTANCE_SENSORS_ORIENTATION`` layout: rows x, y, heading; a column each."""
+        o = np.asarray(orientation, dtype=float)
+        if o.ndim != 2 or o.shape[0] != 3:
+            raise ValueError(f"sensor orientation must be (3, K) rows x, y, heading; got {o.shape}")
+        return cls(np.ascontiguousarray(o.T), float(center_offset))
+
+    def hit_points(self, distances: np.ndarray) -> np.ndarray:
+        """Body-frame points (H, 2) where the rays with readings ``distances`` (K,) hit."""
+        hit = distances >= 0
+        mounts = self.mounts[hit]
+        rng = distances[hit]
+        x = mounts[:, 0] + self.center_offset + rng * np.cos(mounts[:, 2])
+        y = mounts[:, 1] + rng * np.sin(mounts[:, 2])
+        return np.stack([x, y], axis=1)
+
+
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """One planet robot's local perception at one step (body frame: x forward, y left).
+
+    Attributes
+    ----------
+    pivot : (2,) estimated position of the pivot relative to the robot (NaN without a fix).
+    compass : robot heading minus the packing's compass heading, radians.
+    vision_xy : (K, 2) positions of the vision samples (a disc of radius r_vision).
+    vision_spill : (K,) whether spill is seen at each sample.
+    spill_here : spill under the robot's centre.
+    neighbours : (M, 2) positions of the robots within r_vision (the pivot included).
+    neighbour_signals : (M,) their light signals: 0 pivot, -1 stopped, else the state 1-4.
+    distances : (7,) distance-sensor readings (-1: no hit) or ``None`` without sensors.
+    vision_ok : ``False`` when the vision sensor has failed.
+    pivot_fix : ``False`` when the pivot is beyond radio range (``pivot`` is then NaN).
+    pivot_heading : the pivot's heading relative to the robot's (its compass reading, sent
+        with its radio beacon, minus the robot's own), radians; NaN without a fix, ``None``
+        when not sensed.
+    """
+
+    pivot: np.ndarray
+    compass: float
+    vision_xy: np.ndarray
+    vision_spill: np.ndarray
+    spill_here: bool
+    neighbours: np.ndarray
+    neighbour_signals: np.ndarray
+    distances: np.ndarray | None = None
+    vision_ok: bool = True
+    pivot_fix: bool = True
+    pivot_heading: float | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class ObservationBatch:
+    """Several planets' observations stacked row by row (row ``r`` is robot ``robots[r]``).
+
+    Each row holds only what that robot perceives; stacking lets the controller do the same
+    per-robot arithmetic for the whole team in one pass. Neighbours of all rows are
+    concatenated, ``neighbour_owner`` giving the row each one belongs to.
+    """
+
+    robots: np.ndarray  # (n,) robot indices (bookkeeping of the world side; not sensed)
+    pivot: np.ndarray  # (n, 2)
+    compass: np.ndarray  # (n,)
+    vision_x: np.ndarray  # (n, K) body-frame x of the vision samples
+    vision_y: np.ndarray  # (n, K)
+    vision_spill: np.ndarray  # (n, K)
+    spill_here: np.ndarray  # (n,)
+    neighbours: np.ndarray  # (M, 2)
+    neighbour_signals: np.ndarray  # (M,)
+    neighbour_owner: np.ndarray  # (M,)
+    distances: np.ndarray | None  # (n, 7)
+    vision_ok: np.ndarray  # (n,)
+    pivot_fix: np.ndarray | None = None  # (n,) pivot within radio range (None: all)
+    pivot_heading: np.ndarray | None = None  # (n,)
+    sensors: DistanceSensors | None = None  # the layout behind ``distances``
+
+    def __len__(self) -> int:
+        return int(self.robots.shape[0])
+
+    def hit_points(self, r: int) -> np.ndarray:
+        """Body-frame points (H, 2) where row ``r``'s distance-sensor rays hit something."""
+        if self.distances is None:
+            return np.zeros((0, 2))
+        if self.sensors is None:
+            raise ValueError(
+                "distance readings without the sensors' layout: build the observations with "
+                "ObservationBuilder(sensors=DistanceSensors...) (the mission reads it from rps)"
+            )
+        return self.sensors.hit_points(self.distances[r])
+
+    def row(self, r: int) -> Observation:
+        """The :class:`Observation` of row ``r``."""
+        ok = bool(self.vision_ok[r])
+        mine = self.neighbour_owner == r
+        return Observation(
+            pivot=self.pivot[r],
+            compass=float(self.compass[r]),
+            vision_xy=np.stack([self.vision_x[r], self.vision_y[r]], axis=1)[: None if ok else 0],
+            vision_spill=self.vision_spill[r] if ok else self.vision_spill[r, :0],
+            spill_here=bool(self.spill_here[r]) and ok,
+            neighbours=self.neighbours[mine],
+            neighbour_signals=self.neighbour_signals[mine],
+            distances=None if self.distances is None else self.distances[r],
+            vision_ok=ok,
+            pivot_fix=True if self.pivot_fix is None else bool(self.pivot_fix[r]),
+            pivot_heading=None if self.pivot_heading is None else float(self.pivot_heading[r]),
+        )
+
+    @classmethod
+    def stack(
+        cls, observations: list[Observation], sensors: DistanceSensors | None = None
+    ) -> ObservationBatch:
+        """Stack single observations (a robot whose vision failed gets empty vision rows).
+
+        ``sensors`` is the layout behind their distance readings (the robots' own knowledge).
+        """
+        k = max((o.vision_xy.shape[0] for o in observations), default=0)
+
+        def padded(a: np.ndarray, shape: tuple[int, ...], dtype) -> np.ndarray:
+            return a if a.shape[0] == k else np.zeros(shape, dtype=dtype)
+
+        counts = [o.neighbours.shape[0] for o in observations]
+        return cls(
+            robots=np.arange(len(observations)),
+            pivot=np.array([o.pivot for o in observations], dtype=float).reshape(-1, 2),
+            compass=np.array([o.compass for o in observations], dtype=float),
+            vision_x=np.array(
+                [padded(o.vision_xy, (k, 2), float)[:, 0] for o in observations]
+            ).reshape(-1, k),
+            vision_y=np.array(
+                [padded(o.vision_xy, (k, 2), float)[:, 1] for o in observations]
+            ).reshape(-1, k),
+            vision_spill=np.array(
+                [padded(o.vision_spill, (k,), bool) for o in observations], dtype=bool
+            ).reshape(-1, k),
+            spill_here=np.array([o.spill_here for o in observations], dtype=bool),
+            neighbours=np.concatenate([o.neighbours.reshape(-1, 2) for o in observations])
+            if observations
+            else np.zeros((0, 2)),
+            neighbour_signals=np.concatenate(
+                [np.asarray(o.neighbour_signals, dtype=np.int64) for o in observations]
+            )
+            if observations
+            else np.zeros(0, np.int64),
+            neighbour_owner=np.repeat(np.arange(len(observations)), counts),
+            distances=None
+            if any(o.distances is None for o in observations)
+            else np.array([o.distances for o in observations], dtype=float),
+            vision_ok=np.array([o.vision_ok for o in observations], dtype=bool),
+            pivot_fix=np.array([o.pivot_fix for o in observations], dtype=bool),
+            pivot_heading=None
+            if any(o.pivot_heading is None for o in observations)
+            else np.array([o.pivot_heading for o in observations], dtype=float),
+            sensors=sensors,
         )
 
 
-# -------------------- inlined from rps_pivot.world (world.py)
+def vision_template(r_vision: float, resolution: float, sample_spacing: float) -> np.ndarray:
+    """Integer cell offsets (K, 2) of the vision samples, as (row, column) pairs.
+
+    The samples are every ``stride``-th cell (``stride = round(sample_spacing / resolution)``)
+    whose centre lies within ``r_vision`` of the robot's cell.
+    """
+    stride = max(1, round(sample_spacing / resolution))
+    reach = int(np.ceil(r_vision / resolution))
+    steps = np.arange(-(reach // stride) * stride, reach + 1, stride)
+    rows, cols = np.meshgrid(steps, steps, indexing="ij")
+    keep = (rows**2 + cols**2) * resolution**2 <= r_vision**2
+    return np.stack([rows[keep], cols[keep]], axis=1)
+
+
+class ObservationBuilder:
+    """World-side builder of every planet's :class:`Observation` from global state.
+
+    Parameters
+    ----------
+    r_vision : vision radius, metres.
+    sample_spacing : spacing of vision samples, metres.
+    range_noise, bearing_noise : std of the radio estimate of the pivot (metres, radians).
+    rng : generator for the sensing noise.
+    r_comm : radio range: a planet farther than this from the pivot gets no pivot fix
+        (``None``: unlimited).
+    neighbour_range_noise, neighbour_bearing_noise : std of the range and bearing of each robot
+        in sight (metres, radians).
+    neighbour_dropout : probability that a robot in sight is missed in a step.
+    sensors : the distance sensors' layout (read from the rps API by the mission), stamped on
+        the observations that carry distance readings.
+    """
+
+    def __init__(
+        self,
+        r_vision: float,
+        sample_spacing: float,
+        range_noise: float = 0.0,
+        bearing_noise: float = 0.0,
+        rng: np.random.Generator | None = None,
+        r_comm: float | None = None,
+        neighbour_range_noise: float = 0.0,
+        neighbour_bearing_noise: float = 0.0,
+        neighbour_dropout: float = 0.0,
+        sensors: DistanceSensors | None = None,
+    ) -> None:
+        self.r_vision = float(r_vision)
+        self.sample_spacing = float(sample_spacing)
+        self.range_noise = float(range_noise)
+        self.bearing_noise = float(bearing_noise)
+        self.r_comm = None if r_comm is None else float(r_comm)
+        self.neighbour_range_noise = float(neighbour_range_noise)
+        self.neighbour_bearing_noise = float(neighbour_bearing_noise)
+        self.neighbour_dropout = float(neighbour_dropout)
+        self.sensors = sensors
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self._template: np.ndarray | None = None
+        self._template_key: tuple[float, float] | None = None
+        self._reach = 0
+        self._scaled: tuple[np.ndarray, np.ndarray] = (np.zeros((1, 0)), np.zeros((1, 0)))
+        self._flat: np.ndarray | None = None
+        self._flat_key: tuple[int, int] | None = None
+
+    def _flat_offsets(self, offsets: np.ndarray, nx: int) -> np.ndarray:
+        if self._flat_key != (id(offsets), nx):
+            self._flat = offsets[:, 0] * nx + offsets[:, 1]
+            self._flat_key = (id(offsets), nx)
+        return self._flat
+
+    def _offsets(self, resolution: float) -> np.ndarray:
+        key = (resolution, self.sample_spacing)
+        if self._template_key != key:
+            self._template = vision_template(self.r_vision, resolution, self.sample_spacing)
+            self._template_key = key
+            self._reach = int(np.abs(self._template).max())
+            scaled = self._template * resolution
+            self._scaled = (
+                scaled[None, :, 1].astype(np.float32),
+                scaled[None, :, 0].astype(np.float32),
+            )
+        assert self._template is not None
+        return self._template
+
+    def _scaled_offsets(self, resolution: float) -> tuple[np.ndarray, np.ndarray]:
+        """(1, K) float32 x and y offsets of the vision samples, metres (cached)."""
+        self._offsets(resolution)
+        return self._scaled
+
+    def build(
+        self,
+        poses: np.ndarray,
+        pivot_index: int,
+        packing_heading: float,
+        spill: np.ndarray,
+        bounds: tuple[float, float, float, float],
+        resolution: float,
+        signals: np.ndarray,
+        distances: np.ndarray | None = None,
+        vision_ok: np.ndarray | None = None,
+    ) -> ObservationBatch:
+        """The observations of every planet (all robots but the pivot), stacked.
+
+        Parameters
+        ----------
+        poses : (3, N) global poses.
+        pivot_index : column of the pivot robot.
+        packing_heading : compass orientation of the packing, radians.
+        spill : (ny, nx) boolean raster of remaining spill over ``bounds``.
+        bounds : (x_min, x_max, y_min, y_max) of the raster.
+        resolution : cell size of the raster.
+        signals : (N,) light signal of every robot.
+        distances : (7, N) distance-sensor readings, or ``None``.
+        vision_ok : (N,) vision health flags, or ``None`` (all healthy).
+        """
+        n = poses.shape[1]
+        x, y, th = poses
+        x_min, _, y_min, _ = bounds
+        ny, nx = spill.shape
+        offsets = self._offsets(resolution)
+        reach = self._reach
+        planets = np.flatnonzero(np.arange(n) != pivot_index)
+        xp, yp = x[planets], y[planets]
+
+        # Vision samples of all planets at once: cell indices, then body-frame coordinates.
+        col0 = np.floor((xp - x_min) / resolution).astype(np.int64)
+        row0 = np.floor((yp - y_min) / resolution).astype(np.int64)
+        flat_spill = spill.reshape(-1)
+        if planets.size == 0:
+            seen = np.zeros((0, offsets.shape[0]), bool)
+        elif (
+            row0.min() >= reach
+            and col0.min() >= reach
+            and (row0.max() < ny - reach and col0.max() < nx - reach)
+        ):
+            flat = (row0 * nx + col0)[:, None] + self._flat_offsets(offsets, nx)[None, :]
+            seen = flat_spill[flat]
+        else:
+            rows = row0[:, None] + offsets[None, :, 0]
+            cols = col0[:, None] + offsets[None, :, 1]
+            inside = (rows >= 0) & (rows < ny) & (cols >= 0) & (cols < nx)
+            flat = np.clip(rows, 0, ny - 1) * nx + np.clip(cols, 0, nx - 1)
+            seen = flat_spill[flat] & inside
+        # body = R(-theta) (centre of the robot's cell - robot + offset of the sample)
+        cx = x_min + (col0 + 0.5) * resolution - xp
+        cy = y_min + (row0 + 0.5) * resolution - yp
+        ci, si = np.cos(th[planets]), np.sin(th[planets])
+        # float32: the samples are 2 cm apart, and half the bytes make the team's pass faster
+        c32, s32 = ci.astype(np.float32)[:, None], si.astype(np.float32)[:, None]
+        ox32, oy32 = self._scaled_offsets(resolution)
+        body_x = (ci * cx + si * cy).astype(np.float32)[:, None] + c32 * ox32 + s32 * oy32
+        body_y = (ci * cy - si * cx).astype(np.float32)[:, None] + c32 * oy32 - s32 * ox32
+
+        inside_here = (row0 >= 0) & (row0 < ny) & (col0 >= 0) & (col0 < nx)
+        cell = np.minimum(np.maximum(row0, 0), ny - 1) * nx + np.minimum(
+            np.maximum(col0, 0), nx - 1
+        )
+        here = flat_spill[cell] & inside_here
+
+        # Pivot estimate from radio signal strength: range and bearing with Gaussian noise, only
+        # within the radio range (beyond it: no fix, NaN).
+        px, py = x[pivot_index], y[pivot_index]
+        rel_x, rel_y = px - x, py - y
+        rng_true = np.hypot(rel_x, rel_y)
+        fix = np.ones(n, bool) if self.r_comm is None else rng_true <= self.r_comm
+        bearing = np.arctan2(rel_y, rel_x) - th
+        if self.range_noise > 0:
+            rng_true = np.abs(rng_true + self.rng.normal(0.0, self.range_noise, n))
+        if self.bearing_noise > 0:
+            bearing = bearing + self.rng.normal(0.0, self.bearing_noise, n)
+        pivot_body = np.stack([rng_true * np.cos(bearing), rng_true * np.sin(bearing)], axis=1)
+        pivot_body[~fix] = np.nan
+
+        # Neighbours within r_vision, in each robot's frame.
+        ddx = x[None, :] - x[:, None]
+        ddy = y[None, :] - y[:, None]
+        in_sight = (ddx**2 + ddy**2 <= self.r_vision**2) & ~np.eye(n, dtype=bool)
+        in_sight = in_sight[planets]
+        owner, other = np.nonzero(in_sight)
+        rx, ry = ddx[planets][owner, other], ddy[planets][owner, other]
+        nb = np.stack([ci[owner] * rx + si[owner] * ry, -si[owner] * rx + ci[owner] * ry], axis=1)
+        if self.neighbour_dropout > 0 and owner.size:
+            seen_now = self.rng.random(owner.size) >= self.neighbour_dropout
+            owner, other, nb = owner[seen_now], other[seen_now], nb[seen_now]
+        if (self.neighbour_range_noise > 0 or self.neighbour_bearing_noise > 0) and owner.size:
+            dist = np.hypot(nb[:, 0], nb[:, 1])
+            ang = np.arctan2(nb[:, 1], nb[:, 0])
+            if self.neighbour_range_noise > 0:
+                dist = np.abs(dist + self.rng.normal(0.0, self.neighbour_range_noise, dist.size))
+            if self.neighbour_bearing_noise > 0:
+                ang = ang + self.rng.normal(0.0, self.neighbour_bearing_noise, ang.size)
+            nb = np.stack([dist * np.cos(ang), dist * np.sin(ang)], axis=1)
+        ok = (
+            np.ones(planets.size, bool)
+            if vision_ok is None
+            else np.asarray(vision_ok, bool)[planets]
+        )
+        return ObservationBatch(
+            robots=planets,
+            pivot=pivot_body[planets],
+            compass=th[planets] - packing_heading,
+            vision_x=body_x,
+            vision_y=body_y,
+            vision_spill=seen & ok[:, None],
+            spill_here=here & ok,
+            neighbours=nb,
+            neighbour_signals=np.asarray(signals)[other],
+            neighbour_owner=owner,
+            distances=None if distances is None else np.asarray(distances, float).T[planets],
+            vision_ok=ok,
+            pivot_fix=fix[planets],
+            # the compass reading comes with the radio beacon: none beyond r_comm
+            pivot_heading=np.where(
+                fix[planets], np.angle(np.exp(1j * (th[pivot_index] - th[planets]))), np.nan
+            ),
+            sensors=self.sensors,
+        )
+
+
+# -------------------- inlined from rps_pivot.mission.api (api.py)
+
+#: the Robotarium's time step (s), used when the Robotarium object does not state it
+DT = 0.033
+
+
+@dataclass(frozen=True)
+class RpsApi:
+    """The parts of the ``rps`` package a mission uses (injected so tests can swap them)."""
+
+    robotarium: Any
+    create_uni_barrier_certificate_with_boundary: Callable[..., Callable]
+    create_si_to_uni_mapping: Callable[..., tuple[Callable, Callable]]
+    create_si_to_uni_dynamics: Callable[..., Callable]
+    #: ``barrier_certificates._solve_qp(N, vhat, A, b)``, the solver of the mission's certificate
+    solve_qp: Callable[..., Any] | None = None
+
+
+def load_rps() -> RpsApi:
+    """Import the ``rps`` package (the testbed's, or the shim once its alias is installed)."""
+    import rps.robotarium as robotarium
+    from rps.utilities.barrier_certificates import (
+        _solve_qp,
+        create_uni_barrier_certificate_with_boundary,
+    )
+    from rps.utilities.transformations import create_si_to_uni_dynamics, create_si_to_uni_mapping
+
+    return RpsApi(
+        robotarium,
+        create_uni_barrier_certificate_with_boundary,
+        create_si_to_uni_mapping,
+        create_si_to_uni_dynamics,
+        _solve_qp,
+    )
+
+
+def distance_sensors(r: Any) -> DistanceSensors | None:
+    """The distance sensors' layout the Robotarium ``r`` states (``None`` if it states none).
+
+    v2 gives the mounts as ``DISTANCE_SENSORS_ORIENTATION``, rows x, y, heading (body frame),
+    one column per sensor, and the forward shift of the rays' origin as ``CENTER_OFFSET``.
+    """
+    orientation = getattr(r, "DISTANCE_SENSORS_ORIENTATION", None)
+    offset = getattr(r, "CENTER_OFFSET", None)
+    if orientation is None or offset is None:
+        return None
+    return DistanceSensors.from_orientation(orientation, float(offset))
+
+
+# -------------------- inlined from rps_pivot.model.raster (raster.py)
+
+#: a cell with at most this fraction of its spill left reads as clean (vision, A(t))
+CLEAN_BELOW = 0.05
+
+
+#: scanlines per raster row along which the swept strips are measured (exactly, in x)
+SWEEP_LINES = 8
 
 
 def _check_poses(name: str, pose: np.ndarray) -> np.ndarray:
@@ -602,7 +2406,8 @@ def strip_quads(prev_pose: np.ndarray, pose: np.ndarray, d: float) -> np.ndarray
 
 
 def _canonical_edges(qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
-    """(N, 4, 4) edges (y_lo, y_hi, x_at_y_lo, dx/dy) of quads with vertices (qx, qy) (N, 4).
+    """(4, N, 4) edges of quads with vertices (qx, qy) (N, 4): the fields y_lo, y_hi, x_at_y_lo
+    and dx/dy (first axis) of each quad's four edges.
 
     Endpoints are ordered by (y, x), so an edge shared by two quadrilaterals evaluates to the same
     floats whichever quadrilateral it belongs to: the crossing rule then partitions the plane
@@ -616,10 +2421,45 @@ def _canonical_edges(qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
     x_lo = np.where(swap, nx_, qx)
     dy = y_hi - y_lo
     slope = (np.where(swap, qx, nx_) - x_lo) / np.where(dy > 0.0, dy, 1.0)
-    return np.stack((y_lo, y_hi, x_lo, slope), axis=-1)
+    return np.stack((y_lo, y_hi, x_lo, slope))
 
 
-def sweep_cells(
+def _scanlines(
+    qx: np.ndarray, qy: np.ndarray, y0: float, h: float, n_lines: int
+) -> tuple[np.ndarray, ...]:
+    """Crossings of each quad (vertices (n, 4)) with the scanlines ``y0 + (j + 0.5) h``.
+
+    Returns the quad of each scanline row, the scanline index, the row's crossing x (rows, 4),
+    which edges span it (even-odd, half-open: see :func:`_canonical_edges`) and each quad's
+    first and last scanline.
+    """
+    edges = _canonical_edges(qx, qy)  # (4, n, 4): y_lo, y_hi, x_at_y_lo, dx/dy
+    j_lo = np.maximum(np.floor((qy.min(axis=1) - y0) / h - 0.5), 0).astype(np.intp)
+    j_hi = np.minimum(np.ceil((qy.max(axis=1) - y0) / h - 0.5), n_lines - 1).astype(np.intp)
+    n_rows = np.maximum(j_hi - j_lo + 1, 0)
+    total_rows = int(n_rows.sum())
+    kr = np.repeat(np.arange(qx.shape[0]), n_rows)
+    line = np.arange(total_rows) - np.repeat(np.cumsum(n_rows) - n_rows - j_lo, n_rows)
+    py = (y0 + (line + 0.5) * h)[:, None]
+    fields = edges.take(kr, axis=1)  # each field a contiguous (rows, 4) array
+    y_lo = fields[0]
+    span = (y_lo <= py) & (py < fields[1])
+    x_cut = fields[2] + (py - y_lo) * fields[3]
+    return kr, line, x_cut, span, j_lo, j_hi
+
+
+def _sort4(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The four columns of ``a`` (rows, 4) sorted per row (a sorting network: exact)."""
+    c0, c1, c2, c3 = a[:, 0], a[:, 1], a[:, 2], a[:, 3]
+    c0, c1 = np.minimum(c0, c1), np.maximum(c0, c1)
+    c2, c3 = np.minimum(c2, c3), np.maximum(c2, c3)
+    c0, c2 = np.minimum(c0, c2), np.maximum(c0, c2)
+    c1, c3 = np.minimum(c1, c3), np.maximum(c1, c3)
+    c1, c2 = np.minimum(c1, c2), np.maximum(c1, c2)
+    return c0, c1, c2, c3
+
+
+def sweep_coverage(
     prev_pose: np.ndarray,
     pose: np.ndarray,
     active: np.ndarray,
@@ -627,94 +2467,114 @@ def sweep_cells(
     origin: Sequence[float],
     resolution: float,
     grid_shape: Sequence[int],
+    lines_per_cell: int = SWEEP_LINES,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Raster cells whose centres lie in each active robot's swept strip (eqs. 3-4).
+    """Share of each raster cell that each active robot's swept strip covers (eqs. 3-4).
 
-    Pure function: only the cells in each robot's bounding box are tested, vectorised over all
-    robots at once.
-
-    Parameters
-    ----------
-    prev_pose, pose : (3, N) poses (x, y, theta) before and after the step.
-    active : (N,) bool, robots that clean this step.
-    d : cleaning width to the left (m), > 0.
-    origin : (x_min, y_min) of the raster; cell (row j, col i) has centre
-        ``(x_min + (i + 0.5) res, y_min + (j + 0.5) res)``.
-    resolution : cell size (m).
-    grid_shape : (ny, nx).
+    The strip of a step is measured along ``lines_per_cell`` horizontal scanlines per raster
+    row: on each scanline its extent in x is exact (the even-odd intervals between the quad's
+    edge crossings), split over the cells it spans. Consecutive strips share their edges
+    bit-identically, so the shares of a pass over a cell add up to what the pass covered.
+    Vectorised over all robots; only the cells under each strip are visited.
 
     Returns
     -------
-    robot, row, col : int arrays, one entry per (robot, cell) pair; entries are grouped by robot
-        in increasing robot order. A cell appears at most once per robot.
+    robot, cell, share : one entry per (robot, cell, scanline piece); ``cell`` is the flat
+        index ``row * nx + col``, ``share`` the covered fraction of the cell's area.
     """
+    slot, cell, share, robots, _ = _strip_pieces(
+        prev_pose, pose, active, d, origin, resolution, grid_shape, lines_per_cell
+    )
+    return robots[slot], cell, share
+
+
+def _strip_pieces(
+    prev_pose: np.ndarray,
+    pose: np.ndarray,
+    active: np.ndarray,
+    d: float,
+    origin: Sequence[float],
+    resolution: float,
+    grid_shape: Sequence[int],
+    lines_per_cell: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple | None]:
+    """:func:`sweep_coverage`'s pieces: the active robot (its position in ``robots``) of each
+    piece, its cell and share, the active robots, and each strip's box of cells
+    ``(row0, col0, height, width)`` (``None`` when there are no pieces)."""
     prev_pose = np.asarray(prev_pose, dtype=float)
     pose = np.asarray(pose, dtype=float)
-    active = np.asarray(active, dtype=bool)
+    robots = np.flatnonzero(np.asarray(active, dtype=bool))
     x0, y0 = float(origin[0]), float(origin[1])
     res = float(resolution)
     ny, nx = int(grid_shape[0]), int(grid_shape[1])
     empty = np.zeros(0, dtype=np.intp)
-    robots = np.flatnonzero(active)
+    none = (empty, empty, np.zeros(0), robots, None)
     if robots.size == 0:
-        return empty, empty, empty
-    if robots.size == active.size:
-        a, b = prev_pose, pose
-    else:
-        a, b = prev_pose[:, robots], pose[:, robots]
+        return none
+    a, b = prev_pose[:, robots], pose[:, robots]
     sa, ca = np.sin(a[2]), np.cos(a[2])
     sb, cb = np.sin(b[2]), np.cos(b[2])
     qx = np.stack((a[0], b[0], b[0] - d * sb, a[0] - d * sa), axis=1)
     qy = np.stack((a[1], b[1], b[1] + d * cb, a[1] + d * ca), axis=1)
-    edges = _canonical_edges(qx, qy)  # (n, 4, 4): y_lo, y_hi, x_at_y_lo, dx/dy
-    # scanline: rows of each robot's bounding box (one spare row each side)
-    j_lo = np.maximum(np.floor((qy.min(axis=1) - y0) / res - 0.5), 0).astype(np.intp)
-    j_hi = np.minimum(np.ceil((qy.max(axis=1) - y0) / res - 0.5), ny - 1).astype(np.intp)
-    n_rows = np.maximum(j_hi - j_lo + 1, 0)
-    total_rows = int(n_rows.sum())
-    if total_rows == 0:
-        return empty, empty, empty
-    kr = np.repeat(np.arange(robots.size), n_rows)
-    row_of = np.arange(total_rows) - np.repeat(np.cumsum(n_rows) - n_rows - j_lo, n_rows)
-    py = (y0 + (row_of + 0.5) * res)[:, None]
-    e = edges[kr]  # (rows, 4, 4)
-    span = (e[..., 0] <= py) & (py < e[..., 1])
-    x_cut = e[..., 2] + (py - e[..., 0]) * e[..., 3]
-    # candidate columns between the row's extreme crossings (one spare column each side)
-    c_min = np.where(span, x_cut, np.inf).min(axis=1)
-    c_max = np.where(span, x_cut, -np.inf).max(axis=1)
-    hit = np.isfinite(c_min)
-    c_min = np.where(hit, c_min, x0)
-    c_max = np.where(hit, c_max, x0)
-    i_lo = np.maximum(np.floor((c_min - x0) / res - 0.5), 0).astype(np.intp)
-    i_hi = np.minimum(np.ceil((c_max - x0) / res - 0.5), nx - 1).astype(np.intp)
-    n_cols = np.where(hit, np.maximum(i_hi - i_lo + 1, 0), 0)
-    total = int(n_cols.sum())
-    if total == 0:
-        return empty, empty, empty
-    rc = np.repeat(np.arange(total_rows), n_cols)
-    col = np.arange(total) - np.repeat(np.cumsum(n_cols) - n_cols - i_lo, n_cols)
-    px = (x0 + (col + 0.5) * res)[:, None]
-    # even-odd, half-open crossing rule: count crossings of the ray to +x
-    cross = span[rc] & (px < x_cut[rc])
-    inside = (np.count_nonzero(cross, axis=1) & 1).astype(bool)
-    return robots[kr[rc[inside]]], row_of[rc[inside]], col[inside]
+    m = int(lines_per_cell)
+    kr, line, x_cut, span, j_lo, j_hi = _scanlines(qx, qy, y0, res / m, ny * m)
+    if kr.size == 0:
+        return none
+    # even-odd intervals: sorted crossings, paired (0, 1) and (2, 3)
+    x_0, x_1, x_2, x_3 = _sort4(np.where(span, x_cut, np.inf))
+    lo = np.concatenate((x_0, x_2))
+    hi = np.concatenate((x_1, x_3))
+    owner = np.concatenate((kr, kr))
+    lines = np.concatenate((line, line))
+    x_max = x0 + nx * res
+    # (np.minimum/np.maximum: np.clip's Python wrapper costs more than the clipping)
+    lo = np.minimum(np.maximum(lo, x0), x_max)
+    hi = np.minimum(np.maximum(hi, x0), x_max)
+    keep = np.concatenate((np.isfinite(x_1), np.isfinite(x_3))) & (hi > lo)
+    lo, hi, owner, lines = lo[keep], hi[keep], owner[keep], lines[keep]
+    if lo.size == 0:
+        return none
+    c_lo = np.minimum(np.floor((lo - x0) / res).astype(np.intp), nx - 1)
+    c_hi = np.minimum(np.floor((hi - x0) / res).astype(np.intp), nx - 1)
+    n_c = c_hi - c_lo + 1
+    piece = np.repeat(np.arange(lo.size), n_c)
+    col = np.arange(int(n_c.sum())) - np.repeat(np.cumsum(n_c) - n_c - c_lo, n_c)
+    left = np.maximum(lo[piece], x0 + col * res)
+    right = np.minimum(hi[piece], x0 + (col + 1) * res)
+    share = np.maximum(right - left, 0.0) / (res * m)
+    cell = (lines[piece] // m) * nx + col
+    # each strip's box of cells (rows of its scanlines; columns of its vertices, one spare
+    # column each side for the rounding of the crossings): every piece lies in its box
+    r0 = j_lo // m
+    height = np.maximum(j_hi // m - r0 + 1, 0)
+    c0 = np.floor((qx.min(axis=1) - x0) / res).astype(np.intp) - 1
+    c1 = np.floor((qx.max(axis=1) - x0) / res).astype(np.intp) + 1
+    c0, c1 = np.minimum(np.maximum(c0, 0), nx - 1), np.minimum(np.maximum(c1, 0), nx - 1)
+    width = c1 - c0 + 1
+    return owner[piece], cell, share, robots, (r0, c0, height, width)
+
+
+# -------------------- inlined from rps_pivot.model.world (world.py)
 
 
 class SpillWorld:
-    """Spill raster over the arena and the coverage bookkeeping.
+    """Spill raster over the arena and the coverage bookkeeping (see the module docstring).
 
     Attributes
     ----------
     bounds : (x_min, x_max, y_min, y_max) of the raster (m).
     resolution : cell size (m).
     xs, ys : cell-centre coordinates (nx,), (ny,).
-    spill : (ny, nx) bool, remaining spill anywhere (S_W).
+    remaining : (ny, nx) float, fraction of each cell's area still spilled.
+    spill : (ny, nx) bool, cells that count as spill (``remaining > clean_below``), S_W.
     initial_spill : (ny, nx) bool, spill at construction.
     in_packing : (ny, nx) bool, the current packing area P_i.
-    clean_count : (ny, nx) uint16, times each originally spilled cell was swept.
+    swept : (ny, nx) float, how many times each originally spilled cell's area was swept
+        (fractions of the cell add up: one full pass over a cell adds 1).
     initial_area : area of S_i when the current packing was set (m^2).
     packing : the current Packing.
+    clean_below : remaining fraction at or below which a cell reads as clean.
+    lines_per_cell : scanlines per raster row along which the swept strips are measured.
     """
 
     def __init__(
@@ -723,11 +2583,19 @@ class SpillWorld:
         spill: np.ndarray,
         packing: Packing,
         resolution: float = 0.01,
+        clean_below: float = CLEAN_BELOW,
+        lines_per_cell: int = SWEEP_LINES,
     ) -> None:
         if not isinstance(packing, Packing):
             raise TypeError(f"packing must be a Packing, got {type(packing).__name__}")
         self.bounds, res, self.nx, self.ny = _grid(bounds, resolution)
         self.resolution = res
+        if not (isinstance(clean_below, (int, float)) and 0.0 <= clean_below < 1.0):
+            raise ValueError(f"clean_below must be a number in [0, 1), got {clean_below!r}")
+        if not (isinstance(lines_per_cell, int) and 1 <= lines_per_cell <= 16):
+            raise ValueError(f"lines_per_cell must be an integer in 1..16, got {lines_per_cell!r}")
+        self.clean_below = float(clean_below)
+        self.lines_per_cell = lines_per_cell
         x_min, _, y_min, _ = self.bounds
         self.xs = x_min + (np.arange(self.nx) + 0.5) * res
         self.ys = y_min + (np.arange(self.ny) + 0.5) * res
@@ -737,11 +2605,15 @@ class SpillWorld:
                 f"spill raster must have shape {(self.ny, self.nx)} for bounds {bounds!r} at "
                 f"resolution {res}, got {spill.shape}"
             )
-        self.spill = np.ascontiguousarray(spill, dtype=bool).copy()
+        remaining = np.ascontiguousarray(spill, dtype=float).copy()
+        if not np.all((remaining >= 0.0) & (remaining <= 1.0)):
+            raise ValueError("spill raster values must be fractions in [0, 1]")
+        self.remaining = remaining
+        self.spill = remaining > self.clean_below
         self.initial_spill = self.spill.copy()
-        self.clean_count = np.zeros((self.ny, self.nx), dtype=np.uint16)
+        self.swept = np.zeros((self.ny, self.nx))
         self._cell_area = res * res
-        self._n_total = int(np.count_nonzero(self.spill))
+        self._mass_total = float(remaining[self.spill].sum())
         self.set_packing(packing)
 
     @classmethod
@@ -751,6 +2623,8 @@ class SpillWorld:
         spill: BaseGeometry,
         packing: Packing,
         resolution: float = 0.01,
+        clean_below: float = CLEAN_BELOW,
+        lines_per_cell: int = SWEEP_LINES,
     ) -> SpillWorld:
         """Rasterise a shapely spill: a cell is spilled when its centre lies inside ``spill``."""
         if not isinstance(spill, BaseGeometry):
@@ -761,7 +2635,7 @@ class SpillWorld:
         gx, gy = np.meshgrid(xs, ys)
         shapely.prepare(spill)
         raster = shapely.contains_xy(spill, gx, gy)
-        return cls(b, raster, packing, res)
+        return cls(b, raster, packing, res, clean_below, lines_per_cell)
 
     # ------------------------------------------------------------------ packings and areas
 
@@ -772,8 +2646,8 @@ class SpillWorld:
         self.packing = packing
         gx, gy = np.meshgrid(self.xs, self.ys)
         self.in_packing = np.asarray(packing.contains(gx, gy), dtype=bool)
-        self._n_in = int(np.count_nonzero(self.spill & self.in_packing))
-        self.initial_area = self._n_in * self._cell_area
+        self._recount()
+        self.initial_area = self._mass_in * self._cell_area
 
     def exclude(self, mask: np.ndarray) -> None:
         """Leave the cells of ``mask`` out of the current packing's evaluated area."""
@@ -783,7 +2657,10 @@ class SpillWorld:
                 f"mask shape {mask.shape} does not match the raster {self.in_packing.shape}"
             )
         self.in_packing = self.in_packing & ~mask
-        self._n_in = int(np.count_nonzero(self.spill & self.in_packing))
+        self._recount()
+
+    def _recount(self) -> None:
+        self._mass_in = float(self.remaining[self.spill & self.in_packing].sum())
 
     @property
     def cell_area(self) -> float:
@@ -791,19 +2668,23 @@ class SpillWorld:
         return self._cell_area
 
     def remaining_area(self) -> float:
-        """A(t): spill area left in the current packing (m^2)."""
-        return self._n_in * self._cell_area
+        """A(t): spill area left in the current packing, cells above ``clean_below`` (m^2)."""
+        return max(self._mass_in, 0.0) * self._cell_area
 
     def total_remaining_area(self) -> float:
-        """Spill area left anywhere (m^2)."""
-        return self._n_total * self._cell_area
+        """Spill area left anywhere, cells above ``clean_below`` (m^2)."""
+        return max(self._mass_total, 0.0) * self._cell_area
+
+    def residue_area(self) -> float:
+        """Spill area left in cells at or below ``clean_below`` (not counted as spill, m^2)."""
+        return float(self.remaining[~self.spill].sum()) * self._cell_area
 
     def overlap_ratio(self) -> float:
         """Area swept more than once over area swept, over originally spilled cells (0 if none)."""
-        swept = int(np.count_nonzero(self.clean_count))
-        if swept == 0:
+        once = float(np.minimum(self.swept, 1.0).sum())
+        if once <= 0.0:
             return 0.0
-        return int(np.count_nonzero(self.clean_count > 1)) / swept
+        return float(np.clip(self.swept - 1.0, 0.0, 1.0).sum()) / once
 
     # ------------------------------------------------------------------------------ indices
 
@@ -844,20 +2725,27 @@ class SpillWorld:
     # ------------------------------------------------------------------------------ coverage
 
     def sweep(
-        self, prev_pose: np.ndarray, pose: np.ndarray, active: np.ndarray, d: float
+        self,
+        prev_pose: np.ndarray,
+        pose: np.ndarray,
+        active: np.ndarray,
+        d: float,
+        capacity: float | None = None,
     ) -> np.ndarray:
-        """Apply one step of the coverage model for all robots.
+        """Apply one step of the coverage model for all robots, under the processing capacity.
 
         Parameters
         ----------
         prev_pose, pose : (3, N) poses before and after the step.
         active : (N,) bool; inactive robots clean nothing.
         d : cleaning width to each robot's left (m), > 0.
+        capacity : most spill area one robot removes in this step (V dt, m^2); ``None``: no
+            limit (pure geometry).
 
         Returns
         -------
-        (N,) spill area removed by each robot this step (m^2), anywhere in the arena. A cell swept
-        by several robots in one step is attributed to the lowest-indexed one.
+        (N,) spill area removed by each robot this step (m^2), anywhere in the arena; each entry
+        is at most ``capacity``. Sharing rules: see the module docstring.
         """
         prev_pose = _check_poses("prev_pose", prev_pose)
         pose = _check_poses("pose", pose)
@@ -872,343 +2760,87 @@ class SpillWorld:
         d = float(d)
         if not math.isfinite(d) or d <= 0.0:
             raise ValueError(f"d must be a finite value > 0, got {d!r}")
-        robot, row, col = sweep_cells(
+        if capacity is not None and not (math.isfinite(capacity) and capacity >= 0.0):
+            raise ValueError(f"capacity must be None or a finite value >= 0, got {capacity!r}")
+        slot, cell, share, robots, box = _strip_pieces(
             prev_pose,
             pose,
-            active.astype(bool),
+            active,
             d,
             (self.bounds[0], self.bounds[2]),
             self.resolution,
             (self.ny, self.nx),
+            self.lines_per_cell,
         )
         out = np.zeros(n)
-        if robot.size == 0:
+        if cell.size == 0:
             return out
-        flat = row * self.nx + col
-        counts = self.clean_count.reshape(-1)
-        orig = self.initial_spill.reshape(-1)[flat]
-        np.add.at(counts, flat[orig], 1)
-        spill = self.spill.reshape(-1)
-        has = spill[flat]
-        cand = flat[has]
-        rid = robot[has]
-        if cand.size == 0:
+        nx = self.nx
+        orig = self.initial_spill.reshape(-1)[cell]
+        np.add.at(self.swept.reshape(-1), cell[orig], share[orig])
+        rem = self.remaining.reshape(-1)
+        wet = rem[cell] > 0.0
+        if not wet.any():
             return out
-        if rid[0] != rid[-1]:
-            # several robots: keep each cell's first (lowest robot index) occurrence
-            cand, first = np.unique(cand, return_index=True)
-            rid = rid[first]
-        out += np.bincount(rid, minlength=n) * self._cell_area
-        spill[cand] = False
-        self._n_total -= cand.size
-        self._n_in -= int(np.count_nonzero(self.in_packing.reshape(-1)[cand]))
+        # (robot, cell) pairs in (robot, row, col) order, each strip's share of each summed in
+        # the order of its pieces: a dense count over each strip's box of cells
+        slot, cell = slot[wet], cell[wet]
+        r0, c0, height, width = box
+        start = np.cumsum(height * width) - height * width
+        row, col = np.divmod(cell, nx)
+        local = start[slot] + (row - r0[slot]) * width[slot] + (col - c0[slot])
+        size = int(start[-1] + height[-1] * width[-1])
+        pair = np.flatnonzero(np.bincount(local, minlength=size))
+        frac = np.minimum(np.bincount(local, weights=share[wet], minlength=size)[pair], 1.0)
+        k = np.searchsorted(start, pair, side="right") - 1
+        dr, dc = np.divmod(pair - start[k], width[k])
+        rid, flat = robots[k], (r0[k] + dr) * nx + c0[k] + dc
+        left = rem[flat]
+        # each robot's demand: up to the swept share of every cell, within its capacity taken
+        # from the cells nearest to it first
+        demand = np.minimum(left, frac)
+        if capacity is not None:
+            want = np.bincount(rid, weights=demand, minlength=n) * self._cell_area
+            if (want > capacity).any():
+                cx, cy = self.index_to_world(flat // self.nx, flat % self.nx)
+                near = np.hypot(cx - pose[0, rid], cy - pose[1, rid])
+                order = np.lexsort((near, rid))
+                cap = capacity / self._cell_area
+                dem = demand[order]
+                cum = np.cumsum(dem)
+                start = np.searchsorted(rid[order], rid[order], side="left")
+                before_me = cum - dem - (cum[start] - dem[start])
+                demand[order] = np.clip(cap - before_me, 0.0, dem)
+        if rid[0] == rid[-1]:  # one robot: its cells are distinct
+            cells, inv = flat, np.arange(flat.size)
+        else:
+            cells, inv = np.unique(flat, return_inverse=True)
+        asked = np.bincount(inv, weights=demand)
+        before = rem[cells]
+        # what the cell can give: its remainder, at most the largest share any one robot swept
+        avail = before
+        if cells.size < flat.size:
+            most = np.zeros(cells.size)
+            np.maximum.at(most, inv, frac)
+            avail = np.minimum(before, most)
+        # a cell asked for more than it can give splits it in proportion to the demands
+        ratio = np.where(asked > avail, avail / np.maximum(asked, 1e-300), 1.0)
+        taken = demand * ratio[inv]
+        out += np.bincount(rid, weights=taken, minlength=n) * self._cell_area
+        after = np.maximum(before - np.minimum(asked, avail), 0.0)
+        rem[cells] = after
+        was = before > self.clean_below
+        now = after > self.clean_below
+        self.spill.reshape(-1)[cells] = now
+        old_mass = np.where(was, before, 0.0)
+        new_mass = np.where(now, after, 0.0)
+        delta = new_mass - old_mass
+        self._mass_total += float(delta.sum())
+        self._mass_in += float(delta[self.in_packing.reshape(-1)[cells]].sum())
         return out
 
 
-# -------------------- inlined from rps_pivot.sensing (sensing.py)
-
-# Distance-sensor mounts of the GRITSbot (x, y, heading) in the body frame, and the forward shift
-# of the pose before the rays start (facts of the Robotarium hardware).
-SENSOR_MOUNTS = np.array(
-    [
-        [-0.04, 0.04, np.pi],
-        [0.0, 0.06, np.pi / 2],
-        [0.04, 0.05, np.pi / 4],
-        [0.05, 0.0, 0.0],
-        [0.04, -0.05, -np.pi / 4],
-        [0.0, -0.06, -np.pi / 2],
-        [-0.04, -0.04, -np.pi],
-    ]
-)
-SENSOR_CENTER_OFFSET = 0.01
-
-#: Light-signal code of the pivot robot and of a stopped (failed) robot.
-PIVOT_SIGNAL = 0
-FAILED_SIGNAL = -1
-
-
-@dataclass(frozen=True, eq=False)
-class Observation:
-    """One planet robot's local perception at one step (body frame: x forward, y left).
-
-    Attributes
-    ----------
-    pivot : (2,) estimated position of the pivot relative to the robot.
-    compass : robot heading minus the packing's compass heading, radians.
-    vision_xy : (K, 2) positions of the vision samples (a disc of radius r_vision).
-    vision_spill : (K,) whether spill is seen at each sample.
-    spill_here : spill under the robot's centre.
-    neighbours : (M, 2) positions of the robots within r_vision (the pivot included).
-    neighbour_signals : (M,) their light signals: 0 pivot, -1 stopped, else the state 1-4.
-    distances : (7,) distance-sensor readings (-1: no hit) or ``None`` without sensors.
-    vision_ok : ``False`` when the vision sensor has failed.
-    """
-
-    pivot: np.ndarray
-    compass: float
-    vision_xy: np.ndarray
-    vision_spill: np.ndarray
-    spill_here: bool
-    neighbours: np.ndarray
-    neighbour_signals: np.ndarray
-    distances: np.ndarray | None = None
-    vision_ok: bool = True
-
-
-@dataclass(frozen=True, eq=False)
-class ObservationBatch:
-    """Several planets' observations stacked row by row (row ``r`` is robot ``robots[r]``).
-
-    Each row holds only what that robot perceives; stacking lets the controller do the same
-    per-robot arithmetic for the whole team in one pass. Neighbours of all rows are
-    concatenated, ``neighbour_owner`` giving the row each one belongs to.
-    """
-
-    robots: np.ndarray  # (n,) robot indices (bookkeeping of the world side; not sensed)
-    pivot: np.ndarray  # (n, 2)
-    compass: np.ndarray  # (n,)
-    vision_x: np.ndarray  # (n, K) body-frame x of the vision samples
-    vision_y: np.ndarray  # (n, K)
-    vision_spill: np.ndarray  # (n, K)
-    spill_here: np.ndarray  # (n,)
-    neighbours: np.ndarray  # (M, 2)
-    neighbour_signals: np.ndarray  # (M,)
-    neighbour_owner: np.ndarray  # (M,)
-    distances: np.ndarray | None  # (n, 7)
-    vision_ok: np.ndarray  # (n,)
-
-    def __len__(self) -> int:
-        return int(self.robots.shape[0])
-
-    def row(self, r: int) -> Observation:
-        """The :class:`Observation` of row ``r``."""
-        ok = bool(self.vision_ok[r])
-        mine = self.neighbour_owner == r
-        return Observation(
-            pivot=self.pivot[r],
-            compass=float(self.compass[r]),
-            vision_xy=np.stack([self.vision_x[r], self.vision_y[r]], axis=1)[: None if ok else 0],
-            vision_spill=self.vision_spill[r] if ok else self.vision_spill[r, :0],
-            spill_here=bool(self.spill_here[r]) and ok,
-            neighbours=self.neighbours[mine],
-            neighbour_signals=self.neighbour_signals[mine],
-            distances=None if self.distances is None else self.distances[r],
-            vision_ok=ok,
-        )
-
-    @classmethod
-    def stack(cls, observations: list[Observation]) -> ObservationBatch:
-        """Stack single observations (a robot whose vision failed gets empty vision rows)."""
-        k = max((o.vision_xy.shape[0] for o in observations), default=0)
-
-        def padded(a: np.ndarray, shape: tuple[int, ...], dtype) -> np.ndarray:
-            return a if a.shape[0] == k else np.zeros(shape, dtype=dtype)
-
-        counts = [o.neighbours.shape[0] for o in observations]
-        return cls(
-            robots=np.arange(len(observations)),
-            pivot=np.array([o.pivot for o in observations], dtype=float).reshape(-1, 2),
-            compass=np.array([o.compass for o in observations], dtype=float),
-            vision_x=np.array(
-                [padded(o.vision_xy, (k, 2), float)[:, 0] for o in observations]
-            ).reshape(-1, k),
-            vision_y=np.array(
-                [padded(o.vision_xy, (k, 2), float)[:, 1] for o in observations]
-            ).reshape(-1, k),
-            vision_spill=np.array(
-                [padded(o.vision_spill, (k,), bool) for o in observations], dtype=bool
-            ).reshape(-1, k),
-            spill_here=np.array([o.spill_here for o in observations], dtype=bool),
-            neighbours=np.concatenate([o.neighbours.reshape(-1, 2) for o in observations])
-            if observations
-            else np.zeros((0, 2)),
-            neighbour_signals=np.concatenate(
-                [np.asarray(o.neighbour_signals, dtype=np.int64) for o in observations]
-            )
-            if observations
-            else np.zeros(0, np.int64),
-            neighbour_owner=np.repeat(np.arange(len(observations)), counts),
-            distances=None
-            if any(o.distances is None for o in observations)
-            else np.array([o.distances for o in observations], dtype=float),
-            vision_ok=np.array([o.vision_ok for o in observations], dtype=bool),
-        )
-
-
-def vision_template(r_vision: float, resolution: float, sample_spacing: float) -> np.ndarray:
-    """Integer cell offsets (K, 2) of the vision samples, as (row, column) pairs.
-
-    The samples are every ``stride``-th cell (``stride = round(sample_spacing / resolution)``)
-    whose centre lies within ``r_vision`` of the robot's cell.
-    """
-    stride = max(1, round(sample_spacing / resolution))
-    reach = int(np.ceil(r_vision / resolution))
-    steps = np.arange(-(reach // stride) * stride, reach + 1, stride)
-    rows, cols = np.meshgrid(steps, steps, indexing="ij")
-    keep = (rows**2 + cols**2) * resolution**2 <= r_vision**2
-    return np.stack([rows[keep], cols[keep]], axis=1)
-
-
-def sensor_hit_points(distances: np.ndarray) -> np.ndarray:
-    """Body-frame points (H, 2) where the distance-sensor rays hit something."""
-    hit = distances >= 0
-    mounts = SENSOR_MOUNTS[hit]
-    rng = distances[hit]
-    x = mounts[:, 0] + SENSOR_CENTER_OFFSET + rng * np.cos(mounts[:, 2])
-    y = mounts[:, 1] + rng * np.sin(mounts[:, 2])
-    return np.stack([x, y], axis=1)
-
-
-class ObservationBuilder:
-    """World-side builder of every planet's :class:`Observation` from global state.
-
-    Parameters
-    ----------
-    r_vision : vision radius, metres.
-    sample_spacing : spacing of vision samples, metres.
-    range_noise, bearing_noise : std of the radio estimate of the pivot (metres, radians).
-    rng : generator for the sensing noise.
-    """
-
-    def __init__(
-        self,
-        r_vision: float,
-        sample_spacing: float,
-        range_noise: float = 0.0,
-        bearing_noise: float = 0.0,
-        rng: np.random.Generator | None = None,
-    ) -> None:
-        self.r_vision = float(r_vision)
-        self.sample_spacing = float(sample_spacing)
-        self.range_noise = float(range_noise)
-        self.bearing_noise = float(bearing_noise)
-        self.rng = rng if rng is not None else np.random.default_rng(0)
-        self._template: np.ndarray | None = None
-        self._template_key: tuple[float, float] | None = None
-        self._flat: np.ndarray | None = None
-        self._flat_key: tuple[int, int] | None = None
-
-    def _flat_offsets(self, offsets: np.ndarray, nx: int) -> np.ndarray:
-        if self._flat_key != (id(offsets), nx):
-            self._flat = offsets[:, 0] * nx + offsets[:, 1]
-            self._flat_key = (id(offsets), nx)
-        return self._flat
-
-    def _offsets(self, resolution: float) -> np.ndarray:
-        key = (resolution, self.sample_spacing)
-        if self._template_key != key:
-            self._template = vision_template(self.r_vision, resolution, self.sample_spacing)
-            self._template_key = key
-        assert self._template is not None
-        return self._template
-
-    def build(
-        self,
-        poses: np.ndarray,
-        pivot_index: int,
-        packing_heading: float,
-        spill: np.ndarray,
-        bounds: tuple[float, float, float, float],
-        resolution: float,
-        signals: np.ndarray,
-        distances: np.ndarray | None = None,
-        vision_ok: np.ndarray | None = None,
-    ) -> ObservationBatch:
-        """The observations of every planet (all robots but the pivot), stacked.
-
-        Parameters
-        ----------
-        poses : (3, N) global poses.
-        pivot_index : column of the pivot robot.
-        packing_heading : compass orientation of the packing, radians.
-        spill : (ny, nx) boolean raster of remaining spill over ``bounds``.
-        bounds : (x_min, x_max, y_min, y_max) of the raster.
-        resolution : cell size of the raster.
-        signals : (N,) light signal of every robot.
-        distances : (7, N) distance-sensor readings, or ``None``.
-        vision_ok : (N,) vision health flags, or ``None`` (all healthy).
-        """
-        n = poses.shape[1]
-        x, y, th = poses
-        x_min, _, y_min, _ = bounds
-        ny, nx = spill.shape
-        offsets = self._offsets(resolution)
-        reach = int(np.abs(offsets).max())
-
-        # Vision samples of all robots at once: cell indices, then body-frame coordinates.
-        col0 = np.floor((x - x_min) / resolution).astype(np.int64)
-        row0 = np.floor((y - y_min) / resolution).astype(np.int64)
-        flat_spill = spill.reshape(-1)
-        if (
-            row0.min() >= reach
-            and col0.min() >= reach
-            and (row0.max() < ny - reach and col0.max() < nx - reach)
-        ):
-            flat = (row0 * nx + col0)[:, None] + self._flat_offsets(offsets, nx)[None, :]
-            seen = flat_spill[flat]
-        else:
-            rows = row0[:, None] + offsets[None, :, 0]
-            cols = col0[:, None] + offsets[None, :, 1]
-            inside = (rows >= 0) & (rows < ny) & (cols >= 0) & (cols < nx)
-            flat = np.clip(rows, 0, ny - 1) * nx + np.clip(cols, 0, nx - 1)
-            seen = flat_spill[flat] & inside
-        # body = R(-theta) (centre of the robot's cell - robot + offset of the sample)
-        cx = x_min + (col0 + 0.5) * resolution - x
-        cy = y_min + (row0 + 0.5) * resolution - y
-        ox, oy = offsets[None, :, 1] * resolution, offsets[None, :, 0] * resolution
-        c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-        # float32: the samples are 2 cm apart, and half the bytes make the team's pass faster
-        c32, s32 = c.astype(np.float32), s.astype(np.float32)
-        ox32, oy32 = ox.astype(np.float32), oy.astype(np.float32)
-        body_x = (c[:, 0] * cx + s[:, 0] * cy).astype(np.float32)[:, None] + c32 * ox32 + s32 * oy32
-        body_y = (c[:, 0] * cy - s[:, 0] * cx).astype(np.float32)[:, None] + c32 * oy32 - s32 * ox32
-
-        inside_here = (row0 >= 0) & (row0 < ny) & (col0 >= 0) & (col0 < nx)
-        here = flat_spill[np.clip(row0, 0, ny - 1) * nx + np.clip(col0, 0, nx - 1)] & inside_here
-
-        # Pivot estimate from radio signal strength: range and bearing with Gaussian noise.
-        px, py = x[pivot_index], y[pivot_index]
-        rel_x, rel_y = px - x, py - y
-        rng_true = np.hypot(rel_x, rel_y)
-        bearing = np.arctan2(rel_y, rel_x) - th
-        if self.range_noise > 0:
-            rng_true = np.abs(rng_true + self.rng.normal(0.0, self.range_noise, n))
-        if self.bearing_noise > 0:
-            bearing = bearing + self.rng.normal(0.0, self.bearing_noise, n)
-        pivot_body = np.stack([rng_true * np.cos(bearing), rng_true * np.sin(bearing)], axis=1)
-
-        # Neighbours within r_vision, in each robot's frame.
-        ddx = x[None, :] - x[:, None]
-        ddy = y[None, :] - y[:, None]
-        in_sight = (ddx**2 + ddy**2 <= self.r_vision**2) & ~np.eye(n, dtype=bool)
-        planets = np.flatnonzero(np.arange(n) != pivot_index)
-        in_sight = in_sight[planets]
-        owner, other = np.nonzero(in_sight)
-        ci, si = c[planets, 0], s[planets, 0]
-        rx, ry = ddx[planets][owner, other], ddy[planets][owner, other]
-        nb = np.stack([ci[owner] * rx + si[owner] * ry, -si[owner] * rx + ci[owner] * ry], axis=1)
-        ok = (
-            np.ones(planets.size, bool)
-            if vision_ok is None
-            else np.asarray(vision_ok, bool)[planets]
-        )
-        return ObservationBatch(
-            robots=planets,
-            pivot=pivot_body[planets],
-            compass=th[planets] - packing_heading,
-            vision_x=body_x[planets],
-            vision_y=body_y[planets],
-            vision_spill=seen[planets] & ok[:, None],
-            spill_here=here[planets] & ok,
-            neighbours=nb,
-            neighbour_signals=np.asarray(signals)[other],
-            neighbour_owner=owner,
-            distances=None if distances is None else np.asarray(distances, float).T[planets],
-            vision_ok=ok,
-        )
-
-
-# -------------------- inlined from rps_pivot.safety (safety.py)
+# -------------------- inlined from rps_pivot.model.safety (safety.py)
 
 #: solve_qp(N, vhat (2, N), A (rows, 2N), b (rows,)) -> (2, N) array or None
 SolveQP = Callable[[int, np.ndarray, np.ndarray, np.ndarray], "np.ndarray | None"]
@@ -1224,6 +2856,8 @@ class CertificateParams:
     Attributes
     ----------
     safety_radius : robot radius term, m (the SI radius adds ``2 projection_distance``).
+    wall_clearance : nearest distance of a robot centre to a wall point, m (the wall radius
+        adds ``projection_distance``).
     barrier_gain : gamma.
     projection_distance : distance of the certified point ahead of each robot, m.
     magnitude_limit : speed limit of the certified point, m/s.
@@ -1231,6 +2865,7 @@ class CertificateParams:
     """
 
     safety_radius: float = 0.12
+    wall_clearance: float = 0.10
     barrier_gain: float = 150.0
     projection_distance: float = 0.03
     magnitude_limit: float = 0.2
@@ -1239,6 +2874,7 @@ class CertificateParams:
     def __post_init__(self) -> None:
         for name in (
             "safety_radius",
+            "wall_clearance",
             "barrier_gain",
             "projection_distance",
             "magnitude_limit",
@@ -1252,6 +2888,11 @@ class CertificateParams:
     def radius(self) -> float:
         """Single-integrator safety radius between projected points, m."""
         return self.safety_radius + 2.0 * self.projection_distance
+
+    @property
+    def wall_radius(self) -> float:
+        """Single-integrator safety radius between a projected point and a wall point, m."""
+        return self.wall_clearance + self.projection_distance
 
 
 def project(x: np.ndarray, dxu: np.ndarray, ell: float) -> tuple[np.ndarray, np.ndarray]:
@@ -1273,10 +2914,12 @@ def qp_rows(
     static: np.ndarray,
     bounds: tuple[float, float, float, float],
     params: CertificateParams,
+    walls: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``A`` (rows, 2N) and ``b`` of the certificate for projected points (2, N), static (2, M).
+    """``A`` (rows, 2N) and ``b`` of the certificate for projected points (2, N).
 
-    See the module docstring for the rows and their order.
+    ``static`` (2, M) are static robots (robot-pair radius), ``walls`` (2, W) wall points (wall
+    radius). See the module docstring for the rows and their order.
     """
     n = points.shape[1]
     r, gamma = params.radius, params.barrier_gain
@@ -1294,10 +2937,12 @@ def qp_rows(
     blocks_a.append(a)
     blocks_b.append(gamma * ((e**2).sum(axis=0) - r * r) ** 3)
 
-    if static.shape[1]:
-        e = points[:, :, None] - static[:, None, :]  # (2, N, M)
+    walls = np.zeros((2, 0)) if walls is None else walls
+    if static.shape[1] or walls.shape[1]:
+        radii = np.r_[np.full(static.shape[1], r), np.full(walls.shape[1], params.wall_radius)]
+        e = points[:, :, None] - np.hstack([static, walls])[:, None, :]  # (2, N, M + W)
         d2 = (e**2).sum(axis=0)
-        bound = gamma * (d2 - r * r) ** 3
+        bound = gamma * (d2 - radii * radii) ** 3
         binding = bound < 2.0 * np.sqrt(d2) * params.magnitude_limit
         ri, _ = np.nonzero(binding)
         es = e[:, binding]  # (2, S), robot-major order
@@ -1310,12 +2955,7 @@ def qp_rows(
 
     x_min, x_max, y_min, y_max = bounds
     half, kb = r / 2.0, params.boundary_gain * gamma
-    robot = np.repeat(np.arange(n), 4)
-    a = np.zeros((4 * n, 2 * n))
-    rows = np.arange(4 * n)
-    normals = np.tile(_BOUNDARY, (n, 1))
-    a[rows, 2 * robot] = normals[:, 0]
-    a[rows, 2 * robot + 1] = normals[:, 1]
+    a = _per_robot_rows(_BOUNDARY, n)
     px, py = points
     walls = np.stack(
         [y_max - half - py, py - y_min - half, x_max - half - px, px - x_min - half], axis=1
@@ -1323,23 +2963,32 @@ def qp_rows(
     blocks_a.append(a)
     blocks_b.append(kb * walls.ravel() ** 3)
 
-    robot = np.repeat(np.arange(n), 8)
-    a = np.zeros((8 * n, 2 * n))
-    rows = np.arange(8 * n)
-    normals = np.tile(_OCTAGON, (n, 1))
-    a[rows, 2 * robot] = normals[:, 0]
-    a[rows, 2 * robot + 1] = normals[:, 1]
-    blocks_a.append(a)
+    blocks_a.append(_per_robot_rows(_OCTAGON, n))
     blocks_b.append(np.full(8 * n, params.magnitude_limit * math.cos(math.pi / 8)))
     return np.vstack(blocks_a), np.concatenate(blocks_b)
+
+
+def _per_robot_rows(normals: np.ndarray, n: int) -> np.ndarray:
+    """Rows ``normal . v_i`` of every normal (K, 2) for every robot i: (K n, 2 n), robot-major."""
+    k = normals.shape[0]
+    robot = np.repeat(np.arange(n), k)
+    tiled = np.tile(normals, (n, 1))
+    a = np.zeros((k * n, 2 * n))
+    rows = np.arange(k * n)
+    a[rows, 2 * robot] = tiled[:, 0]
+    a[rows, 2 * robot + 1] = tiled[:, 1]
+    return a
 
 
 class StaticPointCertificate:
     """Certify moving robots against each other, the arena walls and static points.
 
-    Call as ``f(dxu, x, static)``: commands (2, N) and poses (3, N) of the moving robots, static
-    points (2, M) (pass ``np.zeros((2, 0))`` for none). Returns certified commands (2, N); zeros
-    when the QP fails (counted in :attr:`failures`; :attr:`calls` counts solved QPs).
+    Call as ``f(dxu, x, static, walls=None)``: commands (2, N) and poses (3, N) of the moving
+    robots, static robots (2, M) (pass ``np.zeros((2, 0))`` for none) and wall points (2, W).
+    Returns certified commands (2, N). A QP infeasible as posed is solved again with every
+    barrier row at "do not approach" (counted in :attr:`fallbacks`), and later calls go straight
+    to that relaxed QP until no barrier bound is negative; zeros when the relaxed QP fails too
+    (counted in :attr:`failures`; :attr:`calls` counts the certificate's calls).
 
     Parameters
     ----------
@@ -1363,12 +3012,17 @@ class StaticPointCertificate:
         self.bounds = b
         self.params = params if params is not None else CertificateParams()
         self.calls = 0
+        self.fallbacks = 0
         self.failures = 0
+        self._relaxing = False
 
-    def __call__(self, dxu: np.ndarray, x: np.ndarray, static: np.ndarray) -> np.ndarray:
+    def __call__(
+        self, dxu: np.ndarray, x: np.ndarray, static: np.ndarray, walls: np.ndarray | None = None
+    ) -> np.ndarray:
         dxu = np.asarray(dxu, float)
         x = np.asarray(x, float)
         static = np.asarray(static, float).reshape(2, -1)
+        walls = np.zeros((2, 0)) if walls is None else np.asarray(walls, float).reshape(2, -1)
         n = x.shape[1]
         if dxu.shape != (2, n) or x.shape[0] != 3:
             raise ValueError(f"expected dxu (2, N) and x (3, N), got {dxu.shape} and {x.shape}")
@@ -1376,665 +3030,914 @@ class StaticPointCertificate:
             return dxu.copy()
         ell = self.params.projection_distance
         points, vhat = project(x, dxu, ell)
-        a, b = qp_rows(points, static, self.bounds, self.params)
+        a, b = qp_rows(points, static, self.bounds, self.params, walls)
         self.calls += 1
+        barrier = np.arange(b.size) < b.size - 8 * n
+        # With every barrier bound >= 0, stopping is feasible, so the QP as posed is.
+        relaxed = np.where(barrier, np.maximum(b, 0.0), b)
+        v = None
+        if not (self._relaxing and np.any(relaxed != b)):
+            v = self._solve(n, vhat, a, b)
+        if v is None and not np.any(relaxed != b):
+            self.failures += 1  # nothing to relax: the solver failed on a QP stopping satisfies
+            return np.zeros((2, n))
+        if v is None:
+            # Infeasible as posed (e.g. a crowd wedged round the still pivot, every pair a
+            # hair inside its radius). Solve with every barrier row at "do not approach"
+            # (bound floored at 0, the speed octagon kept): feasible, and robots may still
+            # slide along each other instead of freezing for good. The certificate stays in
+            # this mode while any bound is negative: proving infeasibility again each step is
+            # the expensive part of a solve (thousands of iterations for a local solver).
+            v = self._solve(n, vhat, a, relaxed)
+            if v is None:
+                self.failures += 1
+                return np.zeros((2, n))
+            self.fallbacks += 1
+            self._relaxing = True
+        else:
+            self._relaxing = False
+        return unproject(x, v, ell)
+
+    def _solve(self, n: int, vhat: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
         try:
             v = self.solve_qp(n, vhat, a, b)
         except (ArithmeticError, ValueError):
-            v = None
+            return None
         if v is None or not np.all(np.isfinite(v)):
-            self.failures += 1
-            return np.zeros((2, n))
-        return unproject(x, np.asarray(v, float).reshape(2, n), ell)
+            return None
+        return np.asarray(v, float).reshape(2, n)
 
 
-# -------------------- inlined from rps_pivot.metrics (metrics.py)
+# -------------------- inlined from rps_pivot.model.perception (perception.py)
 
-STOP_FRACTION = 0.01
-
-
-def lyapunov_pairwise(planets_xy: np.ndarray) -> np.ndarray:
-    """Eq. 18, first form: sum over ordered pairs i != j of planet distances.
-
-    ``planets_xy`` is (..., n, 2); the result has the leading shape (one value per step).
-    """
-    diff = planets_xy[..., :, None, :] - planets_xy[..., None, :, :]
-    return np.sqrt((diff**2).sum(axis=-1)).sum(axis=(-2, -1))
-
-
-def lyapunov_pivot(planets_xy: np.ndarray, pivot_xy: np.ndarray) -> np.ndarray:
-    """Eq. 18, second form: sum of planet distances to the pivot (``pivot_xy`` is (..., 2))."""
-    diff = planets_xy - pivot_xy[..., None, :]
-    return np.sqrt((diff**2).sum(axis=-1)).sum(axis=-1)
-
-
-def min_pair_distance(xy: np.ndarray) -> np.ndarray:
-    """Smallest distance between two robot centres for (..., n, 2) positions (inf for n < 2)."""
-    n = xy.shape[-2]
-    if n < 2:
-        return np.full(xy.shape[:-2], math.inf)
-    diff = xy[..., :, None, :] - xy[..., None, :, :]
-    dist = np.sqrt((diff**2).sum(axis=-1))
-    iu = np.triu_indices(n, 1)
-    return dist[..., iu[0], iu[1]].min(axis=-1)
-
-
-def pose_series(poses: np.ndarray, pivot_index: int = 0) -> dict[str, np.ndarray]:
-    """Series derived from the poses (K, 3, N): Lyapunov candidates, min distance, distance.
-
-    ``distance`` is (K, N), the cumulative path length of each robot.
-    """
-    xy = np.swapaxes(np.asarray(poses, float)[:, :2, :], 1, 2)  # (K, N, 2)
-    planets = np.delete(xy, pivot_index, axis=1)
-    steps = np.zeros(xy.shape[:2])
-    if xy.shape[0] > 1:
-        steps[1:] = np.sqrt((np.diff(xy, axis=0) ** 2).sum(axis=-1))
-    return {
-        "lyapunov_pairwise": lyapunov_pairwise(planets),
-        "lyapunov_pivot": lyapunov_pivot(planets, xy[:, pivot_index]),
-        "min_distance": min_pair_distance(xy),
-        "distance": np.cumsum(steps, axis=0),
-    }
-
-
-SERIES = (
-    "area",  # A(t) in the current packing, m^2
-    "total_area",  # spill left anywhere, m^2
-    "too_close",  # too-close pairs counted by the Robotarium at this step
-    "out_of_bounds",  # 1 if the Robotarium counted an out-of-bounds step
-    "cleaned",  # area removed at this step, m^2
-    "qp_seconds",  # time in the barrier certificate this step
-)
-
-
-class Recorder:
-    """Accumulates per-step metrics; :meth:`result` freezes them into a :class:`RunResult`.
-
-    Per step it stores only what the step produced (scalars, poses, modes); the series that
-    follow from the poses (:func:`pose_series`) are computed once, vectorised, at the end.
-    """
-
-    def __init__(self, n_robots: int, pivot_index: int = 0) -> None:
-        self.n = n_robots
-        self.pivot_index = pivot_index
-        self.rows: dict[str, list[float]] = {name: [] for name in SERIES}
-        self.poses: list[np.ndarray] = []
-        self.modes: list[np.ndarray] = []
-        self.cleaned_by: list[np.ndarray] = []
-        self.events: list[dict[str, Any]] = []
-        self.snapshots: dict[int, np.ndarray] = {}
-
-    def record(
-        self,
-        poses: np.ndarray,
-        modes: np.ndarray,
-        area: float,
-        total_area: float,
-        cleaned: np.ndarray,
-        too_close: int,
-        out_of_bounds: int,
-        qp_seconds: float,
-    ) -> None:
-        """Store one step; ``cleaned`` is the area (N,) each robot removed in it."""
-        rows = self.rows
-        rows["area"].append(area)
-        rows["total_area"].append(total_area)
-        rows["too_close"].append(too_close)
-        rows["out_of_bounds"].append(out_of_bounds)
-        rows["cleaned"].append(float(np.sum(cleaned)))
-        self.cleaned_by.append(np.asarray(cleaned, dtype=np.float32))
-        rows["qp_seconds"].append(qp_seconds)
-        self.poses.append(poses.astype(np.float32))
-        self.modes.append(modes.astype(np.int8))
-
-    def event(self, k: int, kind: str, **detail: Any) -> None:
-        self.events.append({"k": int(k), "kind": kind, **detail})
-
-    def snapshot(self, k: int, spill: np.ndarray) -> None:
-        self.snapshots[int(k)] = spill.copy()
-
-    def series(self) -> dict[str, np.ndarray]:
-        """All series recorded so far, the pose-derived ones included."""
-        out = {name: np.asarray(vals, dtype=float) for name, vals in self.rows.items()}
-        poses = np.stack(self.poses) if self.poses else np.zeros((0, 3, self.n), np.float32)
-        out["poses"] = poses
-        out["modes"] = np.stack(self.modes) if self.modes else np.zeros((0, self.n), np.int8)
-        out["cleaned_by"] = (
-            np.stack(self.cleaned_by) if self.cleaned_by else np.zeros((0, self.n), np.float32)
-        )
-        out.update(pose_series(poses, self.pivot_index))
-        return out
-
-    def result(self, config: dict[str, Any], summary: dict[str, Any]) -> RunResult:
-        return RunResult(
-            config=config,
-            summary=summary,
-            series=self.series(),
-            events=list(self.events),
-            snapshots=dict(self.snapshots),
-        )
-
-
-@dataclass
-class RunResult:
-    """What a simulation returns: its config, a summary, time series, events and snapshots.
-
-    ``series`` maps names to arrays indexed by iteration: the scalars of :data:`SERIES`,
-    ``lyapunov_pairwise``, ``lyapunov_pivot``, ``min_distance``, ``poses`` (K, 3, N),
-    ``modes`` (K, N), ``cleaned_by`` (K, N) area each robot removed at each step and
-    cumulative ``distance`` (K, N).
-    ``snapshots`` maps an iteration to the remaining-spill raster at that iteration.
-    """
-
-    config: dict[str, Any]
-    summary: dict[str, Any]
-    series: dict[str, np.ndarray]
-    events: list[dict[str, Any]] = field(default_factory=list)
-    snapshots: dict[int, np.ndarray] = field(default_factory=dict)
-
-    def save(self, folder: str | Path) -> Path:
-        """Write ``summary.json`` and ``series.npz`` into ``folder`` atomically."""
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        arrays = dict(self.series)
-        for k, snap in self.snapshots.items():
-            arrays[f"snapshot_{k}"] = snap
-        _atomic_write(folder / "series.npz", lambda f: np.savez_compressed(f, **arrays))
-        doc = {"config": self.config, "summary": self.summary, "events": self.events}
-        text = json.dumps(_jsonable(doc), indent=2, sort_keys=True)
-        _atomic_write(folder / "summary.json", lambda f: f.write(text.encode()))
-        return folder
-
-    @classmethod
-    def load(cls, folder: str | Path) -> RunResult:
-        """Read a result written by :meth:`save`."""
-        folder = Path(folder)
-        doc = json.loads((folder / "summary.json").read_text())
-        with np.load(folder / "series.npz") as data:
-            series = {k: data[k] for k in data.files if not k.startswith("snapshot_")}
-            snaps = {int(k.split("_")[1]): data[k] for k in data.files if k.startswith("snapshot_")}
-        return cls(doc["config"], doc["summary"], series, doc.get("events", []), snaps)
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def _atomic_write(path: Path, write) -> None:
-    """Write through a temporary file in the same folder, then rename: never half a file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes the file private; results are meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-# -------------------- inlined from rps_pivot.config (config.py)
-
-SPILLS = ("packing", "partial", "blob", "polygon")
-TILINGS = ("single", "hex", "square", "hexagon")
-SAFETY_MODES = ("apf", "cbf")
-ARENAS = {"paper": (-1.5, 1.5, -1.5, 1.5), "testbed": (-1.6, 1.6, -1.0, 1.0)}
-
-
-def _check(condition: bool, message: str) -> None:
-    if not condition:
-        raise ValueError(message)
-
-
-def _finite_positive(name: str, value: float) -> None:
-    _check(
-        isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
-        f"{name} must be a finite number > 0, got {value!r}",
-    )
-
-
-def _finite_nonneg(name: str, value: float) -> None:
-    _check(
-        isinstance(value, (int, float)) and math.isfinite(value) and value >= 0,
-        f"{name} must be a finite number >= 0, got {value!r}",
-    )
-
-
-@dataclass(frozen=True)
-class ControllerParams:
-    """Parameters of the planet controller (Algorithm 1, eqs. 6-17).
-
-    Attributes
-    ----------
-    d : cleaning width to the robot's left (eq. 3), metres.
-    v_clean : speed bound V/d while cleaning (States 3 and 4), m/s.
-    v_travel : speed bound in States 1 and 2 (not cleaning), m/s.
-    r_vision : radius of the vision disc, metres; must exceed ``d``.
-    r_comm : radio range; ``None`` means 1.25 x the packing's circumradius.
-    d0 : range of the repulsive potential (eq. 7), metres.
-    xi1, xi2, xi3, xi4 : gains of eqs. 6, 7, 10/13 and 16/17.
-    k_radial : gain holding the robot on the boundary it tracks (State 3 radial term), 1/s.
-    lane_width : radial band within which a robot ahead counts as the leader (eq. 14).
-    spacing_gap : arc length kept free in front of a follower; eq. 17 acts on l - gap.
-    safety_spacing : centre spacing used to size the gathering ring.
-    epsilon : gathering threshold; ``None`` derives it from the ring that fits all planets.
-    epsilon_margin : margin added to that ring radius.
-    boundary_offset : how far outside the spill edge a tracking robot rides, metres.
-    vision_resolution : spacing of the vision samples, metres.
-    pivot_range_noise, pivot_bearing_noise : std of the radio estimate of the pivot.
-    projection_distance : SI-to-unicycle projection distance, metres.
-    max_turn : largest angle between velocity and boundary tangent while cleaning and moving
-        inward to the next lane, radians.
-    max_turn_out : the same when moving outward (the spill edge ahead lies further out).
-    edge_band : (near, far) distance ahead of the robot of the band that measures the edge.
-    edge_lookahead : far end of a second band beyond it, where an outward step of the edge is
-        seen early; 0 or anything up to ``edge_band[1]`` disables it.
-    edge_bin : radial bin width of the edge estimate, metres.
-    goal_tolerance : a deploying robot has arrived within this distance of its goal.
-    packing_tolerance : an edge within this of r_P is the packing boundary (enter State 3).
-    packing_hysteresis : a robot leaves State 3 when the edge is this far inside r_P.
-    min_spill_area : spill seen in a smaller amount than this (m^2) is ignored as specks;
-        ``None`` means 0.1% of the packing's area.
-    repel_equal_priority : robots in States 1/2 are also repelled by each other (eq. 7 text).
-    gather_slide : counter-clockwise slide, relative to the approach speed, of a robot nearing
-        the gathering ring.
-    capacity_speed : bound the cleaning speed by the processing capacity V over the width of
-        spill under the strip (V/d on a full strip, up to v_travel on clean ground); ``False``
-        applies V/d throughout States 3 and 4.
-    """
-
-    d: float = 0.33
-    v_clean: float = 0.075
-    v_travel: float = 0.2
-    r_vision: float = 0.4
-    r_comm: float | None = None
-    d0: float = 0.2
-    xi1: float = 1.0
-    xi2: float = 0.002
-    xi3: float = 1.0
-    xi4: float = 1.0
-    k_radial: float = 1.5
-    lane_width: float = 0.2
-    spacing_gap: float = 0.14
-    safety_spacing: float = 0.2
-    epsilon: float | None = None
-    epsilon_margin: float = 0.12
-    boundary_offset: float = 0.004
-    vision_resolution: float = 0.02
-    pivot_range_noise: float = 0.0
-    pivot_bearing_noise: float = 0.0
-    projection_distance: float = 0.05
-    max_turn: float = 0.7854
-    max_turn_out: float = 1.3963
-    edge_band: tuple[float, float] = (0.005, 0.045)
-    edge_lookahead: float = 0.12
-    edge_bin: float = 0.02
-    goal_tolerance: float = 0.03
-    packing_tolerance: float = 0.02
-    packing_hysteresis: float = 0.05
-    min_spill_area: float | None = None
-    capacity_speed: bool = True
-    gather_slide: float = 0.5
-    repel_equal_priority: bool = True
-
-    def __post_init__(self) -> None:
-        for name in (
-            "d",
-            "v_clean",
-            "v_travel",
-            "r_vision",
-            "d0",
-            "xi1",
-            "xi3",
-            "xi4",
-            "k_radial",
-            "lane_width",
-            "safety_spacing",
-            "vision_resolution",
-            "projection_distance",
-            "max_turn",
-            "max_turn_out",
-            "edge_bin",
-            "goal_tolerance",
-            "packing_tolerance",
-            "packing_hysteresis",
-        ):
-            _finite_positive(name, getattr(self, name))
-        for name in (
-            "xi2",
-            "spacing_gap",
-            "gather_slide",
-            "epsilon_margin",
-            "boundary_offset",
-            "pivot_range_noise",
-            "pivot_bearing_noise",
-        ):
-            _finite_nonneg(name, getattr(self, name))
-        _check(
-            self.r_vision > self.d,
-            f"r_vision must exceed the cleaning width d={self.d}, got r_vision={self.r_vision}",
-        )
-        for name in ("max_turn", "max_turn_out"):
-            _check(
-                getattr(self, name) <= math.pi / 2,
-                f"{name} must be at most pi/2 (a right angle), got {getattr(self, name)!r}",
-            )
-        near, far = self.edge_band
-        _check(
-            0 <= near < far <= self.r_vision,
-            f"edge_band must satisfy 0 <= near < far <= r_vision, got {self.edge_band!r}",
-        )
-        _check(
-            0 <= self.edge_lookahead <= self.r_vision,
-            f"edge_lookahead must be in [0, r_vision], got {self.edge_lookahead!r}",
-        )
-        _check(
-            self.packing_hysteresis >= self.packing_tolerance,
-            f"packing_hysteresis ({self.packing_hysteresis}) must be >= packing_tolerance "
-            f"({self.packing_tolerance})",
-        )
-        if self.r_comm is not None:
-            _finite_positive("r_comm", self.r_comm)
-        if self.epsilon is not None:
-            _finite_positive("epsilon", self.epsilon)
-        if self.min_spill_area is not None:
-            _finite_nonneg("min_spill_area", self.min_spill_area)
-
-    def comm_range(self, packing_radius: float) -> float:
-        """Radio range for a packing of the given circumradius."""
-        return 1.25 * packing_radius if self.r_comm is None else self.r_comm
-
-    def speck_area(self, packing_area: float) -> float:
-        """Spill area below which what a robot sees is ignored as specks."""
-        return 0.001 * packing_area if self.min_spill_area is None else self.min_spill_area
-
-    def gather_radius(self, n_planets: int) -> float:
-        """Gathering threshold epsilon: a ring fitting ``n_planets`` at the safety spacing."""
-        if self.epsilon is not None:
-            return self.epsilon
-        s = self.safety_spacing
-        ring = s if n_planets <= 1 else max(s, s / (2.0 * math.sin(math.pi / n_planets)))
-        return ring + self.epsilon_margin
-
-
-@dataclass(frozen=True)
-class Fault:
-    """A scheduled robot fault.
-
-    ``kind`` is ``"coverage"`` (the robot stops cleaning but moves on), ``"mobility"`` (it stops
-    and becomes an obstacle) or ``"sensing"`` (vision fails: it stops, as Algorithm 1 says).
-    ``robot`` is the robot index (0 is the pivot, which cannot fail). Active for
-    ``start <= k < end`` (``end=None``: for good).
-    """
-
-    kind: str
-    robot: int
-    start: int
-    end: int | None = None
-
-    def __post_init__(self) -> None:
-        _check(
-            self.kind in ("coverage", "mobility", "sensing"),
-            f"fault kind must be one of coverage, mobility, sensing, got {self.kind!r}",
-        )
-        _check(
-            isinstance(self.robot, int) and self.robot >= 1,
-            f"fault robot must be a planet index >= 1, got {self.robot!r}",
-        )
-        _check(
-            isinstance(self.start, int) and self.start >= 0,
-            f"fault start must be an iteration >= 0, got {self.start!r}",
-        )
-        _check(
-            self.end is None or (isinstance(self.end, int) and self.end > self.start),
-            f"fault end must be None or an iteration > start={self.start}, got {self.end!r}",
-        )
-
-    def active(self, k: int) -> bool:
-        return self.start <= k and (self.end is None or k < self.end)
-
-
-@dataclass(frozen=True)
-class ObstacleEvent:
-    """Line-segment obstacles that appear at iteration ``start`` (Sc. 4).
-
-    ``segments`` is a tuple of ((x0, y0), (x1, y1)) pairs in arena coordinates.
-    """
-
-    start: int
-    segments: tuple[tuple[tuple[float, float], tuple[float, float]], ...]
-
-    def __post_init__(self) -> None:
-        _check(
-            isinstance(self.start, int) and self.start >= 0,
-            f"obstacle start must be an iteration >= 0, got {self.start!r}",
-        )
-        _check(len(self.segments) > 0, "obstacle event needs at least one segment")
-        for seg in self.segments:
-            flat = [float(v) for point in seg for v in point]
-            _check(
-                len(flat) == 4 and all(math.isfinite(v) for v in flat),
-                f"obstacle segment must be ((x0, y0), (x1, y1)) of finite numbers, got {seg!r}",
-            )
-
-
-@dataclass(frozen=True)
-class ScenarioConfig:
-    """One coverage run of a single packing.
-
-    Attributes
-    ----------
-    n_robots : all robots, pivot included (N = 2 is one planet).
-    shape, packing_radius, packing_heading : the packing (circumradius, compass heading).
-    spill : ``"packing"`` (Situation I), ``"partial"`` (Situation II), ``"blob"`` or ``"polygon"``.
-    spill_coords : polygon vertices for ``spill="polygon"``.
-    partial_fraction : share of the packing the Situation II spill covers.
-    arena : ``"paper"`` (3 m x 3 m) or ``"testbed"`` (3.2 m x 2 m).
-    safety : ``"apf"`` (potentials only) or ``"cbf"`` (filtered by the rps barrier certificate).
-    seed : seed of every random draw of the run.
-    max_iterations : hard cap on iterations.
-    resolution : raster cell size, metres.
-    start : ``"random"`` random well-spaced start poses, or ``"inside"`` inside the packing.
-    tiling : ``"single"`` one packing centred in the arena; ``"hex"`` (circles on a hexagonal
-        lattice), ``"square"`` or ``"hexagon"`` tiles of a spill larger than one packing,
-        covered one after the other (Sc. 5).
-    spill_radius, spill_aspect, spill_center : size, x/y stretch and centre of a ``"blob"``
-        spill (``None``: 0.9 x the packing radius, centred on the packing).
-    coverage_target : sequential coverage ends when this share of the whole spill is cleaned.
-    herd_speed : speed of the pivot when it leads the planets to the next packing, m/s.
-    faults : scheduled robot faults (Sc. 3).
-    obstacles : obstacles appearing during the run (Sc. 4).
-    """
-
-    n_robots: int = 8
-    shape: str = "circle"
-    packing_radius: float = 1.0
-    packing_heading: float = 0.0
-    spill: str = "packing"
-    spill_coords: tuple[tuple[float, float], ...] = ()
-    partial_fraction: float = 0.6
-    arena: str = "paper"
-    safety: str = "cbf"
-    seed: int = 0
-    max_iterations: int = 12000
-    resolution: float = 0.01
-    start: str = "random"
-    tiling: str = "single"
-    spill_radius: float | None = None
-    spill_aspect: float = 1.0
-    spill_center: tuple[float, float] = (0.0, 0.0)
-    coverage_target: float = 0.99
-    herd_speed: float = 0.05
-    controller: ControllerParams = field(default_factory=ControllerParams)
-    faults: tuple[Fault, ...] = ()
-    obstacles: tuple[ObstacleEvent, ...] = ()
-
-    def __post_init__(self) -> None:
-        _check(
-            isinstance(self.n_robots, int) and 2 <= self.n_robots <= 50,
-            f"n_robots must be an integer in 2..50 (pivot included), got {self.n_robots!r}",
-        )
-        _check(self.shape in SHAPES, f"shape must be one of {SHAPES}, got {self.shape!r}")
-        _check(self.spill in SPILLS, f"spill must be one of {SPILLS}, got {self.spill!r}")
-        _check(self.arena in ARENAS, f"arena must be one of {tuple(ARENAS)}, got {self.arena!r}")
-        _check(
-            self.safety in SAFETY_MODES,
-            f"safety must be one of {SAFETY_MODES}, got {self.safety!r}",
-        )
-        _check(
-            self.start in ("random", "inside"),
-            f"start must be 'random' or 'inside', got {self.start!r}",
-        )
-        _check(
-            isinstance(self.seed, int) and self.seed >= 0,
-            f"seed must be an integer >= 0, got {self.seed!r}",
-        )
-        _check(
-            isinstance(self.max_iterations, int) and self.max_iterations > 0,
-            f"max_iterations must be a positive integer, got {self.max_iterations!r}",
-        )
-        _check(self.tiling in TILINGS, f"tiling must be one of {TILINGS}, got {self.tiling!r}")
-        if self.spill_radius is not None:
-            _finite_positive("spill_radius", self.spill_radius)
-        _finite_positive("spill_aspect", self.spill_aspect)
-        _finite_positive("herd_speed", self.herd_speed)
-        _check(
-            0.0 < self.coverage_target <= 1.0,
-            f"coverage_target must be in (0, 1], got {self.coverage_target!r}",
-        )
-        _check(
-            len(self.spill_center) == 2 and all(math.isfinite(v) for v in self.spill_center),
-            f"spill_center must be a finite (x, y) pair, got {self.spill_center!r}",
-        )
-        _finite_positive("packing_radius", self.packing_radius)
-        _finite_positive("resolution", self.resolution)
-        _check(
-            math.isfinite(self.packing_heading),
-            f"packing_heading must be finite, got {self.packing_heading!r}",
-        )
-        _check(
-            0.0 < self.partial_fraction < 1.0,
-            f"partial_fraction must be in (0, 1), got {self.partial_fraction!r}",
-        )
-        if self.spill == "polygon":
-            _check(
-                len(self.spill_coords) >= 3,
-                f"spill='polygon' needs at least 3 spill_coords, got {len(self.spill_coords)}",
-            )
-        r_comm = self.controller.comm_range(self.packing_radius)
-        _check(
-            self.packing_radius <= r_comm,
-            f"packing_radius {self.packing_radius} exceeds r_comm {r_comm}: planets would lose "
-            "the pivot",
-        )
-        x_min, x_max, y_min, y_max = ARENAS[self.arena]
-        half = min(x_max - x_min, y_max - y_min) / 2.0
-        _check(
-            self.packing_radius <= half - 0.05,
-            f"packing_radius {self.packing_radius} does not fit the {self.arena} arena "
-            f"(at most {half - 0.05:.2f} m)",
-        )
-        for fault in self.faults:
-            _check(
-                fault.robot < self.n_robots,
-                f"fault robot {fault.robot} is not a planet of a {self.n_robots}-robot team",
-            )
-
-    @property
-    def n_planets(self) -> int:
-        return self.n_robots - 1
-
-    @property
-    def bounds(self) -> tuple[float, float, float, float]:
-        return ARENAS[self.arena]
-
-
-# ---------------------------------------------------------------------------------------------
-# TOML / mapping loading
-
-
-def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
-    """Build dataclass ``cls`` from ``data``; unknown keys raise ``ValueError``."""
-    if not isinstance(data, Mapping):
-        raise ValueError(f"{where} must be a table, got {type(data).__name__}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - set(fields))
-    if unknown:
-        raise ValueError(f"unknown key(s) {unknown} in {where}; expected some of {sorted(fields)}")
-    kwargs: dict[str, Any] = {}
-    for key, value in data.items():
-        if cls is ScenarioConfig and key == "controller":
-            value = _build(ControllerParams, value, f"{where}.controller")
-        elif cls is ScenarioConfig and key == "faults":
-            value = tuple(_build(Fault, f, f"{where}.faults[{i}]") for i, f in enumerate(value))
-        elif cls is ScenarioConfig and key == "obstacles":
-            value = tuple(
-                _build(ObstacleEvent, o, f"{where}.obstacles[{i}]") for i, o in enumerate(value)
-            )
-        elif cls is ObstacleEvent and key == "segments":
-            value = tuple(tuple(tuple(float(c) for c in p) for p in seg) for seg in value)
-        elif cls is ScenarioConfig and key == "spill_coords":
-            value = tuple(tuple(float(c) for c in p) for p in value)
-        elif cls is ScenarioConfig and key == "spill_center":
-            value = tuple(float(c) for c in value)
-        kwargs[key] = value
-    return cls(**kwargs)
-
-
-def scenario_from_mapping(data: Mapping[str, Any], where: str = "scenario") -> ScenarioConfig:
-    """Build a :class:`ScenarioConfig` from a (TOML-like) mapping."""
-    return _build(ScenarioConfig, data, where)
-
-
-def load_scenario(path: str | Path) -> ScenarioConfig:
-    """Load a :class:`ScenarioConfig` from a TOML file."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"config file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
-    return scenario_from_mapping(data, where=str(path))
-
-
-def to_mapping(config: Any) -> dict[str, Any]:
-    """A JSON/TOML-friendly dict of a config dataclass (tuples become lists)."""
-    return dataclasses.asdict(config)
-
-
-# -------------------- inlined from rps_pivot.control (control.py)
-
-
-class Mode(IntEnum):
-    """Hybrid state of a planet robot: States 1-4 of Fig. 3, ``STOPPED`` (the failure mode of
-    Algorithm 1) and ``HERD`` (being led to the next packing)."""
-
-    STOPPED = 0
-    DEPLOY = 1
-    TO_PIVOT = 2
-    TRACK_PACKING = 3
-    TRACK_SPILL = 4
-    HERD = 5  # following the pivot to the next packing (Sec. II-D); not a coverage state
-
-
-CLEANING_MODES = (Mode.TRACK_PACKING, Mode.TRACK_SPILL)
+#: a distance-sensor hit this close to a robot in sight is that robot (its disc has radius 0.055)
+ROBOT_HIT_RADIUS = 0.09
 # plain ints for comparisons with signal arrays (an IntEnum operand makes numpy slow)
 _S3, _S4 = int(Mode.TRACK_PACKING), int(Mode.TRACK_SPILL)
 
+
+def edge_radii(
+    owner: np.ndarray,
+    radii: np.ndarray,
+    spill: np.ndarray,
+    rho: np.ndarray,
+    bin_width: float,
+    reach: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Spill edge on each robot's radial band ahead, as a radius about the pivot.
+
+    Parameters
+    ----------
+    owner : (B,) robot (row) of each band sample.
+    radii : (B,) distances of the band samples to the pivot.
+    spill : (B,) spill-in-packing flags of the band samples.
+    rho : (n,) each robot's distance to the pivot.
+
+    Returns
+    -------
+    edge : (n,) radius of the edge (NaN where the band shows no spill).
+    in_spill : (n,) whether the band is spill at the robot's own radius.
+
+    The band is binned radially around ``rho``; a bin is spill when at least half its samples
+    are. If the robot's bin is spill the edge is the top of that run; otherwise the top of the
+    nearest run below, or failing that of the nearest run above. The edge is interpolated
+    between the last spill bin and the next one.
+    """
+    n = rho.shape[0]
+    nbins = math.ceil(2 * reach / bin_width) + 1
+    k0 = min(int(reach // bin_width), nbins - 1)
+    idx = ((radii - (rho - reach)[owner]) / bin_width).astype(np.int64)
+    idx = np.minimum(np.maximum(idx, 0), nbins - 1)
+    flat = owner * nbins + idx
+    total = np.bincount(flat, minlength=n * nbins).reshape(n, nbins).astype(float)
+    spilled = np.bincount(flat, weights=spill, minlength=n * nbins).reshape(n, nbins)
+    frac = np.divide(spilled, total, out=np.zeros_like(spilled), where=total > 0)
+    is_s = (total > 0) & (frac >= 0.5)
+    cols = np.arange(nbins)
+    # next_off[r, j]: first bin >= j that is not spill (nbins if none)
+    off = np.where(is_s, nbins, cols[None, :])
+    next_off = np.minimum.accumulate(off[:, ::-1], axis=1)[:, ::-1]
+    here = is_s[:, k0]
+    below = is_s[:, :k0]
+    has_below = below.any(axis=1)
+    last_below = k0 - 1 - np.argmax(below[:, ::-1], axis=1)
+    above = is_s[:, k0 + 1 :]
+    has_above = above.any(axis=1)
+    first_above = k0 + 1 + np.argmax(above, axis=1)
+    start = np.where(here, k0, np.where(has_below, last_below, first_above))
+    found = here | has_below | has_above
+    rows = np.arange(n)
+    top = next_off[rows, start] - 1
+    nxt = np.minimum(top + 1, nbins - 1)
+    f0, f1 = frac[rows, top], frac[rows, nxt]
+    interp = (top + 1 < nbins) & (total[rows, nxt] > 0)
+    centre = rho - reach + (top + 0.5) * bin_width
+    step = np.where(interp, bin_width * (f0 - 0.5) / np.maximum(f0 - f1, 1e-9), 0.5 * bin_width)
+    edge = np.where(found, centre + step, np.nan)
+    return edge, here
+
+
+@dataclass(frozen=True, eq=False)
+class Percepts:
+    """What each robot makes of its own observation (arrays over the stacked robots)."""
+
+    rho: np.ndarray  # distance to the pivot
+    e_r: np.ndarray  # (n, 2) unit vector from the pivot to the robot (body frame)
+    e_t: np.ndarray  # (n, 2) e_r turned a quarter turn counter-clockwise
+    phi: np.ndarray  # robot's angle about the pivot in the packing frame
+    r_here: np.ndarray  # r_P at that angle
+    in_spill: np.ndarray  # spill under the robot, inside the packing
+    spill_seen: np.ndarray  # more than min_spill_area of spill in the packing in sight
+    boundary_seen: np.ndarray  # spill and clean ground of the packing both in sight
+    edge: np.ndarray  # spill edge on the band ahead (NaN: none)
+    nearest_ahead: np.ndarray  # the nearest spill sample lies ahead of the robot
+    nearest_radius: np.ndarray  # its distance to the pivot
+    speed_bound: np.ndarray  # cleaning speed bound
+    spacing_speed: np.ndarray  # eq. 17 speed from the leader in sight
+    repulsion_travel: np.ndarray  # (n, 2) eq. 9 repulsion for States 1/2
+    repulsion_clean: np.ndarray  # (n, 2) repulsion for States 3/4 (obstacles only)
+    blocked: np.ndarray  # an unknown obstacle seen on the way to the pivot
+
+
+def perceive(
+    batch: ObservationBatch,
+    params: ControllerParams,
+    shape: str,
+    radius: float,
+    speck_area: float | None = None,
+) -> Percepts:
+    """Percepts of every row of ``batch``; row ``r`` depends on row ``r``'s observation only.
+
+    ``speck_area`` is the spill area below which what a robot sees is ignored (default:
+    ``params.speck_area`` of the packing).
+    """
+    p = params
+    n = len(batch)
+    pivot = batch.pivot
+    rho = np.hypot(pivot[:, 0], pivot[:, 1])
+    e_r = -pivot / np.maximum(rho, 1e-9)[:, None]
+    e_t = np.stack([-e_r[:, 1], e_r[:, 0]], axis=1)
+    phi = batch.compass + np.arctan2(e_r[:, 1], e_r[:, 0])
+    circle = shape == "circle"
+    r_here = np.full(n, radius) if circle else radial_function(shape, radius, 0.0, phi)
+
+    vx, vy = batch.vision_x, batch.vision_y
+    has_vision = vx.shape[1] > 0
+    p32 = pivot.astype(vx.dtype)
+    rel_x = vx - p32[:, :1]
+    rel_y = vy - p32[:, 1:]
+    r2 = rel_x * rel_x + rel_y * rel_y
+    if circle:
+        in_packing = r2 <= radius**2
+    else:
+        ang = batch.compass[:, None] + np.arctan2(rel_y, rel_x)
+        in_packing = r2 <= radial_function(shape, radius, 0.0, ang) ** 2
+    spill = batch.vision_spill & in_packing
+    count = np.count_nonzero(spill, axis=1)
+    if speck_area is None:
+        speck_area = p.speck_area(Packing(shape, radius).area)
+    # min_spill_area = 0: every spill sample in sight counts (but nothing seen is not spill)
+    spill_seen = (count > 0) & (count * p.vision_resolution**2 >= speck_area)
+    # clean ground of the packing in sight as well: the spill boundary is seen
+    boundary_seen = spill_seen & (np.count_nonzero(in_packing, axis=1) > count)
+    in_spill = batch.spill_here & (rho <= r_here)
+
+    t32 = e_t.astype(vx.dtype)
+    along = vx * t32[:, :1] + vy * t32[:, 1:]
+    # Two bands ahead: the near one measures the edge; the far one (up to edge_lookahead) lets
+    # a robot see an outward step coming and climb to it before it gets there (inward steps
+    # are taken only once reached).
+    reach = max(p.edge_band[1], p.edge_lookahead)
+    sample = np.flatnonzero((along >= p.edge_band[0]) & (along <= reach))
+    owner = sample // along.shape[1]
+    is_far = along.reshape(-1)[sample] > p.edge_band[1]
+    owner = owner + n * is_far
+    band_radii = np.sqrt(r2.reshape(-1)[sample])
+    band_spill = spill.reshape(-1)[sample]
+    edges, _ = edge_radii(
+        owner, band_radii, band_spill, np.concatenate([rho, rho]), p.edge_bin, p.r_vision
+    )
+    near_band = ~is_far
+    band_owner, band_radii, band_spill = (
+        owner[near_band],
+        band_radii[near_band],
+        band_spill[near_band],
+    )
+    near, far = edges[:n], edges[n:]
+    edge = np.where(np.isnan(near) | (far > near), np.where(np.isnan(far), near, far), near)
+
+    # The nearest spill sample matters only where the band ahead shows no spill.
+    nearest_ahead, nearest_radius = np.zeros(n, bool), np.zeros(n)
+    lost = np.flatnonzero(np.isnan(edge) & spill_seen) if has_vision else np.zeros(0, int)
+    if lost.size:
+        d2 = np.where(spill[lost], vx[lost] ** 2 + vy[lost] ** 2, np.inf)
+        nearest = np.argmin(d2, axis=1)
+        nearest_ahead[lost] = along[lost, nearest] > 0
+        nearest_radius[lost] = np.sqrt(r2[lost, nearest])
+
+    # Speed bound: V/d on a full strip; with capacity_speed, the speed at which the strip sweeps
+    # spill at capacity_target x V: a point of the strip at radius r about the pivot moves at
+    # r / rho of the robot's speed, so the swept rate is v d mean(wet r / rho) (eq. 3 on a turn).
+    speed_bound = np.full(n, p.v_clean)
+    if p.capacity_speed:
+        lo = (rho - p.d)[band_owner]
+        strip = (band_radii <= rho[band_owner]) & (band_radii >= lo)
+        m = np.bincount(band_owner[strip], minlength=n)
+        wet = strip & band_spill
+        reach = band_radii[wet] / np.maximum(rho[band_owner[wet]], 1e-9)
+        width = p.d * np.bincount(band_owner[wet], weights=reach, minlength=n) / np.maximum(m, 1)
+        rate = p.capacity_target * p.v_clean * p.d
+        bound = np.maximum(rate / np.maximum(width, 1e-9), p.capacity_target * p.v_clean)
+        bound = np.minimum(bound, p.v_travel)
+        speed_bound = np.where(m > 0, bound, p.v_clean)
+
+    spacing = _spacing_speeds(batch, pivot, rho, p)
+    hits, hit_owner = _obstacle_hits(batch)
+    rep_travel, rep_clean = _repulsions(batch, pivot, p, hits, hit_owner)
+    # The way to the pivot is blocked: a hit within 45 degrees of the pivot's bearing, nearer
+    # than the pivot and than r_vision - 0.09 (a robot with a point that near is in sight, so
+    # its hits were dropped: the hit is an unknown obstacle, not a robot out of sight).
+    hit_range = np.hypot(hits[:, 0], hits[:, 1])
+    cos_off = np.einsum("ij,ij->i", hits, pivot[hit_owner]) / np.maximum(
+        hit_range * rho[hit_owner], 1e-12
+    )
+    near = hit_range < np.minimum(rho[hit_owner], p.r_vision - ROBOT_HIT_RADIUS)
+    on_way = (cos_off >= math.cos(math.pi / 4)) & near
+    blocked = np.bincount(hit_owner[on_way], minlength=n) > 0
+    return Percepts(
+        rho=rho,
+        e_r=e_r,
+        e_t=e_t,
+        phi=phi,
+        r_here=r_here,
+        in_spill=in_spill,
+        spill_seen=spill_seen,
+        boundary_seen=boundary_seen,
+        edge=edge,
+        nearest_ahead=nearest_ahead,
+        nearest_radius=nearest_radius,
+        speed_bound=speed_bound,
+        spacing_speed=spacing,
+        repulsion_travel=rep_travel,
+        repulsion_clean=rep_clean,
+        blocked=blocked,
+    )
+
+
+def _spacing_speeds(
+    batch: ObservationBatch, pivot: np.ndarray, rho: np.ndarray, p: ControllerParams
+) -> np.ndarray:
+    """Eqs. 14-17: ``xi_4 (l* - gap)``, l* the arc length to the leader ahead (eq. 15 cap).
+
+    Leaders are cleaning robots ahead (counter-clockwise, within a quarter turn) on the same
+    lane (radial gap below ``lane_width``); a stopped robot is an obstacle, not a leader.
+    """
+    n = rho.shape[0]
+    sig = batch.neighbour_signals
+    lead = (sig == _S3) | (sig == _S4)
+    l_star = np.full(n, p.r_vision)
+    if lead.any():
+        own = batch.neighbour_owner[lead]
+        w_self = -pivot[own]
+        w = batch.neighbours[lead] - pivot[own]
+        cross = w_self[:, 0] * w[:, 1] - w_self[:, 1] * w[:, 0]
+        dot = np.einsum("ij,ij->i", w, w_self)
+        dphi = np.arctan2(cross, dot)
+        gap = np.abs(np.hypot(w[:, 0], w[:, 1]) - rho[own])
+        ahead = (dphi > 0) & (dphi < math.pi / 2) & (gap < p.lane_width)
+        np.minimum.at(l_star, own[ahead], rho[own[ahead]] * dphi[ahead])
+    return p.xi4 * np.maximum(l_star - p.spacing_gap, 0.0)
+
+
+def _obstacle_hits(batch: ObservationBatch) -> tuple[np.ndarray, np.ndarray]:
+    """Distance-sensor hits not explained by a robot in sight: points (H, 2) and owner rows."""
+    if batch.distances is None:
+        return np.zeros((0, 2)), np.zeros(0, np.int64)
+    pts, owner = [], []
+    for r in range(len(batch)):
+        hits = batch.hit_points(r)
+        mine = batch.neighbours[batch.neighbour_owner == r]
+        if hits.size and mine.size:
+            gap = hits[:, None, :] - mine[None, :, :]
+            hits = hits[~(np.einsum("ijk,ijk->ij", gap, gap) <= ROBOT_HIT_RADIUS**2).any(axis=1)]
+        pts.append(hits)
+        owner.append(np.full(hits.shape[0], r))
+    return np.concatenate(pts), np.concatenate(owner)
+
+
+def _repulsions(
+    batch: ObservationBatch,
+    pivot: np.ndarray,
+    p: ControllerParams,
+    hits: np.ndarray,
+    hit_owner: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 9's repulsive sums (eq. 7 terms within d0) for both priority classes.
+
+    Robots in States 1/2 yield to the pivot and to robots in States 3/4 and, with
+    ``repel_equal_priority``, also to each other (eq. 7: "higher or equal priority"). Cleaning
+    robots (States 3/4, top priority) yield only to obstacles and stopped robots. ``hits``
+    and ``hit_owner`` are :func:`_obstacle_hits`.
+    """
+    n = pivot.shape[0]
+    sig = batch.neighbour_signals
+    if p.repel_equal_priority:
+        travel_mask = sig != PIVOT_SIGNAL
+    else:
+        travel_mask = (sig == _S3) | (sig == _S4) | (sig == FAILED_SIGNAL)
+    clean_mask = sig == FAILED_SIGNAL
+
+    def summed(points: np.ndarray, owner: np.ndarray) -> np.ndarray:
+        out = np.zeros((n, 2))
+        if points.shape[0] == 0:
+            return out
+        rho = np.hypot(points[:, 0], points[:, 1])
+        near = (rho <= p.d0) & (rho > 1e-9)
+        r = rho[near]
+        mag = p.xi2 * (1.0 / r - 1.0 / p.d0) / r**2
+        np.add.at(out, owner[near], -(mag / r)[:, None] * points[near])
+        return out
+
+    nb, own = batch.neighbours, batch.neighbour_owner
+    # without hits (no distance sensors, or nothing hit) the sums skip the empty arrays
+    extra, extra_owner = ([hits], [hit_owner]) if hits.shape[0] else ([], [])
+    travel = summed(
+        np.concatenate([nb[travel_mask], *extra, pivot]),
+        np.concatenate([own[travel_mask], *extra_owner, np.arange(n)]),
+    )
+    clean = summed(
+        np.concatenate([nb[clean_mask], *extra]), np.concatenate([own[clean_mask], *extra_owner])
+    )
+    return travel, clean
+
+
+# -------------------- inlined from rps_pivot.model.local_safety (local_safety.py)
+
+#: k of the noise margin ``k * sigma`` on robot-robot and pivot radii
+NOISE_MARGIN_K = 1.0
+#: a distance-sensor hit this close to a neighbour's centre is that neighbour (disc radius 0.055)
+HIT_ON_NEIGHBOUR = 0.09
+#: boundary rows use this share of the barrier gain, as the testbed's certificate
+BOUNDARY_SHARE = 0.4
+#: a robot that is not cleaning keeps this much further from a cleaning neighbour, m
+YIELD_MARGIN = 0.05
+#: a robot whose nominal certified-point speed is below this is idle and yields to all, m/s
+IDLE_SPEED = 0.01
+#: a neighbour at least this much nearer the pivot has the way over a robot of its class, m
+YIELD_GAP = 0.05
+#: feasibility tolerance of the exact QP (relative to 1 + |b|)
+FEAS_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class LocalSafety:
+    """The decentralized barrier certificate; radius, projection, speed limit and wall gain are
+    those of the testbed's ``create_uni_barrier_certificate_with_boundary``.
+
+    Attributes
+    ----------
+    barrier_gain : gamma of the robot-robot and held-still rows: a pair's budget; a moving
+        robot takes half of it, so its own bound is the testbed's rate at ``gamma / 2``.
+    boundary_gain : gamma of the wall rows (the testbed's certificate default).
+    safety_radius : radius r0; the projected radius is ``r = r0 + 2 l``.
+    projection_distance : l, how far ahead of the robot the certified point sits.
+    magnitude_limit : speed limit of the certified point (octagon).
+    neighbour_margin : added to ``r`` for neighbours seen by vision.
+    pivot_margin : added to ``r`` for the pivot's radio fix.
+    """
+
+    barrier_gain: float = 10.0
+    barrier_power: int = 1
+    boundary_gain: float = 150.0
+    safety_radius: float = 0.12
+    projection_distance: float = 0.03
+    magnitude_limit: float = 0.2
+    neighbour_margin: float = 0.0
+    pivot_margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in (
+            "barrier_gain",
+            "boundary_gain",
+            "safety_radius",
+            "projection_distance",
+            "magnitude_limit",
+        ):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        for name in ("neighbour_margin", "pivot_margin"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+    @property
+    def radius(self) -> float:
+        """Radius between the projected point and an obstacle point, ``r0 + 2 l``."""
+        return self.safety_radius + 2.0 * self.projection_distance
+
+    @classmethod
+    def from_params(cls, params) -> LocalSafety:
+        """The filter for a robot with the sensing noise of ``params`` (ControllerParams).
+
+        Neighbour noise reads ``neighbour_range_noise`` / ``neighbour_bearing_noise`` (0 when
+        the parameters do not define them), the pivot fix ``pivot_range_noise`` /
+        ``pivot_bearing_noise``.
+        """
+        r = cls().radius
+
+        def margin(range_noise: float, bearing_noise: float) -> float:
+            return NOISE_MARGIN_K * math.hypot(range_noise, r * bearing_noise)
+
+        return cls(
+            neighbour_margin=margin(
+                float(getattr(params, "neighbour_range_noise", 0.0)),
+                float(getattr(params, "neighbour_bearing_noise", 0.0)),
+            ),
+            pivot_margin=margin(params.pivot_range_noise, params.pivot_bearing_noise),
+        )
+
+    # -- constraints ------------------------------------------------------------------------
+
+    def constraints(
+        self,
+        obs: ObservationBatch,
+        wall_normals: np.ndarray,
+        wall_distances: np.ndarray,
+        credit: np.ndarray | None = None,
+        own_signals: np.ndarray | None = None,
+        idle: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Halfspaces ``A u <= b`` of every row of ``obs``: ``A`` (n, M, 2), ``b`` (n, M).
+
+        ``own_signals`` (n,) are the rows' own states: a robot that is not cleaning keeps
+        ``YIELD_MARGIN`` further from a cleaning neighbour (priority to the cleaning states,
+        as the paper's repulsion gives it), so that a cleaning robot coming closer pushes it
+        aside. A row flagged ``idle`` (n,) (its own nominal command is all but zero) keeps
+        that margin from every moving neighbour: a robot with nowhere to go makes room for
+        one that has. ``credit`` (M,) is added to the bound of each neighbour's row (see
+        :class:`LocalCertifier`). Rows implied by the speed limit are dropped (padded with
+        ``0 . u <= 1``).
+        """
+        n = len(obs)
+        ell = self.projection_distance
+        gamma = self.barrier_gain
+        point = np.array([ell, 0.0])
+        rows_a: list[np.ndarray] = []  # each (k, 2)
+        rows_b: list[np.ndarray] = []
+        rows_i: list[np.ndarray] = []  # owner row of each constraint
+
+        def add_points(owner: np.ndarray, pts: np.ndarray, radius, share, extra=0.0) -> None:
+            e = point[None, :] - pts
+            h = (e**2).sum(axis=1) - np.asarray(radius) ** 2
+            rows_a.append(-2.0 * e)
+            rows_b.append(share * gamma * h**self.barrier_power + extra)
+            rows_i.append(owner)
+
+        owner = obs.neighbour_owner
+        sig = obs.neighbour_signals
+        held = (sig == PIVOT_SIGNAL) | (sig == FAILED_SIGNAL)
+        seen = np.array(obs.neighbours, float, copy=True).reshape(-1, 2)
+        fix = np.array(obs.pivot, float, copy=True).reshape(-1, 2)
+        if obs.pivot_heading is not None:
+            # the pivot's certified point sits l ahead of it, as the testbed projects it
+            ahead = ell * np.stack([np.cos(obs.pivot_heading), np.sin(obs.pivot_heading)], axis=1)
+            is_pivot = sig == PIVOT_SIGNAL
+            seen[is_pivot] += ahead[owner[is_pivot]]
+            fix += ahead
+        radius = np.full(owner.size, self.radius + self.neighbour_margin)
+        if own_signals is not None:
+            mine = np.isin(np.asarray(own_signals)[owner], CLEANING_MODES)
+            theirs = np.isin(sig, CLEANING_MODES)
+            # Within a class: cleaning, the robot nearer the pivot has the way (the last spill
+            # lies there); gathering, the one further out (it has yet to come in).
+            pv = obs.pivot[owner]
+            gap = np.hypot(*(seen - pv).T) - np.hypot(*pv.T)
+            ahead = np.where(mine, gap < -YIELD_GAP, gap > YIELD_GAP)
+            yields = (~mine & theirs) | ((mine == theirs) & ahead & ~held)
+        else:
+            yields = np.zeros(owner.size, bool)
+        if idle is not None:
+            yields |= np.asarray(idle, bool)[owner] & ~held
+        radius += YIELD_MARGIN * yields
+        add_points(
+            owner,
+            seen,
+            radius,
+            np.where(held, 1.0, 0.5),
+            0.0 if credit is None else np.where(held, 0.0, credit),
+        )
+        # the radio fix of the pivot, when it is heard and not in sight
+        seen_pivot = np.zeros(n, bool)
+        seen_pivot[owner[sig == PIVOT_SIGNAL]] = True
+        rows = np.flatnonzero(np.isfinite(fix).all(axis=1) & ~seen_pivot)
+        add_points(rows, fix[rows], self.radius + self.pivot_margin, 1.0)
+        if obs.distances is not None:
+            for r in range(n):
+                hits = obs.hit_points(r)
+                mine = obs.neighbours[owner == r]
+                if hits.size and mine.size:
+                    gap = hits[:, None, :] - mine[None, :, :]
+                    hits = hits[((gap**2).sum(axis=2) > HIT_ON_NEIGHBOUR**2).all(axis=1)]
+                add_points(np.full(hits.shape[0], r), hits, self.radius, 1.0)
+        # walls: (n, W)
+        wn = np.asarray(wall_normals, float).reshape(n, -1, 2)
+        wd = np.asarray(wall_distances, float).reshape(n, -1)
+        gap = wd - wn @ point - self.radius / 2.0
+        w = wn.shape[1]
+        rows_a.append(wn.reshape(-1, 2))
+        rows_b.append((BOUNDARY_SHARE * self.boundary_gain * gap**3).reshape(-1))
+        rows_i.append(np.repeat(np.arange(n), w))
+
+        a = np.concatenate(rows_a)
+        b = np.concatenate(rows_b)
+        own = np.concatenate(rows_i).astype(np.int64)
+        # a row with b >= |a| * limit holds for every u inside the octagon (|u| <= limit)
+        needed = b < np.hypot(a[:, 0], a[:, 1]) * self.magnitude_limit
+        a, b, own = a[needed], b[needed], own[needed]
+        counts = np.bincount(own, minlength=n)
+        width = int(counts.max()) if counts.size else 0
+        order = np.argsort(own, kind="stable")
+        start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        slot = np.arange(own.size) - start[own[order]]
+        big_a = np.zeros((n, width + 8, 2))
+        big_b = np.ones((n, width + 8))
+        big_a[own[order], slot] = a[order]
+        big_b[own[order], slot] = b[order]
+        angles = np.arange(8) * (math.pi / 4)
+        big_a[:, width:] = np.stack([np.cos(angles), np.sin(angles)], axis=1)[None]
+        big_b[:, width:] = self.magnitude_limit * math.cos(math.pi / 8)
+        return big_a, big_b
+
+    def filter(
+        self,
+        dxu: np.ndarray,
+        obs: ObservationBatch,
+        wall_normals: np.ndarray,
+        wall_distances: np.ndarray,
+        credit: np.ndarray | None = None,
+        own_signals: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Certified unicycle commands (2, n) of the rows of ``obs`` and the rows whose QP failed.
+
+        Parameters
+        ----------
+        dxu : (2, n) nominal (v, omega) of each row.
+        obs : the rows' observations (only relative quantities are read).
+        wall_normals, wall_distances : (n, W, 2) and (n, W) walls in each robot's frame
+            (see :func:`walls_in_body_frame`).
+        credit : (M,) measured retreat of each neighbour (see :class:`LocalCertifier`).
+            A row infeasible with it is solved again with the charges (negative credit) left
+            out, then without any credit, then also without the yield margin; a row
+            infeasible even so holds every retreat row at rate 0 ("do not approach"). The
+            second output flags the rows that needed that last fallback.
+        own_signals : (n,) the rows' own states (see :meth:`constraints`).
+        """
+        dxu = np.asarray(dxu, float)
+        ell = self.projection_distance
+        target = np.stack([dxu[0], ell * dxu[1]], axis=1)
+        idle = np.hypot(target[:, 0], target[:, 1]) < IDLE_SPEED
+        a, b = self.constraints(obs, wall_normals, wall_distances, credit, own_signals, idle)
+        u, ok = solve_qp_2d(target, a, b)
+        fallbacks = [(None, own_signals, idle), (None, None, None)]
+        if credit is not None:
+            fallbacks.insert(0, (np.maximum(credit, 0.0), own_signals, idle))
+        for fb_credit, fb_signals, fb_idle in fallbacks:
+            if ok.all():
+                break
+            a, b = self.constraints(
+                obs, wall_normals, wall_distances, fb_credit, fb_signals, fb_idle
+            )
+            u2, ok2 = solve_qp_2d(target, a, b)
+            u[~ok], ok[~ok] = u2[~ok], ok2[~ok]
+        failed = ~ok
+        if failed.any():
+            # Do not approach: every row that asks for a retreat (b < 0) is held at rate 0.
+            # Then u = 0 is feasible, so the robot keeps every gap from closing and may still
+            # slide along its neighbours instead of standing wedged.
+            u2, ok2 = solve_qp_2d(target[failed], a[failed], np.maximum(b[failed], 0.0))
+            u[failed], ok[failed] = u2, ok2
+        out = np.stack([u[:, 0], u[:, 1] / ell])
+        out[:, ~ok] = 0.0
+        return out, failed
+
+
+def solve_qp_2d(target: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ``argmin ||u - target||^2 s.t. a u <= b`` for many 2-D problems at once.
+
+    Parameters
+    ----------
+    target : (n, 2).
+    a, b : (n, M, 2), (n, M); rows with ``a = 0`` and ``b >= 0`` are padding.
+
+    Returns
+    -------
+    u : (n, 2) the minimisers (zeros where infeasible).
+    ok : (n,) whether a feasible point exists.
+    """
+    target = np.asarray(target, float)
+    n, m = b.shape
+    norm2 = (a**2).sum(axis=2)  # (n, M)
+    live = norm2 > 1e-18
+    # projections of the target onto each constraint line
+    excess = np.einsum("nmk,nk->nm", a, target) - b
+    proj = target[:, None, :] - (excess / np.where(live, norm2, 1.0))[..., None] * a
+    cands = [target[:, None, :], proj]
+    valid = [np.ones((n, 1), bool), live]
+    if m >= 2:
+        i, j = np.triu_indices(m, k=1)
+        ai, aj = a[:, i], a[:, j]
+        det = ai[..., 0] * aj[..., 1] - ai[..., 1] * aj[..., 0]
+        scale = np.sqrt(norm2[:, i] * norm2[:, j])
+        good = np.abs(det) > 1e-9 * np.maximum(scale, 1e-300)
+        d = np.where(good, det, 1.0)
+        bi, bj = b[:, i], b[:, j]
+        x = (bi * aj[..., 1] - bj * ai[..., 1]) / d
+        y = (ai[..., 0] * bj - aj[..., 0] * bi) / d
+        cands.append(np.stack([x, y], axis=2))
+        valid.append(good)
+    pts = np.concatenate(cands, axis=1)  # (n, C, 2)
+    ok_c = np.concatenate(valid, axis=1)
+    lhs = np.einsum("nmk,nck->ncm", a, pts)
+    feasible = ok_c & (lhs <= (b + FEAS_TOL * (1.0 + np.abs(b)))[:, None, :]).all(axis=2)
+    cost = np.where(feasible, ((pts - target[:, None, :]) ** 2).sum(axis=2), np.inf)
+    best = np.argmin(cost, axis=1)
+    ok = np.isfinite(cost[np.arange(n), best])
+    u = pts[np.arange(n), best]
+    u[~ok] = 0.0
+    return u, ok
+
+
+# -------------------- inlined from rps_pivot.model.local_certifier (local_certifier.py)
+
+#: a neighbour within this of where one seen a step ago would be is the same robot, m
+MATCH_RADIUS = 0.05
+
+
+#: a neighbour's measured retreat is credited less this many of its noise std
+CREDIT_K = 3.0
+
+
+#: share of a neighbour's measured retreat (or approach) credited to (or charged on) a robot
+CREDIT_SHARE = 0.5
+
+
+#: a certified command below this share of the nominal one is blocked
+BLOCKED_SHARE = 0.25
+
+
+#: a robot blocked this many steps in a row (cleaning, or gathering outside the ring) sidesteps
+BLOCKED_STEPS = 30
+
+
+#: steps a sidestep lasts
+SIDESTEP_STEPS = 60
+
+
+#: speed of the certified point while sidestepping, m/s; and its outward share
+SIDESTEP_SPEED = 0.1
+
+
+SIDESTEP_OUTWARD = 0.3
+
+
+class LocalCertifier:
+    """Every planet's :class:`LocalSafety` filter with its memory of the previous step.
+
+    A robot remembers the neighbours it saw and the command it sent. Matching each neighbour
+    now to the nearest one seen a step ago (moved into the current body frame by the robot's
+    own sent motion), it measures how fast the neighbour retreats from its certified point,
+    ``rho = -2 e . w`` (``w`` the neighbour's velocity). That retreat, less ``CREDIT_K`` times
+    its noise std and at most ``2 |e| magnitude_limit``, is credited to the bound of the shared
+    row: a robot may follow a neighbour that drives away instead of taking half of a budget
+    the neighbour does not use. If the neighbour stops, the credit lapses one step later (at
+    most ``magnitude_limit * dt`` of closing beyond the barrier's). Under measurement noise
+    the std term cancels the credit: the filter falls back to the plain half share.
+
+    Parameters
+    ----------
+    safety : the filter.
+    dt : time step, s.
+    range_noise, bearing_noise : std of the neighbour measurements (m, rad).
+    gather_threshold : the controller's gathered radius, m; with it a cleaning robot, or one
+        in State 2 outside that radius, that stays blocked sidesteps round the pivot (the
+        deadlock breaker, counted in ``sidesteps`` and ``sidestep_steps``); ``None``: off.
+    """
+
+    def __init__(
+        self,
+        safety: LocalSafety,
+        dt: float,
+        range_noise: float = 0.0,
+        bearing_noise: float = 0.0,
+        gather_threshold: float | None = None,
+    ) -> None:
+        self.safety = safety
+        self.dt = float(dt)
+        self.range_noise = float(range_noise)
+        self.bearing_noise = float(bearing_noise)
+        self.gather_threshold = gather_threshold
+        self._seen: tuple[np.ndarray, np.ndarray] | None = None  # neighbours, owners
+        self._sent: np.ndarray | None = None  # (2, n) commands sent last step
+        # per robot id: steps blocked in a row, steps of sidestep left, its direction (+1 ccw)
+        self._blocked = np.zeros(0, np.int64)
+        self._sidestep = np.zeros(0, np.int64)
+        self._side = np.zeros(0)
+        #: robot-steps spent sidestepping (the deadlock breaker), and sidesteps started
+        self.sidestep_steps = 0
+        self.sidesteps = 0
+
+    @classmethod
+    def for_params(cls, params, dt: float, n_planets: int | None = None) -> LocalCertifier:
+        """The certifier for a robot with the sensing noise of ``params`` (ControllerParams).
+
+        With ``n_planets`` the deadlock breaker is on; in State 2 only outside the radius at
+        which the controller counts a planet as gathered (``epsilon - epsilon_margin / 2``).
+        """
+        threshold = None
+        if n_planets is not None:
+            threshold = params.gather_radius(n_planets) - 0.5 * params.epsilon_margin
+        return cls(
+            LocalSafety.from_params(params),
+            dt,
+            float(getattr(params, "neighbour_range_noise", 0.0)),
+            float(getattr(params, "neighbour_bearing_noise", 0.0)),
+            threshold,
+        )
+
+    def credit(self, obs: ObservationBatch) -> np.ndarray | None:
+        """The measured retreat (M,) credited to each neighbour row of ``obs``."""
+        if self._seen is None or self._sent is None:
+            return None
+        before, owner_before = self._seen
+        owner = obs.neighbour_owner
+        if before.shape[0] == 0 or owner.size == 0 or self._sent.shape[1] != len(obs):
+            return None
+        dt = self.dt
+        v, w = self._sent[:, owner_before]
+        # where the neighbours seen a step ago would be now, in the moved body frame
+        sx, sy = before[:, 0] - v * dt, before[:, 1]
+        c, s = np.cos(w * dt), np.sin(w * dt)
+        pred = np.stack([c * sx + s * sy, -s * sx + c * sy], axis=1)
+        now = obs.neighbours
+        gap = np.hypot(now[:, None, 0] - pred[None, :, 0], now[:, None, 1] - pred[None, :, 1])
+        gap = np.where(owner[:, None] == owner_before[None, :], gap, np.inf)
+        best = np.argmin(gap, axis=1)
+        sigma_pos = np.hypot(self.range_noise, np.hypot(*now.T) * self.bearing_noise)
+        matched = gap[np.arange(now.shape[0]), best] <= MATCH_RADIUS + 3 * sigma_pos
+        vel = (now - pred[best]) / dt
+        e = np.array([self.safety.projection_distance, 0.0])[None, :] - now
+        norm_e = np.hypot(*e.T)
+        retreat = -2.0 * (e * vel).sum(axis=1)
+        noise = 2.0 * norm_e * np.sqrt(2.0) * sigma_pos / dt
+        cap = 2.0 * norm_e * self.safety.magnitude_limit
+        shrunk = np.sign(retreat) * np.maximum(np.abs(retreat) - CREDIT_K * noise, 0.0)
+        return np.where(matched, np.clip(CREDIT_SHARE * shrunk, -cap, cap), 0.0)
+
+    def filter(
+        self,
+        dxu: np.ndarray,
+        obs: ObservationBatch,
+        wall_normals: np.ndarray,
+        wall_distances: np.ndarray,
+        own_signals: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`LocalSafety.filter` with the credit and the deadlock breaker;
+        remembers what it saw and sent."""
+        dxu = np.array(dxu, float, copy=True)
+        side = self._sidestepping(obs, own_signals)
+        if side.any():
+            dxu[:, side] = self._sidestep_command(obs, side)
+        out, failed = self.safety.filter(
+            dxu, obs, wall_normals, wall_distances, self.credit(obs), own_signals
+        )
+        self._update_blocked(obs, own_signals, dxu, out, side)
+        self._seen = (obs.neighbours.copy(), obs.neighbour_owner.copy())
+        self._sent = out.copy()
+        return out, failed
+
+    # -- deadlock breaker -----------------------------------------------------------
+
+    def _grow(self, ids: np.ndarray) -> None:
+        size = int(ids.max()) + 1 if ids.size else 0
+        if size > self._blocked.size:
+            extra = size - self._blocked.size
+            self._blocked = np.concatenate([self._blocked, np.zeros(extra, np.int64)])
+            self._sidestep = np.concatenate([self._sidestep, np.zeros(extra, np.int64)])
+            self._side = np.concatenate([self._side, np.ones(extra)])
+
+    def _may_sidestep(self, obs: ObservationBatch, own_signals) -> np.ndarray:
+        """Rows that hear the pivot and are cleaning (States 3-4), or in State 2 with the
+        pivot fix outside the gathered radius."""
+        if self.gather_threshold is None or own_signals is None:
+            return np.zeros(len(obs), bool)
+        rho = np.hypot(obs.pivot[:, 0], obs.pivot[:, 1])
+        heard = np.isfinite(rho)
+        sig = np.asarray(own_signals)
+        outside = heard & (np.where(heard, rho, 0.0) > self.gather_threshold)
+        return ((sig == Mode.TO_PIVOT) & outside) | (np.isin(sig, CLEANING_MODES) & heard)
+
+    def _sidestepping(self, obs: ObservationBatch, own_signals) -> np.ndarray:
+        ids = np.asarray(obs.robots)
+        self._grow(ids)
+        side = (self._sidestep[ids] > 0) & self._may_sidestep(obs, own_signals)
+        self._sidestep[ids[~side]] = 0
+        return side
+
+    def _sidestep_command(self, obs: ObservationBatch, side: np.ndarray) -> np.ndarray:
+        """(v, omega) that moves the certified point round the pivot, a little outward."""
+        ids = np.asarray(obs.robots)[side]
+        p = obs.pivot[side]
+        p_hat = p / np.hypot(p[:, 0], p[:, 1])[:, None]
+        # counter-clockwise round the pivot (seen from the robot at -p): rot90(-p)
+        tangent = np.stack([p_hat[:, 1], -p_hat[:, 0]], axis=1) * self._side[ids, None]
+        u = SIDESTEP_SPEED * (tangent - SIDESTEP_OUTWARD * p_hat)
+        u *= SIDESTEP_SPEED / np.hypot(u[:, 0], u[:, 1])[:, None]
+        return np.stack([u[:, 0], u[:, 1] / self.safety.projection_distance])
+
+    def _update_blocked(self, obs, own_signals, nominal, out, side) -> None:
+        ids = np.asarray(obs.robots)
+        ell = self.safety.projection_distance
+        want = np.hypot(nominal[0], ell * nominal[1])
+        got = np.hypot(out[0], ell * out[1])
+        blocked = self._may_sidestep(obs, own_signals) & (want > 1e-3)
+        blocked &= got < BLOCKED_SHARE * want
+        # a sidestep that is itself blocked turns round
+        turn = side & blocked & (self._sidestep[ids] < SIDESTEP_STEPS - 10)
+        self._side[ids[turn]] *= -1.0
+        self._sidestep[ids[turn]] = SIDESTEP_STEPS
+        self._sidestep[ids[side]] -= 1
+        self.sidestep_steps += int(np.count_nonzero(side))
+        count = np.where(blocked & ~side, self._blocked[ids] + 1, 0)
+        start = count >= BLOCKED_STEPS
+        self._sidestep[ids[start]] = SIDESTEP_STEPS
+        self.sidesteps += int(np.count_nonzero(start))
+        count[start] = 0
+        self._blocked[ids] = count
+
+    def sent(self, dxu: np.ndarray) -> None:
+        """Record the commands (2, n) the rows really sent (after any further scaling)."""
+        self._sent = np.array(dxu, float, copy=True)
+
+
+def arena_walls(bounds: tuple[float, float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """The four walls of ``(x_min, x_max, y_min, y_max)`` as halfspaces ``n . x <= b``.
+
+    Order +y, -y, +x, -x (as the testbed's boundary rows). Returns normals (4, 2) and b (4,).
+    """
+    x_min, x_max, y_min, y_max = (float(v) for v in bounds)
+    normals = np.array([[0.0, 1.0], [0.0, -1.0], [1.0, 0.0], [-1.0, 0.0]])
+    return normals, np.array([y_max, -y_min, x_max, -x_min])
+
+
+def walls_in_body_frame(
+    poses: np.ndarray, normals: np.ndarray, offsets: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """World side: the walls as each robot knows them from the map, relative to itself.
+
+    Parameters
+    ----------
+    poses : (3, n) global poses of the robots.
+    normals, offsets : (W, 2), (W,) world-frame halfspaces ``n . x <= b`` (inside).
+
+    Returns
+    -------
+    (n, W, 2) body-frame normals and (n, W) distances from each robot centre to each wall.
+    """
+    x, y, th = np.asarray(poses, float)
+    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+    nx, ny = normals[None, :, 0], normals[None, :, 1]
+    body = np.stack([c * nx + s * ny, -s * nx + c * ny], axis=2)
+    dist = offsets[None, :] - (nx * x[:, None] + ny * y[:, None])
+    return body, dist
+
+
+def certify_team(
+    certifier: LocalCertifier,
+    dxu: np.ndarray,
+    poses: np.ndarray,
+    obs: ObservationBatch,
+    moving: np.ndarray,
+    walls: tuple[np.ndarray, np.ndarray],
+    signals: np.ndarray | None = None,
+) -> tuple[np.ndarray, int]:
+    """Mission glue: filter the moving planets' commands, each from its own observation.
+
+    ``poses`` only places the map's walls relative to each robot (:func:`walls_in_body_frame`);
+    the filter itself reads ``obs`` and those relative walls. Returns the commands (2, N) and
+    the number of robots whose QP was infeasible (they do not approach anything).
+    """
+    rows = obs.robots
+    go = np.asarray(moving, bool)[rows]
+    out = np.array(dxu, float, copy=True)
+    normals, dist = walls_in_body_frame(poses[:, rows], *walls)
+    own = None if signals is None else np.asarray(signals)[rows]
+    cert, failed = certifier.filter(out[:, rows], obs, normals, dist, own)
+    out[:, rows[go]] = cert[:, go]
+    return out, int(np.count_nonzero(failed & go))
+
+
+# -------------------- inlined from rps_pivot.model.control (control.py)
 
 # ---------------------------------------------------------------------------------------------
 # Potentials (pure functions; positions are relative vectors in any common frame)
@@ -2080,276 +3983,6 @@ def saturate(u: np.ndarray, limit: float) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------
-# Perception: the same per-robot arithmetic, done for a stack of observations at once
-
-
-def edge_radii(
-    owner: np.ndarray,
-    radii: np.ndarray,
-    spill: np.ndarray,
-    rho: np.ndarray,
-    bin_width: float,
-    reach: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Spill edge on each robot's radial band ahead, as a radius about the pivot.
-
-    Parameters
-    ----------
-    owner : (B,) robot (row) of each band sample.
-    radii : (B,) distances of the band samples to the pivot.
-    spill : (B,) spill-in-packing flags of the band samples.
-    rho : (n,) each robot's distance to the pivot.
-
-    Returns
-    -------
-    edge : (n,) radius of the edge (NaN where the band shows no spill).
-    in_spill : (n,) whether the band is spill at the robot's own radius.
-
-    The band is binned radially around ``rho``; a bin is spill when at least half its samples
-    are. If the robot's bin is spill the edge is the top of that run; otherwise the top of the
-    nearest run below, or failing that of the nearest run above. The edge is interpolated
-    between the last spill bin and the next one.
-    """
-    n = rho.shape[0]
-    nbins = math.ceil(2 * reach / bin_width) + 1
-    k0 = min(int(reach // bin_width), nbins - 1)
-    idx = np.clip(((radii - (rho - reach)[owner]) / bin_width).astype(np.int64), 0, nbins - 1)
-    flat = owner * nbins + idx
-    total = np.bincount(flat, minlength=n * nbins).reshape(n, nbins).astype(float)
-    spilled = np.bincount(flat, weights=spill, minlength=n * nbins).reshape(n, nbins)
-    frac = np.divide(spilled, total, out=np.zeros_like(spilled), where=total > 0)
-    is_s = (total > 0) & (frac >= 0.5)
-    cols = np.arange(nbins)
-    # next_off[r, j]: first bin >= j that is not spill (nbins if none)
-    off = np.where(is_s, nbins, cols[None, :])
-    next_off = np.minimum.accumulate(off[:, ::-1], axis=1)[:, ::-1]
-    here = is_s[:, k0]
-    below = is_s[:, :k0]
-    has_below = below.any(axis=1)
-    last_below = k0 - 1 - np.argmax(below[:, ::-1], axis=1)
-    above = is_s[:, k0 + 1 :]
-    has_above = above.any(axis=1)
-    first_above = k0 + 1 + np.argmax(above, axis=1)
-    start = np.where(here, k0, np.where(has_below, last_below, first_above))
-    found = here | has_below | has_above
-    rows = np.arange(n)
-    top = next_off[rows, start] - 1
-    nxt = np.minimum(top + 1, nbins - 1)
-    f0, f1 = frac[rows, top], frac[rows, nxt]
-    interp = (top + 1 < nbins) & (total[rows, nxt] > 0)
-    centre = rho - reach + (top + 0.5) * bin_width
-    step = np.where(interp, bin_width * (f0 - 0.5) / np.maximum(f0 - f1, 1e-9), 0.5 * bin_width)
-    edge = np.where(found, centre + step, np.nan)
-    return edge, here
-
-
-@dataclass(frozen=True, eq=False)
-class Percepts:
-    """What each robot makes of its own observation (arrays over the stacked robots)."""
-
-    rho: np.ndarray  # distance to the pivot
-    e_r: np.ndarray  # (n, 2) unit vector from the pivot to the robot (body frame)
-    phi: np.ndarray  # robot's angle about the pivot in the packing frame
-    r_here: np.ndarray  # r_P at that angle
-    in_spill: np.ndarray  # spill under the robot, inside the packing
-    spill_seen: np.ndarray  # more than min_spill_area of spill in the packing in sight
-    boundary_seen: np.ndarray  # spill and clean ground of the packing both in sight
-    edge: np.ndarray  # spill edge on the band ahead (NaN: none)
-    nearest_ahead: np.ndarray  # the nearest spill sample lies ahead of the robot
-    nearest_radius: np.ndarray  # its distance to the pivot
-    speed_bound: np.ndarray  # cleaning speed bound
-    spacing_speed: np.ndarray  # eq. 17 speed from the leader in sight
-    repulsion_travel: np.ndarray  # (n, 2) eq. 9 repulsion for States 1/2
-    repulsion_clean: np.ndarray  # (n, 2) repulsion for States 3/4 (obstacles only)
-
-
-def perceive(
-    batch: ObservationBatch,
-    params: ControllerParams,
-    shape: str,
-    radius: float,
-    speck_area: float | None = None,
-) -> Percepts:
-    """Percepts of every row of ``batch``; row ``r`` depends on row ``r``'s observation only.
-
-    ``speck_area`` is the spill area below which what a robot sees is ignored (default:
-    ``params.speck_area`` of the packing).
-    """
-    p = params
-    n = len(batch)
-    pivot = batch.pivot
-    rho = np.hypot(pivot[:, 0], pivot[:, 1])
-    e_r = -pivot / np.maximum(rho, 1e-9)[:, None]
-    e_t = np.stack([-e_r[:, 1], e_r[:, 0]], axis=1)
-    phi = batch.compass + np.arctan2(e_r[:, 1], e_r[:, 0])
-    circle = shape == "circle"
-    r_here = np.full(n, radius) if circle else radial_function(shape, radius, 0.0, phi)
-
-    vx, vy = batch.vision_x, batch.vision_y
-    has_vision = vx.shape[1] > 0
-    p32 = pivot.astype(vx.dtype)
-    rel_x = vx - p32[:, :1]
-    rel_y = vy - p32[:, 1:]
-    r2 = rel_x * rel_x + rel_y * rel_y
-    if circle:
-        in_packing = r2 <= radius**2
-    else:
-        ang = batch.compass[:, None] + np.arctan2(rel_y, rel_x)
-        in_packing = r2 <= radial_function(shape, radius, 0.0, ang) ** 2
-    spill = batch.vision_spill & in_packing
-    count = np.count_nonzero(spill, axis=1)
-    if speck_area is None:
-        speck_area = p.speck_area(Packing(shape, radius).area)
-    spill_seen = count * p.vision_resolution**2 >= speck_area
-    # clean ground of the packing in sight as well: the spill boundary is seen
-    boundary_seen = spill_seen & (np.count_nonzero(in_packing, axis=1) > count)
-    in_spill = batch.spill_here & (rho <= r_here)
-
-    t32 = e_t.astype(vx.dtype)
-    along = vx * t32[:, :1] + vy * t32[:, 1:]
-    # Two bands ahead: the near one measures the edge; the far one (up to edge_lookahead) lets
-    # a robot see an outward step coming and climb to it before it gets there (inward steps
-    # are taken only once reached).
-    reach = max(p.edge_band[1], p.edge_lookahead)
-    owner, kk = np.nonzero((along >= p.edge_band[0]) & (along <= reach))
-    is_far = along[owner, kk] > p.edge_band[1]
-    owner = owner + n * is_far
-    band_radii = np.sqrt(r2[owner % n, kk])
-    band_spill = spill[owner % n, kk]
-    edges, _ = edge_radii(
-        owner, band_radii, band_spill, np.concatenate([rho, rho]), p.edge_bin, p.r_vision
-    )
-    near_band = ~is_far
-    band_owner, band_radii, band_spill = (
-        owner[near_band],
-        band_radii[near_band],
-        band_spill[near_band],
-    )
-    near, far = edges[:n], edges[n:]
-    edge = np.where(np.isnan(near) | (far > near), np.where(np.isnan(far), near, far), near)
-
-    # The nearest spill sample matters only where the band ahead shows no spill.
-    nearest_ahead, nearest_radius = np.zeros(n, bool), np.zeros(n)
-    lost = np.flatnonzero(np.isnan(edge) & spill_seen) if has_vision else np.zeros(0, int)
-    if lost.size:
-        d2 = np.where(spill[lost], vx[lost] ** 2 + vy[lost] ** 2, np.inf)
-        nearest = np.argmin(d2, axis=1)
-        nearest_ahead[lost] = along[lost, nearest] > 0
-        nearest_radius[lost] = np.sqrt(r2[lost, nearest])
-
-    # Speed bound: V/d on a full strip; with capacity_speed, V over the spill width under it.
-    speed_bound = np.full(n, p.v_clean)
-    if p.capacity_speed:
-        lo = (rho - p.d)[band_owner]
-        strip = (band_radii <= rho[band_owner]) & (band_radii >= lo)
-        m = np.bincount(band_owner[strip], minlength=n)
-        wet = np.bincount(band_owner[strip & band_spill], minlength=n)
-        width = p.d * wet / np.maximum(m, 1)
-        bound = np.clip(p.v_clean * p.d / np.maximum(width, 1e-9), p.v_clean, p.v_travel)
-        speed_bound = np.where(m > 0, bound, p.v_clean)
-
-    spacing = _spacing_speeds(batch, pivot, rho, p)
-    rep_travel, rep_clean = _repulsions(batch, pivot, p)
-    return Percepts(
-        rho=rho,
-        e_r=e_r,
-        phi=phi,
-        r_here=r_here,
-        in_spill=in_spill,
-        spill_seen=spill_seen,
-        boundary_seen=boundary_seen,
-        edge=edge,
-        nearest_ahead=nearest_ahead,
-        nearest_radius=nearest_radius,
-        speed_bound=speed_bound,
-        spacing_speed=spacing,
-        repulsion_travel=rep_travel,
-        repulsion_clean=rep_clean,
-    )
-
-
-def _spacing_speeds(
-    batch: ObservationBatch, pivot: np.ndarray, rho: np.ndarray, p: ControllerParams
-) -> np.ndarray:
-    """Eqs. 14-17: ``xi_4 (l* - gap)``, l* the arc length to the leader ahead (eq. 15 cap).
-
-    Leaders are cleaning robots ahead (counter-clockwise, within a quarter turn) on the same
-    lane (radial gap below ``lane_width``); a stopped robot is an obstacle, not a leader.
-    """
-    n = rho.shape[0]
-    sig = batch.neighbour_signals
-    lead = (sig == _S3) | (sig == _S4)
-    l_star = np.full(n, p.r_vision)
-    if lead.any():
-        own = batch.neighbour_owner[lead]
-        w_self = -pivot[own]
-        w = batch.neighbours[lead] - pivot[own]
-        cross = w_self[:, 0] * w[:, 1] - w_self[:, 1] * w[:, 0]
-        dot = np.einsum("ij,ij->i", w, w_self)
-        dphi = np.arctan2(cross, dot)
-        gap = np.abs(np.hypot(w[:, 0], w[:, 1]) - rho[own])
-        ahead = (dphi > 0) & (dphi < math.pi / 2) & (gap < p.lane_width)
-        np.minimum.at(l_star, own[ahead], rho[own[ahead]] * dphi[ahead])
-    return p.xi4 * np.maximum(l_star - p.spacing_gap, 0.0)
-
-
-def _obstacle_hits(batch: ObservationBatch) -> tuple[np.ndarray, np.ndarray]:
-    """Distance-sensor hits not explained by a robot in sight: points (H, 2) and owner rows."""
-    if batch.distances is None:
-        return np.zeros((0, 2)), np.zeros(0, np.int64)
-    pts, owner = [], []
-    for r in range(len(batch)):
-        hits = sensor_hit_points(batch.distances[r])
-        mine = batch.neighbours[batch.neighbour_owner == r]
-        if hits.size and mine.size:
-            gap = hits[:, None, :] - mine[None, :, :]
-            hits = hits[~(np.einsum("ijk,ijk->ij", gap, gap) <= 0.09**2).any(axis=1)]
-        pts.append(hits)
-        owner.append(np.full(hits.shape[0], r))
-    return np.concatenate(pts), np.concatenate(owner)
-
-
-def _repulsions(
-    batch: ObservationBatch, pivot: np.ndarray, p: ControllerParams
-) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 9's repulsive sums (eq. 7 terms within d0) for both priority classes.
-
-    Robots in States 1/2 yield to the pivot and to robots in States 3/4 and, with
-    ``repel_equal_priority``, also to each other (eq. 7: "higher or equal priority"). Cleaning
-    robots (States 3/4, top priority) yield only to obstacles and stopped robots.
-    """
-    n = pivot.shape[0]
-    sig = batch.neighbour_signals
-    hits, hit_owner = _obstacle_hits(batch)
-    if p.repel_equal_priority:
-        travel_mask = sig != PIVOT_SIGNAL
-    else:
-        travel_mask = (sig == _S3) | (sig == _S4) | (sig == FAILED_SIGNAL)
-    clean_mask = sig == FAILED_SIGNAL
-
-    def summed(points: np.ndarray, owner: np.ndarray) -> np.ndarray:
-        out = np.zeros((n, 2))
-        if points.shape[0] == 0:
-            return out
-        rho = np.hypot(points[:, 0], points[:, 1])
-        near = (rho <= p.d0) & (rho > 1e-9)
-        r = rho[near]
-        mag = p.xi2 * (1.0 / r - 1.0 / p.d0) / r**2
-        np.add.at(out, owner[near], -(mag / r)[:, None] * points[near])
-        return out
-
-    nb, own = batch.neighbours, batch.neighbour_owner
-    travel = summed(
-        np.concatenate([nb[travel_mask], hits, pivot]),
-        np.concatenate([own[travel_mask], hit_owner, np.arange(n)]),
-    )
-    clean = summed(
-        np.concatenate([nb[clean_mask], hits]), np.concatenate([own[clean_mask], hit_owner])
-    )
-    return travel, clean
-
-
-# ---------------------------------------------------------------------------------------------
 # The controller
 
 
@@ -2360,6 +3993,9 @@ class PlanetMemory:
     mode: Mode = Mode.DEPLOY
     was_in_spill: bool = False
     gathered: bool = False
+    sees_spill: bool = False
+    #: compass bearing (packing frame) at which the pivot was last heard; None: never
+    pivot_bearing: float | None = None
 
 
 class PlanetController:
@@ -2371,10 +4007,20 @@ class PlanetController:
     shape : packing shape (known to every robot, as is the packing's compass orientation).
     radius : packing circumradius r_P.
     n_planets : team size, which sizes the gathering threshold epsilon.
+    sensors : where its distance sensors sit (the robot's own geometry), for :meth:`step` on a
+        single observation with distance readings; a stacked batch brings its own.
     """
 
-    def __init__(self, params: ControllerParams, shape: str, radius: float, n_planets: int) -> None:
+    def __init__(
+        self,
+        params: ControllerParams,
+        shape: str,
+        radius: float,
+        n_planets: int,
+        sensors: DistanceSensors | None = None,
+    ) -> None:
         self.params = params
+        self.sensors = sensors
         self.shape = shape
         self.radius = float(radius)
         self.epsilon = params.gather_radius(n_planets)
@@ -2398,7 +4044,28 @@ class PlanetController:
     def herd(self) -> None:
         """Follow the pivot to the next packing (unless stopped)."""
         if self.memory.mode != Mode.STOPPED:
-            self.memory = PlanetMemory(mode=Mode.HERD, gathered=True)
+            self.memory = PlanetMemory(
+                mode=Mode.HERD, gathered=True, pivot_bearing=self.memory.pivot_bearing
+            )
+
+    def without_fix(self, compass: float, repulsion: np.ndarray) -> np.ndarray:
+        """Velocity of a planet that does not hear the pivot (beyond r_comm).
+
+        It enters State 2 (it cleans nothing) and drives at travel speed along the compass
+        bearing at which it last heard the pivot, yielding like any State 1/2 robot, until the
+        pivot is heard again; a planet that has never heard the pivot holds still (apart from
+        yielding). Herding robots keep their mode.
+        """
+        mem = self.memory
+        if mem.mode != Mode.HERD:
+            mem.mode = Mode.TO_PIVOT
+        mem.gathered = False
+        mem.was_in_spill = False
+        if mem.pivot_bearing is None:
+            return saturate(np.asarray(repulsion, float).copy(), self.params.v_travel)
+        a = mem.pivot_bearing - compass
+        u = self.params.v_travel * np.array([math.cos(a), math.sin(a)]) + repulsion
+        return saturate(u, self.params.v_travel)
 
     def stop(self) -> None:
         """Enter the failure mode: stop and act as an obstacle (Algorithm 1's last branch)."""
@@ -2410,7 +4077,7 @@ class PlanetController:
 
     def step(self, obs: Observation) -> np.ndarray:
         """One control step: update the mode from ``obs`` and return the body-frame velocity."""
-        return step_team([self], ObservationBatch.stack([obs]))[0]
+        return step_team([self], ObservationBatch.stack([obs], self.sensors))[0]
 
     def decide(self, k: Percepts, r: int) -> np.ndarray:
         """Mode update and velocity of Algorithm 1 from this robot's percepts (row ``r``)."""
@@ -2418,10 +4085,11 @@ class PlanetController:
         p = self.params
         rho = float(k.rho[r])
         e_r = k.e_r[r]
-        e_t = np.array([-e_r[1], e_r[0]])
+        e_t = k.e_t[r]
         r_here = float(k.r_here[r])
         in_spill = bool(k.in_spill[r])
         spill_seen = bool(k.spill_seen[r])
+        mem.sees_spill = spill_seen
 
         if mem.mode == Mode.HERD:
             # Follow the pivot, whatever spill is in sight: close in while outside the gathering
@@ -2447,10 +4115,10 @@ class PlanetController:
             mem.gathered = mem.gathered or rho <= self.epsilon - 0.5 * p.epsilon_margin
             return self._to_pivot(k, r, rho, e_r, e_t)
         mem.gathered = False
+        came_from = mem.mode
 
         if not spill_seen:
-            mem.mode = Mode.TO_PIVOT
-            return self._to_pivot(k, r, rho, e_r, e_t)
+            return self._leave_coverage(k, r, rho, e_r, e_t)
 
         # Coverage operation, riding the spill edge measured just ahead of the strip.
         speed = min(float(k.speed_bound[r]), p.xi3 * rho, float(k.spacing_speed[r]))
@@ -2460,12 +4128,13 @@ class PlanetController:
             # move on until the band reaches it. Spill only behind: head for the pivot, where the
             # rest of the spill lies (moving clockwise would go against the team's flow).
             if not k.nearest_ahead[r]:
-                mem.mode = Mode.TO_PIVOT
-                return self._to_pivot(k, r, rho, e_r, e_t)
+                return self._leave_coverage(k, r, rho, e_r, e_t)
             edge_radius = float(k.nearest_radius[r])
         tolerance = p.packing_hysteresis if mem.mode == Mode.TRACK_PACKING else p.packing_tolerance
         on_packing = edge_radius >= r_here - tolerance
         mem.mode = Mode.TRACK_PACKING if on_packing else Mode.TRACK_SPILL
+        if came_from == Mode.TO_PIVOT and not p.state_2_3_transitions:
+            mem.mode = Mode.TRACK_SPILL  # Fig. 3: from State 2 only to State 4 (then 4 -> 3)
         if on_packing:
             target_r = r_here + p.boundary_offset
             tangent = e_t
@@ -2489,12 +4158,30 @@ class PlanetController:
         u = u_tangent * tangent + u_radial * e_r + k.repulsion_clean[r]
         return saturate(u, p.v_travel)
 
+    def _leave_coverage(
+        self, k: Percepts, r: int, rho: float, e_r: np.ndarray, e_t: np.ndarray
+    ) -> np.ndarray:
+        """Coverage is over for this robot: State 2. Without ``state_2_3_transitions`` (Fig. 3
+        has no 3 -> 2) a robot in State 3 first passes through State 4 (one step, holding
+        still), from which it enters State 2 at its next step."""
+        mem = self.memory
+        if mem.mode == Mode.TRACK_PACKING and not self.params.state_2_3_transitions:
+            mem.mode = Mode.TRACK_SPILL
+            return saturate(k.repulsion_clean[r].copy(), self.params.v_travel)
+        mem.mode = Mode.TO_PIVOT
+        return self._to_pivot(k, r, rho, e_r, e_t)
+
     def _to_pivot(
         self, k: Percepts, r: int, rho: float, e_r: np.ndarray, e_t: np.ndarray
     ) -> np.ndarray:
         """State 2, eq. 12. Near the gathering ring a counter-clockwise slide is added so that
         a robot arriving behind gathered ones moves round them into a free gap instead of
-        stalling head-on."""
+        stalling head-on. Farther out, a robot whose distance sensors see an unknown obstacle
+        on its way to the pivot (a hit within 45 degrees of the pivot's bearing, nearer than
+        the pivot and within sight) moves counter-clockwise about the pivot instead, at the
+        same speed (``obstacle_slide``): behind a wall, eq. 12's pull, the wall's repulsion
+        (eq. 7) and the certificate cancel; moving round the pivot takes it along the wall and
+        past its end, after which eq. 12 applies again."""
         p = self.params
         u = attractive_velocity(rho * e_r, np.zeros(2), p.xi3)
         if self.memory.gathered:
@@ -2502,6 +4189,8 @@ class PlanetController:
             u = u * (p.v_clean / max(math.hypot(u[0], u[1]), 1e-9))
         elif rho <= self.epsilon + p.d0:
             u = u + p.gather_slide * math.hypot(u[0], u[1]) * e_t
+        elif p.obstacle_slide and k.blocked[r]:
+            u = math.hypot(u[0], u[1]) * e_t
         return saturate(u + k.repulsion_travel[r], p.v_travel)
 
 
@@ -2522,9 +4211,20 @@ def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> l
     live = [r for r, ctrl in enumerate(controllers) if ctrl.mode != Mode.STOPPED]
     if not live:
         return out
+    fix = np.ones(len(batch), bool) if batch.pivot_fix is None else batch.pivot_fix
+    if not fix.all():
+        # rows without a fix: a far placeholder keeps the shared arithmetic finite (unused)
+        pivot = np.where(fix[:, None], batch.pivot, np.array([1e3, 0.0]))
+        batch = dataclasses.replace(batch, pivot=pivot)
     k = perceive(batch, lead.params, lead.shape, lead.radius, lead.speck_area)
+    bearing = batch.compass + np.arctan2(batch.pivot[:, 1], batch.pivot[:, 0])
     for r in live:
-        out[r] = controllers[r].decide(k, r)
+        ctrl = controllers[r]
+        if fix[r]:
+            ctrl.memory.pivot_bearing = float(bearing[r])
+            out[r] = ctrl.decide(k, r)
+        else:
+            out[r] = ctrl.without_fix(float(batch.compass[r]), k.repulsion_travel[r])
     return out
 
 
@@ -2549,153 +4249,40 @@ class PivotController:
         return saturate(self.gain * err, self.speed_limit if speed is None else speed)
 
 
-# -------------------- inlined from rps_pivot.mission (mission.py)
+# -------------------- inlined from rps_pivot.mission.loop (loop.py)
 
 log = logging.getLogger(__name__)
 
-PIVOT = 0
 #: the pivot's collision centre sits this far ahead of its pose (as the certificate projects)
 PIVOT_PROJECTION = 0.03
 
 
-@dataclass(frozen=True)
-class RpsApi:
-    """The parts of the ``rps`` package a mission uses (injected so tests can swap them)."""
+@dataclass
+class StepState:
+    """What the loop carries from one step to the next (and the run's fixed tools)."""
 
-    robotarium: Any
-    create_uni_barrier_certificate_with_boundary: Callable[..., Callable]
-    create_si_to_uni_mapping: Callable[..., tuple[Callable, Callable]]
-    create_si_to_uni_dynamics: Callable[..., Callable]
-    #: ``barrier_certificates._solve_qp(N, vhat, A, b)``, the solver of the mission's certificate
-    solve_qp: Callable[..., Any] | None = None
-
-
-def load_rps() -> RpsApi:
-    """Import the ``rps`` package (the testbed's, or the shim once its alias is installed)."""
-    import rps.robotarium as robotarium
-    from rps.utilities.barrier_certificates import (
-        _solve_qp,
-        create_uni_barrier_certificate_with_boundary,
-    )
-    from rps.utilities.transformations import create_si_to_uni_dynamics, create_si_to_uni_mapping
-
-    return RpsApi(
-        robotarium,
-        create_uni_barrier_certificate_with_boundary,
-        create_si_to_uni_mapping,
-        create_si_to_uni_dynamics,
-        _solve_qp,
-    )
-
-
-def build_spill(config: ScenarioConfig, packing: Packing, rng: np.random.Generator):
-    """The spill polygon a scenario asks for."""
-    if config.spill == "packing":
-        return spill_from_packing(packing)
-    if config.spill == "partial":
-        return partial_disc_spill(packing, fraction=config.partial_fraction)
-    if config.spill == "blob":
-        radius = config.spill_radius if config.spill_radius is not None else 0.9 * packing.radius
-        blob = blob_spill(config.spill_center, radius, rng)
-        if config.spill_aspect != 1.0:
-            blob = affinity.scale(blob, xfact=config.spill_aspect, origin=config.spill_center)
-        return blob
-    return polygon_spill(config.spill_coords)
-
-
-def random_start_poses(
-    n_planets: int,
-    bounds: tuple[float, float, float, float],
-    pivot_xy: tuple[float, float],
-    rng: np.random.Generator,
-    spacing: float = 0.3,
-    margin: float = 0.2,
-    within: Packing | None = None,
-) -> np.ndarray:
-    """Random, well-spaced planet poses (3, n) away from the pivot and the walls."""
-    x_min, x_max, y_min, y_max = bounds
-    poses = np.zeros((3, n_planets))
-    placed: list[np.ndarray] = [np.asarray(pivot_xy, float)]
-    for i in range(n_planets):
-        for _ in range(20000):
-            xy = rng.uniform([x_min + margin, y_min + margin], [x_max - margin, y_max - margin])
-            if within is not None and not within.contains(xy[0], xy[1]):
-                continue
-            if min(float(np.hypot(*(xy - q))) for q in placed) >= spacing:
-                break
-        else:
-            raise ValueError(
-                f"cannot place {n_planets} robots {spacing} m apart in the arena {bounds}"
-            )
-        placed.append(xy)
-        poses[:2, i] = xy
-        poses[2, i] = rng.uniform(-math.pi, math.pi)
-    return poses
-
-
-#: lattices of testbed start layouts, widest first: (x spacing, row spacing in m, whether
-#: every other row is shifted by half the x spacing)
-START_LATTICES = (
-    (0.9, 0.7, False),
-    (0.6, 0.5, False),
-    (0.5, 0.5, False),
-    (0.45, 0.38, True),
-    (0.42, 0.42, False),
-)
-#: start layouts keep planets within this share of r_comm of the pivot, this far from the walls
-START_COMM_SHARE = 0.97
-START_WALL_MARGIN = 0.2
-
-
-def lattice_start_poses(
-    n_planets: int,
-    bounds: tuple[float, float, float, float],
-    pivot_xy: tuple[float, float],
-    r_comm: float,
-    within: Packing | None = None,
-) -> np.ndarray:
-    """Planet poses (3, n) on a wide lattice through the pivot, all facing +x.
-
-    The planets take lattice points (the pivot itself on one) within ``START_COMM_SHARE *
-    r_comm`` of the pivot and ``START_WALL_MARGIN`` inside the walls (and inside ``within`` if
-    given; without it if nothing fits), on the widest of :data:`START_LATTICES` that fits them:
-    first the pivot's own row (robots reach it from either charger row without passing another
-    pose), then the nearest rows. Same headings keep the points 5 cm ahead as far
-    apart as the robots (>= 0.42 m, well over the 0.25 m the testbed's start-up drive keeps
-    them), and the lanes between rows and columns let robots pass to inner poses.
-    """
-    x_min, x_max, y_min, y_max = bounds
-    px, py = (float(v) for v in pivot_xy)
-    options = [(lattice, within) for lattice in START_LATTICES]
-    if within is not None:
-        options += [(lattice, None) for lattice in START_LATTICES]
-    k = np.arange(-8, 9)
-    for (sx, sy, stagger), inside in options:
-        ki, kj = np.meshgrid(k, k)
-        shift = 0.5 * (kj % 2) if stagger else 0.0
-        cand = np.stack([(px + sx * (ki + shift)).ravel(), (py + sy * kj).ravel()])
-        d = np.hypot(cand[0] - px, cand[1] - py)
-        ok = (
-            (d > 1e-9)
-            & (d <= START_COMM_SHARE * r_comm)
-            & (cand[0] >= x_min + START_WALL_MARGIN)
-            & (cand[0] <= x_max - START_WALL_MARGIN)
-            & (cand[1] >= y_min + START_WALL_MARGIN)
-            & (cand[1] <= y_max - START_WALL_MARGIN)
-        )
-        if inside is not None:
-            ok &= np.asarray(inside.contains(cand[0], cand[1]), dtype=bool)
-        if np.count_nonzero(ok) < n_planets:
-            continue
-        angle = np.arctan2(cand[1] - py, cand[0] - px)
-        row = np.round(np.abs(cand[1] - py), 9)
-        order = np.lexsort((angle[ok], np.round(d[ok], 9), row[ok]))[:n_planets]
-        xy = cand[:, ok][:, order]
-        return np.vstack([xy, np.zeros(n_planets)])
-    raise ValueError(
-        f"cannot lay out {n_planets} planets on any of the lattices {START_LATTICES} "
-        f"within r_comm={r_comm:g} m of the pivot at {pivot_xy} in the arena {bounds}"
-    )
+    rec: Recorder
+    rounds: Rounds
+    si_to_uni: Callable
+    pivot_uni: Callable
+    certificate: StaticPointCertificate | None
+    local: LocalCertifier | None
+    capacity: float
+    wheels: tuple[float, float, float]  # MAX_WHEEL_VELOCITY, WHEEL_RADIUS, BASE_LENGTH
+    cleans: np.ndarray  # mode -> whether it cleans
+    modes: np.ndarray  # (N,) last modes (the pivot's as PIVOT_SIGNAL)
+    signals: np.ndarray  # (N,) light signals
+    active: np.ndarray  # (N,) robots cleaning during the last step
+    mode_time: np.ndarray  # (N, modes) steps spent in each mode
+    comm: np.ndarray  # (K,) farthest planet from the pivot, per step
+    clearance: np.ndarray  # (K,) nearest robot to an obstacle, per step
+    obstacles_on: np.ndarray  # (events,) obstacles that have appeared
+    started: float
+    display: Any = None
+    prev: np.ndarray | None = None
+    qp_time: float = 0.0
+    local_failures: int = 0
+    k: int = 0
 
 
 class CoverageMission:
@@ -2710,7 +4297,7 @@ class CoverageMission:
     Parameters
     ----------
     config : the scenario.
-    api : the rps API (default: :func:`load_rps`).
+    api : the rps API (default: :func:`~rps_pivot.mission.api.load_rps`).
     show_figure : draw the spill and trajectories on the Robotarium figure.
     snapshot_every : store the remaining-spill raster every this many iterations (0: never).
     """
@@ -2735,12 +4322,17 @@ class CoverageMission:
         )
         self.spill = build_spill(config, base, self.rng)
         check_inside(self.spill, config.bounds, margin=0.0)
-        self.packings = self._packings(base)
+        self.packings = packings_to_cover(config, self.spill, base)
         self.packing = self.packings[0]
         if config.tiling == "single":
             check_inside(self.packing.polygon(), config.bounds, margin=0.0)
         self.world = SpillWorld.from_geometry(
-            config.bounds, self.spill, self.packing, resolution=config.resolution
+            config.bounds,
+            self.spill,
+            self.packing,
+            resolution=config.resolution,
+            clean_below=config.spill_threshold,
+            lines_per_cell=config.sweep_lines,
         )
         self.a0 = self.world.remaining_area()
         if self.a0 <= 0:
@@ -2760,77 +4352,24 @@ class CoverageMission:
             p.pivot_range_noise,
             p.pivot_bearing_noise,
             rng=np.random.default_rng([config.seed, 1]),
+            r_comm=self.r_comm,
+            neighbour_range_noise=p.neighbour_range_noise,
+            neighbour_bearing_noise=p.neighbour_bearing_noise,
+            neighbour_dropout=p.neighbour_dropout,
         )
-        self.initial_conditions = self._initial_conditions()
-
-    # -- set-up ----------------------------------------------------------------------------
-
-    def _packings(self, base: Packing) -> list[Packing]:
-        """The packings to cover, in the order of visit."""
-        cfg = self.config
-        if cfg.tiling == "single":
-            return [base]
-        tile = {
-            "hex": hex_lattice_packings,
-            "square": square_tiling_packings,
-            "hexagon": hexagon_tiling_packings,
-        }[cfg.tiling]
-        tiles = [t for t in tile(self.spill, cfg.packing_radius) if self._worth_covering(t)]
-        if not tiles:
-            raise ValueError(f"no packing of radius {cfg.packing_radius} covers the spill")
-        for t in tiles:
-            check_inside(t, cfg.bounds, margin=0.0)
-        centroid = self.spill.centroid
-        first = min(range(len(tiles)), key=lambda i: _dist(tiles[i].center, centroid.coords[0]))
-        order = visit_order(tiles, tiles[first].center)
-        return [tiles[i] for i in order]
-
-    def _worth_covering(self, tile: Packing) -> bool:
-        # a tile holding less spill than 1% of its own area is left: it is within the 1% slack
-        return self.spill.intersection(tile.polygon()).area > 0.01 * tile.area
-
-    def _initial_conditions(self) -> np.ndarray:
-        """Start poses: pivot on the first packing's centre, planets around it.
-
-        In the testbed arena the planets take a wide lattice within r_comm of the pivot
-        (:func:`lattice_start_poses`), which the testbed's start-up drive reaches from any
-        charger draw; elsewhere random well-spaced poses (:func:`random_start_poses`).
-        """
-        cfg = self.config
-        inside = cfg.start == "inside" or cfg.tiling != "single"
-        if cfg.arena == "testbed":
-            planets = lattice_start_poses(
-                cfg.n_planets,
-                cfg.bounds,
-                self.packing.center,
-                self.r_comm,
-                within=self.packing if inside else None,
-            )
-        else:
-            spacing = 0.3 if cfg.n_robots <= 20 else 0.22
-            if inside:  # a small packing holds its team only closer together (still > 0.135 m)
-                spacing = min(spacing, max(0.18, 0.6 * cfg.packing_radius))
-            planets = random_start_poses(
-                cfg.n_planets,
-                cfg.bounds,
-                self.packing.center,
-                self.rng,
-                spacing=spacing,
-                within=self.packing if inside else None,
-            )
-        pivot = np.array([[self.packing.center[0]], [self.packing.center[1]], [0.0]])
-        return np.hstack([pivot, planets])
+        self.initial_conditions = initial_conditions(config, self.packing, self.r_comm, self.rng)
 
     def make_robotarium(self, **kwargs: Any):
         """A Robotarium for this mission (poses from :attr:`initial_conditions`)."""
-        obstacles = self._all_segments()
+        events = self.config.obstacles
+        obstacles = segments_of(events, np.ones(len(events), bool)) if events else None
         r = self.api.robotarium.Robotarium(
             number_of_robots=self.config.n_robots,
             show_figure=self.show_figure,
             initial_conditions=self.initial_conditions.copy(),
             sim_in_real_time=kwargs.pop("sim_in_real_time", False),
             use_distance_sensors=bool(self.config.obstacles),
-            obstacles=obstacles if obstacles is not None else None,
+            obstacles=obstacles,
             **kwargs,
         )
         bounds = tuple(float(b) for b in r.BOUNDARIES)
@@ -2842,234 +4381,212 @@ class CoverageMission:
             )
         return r
 
-    def _all_segments(self) -> np.ndarray | None:
-        segs = [s for event in self.config.obstacles for s in event.segments]
-        return np.asarray(segs, float).reshape(-1, 2, 2) if segs else None
-
     # -- the loop --------------------------------------------------------------------------
 
     def run(self, r=None, progress: Callable[[int], None] | None = None) -> RunResult:
         """Run to convergence (or ``max_iterations``) and return the :class:`RunResult`."""
-        cfg = self.config
-        p = cfg.controller
         r = r if r is not None else self.make_robotarium(skip_initialization=True)
-        n = cfg.n_robots
-        ids = np.arange(n)
-        si_to_uni, _ = self.api.create_si_to_uni_mapping(projection_distance=p.projection_distance)
-        pivot_uni = self.api.create_si_to_uni_dynamics()
-        certify = None
+        st = self.start(r)
+        for k in range(self.config.max_iterations):
+            st.k = k
+            x = r.get_poses()
+            area = self.record(st, x, r)
+            if self.operator(st, x, area):
+                break
+            obs, distances, frozen, no_clean = self.sense(st, x, r)
+            dxu, still = self.decide(st, x, obs, frozen, no_clean)
+            dxu = self.certify(st, dxu, x, obs, still, distances, r)
+            self.actuate(st, dxu, x, obs, r)
+            if progress is not None:
+                progress(k)
+        return self.finish(st, r)
+
+    def start(self, r) -> StepState:
+        """The loop's tools and its state before the first step, for the Robotarium ``r``."""
+        cfg, p, n = self.config, self.config.controller, self.config.n_robots
+        self.observer.sensors = distance_sensors(r)
+        certificate = None
         if cfg.safety == "cbf":
             if self.api.solve_qp is None:
                 raise ValueError("safety='cbf' needs the rps API's solve_qp (RpsApi.solve_qp)")
-            certify = StaticPointCertificate(self.api.solve_qp, cfg.bounds)
-        self.certificate = certify
-        max_wheel = float(r.MAX_WHEEL_VELOCITY)
-        wheel_r, base = float(r.WHEEL_RADIUS), float(r.BASE_LENGTH)
-
+            certificate = StaticPointCertificate(self.api.solve_qp, cfg.bounds)
+        self.certificate = certificate
+        local = None
+        if cfg.safety == "cbf-local":
+            local = LocalCertifier.for_params(p, float(r.TIME_STEP), cfg.n_planets)
+        # processing capacity per robot and step (eq. 3): a law of the world, not a choice
+        self.capacity = cfg.processing_capacity * float(getattr(r, "TIME_STEP", DT))
         rec = Recorder(n, PIVOT)
         display = None
         if self.show_figure and getattr(r, "_axes_handle", None) is not None:
             display = MissionDisplay(r._axes_handle, self.world, self.packing)
-
-        station = np.array(self.packing.center, float)
-        active = np.zeros(n, dtype=bool)
-        prev = None
+        cleaning_modes = CLEANING_MODES + ((Mode.DEPLOY,) if p.clean_while_deploying else ())
+        cleans = np.zeros(len(Mode), dtype=bool)
+        cleans[list(cleaning_modes)] = True
         signals = np.full(n, Mode.DEPLOY, dtype=np.int64)
         signals[PIVOT] = PIVOT_SIGNAL
-        tile, a0_tile, herding = 0, self.a0, False
-        plan = list(range(len(self.packings)))  # packings in the order of the rounds
-        best_area, progress_k = self.a0, 0
-        repeats = 0  # new rounds in a single packing that stalled above 1%
-        k_stop_tiles: list[int | None] = [None]
-        k_stop = k_converge = None
-        qp_time = 0.0
-        mode_time = np.zeros((n, len(Mode)), dtype=np.int64)
-        comm = np.zeros(cfg.max_iterations)
-        clearance = np.full(cfg.max_iterations, np.inf)
-        started = time.perf_counter()
-        obstacles_on = np.zeros(len(cfg.obstacles), dtype=bool)
-        k = 0
-        for k in range(cfg.max_iterations):
-            x = r.get_poses()
-            cleaned = np.zeros(n)
-            if prev is not None:
-                cleaned = self.world.sweep(prev, x, active, p.d)
-            prev = x.copy()
-            area = self.world.remaining_area()
-            errors = getattr(r, "last_step_errors", None)
-            modes = np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers])
-            rec.record(
-                x,
-                modes,
-                area,
-                self.world.total_remaining_area(),
-                cleaned,
-                0 if errors is None else errors.too_close,
-                0 if errors is None else int(errors.out_of_bounds > 0),
-                qp_time,
-            )
-            comm[k] = float(np.hypot(*(x[:2, 1:] - x[:2, PIVOT : PIVOT + 1])).max())
-            if obstacles_on.any():
-                clearance[k] = _segment_clearance(x[:2], self._segments(obstacles_on))
-            if self.snapshot_every and k % self.snapshot_every == 0:
-                rec.snapshot(k, self.world.spill)
+        si_to_uni, _ = self.api.create_si_to_uni_mapping(projection_distance=p.projection_distance)
+        return StepState(
+            rec=rec,
+            rounds=Rounds(self, rec, display),
+            si_to_uni=si_to_uni,
+            pivot_uni=self.api.create_si_to_uni_dynamics(),
+            certificate=certificate,
+            local=local,
+            capacity=self.capacity,
+            wheels=(float(r.MAX_WHEEL_VELOCITY), float(r.WHEEL_RADIUS), float(r.BASE_LENGTH)),
+            cleans=cleans,
+            modes=np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers]),
+            signals=signals,
+            active=np.zeros(n, dtype=bool),
+            mode_time=np.zeros((n, len(Mode)), dtype=np.int64),
+            comm=np.zeros(cfg.max_iterations),
+            clearance=np.full(cfg.max_iterations, np.inf),
+            obstacles_on=np.zeros(len(cfg.obstacles), dtype=bool),
+            started=time.perf_counter(),
+            display=display,
+        )
 
-            # -- phase logic: cover a packing, then (sequential coverage) herd to the next
-            if not herding:
-                if k_stop_tiles[tile] is None and area <= STOP_FRACTION * a0_tile:
-                    k_stop_tiles[tile] = k
-                    rec.event(k, "k_stop", tile=tile, area=area)
-                    rec.snapshot(k, self.world.spill)
-                    if cfg.tiling == "single":
-                        k_stop = k
-                # A packing is done at its stop condition (A <= 1% of A(0)) with every planet
-                # gathered; in sequential coverage also when the planets end Algorithm 1 on their
-                # own (no spill in sight, all gathered at the pivot) with specks left behind.
-                # The operator also moves on from a packing whose spill has stopped shrinking
-                # (specks the team keeps returning to): sequential coverage only.
-                if area < best_area - STALL_PROGRESS * a0_tile:
-                    best_area, progress_k = area, k
-                stalled = k - progress_k > STALL_ITERATIONS
-                finished = k_stop_tiles[tile] is not None or (
-                    cfg.tiling != "single" and (self._team_finished() or stalled)
-                )
-                if not finished and cfg.tiling == "single" and stalled and repeats < MAX_REPEATS:
-                    # The spill has stopped shrinking above 1% (a residue out of everyone's
-                    # sight, e.g. a corner that was cut): the operator starts a new round.
-                    repeats += 1
-                    best_area, progress_k = area, k
-                    for ctrl in self.controllers:
-                        if ctrl.mode != Mode.STOPPED:
-                            ctrl.reset()
-                    rec.event(k, "round", tile=tile, area=area, repeat=repeats)
-                if finished and self._all_gathered(x):
-                    rec.event(k, "tile_done", tile=tile)
-                    covered = 1.0 - self.world.total_remaining_area() / self.spill_area0
-                    if tile + 1 >= len(plan) and cfg.tiling != "single":
-                        # every packing visited but the target not met: a new round in the
-                        # packing with the most spill left (each revisited at most once)
-                        again = self._revisit(plan)
-                        if again is not None and covered < cfg.coverage_target:
-                            plan.append(again)
-                    if tile + 1 >= len(plan) or (
-                        cfg.tiling != "single" and covered >= cfg.coverage_target
-                    ):
-                        k_converge = k
-                        if k_stop is None:
-                            k_stop = k
-                        rec.event(k, "converged", covered=covered)
-                        break
-                    tile += 1
-                    herding = True
-                    station = np.array(self.packings[plan[tile]].center, float)
-                    for ctrl in self.controllers:
-                        ctrl.herd()
-                    rec.event(k, "herd", tile=tile, to=list(station))
-            elif self._all_gathered(x) and _dist(x[:2, PIVOT], station) <= self.pivot.tolerance:
-                herding = False
-                self.packing = self.packings[plan[tile]]
-                self.world.set_packing(self.packing)
-                a0_tile = max(self.world.remaining_area(), 1e-12)
-                best_area, progress_k = a0_tile, k
-                k_stop_tiles.append(None)
-                for ctrl in self.controllers:
-                    if ctrl.mode != Mode.STOPPED:
-                        ctrl.reset()
-                if display is not None:
-                    display.set_packing(self.packing)
-                rec.event(k, "round", tile=tile, area=a0_tile)
+    def record(self, st: StepState, x: np.ndarray, r) -> float:
+        """Sweep the spill with the motion from the last poses to ``x``; record the step.
 
-            for j, event in enumerate(cfg.obstacles):
-                if not obstacles_on[j] and k >= event.start:
-                    obstacles_on[j] = True
-                    self._exclude_around(event.segments)
-                    a0_tile = self.a0 = self._reachable_a0()
-                    rec.event(k, "obstacle", segments=[list(map(list, s)) for s in event.segments])
-            distances = self._distances(r, obstacles_on)
+        Returns the spill area A(t) left in the current packing.
+        """
+        k, n = st.k, self.config.n_robots
+        cleaned = np.zeros(n)
+        if st.prev is not None:
+            d = self.config.controller.d
+            cleaned = self.world.sweep(st.prev, x, st.active, d, st.capacity)
+        st.prev = x.copy()
+        area = self.world.remaining_area()
+        errors = getattr(r, "last_step_errors", None)
+        st.rec.record(
+            x,
+            st.modes,
+            area,
+            self.world.total_remaining_area(),
+            cleaned,
+            0 if errors is None else errors.too_close,
+            0 if errors is None else int(errors.out_of_bounds > 0),
+            st.qp_time,
+        )
+        st.comm[k] = float(np.hypot(*(x[:2, 1:] - x[:2, PIVOT : PIVOT + 1])).max())
+        if st.obstacles_on.any():
+            segments = segments_of(self.config.obstacles, st.obstacles_on)
+            st.clearance[k] = segment_clearance(x[:2], segments)
+        if self.snapshot_every and k % self.snapshot_every == 0:
+            st.rec.snapshot(k, self.world.spill)
+        return area
 
-            vision_ok = np.ones(n, dtype=bool)
-            frozen = np.zeros(n, dtype=bool)
-            no_clean = np.zeros(n, dtype=bool)
-            for fault in cfg.faults:
-                if fault.active(k):
-                    if fault.kind == "coverage":
-                        no_clean[fault.robot] = True
-                    elif fault.kind == "sensing":
-                        vision_ok[fault.robot] = False
-                    else:
-                        frozen[fault.robot] = True
-            for i, ctrl in enumerate(self.controllers, start=1):
-                if frozen[i] and ctrl.mode != Mode.STOPPED:
-                    ctrl.stop()
-                    rec.event(k, "mobility_failure", robot=i)
-            obs = self.observer.build(
-                x,
-                PIVOT,
-                self.packing.heading,
-                self.world.spill,
-                cfg.bounds,
-                self.world.resolution,
-                signals,
-                distances,
-                vision_ok,
-            )
-            before = [c.mode for c in self.controllers]
-            body = np.zeros((2, n))
-            body[:, obs.robots] = np.array(step_team(self.controllers, obs)).T
-            for i, (ctrl, mode) in enumerate(zip(self.controllers, before, strict=True), start=1):
-                if ctrl.mode != mode:
-                    rec.event(k, "mode", robot=i, mode=int(ctrl.mode), previous=int(mode))
-            modes = np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers])
-            mode_time[np.arange(n), modes] += 1
-            signals = np.where(modes == Mode.STOPPED, FAILED_SIGNAL, modes)
-            signals[PIVOT] = PIVOT_SIGNAL
-            active = np.isin(modes, CLEANING_MODES) & ~no_clean
-            active[PIVOT] = False
+    def operator(self, st: StepState, x: np.ndarray, area: float) -> bool:
+        """The rounds of Algorithm 1 and the operator's actions; ``True`` ends the run."""
+        return st.rounds.step(st.k, x, area)
 
-            c, s = np.cos(x[2]), np.sin(x[2])
-            dxi = np.vstack([c * body[0] - s * body[1], s * body[0] + c * body[1]])
-            dxu = si_to_uni(dxi, x)
-            # The pivot steers its own centre onto the station (turn, then drive), so that it
-            # stops exactly on the packing's centroid.
-            pivot_speed = cfg.herd_speed if herding else self.pivot.speed_limit
-            pivot_si = self.pivot.step(x[:2, PIVOT], station, pivot_speed)
-            dxu[:, PIVOT] = pivot_uni(pivot_si[:, None], x[:, PIVOT : PIVOT + 1])[:, 0]
-            still = frozen | (modes == Mode.STOPPED)
-            still[PIVOT] = False  # its signal code equals STOPPED's, but the pivot drives
-            dxu[:, still] = 0.0
-            if certify is not None:
-                t0 = time.perf_counter()
-                dxu = self._certify(certify, dxu, x, still, herding, r, distances)
-                qp_time = time.perf_counter() - t0
-            dxu = limit_wheels(dxu, max_wheel, wheel_r, base)
-            r.set_velocities(ids, dxu)
-            if display is not None and k % 10 == 0:
-                display.update(x, rec)
-            r.step()
-            if progress is not None:
-                progress(k)
+    def sense(self, st: StepState, x: np.ndarray, r):
+        """Obstacles appear, faults strike, and every planet observes its surroundings.
 
-        wall = time.perf_counter() - started
-        extra = {
-            "k_stop_tiles": k_stop_tiles,
-            "tiles": len(self.packings),
-            "tile_centers": [list(t.center) for t in self.packings],
-            "tiles_covered": len(set(plan[: tile + 1] if k_converge is not None else plan[:tile])),
-            "rounds": tile + 1,
-            "covered_fraction": 1.0 - self.world.total_remaining_area() / self.spill_area0,
-            "r_comm": self.r_comm,
-            "max_pivot_distance": float(comm[: k + 1].max()),
-            "obstacle_clearance": float(clearance[: k + 1].min()) if cfg.obstacles else None,
-        }
-        return self._result(rec, r, k, k_stop, k_converge, wall, mode_time, extra, comm, clearance)
+        Returns the :class:`~rps_pivot.model.sensing.ObservationBatch`, the distance readings
+        (7, N) or ``None``, and the robots frozen and not cleaning (N,) by a fault.
+        """
+        cfg, k = self.config, st.k
+        for j, event in enumerate(cfg.obstacles):
+            if not st.obstacles_on[j] and k >= event.start:
+                st.obstacles_on[j] = True
+                self.world.exclude(unreachable_cells(self.world, event.segments))
+                st.rounds.a0_tile = self.a0 = self._reachable_a0()
+                segments = [list(map(list, s)) for s in event.segments]
+                st.rec.event(k, "obstacle", segments=segments)
+        distances = self._distances(r, st.obstacles_on)
+        vision_ok, frozen, no_clean = self._faults(k)
+        for i, ctrl in enumerate(self.controllers, start=1):
+            if frozen[i] and ctrl.mode != Mode.STOPPED:
+                ctrl.stop()
+                st.rec.event(k, "mobility_failure", robot=i)
+        obs = self.observer.build(
+            x,
+            PIVOT,
+            self.packing.heading,
+            self.world.spill,
+            cfg.bounds,
+            self.world.resolution,
+            st.signals,
+            distances,
+            vision_ok,
+        )
+        return obs, distances, frozen, no_clean
+
+    def decide(self, st: StepState, x, obs: ObservationBatch, frozen, no_clean):
+        """Every planet's controller and the pivot's: nominal unicycle commands (2, N).
+
+        Also updates the modes, light signals and cleaning flags the next step records.
+        Returns the commands and the robots held still (stopped or frozen; not the pivot).
+        """
+        n, k, rounds = self.config.n_robots, st.k, st.rounds
+        before = [c.mode for c in self.controllers]
+        body = np.zeros((2, n))
+        body[:, obs.robots] = np.array(step_team(self.controllers, obs)).T
+        for i, (ctrl, mode) in enumerate(zip(self.controllers, before, strict=True), start=1):
+            if ctrl.mode != mode:
+                st.rec.event(k, "mode", robot=i, mode=int(ctrl.mode), previous=int(mode))
+        modes = st.modes = np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers])
+        st.mode_time[np.arange(n), modes] += 1
+        stopped = int(Mode.STOPPED)
+        st.signals = np.where(modes == stopped, FAILED_SIGNAL, modes)
+        st.signals[PIVOT] = PIVOT_SIGNAL
+        st.active = st.cleans[modes] & ~no_clean
+        st.active[PIVOT] = False
+
+        dxu = st.si_to_uni(to_world(body, x), x)
+        # The pivot steers its own centre onto the station (turn, then drive), so that it
+        # stops exactly on the packing's centroid.
+        pivot_speed = self.config.herd_speed if rounds.herding else self.pivot.speed_limit
+        pivot_si = self.pivot.step(x[:2, PIVOT], rounds.station, pivot_speed)
+        dxu[:, PIVOT] = st.pivot_uni(pivot_si[:, None], x[:, PIVOT : PIVOT + 1])[:, 0]
+        still = frozen | (modes == stopped)
+        still[PIVOT] = False  # its signal code equals STOPPED's, but the pivot drives
+        dxu[:, still] = 0.0
+        return dxu, still
+
+    def certify(self, st: StepState, dxu, x, obs: ObservationBatch, still, distances, r):
+        """The scenario's safety filter over the nominal commands (``apf``: none here)."""
+        if st.certificate is not None:
+            t0 = time.perf_counter()
+            herding = st.rounds.herding
+            dxu = self._certify(st.certificate, dxu, x, still, herding, r, distances)
+            st.qp_time = time.perf_counter() - t0
+        elif st.local is not None:  # each planet certifies itself from its own observation
+            t0 = time.perf_counter()
+            walls = arena_walls(self.config.bounds)
+            dxu, failed = certify_team(st.local, dxu, x, obs, ~still, walls, st.signals)
+            st.local_failures += failed
+            st.qp_time = time.perf_counter() - t0
+        return dxu
+
+    def actuate(self, st: StepState, dxu, x, obs: ObservationBatch, r) -> None:
+        """Keep the wheels within their limit, send the commands and step the Robotarium."""
+        dxu = limit_wheels(dxu, *st.wheels)
+        if st.local is not None:
+            st.local.sent(dxu[:, obs.robots])
+        r.set_velocities(np.arange(self.config.n_robots), dxu)
+        if st.display is not None and st.k % 10 == 0:
+            st.display.update(x, st.rec)
+        r.step()
+
+    def finish(self, st: StepState, r) -> RunResult:
+        """The :class:`RunResult` of the run that ended at step ``st.k``."""
+        return summarise(self, st, r, time.perf_counter() - st.started)
+
+    # -- helpers of the phases -------------------------------------------------------------
 
     def _certify(self, certify, dxu, x, still, herding, r, distances) -> np.ndarray:
-        """Barrier-certify the moving robots (:class:`~rps_pivot.safety.StaticPointCertificate`).
+        """Barrier-certify the moving robots
+        (:class:`~rps_pivot.model.safety.StaticPointCertificate`).
 
         The pivot (holding its station, or led by its operator when herding) and stopped robots
         are static points for the certificate, held still (the testbed's own certificate would
         let them "move away"), so it never pushes them; so are the points where the distance
-        sensors see unknown obstacles. A failed QP stops the moving robots (counted).
+        sensors see unknown obstacles, as wall points (a wall is not a robot: the certificate's
+        smaller wall radius). A failed QP stops the moving robots (counted).
         """
         moving = ~still
         moving[PIVOT] = herding  # a pivot on the move is certified with the planets
@@ -3077,33 +4594,49 @@ class CoverageMission:
             return dxu
         heading = np.vstack([np.cos(x[2]), np.sin(x[2])])
         static = x[:2, ~moving] + PIVOT_PROJECTION * heading[:, ~moving]
+        walls = None
         if distances is not None:
             ends = np.asarray(r.get_distance_endpoints(), float)  # (2, 7, N)
             pts = ends[:, np.isfinite(ends).all(axis=0) & (distances >= 0)]
             # hits on robots are the robots themselves, already in the certificate
             gap = pts[:, :, None] - x[:2, None, :]
             on_robot = ((gap**2).sum(axis=0) <= ROBOT_HIT_RADIUS**2).any(axis=1)
-            static = np.hstack([static, pts[:, ~on_robot]])
+            walls = pts[:, ~on_robot]
         dxu = dxu.copy()
-        dxu[:, moving] = certify(dxu[:, moving], x[:, moving], static)
+        dxu[:, moving] = certify(dxu[:, moving], x[:, moving], static, walls)
         return dxu
 
-    def _segments(self, on: np.ndarray) -> np.ndarray:
-        segs = [s for j, e in enumerate(self.config.obstacles) if on[j] for s in e.segments]
-        return np.asarray(segs, float).reshape(-1, 2, 2)
+    def _faults(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(vision_ok, frozen, no_clean) flags (N,) of the faults active at step ``k``."""
+        n = self.config.n_robots
+        vision_ok, frozen, no_clean = np.ones(n, bool), np.zeros(n, bool), np.zeros(n, bool)
+        for fault in self.config.faults:
+            if fault.active(k):
+                if fault.kind == "coverage":
+                    no_clean[fault.robot] = True
+                elif fault.kind == "sensing":
+                    vision_ok[fault.robot] = False
+                else:
+                    frozen[fault.robot] = True
+        return vision_ok, frozen, no_clean
 
-    def _exclude_around(self, segments) -> None:
-        """Cells too close to an obstacle for a robot to reach leave the evaluated area."""
-        w = self.world
-        gx, gy = np.meshgrid(w.xs, w.ys)
-        pts = np.stack([gx.ravel(), gy.ravel()])
-        segs = np.asarray(segments, float).reshape(-1, 2, 2)
-        near = _segment_clearance(pts, segs, per_point=True) <= OBSTACLE_CLEARANCE
-        w.exclude(near.reshape(w.in_packing.shape))
+    def _distances(self, r, obstacles_on: np.ndarray) -> np.ndarray | None:
+        if not self.config.obstacles:
+            return None
+        d = np.asarray(r.get_distances(), float)
+        if obstacles_on.all():
+            return d
+        # Obstacles not yet "appeared" are not seen: keep only readings explained by robots.
+        pending = segments_of(self.config.obstacles, ~obstacles_on)
+        return mask_pending(d, r.get_distance_endpoints(), pending)
 
     def _reachable_a0(self) -> float:
         w = self.world
         return float(np.count_nonzero(w.initial_spill & w.in_packing)) * w.cell_area
+
+    def covered_fraction(self) -> float:
+        """Share of the whole spill cleaned so far."""
+        return 1.0 - self.world.total_remaining_area() / self.spill_area0
 
     def _revisit(self, plan: list[int]) -> int | None:
         """The packing with the most spill left, among those not yet visited twice."""
@@ -3118,137 +4651,28 @@ class CoverageMission:
                 best, best_area = i, left
         return best
 
+    def _reset_live(self) -> None:
+        """A new round: every planet that has not failed starts Algorithm 1 again."""
+        for ctrl in self.controllers:
+            if ctrl.mode != Mode.STOPPED:
+                ctrl.reset()
+
     def _team_finished(self) -> bool:
+        """Every live planet gathered in State 2 and seeing no spill (the robots' own states)."""
         live = [c for c in self.controllers if c.mode != Mode.STOPPED]
-        return all(c.mode == Mode.TO_PIVOT and c.gathered for c in live)
+        return all(c.mode == Mode.TO_PIVOT and c.gathered and not c.memory.sees_spill for c in live)
+
+    def _team_gathered(self) -> bool:
+        """Every live planet reports itself gathered (its own state)."""
+        return all(c.gathered for c in self.controllers if c.mode != Mode.STOPPED)
 
     def _all_gathered(self, x: np.ndarray) -> bool:
         rho = np.hypot(x[0, 1:] - x[0, PIVOT], x[1, 1:] - x[1, PIVOT])
         alive = np.array([c.mode != Mode.STOPPED for c in self.controllers])
         return bool(np.all(rho[alive] <= self.epsilon))
 
-    def _distances(self, r, obstacles_on: np.ndarray) -> np.ndarray | None:
-        if not self.config.obstacles:
-            return None
-        d = np.asarray(r.get_distances(), float)
-        if obstacles_on.all():
-            return d
-        # Obstacles not yet "appeared" are not seen: keep only readings explained by robots.
-        return self._mask_future_obstacles(r, d, obstacles_on)
 
-    def _mask_future_obstacles(self, r, d: np.ndarray, obstacles_on: np.ndarray) -> np.ndarray:
-        ends = np.asarray(r.get_distance_endpoints(), float)  # (2, 7, N)
-        pts = ends.reshape(2, -1)
-        pending = self._segments(~obstacles_on)
-        on_pending = _segment_clearance(np.nan_to_num(pts, nan=1e9), pending, per_point=True)
-        d = d.copy()
-        d.reshape(-1)[on_pending < 1e-6] = -1.0
-        return d
-
-    def _result(
-        self, rec, r, k, k_stop, k_converge, wall, mode_time, extra, comm, clearance
-    ) -> RunResult:
-        cfg = self.config
-        errors = getattr(r, "errors", None)
-        series = rec.series()
-        series["max_pivot_distance"] = comm[: k + 1]
-        if cfg.obstacles:
-            series["obstacle_clearance"] = clearance[: k + 1]
-        series_area = series["area"]
-        dist = series["distance"]
-        travel_to_stop = float(dist[k_stop][1:].sum()) if k_stop is not None else None
-        iterations = k + 1
-        summary = {
-            "scenario": "single-packing" if cfg.tiling == "single" else "sequential",
-            "n_robots": cfg.n_robots,
-            "shape": cfg.shape,
-            "safety": cfg.safety,
-            "seed": cfg.seed,
-            "a0": self.a0,
-            "final_area": float(series_area[-1]),
-            "k_stop": k_stop,
-            "k_converge": k_converge,
-            "completed": k_converge is not None,
-            "iterations": iterations,
-            "epsilon": self.epsilon,
-            "distance_to_k_stop": travel_to_stop,
-            "distance_total": float(dist[-1][1:].sum()),
-            "overlap_ratio": self.world.overlap_ratio(),
-            "min_distance": float(np.min(series["min_distance"])),
-            "too_close_steps": int(np.count_nonzero(series["too_close"])),
-            "out_of_bounds_steps": int(np.count_nonzero(series["out_of_bounds"])),
-            "actuator_steps": None if errors is None else int(errors.actuator),
-            "qp_failures": self.certificate.failures if self.certificate is not None else 0,
-            "qp_seconds_per_step": float(np.mean(series["qp_seconds"])),
-            "time_in_state": {m.name: int(mode_time[1:, m].sum()) for m in Mode},
-            "wall_seconds": wall,
-            "steps_per_second": iterations / wall if wall > 0 else None,
-            **extra,
-        }
-        return RunResult(to_mapping(cfg), summary, series, list(rec.events), dict(rec.snapshots))
-
-
-#: a single packing stalled above 1% gets at most this many new rounds
-MAX_REPEATS = 2
-#: after the last packing, one with more spill left than this share of its area gets a new round
-REVISIT_FRACTION = 0.002
-#: a packing whose spill has not shrunk by STALL_PROGRESS of its initial area for
-#: STALL_ITERATIONS iterations has stalled: sequential coverage moves on (with the team
-#: gathered), a single packing gets a new round
-STALL_ITERATIONS = 600
-STALL_PROGRESS = 0.001
-#: a distance-sensor hit this close to a robot centre is that robot (its disc has radius 0.055)
-ROBOT_HIT_RADIUS = 0.09
-#: cells nearer than this to an obstacle segment count as unreachable (robot radius + margin)
-OBSTACLE_CLEARANCE = 0.12
-
-
-def _dist(a, b) -> float:
-    return math.hypot(float(a[0]) - float(b[0]), float(a[1]) - float(b[1]))
-
-
-def _segment_clearance(
-    points: np.ndarray, segments: np.ndarray, per_point: bool = False
-) -> np.ndarray | float:
-    """Distance from points (2, P) to the nearest of the segments (M, 2, 2).
-
-    Returns the per-point distances with ``per_point``, else their minimum.
-    """
-    pts = np.asarray(points, float).T  # (P, 2)
-    a, b = segments[:, 0], segments[:, 1]
-    ab = b - a
-    t = np.einsum("pmk,mk->pm", pts[:, None, :] - a[None], ab) / np.maximum((ab**2).sum(1), 1e-12)
-    closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
-    dist = np.sqrt(((pts[:, None, :] - closest) ** 2).sum(axis=2)).min(axis=1)
-    return dist if per_point else float(dist.min())
-
-
-#: commands are scaled so that both wheels stay within this share of MAX_WHEEL_VELOCITY
-WHEEL_MARGIN = 0.99
-
-
-def wheel_speeds(dxu: np.ndarray, wheel_radius: float, base: float) -> np.ndarray:
-    """(left, right) wheel speeds (2, N) of commands (2, N), with the testbed's exact arithmetic."""
-    v, w = dxu[0], dxu[1]
-    left = (1 / (2 * wheel_radius)) * (2 * v - base * w)
-    right = (1 / (2 * wheel_radius)) * (2 * v + base * w)
-    return np.vstack([left, right])
-
-
-def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: float) -> np.ndarray:
-    """Scale each (v, omega) so that both wheels stay within ``WHEEL_MARGIN * max_wheel``.
-
-    Keeps the curvature. The 1% margin keeps the commanded wheel speeds strictly inside the
-    testbed's actuator limit whatever the rounding of its arithmetic (:func:`wheel_speeds`).
-    """
-    dxu = np.asarray(dxu, float)
-    peak = np.abs(wheel_speeds(dxu, wheel_radius, base)).max(axis=0)
-    cap = WHEEL_MARGIN * max_wheel
-    scale = np.where(peak > cap, cap / np.maximum(peak, 1e-300), 1.0)
-    return dxu * scale[None, :]
-
-
-# -------------------- inlined from rps_pivot.display (display.py)
+# -------------------- inlined from rps_pivot.mission.display (display.py)
 
 #: colour and opacity of the remaining spill (RGBA in [0, 1])
 SPILL_RGBA = (0.45, 0.30, 0.10, 0.45)
@@ -3290,9 +4714,9 @@ class MissionDisplay:
     Parameters
     ----------
     axes : the Robotarium's ``_axes_handle`` (a matplotlib Axes).
-    world : the mission's :class:`~rps_pivot.world.SpillWorld` (``spill``, ``in_packing``,
+    world : the mission's :class:`~rps_pivot.model.world.SpillWorld` (``spill``, ``in_packing``,
         ``bounds``).
-    packing : the :class:`~rps_pivot.geometry.Packing` being covered.
+    packing : the :class:`~rps_pivot.model.geometry.Packing` being covered.
     pivot_index : the pivot robot (no trajectory line).
     trail_length : number of latest positions each trajectory shows.
     """
@@ -3350,7 +4774,7 @@ class MissionDisplay:
         Parameters
         ----------
         poses : (3, N) current poses.
-        recorder : the mission's :class:`~rps_pivot.metrics.Recorder`; its per-step ``poses``
+        recorder : the mission's :class:`~rps_pivot.model.metrics.Recorder`; its per-step ``poses``
             give the trails. Without it the trails join the poses passed to each update.
         """
         poses = np.asarray(poses, dtype=float)
@@ -3399,6 +4823,9 @@ SCENARIO = {
     "spill_center": [0.0, 0.0],
     "coverage_target": 0.99,
     "herd_speed": 0.05,
+    "processing_capacity": 0.02475,
+    "spill_threshold": 0.05,
+    "sweep_lines": 8,
     "controller": {
         "d": 0.33,
         "v_clean": 0.075,
@@ -3420,6 +4847,9 @@ SCENARIO = {
         "vision_resolution": 0.02,
         "pivot_range_noise": 0.0,
         "pivot_bearing_noise": 0.0,
+        "neighbour_range_noise": 0.0,
+        "neighbour_bearing_noise": 0.0,
+        "neighbour_dropout": 0.0,
         "projection_distance": 0.05,
         "max_turn": 0.7854,
         "max_turn_out": 1.3963,
@@ -3432,10 +4862,19 @@ SCENARIO = {
         "min_spill_area": None,
         "capacity_speed": True,
         "gather_slide": 0.5,
+        "obstacle_slide": True,
+        "capacity_target": 1.0,
         "repel_equal_priority": True,
+        "clean_while_deploying": True,
+        "state_2_3_transitions": True,
     },
     "faults": [],
     "obstacles": [],
+    "profile": "improved",
+    "operator_rounds": 2,
+    "operator_end": True,
+    "operator_stall": True,
+    "operator_revisit": True,
 }
 #: declare these at submission
 ROBOTS = 8
@@ -3447,7 +4886,10 @@ METRICS_FILE = "coverage_metrics.npy"
 def testbed_metrics(result, a0: float) -> dict:
     """Summary and key time series of the run, as saved to METRICS_FILE."""
     summary = dict(result.summary)
-    summary["coverage"] = 1.0 - float(summary["final_area"]) / a0 if a0 > 0 else None
+    if summary.get("scenario") == "sequential":  # the whole spill, over every packing
+        summary["coverage"] = float(summary["covered_fraction"])
+    else:  # the packing's spill (its reachable part when an obstacle appears)
+        summary["coverage"] = 1.0 - float(summary["final_area"]) / a0 if a0 > 0 else None
     keep = ("area", "total_area", "min_distance", "too_close", "out_of_bounds", "poses", "modes")
     series = {k: np.asarray(v) for k, v in result.series.items() if k in keep}
     events = list(result.events)
