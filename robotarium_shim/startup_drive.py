@@ -17,7 +17,8 @@ The drive, as the testbed's (see ``docs/shim.md``):
 - deadlocks: a robot whose timer reaches 150 steps having moved less than 0.1 m since the timer
   started gets a waypoint within 0.25 m of it (per axis, clipped to the arena) with a uniform
   heading, re-drawn every 150 steps while it waypoints; it returns to its goal once 0.1 m from
-  where it stalled. A controller output of norm <= 0.1 resets the timer. Only the robots
+  where it stalled. A controller output toward the initial conditions of norm <= 0.1 resets
+  the timer (also while the robot drives to a waypoint). Only the robots
   ``arange(N)[~isin(arange(N), done_mask)]`` take part, with the boolean ``done_mask`` compared as
   0/1 (the testbed's quirk): robot 0 never while some robot is away from its pose, robot 1 never
   while some robot is at its pose;
@@ -137,7 +138,11 @@ def drive_to_initial_conditions(
             targets[:, back] = goals[:, back]
             timer[back] = 0
             anchor[:, back] = x[:2, back]
-        quiet = eligible & (np.hypot(dxu[0], dxu[1]) <= _RESET_NORM)
+        # The timer reads the output toward the initial conditions (the drive computes that for
+        # everyone, then swaps in waypoint commands): a robot parked on its waypoint keeps
+        # ticking and gets a new one, instead of resetting its timer for good.
+        toward_goals = controller(x, goals) if waypointing.any() else dxu
+        quiet = eligible & (np.hypot(toward_goals[0], toward_goals[1]) <= _RESET_NORM)
         timer[quiet] = 0
         anchor[:, quiet] = x[:2, quiet]
         ticking = eligible & ~quiet

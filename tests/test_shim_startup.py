@@ -50,20 +50,17 @@ def test_sc1_bundle_goals_are_reached_near_the_recorded_range():
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "name",
-    ["sc1_bundle_8", "sc2_n16_bundle_16", "sc5_bundle_4", "ring16_r0.8", "pair_0.22_apart"],
+    [
+        "sc1_bundle_8",
+        "sc2_n16_bundle_16",
+        "sc5_bundle_4",
+        "ring16_r0.8",
+        "pair_0.22_apart",
+        "grid16_0.6x0.4",
+    ],
 )
 def test_recorded_start_up_distribution(name):
     _compare(name)
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(
-    reason="known gap: the shim's drive reaches the 4 x 4 grid on 2 of 5 draws within 6,000 "
-    "iterations, the testbed's on 5 of 5 (see docs/shim.md)",
-    strict=False,
-)
-def test_grid_start_up_distribution():
-    _compare("grid16_0.6x0.4")
 
 
 def test_startup_iterations_is_reproducible_and_capped():
