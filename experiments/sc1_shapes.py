@@ -19,28 +19,28 @@ import rps.robotarium as robotarium
 
 from rps_pivot.mission.api import load_rps
 from rps_pivot.mission.loop import CoverageMission
-from rps_pivot.model.config import ARENAS, SAFETY_MODES, SHAPES
+from rps_pivot.model.config import SAFETY_MODES, SHAPES
 from rps_pivot.studies.plotting import fig5_snapshots, save_figure, save_run_figures
-from rps_pivot.studies.scenarios import scenario_config
+from rps_pivot.studies.scenarios import (
+    active_arena,
+    add_experiment_arguments,
+    default_packing_radius,
+    scenario_config,
+)
 
 parser = argparse.ArgumentParser(description="Sc. 1: coverage of one packing shape")
 parser.add_argument("--shape", choices=SHAPES, default="circle")
 parser.add_argument("--n", type=int, default=8, help="robots, pivot included")
 parser.add_argument("--safety", choices=SAFETY_MODES, default="cbf")
-parser.add_argument("--seed", type=int, default=0)
 parser.add_argument(
-    "--radius", type=float, default=None, help="packing circumradius, m (default: fits the arena)"
+    "--radius", type=float, help="packing circumradius, m (default: fits the arena)"
 )
-parser.add_argument("--max-iterations", type=int, default=12000)
 parser.add_argument("--snapshot-every", type=int, default=250)
-parser.add_argument("--out", default=None, help="output folder (default runs/sc1-<shape>-n<N>)")
+add_experiment_arguments(parser, "runs/sc1-<shape>-n<N>", max_iterations=12000)
 args = parser.parse_args()
 
-# The arena is the one of the active Robotarium: a robot-less instance reads its BOUNDARIES.
-boundaries = robotarium.Robotarium(number_of_robots=0, show_figure=False).BOUNDARIES
-arena = next(name for name, b in ARENAS.items() if np.allclose(b, boundaries))
-# The paper's 1 m packing fits its 3 m x 3 m arena; the 2 m-high testbed takes at most 0.95 m.
-radius = args.radius if args.radius is not None else (1.0 if arena == "paper" else 0.9)
+arena = active_arena(robotarium)
+radius = args.radius if args.radius is not None else default_packing_radius(arena)
 
 config = scenario_config(
     "sc1",

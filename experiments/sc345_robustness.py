@@ -17,25 +17,19 @@ Run it on the local simulator as a testbed script (the paper arena is 3 m x 3 m)
 import argparse
 from pathlib import Path
 
-import numpy as np
 import rps.robotarium as robotarium
 
 from rps_pivot.mission.api import load_rps
 from rps_pivot.mission.loop import CoverageMission
-from rps_pivot.model.config import ARENAS
 from rps_pivot.studies.plotting import fig6cd, fig8, fig9de, save_figure, save_run_figures
-from rps_pivot.studies.scenarios import scenario_config
+from rps_pivot.studies.scenarios import active_arena, add_experiment_arguments, scenario_config
 
 parser = argparse.ArgumentParser(description="Sc. 3-5: faults, obstacle, sequential coverage")
 parser.add_argument("--scenario", choices=("sc3", "sc3-mobility", "sc4", "sc5"), default="sc3")
-parser.add_argument("--seed", type=int, default=0)
-parser.add_argument("--max-iterations", type=int, default=None)
-parser.add_argument("--out", default=None, help="output folder (default runs/<scenario>)")
+add_experiment_arguments(parser, "runs/<scenario>", max_iterations=None)
 args = parser.parse_args()
 
-boundaries = robotarium.Robotarium(number_of_robots=0, show_figure=False).BOUNDARIES
-arena = next(name for name, b in ARENAS.items() if np.allclose(b, boundaries))
-if arena != "paper":
+if active_arena(robotarium) != "paper":
     raise SystemExit("these presets are laid out for the paper arena: run with --arena paper")
 api = load_rps()
 overrides = {"seed": args.seed}

@@ -11,7 +11,13 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
-from rps_pivot.model.config import Fault, ObstacleEvent, ScenarioConfig, scenario_from_mapping
+from rps_pivot.model.config import (
+    ARENAS,
+    Fault,
+    ObstacleEvent,
+    ScenarioConfig,
+    scenario_from_mapping,
+)
 from rps_pivot.model.metrics import RunResult
 
 #: Table I of the paper: k_stop and distance traveled for N = 2, 6, 11, 16 (circular packing).
@@ -124,3 +130,30 @@ def run_local(
     result.summary["verdict_reasons"] = list(report.reasons)
     result.summary["actuator_steps"] = report.actuator
     return result
+
+
+def active_arena(robotarium: Any) -> str:
+    """Name of the arena profile the active ``rps`` runs in (a key of ``ARENAS``).
+
+    ``robotarium`` is the ``rps.robotarium`` module: a robot-less instance reads its
+    ``BOUNDARIES``, which are matched against the profiles.
+    """
+    import numpy as np
+
+    bounds = robotarium.Robotarium(number_of_robots=0, show_figure=False).BOUNDARIES
+    for name, b in ARENAS.items():
+        if np.allclose(b, bounds):
+            return name
+    raise ValueError(f"arena boundaries {list(bounds)} match no profile of {sorted(ARENAS)}")
+
+
+def default_packing_radius(arena: str) -> float:
+    """The paper's 1 m packing in its 3 m x 3 m arena; at most 0.95 m fits the 2 m-high testbed."""
+    return 1.0 if arena == "paper" else 0.9
+
+
+def add_experiment_arguments(parser: Any, out_help: str, max_iterations: int | None) -> None:
+    """``--seed``, ``--max-iterations`` and ``--out``, as every experiment script takes them."""
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-iterations", type=int, default=max_iterations)
+    parser.add_argument("--out", default=None, help=f"output folder (default {out_help})")
