@@ -467,3 +467,18 @@ def test_strip_pieces_lie_in_their_boxes():
         assert np.all((row >= r0[slot]) & (row < r0[slot] + height[slot]))
         assert np.all((col >= c0[slot]) & (col < c0[slot] + width[slot]))
         assert np.all(share >= 0.0) and np.all(share <= 1.0 / 8 + 1e-12)
+
+
+def test_atomic_path_leaves_nothing_half_written(tmp_path):
+    from rps_pivot.model.metrics import atomic_path
+
+    target = tmp_path / "out.txt"
+    with pytest.raises(RuntimeError, match="boom"), atomic_path(target) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("boom")
+    assert list(tmp_path.iterdir()) == []  # no target, no temporary file
+    with atomic_path(target) as tmp:
+        tmp.write_text("whole")
+        assert not target.exists()
+    assert target.read_text() == "whole" and list(tmp_path.iterdir()) == [target]
+    assert target.stat().st_mode & 0o777 == 0o644

@@ -8,13 +8,11 @@ snapshots). The packing outline is drawn for single-packing runs only. The file 
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from rps_pivot.model.metrics import RunResult
+from rps_pivot.model.metrics import RunResult, atomic_path
 
 __all__ = ["frame_iterations", "write_gif"]
 
@@ -97,9 +95,7 @@ def write_gif(
     title = ax.set_title("")
     label = f"{cfg.get('shape')} packing, N = {cfg.get('n_robots')}, {cfg.get('safety')}"
 
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp.gif")
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix=".tmp.gif") as tmp:
         writer = PillowWriter(fps=fps)
         with writer.saving(fig, tmp, dpi):
             shown = None
@@ -117,10 +113,4 @@ def write_gif(
                 dots.set_offsets(poses[k, :2].T)
                 title.set_text(f"{label}: k = {int(k)}")
                 writer.grab_frame()
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path, int(ks.size)

@@ -17,17 +17,16 @@ from __future__ import annotations
 import argparse
 import ast
 import math
-import os
 import pprint
 import re
 import shutil
 import subprocess
-import tempfile
 import textwrap
 from pathlib import Path
 from typing import Any
 
 from rps_pivot.model.config import ScenarioConfig, to_mapping
+from rps_pivot.model.metrics import atomic_path
 from rps_pivot.studies.cmdline import integer, version
 
 from .inline import Inlined, inline_modules
@@ -195,17 +194,9 @@ def write_bundle(
         raise ValueError(f"folder {str(out.parent)!r} of the output does not exist")
     text, inlined = bundle_source(config, command, scenario)
     ast.parse(text, filename=str(out))
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=".py")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        ruff_format(Path(tmp))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(out, suffix=".py") as tmp:
+        tmp.write_text(text)
+        ruff_format(tmp)
     return out, inlined
 
 
