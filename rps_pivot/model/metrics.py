@@ -12,7 +12,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -175,10 +175,10 @@ class RunResult:
         arrays = dict(self.series)
         for k, snap in self.snapshots.items():
             arrays[f"snapshot_{k}"] = snap
-        _atomic_write(folder / "series.npz", lambda f: np.savez_compressed(f, **arrays))
+        atomic_write(folder / "series.npz", lambda f: np.savez_compressed(f, **arrays))
         doc = {"config": self.config, "summary": self.summary, "events": self.events}
         text = json.dumps(_jsonable(doc), indent=2, sort_keys=True)
-        _atomic_write(folder / "summary.json", lambda f: f.write(text.encode()))
+        atomic_write(folder / "summary.json", lambda f: f.write(text.encode()))
         return folder
 
     @classmethod
@@ -226,7 +226,7 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
         raise
 
 
-def _atomic_write(path: Path, write) -> None:
+def atomic_write(path: str | Path, write: Callable[[Any], object]) -> None:
     """Write through a temporary file in the same folder, then rename: never half a file."""
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         write(f)

@@ -9,10 +9,9 @@ robot 0, the pivot, is marked "1" as in the paper.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -21,7 +20,7 @@ from matplotlib.figure import Figure
 from rps_pivot.mission.display import robot_colours, spill_rgba
 from rps_pivot.model.config import ARENAS
 from rps_pivot.model.geometry import Packing
-from rps_pivot.model.metrics import RunResult
+from rps_pivot.model.metrics import RunResult, atomic_write
 
 __all__ = [
     "PAPER_SHAPE_ORDER",
@@ -187,23 +186,31 @@ def fig5_snapshots(result: RunResult, ks: Sequence[int]) -> Figure:
     """Fig. 5: remaining spill (shaded) and trajectories so far at the stored snapshot nearest
     to each iteration in ``ks``.
     """
-    if not result.snapshots:
-        raise ValueError("result has no snapshots; run it with snapshot_every > 0")
     if len(ks) == 0:
         raise ValueError("ks must name at least one iteration")
     fig = Figure(figsize=(3.2 * len(ks), 3.4), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, len(ks)))
-    for ax, k in zip(axes, ks, strict=True):
-        snap_k = _nearest_snapshot(result, int(k))
+    for ax, snap_k in _snapshot_panels(fig, result, ks):
+        draw_trajectories(ax, result, upto=snap_k, starts=False)
+    return fig
+
+
+def _snapshot_panels(fig: Figure, result: RunResult, ks: Sequence[int]) -> list[tuple[Any, int]]:
+    """One panel per iteration of ``ks``: the remaining spill of the nearest stored snapshot,
+    titled with its iteration; returns (axes, snapshot iteration) pairs to draw on."""
+    if not result.snapshots:
+        raise ValueError("result has no snapshots; run it with snapshot_every > 0")
+    panels = []
+    for ax, k in zip(np.atleast_1d(fig.subplots(1, len(ks))), ks, strict=True):
+        snap = _nearest_snapshot(result, int(k))
         ax.imshow(
-            spill_rgba(result.snapshots[snap_k], (0.3, 0.3, 0.3, 0.6)),
+            spill_rgba(result.snapshots[snap], (0.3, 0.3, 0.3, 0.6)),
             extent=arena_bounds(result),
             origin="lower",
             interpolation="nearest",
         )
-        draw_trajectories(ax, result, upto=snap_k, starts=False)
-        ax.set_title(f"k = {snap_k}")
-    return fig
+        ax.set_title(f"k = {snap}")
+        panels.append((ax, snap))
+    return panels
 
 
 def _sorted_by_n(results_by_n: Mapping[int, RunResult]) -> list[tuple[int, RunResult]]:
@@ -328,15 +335,7 @@ def fig8(result: RunResult, ks: Sequence[int] | None = None) -> Figure:
         ks = np.linspace(0, poses.shape[0] - 1, 4).astype(int)
     colours = robot_colours(poses.shape[2])
     fig = Figure(figsize=(3.4 * len(ks), 3.6), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, len(ks)))
-    for ax, k in zip(axes, ks, strict=True):
-        snap = _nearest_snapshot(result, int(k))
-        ax.imshow(
-            spill_rgba(result.snapshots[snap], (0.3, 0.3, 0.3, 0.6)),
-            extent=arena_bounds(result),
-            origin="lower",
-            interpolation="nearest",
-        )
+    for ax, snap in _snapshot_panels(fig, result, ks):
         _setup_arena(ax, result)
         for t in tiles:
             xy = np.asarray(t.polygon().exterior.coords)
@@ -345,7 +344,6 @@ def fig8(result: RunResult, ks: Sequence[int] | None = None) -> Figure:
             ax.plot(poses[: snap + 1, 0, i], poses[: snap + 1, 1, i], "-", color=colours[i], lw=0.8)
         ax.plot(poses[: snap + 1, 0, PIVOT], poses[: snap + 1, 1, PIVOT], "k-", lw=1.2)
         _mark_pivot(ax, poses[snap, :2, PIVOT])
-        ax.set_title(f"k = {snap}")
     return fig
 
 
@@ -399,18 +397,7 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
         raise ValueError(f"save_figure writes PNG files; got {str(path)!r}")
     if not path.parent.is_dir():
         raise ValueError(f"folder {str(path.parent)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=dpi)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a figure is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=dpi))
     return path
 
 

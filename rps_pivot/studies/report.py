@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from rps_pivot.model.metrics import _atomic_write
+from rps_pivot.model.metrics import atomic_write
 
 __all__ = [
     "check_target",
@@ -33,7 +33,7 @@ __all__ = [
 def write_text(path: str | Path, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` through a temporary file in the same folder."""
     path = Path(path)
-    _atomic_write(path, lambda f: f.write(text.encode("utf-8")))
+    atomic_write(path, lambda f: f.write(text.encode("utf-8")))
     return path
 
 

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from rps_pivot.model.metrics import _atomic_write
+from rps_pivot.model.metrics import atomic_write
 
 
 def read_table(path: str | Path) -> list[dict[str, Any]]:
@@ -166,7 +166,7 @@ def save_png(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     path = Path(path)
-    _atomic_write(path, lambda f: f.write(buf.getvalue()))
+    atomic_write(path, lambda f: f.write(buf.getvalue()))
     return path
 
 

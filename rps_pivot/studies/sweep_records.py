@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from rps_pivot.model.metrics import _atomic_write
+from rps_pivot.model.metrics import atomic_write
 
 from .sweep_spec import _CONFIG_FIELDS, SweepSpec, _canon
 
@@ -44,7 +44,7 @@ def write_record(out: Path, record: Mapping[str, Any]) -> Path:
     path = runs_dir(out) / f"{record['id']}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(record, indent=1, sort_keys=True, allow_nan=False)
-    _atomic_write(path, lambda f: f.write(text.encode()))
+    atomic_write(path, lambda f: f.write(text.encode()))
     return path
 
 
@@ -143,7 +143,7 @@ def aggregate(spec: SweepSpec, out: str | Path) -> Path | None:
     for row in rows:
         writer.writerow({k: _csv_value(v) for k, v in row.items()})
     path = out / "results.csv"
-    _atomic_write(path, lambda f: f.write(buf.getvalue().encode()))
+    atomic_write(path, lambda f: f.write(buf.getvalue().encode()))
     return path
 
 
