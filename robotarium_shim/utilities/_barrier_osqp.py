@@ -13,6 +13,9 @@ primal-infeasible QP is a failure, like the testbed's.
 
 from __future__ import annotations
 
+import functools
+from typing import NamedTuple
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -64,29 +67,65 @@ STALLED_TOLERANCE = 1e-6
 
 
 def solve_qp_osqp(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-    """OSQP solve (tight tolerances) of ``min ||v - vhat||^2 s.t. A v <= b``; 2 x n, or None."""
-    import osqp
+    """OSQP solve (tight tolerances) of ``min ||v - vhat||^2 s.t. A v <= b``; 2 x n, or None.
 
-    solver = osqp.OSQP()
-    solver.setup(
-        sp.identity(2 * n, format="csc"),
-        -np.reshape(vhat, 2 * n, order="F"),
-        sp.csc_matrix(np.asarray(A, dtype=float)),
-        np.full(len(b), -np.inf),
-        np.asarray(b, dtype=float).reshape(-1),
-        **_DENSE_SETTINGS,
-    )
-    res = solver.solve(raise_error=False)
-    if res.x is None or not np.all(np.isfinite(res.x)):
+    The problem goes straight to OSQP's compiled solver, as ``osqp.OSQP().setup(...)`` would
+    pass it (the same matrices, bounds clipped to OSQP's infinity, settings, and the
+    ``update_rho`` the wrapper calls after setup), so the answer is the wrapper's to the bit,
+    without its per-call checks, conversions and module look-ups.
+    """
+    ext = _dense_ext()
+    a = np.asarray(A, dtype=float)
+    m, nv = a.shape[0], 2 * n
+    eye = np.arange(nv + 1, dtype=np.int32)
+    p_mat = ext.CSC(_Csc((nv, nv), np.ones(nv), eye[:-1], eye))
+    # CSC of the dense rows: column by column, rows ascending, zeros left out.
+    cols, rows = np.nonzero(a.T)
+    indptr = np.zeros(nv + 1, dtype=np.int32)
+    np.cumsum(np.bincount(cols, minlength=nv), out=indptr[1:])
+    a_mat = ext.CSC(_Csc((m, nv), a.T[cols, rows], rows.astype(np.int32), indptr))
+    upper = np.minimum(np.asarray(b, dtype=float).reshape(-1), ext.OSQP_INFTY)
+    lower = np.full(m, -ext.OSQP_INFTY)
+    q = -np.reshape(vhat, nv, order="F").astype(float)
+    settings = ext.OSQPSettings()
+    ext.osqp_set_default_settings(settings)
+    for name, value in _DENSE_SETTINGS.items():
+        setattr(settings, name, value)
+    solver = ext.OSQPSolver(p_mat, q, a_mat, lower, upper, m, nv, settings)
+    solver.update_rho(_DENSE_SETTINGS["rho"])
+    solver.solve()
+    x = np.array(solver.solution.x)
+    if x.size != nv or not np.all(np.isfinite(x)):
         return None
-    if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+    if solver.info.status_val != _SOLVED:
         # A feasible but degenerate QP (many rows active at once, e.g. a crowd round a still
         # point) can stall short of the tight tolerance; its last iterate is kept when it meets
         # every row to STALLED_TOLERANCE (cvxopt, the testbed's solver, answers such QPs).
         # Otherwise the robots would get zero commands, stay put, and stall on the same QP.
-        if np.max(np.asarray(A, dtype=float) @ res.x - np.reshape(b, -1)) > STALLED_TOLERANCE:
+        if np.max(a @ x - np.reshape(b, -1)) > STALLED_TOLERANCE:
             return None
-    return np.reshape(res.x, (2, n), order="F")
+    return np.reshape(x, (2, n), order="F")
+
+
+class _Csc(NamedTuple):
+    """What OSQP's ``CSC`` reads from a scipy CSC matrix (shape, data, indices, indptr)."""
+
+    shape: tuple[int, int]
+    data: np.ndarray
+    indices: np.ndarray
+    indptr: np.ndarray
+
+    @property
+    def nnz(self) -> int:
+        return self.data.size
+
+
+@functools.cache
+def _dense_ext():
+    """OSQP's compiled module for the algebra ``osqp.OSQP()`` picks (imported once)."""
+    import osqp
+
+    return osqp.OSQP().ext
 
 
 class _Problem:
