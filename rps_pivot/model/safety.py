@@ -39,6 +39,7 @@ moving robots (zero commands) and is counted in :attr:`StaticPointCertificate.fa
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -126,49 +127,60 @@ def qp_rows(
     """
     n = points.shape[1]
     r, gamma = params.radius, params.barrier_gain
-    blocks_a: list[np.ndarray] = []
-    blocks_b: list[np.ndarray] = []
-
-    iu, ju = np.triu_indices(n, k=1)
-    e = points[:, iu] - points[:, ju]  # (2, P)
-    a = np.zeros((iu.size, 2 * n))
-    rows = np.arange(iu.size)
-    a[rows, 2 * iu] = -2.0 * e[0]
-    a[rows, 2 * iu + 1] = -2.0 * e[1]
-    a[rows, 2 * ju] = 2.0 * e[0]
-    a[rows, 2 * ju + 1] = 2.0 * e[1]
-    blocks_a.append(a)
-    blocks_b.append(gamma * ((e**2).sum(axis=0) - r * r) ** 3)
+    iu, ju, pair_at = _pair_layout(n)
+    npair = iu.size
+    e = points.take(iu, axis=1) - points.take(ju, axis=1)  # (2, P)
+    b_pair = gamma * ((e**2).sum(axis=0) - r * r) ** 3
 
     walls = np.zeros((2, 0)) if walls is None else walls
+    ri = np.zeros(0, dtype=np.intp)
     if static.shape[1] or walls.shape[1]:
         radii = np.r_[np.full(static.shape[1], r), np.full(walls.shape[1], params.wall_radius)]
-        e = points[:, :, None] - np.hstack([static, walls])[:, None, :]  # (2, N, M + W)
-        d2 = (e**2).sum(axis=0)
+        gap = points[:, :, None] - np.hstack([static, walls])[:, None, :]  # (2, N, M + W)
+        d2 = (gap**2).sum(axis=0)
         bound = gamma * (d2 - radii * radii) ** 3
         binding = bound < 2.0 * np.sqrt(d2) * params.magnitude_limit
         ri, _ = np.nonzero(binding)
-        es = e[:, binding]  # (2, S), robot-major order
-        a = np.zeros((ri.size, 2 * n))
-        rows = np.arange(ri.size)
-        a[rows, 2 * ri] = -2.0 * es[0]
-        a[rows, 2 * ri + 1] = -2.0 * es[1]
-        blocks_a.append(a)
-        blocks_b.append(bound[binding])
+        es = gap[:, binding]  # (2, S), robot-major order
+        b_static = bound[binding]
+    nstat = ri.size
 
     x_min, x_max, y_min, y_max = bounds
     half, kb = r / 2.0, params.boundary_gain * gamma
-    a = _per_robot_rows(_BOUNDARY, n)
     px, py = points
-    walls = np.stack(
+    to_walls = np.stack(
         [y_max - half - py, py - y_min - half, x_max - half - px, px - x_min - half], axis=1
     )
-    blocks_a.append(a)
-    blocks_b.append(kb * walls.ravel() ** 3)
+    a = np.zeros((npair + nstat + 12 * n, 2 * n))
+    flat = a.reshape(-1)
+    # pair rows: -2e at v_i, +2e at v_j (x then y)
+    flat.put(pair_at, np.concatenate([-2.0 * e[0], -2.0 * e[1], 2.0 * e[0], 2.0 * e[1]]))
+    b = [b_pair]
+    if nstat:
+        at = (npair + np.arange(nstat)) * (2 * n) + 2 * ri
+        flat.put(np.concatenate([at, at + 1]), np.concatenate([-2.0 * es[0], -2.0 * es[1]]))
+        b.append(b_static)
+    a[npair + nstat :] = _per_robot_block(n)
+    b.append(kb * to_walls.ravel() ** 3)
+    b.append(np.full(8 * n, params.magnitude_limit * math.cos(math.pi / 8)))
+    return a, np.concatenate(b)
 
-    blocks_a.append(_per_robot_rows(_OCTAGON, n))
-    blocks_b.append(np.full(8 * n, params.magnitude_limit * math.cos(math.pi / 8)))
-    return np.vstack(blocks_a), np.concatenate(blocks_b)
+
+@functools.lru_cache(maxsize=8)
+def _pair_layout(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs i < j (i outer) and the flat positions in ``A`` (P, 2n) of their four entries."""
+    iu, ju = np.triu_indices(n, k=1)
+    row = np.arange(iu.size) * (2 * n)
+    at = np.concatenate([row + 2 * iu, row + 2 * iu + 1, row + 2 * ju, row + 2 * ju + 1])
+    return iu, ju, at
+
+
+@functools.lru_cache(maxsize=8)
+def _per_robot_block(n: int) -> np.ndarray:
+    """The boundary rows then the octagon rows of every robot (12 n, 2 n), read-only."""
+    block = np.vstack([_per_robot_rows(_BOUNDARY, n), _per_robot_rows(_OCTAGON, n)])
+    block.flags.writeable = False
+    return block
 
 
 def _per_robot_rows(normals: np.ndarray, n: int) -> np.ndarray:
