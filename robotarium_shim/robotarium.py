@@ -158,9 +158,9 @@ class Robotarium(ARobotarium):
             self._last_step_errors = StepErrors()
             self._pending_qp_failures = 0
 
-        wheels = np.clip(
-            self._uni_to_diff(self.velocities), -self.MAX_WHEEL_VELOCITY, self.MAX_WHEEL_VELOCITY
-        )
+        # np.minimum/np.maximum: np.clip's values, without its Python wrapper's cost
+        limit = self.MAX_WHEEL_VELOCITY
+        wheels = np.minimum(np.maximum(self._uni_to_diff(self.velocities), -limit), limit)
         applied = self._diff_to_uni(wheels)
         p = self.poses
         th = p[2]

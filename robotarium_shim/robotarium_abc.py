@@ -281,7 +281,10 @@ class ARobotarium(ABC):
         n = self.number_of_robots
         if n > 1:
             c = p[:2] + self.COLLISION_OFFSET * np.vstack([np.cos(p[2]), np.sin(p[2])])
-            iu, ju = np.triu_indices(n, 1)
+            pairs = self.__dict__.get("_pair_index")
+            if pairs is None or pairs[0].size != n * (n - 1) // 2:
+                pairs = self._pair_index = np.triu_indices(n, 1)
+            iu, ju = pairs
             d = np.hypot(c[0, iu] - c[0, ju], c[1, iu] - c[1, ju])
             n_close = int(np.count_nonzero(d <= self.COLLISION_DIAMETER))
         return n_close, n_out, n_act
