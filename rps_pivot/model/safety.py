@@ -102,15 +102,22 @@ class CertificateParams:
 def project(x: np.ndarray, dxu: np.ndarray, ell: float) -> tuple[np.ndarray, np.ndarray]:
     """Projected points (2, N) ``ell`` ahead of poses ``x`` and their velocities under ``dxu``."""
     c, s = np.cos(x[2]), np.sin(x[2])
-    points = x[:2] + ell * np.vstack([c, s])
-    dxi = np.vstack([c * dxu[0] - ell * s * dxu[1], s * dxu[0] + ell * c * dxu[1]])
+    points = np.empty((2, x.shape[1]))
+    np.add(x[0], ell * c, out=points[0])
+    np.add(x[1], ell * s, out=points[1])
+    dxi = np.empty((2, x.shape[1]))
+    np.subtract(c * dxu[0], ell * s * dxu[1], out=dxi[0])
+    np.add(s * dxu[0], ell * c * dxu[1], out=dxi[1])
     return points, dxi
 
 
 def unproject(x: np.ndarray, dxi: np.ndarray, ell: float) -> np.ndarray:
     """Unicycle commands (2, N) whose projected points move at ``dxi``."""
     c, s = np.cos(x[2]), np.sin(x[2])
-    return np.vstack([c * dxi[0] + s * dxi[1], (-s * dxi[0] + c * dxi[1]) / ell])
+    out = np.empty((2, x.shape[1]))
+    np.add(c * dxi[0], s * dxi[1], out=out[0])
+    np.divide(-s * dxi[0] + c * dxi[1], ell, out=out[1])
+    return out
 
 
 def qp_rows(
@@ -130,40 +137,45 @@ def qp_rows(
     iu, ju, pair_at = _pair_layout(n)
     npair = iu.size
     e = points.take(iu, axis=1) - points.take(ju, axis=1)  # (2, P)
-    b_pair = gamma * ((e**2).sum(axis=0) - r * r) ** 3
 
-    walls = np.zeros((2, 0)) if walls is None else walls
-    ri = np.zeros(0, dtype=np.intp)
-    if static.shape[1] or walls.shape[1]:
-        radii = np.r_[np.full(static.shape[1], r), np.full(walls.shape[1], params.wall_radius)]
-        gap = points[:, :, None] - np.hstack([static, walls])[:, None, :]  # (2, N, M + W)
+    ri = es = b_static = None
+    others = static if walls is None else np.concatenate([static, walls], axis=1)
+    if others.shape[1]:
+        radii = np.full(others.shape[1], params.wall_radius)
+        radii[: static.shape[1]] = r
+        gap = points[:, :, None] - others[:, None, :]  # (2, N, M + W)
         d2 = (gap**2).sum(axis=0)
         bound = gamma * (d2 - radii * radii) ** 3
         binding = bound < 2.0 * np.sqrt(d2) * params.magnitude_limit
         ri, _ = np.nonzero(binding)
         es = gap[:, binding]  # (2, S), robot-major order
         b_static = bound[binding]
-    nstat = ri.size
+    nstat = 0 if ri is None else ri.size
+    top = npair + nstat  # barrier rows above the per-robot block
 
-    x_min, x_max, y_min, y_max = bounds
-    half, kb = r / 2.0, params.boundary_gain * gamma
-    px, py = points
-    to_walls = np.stack(
-        [y_max - half - py, py - y_min - half, x_max - half - px, px - x_min - half], axis=1
-    )
-    a = np.zeros((npair + nstat + 12 * n, 2 * n))
+    a = np.zeros((top + 12 * n, 2 * n))
+    b = np.empty(top + 12 * n)
     flat = a.reshape(-1)
     # pair rows: -2e at v_i, +2e at v_j (x then y)
     flat.put(pair_at, np.concatenate([-2.0 * e[0], -2.0 * e[1], 2.0 * e[0], 2.0 * e[1]]))
-    b = [b_pair]
+    b[:npair] = gamma * ((e**2).sum(axis=0) - r * r) ** 3
     if nstat:
         at = (npair + np.arange(nstat)) * (2 * n) + 2 * ri
         flat.put(np.concatenate([at, at + 1]), np.concatenate([-2.0 * es[0], -2.0 * es[1]]))
-        b.append(b_static)
-    a[npair + nstat :] = _per_robot_block(n)
-    b.append(kb * to_walls.ravel() ** 3)
-    b.append(np.full(8 * n, params.magnitude_limit * math.cos(math.pi / 8)))
-    return a, np.concatenate(b)
+        b[npair:top] = b_static
+    a[top:] = _per_robot_block(n)
+    x_min, x_max, y_min, y_max = bounds
+    half, kb = r / 2.0, params.boundary_gain * gamma
+    px, py = points
+    to_walls = b[top : top + 4 * n].reshape(n, 4)  # per robot: +y, -y, +x, -x walls
+    to_walls[:, 0] = y_max - half - py
+    to_walls[:, 1] = py - y_min - half
+    to_walls[:, 2] = x_max - half - px
+    to_walls[:, 3] = px - x_min - half
+    to_walls **= 3
+    to_walls *= kb
+    b[top + 4 * n :] = params.magnitude_limit * math.cos(math.pi / 8)
+    return a, b
 
 
 @functools.lru_cache(maxsize=8)
@@ -247,13 +259,15 @@ class StaticPointCertificate:
         points, vhat = project(x, dxu, ell)
         a, b = qp_rows(points, static, self.bounds, self.params, walls)
         self.calls += 1
-        barrier = np.arange(b.size) < b.size - 8 * n
-        # With every barrier bound >= 0, stopping is feasible, so the QP as posed is.
-        relaxed = np.where(barrier, np.maximum(b, 0.0), b)
+        # Barrier rows come first, the 8 n octagon rows last. With every barrier bound >= 0,
+        # stopping is feasible, so the QP as posed is.
+        relaxed = b.copy()
+        np.maximum(b[: b.size - 8 * n], 0.0, out=relaxed[: b.size - 8 * n])
+        relaxes = bool((relaxed != b).any())
         v = None
-        if not (self._relaxing and np.any(relaxed != b)):
+        if not (self._relaxing and relaxes):
             v = self._solve(n, vhat, a, b)
-        if v is None and not np.any(relaxed != b):
+        if v is None and not relaxes:
             self.failures += 1  # nothing to relax: the solver failed on a QP stopping satisfies
             return np.zeros((2, n))
         if v is None:
