@@ -74,24 +74,20 @@ def solve_qp_osqp(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.
     ``update_rho`` the wrapper calls after setup), so the answer is the wrapper's to the bit,
     without its per-call checks, conversions and module look-ups.
     """
-    ext = _dense_ext()
+    ext, settings = _dense_ext()
     a = np.asarray(A, dtype=float)
     m, nv = a.shape[0], 2 * n
-    eye = np.arange(nv + 1, dtype=np.int32)
-    p_mat = ext.CSC(_Csc((nv, nv), np.ones(nv), eye[:-1], eye))
     # CSC of the dense rows: column by column, rows ascending, zeros left out.
-    cols, rows = np.nonzero(a.T)
+    at = np.ascontiguousarray(a.T)
+    cols, rows = np.nonzero(at)
     indptr = np.zeros(nv + 1, dtype=np.int32)
     np.cumsum(np.bincount(cols, minlength=nv), out=indptr[1:])
-    a_mat = ext.CSC(_Csc((m, nv), a.T[cols, rows], rows.astype(np.int32), indptr))
+    a_mat = ext.CSC(_Csc((m, nv), at[cols, rows], rows.astype(np.int32), indptr))
     upper = np.minimum(np.asarray(b, dtype=float).reshape(-1), ext.OSQP_INFTY)
     lower = np.full(m, -ext.OSQP_INFTY)
     q = -np.reshape(vhat, nv, order="F").astype(float)
-    settings = ext.OSQPSettings()
-    ext.osqp_set_default_settings(settings)
-    for name, value in _DENSE_SETTINGS.items():
-        setattr(settings, name, value)
-    solver = ext.OSQPSolver(p_mat, q, a_mat, lower, upper, m, nv, settings)
+    # OSQP copies the matrices and settings it is set up with: the identity P is shared.
+    solver = ext.OSQPSolver(_identity_csc(nv), q, a_mat, lower, upper, m, nv, settings)
     solver.update_rho(_DENSE_SETTINGS["rho"])
     solver.solve()
     x = np.array(solver.solution.x)
@@ -122,10 +118,24 @@ class _Csc(NamedTuple):
 
 @functools.cache
 def _dense_ext():
-    """OSQP's compiled module for the algebra ``osqp.OSQP()`` picks (imported once)."""
+    """OSQP's compiled module for the algebra ``osqp.OSQP()`` picks (imported once), and the
+    settings of the one-shot solve (OSQP's defaults, then ``_DENSE_SETTINGS``)."""
     import osqp
 
-    return osqp.OSQP().ext
+    ext = osqp.OSQP().ext
+    settings = ext.OSQPSettings()
+    ext.osqp_set_default_settings(settings)
+    for name, value in _DENSE_SETTINGS.items():
+        setattr(settings, name, value)
+    return ext, settings
+
+
+@functools.lru_cache(maxsize=16)
+def _identity_csc(nv: int):
+    """OSQP's CSC of the identity P (nv x nv) of the one-shot solve."""
+    ext, _ = _dense_ext()
+    eye = np.arange(nv + 1, dtype=np.int32)
+    return ext.CSC(_Csc((nv, nv), np.ones(nv), eye[:-1], eye))
 
 
 class _Problem:
