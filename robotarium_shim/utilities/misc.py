@@ -32,12 +32,12 @@ def as_matrix(
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be a numeric array, got {type(value).__name__}") from exc
-    want = " or ".join(str(r) for r in allowed)
     if arr.ndim != 2 or arr.shape[0] not in allowed:
+        want = " or ".join(str(r) for r in allowed)
         raise ValueError(f"{name} must be a {want}xN array, got shape {arr.shape}")
     if cols is not None and arr.shape[1] != cols:
         raise ValueError(f"{name} must have {cols} columns, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite, got NaN or inf in {name}")
     return arr
 

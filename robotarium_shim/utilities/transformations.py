@@ -33,7 +33,10 @@ def create_si_to_uni_dynamics(
         c, sn = np.cos(s[2]), np.sin(s[2])
         forward = c * d[0] + sn * d[1]
         left = -sn * d[0] + c * d[1]
-        return np.vstack([k * forward, limit * np.arctan2(left, forward) / (np.pi / 2.0)])
+        out = np.empty((2, s.shape[1]))
+        np.multiply(k, forward, out=out[0])
+        np.divide(limit * np.arctan2(left, forward), np.pi / 2.0, out=out[1])
+        return out
 
     return si_to_uni_dyn
 
@@ -73,7 +76,10 @@ def create_si_to_uni_mapping(
     def si_to_uni_dyn(dxi: np.ndarray, poses: np.ndarray) -> np.ndarray:
         d, s = _check_pair(dxi, poses, "dxi")
         c, sn = np.cos(s[2]), np.sin(s[2])
-        return np.vstack([c * d[0] + sn * d[1], (-sn * d[0] + c * d[1]) / ell])
+        out = np.empty((2, s.shape[1]))
+        np.add(c * d[0], sn * d[1], out=out[0])
+        np.divide(-sn * d[0] + c * d[1], ell, out=out[1])
+        return out
 
     def uni_to_si_states(poses: np.ndarray) -> np.ndarray:
         s = as_matrix("poses", poses, 3)

@@ -17,15 +17,19 @@ WHEEL_MARGIN = 0.99
 def to_world(body: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """Body-frame velocities (2, N) of robots at ``poses`` (3, N) in the world frame."""
     c, s = np.cos(poses[2]), np.sin(poses[2])
-    return np.vstack([c * body[0] - s * body[1], s * body[0] + c * body[1]])
+    out = np.empty((2, body.shape[1]))
+    np.subtract(c * body[0], s * body[1], out=out[0])
+    np.add(s * body[0], c * body[1], out=out[1])
+    return out
 
 
 def wheel_speeds(dxu: np.ndarray, wheel_radius: float, base: float) -> np.ndarray:
     """(left, right) wheel speeds (2, N) of commands (2, N), with the testbed's exact arithmetic."""
     v, w = dxu[0], dxu[1]
-    left = (1 / (2 * wheel_radius)) * (2 * v - base * w)
-    right = (1 / (2 * wheel_radius)) * (2 * v + base * w)
-    return np.vstack([left, right])
+    out = np.empty((2, dxu.shape[1]))
+    np.multiply(1 / (2 * wheel_radius), 2 * v - base * w, out=out[0])  # left
+    np.multiply(1 / (2 * wheel_radius), 2 * v + base * w, out=out[1])  # right
+    return out
 
 
 def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: float) -> np.ndarray:
