@@ -31,7 +31,7 @@ def _check_poses(name: str, pose: np.ndarray) -> np.ndarray:
     arr = np.asarray(pose, dtype=float)
     if arr.ndim != 2 or arr.shape[0] != 3:
         raise ValueError(f"{name} must have shape (3, N), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite, got {arr.tolist()!r}")
     return arr
 

@@ -297,7 +297,7 @@ class SpillWorld:
                 cum = np.cumsum(dem)
                 start = np.searchsorted(rid[order], rid[order], side="left")
                 before_me = cum - dem - (cum[start] - dem[start])
-                demand[order] = np.clip(cap - before_me, 0.0, dem)
+                demand[order] = np.minimum(np.maximum(cap - before_me, 0.0), dem)
         if rid[0] == rid[-1]:  # one robot: its cells are distinct
             cells, inv = flat, np.arange(flat.size)
         else:
