@@ -280,12 +280,13 @@ class ARobotarium(ABC):
         n_close = 0
         n = self.number_of_robots
         if n > 1:
-            c = p[:2] + self.COLLISION_OFFSET * np.vstack([np.cos(p[2]), np.sin(p[2])])
+            off = self.COLLISION_OFFSET
+            cx, cy = p[0] + off * np.cos(p[2]), p[1] + off * np.sin(p[2])
             pairs = self.__dict__.get("_pair_index")
             if pairs is None or pairs[0].size != n * (n - 1) // 2:
                 pairs = self._pair_index = np.triu_indices(n, 1)
             iu, ju = pairs
-            d = np.hypot(c[0, iu] - c[0, ju], c[1, iu] - c[1, ju])
+            d = np.hypot(cx[iu] - cx[ju], cy[iu] - cy[ju])
             n_close = int(np.count_nonzero(d <= self.COLLISION_DIAMETER))
         return n_close, n_out, n_act
 
@@ -380,17 +381,18 @@ class ARobotarium(ABC):
     def _uni_to_diff(self, dxu: np.ndarray) -> np.ndarray:
         """Unicycle [v; omega] to wheel speeds [left; right] in rad/s (the testbed's arithmetic)."""
         r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
-        return np.vstack(
-            [
-                (1 / (2 * r)) * (2 * dxu[0] - L * dxu[1]),
-                (1 / (2 * r)) * (2 * dxu[0] + L * dxu[1]),
-            ]
-        )
+        out = np.empty((2, dxu.shape[1]))
+        np.multiply(1 / (2 * r), 2 * dxu[0] - L * dxu[1], out=out[0])
+        np.multiply(1 / (2 * r), 2 * dxu[0] + L * dxu[1], out=out[1])
+        return out
 
     def _diff_to_uni(self, dxdd: np.ndarray) -> np.ndarray:
         """Wheel speeds [left; right] to unicycle [v; omega]."""
         r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
-        return np.vstack([r / 2 * (dxdd[0] + dxdd[1]), r / L * (dxdd[1] - dxdd[0])])
+        out = np.empty((2, dxdd.shape[1]))
+        np.multiply(r / 2, dxdd[0] + dxdd[1], out=out[0])
+        np.multiply(r / L, dxdd[1] - dxdd[0], out=out[1])
+        return out
 
     def _threshold(self, dxu: np.ndarray) -> np.ndarray:
         """Clip each wheel of ``dxu`` to +-``MAX_WHEEL_VELOCITY`` and map back to [v; omega]."""

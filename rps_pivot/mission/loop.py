@@ -396,8 +396,11 @@ class CoverageMission:
         moving[PIVOT] = herding  # a pivot on the move is certified with the planets
         if not moving.any():
             return dxu
-        heading = np.vstack([np.cos(x[2]), np.sin(x[2])])
-        static = x[:2, ~moving] + PIVOT_PROJECTION * heading[:, ~moving]
+        held = ~moving
+        static = np.empty((2, int(np.count_nonzero(held))))
+        th = x[2, held]
+        np.add(x[0, held], PIVOT_PROJECTION * np.cos(th), out=static[0])
+        np.add(x[1, held], PIVOT_PROJECTION * np.sin(th), out=static[1])
         walls = None
         if distances is not None:
             ends = np.asarray(r.get_distance_endpoints(), float)  # (2, 7, N)

@@ -126,7 +126,9 @@ def perceive(
     pivot = batch.pivot
     rho = np.hypot(pivot[:, 0], pivot[:, 1])
     e_r = -pivot / np.maximum(rho, 1e-9)[:, None]
-    e_t = np.stack([-e_r[:, 1], e_r[:, 0]], axis=1)
+    e_t = np.empty_like(e_r)
+    np.negative(e_r[:, 1], out=e_t[:, 0])
+    e_t[:, 1] = e_r[:, 0]
     phi = batch.compass + np.arctan2(e_r[:, 1], e_r[:, 0])
     circle = shape == "circle"
     r_here = np.full(n, radius) if circle else radial_function(shape, radius, 0.0, phi)

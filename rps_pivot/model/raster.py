@@ -94,12 +94,14 @@ def _canonical_edges(qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
     nx_ = np.concatenate((qx[:, 1:], qx[:, :1]), axis=1)
     ny_ = np.concatenate((qy[:, 1:], qy[:, :1]), axis=1)
     swap = (qy > ny_) | ((qy == ny_) & (qx > nx_))
-    y_lo = np.where(swap, ny_, qy)
-    y_hi = np.where(swap, qy, ny_)
-    x_lo = np.where(swap, nx_, qx)
+    out = np.empty((4, *qx.shape))
+    y_lo, y_hi, x_lo, slope = out
+    np.copyto(y_lo, np.where(swap, ny_, qy))
+    np.copyto(y_hi, np.where(swap, qy, ny_))
+    np.copyto(x_lo, np.where(swap, nx_, qx))
     dy = y_hi - y_lo
-    slope = (np.where(swap, qx, nx_) - x_lo) / np.where(dy > 0.0, dy, 1.0)
-    return np.stack((y_lo, y_hi, x_lo, slope))
+    np.divide(np.where(swap, qx, nx_) - x_lo, np.where(dy > 0.0, dy, 1.0), out=slope)
+    return out
 
 
 def sweep_cells(
@@ -272,10 +274,13 @@ def _strip_pieces(
     if robots.size == 0:
         return none
     a, b = prev_pose[:, robots], pose[:, robots]
-    sa, ca = np.sin(a[2]), np.cos(a[2])
-    sb, cb = np.sin(b[2]), np.cos(b[2])
-    qx = np.stack((a[0], b[0], b[0] - d * sb, a[0] - d * sa), axis=1)
-    qy = np.stack((a[1], b[1], b[1] + d * cb, a[1] + d * ca), axis=1)
+    # the quads A, B, B + d left(th_B), A + d left(th_A) (as strip_quads), x and y apart
+    qx, qy = np.empty((robots.size, 4)), np.empty((robots.size, 4))
+    qx[:, 0], qx[:, 1], qy[:, 0], qy[:, 1] = a[0], b[0], a[1], b[1]
+    qx[:, 2] = b[0] - d * np.sin(b[2])
+    qx[:, 3] = a[0] - d * np.sin(a[2])
+    qy[:, 2] = b[1] + d * np.cos(b[2])
+    qy[:, 3] = a[1] + d * np.cos(a[2])
     m = int(lines_per_cell)
     kr, line, x_cut, span, j_lo, j_hi = _scanlines(qx, qy, y0, res / m, ny * m)
     if kr.size == 0:

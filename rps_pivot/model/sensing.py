@@ -361,7 +361,9 @@ class ObservationBuilder:
             rng_true = np.abs(rng_true + self.rng.normal(0.0, self.range_noise, n))
         if self.bearing_noise > 0:
             bearing = bearing + self.rng.normal(0.0, self.bearing_noise, n)
-        pivot_body = np.stack([rng_true * np.cos(bearing), rng_true * np.sin(bearing)], axis=1)
+        pivot_body = np.empty((n, 2))
+        np.multiply(rng_true, np.cos(bearing), out=pivot_body[:, 0])
+        np.multiply(rng_true, np.sin(bearing), out=pivot_body[:, 1])
         pivot_body[~fix] = np.nan
 
         # Neighbours within r_vision, in each robot's frame.
@@ -371,7 +373,10 @@ class ObservationBuilder:
         in_sight = in_sight[planets]
         owner, other = np.nonzero(in_sight)
         rx, ry = ddx[planets][owner, other], ddy[planets][owner, other]
-        nb = np.stack([ci[owner] * rx + si[owner] * ry, -si[owner] * rx + ci[owner] * ry], axis=1)
+        nb = np.empty((owner.size, 2))
+        co, so = ci[owner], si[owner]
+        np.add(co * rx, so * ry, out=nb[:, 0])
+        np.add(-so * rx, co * ry, out=nb[:, 1])
         if self.neighbour_dropout > 0 and owner.size:
             seen_now = self.rng.random(owner.size) >= self.neighbour_dropout
             owner, other, nb = owner[seen_now], other[seen_now], nb[seen_now]
