@@ -61,7 +61,7 @@ def edge_radii(
     flat = owner * nbins + idx
     total = np.bincount(flat, minlength=n * nbins).reshape(n, nbins).astype(float)
     spilled = np.bincount(flat, weights=spill, minlength=n * nbins).reshape(n, nbins)
-    frac = np.divide(spilled, total, out=np.zeros_like(spilled), where=total > 0)
+    frac = spilled / np.where(total > 0, total, 1.0)  # 0 where no samples (spilled is 0)
     is_s = (total > 0) & (frac >= 0.5)
     cols = np.arange(nbins)
     # next_off[r, j]: first bin >= j that is not spill (nbins if none)
@@ -307,7 +307,10 @@ def _repulsions(
         near = (rho <= p.d0) & (rho > 1e-9)
         r = rho[near]
         mag = p.xi2 * (1.0 / r - 1.0 / p.d0) / r**2
-        np.add.at(out, owner[near], -(mag / r)[:, None] * points[near])
+        push, who = -(mag / r)[:, None] * points[near], owner[near]
+        # bincount sums in input order from zero, as np.add.at would (same floats, faster)
+        out[:, 0] = np.bincount(who, weights=push[:, 0], minlength=n)
+        out[:, 1] = np.bincount(who, weights=push[:, 1], minlength=n)
         return out
 
     nb, own = batch.neighbours, batch.neighbour_owner
