@@ -362,3 +362,35 @@ def test_qp_failure_is_counted_by_the_live_robotarium() -> None:
     r.set_velocities(np.arange(3), np.zeros((2, 3)))
     r.step()
     assert r.last_step_errors.qp_failures == 1
+
+
+def test_one_shot_solve_is_the_osqp_wrappers_to_the_bit() -> None:
+    """_solve_qp's direct OSQP setup answers exactly as ``osqp.OSQP().setup(...)`` would."""
+    import osqp
+    import scipy.sparse as sp
+
+    from robotarium_shim.utilities._barrier_osqp import _DENSE_SETTINGS, solve_qp_osqp
+
+    rng = np.random.default_rng(12)
+    solved = 0
+    for _ in range(40):
+        n, m = int(rng.integers(1, 12)), int(rng.integers(1, 80))
+        a = rng.normal(size=(m, 2 * n)) * (rng.random((m, 2 * n)) < 0.3)
+        b = rng.random(m) + 0.1  # v = 0 is feasible
+        vhat = rng.normal(size=(2, n))
+        ref = osqp.OSQP()
+        ref.setup(
+            sp.identity(2 * n, format="csc"),
+            -vhat.reshape(-1, order="F"),
+            sp.csc_matrix(a),
+            np.full(m, -np.inf),
+            b,
+            **_DENSE_SETTINGS,
+        )
+        res = ref.solve(raise_error=False)
+        got = solve_qp_osqp(n, vhat, a, b)
+        if res.info.status_val == osqp.SolverStatus.OSQP_SOLVED:
+            solved += 1
+            assert got is not None
+            assert np.array_equal(got, res.x.reshape((2, n), order="F"))
+    assert solved >= 30
