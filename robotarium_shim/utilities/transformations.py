@@ -70,7 +70,10 @@ def create_si_to_uni_mapping(
     def si_to_uni_dyn(dxi: np.ndarray, poses: np.ndarray) -> np.ndarray:
         d, s = _check_pair(dxi, poses, "dxi")
         c, sn = np.cos(s[2]), np.sin(s[2])
-        return np.vstack([c * d[0] + sn * d[1], (-sn * d[0] + c * d[1]) / ell])
+        out = np.empty((2, s.shape[1]))
+        np.add(c * d[0], sn * d[1], out=out[0])
+        np.divide(-sn * d[0] + c * d[1], ell, out=out[1])
+        return out
 
     def uni_to_si_states(poses: np.ndarray) -> np.ndarray:
         s = as_matrix("poses", poses, 3)

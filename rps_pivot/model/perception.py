@@ -61,7 +61,7 @@ def edge_radii(
     flat = owner * nbins + idx
     total = np.bincount(flat, minlength=n * nbins).reshape(n, nbins).astype(float)
     spilled = np.bincount(flat, weights=spill, minlength=n * nbins).reshape(n, nbins)
-    frac = np.divide(spilled, total, out=np.zeros_like(spilled), where=total > 0)
+    frac = spilled / np.where(total > 0, total, 1.0)  # 0 where no samples (spilled is 0)
     is_s = (total > 0) & (frac >= 0.5)
     cols = np.arange(nbins)
     # next_off[r, j]: first bin >= j that is not spill (nbins if none)
@@ -126,7 +126,9 @@ def perceive(
     pivot = batch.pivot
     rho = np.hypot(pivot[:, 0], pivot[:, 1])
     e_r = -pivot / np.maximum(rho, 1e-9)[:, None]
-    e_t = np.stack([-e_r[:, 1], e_r[:, 0]], axis=1)
+    e_t = np.empty_like(e_r)
+    np.negative(e_r[:, 1], out=e_t[:, 0])
+    e_t[:, 1] = e_r[:, 0]
     phi = batch.compass + np.arctan2(e_r[:, 1], e_r[:, 0])
     circle = shape == "circle"
     r_here = np.full(n, radius) if circle else radial_function(shape, radius, 0.0, phi)
@@ -305,7 +307,10 @@ def _repulsions(
         near = (rho <= p.d0) & (rho > 1e-9)
         r = rho[near]
         mag = p.xi2 * (1.0 / r - 1.0 / p.d0) / r**2
-        np.add.at(out, owner[near], -(mag / r)[:, None] * points[near])
+        push, who = -(mag / r)[:, None] * points[near], owner[near]
+        # bincount sums in input order from zero, as np.add.at would (same floats, faster)
+        out[:, 0] = np.bincount(who, weights=push[:, 0], minlength=n)
+        out[:, 1] = np.bincount(who, weights=push[:, 1], minlength=n)
         return out
 
     nb, own = batch.neighbours, batch.neighbour_owner
