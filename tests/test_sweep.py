@@ -373,6 +373,31 @@ def test_k_stop_plot_draws_the_table_means_and_table_i():
         sweep_plots.plot_k_stop([{"shape": "circle", "n_runs": 1, "k_stop_mean": 1.0}])
 
 
+def test_grid_cells_colour_completion_and_write_k_stop():
+    a, b = "controller.pivot_range_noise+controller.neighbour_range_noise", "controller.x"
+    rows = [
+        {"n_robots": n, a: ra, b: rb, "n_runs": 10, "completed_mean": c, "k_stop_n": kn}
+        | {"k_stop_mean": k, "too_close_steps_mean": tc}
+        for n, ra, rb, c, kn, k, tc in [
+            (6.0, 0.0, 0.0, 1.0, 10, 1239.4, 0.0),
+            (6.0, 0.0, 0.1, 0.5, 5, 1500.0, 0.0),
+            (6.0, 0.05, 0.0, 0.0, 0, math.nan, 2.0),
+            (16.0, 0.0, 0.0, 1.0, 10, 690.0, 0.0),
+        ]
+    ]
+    fig = sweep_plots.plot_grid_cells(rows, keys=[a, b])
+    panels = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title() for ax in panels] == ["n_robots = 6", "n_robots = 16"]
+    rate = panels[0].images[0].get_array()
+    np.testing.assert_array_equal(rate.filled(np.nan)[:, 0], [1.0, 0.0])  # rows: range noise
+    assert rate[0, 1] == 0.5 and np.ma.is_masked(panels[1].images[0].get_array()[1, 1])
+    texts = {t.get_text() for t in panels[0].texts}
+    assert texts == {"1239", "1500", "-\n2 close"}
+    assert panels[0].get_ylabel() == "pivot_range_noise" and panels[0].get_xlabel() == "x"
+    with pytest.raises(ValueError, match="two grid keys"):
+        sweep_plots.plot_grid_cells(rows, keys=[a])
+
+
 def test_coverage_curves_are_normalised_and_padded(small_sweep):
     spec, out, _ = small_sweep
     records = sweep.load_records(spec, out)

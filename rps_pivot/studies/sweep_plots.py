@@ -38,13 +38,31 @@ def _number(text: str) -> Any:
 
 
 def _label(row: Mapping[str, Any], keys: Sequence[str]) -> str:
-    return ", ".join(f"{k}={_fmt(row[k])}" for k in keys)
+    return ", ".join(f"{_short(k)}={_fmt(row[k])}" for k in keys)
+
+
+def _short(key: str) -> str:
+    """A grid key as a legend names it: the first field of a linked "a+b" key, no section."""
+    return key.split("+")[0].rsplit(".", 1)[-1]
 
 
 def _fmt(value: Any) -> str:
     if isinstance(value, float) and value.is_integer():
         return str(int(value))
+    if isinstance(value, float):
+        return f"{value:.4g}"
     return str(value)
+
+
+def _legend(ax: Any, series: int) -> None:
+    # many series: one legend below the axes (the figure grows to hold it), never over them
+    if series > 6:
+        fig = ax.get_figure()
+        width, height = fig.get_size_inches()
+        fig.set_size_inches(max(width, 9.0), height + 0.16 * ((series + 1) // 2))
+        fig.legend(loc="outside lower center", ncol=2, fontsize="x-small")
+    else:
+        ax.legend(fontsize="small")
 
 
 def plot_k_stop(
@@ -87,9 +105,7 @@ def plot_k_stop(
         low = np.array([r["k_stop_ci95_low"] for r in group], dtype=float)
         high = np.array([r["k_stop_ci95_high"] for r in group], dtype=float)
         err = np.vstack([np.nan_to_num(mean - low), np.nan_to_num(high - mean)])
-        ax.errorbar(
-            xs, mean, yerr=err, marker="o", capsize=4, label=f"sweep {label}".strip() + " (95% CI)"
-        )
+        ax.errorbar(xs, mean, yerr=err, marker="o", capsize=4, label=label or "sweep")
     if not drawn:
         ax.text(0.5, 0.5, "no run of the sweep reached 1%", transform=ax.transAxes, ha="center")
     if table_i:
@@ -97,9 +113,54 @@ def plot_k_stop(
         ax.plot(n, [table_i[k]["k_stop"] for k in n], "s--", color="k", label="Table I (paper)")
     ax.set_xlabel("N (robots, pivot included)" if x == "n_robots" else x)
     ax.set_ylabel("k_stop (iterations)")
-    ax.set_title("Iterations until 1% of the spill is left")
+    ax.set_title("Iterations until 1% of the spill is left (mean, 95% CI)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="small")
+    _legend(ax, drawn + bool(table_i))
+    return fig
+
+
+def plot_grid_cells(
+    rows: Sequence[Mapping[str, Any]], *, x: str = "n_robots", keys: Sequence[str]
+) -> Figure:
+    """One panel per value of ``x`` over the two grid ``keys``: the completion rate as colour,
+    each cell's mean k_stop (completed runs) and its too-close steps written in it.
+
+    Made for two-parameter grids (e.g. range x bearing noise); ``rows`` are :func:`read_table`
+    rows.
+    """
+    if len(keys) != 2:
+        raise ValueError(f"plot_grid_cells needs two grid keys besides {x!r}, got {list(keys)}")
+    missing = [
+        k for k in (x, *keys, "completed_mean", "k_stop_mean") if not rows or k not in rows[0]
+    ]
+    if missing:
+        raise ValueError(f"the table has no column(s) {missing}")
+    xs = sorted({r[x] for r in rows})
+    ys, cols = (sorted({r[k] for r in rows}) for k in keys)
+    fig = Figure(figsize=(3.6 * len(xs) + 0.8, 3.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(xs), sharey=True))
+    image = None
+    for ax, xv in zip(axes, xs, strict=True):
+        rate = np.full((len(ys), len(cols)), np.nan)
+        for r in (r for r in rows if r[x] == xv):
+            i, j = ys.index(r[keys[0]]), cols.index(r[keys[1]])
+            rate[i, j] = r["completed_mean"]
+            k_stop = r["k_stop_mean"]
+            text = (
+                "-" if not math.isfinite(k_stop) or r.get("k_stop_n", 1) == 0 else f"{k_stop:.0f}"
+            )
+            close = r.get("too_close_steps_mean", math.nan)
+            if math.isfinite(close) and close > 0:
+                text += f"\n{close:.3g} close"
+            ax.text(j, i, text, ha="center", va="center", fontsize="x-small")
+        image = ax.imshow(rate, origin="lower", vmin=0.0, vmax=1.0, cmap="RdYlGn", aspect="auto")
+        ax.set_xticks(range(len(cols)), [_fmt(v) for v in cols])
+        ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys])
+        ax.set_xlabel(_short(keys[1]))
+        ax.set_title(f"{_short(x)} = {_fmt(xv)}")
+    axes[0].set_ylabel(_short(keys[0]))
+    fig.colorbar(image, ax=list(axes), label="completed runs (fraction)")
+    fig.suptitle("Completion (colour) and mean k_stop per grid cell")
     return fig
 
 
@@ -157,7 +218,7 @@ def plot_coverage(
     ax.set_title("Coverage over time (mean, 95% band over seeds)")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="small")
+    _legend(ax, len(groups) + 1)
     return fig
 
 
@@ -171,7 +232,8 @@ def save_png(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
 
 
 def write_plots(spec: Any, out: str | Path) -> list[Path]:
-    """Write the sweep's plots into ``out``: ``coverage.png`` and, with N swept, ``k_stop.png``."""
+    """Write the sweep's plots into ``out``: ``coverage.png``; with N swept, ``k_stop.png``; with
+    N and two more grid keys, ``grid.png`` (:func:`plot_grid_cells`)."""
     from .sweep_records import aggregate, load_records
 
     out = Path(out)
@@ -183,5 +245,9 @@ def write_plots(spec: Any, out: str | Path) -> list[Path]:
         table = out / "results.csv"
         if not table.exists():
             aggregate(spec, out)
-        paths.append(save_png(plot_k_stop(read_table(table)), out / "k_stop.png"))
+        rows = read_table(table)
+        paths.append(save_png(plot_k_stop(rows), out / "k_stop.png"))
+        others = [k for k in spec.grid_keys if k != "n_robots"]
+        if len(others) == 2:
+            paths.append(save_png(plot_grid_cells(rows, keys=others), out / "grid.png"))
     return paths
