@@ -155,8 +155,9 @@ def test_testbed_start_poses_are_wide_apart_and_within_r_comm():
         ahead = ic[:2] + 0.05 * np.vstack([np.cos(ic[2]), np.sin(ic[2])])
         gap = np.hypot(*(ahead[:, :, None] - ahead[:, None, :]))
         np.fill_diagonal(gap, np.inf)
-        assert gap.min() >= 0.4, (label, gap.min())  # the drive keeps them >= 0.25 m apart
-        assert np.hypot(*(ic[:2, 1:] - ic[:2, :1])).max() <= r_comm, label
+        assert gap.min() >= 0.35 - 1e-9, (label, gap.min())  # the drive keeps them >= 0.25 m
+        # within radio range even 0.05 m off the pose, where the drive may leave a robot
+        assert np.hypot(*(ic[:2, 1:] - ic[:2, :1])).max() <= r_comm - 0.07 + 1e-9, label
         assert np.all((ic[0] >= x0 + 0.2) & (ic[0] <= x1 - 0.2)), label
         assert np.all((ic[1] >= y0 + 0.2) & (ic[1] <= y1 - 0.2)), label
         assert np.all(ic[2] == 0.0), label

@@ -103,10 +103,15 @@ START_LATTICES = (
     (0.5, 0.5, False),
     (0.45, 0.38, True),
     (0.42, 0.42, False),
+    (0.35, 0.35, False),
 )
 #: start layouts keep planets within this share of r_comm of the pivot, this far from the walls
 START_COMM_SHARE = 0.97
 START_WALL_MARGIN = 0.2
+#: ... and at least this much inside r_comm: the testbed's start-up drive leaves a robot up to
+#: 0.05 m from its pose (its done test), and a planet that starts out of radio range never
+#: hears the pivot (it holds still)
+START_COMM_SLACK = 0.07
 
 
 def lattice_start_poses(
@@ -119,8 +124,9 @@ def lattice_start_poses(
     """Planet poses (3, n) on a wide lattice through the pivot, all facing +x.
 
     The planets take lattice points (the pivot itself on one) within ``START_COMM_SHARE *
-    r_comm`` of the pivot and ``START_WALL_MARGIN`` inside the walls (and inside ``within`` if
-    given; without it if nothing fits), on the widest of :data:`START_LATTICES` that fits them:
+    r_comm`` (and ``r_comm - START_COMM_SLACK``) of the pivot and ``START_WALL_MARGIN`` inside
+    the walls (and inside ``within`` if given; without it if nothing fits), on the widest of
+    :data:`START_LATTICES` that fits them:
     first the pivot's own row (robots reach it from either charger row without passing another
     pose), then the nearest rows; they are returned outermost first. Same headings keep the
     points 5 cm ahead as far apart as the robots (>= 0.42 m, well over the 0.25 m the
@@ -140,7 +146,7 @@ def lattice_start_poses(
         d = np.hypot(cand[0] - px, cand[1] - py)
         ok = (
             (d > 1e-9)
-            & (d <= START_COMM_SHARE * r_comm)
+            & (d <= min(START_COMM_SHARE * r_comm, r_comm - START_COMM_SLACK))
             & (cand[0] >= x_min + START_WALL_MARGIN)
             & (cand[0] <= x_max - START_WALL_MARGIN)
             & (cand[1] >= y_min + START_WALL_MARGIN)
