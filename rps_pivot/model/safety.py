@@ -267,10 +267,9 @@ class StaticPointCertificate:
         v = None
         if not (self._relaxing and relaxes):
             v = self._solve(n, vhat, a, b)
-        if v is None and not relaxes:
-            self.failures += 1  # nothing to relax: the solver failed on a QP stopping satisfies
-            return np.zeros((2, n))
-        if v is None:
+            if v is not None:
+                self._relaxing = False
+        if v is None and relaxes:
             # Infeasible as posed (e.g. a crowd wedged round the still pivot, every pair a
             # hair inside its radius). Solve with every barrier row at "do not approach"
             # (bound floored at 0, the speed octagon kept): feasible, and robots may still
@@ -278,13 +277,12 @@ class StaticPointCertificate:
             # this mode while any bound is negative: proving infeasibility again each step is
             # the expensive part of a solve (thousands of iterations for a local solver).
             v = self._solve(n, vhat, a, relaxed)
-            if v is None:
-                self.failures += 1
-                return np.zeros((2, n))
-            self.fallbacks += 1
-            self._relaxing = True
-        else:
-            self._relaxing = False
+            if v is not None:
+                self.fallbacks += 1
+                self._relaxing = True
+        if v is None:  # the relaxed QP failed, or there was nothing to relax
+            self.failures += 1
+            return np.zeros((2, n))
         return unproject(x, v, ell)
 
     def _solve(self, n: int, vhat: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:

@@ -323,8 +323,6 @@ def fig8(result: RunResult, ks: Sequence[int] | None = None) -> Figure:
     centers = result.summary.get("tile_centers")
     if result.config.get("tiling", "single") == "single" or not centers:
         raise ValueError("result is not a sequential coverage run (tiling 'single')")
-    if not result.snapshots:
-        raise ValueError("result has no snapshots; run it with snapshot_every > 0")
     cfg = result.config
     tiles = [
         Packing(cfg["shape"], float(cfg["packing_radius"]), tuple(c), float(cfg["packing_heading"]))
