@@ -160,7 +160,10 @@ def test_testbed_start_poses_are_wide_apart_and_within_r_comm():
         assert np.hypot(*(ic[:2, 1:] - ic[:2, :1])).max() <= r_comm - 0.07 + 1e-9, label
         assert np.all((ic[0] >= x0 + 0.2) & (ic[0] <= x1 - 0.2)), label
         assert np.all((ic[1] >= y0 + 0.2) & (ic[1] <= y1 - 0.2)), label
-        assert np.all(ic[2] == 0.0), label
+        # all facing +x (lattices), or each planet away from the pivot (the ring of Sc. 5)
+        bearing = np.arctan2(ic[1, 1:] - ic[1, 0], ic[0, 1:] - ic[0, 0])
+        facing_out = np.allclose(np.angle(np.exp(1j * (ic[2, 1:] - bearing))), 0.0, atol=1e-9)
+        assert ic[2, 0] == 0.0 and (np.all(ic[2] == 0.0) or facing_out), label
 
 
 def test_start_up_drive_reaches_the_sc3_start_poses_from_the_first_verify_draws():

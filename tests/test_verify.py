@@ -186,6 +186,36 @@ def test_lattice_start_poses_reachable_layout(n_planets):
     assert np.all(np.diff(np.round(d, 9)) <= 0.0)
 
 
+def test_a_few_planets_a_short_r_comm_does_not_fit_take_the_ring():
+    # Sc. 5's 0.35 m tiles: r_comm 0.4375 m, no lattice of >= 0.42 m fits three planets
+    from rps_pivot.mission.start import START_COMM_SLACK, START_RING_BEARING, lattice_start_poses
+
+    pivot, r_comm = (0.2, 0.175), 0.4375
+    poses = lattice_start_poses(3, (-1.6, 1.6, -1.0, 1.0), pivot, r_comm)
+    d = np.hypot(poses[0] - pivot[0], poses[1] - pivot[1])
+    np.testing.assert_allclose(d, r_comm - START_COMM_SLACK, atol=1e-12)
+    bearing = np.degrees(np.arctan2(poses[1] - pivot[1], poses[0] - pivot[0]))
+    np.testing.assert_allclose(
+        bearing, START_RING_BEARING + np.array([0.0, 120.0, -120.0]), atol=1e-9
+    )
+    # each faces away from the pivot
+    np.testing.assert_allclose(poses[2], np.radians(bearing), atol=1e-12)
+    gap = np.hypot(*(poses[:2, :, None] - poses[:2, None, :]))
+    np.fill_diagonal(gap, np.inf)
+    np.testing.assert_allclose(gap.min(), np.sqrt(3.0) * (r_comm - START_COMM_SLACK), rtol=1e-12)
+
+
+def test_no_ring_when_its_neighbours_would_be_too_close():
+    from rps_pivot.mission.start import lattice_start_poses
+
+    # ten planets on a 0.3675 m ring would be 0.23 m apart
+    with pytest.raises(ValueError, match=r"cannot lay out 10 planets .* or on a ring"):
+        lattice_start_poses(10, (-1.6, 1.6, -1.0, 1.0), (0.0, 0.0), 0.4375)
+    # three planets on a ring that crosses the wall margin
+    with pytest.raises(ValueError, match="cannot lay out 3 planets"):
+        lattice_start_poses(3, (-1.6, 1.6, -1.0, 1.0), (1.5, 0.0), 0.4375)
+
+
 def test_lattice_start_poses_that_cannot_fit_raise():
     from rps_pivot.mission.start import lattice_start_poses
 

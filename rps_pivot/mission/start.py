@@ -103,7 +103,6 @@ START_LATTICES = (
     (0.5, 0.5, False),
     (0.45, 0.38, True),
     (0.42, 0.42, False),
-    (0.35, 0.35, False),
 )
 #: start layouts keep planets within this share of r_comm of the pivot, this far from the walls
 START_COMM_SHARE = 0.97
@@ -112,6 +111,11 @@ START_WALL_MARGIN = 0.2
 #: 0.05 m from its pose (its done test), and a planet that starts out of radio range never
 #: hears the pivot (it holds still)
 START_COMM_SLACK = 0.07
+#: the ring a few planets take when no lattice fits them (small packings, short r_comm): the
+#: first planet's bearing from the pivot (degrees), the others evenly spaced after it
+START_RING_BEARING = 30.0
+#: ... and the fewest metres between ring neighbours
+START_RING_MIN_GAP = 0.3
 
 
 def lattice_start_poses(
@@ -121,7 +125,7 @@ def lattice_start_poses(
     r_comm: float,
     within: geometry.Packing | None = None,
 ) -> np.ndarray:
-    """Planet poses (3, n) on a wide lattice through the pivot, all facing +x.
+    """Planet poses (3, n) on a wide lattice through the pivot, all facing +x (or on a ring).
 
     The planets take lattice points (the pivot itself on one) within ``START_COMM_SHARE *
     r_comm`` (and ``r_comm - START_COMM_SLACK``) of the pivot and ``START_WALL_MARGIN`` inside
@@ -131,7 +135,8 @@ def lattice_start_poses(
     pose), then the nearest rows; they are returned outermost first. Same headings keep the
     points 5 cm ahead as far apart as the robots (>= 0.42 m, well over the 0.25 m the
     testbed's start-up drive keeps them), and the lanes between rows and columns let robots
-    pass to inner poses.
+    pass to inner poses. When no lattice fits, a few planets take a ring round the pivot
+    (:func:`_ring_start_poses`).
     """
     x_min, x_max, y_min, y_max = bounds
     px, py = (float(v) for v in pivot_xy)
@@ -164,10 +169,48 @@ def lattice_start_poses(
         order = order[np.argsort(-np.round(d[ok][order], 9), kind="stable")]
         xy = cand[:, ok][:, order]
         return np.vstack([xy, np.zeros(n_planets)])
+    ring = _ring_start_poses(n_planets, bounds, pivot_xy, r_comm)
+    if ring is not None:
+        return ring
     raise ValueError(
         f"cannot lay out {n_planets} planets on any of the lattices {START_LATTICES} "
-        f"within r_comm={r_comm:g} m of the pivot at {pivot_xy} in the arena {bounds}"
+        f"or on a ring within r_comm={r_comm:g} m of the pivot at {pivot_xy} in the arena {bounds}"
     )
+
+
+def _ring_start_poses(
+    n_planets: int,
+    bounds: tuple[float, float, float, float],
+    pivot_xy: tuple[float, float],
+    r_comm: float,
+) -> np.ndarray | None:
+    """Planets (3, n) evenly on the widest ring round the pivot, each facing away from it.
+
+    The ring's radius is the start layouts' reach (``START_COMM_SHARE * r_comm`` and
+    ``r_comm - START_COMM_SLACK``); the first planet sits at bearing
+    :data:`START_RING_BEARING`. None when neighbours would be nearer than
+    :data:`START_RING_MIN_GAP` or a pose lies within ``START_WALL_MARGIN`` of a wall. Facing
+    outward, a planet that turns in place on its pose swings the point ahead of it away from the
+    pivot, so the drive's certificate does not hold it there (it would get a deadlock waypoint,
+    fatal for robot 1).
+    """
+    radius = min(START_COMM_SHARE * r_comm, r_comm - START_COMM_SLACK)
+    gap = radius if n_planets == 1 else min(radius, 2.0 * radius * math.sin(math.pi / n_planets))
+    if n_planets < 1 or gap < START_RING_MIN_GAP:
+        return None
+    bearing = np.radians(START_RING_BEARING) + 2.0 * np.pi * np.arange(n_planets) / n_planets
+    x = pivot_xy[0] + radius * np.cos(bearing)
+    y = pivot_xy[1] + radius * np.sin(bearing)
+    x_min, x_max, y_min, y_max = bounds
+    m = START_WALL_MARGIN
+    if (
+        (x < x_min + m).any()
+        or (x > x_max - m).any()
+        or (y < y_min + m).any()
+        or (y > y_max - m).any()
+    ):
+        return None
+    return np.vstack([x, y, np.angle(np.exp(1j * bearing))])
 
 
 def initial_conditions(
