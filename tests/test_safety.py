@@ -136,10 +136,10 @@ def test_failed_qp_stops_the_robots_and_is_counted():
 
 def test_a_stalled_feasible_qp_still_gets_an_answer():
     # Recorded from a Sc. 2 N = 16 run (paper profile, seed 0): 15 planets crowding the still
-    # pivot, every bound > 0, OSQP stalls at its tight tolerance (20,000 iterations). Before,
-    # the zero command kept the same QP for 10,000 steps; now the near-feasible iterate is used.
+    # pivot, every bound > 0. A tight-tolerance OSQP solve stalled on it (20,000 iterations) and
+    # the zero command kept the same QP for 10,000 steps; the exact solve answers it.
     from robotarium_shim.settings import use_settings
-    from robotarium_shim.utilities._barrier_osqp import STALLED_TOLERANCE
+    from robotarium_shim.utilities._barrier_qp import EXACT_TOLERANCE
     from robotarium_shim.utilities.barrier_certificates import _solve_qp
 
     data = np.load(Path(__file__).parent / "data" / "osqp_stalled_qp.npz")
@@ -148,7 +148,7 @@ def test_a_stalled_feasible_qp_still_gets_an_answer():
     with use_settings(solver="osqp"):
         v = _solve_qp(n, vhat, a, b)
     assert v is not None
-    assert np.max(a @ v.reshape(-1, order="F") - b) <= STALLED_TOLERANCE
+    assert np.max((a @ v.reshape(-1, order="F") - b) / np.linalg.norm(a, axis=1)) <= EXACT_TOLERANCE
     with use_settings(solver="testbed"):
         w = _solve_qp(n, vhat, a, b)
     np.testing.assert_allclose(v, w, atol=1e-3)  # cvxopt's loose answer

@@ -364,33 +364,63 @@ def test_qp_failure_is_counted_by_the_live_robotarium() -> None:
     assert r.last_step_errors.qp_failures == 1
 
 
-def test_one_shot_solve_is_the_osqp_wrappers_to_the_bit() -> None:
-    """_solve_qp's direct OSQP setup answers exactly as ``osqp.OSQP().setup(...)`` would."""
-    import osqp
-    import scipy.sparse as sp
-
-    from robotarium_shim.utilities._barrier_osqp import _DENSE_SETTINGS, solve_qp_osqp
+def test_solve_qp_is_exact_by_its_optimality_conditions() -> None:
+    """_solve_qp's default answer is the projection: feasible, and KKT holds to rounding."""
+    from robotarium_shim.utilities._barrier_qp import EXACT_TOLERANCE, solve_qp_exact
 
     rng = np.random.default_rng(12)
-    solved = 0
-    for _ in range(40):
+    active_total = 0
+    for _ in range(60):
         n, m = int(rng.integers(1, 12)), int(rng.integers(1, 80))
         a = rng.normal(size=(m, 2 * n)) * (rng.random((m, 2 * n)) < 0.3)
         b = rng.random(m) + 0.1  # v = 0 is feasible
         vhat = rng.normal(size=(2, n))
-        ref = osqp.OSQP()
-        ref.setup(
-            sp.identity(2 * n, format="csc"),
-            -vhat.reshape(-1, order="F"),
-            sp.csc_matrix(a),
-            np.full(m, -np.inf),
-            b,
-            **_DENSE_SETTINGS,
+        v = solve_qp_exact(n, vhat, a, b)
+        assert v is not None
+        x = v.reshape(-1, order="F")
+        norms = np.linalg.norm(a, axis=1)
+        norms[norms == 0] = 1.0
+        gap = (a @ x - b) / norms
+        assert gap.max() <= EXACT_TOLERANCE
+        # stationarity: x - vhat = -A_act^T lam with lam >= 0 on the rows that hold with equality
+        act = np.flatnonzero(gap >= -1e-9)
+        active_total += act.size
+        step = x - vhat.reshape(-1, order="F")
+        if act.size == 0:
+            assert np.abs(step).max() <= 1e-12
+            continue
+        lam, *_ = np.linalg.lstsq(a[act].T, -step, rcond=None)
+        assert np.abs(a[act].T @ lam + step).max() <= 1e-9
+        assert lam.min() >= -1e-9
+    assert active_total >= 60  # the draws do reach the constraints
+
+
+def test_solve_qp_exact_agrees_with_cvxopt_at_tight_tolerance_and_flags_infeasible() -> None:
+    pytest.importorskip("cvxopt")
+    from cvxopt import matrix, solvers
+
+    from robotarium_shim.utilities._barrier_qp import solve_qp_exact
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        n, m = int(rng.integers(2, 8)), int(rng.integers(4, 40))
+        a = rng.normal(size=(m, 2 * n))
+        b = rng.random(m)
+        vhat = rng.normal(size=(2, n))
+        res = solvers.qp(
+            matrix(2.0 * np.eye(2 * n)),
+            matrix(-2.0 * vhat.reshape(-1, order="F")),
+            matrix(a),
+            matrix(b),
+            options={"show_progress": False, "abstol": 1e-10, "reltol": 1e-10, "feastol": 1e-10},
         )
-        res = ref.solve(raise_error=False)
-        got = solve_qp_osqp(n, vhat, a, b)
-        if res.info.status_val == osqp.SolverStatus.OSQP_SOLVED:
-            solved += 1
-            assert got is not None
-            assert np.array_equal(got, res.x.reshape((2, n), order="F"))
-    assert solved >= 30
+        assert res["status"] == "optimal"
+        want = np.reshape(np.array(res["x"]), (2, n), order="F")
+        np.testing.assert_allclose(solve_qp_exact(n, vhat, a, b), want, atol=1e-6)
+    # x0 <= -1 and -x0 <= -1: no point meets both; an all-zero row with a negative bound
+    a = np.array([[1.0, 0.0], [-1.0, 0.0]])
+    assert solve_qp_exact(1, np.zeros((2, 1)), a, np.array([-1.0, -1.0])) is None
+    assert solve_qp_exact(1, np.zeros((2, 1)), np.zeros((1, 2)), np.array([-0.1])) is None
+    # a feasible vhat is its own projection, exactly
+    vhat = np.array([[0.3], [-0.2]])
+    np.testing.assert_array_equal(solve_qp_exact(1, vhat, a, np.array([1.0, 1.0])), vhat)

@@ -13,15 +13,12 @@ primal-infeasible QP is a failure, like the testbed's.
 
 from __future__ import annotations
 
-import functools
-from typing import NamedTuple
-
 import numpy as np
 import scipy.sparse as sp
 
 from ._barrier_qp import COS_PI_8, BarrierStats, QpFailure
 
-__all__ = ["OSQP_SETTINGS", "OsqpBackend", "activation_distance", "solve_qp_osqp"]
+__all__ = ["OSQP_SETTINGS", "OsqpBackend", "activation_distance"]
 
 # Bounds are clipped to +-10 for conditioning: a unit-norm row can reach at most about 1.5 when
 # every agent's scaled speed is within the octagon, so this changes nothing.
@@ -55,87 +52,6 @@ _INV_SQRT2 = float(1.0 / np.sqrt(2.0))
 # Wall rows of the OSQP form: t_k = sign_k * x[axis_k] + offset_k for +x, -x, +y, -y.
 _WALL_AXES = np.array([0, 0, 1, 1])
 _WALL_SIGNS = np.array([[-1.0], [1.0], [-1.0], [1.0]])
-
-
-# The one-shot solve of ``_solve_qp`` (the mission's certificate): tight tolerances, and the
-# step it has always used (its answers are pinned by tests/test_pinned.py).
-_DENSE_SETTINGS = {**OSQP_SETTINGS, "rho": 1.0, "eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 20000}
-
-
-#: Largest row violation (A v - b) of a stalled OSQP iterate that _solve_qp still returns.
-STALLED_TOLERANCE = 1e-6
-
-
-def solve_qp_osqp(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-    """OSQP solve (tight tolerances) of ``min ||v - vhat||^2 s.t. A v <= b``; 2 x n, or None.
-
-    The problem goes straight to OSQP's compiled solver, as ``osqp.OSQP().setup(...)`` would
-    pass it (the same matrices, bounds clipped to OSQP's infinity, settings, and the
-    ``update_rho`` the wrapper calls after setup), so the answer is the wrapper's to the bit,
-    without its per-call checks, conversions and module look-ups.
-    """
-    ext, settings = _dense_ext()
-    a = np.asarray(A, dtype=float)
-    m, nv = a.shape[0], 2 * n
-    # CSC of the dense rows: column by column, rows ascending, zeros left out.
-    at = np.ascontiguousarray(a.T)
-    cols, rows = np.nonzero(at)
-    indptr = np.zeros(nv + 1, dtype=np.int32)
-    np.cumsum(np.bincount(cols, minlength=nv), out=indptr[1:])
-    a_mat = ext.CSC(_Csc((m, nv), at[cols, rows], rows.astype(np.int32), indptr))
-    upper = np.minimum(np.asarray(b, dtype=float).reshape(-1), ext.OSQP_INFTY)
-    lower = np.full(m, -ext.OSQP_INFTY)
-    q = -np.reshape(vhat, nv, order="F").astype(float)
-    # OSQP copies the matrices and settings it is set up with: the identity P is shared.
-    solver = ext.OSQPSolver(_identity_csc(nv), q, a_mat, lower, upper, m, nv, settings)
-    solver.update_rho(_DENSE_SETTINGS["rho"])
-    solver.solve()
-    x = np.array(solver.solution.x)
-    if x.size != nv or not np.all(np.isfinite(x)):
-        return None
-    if solver.info.status_val != _SOLVED:
-        # A feasible but degenerate QP (many rows active at once, e.g. a crowd round a still
-        # point) can stall short of the tight tolerance; its last iterate is kept when it meets
-        # every row to STALLED_TOLERANCE (cvxopt, the testbed's solver, answers such QPs).
-        # Otherwise the robots would get zero commands, stay put, and stall on the same QP.
-        if np.max(a @ x - np.reshape(b, -1)) > STALLED_TOLERANCE:
-            return None
-    return np.reshape(x, (2, n), order="F")
-
-
-class _Csc(NamedTuple):
-    """What OSQP's ``CSC`` reads from a scipy CSC matrix (shape, data, indices, indptr)."""
-
-    shape: tuple[int, int]
-    data: np.ndarray
-    indices: np.ndarray
-    indptr: np.ndarray
-
-    @property
-    def nnz(self) -> int:
-        return self.data.size
-
-
-@functools.cache
-def _dense_ext():
-    """OSQP's compiled module for the algebra ``osqp.OSQP()`` picks (imported once), and the
-    settings of the one-shot solve (OSQP's defaults, then ``_DENSE_SETTINGS``)."""
-    import osqp
-
-    ext = osqp.OSQP().ext
-    settings = ext.OSQPSettings()
-    ext.osqp_set_default_settings(settings)
-    for name, value in _DENSE_SETTINGS.items():
-        setattr(settings, name, value)
-    return ext, settings
-
-
-@functools.lru_cache(maxsize=16)
-def _identity_csc(nv: int):
-    """OSQP's CSC of the identity P (nv x nv) of the one-shot solve."""
-    ext, _ = _dense_ext()
-    eye = np.arange(nv + 1, dtype=np.int32)
-    return ext.CSC(_Csc((nv, nv), np.ones(nv), eye[:-1], eye))
 
 
 class _Problem:

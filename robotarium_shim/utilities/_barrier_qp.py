@@ -4,7 +4,8 @@ The QP, over the stacked single-integrator velocities ``v`` (2N) with nominal ``
 ``minimise ||v - v_hat||^2 subject to A v <= b``: pair rows, boundary rows, speed-octagon rows,
 in the order and with the bounds that :mod:`robotarium_shim.utilities.barrier_certificates`
 states. :func:`testbed_rows` builds the dense ``(A, b)``; :func:`solve_qp_cvxopt` is the testbed's
-``cvxopt.solvers.qp`` call on them (see :mod:`robotarium_shim.utilities.barrier_certificates`).
+``cvxopt.solvers.qp`` call on them (see :mod:`robotarium_shim.utilities.barrier_certificates`),
+:func:`solve_qp_exact` the exact solution of any such dense QP (the shim's ``_solve_qp``).
 """
 
 from __future__ import annotations
@@ -15,11 +16,13 @@ import numpy as np
 
 __all__ = [
     "COS_PI_8",
+    "EXACT_TOLERANCE",
     "OCTAGON",
     "TESTBED_CVXOPT_OPTIONS",
     "BarrierStats",
     "QpFailure",
     "solve_qp_cvxopt",
+    "solve_qp_exact",
     "testbed_rows",
 ]
 
@@ -145,3 +148,56 @@ def solve_qp_cvxopt(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> n
     if res["status"] != "optimal":
         return None
     return np.reshape(np.array(res["x"]), (2, n), order="F")
+
+
+#: Largest row violation (m/s, rows scaled to unit norm) of an exact solution: rounding only.
+EXACT_TOLERANCE = 1e-9
+
+
+def solve_qp_exact(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """The exact solution of ``min ||v - vhat||^2 s.t. A v <= b``: 2 x n, or None if infeasible.
+
+    The QP is the Euclidean projection of ``vhat`` onto the polyhedron; with ``x = v - vhat`` it
+    is the least-distance problem ``min ||x|| s.t. -A x >= A vhat - b``, which Lawson and
+    Hanson solve through one non-negative least-squares problem (``scipy.optimize.nnls``, an
+    active-set method that ends on the exact active rows): minimise ``||E y - f||`` over
+    ``y >= 0`` with ``E = [-A^T; (A vhat - b)^T]`` and ``f = (0, ..., 0, 1)``; then
+    ``x = -r[:-1] / r[-1]`` with ``r = E y - f``, and the constraints are incompatible when
+    ``r = 0``. Rows are scaled to unit norm first (same set, better conditioned); an all-zero
+    row is dropped when its bound is >= 0 and makes the QP infeasible otherwise. The answer is
+    kept only if it meets every row to :data:`EXACT_TOLERANCE`.
+    """
+    from scipy.optimize import nnls
+
+    a = np.asarray(A, dtype=float)
+    u0 = np.reshape(np.asarray(vhat, dtype=float), 2 * n, order="F")
+    norms = np.sqrt(np.einsum("ij,ij->i", a, a))
+    b = np.asarray(b, dtype=float).reshape(-1)
+    zero = norms == 0.0
+    if zero.any():
+        if (b[zero] < 0.0).any():
+            return None
+        a, b, norms = a[~zero], b[~zero], norms[~zero]
+    if a.shape[0] == 0:
+        return np.reshape(u0.copy(), (2, n), order="F")
+    # unit rows: a_i . x <= s_i, the slack of vhat in each row
+    unit = a / norms[:, None]
+    slack = b / norms - unit @ u0
+    if slack.min() >= 0.0:
+        return np.reshape(u0.copy(), (2, n), order="F")  # vhat is feasible: its own projection
+    e = np.empty((2 * n + 1, unit.shape[0]))
+    np.negative(unit.T, out=e[:-1])
+    np.negative(slack, out=e[-1])
+    f = np.zeros(2 * n + 1)
+    f[-1] = 1.0
+    try:
+        y, _ = nnls(e, f)
+    except RuntimeError:  # its iteration limit
+        return None
+    r = e @ y - f
+    if not abs(r[-1]) > 0.0:
+        return None
+    x = r[:-1] / -r[-1]
+    if not (np.all(np.isfinite(x)) and np.max(unit @ x - slack) <= EXACT_TOLERANCE):
+        return None
+    return np.reshape(u0 + x, (2, n), order="F")

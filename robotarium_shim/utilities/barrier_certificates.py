@@ -26,7 +26,9 @@ Solvers (setting ``solver`` / ``RPS_SHIM_SOLVER``, read when a certificate is bu
     count, set up once and updated in place, warm-started, on scaled rows; pair rows only for
     pairs that can be active. Bounds are backed off slightly so a solution accurate to OSQP's
     tolerance meets the exact constraints. A primal-infeasible QP is a failure (zeros), like the
-    testbed's.
+    testbed's. The module function ``_solve_qp(N, vhat, A, b)``, which takes a dense QP of any
+    rows, solves it exactly instead (:func:`._barrier_qp.solve_qp_exact`: Lawson and Hanson's
+    least-distance method on ``scipy.optimize.nnls``); None when it is infeasible.
 ``"testbed"``
     The testbed's own: dense ``A, b`` in the row order above and ``cvxopt.solvers.qp`` with
     ``reltol = feastol = 1e-2``, ``maxiters = 50``, no progress output, passed per call as
@@ -45,10 +47,9 @@ from typing import Any
 
 import numpy as np
 
-from ._barrier_osqp import solve_qp_osqp
 from ._barrier_qp import TESTBED_CVXOPT_OPTIONS as TESTBED_CVXOPT_OPTIONS
 from ._barrier_qp import BarrierStats as BarrierStats
-from ._barrier_qp import solve_qp_cvxopt
+from ._barrier_qp import solve_qp_cvxopt, solve_qp_exact
 from ._barrier_qp import testbed_rows as testbed_rows
 from ._certificates import BarrierCertificate, UnicycleBarrierCertificate, selected_solver
 from ._certificates import arena_boundaries as arena_boundaries
@@ -61,7 +62,8 @@ def _solve_qp(N: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndar
 
     Uses the selected solver (setting ``solver``): ``"testbed"`` is the testbed's call
     (``cvxopt.solvers.qp`` with ``H = 2 I``, ``f = -2 vhat`` column by column, its options),
-    ``"osqp"`` an OSQP solve of the same QP. ``vhat`` is 2 x N (or 2N long, robot by robot).
+    ``"osqp"`` (the default) its exact solution (:func:`._barrier_qp.solve_qp_exact`). ``vhat``
+    is 2 x N (or 2N long, robot by robot).
     """
     n = int(N)
     v = np.asarray(vhat, dtype=float)
@@ -70,7 +72,7 @@ def _solve_qp(N: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndar
     v = v.reshape((2, n), order="F") if v.ndim == 1 else v.reshape(2, n)
     if selected_solver() == "testbed":
         return solve_qp_cvxopt(n, v, A, b)
-    return solve_qp_osqp(n, v, A, b)
+    return solve_qp_exact(n, v, A, b)
 
 
 # ---------------------------------------------------------------- v2 factories
