@@ -21,6 +21,7 @@ testbed's rps.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import logging
 import math
@@ -28,7 +29,8 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from enum import IntEnum
 from pathlib import Path
@@ -221,10 +223,10 @@ class RunResult:
         arrays = dict(self.series)
         for k, snap in self.snapshots.items():
             arrays[f"snapshot_{k}"] = snap
-        _atomic_write(folder / "series.npz", lambda f: np.savez_compressed(f, **arrays))
+        atomic_write(folder / "series.npz", lambda f: np.savez_compressed(f, **arrays))
         doc = {"config": self.config, "summary": self.summary, "events": self.events}
         text = json.dumps(_jsonable(doc), indent=2, sort_keys=True)
-        _atomic_write(folder / "summary.json", lambda f: f.write(text.encode()))
+        atomic_write(folder / "summary.json", lambda f: f.write(text.encode()))
         return folder
 
     @classmethod
@@ -252,20 +254,32 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def _atomic_write(path: Path, write) -> None:
-    """Write through a temporary file in the same folder, then rename: never half a file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+@contextmanager
+def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
+    """Yield a temporary file next to ``path``; renamed to ``path`` (mode 644) on success.
+
+    On any exception the temporary file is removed and ``path`` is left as it was: never half a
+    file.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
+        yield Path(tmp)
         os.chmod(tmp, 0o644)  # mkstemp makes the file private; results are meant to be shared
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def atomic_write(path: str | Path, write: Callable[[Any], object]) -> None:
+    """Write through a temporary file in the same folder, then rename: never half a file."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        write(f)
+        f.flush()
+        os.fsync(f.fileno())
 
 
 # -------------------- inlined from rps_pivot.model.params (params.py)
@@ -1575,6 +1589,15 @@ START_LATTICES = (
 #: start layouts keep planets within this share of r_comm of the pivot, this far from the walls
 START_COMM_SHARE = 0.97
 START_WALL_MARGIN = 0.2
+#: ... and at least this much inside r_comm: the testbed's start-up drive leaves a robot up to
+#: 0.05 m from its pose (its done test), and a planet that starts out of radio range never
+#: hears the pivot (it holds still)
+START_COMM_SLACK = 0.07
+#: the ring a few planets take when no lattice fits them (small packings, short r_comm): the
+#: first planet's bearing from the pivot (degrees), the others evenly spaced after it
+START_RING_BEARING = 30.0
+#: ... and the fewest metres between ring neighbours
+START_RING_MIN_GAP = 0.3
 
 
 def lattice_start_poses(
@@ -1584,16 +1607,18 @@ def lattice_start_poses(
     r_comm: float,
     within: Packing | None = None,
 ) -> np.ndarray:
-    """Planet poses (3, n) on a wide lattice through the pivot, all facing +x.
+    """Planet poses (3, n) on a wide lattice through the pivot, all facing +x (or on a ring).
 
     The planets take lattice points (the pivot itself on one) within ``START_COMM_SHARE *
-    r_comm`` of the pivot and ``START_WALL_MARGIN`` inside the walls (and inside ``within`` if
-    given; without it if nothing fits), on the widest of :data:`START_LATTICES` that fits them:
+    r_comm`` (and ``r_comm - START_COMM_SLACK``) of the pivot and ``START_WALL_MARGIN`` inside
+    the walls (and inside ``within`` if given; without it if nothing fits), on the widest of
+    :data:`START_LATTICES` that fits them:
     first the pivot's own row (robots reach it from either charger row without passing another
     pose), then the nearest rows; they are returned outermost first. Same headings keep the
     points 5 cm ahead as far apart as the robots (>= 0.42 m, well over the 0.25 m the
     testbed's start-up drive keeps them), and the lanes between rows and columns let robots
-    pass to inner poses.
+    pass to inner poses. When no lattice fits, a few planets take a ring round the pivot
+    (:func:`_ring_start_poses`).
     """
     x_min, x_max, y_min, y_max = bounds
     px, py = (float(v) for v in pivot_xy)
@@ -1608,7 +1633,7 @@ def lattice_start_poses(
         d = np.hypot(cand[0] - px, cand[1] - py)
         ok = (
             (d > 1e-9)
-            & (d <= START_COMM_SHARE * r_comm)
+            & (d <= min(START_COMM_SHARE * r_comm, r_comm - START_COMM_SLACK))
             & (cand[0] >= x_min + START_WALL_MARGIN)
             & (cand[0] <= x_max - START_WALL_MARGIN)
             & (cand[1] >= y_min + START_WALL_MARGIN)
@@ -1626,10 +1651,48 @@ def lattice_start_poses(
         order = order[np.argsort(-np.round(d[ok][order], 9), kind="stable")]
         xy = cand[:, ok][:, order]
         return np.vstack([xy, np.zeros(n_planets)])
+    ring = _ring_start_poses(n_planets, bounds, pivot_xy, r_comm)
+    if ring is not None:
+        return ring
     raise ValueError(
         f"cannot lay out {n_planets} planets on any of the lattices {START_LATTICES} "
-        f"within r_comm={r_comm:g} m of the pivot at {pivot_xy} in the arena {bounds}"
+        f"or on a ring within r_comm={r_comm:g} m of the pivot at {pivot_xy} in the arena {bounds}"
     )
+
+
+def _ring_start_poses(
+    n_planets: int,
+    bounds: tuple[float, float, float, float],
+    pivot_xy: tuple[float, float],
+    r_comm: float,
+) -> np.ndarray | None:
+    """Planets (3, n) evenly on the widest ring round the pivot, each facing away from it.
+
+    The ring's radius is the start layouts' reach (``START_COMM_SHARE * r_comm`` and
+    ``r_comm - START_COMM_SLACK``); the first planet sits at bearing
+    :data:`START_RING_BEARING`. None when neighbours would be nearer than
+    :data:`START_RING_MIN_GAP` or a pose lies within ``START_WALL_MARGIN`` of a wall. Facing
+    outward, a planet that turns in place on its pose swings the point ahead of it away from the
+    pivot, so the drive's certificate does not hold it there (it would get a deadlock waypoint,
+    fatal for robot 1).
+    """
+    radius = min(START_COMM_SHARE * r_comm, r_comm - START_COMM_SLACK)
+    gap = radius if n_planets == 1 else min(radius, 2.0 * radius * math.sin(math.pi / n_planets))
+    if n_planets < 1 or gap < START_RING_MIN_GAP:
+        return None
+    bearing = np.radians(START_RING_BEARING) + 2.0 * np.pi * np.arange(n_planets) / n_planets
+    x = pivot_xy[0] + radius * np.cos(bearing)
+    y = pivot_xy[1] + radius * np.sin(bearing)
+    x_min, x_max, y_min, y_max = bounds
+    m = START_WALL_MARGIN
+    if (
+        (x < x_min + m).any()
+        or (x > x_max - m).any()
+        or (y < y_min + m).any()
+        or (y > y_max - m).any()
+    ):
+        return None
+    return np.vstack([x, y, np.angle(np.exp(1j * bearing))])
 
 
 def initial_conditions(
@@ -1868,15 +1931,19 @@ WHEEL_MARGIN = 0.99
 def to_world(body: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """Body-frame velocities (2, N) of robots at ``poses`` (3, N) in the world frame."""
     c, s = np.cos(poses[2]), np.sin(poses[2])
-    return np.vstack([c * body[0] - s * body[1], s * body[0] + c * body[1]])
+    out = np.empty((2, body.shape[1]))
+    np.subtract(c * body[0], s * body[1], out=out[0])
+    np.add(s * body[0], c * body[1], out=out[1])
+    return out
 
 
 def wheel_speeds(dxu: np.ndarray, wheel_radius: float, base: float) -> np.ndarray:
     """(left, right) wheel speeds (2, N) of commands (2, N), with the testbed's exact arithmetic."""
     v, w = dxu[0], dxu[1]
-    left = (1 / (2 * wheel_radius)) * (2 * v - base * w)
-    right = (1 / (2 * wheel_radius)) * (2 * v + base * w)
-    return np.vstack([left, right])
+    out = np.empty((2, dxu.shape[1]))
+    np.multiply(1 / (2 * wheel_radius), 2 * v - base * w, out=out[0])  # left
+    np.multiply(1 / (2 * wheel_radius), 2 * v + base * w, out=out[1])  # right
+    return out
 
 
 def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: float) -> np.ndarray:
@@ -2241,7 +2308,9 @@ class ObservationBuilder:
             rng_true = np.abs(rng_true + self.rng.normal(0.0, self.range_noise, n))
         if self.bearing_noise > 0:
             bearing = bearing + self.rng.normal(0.0, self.bearing_noise, n)
-        pivot_body = np.stack([rng_true * np.cos(bearing), rng_true * np.sin(bearing)], axis=1)
+        pivot_body = np.empty((n, 2))
+        np.multiply(rng_true, np.cos(bearing), out=pivot_body[:, 0])
+        np.multiply(rng_true, np.sin(bearing), out=pivot_body[:, 1])
         pivot_body[~fix] = np.nan
 
         # Neighbours within r_vision, in each robot's frame.
@@ -2251,7 +2320,10 @@ class ObservationBuilder:
         in_sight = in_sight[planets]
         owner, other = np.nonzero(in_sight)
         rx, ry = ddx[planets][owner, other], ddy[planets][owner, other]
-        nb = np.stack([ci[owner] * rx + si[owner] * ry, -si[owner] * rx + ci[owner] * ry], axis=1)
+        nb = np.empty((owner.size, 2))
+        co, so = ci[owner], si[owner]
+        np.add(co * rx, so * ry, out=nb[:, 0])
+        np.add(-so * rx, co * ry, out=nb[:, 1])
         if self.neighbour_dropout > 0 and owner.size:
             seen_now = self.rng.random(owner.size) >= self.neighbour_dropout
             owner, other, nb = owner[seen_now], other[seen_now], nb[seen_now]
@@ -2353,7 +2425,7 @@ def _check_poses(name: str, pose: np.ndarray) -> np.ndarray:
     arr = np.asarray(pose, dtype=float)
     if arr.ndim != 2 or arr.shape[0] != 3:
         raise ValueError(f"{name} must have shape (3, N), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite, got {arr.tolist()!r}")
     return arr
 
@@ -2416,12 +2488,14 @@ def _canonical_edges(qx: np.ndarray, qy: np.ndarray) -> np.ndarray:
     nx_ = np.concatenate((qx[:, 1:], qx[:, :1]), axis=1)
     ny_ = np.concatenate((qy[:, 1:], qy[:, :1]), axis=1)
     swap = (qy > ny_) | ((qy == ny_) & (qx > nx_))
-    y_lo = np.where(swap, ny_, qy)
-    y_hi = np.where(swap, qy, ny_)
-    x_lo = np.where(swap, nx_, qx)
+    out = np.empty((4, *qx.shape))
+    y_lo, y_hi, x_lo, slope = out
+    np.copyto(y_lo, np.where(swap, ny_, qy))
+    np.copyto(y_hi, np.where(swap, qy, ny_))
+    np.copyto(x_lo, np.where(swap, nx_, qx))
     dy = y_hi - y_lo
-    slope = (np.where(swap, qx, nx_) - x_lo) / np.where(dy > 0.0, dy, 1.0)
-    return np.stack((y_lo, y_hi, x_lo, slope))
+    np.divide(np.where(swap, qx, nx_) - x_lo, np.where(dy > 0.0, dy, 1.0), out=slope)
+    return out
 
 
 def _scanlines(
@@ -2512,10 +2586,13 @@ def _strip_pieces(
     if robots.size == 0:
         return none
     a, b = prev_pose[:, robots], pose[:, robots]
-    sa, ca = np.sin(a[2]), np.cos(a[2])
-    sb, cb = np.sin(b[2]), np.cos(b[2])
-    qx = np.stack((a[0], b[0], b[0] - d * sb, a[0] - d * sa), axis=1)
-    qy = np.stack((a[1], b[1], b[1] + d * cb, a[1] + d * ca), axis=1)
+    # the quads A, B, B + d left(th_B), A + d left(th_A) (as strip_quads), x and y apart
+    qx, qy = np.empty((robots.size, 4)), np.empty((robots.size, 4))
+    qx[:, 0], qx[:, 1], qy[:, 0], qy[:, 1] = a[0], b[0], a[1], b[1]
+    qx[:, 2] = b[0] - d * np.sin(b[2])
+    qx[:, 3] = a[0] - d * np.sin(a[2])
+    qy[:, 2] = b[1] + d * np.cos(b[2])
+    qy[:, 3] = a[1] + d * np.cos(a[2])
     m = int(lines_per_cell)
     kr, line, x_cut, span, j_lo, j_hi = _scanlines(qx, qy, y0, res / m, ny * m)
     if kr.size == 0:
@@ -2810,7 +2887,7 @@ class SpillWorld:
                 cum = np.cumsum(dem)
                 start = np.searchsorted(rid[order], rid[order], side="left")
                 before_me = cum - dem - (cum[start] - dem[start])
-                demand[order] = np.clip(cap - before_me, 0.0, dem)
+                demand[order] = np.minimum(np.maximum(cap - before_me, 0.0), dem)
         if rid[0] == rid[-1]:  # one robot: its cells are distinct
             cells, inv = flat, np.arange(flat.size)
         else:
@@ -2898,15 +2975,22 @@ class CertificateParams:
 def project(x: np.ndarray, dxu: np.ndarray, ell: float) -> tuple[np.ndarray, np.ndarray]:
     """Projected points (2, N) ``ell`` ahead of poses ``x`` and their velocities under ``dxu``."""
     c, s = np.cos(x[2]), np.sin(x[2])
-    points = x[:2] + ell * np.vstack([c, s])
-    dxi = np.vstack([c * dxu[0] - ell * s * dxu[1], s * dxu[0] + ell * c * dxu[1]])
+    points = np.empty((2, x.shape[1]))
+    np.add(x[0], ell * c, out=points[0])
+    np.add(x[1], ell * s, out=points[1])
+    dxi = np.empty((2, x.shape[1]))
+    np.subtract(c * dxu[0], ell * s * dxu[1], out=dxi[0])
+    np.add(s * dxu[0], ell * c * dxu[1], out=dxi[1])
     return points, dxi
 
 
 def unproject(x: np.ndarray, dxi: np.ndarray, ell: float) -> np.ndarray:
     """Unicycle commands (2, N) whose projected points move at ``dxi``."""
     c, s = np.cos(x[2]), np.sin(x[2])
-    return np.vstack([c * dxi[0] + s * dxi[1], (-s * dxi[0] + c * dxi[1]) / ell])
+    out = np.empty((2, x.shape[1]))
+    np.add(c * dxi[0], s * dxi[1], out=out[0])
+    np.divide(-s * dxi[0] + c * dxi[1], ell, out=out[1])
+    return out
 
 
 def qp_rows(
@@ -2923,49 +3007,65 @@ def qp_rows(
     """
     n = points.shape[1]
     r, gamma = params.radius, params.barrier_gain
-    blocks_a: list[np.ndarray] = []
-    blocks_b: list[np.ndarray] = []
+    iu, ju, pair_at = _pair_layout(n)
+    npair = iu.size
+    e = points.take(iu, axis=1) - points.take(ju, axis=1)  # (2, P)
 
-    iu, ju = np.triu_indices(n, k=1)
-    e = points[:, iu] - points[:, ju]  # (2, P)
-    a = np.zeros((iu.size, 2 * n))
-    rows = np.arange(iu.size)
-    a[rows, 2 * iu] = -2.0 * e[0]
-    a[rows, 2 * iu + 1] = -2.0 * e[1]
-    a[rows, 2 * ju] = 2.0 * e[0]
-    a[rows, 2 * ju + 1] = 2.0 * e[1]
-    blocks_a.append(a)
-    blocks_b.append(gamma * ((e**2).sum(axis=0) - r * r) ** 3)
-
-    walls = np.zeros((2, 0)) if walls is None else walls
-    if static.shape[1] or walls.shape[1]:
-        radii = np.r_[np.full(static.shape[1], r), np.full(walls.shape[1], params.wall_radius)]
-        e = points[:, :, None] - np.hstack([static, walls])[:, None, :]  # (2, N, M + W)
-        d2 = (e**2).sum(axis=0)
+    ri = es = b_static = None
+    others = static if walls is None else np.concatenate([static, walls], axis=1)
+    if others.shape[1]:
+        radii = np.full(others.shape[1], params.wall_radius)
+        radii[: static.shape[1]] = r
+        gap = points[:, :, None] - others[:, None, :]  # (2, N, M + W)
+        d2 = (gap**2).sum(axis=0)
         bound = gamma * (d2 - radii * radii) ** 3
         binding = bound < 2.0 * np.sqrt(d2) * params.magnitude_limit
         ri, _ = np.nonzero(binding)
-        es = e[:, binding]  # (2, S), robot-major order
-        a = np.zeros((ri.size, 2 * n))
-        rows = np.arange(ri.size)
-        a[rows, 2 * ri] = -2.0 * es[0]
-        a[rows, 2 * ri + 1] = -2.0 * es[1]
-        blocks_a.append(a)
-        blocks_b.append(bound[binding])
+        es = gap[:, binding]  # (2, S), robot-major order
+        b_static = bound[binding]
+    nstat = 0 if ri is None else ri.size
+    top = npair + nstat  # barrier rows above the per-robot block
 
+    a = np.zeros((top + 12 * n, 2 * n))
+    b = np.empty(top + 12 * n)
+    flat = a.reshape(-1)
+    # pair rows: -2e at v_i, +2e at v_j (x then y)
+    flat.put(pair_at, np.concatenate([-2.0 * e[0], -2.0 * e[1], 2.0 * e[0], 2.0 * e[1]]))
+    b[:npair] = gamma * ((e**2).sum(axis=0) - r * r) ** 3
+    if nstat:
+        at = (npair + np.arange(nstat)) * (2 * n) + 2 * ri
+        flat.put(np.concatenate([at, at + 1]), np.concatenate([-2.0 * es[0], -2.0 * es[1]]))
+        b[npair:top] = b_static
+    a[top:] = _per_robot_block(n)
     x_min, x_max, y_min, y_max = bounds
     half, kb = r / 2.0, params.boundary_gain * gamma
-    a = _per_robot_rows(_BOUNDARY, n)
     px, py = points
-    walls = np.stack(
-        [y_max - half - py, py - y_min - half, x_max - half - px, px - x_min - half], axis=1
-    )
-    blocks_a.append(a)
-    blocks_b.append(kb * walls.ravel() ** 3)
+    to_walls = b[top : top + 4 * n].reshape(n, 4)  # per robot: +y, -y, +x, -x walls
+    to_walls[:, 0] = y_max - half - py
+    to_walls[:, 1] = py - y_min - half
+    to_walls[:, 2] = x_max - half - px
+    to_walls[:, 3] = px - x_min - half
+    to_walls **= 3
+    to_walls *= kb
+    b[top + 4 * n :] = params.magnitude_limit * math.cos(math.pi / 8)
+    return a, b
 
-    blocks_a.append(_per_robot_rows(_OCTAGON, n))
-    blocks_b.append(np.full(8 * n, params.magnitude_limit * math.cos(math.pi / 8)))
-    return np.vstack(blocks_a), np.concatenate(blocks_b)
+
+@functools.lru_cache(maxsize=8)
+def _pair_layout(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs i < j (i outer) and the flat positions in ``A`` (P, 2n) of their four entries."""
+    iu, ju = np.triu_indices(n, k=1)
+    row = np.arange(iu.size) * (2 * n)
+    at = np.concatenate([row + 2 * iu, row + 2 * iu + 1, row + 2 * ju, row + 2 * ju + 1])
+    return iu, ju, at
+
+
+@functools.lru_cache(maxsize=8)
+def _per_robot_block(n: int) -> np.ndarray:
+    """The boundary rows then the octagon rows of every robot (12 n, 2 n), read-only."""
+    block = np.vstack([_per_robot_rows(_BOUNDARY, n), _per_robot_rows(_OCTAGON, n)])
+    block.flags.writeable = False
+    return block
 
 
 def _per_robot_rows(normals: np.ndarray, n: int) -> np.ndarray:
@@ -3032,16 +3132,17 @@ class StaticPointCertificate:
         points, vhat = project(x, dxu, ell)
         a, b = qp_rows(points, static, self.bounds, self.params, walls)
         self.calls += 1
-        barrier = np.arange(b.size) < b.size - 8 * n
-        # With every barrier bound >= 0, stopping is feasible, so the QP as posed is.
-        relaxed = np.where(barrier, np.maximum(b, 0.0), b)
+        # Barrier rows come first, the 8 n octagon rows last. With every barrier bound >= 0,
+        # stopping is feasible, so the QP as posed is.
+        relaxed = b.copy()
+        np.maximum(b[: b.size - 8 * n], 0.0, out=relaxed[: b.size - 8 * n])
+        relaxes = bool((relaxed != b).any())
         v = None
-        if not (self._relaxing and np.any(relaxed != b)):
+        if not (self._relaxing and relaxes):
             v = self._solve(n, vhat, a, b)
-        if v is None and not np.any(relaxed != b):
-            self.failures += 1  # nothing to relax: the solver failed on a QP stopping satisfies
-            return np.zeros((2, n))
-        if v is None:
+            if v is not None:
+                self._relaxing = False
+        if v is None and relaxes:
             # Infeasible as posed (e.g. a crowd wedged round the still pivot, every pair a
             # hair inside its radius). Solve with every barrier row at "do not approach"
             # (bound floored at 0, the speed octagon kept): feasible, and robots may still
@@ -3049,13 +3150,12 @@ class StaticPointCertificate:
             # this mode while any bound is negative: proving infeasibility again each step is
             # the expensive part of a solve (thousands of iterations for a local solver).
             v = self._solve(n, vhat, a, relaxed)
-            if v is None:
-                self.failures += 1
-                return np.zeros((2, n))
-            self.fallbacks += 1
-            self._relaxing = True
-        else:
-            self._relaxing = False
+            if v is not None:
+                self.fallbacks += 1
+                self._relaxing = True
+        if v is None:  # the relaxed QP failed, or there was nothing to relax
+            self.failures += 1
+            return np.zeros((2, n))
         return unproject(x, v, ell)
 
     def _solve(self, n: int, vhat: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
@@ -3111,7 +3211,7 @@ def edge_radii(
     flat = owner * nbins + idx
     total = np.bincount(flat, minlength=n * nbins).reshape(n, nbins).astype(float)
     spilled = np.bincount(flat, weights=spill, minlength=n * nbins).reshape(n, nbins)
-    frac = np.divide(spilled, total, out=np.zeros_like(spilled), where=total > 0)
+    frac = spilled / np.where(total > 0, total, 1.0)  # 0 where no samples (spilled is 0)
     is_s = (total > 0) & (frac >= 0.5)
     cols = np.arange(nbins)
     # next_off[r, j]: first bin >= j that is not spill (nbins if none)
@@ -3176,7 +3276,9 @@ def perceive(
     pivot = batch.pivot
     rho = np.hypot(pivot[:, 0], pivot[:, 1])
     e_r = -pivot / np.maximum(rho, 1e-9)[:, None]
-    e_t = np.stack([-e_r[:, 1], e_r[:, 0]], axis=1)
+    e_t = np.empty_like(e_r)
+    np.negative(e_r[:, 1], out=e_t[:, 0])
+    e_t[:, 1] = e_r[:, 0]
     phi = batch.compass + np.arctan2(e_r[:, 1], e_r[:, 0])
     circle = shape == "circle"
     r_here = np.full(n, radius) if circle else radial_function(shape, radius, 0.0, phi)
@@ -3355,7 +3457,10 @@ def _repulsions(
         near = (rho <= p.d0) & (rho > 1e-9)
         r = rho[near]
         mag = p.xi2 * (1.0 / r - 1.0 / p.d0) / r**2
-        np.add.at(out, owner[near], -(mag / r)[:, None] * points[near])
+        push, who = -(mag / r)[:, None] * points[near], owner[near]
+        # bincount sums in input order from zero, as np.add.at would (same floats, faster)
+        out[:, 0] = np.bincount(who, weights=push[:, 0], minlength=n)
+        out[:, 1] = np.bincount(who, weights=push[:, 1], minlength=n)
         return out
 
     nb, own = batch.neighbours, batch.neighbour_owner
@@ -4592,8 +4697,11 @@ class CoverageMission:
         moving[PIVOT] = herding  # a pivot on the move is certified with the planets
         if not moving.any():
             return dxu
-        heading = np.vstack([np.cos(x[2]), np.sin(x[2])])
-        static = x[:2, ~moving] + PIVOT_PROJECTION * heading[:, ~moving]
+        held = ~moving
+        static = np.empty((2, int(np.count_nonzero(held))))
+        th = x[2, held]
+        np.add(x[0, held], PIVOT_PROJECTION * np.cos(th), out=static[0])
+        np.add(x[1, held], PIVOT_PROJECTION * np.sin(th), out=static[1])
         walls = None
         if distances is not None:
             ends = np.asarray(r.get_distance_endpoints(), float)  # (2, 7, N)
