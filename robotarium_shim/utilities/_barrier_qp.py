@@ -10,6 +10,7 @@ states. :func:`testbed_rows` builds the dense ``(A, b)``; :func:`solve_qp_cvxopt
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,8 +165,10 @@ def solve_qp_exact(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np
     ``y >= 0`` with ``E = [-A^T; (A vhat - b)^T]`` and ``f = (0, ..., 0, 1)``; then
     ``x = -r[:-1] / r[-1]`` with ``r = E y - f``, and the constraints are incompatible when
     ``r = 0``. Rows are scaled to unit norm first (same set, better conditioned); an all-zero
-    row is dropped when its bound is >= 0 and makes the QP infeasible otherwise. The answer is
-    kept only if it meets every row to :data:`EXACT_TOLERANCE`.
+    row is dropped when its bound is >= 0 and makes the QP infeasible otherwise. When every bound
+    is >= 0 (``v = 0`` feasible), rows whose slack at ``vhat`` exceeds ``||vhat||`` cannot be
+    active and are left out. The answer is kept only if it meets every row to
+    :data:`EXACT_TOLERANCE`.
     """
     from scipy.optimize import nnls
 
@@ -185,6 +188,11 @@ def solve_qp_exact(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np
     slack = b / norms - unit @ u0
     if slack.min() >= 0.0:
         return np.reshape(u0.copy(), (2, n), order="F")  # vhat is feasible: its own projection
+    if b.min() >= 0.0:
+        # v = 0 is feasible, so the projection lies within ||vhat|| of vhat: a unit row with more
+        # slack than that holds strictly there and is left out (the same projection, fewer rows)
+        keep = slack <= math.sqrt(float(u0 @ u0))
+        unit, slack = unit[keep], slack[keep]
     e = np.empty((2 * n + 1, unit.shape[0]))
     np.negative(unit.T, out=e[:-1])
     np.negative(slack, out=e[-1])
@@ -197,7 +205,7 @@ def solve_qp_exact(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np
     r = e @ y - f
     if not abs(r[-1]) > 0.0:
         return None
-    x = r[:-1] / -r[-1]
-    if not (np.all(np.isfinite(x)) and np.max(unit @ x - slack) <= EXACT_TOLERANCE):
-        return None
-    return np.reshape(u0 + x, (2, n), order="F")
+    v = u0 + r[:-1] / -r[-1]
+    if not (np.all(np.isfinite(v)) and np.max((a @ v - b) / norms) <= EXACT_TOLERANCE):
+        return None  # every row, those left out included
+    return np.reshape(v, (2, n), order="F")
