@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import dataclasses
+import functools
 import os
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
@@ -204,9 +205,27 @@ def current_settings(environ: Mapping[str, str] | None = None) -> ShimSettings:
     -------
     ShimSettings
     """
-    values = _from_env(os.environ if environ is None else environ)
-    values.update(_overrides.get() or {})
+    env = os.environ if environ is None else environ
+    raw = tuple(env.get(var) for var in ENV_VARS.values())
+    overrides = _overrides.get() or {}
+    try:
+        return _resolved(raw, tuple(sorted(overrides.items())))
+    except TypeError:  # an unhashable override value: resolve it uncached
+        return _resolve(raw, overrides)
+
+
+def _resolve(raw: tuple[str | None, ...], overrides: Mapping[str, object]) -> ShimSettings:
+    env = {k: v for k, v in zip(ENV_VARS.values(), raw, strict=True) if v is not None}
+    values = _from_env(env)
+    values.update(overrides)
     return ShimSettings(**values)
+
+
+@functools.lru_cache(maxsize=64)
+def _resolved(raw: tuple[str | None, ...], overrides: tuple) -> ShimSettings:
+    # Settings are read on hot paths (every _solve_qp call): the same environment and overrides
+    # give the same frozen settings, so they are parsed and validated once.
+    return _resolve(raw, dict(overrides))
 
 
 @contextlib.contextmanager

@@ -25,9 +25,10 @@ LONG_MODULES: dict[str, str] = {}
 #: layer of rps_pivot -> the layers it may import (its own included); cli.py sits on top
 LAYERS = {
     "model": {"model"},
+    "accel": {"model", "accel"},
     "mission": {"model", "mission"},
-    "studies": {"model", "mission", "studies"},
-    "testbed": {"model", "mission", "studies", "testbed"},
+    "studies": {"model", "accel", "mission", "studies"},
+    "testbed": {"model", "accel", "mission", "studies", "testbed"},
 }
 
 
@@ -165,7 +166,8 @@ def test_layers_import_only_downwards():
         allowed = LAYERS[parts[1]]
         for dep in sorted(deps):
             dparts = dep.split(".")
-            if dparts[0] == "rps_pivot" and (len(dparts) < 3 or dparts[1] not in allowed):
+            # a layer's package itself (its __init__) counts as the layer
+            if dparts[0] == "rps_pivot" and (len(dparts) < 2 or dparts[1] not in allowed):
                 wrong.append(f"{module} -> {dep}")
             if dparts[0] == "robotarium_shim" and parts[1] in ("model", "mission"):
                 wrong.append(f"{module} -> {dep} (the model and the mission use the rps API)")

@@ -4,9 +4,10 @@ The three summaries below were recorded when the shim's ``_solve_qp`` (the missi
 still-point certificate) became exact (Lawson-Hanson least distance, issue #12). Before, it was
 an OSQP solve at 1e-8: the first two runs agreed with it to 1e-8 relative with the same k_stop
 and iterations; the third (paper profile) drifted to another k_stop (2419 -> 2341), as a
-chaotic run does from a 1e-7 m/s change. They are compared field by field: integers, strings and flags exactly, floats to 1e-9 relative (1e-12 absolute near zero).
-Only the wall-clock fields (``rps_pivot.studies.sweep.WALL_CLOCK_FIELDS``) are left out. A change
-that moves any of them changes results, not only speed.
+chaotic run does from a 1e-7 m/s change. They are compared field by field: integers, strings
+and flags exactly, floats to 1e-9 relative (1e-12 absolute near zero). Only the wall-clock
+fields (``rps_pivot.studies.sweep.WALL_CLOCK_FIELDS``) are left out. A change that moves any of
+them changes results, not only speed.
 """
 
 from __future__ import annotations
@@ -71,6 +72,7 @@ PINNED = [
             "operator_action_count": 1,
             "operator_actions": {
                 "end_test": 1,
+                "stall_end": 0,
                 "new_round": 0,
                 "revisit": 0,
                 "stall_move_on": 0,
@@ -155,6 +157,7 @@ PINNED = [
             "operator_action_count": 1,
             "operator_actions": {
                 "end_test": 1,
+                "stall_end": 0,
                 "new_round": 0,
                 "revisit": 0,
                 "stall_move_on": 0,
@@ -235,6 +238,7 @@ PINNED = [
             "operator_action_count": 0,
             "operator_actions": {
                 "end_test": 0,
+                "stall_end": 0,
                 "new_round": 0,
                 "revisit": 0,
                 "stall_move_on": 0,
@@ -320,3 +324,15 @@ def test_mismatches_sees_a_change():
     assert _mismatches(base, {**base, "k_stop": base["k_stop"] + 1}) != []
     assert _mismatches(base, {k: v for k, v in base.items() if k != "k_stop"}) != []
     assert _mismatches(base, {**base, "k_stop": float(base["k_stop"])}) != []
+
+
+def test_the_numpy_sweep_gives_the_pinned_summary_too(monkeypatch):
+    """run_local sweeps with the compiled kernel when numba is installed; without it (or with
+    RPS_PIVOT_ACCEL=0) the numpy code must give the same pinned summary."""
+    from rps_pivot.accel import ENV_VAR
+
+    monkeypatch.setenv(ENV_VAR, "0")
+    name, overrides, expected = PINNED[0]
+    summary = run_local(scenario_config(name, **overrides)).summary
+    actual = {k: v for k, v in _jsonable(summary).items() if k not in WALL_CLOCK_FIELDS}
+    assert _mismatches(expected, actual) == []

@@ -167,6 +167,21 @@ def sweep_coverage(
     return robots[slot], cell, share
 
 
+def _quad_vertices(
+    prev_pose: np.ndarray, pose: np.ndarray, robots: np.ndarray, d: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """x and y (n, 4 each) of the quads A, B, B + d left(th_B), A + d left(th_A) of ``robots``
+    (as :func:`strip_quads`)."""
+    a, b = prev_pose[:, robots], pose[:, robots]
+    qx, qy = np.empty((robots.size, 4)), np.empty((robots.size, 4))
+    qx[:, 0], qx[:, 1], qy[:, 0], qy[:, 1] = a[0], b[0], a[1], b[1]
+    qx[:, 2] = b[0] - d * np.sin(b[2])
+    qx[:, 3] = a[0] - d * np.sin(a[2])
+    qy[:, 2] = b[1] + d * np.cos(b[2])
+    qy[:, 3] = a[1] + d * np.cos(a[2])
+    return qx, qy
+
+
 def _strip_pieces(
     prev_pose: np.ndarray,
     pose: np.ndarray,
@@ -190,14 +205,7 @@ def _strip_pieces(
     none = (empty, empty, np.zeros(0), robots, None)
     if robots.size == 0:
         return none
-    a, b = prev_pose[:, robots], pose[:, robots]
-    # the quads A, B, B + d left(th_B), A + d left(th_A) (as strip_quads), x and y apart
-    qx, qy = np.empty((robots.size, 4)), np.empty((robots.size, 4))
-    qx[:, 0], qx[:, 1], qy[:, 0], qy[:, 1] = a[0], b[0], a[1], b[1]
-    qx[:, 2] = b[0] - d * np.sin(b[2])
-    qx[:, 3] = a[0] - d * np.sin(a[2])
-    qy[:, 2] = b[1] + d * np.cos(b[2])
-    qy[:, 3] = a[1] + d * np.cos(a[2])
+    qx, qy = _quad_vertices(prev_pose, pose, robots, d)
     m = int(lines_per_cell)
     kr, line, x_cut, span, j_lo, j_hi = _scanlines(qx, qy, y0, res / m, ny * m)
     if kr.size == 0:

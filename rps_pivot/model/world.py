@@ -30,7 +30,7 @@ Imports only numpy and shapely (inlined into testbed scripts).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import shapely
@@ -41,7 +41,11 @@ from .raster import CLEAN_BELOW, SWEEP_LINES, _check_poses, _grid, _strip_pieces
 
 __all__ = [
     "SpillWorld",
+    "SweepKernel",
 ]
+
+#: kernel(world, prev_pose, pose, active, d, capacity) -> (removed (N,), cells, mass delta)
+SweepKernel = Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 class SpillWorld:
@@ -101,6 +105,9 @@ class SpillWorld:
         self.swept = np.zeros((self.ny, self.nx))
         self._cell_area = res * res
         self._mass_total = float(remaining[self.spill].sum())
+        #: a compiled body of :meth:`sweep` (e.g. ``rps_pivot.accel.sweep_kernel()``) with the
+        #: results of :meth:`_sweep_numpy` (called with the world first); None: numpy
+        self.kernel: SweepKernel | None = None
         self.set_packing(packing)
 
     @classmethod
@@ -249,6 +256,28 @@ class SpillWorld:
             raise ValueError(f"d must be a finite value > 0, got {d!r}")
         if capacity is not None and not (math.isfinite(capacity) and capacity >= 0.0):
             raise ValueError(f"capacity must be None or a finite value >= 0, got {capacity!r}")
+        if self.kernel is None:
+            out, cells, delta = self._sweep_numpy(prev_pose, pose, active, d, capacity)
+        else:
+            out, cells, delta = self.kernel(self, prev_pose, pose, active, d, capacity)
+        if cells.size:
+            self._mass_total += float(delta.sum())
+            self._mass_in += float(delta[self.in_packing.reshape(-1)[cells]].sum())
+        return out
+
+    def _sweep_numpy(
+        self,
+        prev_pose: np.ndarray,
+        pose: np.ndarray,
+        active: np.ndarray,
+        d: float,
+        capacity: float | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`sweep` on checked input, in numpy: the removal of each robot (N,), and the
+        cells whose remainder changed with the change of their counted spill (for the mass).
+        A :attr:`kernel` replaces it with the same arithmetic in the same order."""
+        n = pose.shape[1]
+        none = np.zeros(0, dtype=np.intp), np.zeros(0)
         slot, cell, share, robots, box = _strip_pieces(
             prev_pose,
             pose,
@@ -261,14 +290,14 @@ class SpillWorld:
         )
         out = np.zeros(n)
         if cell.size == 0:
-            return out
+            return (out, *none)
         nx = self.nx
         orig = self.initial_spill.reshape(-1)[cell]
         np.add.at(self.swept.reshape(-1), cell[orig], share[orig])
         rem = self.remaining.reshape(-1)
         wet = rem[cell] > 0.0
         if not wet.any():
-            return out
+            return (out, *none)
         # (robot, cell) pairs in (robot, row, col) order, each strip's share of each summed in
         # the order of its pieces: a dense count over each strip's box of cells
         slot, cell = slot[wet], cell[wet]
@@ -319,9 +348,5 @@ class SpillWorld:
         was = before > self.clean_below
         now = after > self.clean_below
         self.spill.reshape(-1)[cells] = now
-        old_mass = np.where(was, before, 0.0)
-        new_mass = np.where(now, after, 0.0)
-        delta = new_mass - old_mass
-        self._mass_total += float(delta.sum())
-        self._mass_in += float(delta[self.in_packing.reshape(-1)[cells]].sum())
-        return out
+        delta = np.where(now, after, 0.0) - np.where(was, before, 0.0)
+        return out, cells, delta
