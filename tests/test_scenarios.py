@@ -56,6 +56,10 @@ def test_sc3_mobility_failure_becomes_an_obstacle_and_the_rest_complete():
     assert np.ptp(stuck, axis=0).max() < 1e-9  # it never moves again
     assert res.summary["too_close_steps"] == 0
     assert res.summary["completed"]  # the others still finish and gather (it is excluded)
+    # seed 0: a planet keeps tracking the spill beside the stopped robot, which it cannot reach;
+    # the spill is below 1% and stops shrinking, so the operator ends the packing (counted)
+    assert res.summary["operator_actions"]["stall_end"] == 1
+    assert res.summary["iterations"] > res.summary["k_stop"] + 1800
 
 
 @pytest.fixture(scope="module")

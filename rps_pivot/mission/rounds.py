@@ -19,7 +19,14 @@ from rps_pivot.model.metrics import STOP_FRACTION
 
 PIVOT = 0
 #: kinds of operator action counted in a run's summary (``operator_actions``)
-OPERATOR_ACTIONS = ("new_round", "stall_round", "end_test", "stall_move_on", "revisit")
+OPERATOR_ACTIONS = (
+    "new_round",
+    "stall_round",
+    "end_test",
+    "stall_end",
+    "stall_move_on",
+    "revisit",
+)
 #: after the last packing, one with more spill left than this share of its area gets a new round
 REVISIT_FRACTION = 0.002
 #: a packing whose spill has not shrunk by STALL_PROGRESS of its initial area for
@@ -27,6 +34,10 @@ REVISIT_FRACTION = 0.002
 #: gathered), a single packing gets a new round
 STALL_ITERATIONS = 600
 STALL_PROGRESS = 0.001
+#: a packing already below 1% whose spill has not shrunk for this long while its team has not
+#: ended on its own (a robot tracking spill it cannot reach, e.g. beside a stopped robot) is
+#: ended by the operator (``stall_end``); far longer than a team takes to gather after k_stop
+END_STALL_ITERATIONS = 3 * STALL_ITERATIONS
 
 
 class Rounds:
@@ -83,6 +94,12 @@ class Rounds:
         stalled = cfg.operator_stall and k - self.progress_k > STALL_ITERATIONS
         op_end = cfg.operator_end and not team_done and below and m._all_gathered(x)
         move_on = stalled and not self.single and not below and m._all_gathered(x)
+        stall_end = (
+            cfg.operator_stall
+            and below
+            and not team_done
+            and k - self.progress_k > END_STALL_ITERATIONS
+        )
         if (team_done or stalled) and not below and self.new_rounds < cfg.operator_rounds:
             # The team has finished (or the spill stopped shrinking) above 1%, e.g. a cut
             # corner out of everyone's sight: the operator starts a new round.
@@ -93,9 +110,11 @@ class Rounds:
             m._reset_live()
             self.rounds += 1
             rec.event(k, "round", tile=self.tile, area=area, repeat=self.new_rounds, operator=kind)
-        elif team_done or op_end or move_on:
+        elif team_done or op_end or move_on or stall_end:
             if op_end:
                 self.ops["end_test"] += 1
+            elif stall_end:
+                self.ops["stall_end"] += 1
             if move_on and not team_done:
                 self.ops["stall_move_on"] += 1
             return self._packing_done(k, below, team_done)

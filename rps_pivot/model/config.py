@@ -142,7 +142,8 @@ class ScenarioConfig:
         whole spill is cleaned. Without it a packing ends when its team has finished on its own
         (all planets gathered in State 2, none seeing spill).
     operator_stall : the operator acts on a packing whose true remaining area has stopped
-        shrinking (a new round in a single packing, moving on in sequential coverage).
+        shrinking (a new round in a single packing, moving on in sequential coverage; below 1%,
+        ending the packing after a long stall while some planet has not finished).
     operator_revisit : sequential coverage revisits the packing with the most true spill left.
     Every operator action is counted in the run's summary (``operator_actions``).
     """
