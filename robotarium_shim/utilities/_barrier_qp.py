@@ -170,8 +170,6 @@ def solve_qp_exact(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np
     active and are left out. The answer is kept only if it meets every row to
     :data:`EXACT_TOLERANCE`.
     """
-    from scipy.optimize import nnls
-
     a = np.asarray(A, dtype=float)
     u0 = np.reshape(np.asarray(vhat, dtype=float), 2 * n, order="F")
     norms = np.sqrt(np.einsum("ij,ij->i", a, a))
@@ -193,6 +191,8 @@ def solve_qp_exact(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np
         # slack than that holds strictly there and is left out (the same projection, fewer rows)
         keep = slack <= math.sqrt(float(u0 @ u0))
         unit, slack = unit[keep], slack[keep]
+    from scipy.optimize import nnls
+
     e = np.empty((2 * n + 1, unit.shape[0]))
     np.negative(unit.T, out=e[:-1])
     np.negative(slack, out=e[-1])

@@ -156,9 +156,9 @@ def qp_rows(
     a = np.zeros((top + 12 * n, 2 * n))
     b = np.empty(top + 12 * n)
     flat = a.reshape(-1)
-    # pair rows: -2e at v_i, +2e at v_j (x then y)
-    flat.put(pair_at, np.concatenate([-2.0 * e[0], -2.0 * e[1], 2.0 * e[0], 2.0 * e[1]]))
-    b[:npair] = gamma * ((e**2).sum(axis=0) - r * r) ** 3
+    if npair:  # pair rows: -2e at v_i, +2e at v_j (x then y)
+        flat.put(pair_at, np.concatenate([-2.0 * e[0], -2.0 * e[1], 2.0 * e[0], 2.0 * e[1]]))
+        b[:npair] = gamma * ((e**2).sum(axis=0) - r * r) ** 3
     if nstat:
         at = (npair + np.arange(nstat)) * (2 * n) + 2 * ri
         flat.put(np.concatenate([at, at + 1]), np.concatenate([-2.0 * es[0], -2.0 * es[1]]))
