@@ -653,7 +653,8 @@ class ScenarioConfig:
         whole spill is cleaned. Without it a packing ends when its team has finished on its own
         (all planets gathered in State 2, none seeing spill).
     operator_stall : the operator acts on a packing whose true remaining area has stopped
-        shrinking (a new round in a single packing, moving on in sequential coverage).
+        shrinking (a new round in a single packing, moving on in sequential coverage; below 1%,
+        ending the packing after a long stall while some planet has not finished).
     operator_revisit : sequential coverage revisits the packing with the most true spill left.
     Every operator action is counted in the run's summary (``operator_actions``).
     """
@@ -1735,7 +1736,14 @@ def initial_conditions(
 
 PIVOT = 0
 #: kinds of operator action counted in a run's summary (``operator_actions``)
-OPERATOR_ACTIONS = ("new_round", "stall_round", "end_test", "stall_move_on", "revisit")
+OPERATOR_ACTIONS = (
+    "new_round",
+    "stall_round",
+    "end_test",
+    "stall_end",
+    "stall_move_on",
+    "revisit",
+)
 #: after the last packing, one with more spill left than this share of its area gets a new round
 REVISIT_FRACTION = 0.002
 #: a packing whose spill has not shrunk by STALL_PROGRESS of its initial area for
@@ -1743,6 +1751,10 @@ REVISIT_FRACTION = 0.002
 #: gathered), a single packing gets a new round
 STALL_ITERATIONS = 600
 STALL_PROGRESS = 0.001
+#: a packing already below 1% whose spill has not shrunk for this long while its team has not
+#: ended on its own (a robot tracking spill it cannot reach, e.g. beside a stopped robot) is
+#: ended by the operator (``stall_end``); far longer than a team takes to gather after k_stop
+END_STALL_ITERATIONS = 3 * STALL_ITERATIONS
 
 
 class Rounds:
@@ -1799,6 +1811,12 @@ class Rounds:
         stalled = cfg.operator_stall and k - self.progress_k > STALL_ITERATIONS
         op_end = cfg.operator_end and not team_done and below and m._all_gathered(x)
         move_on = stalled and not self.single and not below and m._all_gathered(x)
+        stall_end = (
+            cfg.operator_stall
+            and below
+            and not team_done
+            and k - self.progress_k > END_STALL_ITERATIONS
+        )
         if (team_done or stalled) and not below and self.new_rounds < cfg.operator_rounds:
             # The team has finished (or the spill stopped shrinking) above 1%, e.g. a cut
             # corner out of everyone's sight: the operator starts a new round.
@@ -1809,9 +1827,11 @@ class Rounds:
             m._reset_live()
             self.rounds += 1
             rec.event(k, "round", tile=self.tile, area=area, repeat=self.new_rounds, operator=kind)
-        elif team_done or op_end or move_on:
+        elif team_done or op_end or move_on or stall_end:
             if op_end:
                 self.ops["end_test"] += 1
+            elif stall_end:
+                self.ops["stall_end"] += 1
             if move_on and not team_done:
                 self.ops["stall_move_on"] += 1
             return self._packing_done(k, below, team_done)
@@ -2562,6 +2582,21 @@ def sweep_coverage(
     return robots[slot], cell, share
 
 
+def _quad_vertices(
+    prev_pose: np.ndarray, pose: np.ndarray, robots: np.ndarray, d: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """x and y (n, 4 each) of the quads A, B, B + d left(th_B), A + d left(th_A) of ``robots``
+    (as :func:`strip_quads`)."""
+    a, b = prev_pose[:, robots], pose[:, robots]
+    qx, qy = np.empty((robots.size, 4)), np.empty((robots.size, 4))
+    qx[:, 0], qx[:, 1], qy[:, 0], qy[:, 1] = a[0], b[0], a[1], b[1]
+    qx[:, 2] = b[0] - d * np.sin(b[2])
+    qx[:, 3] = a[0] - d * np.sin(a[2])
+    qy[:, 2] = b[1] + d * np.cos(b[2])
+    qy[:, 3] = a[1] + d * np.cos(a[2])
+    return qx, qy
+
+
 def _strip_pieces(
     prev_pose: np.ndarray,
     pose: np.ndarray,
@@ -2585,14 +2620,7 @@ def _strip_pieces(
     none = (empty, empty, np.zeros(0), robots, None)
     if robots.size == 0:
         return none
-    a, b = prev_pose[:, robots], pose[:, robots]
-    # the quads A, B, B + d left(th_B), A + d left(th_A) (as strip_quads), x and y apart
-    qx, qy = np.empty((robots.size, 4)), np.empty((robots.size, 4))
-    qx[:, 0], qx[:, 1], qy[:, 0], qy[:, 1] = a[0], b[0], a[1], b[1]
-    qx[:, 2] = b[0] - d * np.sin(b[2])
-    qx[:, 3] = a[0] - d * np.sin(a[2])
-    qy[:, 2] = b[1] + d * np.cos(b[2])
-    qy[:, 3] = a[1] + d * np.cos(a[2])
+    qx, qy = _quad_vertices(prev_pose, pose, robots, d)
     m = int(lines_per_cell)
     kr, line, x_cut, span, j_lo, j_hi = _scanlines(qx, qy, y0, res / m, ny * m)
     if kr.size == 0:
@@ -2632,6 +2660,9 @@ def _strip_pieces(
 
 
 # -------------------- inlined from rps_pivot.model.world (world.py)
+
+#: kernel(world, prev_pose, pose, active, d, capacity) -> (removed (N,), cells, mass delta)
+SweepKernel = Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 class SpillWorld:
@@ -2691,6 +2722,9 @@ class SpillWorld:
         self.swept = np.zeros((self.ny, self.nx))
         self._cell_area = res * res
         self._mass_total = float(remaining[self.spill].sum())
+        #: a compiled body of :meth:`sweep` (e.g. ``rps_pivot.accel.sweep_kernel()``) with the
+        #: results of :meth:`_sweep_numpy` (called with the world first); None: numpy
+        self.kernel: SweepKernel | None = None
         self.set_packing(packing)
 
     @classmethod
@@ -2839,6 +2873,28 @@ class SpillWorld:
             raise ValueError(f"d must be a finite value > 0, got {d!r}")
         if capacity is not None and not (math.isfinite(capacity) and capacity >= 0.0):
             raise ValueError(f"capacity must be None or a finite value >= 0, got {capacity!r}")
+        if self.kernel is None:
+            out, cells, delta = self._sweep_numpy(prev_pose, pose, active, d, capacity)
+        else:
+            out, cells, delta = self.kernel(self, prev_pose, pose, active, d, capacity)
+        if cells.size:
+            self._mass_total += float(delta.sum())
+            self._mass_in += float(delta[self.in_packing.reshape(-1)[cells]].sum())
+        return out
+
+    def _sweep_numpy(
+        self,
+        prev_pose: np.ndarray,
+        pose: np.ndarray,
+        active: np.ndarray,
+        d: float,
+        capacity: float | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`sweep` on checked input, in numpy: the removal of each robot (N,), and the
+        cells whose remainder changed with the change of their counted spill (for the mass).
+        A :attr:`kernel` replaces it with the same arithmetic in the same order."""
+        n = pose.shape[1]
+        none = np.zeros(0, dtype=np.intp), np.zeros(0)
         slot, cell, share, robots, box = _strip_pieces(
             prev_pose,
             pose,
@@ -2851,14 +2907,14 @@ class SpillWorld:
         )
         out = np.zeros(n)
         if cell.size == 0:
-            return out
+            return (out, *none)
         nx = self.nx
         orig = self.initial_spill.reshape(-1)[cell]
         np.add.at(self.swept.reshape(-1), cell[orig], share[orig])
         rem = self.remaining.reshape(-1)
         wet = rem[cell] > 0.0
         if not wet.any():
-            return out
+            return (out, *none)
         # (robot, cell) pairs in (robot, row, col) order, each strip's share of each summed in
         # the order of its pieces: a dense count over each strip's box of cells
         slot, cell = slot[wet], cell[wet]
@@ -2909,12 +2965,8 @@ class SpillWorld:
         was = before > self.clean_below
         now = after > self.clean_below
         self.spill.reshape(-1)[cells] = now
-        old_mass = np.where(was, before, 0.0)
-        new_mass = np.where(now, after, 0.0)
-        delta = new_mass - old_mass
-        self._mass_total += float(delta.sum())
-        self._mass_in += float(delta[self.in_packing.reshape(-1)[cells]].sum())
-        return out
+        delta = np.where(now, after, 0.0) - np.where(was, before, 0.0)
+        return out, cells, delta
 
 
 # -------------------- inlined from rps_pivot.model.safety (safety.py)
@@ -3029,9 +3081,9 @@ def qp_rows(
     a = np.zeros((top + 12 * n, 2 * n))
     b = np.empty(top + 12 * n)
     flat = a.reshape(-1)
-    # pair rows: -2e at v_i, +2e at v_j (x then y)
-    flat.put(pair_at, np.concatenate([-2.0 * e[0], -2.0 * e[1], 2.0 * e[0], 2.0 * e[1]]))
-    b[:npair] = gamma * ((e**2).sum(axis=0) - r * r) ** 3
+    if npair:  # pair rows: -2e at v_i, +2e at v_j (x then y)
+        flat.put(pair_at, np.concatenate([-2.0 * e[0], -2.0 * e[1], 2.0 * e[0], 2.0 * e[1]]))
+        b[:npair] = gamma * ((e**2).sum(axis=0) - r * r) ** 3
     if nstat:
         at = (npair + np.arange(nstat)) * (2 * n) + 2 * ri
         flat.put(np.concatenate([at, at + 1]), np.concatenate([-2.0 * es[0], -2.0 * es[1]]))
