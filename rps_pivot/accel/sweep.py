@@ -73,7 +73,8 @@ def _core(
     capacity,
     cell_area,
     n,
-):  # fmt: skip (one pass, kept whole so the order of the arithmetic is plain)
+):
+    # one pass, kept whole so the order of the arithmetic is plain
     out = np.zeros(n)
     no_cells = np.zeros(0, dtype=np.int64)
     no_delta = np.zeros(0)

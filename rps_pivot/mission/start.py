@@ -138,7 +138,6 @@ def lattice_start_poses(
     pass to inner poses. When no lattice fits, a few planets take a ring round the pivot
     (:func:`_ring_start_poses`).
     """
-    x_min, x_max, y_min, y_max = bounds
     px, py = (float(v) for v in pivot_xy)
     options = [(lattice, within) for lattice in START_LATTICES]
     if within is not None:
@@ -149,14 +148,7 @@ def lattice_start_poses(
         shift = 0.5 * (kj % 2) if stagger else 0.0
         cand = np.stack([(px + sx * (ki + shift)).ravel(), (py + sy * kj).ravel()])
         d = np.hypot(cand[0] - px, cand[1] - py)
-        ok = (
-            (d > 1e-9)
-            & (d <= min(START_COMM_SHARE * r_comm, r_comm - START_COMM_SLACK))
-            & (cand[0] >= x_min + START_WALL_MARGIN)
-            & (cand[0] <= x_max - START_WALL_MARGIN)
-            & (cand[1] >= y_min + START_WALL_MARGIN)
-            & (cand[1] <= y_max - START_WALL_MARGIN)
-        )
+        ok = (d > 1e-9) & (d <= _start_reach(r_comm)) & _clear_of_walls(cand[0], cand[1], bounds)
         if inside is not None:
             ok &= np.asarray(inside.contains(cand[0], cand[1]), dtype=bool)
         if np.count_nonzero(ok) < n_planets:
@@ -194,23 +186,31 @@ def _ring_start_poses(
     pivot, so the drive's certificate does not hold it there (it would get a deadlock waypoint,
     fatal for robot 1).
     """
-    radius = min(START_COMM_SHARE * r_comm, r_comm - START_COMM_SLACK)
+    radius = _start_reach(r_comm)
     gap = radius if n_planets == 1 else min(radius, 2.0 * radius * math.sin(math.pi / n_planets))
     if n_planets < 1 or gap < START_RING_MIN_GAP:
         return None
     bearing = np.radians(START_RING_BEARING) + 2.0 * np.pi * np.arange(n_planets) / n_planets
     x = pivot_xy[0] + radius * np.cos(bearing)
     y = pivot_xy[1] + radius * np.sin(bearing)
-    x_min, x_max, y_min, y_max = bounds
-    m = START_WALL_MARGIN
-    if (
-        (x < x_min + m).any()
-        or (x > x_max - m).any()
-        or (y < y_min + m).any()
-        or (y > y_max - m).any()
-    ):
+    if not _clear_of_walls(x, y, bounds).all():
         return None
     return np.vstack([x, y, np.angle(np.exp(1j * bearing))])
+
+
+def _start_reach(r_comm: float) -> float:
+    """Farthest a start pose lies from the pivot: ``START_COMM_SHARE * r_comm`` and at least
+    ``START_COMM_SLACK`` inside r_comm."""
+    return min(START_COMM_SHARE * r_comm, r_comm - START_COMM_SLACK)
+
+
+def _clear_of_walls(
+    x: np.ndarray, y: np.ndarray, bounds: tuple[float, float, float, float]
+) -> np.ndarray:
+    """Which points (x, y) lie at least ``START_WALL_MARGIN`` inside the walls."""
+    x_min, x_max, y_min, y_max = bounds
+    m = START_WALL_MARGIN
+    return (x >= x_min + m) & (x <= x_max - m) & (y >= y_min + m) & (y <= y_max - m)
 
 
 def initial_conditions(
