@@ -1,11 +1,19 @@
 """Optional compiled kernels for local runs: the same results as the numpy code they replace.
 
-With numba installed (``pip install "rps-pivot[fast]"``), :func:`sweep_kernel` gives a compiled
-body of :meth:`SpillWorld.sweep <rps_pivot.model.world.SpillWorld.sweep>` (the coverage model,
-the largest share of a step), which :func:`rps_pivot.studies.scenarios.run_local` puts on the
-mission's world. It reproduces the numpy arithmetic operation for operation, so a run gives the
-same floats with or without it (``tests/test_accel.py``). Testbed bundles never use it (the
-testbed has no numba): they run the numpy code. ``RPS_PIVOT_ACCEL=0`` turns it off.
+With numba installed (``pip install "rps-pivot[fast]"``), three compiled bodies replace the
+largest shares of a step; :func:`rps_pivot.studies.scenarios.run_local` puts them on the mission:
+
+* :func:`sweep_kernel`: :meth:`SpillWorld.sweep <rps_pivot.model.world.SpillWorld.sweep>`, the
+  coverage model (on the mission's world);
+* :func:`observation_kernel`: the vision samples of
+  :meth:`ObservationBuilder.build <rps_pivot.model.sensing.ObservationBuilder.build>` (on the
+  mission's observation builder);
+* :func:`perception_kernel`: the vision passes of
+  :func:`~rps_pivot.model.perception.perceive` (on the planets' controllers).
+
+Each reproduces the numpy arithmetic operation for operation, so a run gives the same floats
+with or without them (``tests/test_accel*.py``). Testbed bundles never use them (the testbed has
+no numba): they run the numpy code. ``RPS_PIVOT_ACCEL=0`` turns them off.
 """
 
 from __future__ import annotations
@@ -15,11 +23,18 @@ import os
 
 from rps_pivot.model.world import SweepKernel
 
-__all__ = ["ENV_VAR", "sweep_kernel"]
+__all__ = ["ENV_VAR", "observation_kernel", "perception_kernel", "sweep_kernel"]
 
 #: environment variable: 0/false/no/off turns the kernels off, 1/true/yes/on (default) on
 ENV_VAR = "RPS_PIVOT_ACCEL"
 _ON, _OFF = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
+def _enabled() -> bool:
+    raw = os.environ.get(ENV_VAR, "1").strip().lower()
+    if raw not in _ON + _OFF:
+        raise ValueError(f"{ENV_VAR}={raw!r} is not a boolean; expected one of {_ON + _OFF}")
+    return raw in _ON
 
 
 def sweep_kernel() -> SweepKernel | None:
@@ -30,19 +45,28 @@ def sweep_kernel() -> SweepKernel | None:
     ValueError
         ``RPS_PIVOT_ACCEL`` is set to something other than a boolean word.
     """
-    raw = os.environ.get(ENV_VAR, "1").strip().lower()
-    if raw not in _ON + _OFF:
-        raise ValueError(f"{ENV_VAR}={raw!r} is not a boolean; expected one of {_ON + _OFF}")
-    return _compiled_sweep() if raw in _ON else None
+    return _compiled("sweep") if _enabled() else None
+
+
+def observation_kernel():
+    """The compiled vision samples of ``ObservationBuilder.build`` (None as for
+    :func:`sweep_kernel`)."""
+    return _compiled("vision") if _enabled() else None
+
+
+def perception_kernel():
+    """The compiled vision passes of ``perceive`` (None as for :func:`sweep_kernel`)."""
+    return _compiled("perception") if _enabled() else None
 
 
 @functools.cache
-def _compiled_sweep() -> SweepKernel | None:
+def _compiled(module: str):
     try:
         import numba
     except ImportError:
         return None
-    from .sweep import _core, kernel_of
+    import importlib
 
+    mod = importlib.import_module(f"{__name__}.{module}")
     # compiled on the first call; cache=True keeps the machine code next to the module
-    return kernel_of(numba.njit(cache=True, nogil=True)(_core))
+    return mod.kernel_of(numba.njit(cache=True, nogil=True)(mod._core))
