@@ -106,58 +106,6 @@ def _core(
         total_rows += max(j_hi[k] - j_lo[k] + 1, 0)
     if total_rows == 0:
         return out, no_cells, no_delta
-    # the even-odd intervals of every scanline row: first intervals, then second ones
-    lo = np.empty(2 * total_rows)
-    hi = np.empty(2 * total_rows)
-    owner = np.empty(2 * total_rows, dtype=np.int64)
-    lines = np.empty(2 * total_rows, dtype=np.int64)
-    keep = np.empty(2 * total_rows, dtype=np.bool_)
-    x_max = x0 + nx * res
-    v = np.empty(4)
-    row = 0
-    for k in range(k_count):
-        for line in range(j_lo[k], j_hi[k] + 1):
-            py = y0 + (line + 0.5) * h
-            for e in range(4):
-                if y_lo[k, e] <= py and py < y_hi[k, e]:
-                    v[e] = x_lo[k, e] + (py - y_lo[k, e]) * slope[k, e]
-                else:
-                    v[e] = np.inf
-            c0, c1 = min(v[0], v[1]), max(v[0], v[1])
-            c2, c3 = min(v[2], v[3]), max(v[2], v[3])
-            c0, c2 = min(c0, c2), max(c0, c2)
-            c1, c3 = min(c1, c3), max(c1, c3)
-            c1, c2 = min(c1, c2), max(c1, c2)
-            for i, a, b in ((row, c0, c1), (row + total_rows, c2, c3)):
-                lo[i] = min(max(a, x0), x_max)
-                hi[i] = min(max(b, x0), x_max)
-                keep[i] = np.isfinite(b) and hi[i] > lo[i]
-                owner[i], lines[i] = k, line
-            row += 1
-    # the pieces: each kept interval split over the cells it spans
-    n_pieces = 0
-    c_lo = np.empty(2 * total_rows, dtype=np.int64)
-    c_hi = np.empty(2 * total_rows, dtype=np.int64)
-    for i in range(2 * total_rows):
-        if keep[i]:
-            c_lo[i] = min(int(np.floor((lo[i] - x0) / res)), nx - 1)
-            c_hi[i] = min(int(np.floor((hi[i] - x0) / res)), nx - 1)
-            n_pieces += max(c_hi[i] - c_lo[i] + 1, 0)
-    if n_pieces == 0:
-        return out, no_cells, no_delta
-    slot = np.empty(n_pieces, dtype=np.int64)
-    cell = np.empty(n_pieces, dtype=np.int64)
-    share = np.empty(n_pieces)
-    p = 0
-    for i in range(2 * total_rows):
-        if keep[i]:
-            for col in range(c_lo[i], c_hi[i] + 1):
-                left = max(lo[i], x0 + col * res)
-                right = min(hi[i], x0 + (col + 1) * res)
-                share[p] = max(right - left, 0.0) / (res * m)
-                cell[p] = (lines[i] // m) * nx + col
-                slot[p] = owner[i]
-                p += 1
     # each strip's box of cells
     r0 = np.empty(k_count, dtype=np.int64)
     c0b = np.empty(k_count, dtype=np.int64)
@@ -174,18 +122,6 @@ def _core(
         b = int(np.floor((x_max_k - x0) / res)) + 1
         a, b = min(max(a, 0), nx - 1), min(max(b, 0), nx - 1)
         c0b[k], width[k] = a, b - a + 1
-
-    # the world's bookkeeping (SpillWorld._sweep_numpy)
-    for p in range(n_pieces):
-        if initial[cell[p]]:
-            swept[cell[p]] += share[p]
-    any_wet = False
-    for p in range(n_pieces):
-        if rem[cell[p]] > 0.0:
-            any_wet = True
-            break
-    if not any_wet:
-        return out, no_cells, no_delta
     start = np.empty(k_count, dtype=np.int64)
     acc = 0
     for k in range(k_count):
@@ -194,13 +130,60 @@ def _core(
     size = acc
     count = np.zeros(size, dtype=np.int64)
     weight = np.zeros(size)
-    for p in range(n_pieces):
-        if rem[cell[p]] > 0.0:
-            s = slot[p]
-            r, c = cell[p] // nx, cell[p] % nx
-            local = start[s] + (r - r0[s]) * width[s] + (c - c0b[s])
-            count[local] += 1
-            weight[local] += share[p]
+    # The even-odd intervals of every scanline row, first intervals, then second ones; each
+    # kept interval split into pieces over the cells it spans, and each piece booked as the
+    # world's bookkeeping does (SpillWorld._sweep_numpy) in that order: swept area of the
+    # initial spill, then the count and share of wet cells in the strip's box.
+    second_lo = np.empty(total_rows)
+    second_hi = np.empty(total_rows)
+    second_keep = np.empty(total_rows, dtype=np.bool_)
+    x_max = x0 + nx * res
+    v = np.empty(4)
+    any_wet = False
+    for half in range(2):
+        row = 0
+        for k in range(k_count):
+            for line in range(j_lo[k], j_hi[k] + 1):
+                if half == 0:
+                    py = y0 + (line + 0.5) * h
+                    for e in range(4):
+                        if y_lo[k, e] <= py and py < y_hi[k, e]:
+                            v[e] = x_lo[k, e] + (py - y_lo[k, e]) * slope[k, e]
+                        else:
+                            v[e] = np.inf
+                    c0, c1 = min(v[0], v[1]), max(v[0], v[1])
+                    c2, c3 = min(v[2], v[3]), max(v[2], v[3])
+                    c0, c2 = min(c0, c2), max(c0, c2)
+                    c1, c3 = min(c1, c3), max(c1, c3)
+                    c1, c2 = min(c1, c2), max(c1, c2)
+                    second_lo[row] = min(max(c2, x0), x_max)
+                    second_hi[row] = min(max(c3, x0), x_max)
+                    second_keep[row] = np.isfinite(c3) and second_hi[row] > second_lo[row]
+                    lo = min(max(c0, x0), x_max)
+                    hi = min(max(c1, x0), x_max)
+                    keep = np.isfinite(c1) and hi > lo
+                else:
+                    lo, hi, keep = second_lo[row], second_hi[row], second_keep[row]
+                row += 1
+                if not keep:
+                    continue
+                c_lo = min(int(np.floor((lo - x0) / res)), nx - 1)
+                c_hi = min(int(np.floor((hi - x0) / res)), nx - 1)
+                r = line // m
+                for col in range(c_lo, c_hi + 1):
+                    left = max(lo, x0 + col * res)
+                    right = min(hi, x0 + (col + 1) * res)
+                    share = max(right - left, 0.0) / (res * m)
+                    cell = r * nx + col
+                    if initial[cell]:
+                        swept[cell] += share
+                    if rem[cell] > 0.0:
+                        any_wet = True
+                        local = start[k] + (r - r0[k]) * width[k] + (col - c0b[k])
+                        count[local] += 1
+                        weight[local] += share
+    if not any_wet:
+        return out, no_cells, no_delta
     n_pairs = 0
     for j in range(size):
         if count[j] > 0:
@@ -233,9 +216,15 @@ def _core(
                 cx = x0 + (flat[q] % nx + 0.5) * res
                 cy = y0 + (flat[q] // nx + 0.5) * res
                 near[q] = math.hypot(cx - pose_x[rid[q]], cy - pose_y[rid[q]])
-            # lexsort((near, rid)): stable by near, then stable by robot
-            by_near = np.argsort(near, kind="mergesort")
-            order = by_near[np.argsort(rid[by_near], kind="mergesort")]
+            # lexsort((near, rid)): stable by near, then stable by robot. The pairs come robot
+            # by robot (rid never decreases), so that is a stable sort by near within each
+            # robot's run of pairs.
+            order = np.empty(n_pairs, dtype=np.int64)
+            first = 0
+            for last in range(1, n_pairs + 1):
+                if last == n_pairs or rid[last] != rid[first]:
+                    order[first:last] = first + np.argsort(near[first:last], kind="mergesort")
+                    first = last
             cap = capacity / cell_area
             cum = 0.0
             group_rid, group_base = -1, 0.0

@@ -326,13 +326,15 @@ class CoverageMission:
         Returns the commands and the robots held still (stopped or frozen; not the pivot).
         """
         n, k, rounds = self.config.n_robots, st.k, st.rounds
-        before = [c.mode for c in self.controllers]
+        before = [c.memory.mode for c in self.controllers]  # after the operator and faults
         body = np.zeros((2, n))
         body[:, obs.robots] = np.array(step_team(self.controllers, obs)).T
-        for i, (ctrl, mode) in enumerate(zip(self.controllers, before, strict=True), start=1):
-            if ctrl.mode != mode:
-                st.rec.event(k, "mode", robot=i, mode=int(ctrl.mode), previous=int(mode))
-        modes = st.modes = np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers])
+        after = [c.memory.mode for c in self.controllers]
+        if after != before:
+            for i, (mode, previous) in enumerate(zip(after, before, strict=True), start=1):
+                if mode != previous:
+                    st.rec.event(k, "mode", robot=i, mode=int(mode), previous=int(previous))
+        modes = st.modes = np.array([PIVOT_SIGNAL, *after], dtype=np.int64)
         st.mode_time[np.arange(n), modes] += 1
         stopped = int(Mode.STOPPED)
         st.signals = np.where(modes == stopped, FAILED_SIGNAL, modes)

@@ -73,8 +73,16 @@ def repulsive_velocity(q: np.ndarray, sources: np.ndarray, gain: float, d0: floa
 
 def saturate(u: np.ndarray, limit: float) -> np.ndarray:
     """Scale ``u`` down to norm ``limit`` if it is longer."""
-    norm = math.hypot(u[0], u[1])
-    return u * (limit / norm) if norm > limit else u
+    return np.array(_saturated(u[0], u[1], limit))
+
+
+def _saturated(ux: float, uy: float, limit: float) -> tuple[float, float]:
+    """:func:`saturate` on the components of ``u``."""
+    norm = math.hypot(ux, uy)
+    if norm > limit:
+        f = limit / norm
+        return ux * f, uy * f
+    return ux, uy
 
 
 # ---------------------------------------------------------------------------------------------
@@ -174,16 +182,19 @@ class PlanetController:
         """One control step: update the mode from ``obs`` and return the body-frame velocity."""
         return step_team([self], ObservationBatch.stack([obs], self.sensors))[0]
 
-    def decide(self, k: Percepts, r: int) -> np.ndarray:
-        """Mode update and velocity of Algorithm 1 from this robot's percepts (row ``r``)."""
+    def decide(self, k: PerceptRows, r: int) -> tuple[float, float]:
+        """Mode update and velocity of Algorithm 1 from this robot's percepts (row ``r``).
+
+        The velocity's components are computed one by one in plain floats, with the same
+        operations in the same order as the vector expressions in the comments.
+        """
         mem = self.memory
         p = self.params
-        rho = float(k.rho[r])
+        rho = k.rho[r]
         e_r = k.e_r[r]
-        e_t = k.e_t[r]
-        r_here = float(k.r_here[r])
-        in_spill = bool(k.in_spill[r])
-        spill_seen = bool(k.spill_seen[r])
+        r_here = k.r_here[r]
+        in_spill = k.in_spill[r]
+        spill_seen = k.spill_seen[r]
         mem.sees_spill = spill_seen
 
         if mem.mode == Mode.HERD:
@@ -191,57 +202,61 @@ class PlanetController:
             # ring, inside it only make way (the pivot repels within d0, eq. 7).
             mem.gathered = rho <= self.epsilon - 0.5 * p.epsilon_margin
             if mem.gathered:
-                return saturate(k.repulsion_travel[r].copy(), p.v_travel)
-            return self._to_pivot(k, r, rho, e_r, e_t)
+                return _saturated(*k.repulsion_travel[r], p.v_travel)
+            return self._to_pivot(k, r, rho)
 
         if mem.mode == Mode.DEPLOY:
             traversed_out = mem.was_in_spill and not in_spill and rho < r_here
             mem.was_in_spill = in_spill
-            goal = (r_here - rho) * e_r  # the goal on dP, relative to the robot
             if traversed_out:
                 mem.mode = Mode.TRACK_SPILL
             elif abs(r_here - rho) <= p.goal_tolerance:
                 mem.mode = Mode.TRACK_PACKING if spill_seen else Mode.TO_PIVOT
             else:
-                u = attractive_velocity(np.zeros(2), goal, p.xi1) + k.repulsion_travel[r]
-                return saturate(u, p.v_travel)
+                # u = xi1 (goal - 0) + repulsion, goal = (r_P - rho) e_r on dP (eq. 6)
+                gain, rep = r_here - rho, k.repulsion_travel[r]
+                return _saturated(
+                    p.xi1 * (gain * e_r[0] - 0.0) + rep[0],
+                    p.xi1 * (gain * e_r[1] - 0.0) + rep[1],
+                    p.v_travel,
+                )
 
-        if mem.mode == Mode.TO_PIVOT and not (in_spill or bool(k.boundary_seen[r])):
+        if mem.mode == Mode.TO_PIVOT and not (in_spill or k.boundary_seen[r]):
             mem.gathered = mem.gathered or rho <= self.epsilon - 0.5 * p.epsilon_margin
-            return self._to_pivot(k, r, rho, e_r, e_t)
+            return self._to_pivot(k, r, rho)
         mem.gathered = False
         came_from = mem.mode
 
         if not spill_seen:
-            return self._leave_coverage(k, r, rho, e_r, e_t)
+            return self._leave_coverage(k, r, rho)
 
         # Coverage operation, riding the spill edge measured just ahead of the strip.
-        speed = min(float(k.speed_bound[r]), p.xi3 * rho, float(k.spacing_speed[r]))
-        edge_radius = float(k.edge[r])
+        speed = min(k.speed_bound[r], p.xi3 * rho, k.spacing_speed[r])
+        edge_radius = k.edge[r]
         if math.isnan(edge_radius):
             # Spill in sight but not on the band ahead. Spill further ahead: hold its radius and
             # move on until the band reaches it. Spill only behind: head for the pivot, where the
             # rest of the spill lies (moving clockwise would go against the team's flow).
             if not k.nearest_ahead[r]:
-                return self._leave_coverage(k, r, rho, e_r, e_t)
-            edge_radius = float(k.nearest_radius[r])
+                return self._leave_coverage(k, r, rho)
+            edge_radius = k.nearest_radius[r]
         tolerance = p.packing_hysteresis if mem.mode == Mode.TRACK_PACKING else p.packing_tolerance
         on_packing = edge_radius >= r_here - tolerance
         mem.mode = Mode.TRACK_PACKING if on_packing else Mode.TRACK_SPILL
         if came_from == Mode.TO_PIVOT and not p.state_2_3_transitions:
             mem.mode = Mode.TRACK_SPILL  # Fig. 3: from State 2 only to State 4 (then 4 -> 3)
+        tx, ty = k.e_t[r]
         if on_packing:
             target_r = r_here + p.boundary_offset
-            tangent = e_t
             if self.shape != "circle":
                 # eq. 13 direction, bent along a polygon's edge by the slope of r_P(theta)
-                phi, h = float(k.phi[r]), 1e-3
+                phi, h = k.phi[r], 1e-3
                 slope = (self.packing_radius(phi + h) - self.packing_radius(phi - h)) / (2 * h)
-                tangent = slope * e_r + rho * e_t
-                tangent = tangent / math.hypot(tangent[0], tangent[1])
+                tx, ty = slope * e_r[0] + rho * tx, slope * e_r[1] + rho * ty
+                norm = math.hypot(tx, ty)
+                tx, ty = tx / norm, ty / norm
         else:
             target_r = edge_radius + p.boundary_offset
-            tangent = e_t
         # Inward, the radial term turns the robot at most max_turn off the boundary tangent, so
         # it keeps moving on (and its strip keeps sweeping ahead) while it changes lanes.
         # Outward steps (the spill reaches further out ahead) are taken steeply: a shallow
@@ -250,25 +265,26 @@ class PlanetController:
         outward = speed * math.sin(p.max_turn_out)
         u_radial = min(max(p.k_radial * (target_r - rho), -inward), outward)
         u_tangent = math.sqrt(max(speed**2 - u_radial**2, 0.0))
-        u = u_tangent * tangent + u_radial * e_r + k.repulsion_clean[r]
-        return saturate(u, p.v_travel)
+        # u = u_tangent tangent + u_radial e_r + repulsion
+        rep = k.repulsion_clean[r]
+        return _saturated(
+            u_tangent * tx + u_radial * e_r[0] + rep[0],
+            u_tangent * ty + u_radial * e_r[1] + rep[1],
+            p.v_travel,
+        )
 
-    def _leave_coverage(
-        self, k: Percepts, r: int, rho: float, e_r: np.ndarray, e_t: np.ndarray
-    ) -> np.ndarray:
+    def _leave_coverage(self, k: PerceptRows, r: int, rho: float) -> tuple[float, float]:
         """Coverage is over for this robot: State 2. Without ``state_2_3_transitions`` (Fig. 3
         has no 3 -> 2) a robot in State 3 first passes through State 4 (one step, holding
         still), from which it enters State 2 at its next step."""
         mem = self.memory
         if mem.mode == Mode.TRACK_PACKING and not self.params.state_2_3_transitions:
             mem.mode = Mode.TRACK_SPILL
-            return saturate(k.repulsion_clean[r].copy(), self.params.v_travel)
+            return _saturated(*k.repulsion_clean[r], self.params.v_travel)
         mem.mode = Mode.TO_PIVOT
-        return self._to_pivot(k, r, rho, e_r, e_t)
+        return self._to_pivot(k, r, rho)
 
-    def _to_pivot(
-        self, k: Percepts, r: int, rho: float, e_r: np.ndarray, e_t: np.ndarray
-    ) -> np.ndarray:
+    def _to_pivot(self, k: PerceptRows, r: int, rho: float) -> tuple[float, float]:
         """State 2, eq. 12. Near the gathering ring a counter-clockwise slide is added so that
         a robot arriving behind gathered ones moves round them into a free gap instead of
         stalling head-on. Farther out, a robot whose distance sensors see an unknown obstacle
@@ -278,15 +294,33 @@ class PlanetController:
         (eq. 7) and the certificate cancel; moving round the pivot takes it along the wall and
         past its end, after which eq. 12 applies again."""
         p = self.params
-        u = attractive_velocity(rho * e_r, np.zeros(2), p.xi3)
+        e_r, e_t = k.e_r[r], k.e_t[r]
+        # u = xi3 (0 - rho e_r)
+        ux, uy = p.xi3 * (0.0 - rho * e_r[0]), p.xi3 * (0.0 - rho * e_r[1])
         if self.memory.gathered:
             # Inside the ring: keep closing in gently so late arrivals find room.
-            u = u * (p.v_clean / max(math.hypot(u[0], u[1]), 1e-9))
+            f = p.v_clean / max(math.hypot(ux, uy), 1e-9)
+            ux, uy = ux * f, uy * f
         elif rho <= self.epsilon + p.d0:
-            u = u + p.gather_slide * math.hypot(u[0], u[1]) * e_t
+            f = p.gather_slide * math.hypot(ux, uy)
+            ux, uy = ux + f * e_t[0], uy + f * e_t[1]
         elif p.obstacle_slide and k.blocked[r]:
-            u = math.hypot(u[0], u[1]) * e_t
-        return saturate(u + k.repulsion_travel[r], p.v_travel)
+            f = math.hypot(ux, uy)
+            ux, uy = f * e_t[0], f * e_t[1]
+        rep = k.repulsion_travel[r]
+        return _saturated(ux + rep[0], uy + rep[1], p.v_travel)
+
+
+class PerceptRows:
+    """:class:`~rps_pivot.model.perception.Percepts` as plain Python lists (row ``r`` of
+    every field at index ``r``), for the per-robot mode logic: indexing a list is cheaper
+    than indexing an array, and the floats are the same."""
+
+    __slots__ = tuple(f.name for f in dataclasses.fields(Percepts))
+
+    def __init__(self, k: Percepts) -> None:
+        for name in self.__slots__:
+            setattr(self, name, getattr(k, name).tolist())
 
 
 def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> list[np.ndarray]:
@@ -313,11 +347,12 @@ def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> l
         batch = dataclasses.replace(batch, pivot=pivot)
     k = perceive(batch, lead.params, lead.shape, lead.radius, lead.speck_area)
     bearing = batch.compass + np.arctan2(batch.pivot[:, 1], batch.pivot[:, 0])
+    rows = PerceptRows(k)
     for r in live:
         ctrl = controllers[r]
         if fix[r]:
             ctrl.memory.pivot_bearing = float(bearing[r])
-            out[r] = ctrl.decide(k, r)
+            out[r] = np.array(ctrl.decide(rows, r))
         else:
             out[r] = ctrl.without_fix(float(batch.compass[r]), k.repulsion_travel[r])
     return out
