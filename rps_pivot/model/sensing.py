@@ -10,6 +10,7 @@ and with dropouts), and the distance-sensor readings. No global pose is in it.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,11 @@ import numpy as np
 #: Light-signal code of the pivot robot and of a stopped (failed) robot.
 PIVOT_SIGNAL = 0
 FAILED_SIGNAL = -1
+
+#: kernel(builder, x, y, planets, ci, si, spill, bounds, resolution, ok) -> (seen (n, K) bool,
+#: body_x (n, K) float32, body_y (n, K) float32, here (n,) bool, owner (M,) int64,
+#: other (M,) int64, neighbours (M, 2)): :meth:`ObservationBuilder._local_numpy`'s results
+ObservationKernel = Callable[..., tuple[np.ndarray, ...]]
 
 
 @dataclass(frozen=True, eq=False)
@@ -254,6 +260,10 @@ class ObservationBuilder:
         self._scaled: tuple[np.ndarray, np.ndarray] = (np.zeros((1, 0)), np.zeros((1, 0)))
         self._flat: np.ndarray | None = None
         self._flat_key: tuple[int, int] | None = None
+        #: a compiled body of the vision samples and the neighbours in sight (e.g.
+        #: ``rps_pivot.accel.observation_kernel()``) with the results of :meth:`_local_numpy`
+        #: (called with the builder first); None: numpy
+        self.kernel: ObservationKernel | None = None
 
     def _flat_offsets(self, offsets: np.ndarray, nx: int) -> np.ndarray:
         if self._flat_key != (id(offsets), nx):
@@ -308,11 +318,92 @@ class ObservationBuilder:
         """
         n = poses.shape[1]
         x, y, th = poses
+        planets = np.flatnonzero(np.arange(n) != pivot_index)
+        ci, si = np.cos(th[planets]), np.sin(th[planets])
+        ok = (
+            np.ones(planets.size, bool)
+            if vision_ok is None
+            else np.asarray(vision_ok, bool)[planets]
+        )
+        local = (x, y, planets, ci, si, spill, bounds, resolution, ok)
+        if self.kernel is None:
+            seen, body_x, body_y, here, owner, other, nb = self._local_numpy(*local)
+        else:
+            seen, body_x, body_y, here, owner, other, nb = self.kernel(self, *local)
+
+        # Pivot estimate from radio signal strength: range and bearing with Gaussian noise, only
+        # within the radio range (beyond it: no fix, NaN).
+        px, py = x[pivot_index], y[pivot_index]
+        rel_x, rel_y = px - x, py - y
+        rng_true = np.hypot(rel_x, rel_y)
+        fix = np.ones(n, bool) if self.r_comm is None else rng_true <= self.r_comm
+        bearing = np.arctan2(rel_y, rel_x) - th
+        if self.range_noise > 0:
+            rng_true = np.abs(rng_true + self.rng.normal(0.0, self.range_noise, n))
+        if self.bearing_noise > 0:
+            bearing = bearing + self.rng.normal(0.0, self.bearing_noise, n)
+        pivot_body = np.empty((n, 2))
+        np.multiply(rng_true, np.cos(bearing), out=pivot_body[:, 0])
+        np.multiply(rng_true, np.sin(bearing), out=pivot_body[:, 1])
+        pivot_body[~fix] = np.nan
+
+        # Neighbours in sight: dropouts, then noisy range and bearing.
+        if self.neighbour_dropout > 0 and owner.size:
+            seen_now = self.rng.random(owner.size) >= self.neighbour_dropout
+            owner, other, nb = owner[seen_now], other[seen_now], nb[seen_now]
+        if (self.neighbour_range_noise > 0 or self.neighbour_bearing_noise > 0) and owner.size:
+            dist = np.hypot(nb[:, 0], nb[:, 1])
+            ang = np.arctan2(nb[:, 1], nb[:, 0])
+            if self.neighbour_range_noise > 0:
+                dist = np.abs(dist + self.rng.normal(0.0, self.neighbour_range_noise, dist.size))
+            if self.neighbour_bearing_noise > 0:
+                ang = ang + self.rng.normal(0.0, self.neighbour_bearing_noise, ang.size)
+            nb = np.stack([dist * np.cos(ang), dist * np.sin(ang)], axis=1)
+        return ObservationBatch(
+            robots=planets,
+            pivot=pivot_body[planets],
+            compass=th[planets] - packing_heading,
+            vision_x=body_x,
+            vision_y=body_y,
+            vision_spill=seen,
+            spill_here=here,
+            neighbours=nb,
+            neighbour_signals=np.asarray(signals)[other],
+            neighbour_owner=owner,
+            distances=None if distances is None else np.asarray(distances, float).T[planets],
+            vision_ok=ok,
+            pivot_fix=fix[planets],
+            # the compass reading comes with the radio beacon: none beyond r_comm
+            pivot_heading=np.where(
+                fix[planets], np.angle(np.exp(1j * (th[pivot_index] - th[planets]))), np.nan
+            ),
+            sensors=self.sensors,
+        )
+
+    def _local_numpy(
+        self,
+        x: np.ndarray,
+        y: np.ndarray,
+        planets: np.ndarray,
+        ci: np.ndarray,
+        si: np.ndarray,
+        spill: np.ndarray,
+        bounds: tuple[float, float, float, float],
+        resolution: float,
+        ok: np.ndarray,
+    ) -> tuple[np.ndarray, ...]:
+        """The local geometry of :meth:`build`, in numpy (see :data:`ObservationKernel`).
+
+        The vision samples of every planet (spill seen, masked by ``ok``; their body-frame x
+        and y, float32), the spill under it (masked by ``ok``), and the robots within
+        r_vision (owner row, robot, body-frame position). A :attr:`kernel` replaces it with
+        the same arithmetic in the same order.
+        """
+        n = x.shape[0]
         x_min, _, y_min, _ = bounds
         ny, nx = spill.shape
         offsets = self._offsets(resolution)
         reach = self._reach
-        planets = np.flatnonzero(np.arange(n) != pivot_index)
         xp, yp = x[planets], y[planets]
 
         # Vision samples of all planets at once: cell indices, then body-frame coordinates.
@@ -337,7 +428,6 @@ class ObservationBuilder:
         # body = R(-theta) (centre of the robot's cell - robot + offset of the sample)
         cx = x_min + (col0 + 0.5) * resolution - xp
         cy = y_min + (row0 + 0.5) * resolution - yp
-        ci, si = np.cos(th[planets]), np.sin(th[planets])
         # float32: the samples are 2 cm apart, and half the bytes make the team's pass faster
         c32, s32 = ci.astype(np.float32)[:, None], si.astype(np.float32)[:, None]
         ox32, oy32 = self._scaled_offsets(resolution)
@@ -350,22 +440,6 @@ class ObservationBuilder:
         )
         here = flat_spill[cell] & inside_here
 
-        # Pivot estimate from radio signal strength: range and bearing with Gaussian noise, only
-        # within the radio range (beyond it: no fix, NaN).
-        px, py = x[pivot_index], y[pivot_index]
-        rel_x, rel_y = px - x, py - y
-        rng_true = np.hypot(rel_x, rel_y)
-        fix = np.ones(n, bool) if self.r_comm is None else rng_true <= self.r_comm
-        bearing = np.arctan2(rel_y, rel_x) - th
-        if self.range_noise > 0:
-            rng_true = np.abs(rng_true + self.rng.normal(0.0, self.range_noise, n))
-        if self.bearing_noise > 0:
-            bearing = bearing + self.rng.normal(0.0, self.bearing_noise, n)
-        pivot_body = np.empty((n, 2))
-        np.multiply(rng_true, np.cos(bearing), out=pivot_body[:, 0])
-        np.multiply(rng_true, np.sin(bearing), out=pivot_body[:, 1])
-        pivot_body[~fix] = np.nan
-
         # Neighbours within r_vision, in each robot's frame.
         ddx = x[None, :] - x[:, None]
         ddy = y[None, :] - y[:, None]
@@ -377,39 +451,4 @@ class ObservationBuilder:
         co, so = ci[owner], si[owner]
         np.add(co * rx, so * ry, out=nb[:, 0])
         np.add(-so * rx, co * ry, out=nb[:, 1])
-        if self.neighbour_dropout > 0 and owner.size:
-            seen_now = self.rng.random(owner.size) >= self.neighbour_dropout
-            owner, other, nb = owner[seen_now], other[seen_now], nb[seen_now]
-        if (self.neighbour_range_noise > 0 or self.neighbour_bearing_noise > 0) and owner.size:
-            dist = np.hypot(nb[:, 0], nb[:, 1])
-            ang = np.arctan2(nb[:, 1], nb[:, 0])
-            if self.neighbour_range_noise > 0:
-                dist = np.abs(dist + self.rng.normal(0.0, self.neighbour_range_noise, dist.size))
-            if self.neighbour_bearing_noise > 0:
-                ang = ang + self.rng.normal(0.0, self.neighbour_bearing_noise, ang.size)
-            nb = np.stack([dist * np.cos(ang), dist * np.sin(ang)], axis=1)
-        ok = (
-            np.ones(planets.size, bool)
-            if vision_ok is None
-            else np.asarray(vision_ok, bool)[planets]
-        )
-        return ObservationBatch(
-            robots=planets,
-            pivot=pivot_body[planets],
-            compass=th[planets] - packing_heading,
-            vision_x=body_x,
-            vision_y=body_y,
-            vision_spill=seen & ok[:, None],
-            spill_here=here & ok,
-            neighbours=nb,
-            neighbour_signals=np.asarray(signals)[other],
-            neighbour_owner=owner,
-            distances=None if distances is None else np.asarray(distances, float).T[planets],
-            vision_ok=ok,
-            pivot_fix=fix[planets],
-            # the compass reading comes with the radio beacon: none beyond r_comm
-            pivot_heading=np.where(
-                fix[planets], np.angle(np.exp(1j * (th[pivot_index] - th[planets]))), np.nan
-            ),
-            sensors=self.sensors,
-        )
+        return seen & ok[:, None], body_x, body_y, here & ok, owner, other, nb
