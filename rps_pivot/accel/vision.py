@@ -1,17 +1,18 @@
-"""The local geometry of :meth:`ObservationBuilder.build
+"""The per-planet arithmetic of :meth:`ObservationBuilder.build
 <rps_pivot.model.sensing.ObservationBuilder.build>`, compiled.
 
 :func:`_core` does what ``ObservationBuilder._local_numpy`` does, operation for operation and
 in the same order: the cell of each planet (``floor`` of the offset over the resolution, as
 int64), the spill seen at each vision sample (cells off the raster see none), the body-frame
 coordinates of the samples (the cell centre's rotation in float64 rounded to float32, then the
-float32 products and sums in numpy's order), the spill under the planet and the robots within
-r_vision (in ``nonzero``'s row-major order, their rotation in float64). Plain float32 and
-float64 arithmetic is correctly rounded in both, and numba contracts no multiply-add without
-fastmath, so the results are the same bits (``tests/test_accel_vision.py``). The cosines and
-sines of the headings (the only transcendental functions) come from numpy, and numpy draws the
-sensing noise afterwards as before. Written in the subset of Python that numba compiles;
-:func:`rps_pivot.accel.observation_kernel` compiles it.
+float32 products and sums in numpy's order), the spill under the planet, the robots within
+r_vision (in ``nonzero``'s row-major order, their rotation in float64) and the pivot's
+estimate from the noisy range and bearing (NaN beyond radio range). Plain float32 and float64
+arithmetic is correctly rounded in both, and numba contracts no multiply-add without fastmath,
+so the results are the same bits (``tests/test_accel_vision.py``). The transcendental
+functions (cosines and sines of the headings and bearings, the pivot's range, bearing and
+relative heading) come from numpy, and numpy draws the sensing noise as before. Written in the
+subset of Python that numba compiles; :func:`rps_pivot.accel.observation_kernel` compiles it.
 """
 
 from __future__ import annotations
@@ -24,7 +25,9 @@ import numpy as np
 def kernel_of(core):
     """The ``ObservationBuilder.kernel`` that runs the compiled ``core``."""
 
-    def kernel(builder, x, y, planets, ci, si, spill, bounds, resolution, ok):
+    def kernel(
+        builder, x, y, planets, ci, si, spill, bounds, resolution, ok, rng, cos_b, sin_b, fix, turn
+    ):
         resolution = float(resolution)
         offsets = builder._offsets(resolution)
         ox32, oy32 = builder._scaled_offsets(resolution)
@@ -45,13 +48,38 @@ def kernel_of(core):
             oy32[0],
             builder.r_vision**2,
             ok,
+            rng,
+            cos_b,
+            sin_b,
+            fix,
+            turn,
         )
 
     return kernel
 
 
 def _core(
-    x, y, planets, ci, si, spill, x_min, y_min, res, offsets, flat, reach, ox32, oy32, r2, ok
+    x,
+    y,
+    planets,
+    ci,
+    si,
+    spill,
+    x_min,
+    y_min,
+    res,
+    offsets,
+    flat,
+    reach,
+    ox32,
+    oy32,
+    r2,
+    ok,
+    rng,
+    cos_b,
+    sin_b,
+    fix,
+    turn,
 ):
     n = planets.shape[0]
     n_all = x.shape[0]
@@ -65,6 +93,9 @@ def _core(
     owner = np.empty(n * n_all, dtype=np.int64)
     other = np.empty(n * n_all, dtype=np.int64)
     nb = np.empty((n * n_all, 2))
+    pivot = np.empty((n, 2))
+    pivot_fix = np.empty(n, dtype=np.bool_)
+    heading = np.empty(n)
     m = 0
     for i in range(n):
         p = planets[i]
@@ -104,4 +135,13 @@ def _core(
                 nb[m, 0] = c * rx + s * ry
                 nb[m, 1] = -s * rx + c * ry
                 m += 1
-    return seen.view(np.bool_), body_x, body_y, here, owner[:m], other[:m], nb[:m]
+        # the pivot's estimate and heading (none without a fix)
+        pivot_fix[i] = fix[p]
+        if fix[p]:
+            pivot[i, 0], pivot[i, 1] = rng[p] * cos_b[p], rng[p] * sin_b[p]
+            heading[i] = turn[i]
+        else:
+            pivot[i, 0], pivot[i, 1] = np.nan, np.nan
+            heading[i] = np.nan
+    seen_bool = seen.view(np.bool_)
+    return seen_bool, body_x, body_y, here, owner[:m], other[:m], nb[:m], pivot, pivot_fix, heading

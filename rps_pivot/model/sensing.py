@@ -19,9 +19,10 @@ import numpy as np
 PIVOT_SIGNAL = 0
 FAILED_SIGNAL = -1
 
-#: kernel(builder, x, y, planets, ci, si, spill, bounds, resolution, ok) -> (seen (n, K) bool,
-#: body_x (n, K) float32, body_y (n, K) float32, here (n,) bool, owner (M,) int64,
-#: other (M,) int64, neighbours (M, 2)): :meth:`ObservationBuilder._local_numpy`'s results
+#: kernel(builder, x, y, planets, ci, si, spill, bounds, resolution, ok, rng, cos_b, sin_b, fix,
+#: turn) -> (seen (n, K) bool, body_x (n, K) float32, body_y (n, K) float32, here (n,) bool,
+#: owner (M,) int64, other (M,) int64, neighbours (M, 2), pivot (n, 2), pivot_fix (n,) bool,
+#: pivot_heading (n,)): :meth:`ObservationBuilder._local_numpy`'s arguments and results
 ObservationKernel = Callable[..., tuple[np.ndarray, ...]]
 
 
@@ -319,17 +320,13 @@ class ObservationBuilder:
         n = poses.shape[1]
         x, y, th = poses
         planets = np.flatnonzero(np.arange(n) != pivot_index)
-        ci, si = np.cos(th[planets]), np.sin(th[planets])
+        th_p = th[planets]
+        ci, si = np.cos(th_p), np.sin(th_p)
         ok = (
             np.ones(planets.size, bool)
             if vision_ok is None
             else np.asarray(vision_ok, bool)[planets]
         )
-        local = (x, y, planets, ci, si, spill, bounds, resolution, ok)
-        if self.kernel is None:
-            seen, body_x, body_y, here, owner, other, nb = self._local_numpy(*local)
-        else:
-            seen, body_x, body_y, here, owner, other, nb = self.kernel(self, *local)
 
         # Pivot estimate from radio signal strength: range and bearing with Gaussian noise, only
         # within the radio range (beyond it: no fix, NaN).
@@ -342,10 +339,16 @@ class ObservationBuilder:
             rng_true = np.abs(rng_true + self.rng.normal(0.0, self.range_noise, n))
         if self.bearing_noise > 0:
             bearing = bearing + self.rng.normal(0.0, self.bearing_noise, n)
-        pivot_body = np.empty((n, 2))
-        np.multiply(rng_true, np.cos(bearing), out=pivot_body[:, 0])
-        np.multiply(rng_true, np.sin(bearing), out=pivot_body[:, 1])
-        pivot_body[~fix] = np.nan
+        # the pivot's compass reading (sent with its radio beacon) minus the planet's own
+        turn = np.angle(np.exp(1j * (th[pivot_index] - th_p)))
+
+        local = (x, y, planets, ci, si, spill, bounds, resolution, ok)
+        radio = (rng_true, np.cos(bearing), np.sin(bearing), fix, turn)
+        if self.kernel is None:
+            parts = self._local_numpy(*local, *radio)
+        else:
+            parts = self.kernel(self, *local, *radio)
+        seen, body_x, body_y, here, owner, other, nb, pivot, pivot_fix, pivot_heading = parts
 
         # Neighbours in sight: dropouts, then noisy range and bearing.
         if self.neighbour_dropout > 0 and owner.size:
@@ -361,8 +364,8 @@ class ObservationBuilder:
             nb = np.stack([dist * np.cos(ang), dist * np.sin(ang)], axis=1)
         return ObservationBatch(
             robots=planets,
-            pivot=pivot_body[planets],
-            compass=th[planets] - packing_heading,
+            pivot=pivot,
+            compass=th_p - packing_heading,
             vision_x=body_x,
             vision_y=body_y,
             vision_spill=seen,
@@ -372,11 +375,8 @@ class ObservationBuilder:
             neighbour_owner=owner,
             distances=None if distances is None else np.asarray(distances, float).T[planets],
             vision_ok=ok,
-            pivot_fix=fix[planets],
-            # the compass reading comes with the radio beacon: none beyond r_comm
-            pivot_heading=np.where(
-                fix[planets], np.angle(np.exp(1j * (th[pivot_index] - th[planets]))), np.nan
-            ),
+            pivot_fix=pivot_fix,
+            pivot_heading=pivot_heading,
             sensors=self.sensors,
         )
 
@@ -391,13 +391,20 @@ class ObservationBuilder:
         bounds: tuple[float, float, float, float],
         resolution: float,
         ok: np.ndarray,
+        rng: np.ndarray,
+        cos_b: np.ndarray,
+        sin_b: np.ndarray,
+        fix: np.ndarray,
+        turn: np.ndarray,
     ) -> tuple[np.ndarray, ...]:
-        """The local geometry of :meth:`build`, in numpy (see :data:`ObservationKernel`).
+        """The per-planet arithmetic of :meth:`build`, in numpy (see :data:`ObservationKernel`).
 
-        The vision samples of every planet (spill seen, masked by ``ok``; their body-frame x
-        and y, float32), the spill under it (masked by ``ok``), and the robots within
-        r_vision (owner row, robot, body-frame position). A :attr:`kernel` replaces it with
-        the same arithmetic in the same order.
+        Every planet's vision samples (spill seen, masked by its vision health ``ok``; their
+        body-frame x and y, float32), the spill under it (masked by ``ok``), the robots within
+        r_vision (owner row, robot, body-frame position) and the pivot's estimate from the
+        noisy range ``rng`` and the cosine and sine of the bearing (N,) (NaN without a
+        ``fix``), the fix, and the pivot's heading ``turn`` (NaN without a fix). A
+        :attr:`kernel` replaces it with the same arithmetic in the same order.
         """
         n = x.shape[0]
         x_min, _, y_min, _ = bounds
@@ -451,4 +458,13 @@ class ObservationBuilder:
         co, so = ci[owner], si[owner]
         np.add(co * rx, so * ry, out=nb[:, 0])
         np.add(-so * rx, co * ry, out=nb[:, 1])
-        return seen & ok[:, None], body_x, body_y, here & ok, owner, other, nb
+
+        pivot_body = np.empty((n, 2))
+        np.multiply(rng, cos_b, out=pivot_body[:, 0])
+        np.multiply(rng, sin_b, out=pivot_body[:, 1])
+        pivot_body[~fix] = np.nan
+        pivot_fix = fix[planets]
+        # the compass reading comes with the radio beacon: none beyond r_comm
+        heading = np.where(pivot_fix, turn, np.nan)
+        vision = (seen & ok[:, None], body_x, body_y, here & ok)
+        return *vision, owner, other, nb, pivot_body[planets], pivot_fix, heading
