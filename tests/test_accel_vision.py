@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
@@ -153,6 +154,21 @@ def test_the_cases_would_see_a_fused_multiply_add():
     assert (fused != batch.vision_x).mean() > 0.01
 
 
+def test_the_compiled_core_has_no_fused_multiply_add():
+    """The machine code itself (this CPU's): no vfmadd/vfmsub/vfnmadd instruction."""
+    numba = pytest.importorskip("numba")
+    from rps_pivot.accel import vision
+
+    core = numba.njit(nogil=True)(vision._core)  # not cached: cached code cannot be inspected
+    builder = ObservationBuilder(0.4, 0.02)
+    builder.kernel = vision.kernel_of(core)
+    args = _step(np.random.default_rng(3), 6)
+    _assert_same(builder.build(*args), ObservationBuilder(0.4, 0.02).build(*args))
+    (asm,) = core.inspect_asm().values()
+    assert re.search(r"\bvmul[ps]s\b", asm)  # the float32 products are there
+    assert re.findall(r"\bv?fn?m(?:add|sub)\w*", asm) == []
+
+
 def _summary(config, observer_kernel) -> tuple[str, dict]:
     """A run as ``run_local`` makes it, the observer's kernel set: its summary (no timings),
     as exact JSON, and its series."""
@@ -194,6 +210,16 @@ def test_a_run_with_the_kernel_is_the_run_without(name, overrides):
         if key == "qp_seconds":  # a timing
             continue
         np.testing.assert_array_equal(got_series[key], series, err_msg=key, strict=True)
+
+
+def test_kernel_wants_a_boolean_raster():
+    builder = ObservationBuilder(0.4, 0.02)
+    builder.kernel = _kernel()
+    poses = np.array([[0.0, 0.2], [0.0, 0.1], [0.0, 1.0]])
+    spill = np.ones((300, 300))
+    bounds = (-1.5, 1.5, -1.5, 1.5)
+    with pytest.raises(TypeError, match="spill must be a boolean raster, got dtype float64"):
+        builder.build(poses, 0, 0.0, spill, bounds, 0.01, np.array([0, 1]))
 
 
 def test_kernel_switch(monkeypatch):

@@ -28,6 +28,8 @@ def kernel_of(core):
     def kernel(
         builder, x, y, planets, ci, si, spill, bounds, resolution, ok, rng, cos_b, sin_b, fix, turn
     ):
+        if spill.dtype != np.bool_:
+            raise TypeError(f"spill must be a boolean raster, got dtype {spill.dtype}")
         resolution = float(resolution)
         offsets = builder._offsets(resolution)
         ox32, oy32 = builder._scaled_offsets(resolution)
@@ -37,7 +39,7 @@ def kernel_of(core):
             planets,
             ci,
             si,
-            np.ascontiguousarray(spill, dtype=np.bool_),
+            np.ascontiguousarray(spill),
             float(bounds[0]),
             float(bounds[2]),
             resolution,
