@@ -101,8 +101,9 @@ def _assert_same(got: ObservationBatch, want: ObservationBatch) -> None:
 
 @pytest.mark.parametrize("n", [1, 2, 6, 16, 50])
 def test_kernel_observes_exactly_as_numpy(n):
-    """Random steps (see _step) with random sensing options, the resolution and the sample
-    spacing changing between steps (a new template), the noise drawn from the same seed."""
+    """Random steps (see _step) with random sensing options (r_vision, sample spacing, radio
+    range, pivot and neighbour noise, dropouts), the resolution changing between steps (a new
+    template), the noise of both builders drawn from the same seed."""
     kernel = _kernel()
     rng = np.random.default_rng(100 + n)
     slow_path = fast_path = 0

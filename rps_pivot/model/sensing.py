@@ -261,8 +261,8 @@ class ObservationBuilder:
         self._scaled: tuple[np.ndarray, np.ndarray] = (np.zeros((1, 0)), np.zeros((1, 0)))
         self._flat: np.ndarray | None = None
         self._flat_key: tuple[int, int] | None = None
-        #: a compiled body of the vision samples and the neighbours in sight (e.g.
-        #: ``rps_pivot.accel.observation_kernel()``) with the results of :meth:`_local_numpy`
+        #: a compiled body of :meth:`_local_numpy` (the vision samples, the robots in sight, the
+        #: pivot's estimate; e.g. ``rps_pivot.accel.observation_kernel()``) with its results
         #: (called with the builder first); None: numpy
         self.kernel: ObservationKernel | None = None
 
