@@ -224,7 +224,7 @@ class ARobotarium(ABC):
         idx = np.asarray(ids)
         if idx.ndim == 0:
             idx = idx.reshape(1)
-        if idx.ndim != 1 or not (idx.size == 0 or np.issubdtype(idx.dtype, np.integer)):
+        if idx.ndim != 1 or not (idx.size == 0 or idx.dtype.kind in "iu"):  # integer dtypes
             raise RobotariumValueError(
                 f"ids={ids!r} must be a 1-D sequence of integer robot indices"
             )
@@ -240,7 +240,7 @@ class ARobotarium(ABC):
             raise RobotariumValueError(
                 f"velocities has shape {vel.shape}; expected (2, {idx.size}) for {idx.size} ids"
             )
-        if not np.all(np.isfinite(vel)):
+        if not np.isfinite(vel).all():
             bad = vel[~np.isfinite(vel)]
             raise RobotariumValueError(
                 f"velocities contains non-finite value(s) {bad.tolist()!r}; expected finite "
@@ -268,7 +268,7 @@ class ARobotarium(ABC):
     def _step_counts(self) -> tuple[int, int, int]:
         """(too-close pairs, robots outside, robots over the wheel limit) at this step."""
         p = self.poses
-        x0, x1, y0, y1 = self.BOUNDARIES
+        x0, x1, y0, y1 = self.BOUNDARIES.tolist()
         outside = (p[0] < x0) | (p[0] > x1) | (p[1] < y0) | (p[1] > y1)
         n_out = int(np.count_nonzero(outside))
         v, w = self.velocities

@@ -1,15 +1,18 @@
 """Optional compiled kernels for local runs: the same results as the numpy code they replace.
 
-With numba installed (``pip install "rps-pivot[fast]"``), three compiled bodies replace the
-largest shares of a step; :func:`rps_pivot.studies.scenarios.run_local` puts them on the mission:
+With numba installed (``pip install "rps-pivot[fast]"``), compiled bodies replace the largest
+shares of a step; :func:`rps_pivot.studies.scenarios.run_local` hands them to
+:meth:`CoverageMission.use_kernels <rps_pivot.mission.loop.CoverageMission.use_kernels>`
+(:func:`kernels` gives them all):
 
 * :func:`sweep_kernel`: :meth:`SpillWorld.sweep <rps_pivot.model.world.SpillWorld.sweep>`, the
-  coverage model (on the mission's world);
-* :func:`observation_kernel`: the vision samples of
-  :meth:`ObservationBuilder.build <rps_pivot.model.sensing.ObservationBuilder.build>` (on the
-  mission's observation builder);
-* :func:`perception_kernel`: the vision passes of
-  :func:`~rps_pivot.model.perception.perceive` (on the planets' controllers).
+  coverage model;
+* :func:`observation_kernel`: the per-planet arithmetic of
+  :meth:`ObservationBuilder.build <rps_pivot.model.sensing.ObservationBuilder.build>` (vision
+  samples, robots in sight, the pivot's estimate);
+* :func:`perception_kernel`: the vision passes of :func:`~rps_pivot.model.perception.perceive`;
+* :func:`certificate_kernel`: the rows of the mission's certificate,
+  :func:`~rps_pivot.model.safety.qp_rows`.
 
 Each reproduces the numpy arithmetic operation for operation, so a run gives the same floats
 with or without them (``tests/test_accel*.py``). Testbed bundles never use them (the testbed has
@@ -23,7 +26,14 @@ import os
 
 from rps_pivot.model.world import SweepKernel
 
-__all__ = ["ENV_VAR", "observation_kernel", "perception_kernel", "sweep_kernel"]
+__all__ = [
+    "ENV_VAR",
+    "certificate_kernel",
+    "kernels",
+    "observation_kernel",
+    "perception_kernel",
+    "sweep_kernel",
+]
 
 #: environment variable: 0/false/no/off turns the kernels off, 1/true/yes/on (default) on
 ENV_VAR = "RPS_PIVOT_ACCEL"
@@ -59,6 +69,22 @@ def perception_kernel():
     return _compiled("perception") if _enabled() else None
 
 
+def certificate_kernel():
+    """The compiled rows of the mission's certificate, ``qp_rows`` (None as for
+    :func:`sweep_kernel`)."""
+    return _compiled("certificate") if _enabled() else None
+
+
+def kernels() -> dict:
+    """Every kernel, by the names of ``CoverageMission.use_kernels``' arguments."""
+    return {
+        "sweep": sweep_kernel(),
+        "observation": observation_kernel(),
+        "perception": perception_kernel(),
+        "certificate": certificate_kernel(),
+    }
+
+
 @functools.cache
 def _compiled(module: str):
     try:
@@ -68,5 +94,7 @@ def _compiled(module: str):
     import importlib
 
     mod = importlib.import_module(f"{__name__}.{module}")
-    # compiled on the first call; cache=True keeps the machine code next to the module
-    return mod.kernel_of(numba.njit(cache=True, nogil=True)(mod._core))
+    # compiled on the first call; cache=True keeps the machine code next to the module. A
+    # module's compiled functions are its _core, or those that its _COMPILED names.
+    jit = numba.njit(cache=True, nogil=True)
+    return mod.kernel_of(*(jit(getattr(mod, name)) for name in getattr(mod, "_COMPILED", ("_core",))))

@@ -160,6 +160,23 @@ class CoverageMission:
             neighbour_dropout=p.neighbour_dropout,
         )
         self.initial_conditions = initial_conditions(config, self.packing, self.r_comm, self.rng)
+        self._certificate_kernel: Callable | None = None
+
+    def use_kernels(
+        self,
+        sweep: Callable | None = None,
+        observation: Callable | None = None,
+        perception: Callable | None = None,
+        certificate: Callable | None = None,
+    ) -> None:
+        """Compiled bodies (``rps_pivot.accel.kernels()``) for the world's sweep, the planets'
+        observations and perception, and the certificate's rows; ``None`` keeps numpy's. They
+        give the same results; a bundle, on the testbed, runs without them."""
+        self.world.kernel = sweep
+        self.observer.kernel = observation
+        for ctrl in self.controllers:
+            ctrl.kernel = perception
+        self._certificate_kernel = certificate
 
     def make_robotarium(self, **kwargs: Any):
         """A Robotarium for this mission (poses from :attr:`initial_conditions`)."""
@@ -212,6 +229,7 @@ class CoverageMission:
             if self.api.solve_qp is None:
                 raise ValueError("safety='cbf' needs the rps API's solve_qp (RpsApi.solve_qp)")
             certificate = StaticPointCertificate(self.api.solve_qp, cfg.bounds)
+            certificate.kernel = self._certificate_kernel
         self.certificate = certificate
         local = None
         if cfg.safety == "cbf-local":

@@ -242,6 +242,9 @@ class StaticPointCertificate:
         self.fallbacks = 0
         self.failures = 0
         self._relaxing = False
+        #: a compiled :func:`qp_rows` (e.g. ``rps_pivot.accel.certificate_kernel()``) with the
+        #: same arithmetic in the same order; ``None``: :func:`qp_rows`
+        self.kernel: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
 
     def __call__(
         self, dxu: np.ndarray, x: np.ndarray, static: np.ndarray, walls: np.ndarray | None = None
@@ -257,13 +260,13 @@ class StaticPointCertificate:
             return dxu.copy()
         ell = self.params.projection_distance
         points, vhat = project(x, dxu, ell)
-        a, b = qp_rows(points, static, self.bounds, self.params, walls)
+        rows = qp_rows if self.kernel is None else self.kernel
+        a, b = rows(points, static, self.bounds, self.params, walls)
         self.calls += 1
         # Barrier rows come first, the 8 n octagon rows last. With every barrier bound >= 0,
         # stopping is feasible, so the QP as posed is.
-        relaxed = b.copy()
-        np.maximum(b[: b.size - 8 * n], 0.0, out=relaxed[: b.size - 8 * n])
-        relaxes = bool((relaxed != b).any())
+        barrier = b.size - 8 * n
+        relaxes = not bool((b[:barrier] >= 0.0).all())  # a bound below 0 (or NaN)
         v = None
         if not (self._relaxing and relaxes):
             v = self._solve(n, vhat, a, b)
@@ -276,6 +279,8 @@ class StaticPointCertificate:
             # slide along each other instead of freezing for good. The certificate stays in
             # this mode while any bound is negative: proving infeasibility again each step is
             # the expensive part of a solve (thousands of iterations for a local solver).
+            relaxed = b.copy()
+            np.maximum(b[:barrier], 0.0, out=relaxed[:barrier])
             v = self._solve(n, vhat, a, relaxed)
             if v is not None:
                 self.fallbacks += 1

@@ -109,9 +109,9 @@ def run_local(
     """Run ``config`` on the local shim and return its result.
 
     The summary gains ``verdict`` and ``verdict_reasons``: what the testbed's verifier rules say
-    about the run (the shim's :meth:`~robotarium_shim.robotarium.Robotarium.report`). The world's
-    sweep and the planets' observations run the compiled kernels of :mod:`rps_pivot.accel` when
-    numba is installed (the same results; ``RPS_PIVOT_ACCEL=0`` turns them off).
+    about the run (the shim's :meth:`~robotarium_shim.robotarium.Robotarium.report`). The mission
+    runs the compiled kernels of :mod:`rps_pivot.accel` when numba is installed (the same
+    results; ``RPS_PIVOT_ACCEL=0`` turns them off).
     """
     if not isinstance(config, ScenarioConfig):
         hint = f" (e.g. run_local(scenario_config({config!r})))" if isinstance(config, str) else ""
@@ -120,15 +120,13 @@ def run_local(
         )
     from robotarium_shim import alias
     from robotarium_shim.settings import use_settings
-    from rps_pivot.accel import observation_kernel, sweep_kernel
+    from rps_pivot.accel import kernels
     from rps_pivot.mission.loop import CoverageMission
 
     alias.install()
     with use_settings(arena=config.arena, fast=True, show_figure=show_figure):
         mission = CoverageMission(config, show_figure=show_figure, snapshot_every=snapshot_every)
-        # compiled when numba is there: the same results
-        mission.world.kernel = sweep_kernel()
-        mission.observer.kernel = observation_kernel()
+        mission.use_kernels(**kernels())  # compiled when numba is there: the same results
         r = mission.make_robotarium(skip_initialization=True)
         result = mission.run(r, progress=progress)
         report = r.report()
