@@ -31,7 +31,7 @@ import numpy as np
 from .geometry import Packing, radial_function
 from .modes import Mode
 from .params import ControllerParams
-from .perception import Percepts, perceive
+from .perception import Percepts, VisionKernel, perceive
 from .sensing import DistanceSensors, Observation, ObservationBatch
 
 # ---------------------------------------------------------------------------------------------
@@ -121,6 +121,10 @@ class PlanetController:
         self.epsilon = params.gather_radius(n_planets)
         self.speck_area = params.speck_area(Packing(shape, radius).area)
         self.memory = PlanetMemory()
+        #: a compiled body of perception's vision passes (e.g.
+        #: ``rps_pivot.accel.perception_kernel()``) with the results of the numpy passes;
+        #: None: numpy. :func:`step_team` uses the first controller's
+        self.kernel: VisionKernel | None = None
 
     # -- public API ------------------------------------------------------------------------
 
@@ -311,7 +315,7 @@ def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> l
         # rows without a fix: a far placeholder keeps the shared arithmetic finite (unused)
         pivot = np.where(fix[:, None], batch.pivot, np.array([1e3, 0.0]))
         batch = dataclasses.replace(batch, pivot=pivot)
-    k = perceive(batch, lead.params, lead.shape, lead.radius, lead.speck_area)
+    k = perceive(batch, lead.params, lead.shape, lead.radius, lead.speck_area, lead.kernel)
     bearing = batch.compass + np.arctan2(batch.pivot[:, 1], batch.pivot[:, 0])
     for r in live:
         ctrl = controllers[r]

@@ -11,7 +11,9 @@ per-robot arithmetic as one robot's, vectorised over robots; the controller's la
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -54,8 +56,7 @@ def edge_radii(
     between the last spill bin and the next one.
     """
     n = rho.shape[0]
-    nbins = math.ceil(2 * reach / bin_width) + 1
-    k0 = min(int(reach // bin_width), nbins - 1)
+    nbins, k0 = _edge_bins(bin_width, reach)
     idx = ((radii - (rho - reach)[owner]) / bin_width).astype(np.int64)
     idx = np.minimum(np.maximum(idx, 0), nbins - 1)
     flat = owner * nbins + idx
@@ -87,6 +88,30 @@ def edge_radii(
     return edge, here
 
 
+def _edge_bins(bin_width: float, reach: float) -> tuple[int, int]:
+    """:func:`edge_radii`'s number of radial bins and the bin of the robot's own radius."""
+    nbins = math.ceil(2 * reach / bin_width) + 1
+    return nbins, min(int(reach // bin_width), nbins - 1)
+
+
+class VisionPasses(NamedTuple):
+    """What :func:`perceive` takes from the (n, K) vision samples (arrays over the robots)."""
+
+    spill_seen: np.ndarray  # more than speck_area of spill in the packing in sight
+    boundary_seen: np.ndarray  # spill and clean ground of the packing both in sight
+    edge: np.ndarray  # spill edge on the bands ahead (NaN: none)
+    nearest_ahead: np.ndarray  # the nearest spill sample lies ahead (where edge is NaN)
+    nearest_radius: np.ndarray  # its distance to the pivot
+    speed_bound: np.ndarray  # cleaning speed bound
+
+
+#: a compiled body of the vision passes (``rps_pivot.accel.perception_kernel()``):
+#: ``kernel(batch, params, radius, pivot, rho, e_t, in_packing, speck_area) -> VisionPasses``,
+#: with ``in_packing`` the (n, K) flags of a polygon (None: a circle of ``radius``); the results
+#: of :func:`_vision_passes`, bit for bit
+VisionKernel = Callable[..., VisionPasses]
+
+
 @dataclass(frozen=True, eq=False)
 class Percepts:
     """What each robot makes of its own observation (arrays over the stacked robots)."""
@@ -115,11 +140,14 @@ def perceive(
     shape: str,
     radius: float,
     speck_area: float | None = None,
+    kernel: VisionKernel | None = None,
 ) -> Percepts:
     """Percepts of every row of ``batch``; row ``r`` depends on row ``r``'s observation only.
 
     ``speck_area`` is the spill area below which what a robot sees is ignored (default:
-    ``params.speck_area`` of the packing).
+    ``params.speck_area`` of the packing). ``kernel`` (e.g.
+    :func:`rps_pivot.accel.perception_kernel`) replaces the numpy passes over the vision
+    samples with the same arithmetic, compiled (None: numpy).
     """
     p = params
     n = len(batch)
@@ -132,27 +160,89 @@ def perceive(
     phi = batch.compass + np.arctan2(e_r[:, 1], e_r[:, 0])
     circle = shape == "circle"
     r_here = np.full(n, radius) if circle else radial_function(shape, radius, 0.0, phi)
+    in_spill = batch.spill_here & (rho <= r_here)
+    if speck_area is None:
+        speck_area = p.speck_area(Packing(shape, radius).area)
+    if kernel is None:
+        r2, in_packing = _in_packing(batch, pivot, shape, radius)
+        seen = _vision_passes(batch, p, rho, e_t, r2, in_packing, speck_area)
+    else:
+        # the kernel tests a circle itself; a polygon's r_P (arctan2) stays numpy's
+        in_packing = None if circle else _in_packing(batch, pivot, shape, radius)[1]
+        seen = kernel(batch, p, radius, pivot, rho, e_t, in_packing, speck_area)
 
+    spacing = _spacing_speeds(batch, pivot, rho, p)
+    hits, hit_owner = _obstacle_hits(batch)
+    rep_travel, rep_clean = _repulsions(batch, pivot, p, hits, hit_owner)
+    # The way to the pivot is blocked: a hit within 45 degrees of the pivot's bearing, nearer
+    # than the pivot and than r_vision - 0.09 (a robot with a point that near is in sight, so
+    # its hits were dropped: the hit is an unknown obstacle, not a robot out of sight).
+    blocked = np.zeros(n, bool)
+    if hits.shape[0]:
+        hit_range = np.hypot(hits[:, 0], hits[:, 1])
+        cos_off = np.einsum("ij,ij->i", hits, pivot[hit_owner]) / np.maximum(
+            hit_range * rho[hit_owner], 1e-12
+        )
+        near = hit_range < np.minimum(rho[hit_owner], p.r_vision - ROBOT_HIT_RADIUS)
+        on_way = (cos_off >= math.cos(math.pi / 4)) & near
+        blocked = np.bincount(hit_owner[on_way], minlength=n) > 0
+    return Percepts(
+        rho=rho,
+        e_r=e_r,
+        e_t=e_t,
+        phi=phi,
+        r_here=r_here,
+        in_spill=in_spill,
+        spill_seen=seen.spill_seen,
+        boundary_seen=seen.boundary_seen,
+        edge=seen.edge,
+        nearest_ahead=seen.nearest_ahead,
+        nearest_radius=seen.nearest_radius,
+        speed_bound=seen.speed_bound,
+        spacing_speed=spacing,
+        repulsion_travel=rep_travel,
+        repulsion_clean=rep_clean,
+        blocked=blocked,
+    )
+
+
+def _in_packing(
+    batch: ObservationBatch, pivot: np.ndarray, shape: str, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Squared distances (n, K) of the vision samples to the pivot, in the samples' dtype, and
+    whether each lies in the packing."""
     vx, vy = batch.vision_x, batch.vision_y
-    has_vision = vx.shape[1] > 0
     p32 = pivot.astype(vx.dtype)
     rel_x = vx - p32[:, :1]
     rel_y = vy - p32[:, 1:]
     r2 = rel_x * rel_x + rel_y * rel_y
-    if circle:
-        in_packing = r2 <= radius**2
-    else:
-        ang = batch.compass[:, None] + np.arctan2(rel_y, rel_x)
-        in_packing = r2 <= radial_function(shape, radius, 0.0, ang) ** 2
+    if shape == "circle":
+        return r2, r2 <= radius**2
+    ang = batch.compass[:, None] + np.arctan2(rel_y, rel_x)
+    return r2, r2 <= radial_function(shape, radius, 0.0, ang) ** 2
+
+
+def _vision_passes(
+    batch: ObservationBatch,
+    p: ControllerParams,
+    rho: np.ndarray,
+    e_t: np.ndarray,
+    r2: np.ndarray,
+    in_packing: np.ndarray,
+    speck_area: float,
+) -> VisionPasses:
+    """The passes over the (n, K) vision samples (``r2`` and ``in_packing`` of
+    :func:`_in_packing`): spill in sight, the edge on the bands ahead, the nearest spill sample
+    of a robot whose bands show none, the capacity speed bound."""
+    n = rho.shape[0]
+    vx, vy = batch.vision_x, batch.vision_y
+    has_vision = vx.shape[1] > 0
     spill = batch.vision_spill & in_packing
     count = np.count_nonzero(spill, axis=1)
-    if speck_area is None:
-        speck_area = p.speck_area(Packing(shape, radius).area)
     # min_spill_area = 0: every spill sample in sight counts (but nothing seen is not spill)
     spill_seen = (count > 0) & (count * p.vision_resolution**2 >= speck_area)
     # clean ground of the packing in sight as well: the spill boundary is seen
     boundary_seen = spill_seen & (np.count_nonzero(in_packing, axis=1) > count)
-    in_spill = batch.spill_here & (rho <= r_here)
 
     t32 = e_t.astype(vx.dtype)
     along = vx * t32[:, :1] + vy * t32[:, 1:]
@@ -202,38 +292,7 @@ def perceive(
         bound = np.maximum(rate / np.maximum(width, 1e-9), p.capacity_target * p.v_clean)
         bound = np.minimum(bound, p.v_travel)
         speed_bound = np.where(m > 0, bound, p.v_clean)
-
-    spacing = _spacing_speeds(batch, pivot, rho, p)
-    hits, hit_owner = _obstacle_hits(batch)
-    rep_travel, rep_clean = _repulsions(batch, pivot, p, hits, hit_owner)
-    # The way to the pivot is blocked: a hit within 45 degrees of the pivot's bearing, nearer
-    # than the pivot and than r_vision - 0.09 (a robot with a point that near is in sight, so
-    # its hits were dropped: the hit is an unknown obstacle, not a robot out of sight).
-    hit_range = np.hypot(hits[:, 0], hits[:, 1])
-    cos_off = np.einsum("ij,ij->i", hits, pivot[hit_owner]) / np.maximum(
-        hit_range * rho[hit_owner], 1e-12
-    )
-    near = hit_range < np.minimum(rho[hit_owner], p.r_vision - ROBOT_HIT_RADIUS)
-    on_way = (cos_off >= math.cos(math.pi / 4)) & near
-    blocked = np.bincount(hit_owner[on_way], minlength=n) > 0
-    return Percepts(
-        rho=rho,
-        e_r=e_r,
-        e_t=e_t,
-        phi=phi,
-        r_here=r_here,
-        in_spill=in_spill,
-        spill_seen=spill_seen,
-        boundary_seen=boundary_seen,
-        edge=edge,
-        nearest_ahead=nearest_ahead,
-        nearest_radius=nearest_radius,
-        speed_bound=speed_bound,
-        spacing_speed=spacing,
-        repulsion_travel=rep_travel,
-        repulsion_clean=rep_clean,
-        blocked=blocked,
-    )
+    return VisionPasses(spill_seen, boundary_seen, edge, nearest_ahead, nearest_radius, speed_bound)
 
 
 def _spacing_speeds(
