@@ -78,7 +78,7 @@ def test_random_batches(n, shape, kernel):
     distance-sensor hits."""
     rng = np.random.default_rng([n, len(shape)])
     world = spill_world(rng, shape)
-    seen = {"lost": 0, "edge": 0, "unseen": 0, "bounded": 0}
+    seen = {"lost": 0, "edge": 0, "unseen": 0, "bounded": 0, "led": 0, "pushed": 0}
     for trial in range(12):
         params = dataclasses.replace(
             PARAMS,
@@ -127,9 +127,12 @@ def test_random_batches(n, shape, kernel):
         seen["edge"] += int((~np.isnan(k.edge)).sum())
         seen["unseen"] += int((~k.spill_seen).sum())
         seen["bounded"] += int((k.speed_bound != params.v_clean).sum())
-    assert seen["edge"] > 0 and seen["unseen"] > 0
+        free = params.xi4 * max(params.r_vision - params.spacing_gap, 0.0)
+        seen["led"] += int((k.spacing_speed != free).sum())
+        seen["pushed"] += int((k.repulsion_travel != 0).any(axis=1).sum())
+    assert seen["edge"] > 0 and seen["unseen"] > 0 and seen["pushed"] > 0
     if n >= 6:
-        assert seen["lost"] > 0 and seen["bounded"] > 0
+        assert seen["lost"] > 0 and seen["bounded"] > 0 and seen["led"] > 0
 
 
 def test_vision_failures_and_stacked_rows(kernel):
@@ -159,20 +162,20 @@ def test_vision_failures_and_stacked_rows(kernel):
                     assert_same(b, p, shape, 1.0, None, kernel)
 
 
-def hand_batch(vx, vy, spill, pivot, compass=None) -> ObservationBatch:
+def hand_batch(vx, vy, spill, pivot, neighbours=None, signals=None, owner=None):
     vx, vy = np.asarray(vx, np.float32), np.asarray(vy, np.float32)
     n = vx.shape[0]
     return ObservationBatch(
         robots=np.arange(n),
         pivot=np.asarray(pivot, float),
-        compass=np.zeros(n) if compass is None else np.asarray(compass, float),
+        compass=np.zeros(n),
         vision_x=vx,
         vision_y=vy,
         vision_spill=np.asarray(spill, bool),
         spill_here=np.zeros(n, bool),
-        neighbours=np.zeros((0, 2)),
-        neighbour_signals=np.zeros(0, np.int64),
-        neighbour_owner=np.zeros(0, np.int64),
+        neighbours=np.zeros((0, 2)) if neighbours is None else neighbours,
+        neighbour_signals=np.zeros(0, np.int64) if signals is None else np.asarray(signals),
+        neighbour_owner=np.zeros(0, np.int64) if owner is None else np.asarray(owner),
         distances=None,
         vision_ok=np.ones(n, bool),
     )
@@ -222,6 +225,48 @@ def test_corner_cases(kernel):
     p64 = dataclasses.replace(PARAMS, edge_band=(np.float64(0.005), np.float64(0.045)))
     got = assert_same(hand_batch(vx, vy, rows_s, pivot), p64, "circle", 1.0, None, kernel)
     assert np.isnan(got.edge[2])
+
+
+def test_leaders_and_repulsion_sources(kernel):
+    """Leaders at equal arcs (np.minimum.at), near the quarter-turn and lane limits, a NaN
+    leader, sources at d0 and on the robot; float32 neighbours take numpy's arithmetic; a
+    float32 pivot is refused."""
+    pivot = np.array([[0.0, -0.5], [0.3, 0.0], [0.0, -0.5]])
+    rho = np.hypot(pivot[:, 0], pivot[:, 1])
+    a, b, lane = 0.5, 0.6, 0.5 + PARAMS.lane_width  # row 0's leaders: counter-clockwise
+    lead = [
+        (0, [-0.5 * np.sin(a), -0.5 + 0.5 * np.cos(a)]),
+        (0, [-0.5 * np.sin(a), -0.5 + 0.5 * np.cos(a)]),  # the same arc again
+        (0, [-0.5, -0.5 + 1e-9]),  # just inside the quarter turn
+        (0, [-lane * np.sin(b), -0.5 + lane * np.cos(b)]),  # on the lane's limit
+        (1, [np.nan, 0.0]),
+        (2, [PARAMS.d0, 0.0]),  # at d0
+        (2, [0.0, 0.0]),  # on the robot
+        (2, [0.05, 0.05]),
+    ]
+    owner = np.array([o for o, _ in lead])
+    nb = np.array([q for _, q in lead])
+    k = 8
+    vx = np.zeros((3, k))
+    vy = np.tile(np.linspace(-0.1, 0.1, k), (3, 1))
+    spill = np.zeros((3, k), bool)
+    for signals in ([3, 4, 3, 4, 3, -1, 4, 1], [-1, -1, 3, 1, 2, -1, -1, -1]):
+        for repel in (False, True):
+            p = dataclasses.replace(PARAMS, repel_equal_priority=repel)
+            batch = hand_batch(vx, vy, spill, pivot, nb, signals, owner)
+            got = assert_same(batch, p, "circle", 1.0, None, kernel)
+            assert np.isfinite(got.repulsion_travel).all()
+            if signals[0] == 3:
+                arc = rho[0] * np.arctan2(np.sin(a), np.cos(a))
+                assert got.spacing_speed[0] == pytest.approx(arc - PARAMS.spacing_gap, rel=1e-12)
+                free = PARAMS.xi4 * (PARAMS.r_vision - PARAMS.spacing_gap)
+                assert got.spacing_speed[1] == free  # a NaN leader is no leader
+            narrow = dataclasses.replace(batch, neighbours=nb.astype(np.float32))
+            assert narrow.neighbours.dtype == np.float32
+            assert_same(narrow, p, "circle", 1.0, None, kernel)
+    wide = dataclasses.replace(batch, pivot=pivot.astype(np.float32))
+    with pytest.raises(TypeError, match="float64 pivot"):
+        perceive(wide, PARAMS, "circle", 1.0, kernel=kernel)
 
 
 def _summary(name: str, overrides: dict, kernel) -> dict:

@@ -15,10 +15,11 @@ random batches and whole runs. Written in the subset of Python that numba compil
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 
-from rps_pivot.model.perception import VisionPasses, _edge_bins
+from rps_pivot.model.perception import Passes, _edge_bins, _repulsions, _spacing_speeds
 
 #: numpy's float -> int64 cast (x86 cvttsd2si) gives this for NaN and out-of-range values
 _INT_MIN = -9223372036854775808
@@ -28,14 +29,26 @@ _NO_FLAGS = np.zeros((0, 0), dtype=np.bool_)
 
 
 def kernel_of(core):
-    """The ``perceive`` kernel (a :class:`~rps_pivot.model.perception.VisionKernel`) that runs
-    the compiled ``core``."""
+    """The ``perceive`` kernel (a :data:`~rps_pivot.model.perception.PerceptionKernel`) that
+    runs the compiled ``core``."""
 
-    def kernel(batch, p, radius, pivot, rho, e_t, in_packing, speck_area):
+    def kernel(batch, p, radius, pivot, rho, e_t, in_packing, speck_area, sources):
+        if pivot.dtype != np.float64:
+            raise TypeError(
+                f"the perception kernel takes a float64 pivot (as observations carry it), "
+                f"got {pivot.dtype}"
+            )
         vx, vy = batch.vision_x, batch.vision_y
         dt = vx.dtype
         given = in_packing is not None
         nbins, k0 = _edge_bins(p.edge_bin, p.r_vision)
+        src = sources
+        # float64 sources (the world's); others take numpy's arithmetic
+        compiled = all(
+            a.dtype == np.float64
+            for a in (src.lead_angle, src.lead_range, src.travel_points, src.clean_points)
+        )
+        no_points, no_owner = np.zeros((0, 2)), np.zeros(0, np.int64)
         out = core(
             vx,
             vy,
@@ -61,8 +74,25 @@ def kernel_of(core):
             float(p.capacity_target * p.v_clean),
             float(p.v_travel),
             float(p.v_clean),
+            src.lead_owner if compiled else no_owner,
+            src.lead_angle if compiled else no_owner[:0].astype(float),
+            src.lead_range if compiled else no_owner[:0].astype(float),
+            float(p.lane_width),
+            float(p.xi4),
+            float(p.spacing_gap),
+            src.travel_points if compiled else no_points,
+            src.travel_owner if compiled else no_owner,
+            src.travel_range if compiled else no_points[:, 0],
+            src.clean_points if compiled else no_points,
+            src.clean_owner if compiled else no_owner,
+            src.clean_range if compiled else no_points[:, 0],
+            float(p.d0),
+            float(1.0 / p.d0),
+            float(p.xi2),
         )
-        return VisionPasses(*out)
+        if not compiled:
+            out = (*out[:6], _spacing_speeds(src, rho, p), *_repulsions(src, rho.shape[0], p))
+        return Passes(*out)
 
     return kernel
 
@@ -99,6 +129,21 @@ def _core(
     bound_min,
     v_travel,
     v_clean,
+    lead_owner,
+    lead_angle,
+    lead_range,
+    lane_width,
+    xi4,
+    spacing_gap,
+    travel_points,
+    travel_owner,
+    travel_range,
+    clean_points,
+    clean_owner,
+    clean_range,
+    d0,
+    inv_d0,
+    xi2,
 ):
     n, k_count = vx.shape
     spill_seen = np.zeros(n, dtype=np.bool_)
@@ -202,7 +247,7 @@ def _core(
             centre = lo_bins + (top + 0.5) * bin_width
             if top + 1 < nbins and total[band, nxt] > 0:
                 gap = f0 - f1
-                step = bin_width * (f0 - 0.5) / (gap if gap > 1e-9 else 1e-9)
+                step = bin_width * (f0 - 0.5) / (gap if not (gap < 1e-9) else 1e-9)
             else:
                 step = 0.5 * bin_width
             edges[band] = centre + step
@@ -235,4 +280,43 @@ def _core(
             speed_bound[i] = bound if not (bound > v_travel) else v_travel
         else:
             speed_bound[i] = v_clean
-    return spill_seen, boundary_seen, edge, nearest_ahead, nearest_radius, speed_bound
+
+    # eqs. 14-17: the arc length to the leader ahead (np.minimum.at: NaN wins), the speed
+    l_star = np.full(n, reach)
+    for q in range(lead_owner.shape[0]):
+        o, dphi = lead_owner[q], lead_angle[q]
+        if dphi > 0 and dphi < math.pi / 2 and abs(lead_range[q] - rho[o]) < lane_width:
+            arc = rho[o] * dphi
+            if arc < l_star[o] or arc != arc:
+                l_star[o] = arc
+    spacing = np.empty(n)
+    for i in range(n):
+        slack = l_star[i] - spacing_gap
+        spacing[i] = xi4 * (slack if not (slack < 0.0) else 0.0)
+    # eq. 9's sums of the eq. 7 terms within d0, per robot in input order from 0.0 (bincount)
+    travel = np.zeros((n, 2))
+    clean = np.zeros((n, 2))
+    for which in range(2):
+        points, owner, dist, out = (
+            (travel_points, travel_owner, travel_range, travel)
+            if which == 0
+            else (clean_points, clean_owner, clean_range, clean)
+        )
+        for q in range(points.shape[0]):
+            r = dist[q]
+            if r <= d0 and r > 1e-9:
+                mag = xi2 * (1.0 / r - inv_d0) / (r * r)
+                f = -(mag / r)
+                out[owner[q], 0] += f * points[q, 0]
+                out[owner[q], 1] += f * points[q, 1]
+    return (
+        spill_seen,
+        boundary_seen,
+        edge,
+        nearest_ahead,
+        nearest_radius,
+        speed_bound,
+        spacing,
+        travel,
+        clean,
+    )

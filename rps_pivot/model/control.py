@@ -31,7 +31,7 @@ import numpy as np
 from .geometry import Packing, radial_function
 from .modes import Mode
 from .params import ControllerParams
-from .perception import Percepts, VisionKernel, perceive
+from .perception import PerceptionKernel, Percepts, perceive
 from .sensing import DistanceSensors, Observation, ObservationBatch
 
 # ---------------------------------------------------------------------------------------------
@@ -121,10 +121,10 @@ class PlanetController:
         self.epsilon = params.gather_radius(n_planets)
         self.speck_area = params.speck_area(Packing(shape, radius).area)
         self.memory = PlanetMemory()
-        #: a compiled body of perception's vision passes (e.g.
-        #: ``rps_pivot.accel.perception_kernel()``) with the results of the numpy passes;
-        #: None: numpy. :func:`step_team` uses the first controller's
-        self.kernel: VisionKernel | None = None
+        #: a compiled body of perception's passes (e.g. ``rps_pivot.accel.perception_kernel()``)
+        #: with the results of the numpy passes (``perception._passes``); None: numpy.
+        #: :func:`step_team` uses the first controller's
+        self.kernel: PerceptionKernel | None = None
 
     # -- public API ------------------------------------------------------------------------
 

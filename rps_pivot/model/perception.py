@@ -94,8 +94,24 @@ def _edge_bins(bin_width: float, reach: float) -> tuple[int, int]:
     return nbins, min(int(reach // bin_width), nbins - 1)
 
 
-class VisionPasses(NamedTuple):
-    """What :func:`perceive` takes from the (n, K) vision samples (arrays over the robots)."""
+class Sources(NamedTuple):
+    """The point sources of the spacing and repulsion laws, with their distances (numpy's
+    ``arctan2`` and ``hypot``); neighbour and owner arrays in input order."""
+
+    lead_owner: np.ndarray  # (L,) row of each cleaning robot in sight (eq. 14's candidates)
+    lead_angle: np.ndarray  # (L,) its angle about the pivot ahead of the robot
+    lead_range: np.ndarray  # (L,) its distance to the pivot
+    travel_points: np.ndarray  # (T, 2) what robots in States 1/2 yield to
+    travel_owner: np.ndarray  # (T,)
+    travel_range: np.ndarray  # (T,) their distances to the robot
+    clean_points: np.ndarray  # (C, 2) what robots in States 3/4 yield to
+    clean_owner: np.ndarray  # (C,)
+    clean_range: np.ndarray  # (C,)
+
+
+class Passes(NamedTuple):
+    """What :func:`perceive` takes from the vision samples and the point sources (arrays over
+    the robots)."""
 
     spill_seen: np.ndarray  # more than speck_area of spill in the packing in sight
     boundary_seen: np.ndarray  # spill and clean ground of the packing both in sight
@@ -103,13 +119,16 @@ class VisionPasses(NamedTuple):
     nearest_ahead: np.ndarray  # the nearest spill sample lies ahead (where edge is NaN)
     nearest_radius: np.ndarray  # its distance to the pivot
     speed_bound: np.ndarray  # cleaning speed bound
+    spacing_speed: np.ndarray  # eq. 17 speed from the leader in sight
+    repulsion_travel: np.ndarray  # (n, 2) eq. 9 repulsion for States 1/2
+    repulsion_clean: np.ndarray  # (n, 2) repulsion for States 3/4 (obstacles only)
 
 
-#: a compiled body of the vision passes (``rps_pivot.accel.perception_kernel()``):
-#: ``kernel(batch, params, radius, pivot, rho, e_t, in_packing, speck_area) -> VisionPasses``,
-#: with ``in_packing`` the (n, K) flags of a polygon (None: a circle of ``radius``); the results
-#: of :func:`_vision_passes`, bit for bit
-VisionKernel = Callable[..., VisionPasses]
+#: a compiled body of :func:`_passes` (``rps_pivot.accel.perception_kernel()``):
+#: ``kernel(batch, params, radius, pivot, rho, e_t, in_packing, speck_area, sources)``,
+#: with ``in_packing`` the (n, K) flags of a polygon (None: a circle of ``radius``), ``sources``
+#: the :class:`Sources`; it returns :func:`_passes`'s :class:`Passes`, bit for bit
+PerceptionKernel = Callable[..., Passes]
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,14 +159,15 @@ def perceive(
     shape: str,
     radius: float,
     speck_area: float | None = None,
-    kernel: VisionKernel | None = None,
+    kernel: PerceptionKernel | None = None,
 ) -> Percepts:
     """Percepts of every row of ``batch``; row ``r`` depends on row ``r``'s observation only.
 
     ``speck_area`` is the spill area below which what a robot sees is ignored (default:
     ``params.speck_area`` of the packing). ``kernel`` (e.g.
     :func:`rps_pivot.accel.perception_kernel`) replaces the numpy passes over the vision
-    samples with the same arithmetic, compiled (None: numpy).
+    samples and the point sources (:func:`_passes`) with the same arithmetic, compiled (None:
+    numpy).
     """
     p = params
     n = len(batch)
@@ -163,17 +183,15 @@ def perceive(
     in_spill = batch.spill_here & (rho <= r_here)
     if speck_area is None:
         speck_area = p.speck_area(Packing(shape, radius).area)
+    hits, hit_owner = _obstacle_hits(batch)
+    sources = _sources(batch, pivot, rho, p, hits, hit_owner)
     if kernel is None:
         r2, in_packing = _in_packing(batch, pivot, shape, radius)
-        seen = _vision_passes(batch, p, rho, e_t, r2, in_packing, speck_area)
+        out = _passes(batch, p, rho, e_t, r2, in_packing, speck_area, sources)
     else:
         # the kernel tests a circle itself; a polygon's r_P (arctan2) stays numpy's
         in_packing = None if circle else _in_packing(batch, pivot, shape, radius)[1]
-        seen = kernel(batch, p, radius, pivot, rho, e_t, in_packing, speck_area)
-
-    spacing = _spacing_speeds(batch, pivot, rho, p)
-    hits, hit_owner = _obstacle_hits(batch)
-    rep_travel, rep_clean = _repulsions(batch, pivot, p, hits, hit_owner)
+        out = kernel(batch, p, radius, pivot, rho, e_t, in_packing, speck_area, sources)
     # The way to the pivot is blocked: a hit within 45 degrees of the pivot's bearing, nearer
     # than the pivot and than r_vision - 0.09 (a robot with a point that near is in sight, so
     # its hits were dropped: the hit is an unknown obstacle, not a robot out of sight).
@@ -193,15 +211,7 @@ def perceive(
         phi=phi,
         r_here=r_here,
         in_spill=in_spill,
-        spill_seen=seen.spill_seen,
-        boundary_seen=seen.boundary_seen,
-        edge=seen.edge,
-        nearest_ahead=seen.nearest_ahead,
-        nearest_radius=seen.nearest_radius,
-        speed_bound=seen.speed_bound,
-        spacing_speed=spacing,
-        repulsion_travel=rep_travel,
-        repulsion_clean=rep_clean,
+        **out._asdict(),
         blocked=blocked,
     )
 
@@ -230,7 +240,7 @@ def _vision_passes(
     r2: np.ndarray,
     in_packing: np.ndarray,
     speck_area: float,
-) -> VisionPasses:
+) -> tuple[np.ndarray, ...]:
     """The passes over the (n, K) vision samples (``r2`` and ``in_packing`` of
     :func:`_in_packing`): spill in sight, the edge on the bands ahead, the nearest spill sample
     of a robot whose bands show none, the capacity speed bound."""
@@ -292,29 +302,38 @@ def _vision_passes(
         bound = np.maximum(rate / np.maximum(width, 1e-9), p.capacity_target * p.v_clean)
         bound = np.minimum(bound, p.v_travel)
         speed_bound = np.where(m > 0, bound, p.v_clean)
-    return VisionPasses(spill_seen, boundary_seen, edge, nearest_ahead, nearest_radius, speed_bound)
+    return spill_seen, boundary_seen, edge, nearest_ahead, nearest_radius, speed_bound
 
 
-def _spacing_speeds(
-    batch: ObservationBatch, pivot: np.ndarray, rho: np.ndarray, p: ControllerParams
-) -> np.ndarray:
+def _passes(
+    batch: ObservationBatch,
+    p: ControllerParams,
+    rho: np.ndarray,
+    e_t: np.ndarray,
+    r2: np.ndarray,
+    in_packing: np.ndarray,
+    speck_area: float,
+    sources: Sources,
+) -> Passes:
+    """The numpy passes: over the vision samples (:func:`_vision_passes`), the spacing speeds
+    and the repulsions from ``sources``."""
+    return Passes(
+        *_vision_passes(batch, p, rho, e_t, r2, in_packing, speck_area),
+        _spacing_speeds(sources, rho, p),
+        *_repulsions(sources, rho.shape[0], p),
+    )
+
+
+def _spacing_speeds(sources: Sources, rho: np.ndarray, p: ControllerParams) -> np.ndarray:
     """Eqs. 14-17: ``xi_4 (l* - gap)``, l* the arc length to the leader ahead (eq. 15 cap).
 
     Leaders are cleaning robots ahead (counter-clockwise, within a quarter turn) on the same
     lane (radial gap below ``lane_width``); a stopped robot is an obstacle, not a leader.
     """
-    n = rho.shape[0]
-    sig = batch.neighbour_signals
-    lead = (sig == _S3) | (sig == _S4)
-    l_star = np.full(n, p.r_vision)
-    if lead.any():
-        own = batch.neighbour_owner[lead]
-        w_self = -pivot[own]
-        w = batch.neighbours[lead] - pivot[own]
-        cross = w_self[:, 0] * w[:, 1] - w_self[:, 1] * w[:, 0]
-        dot = np.einsum("ij,ij->i", w, w_self)
-        dphi = np.arctan2(cross, dot)
-        gap = np.abs(np.hypot(w[:, 0], w[:, 1]) - rho[own])
+    l_star = np.full(rho.shape[0], p.r_vision)
+    own, dphi = sources.lead_owner, sources.lead_angle
+    if own.size:
+        gap = np.abs(sources.lead_range - rho[own])
         ahead = (dphi > 0) & (dphi < math.pi / 2) & (gap < p.lane_width)
         np.minimum.at(l_star, own[ahead], rho[own[ahead]] * dphi[ahead])
     return p.xi4 * np.maximum(l_star - p.spacing_gap, 0.0)
@@ -336,14 +355,16 @@ def _obstacle_hits(batch: ObservationBatch) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(pts), np.concatenate(owner)
 
 
-def _repulsions(
+def _sources(
     batch: ObservationBatch,
     pivot: np.ndarray,
+    rho: np.ndarray,
     p: ControllerParams,
     hits: np.ndarray,
     hit_owner: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 9's repulsive sums (eq. 7 terms within d0) for both priority classes.
+) -> Sources:
+    """The :class:`Sources` of every row: leaders in sight (cleaning robots, eq. 14) and the
+    repulsion sources of both priority classes (eq. 7).
 
     Robots in States 1/2 yield to the pivot and to robots in States 3/4 and, with
     ``repel_equal_priority``, also to each other (eq. 7: "higher or equal priority"). Cleaning
@@ -352,17 +373,47 @@ def _repulsions(
     """
     n = pivot.shape[0]
     sig = batch.neighbour_signals
+    nb, own = batch.neighbours, batch.neighbour_owner
+    lead = (sig == _S3) | (sig == _S4)
+    if lead.any():
+        lead_owner = own[lead]
+        w_self = -pivot[lead_owner]
+        w = nb[lead] - pivot[lead_owner]
+        cross = w_self[:, 0] * w[:, 1] - w_self[:, 1] * w[:, 0]
+        dot = np.einsum("ij,ij->i", w, w_self)
+        lead_angle = np.arctan2(cross, dot)
+        lead_range = np.hypot(w[:, 0], w[:, 1])
+    else:
+        lead_owner, lead_angle, lead_range = own[:0], np.zeros(0), np.zeros(0)
     if p.repel_equal_priority:
         travel_mask = sig != PIVOT_SIGNAL
     else:
         travel_mask = (sig == _S3) | (sig == _S4) | (sig == FAILED_SIGNAL)
     clean_mask = sig == FAILED_SIGNAL
+    # without hits (no distance sensors, or nothing hit) the sums skip the empty arrays
+    extra, extra_owner = ([hits], [hit_owner]) if hits.shape[0] else ([], [])
+    travel = np.concatenate([nb[travel_mask], *extra, pivot])
+    clean = np.concatenate([nb[clean_mask], *extra])
+    return Sources(
+        lead_owner,
+        lead_angle,
+        lead_range,
+        travel,
+        np.concatenate([own[travel_mask], *extra_owner, np.arange(n)]),
+        np.hypot(travel[:, 0], travel[:, 1]),
+        clean,
+        np.concatenate([own[clean_mask], *extra_owner]),
+        np.hypot(clean[:, 0], clean[:, 1]),
+    )
 
-    def summed(points: np.ndarray, owner: np.ndarray) -> np.ndarray:
+
+def _repulsions(sources: Sources, n: int, p: ControllerParams) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 9's repulsive sums (eq. 7 terms within d0) for both priority classes."""
+
+    def summed(points: np.ndarray, owner: np.ndarray, rho: np.ndarray) -> np.ndarray:
         out = np.zeros((n, 2))
         if points.shape[0] == 0:
             return out
-        rho = np.hypot(points[:, 0], points[:, 1])
         near = (rho <= p.d0) & (rho > 1e-9)
         r = rho[near]
         mag = p.xi2 * (1.0 / r - 1.0 / p.d0) / r**2
@@ -372,14 +423,6 @@ def _repulsions(
         out[:, 1] = np.bincount(who, weights=push[:, 1], minlength=n)
         return out
 
-    nb, own = batch.neighbours, batch.neighbour_owner
-    # without hits (no distance sensors, or nothing hit) the sums skip the empty arrays
-    extra, extra_owner = ([hits], [hit_owner]) if hits.shape[0] else ([], [])
-    travel = summed(
-        np.concatenate([nb[travel_mask], *extra, pivot]),
-        np.concatenate([own[travel_mask], *extra_owner, np.arange(n)]),
-    )
-    clean = summed(
-        np.concatenate([nb[clean_mask], *extra]), np.concatenate([own[clean_mask], *extra_owner])
-    )
-    return travel, clean
+    s = sources
+    travel = summed(s.travel_points, s.travel_owner, s.travel_range)
+    return travel, summed(s.clean_points, s.clean_owner, s.clean_range)
