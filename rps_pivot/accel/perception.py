@@ -19,18 +19,30 @@ import math
 
 import numpy as np
 
-from rps_pivot.model.perception import Passes, _edge_bins, _repulsions, _spacing_speeds
+from rps_pivot.model.perception import (
+    _S3,
+    _S4,
+    Passes,
+    _edge_bins,
+    _repulsions,
+    _spacing_speeds,
+)
+from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL
 
 #: numpy's float -> int64 cast (x86 cvttsd2si) gives this for NaN and out-of-range values
 _INT_MIN = -9223372036854775808
 _INT_LIMIT = 9.223372036854775807e18
-# the in-packing flags of a circle: computed by the kernel
+# the in-packing flags of a circle (computed by the kernel); no sources
 _NO_FLAGS = np.zeros((0, 0), dtype=np.bool_)
+_NO_OWNER = np.zeros(0, dtype=np.int64)
+_NO_RANGE = np.zeros(0)
+_NO_POINTS = np.zeros((0, 2))
 
 
 def kernel_of(core):
     """The ``perceive`` kernel (a :data:`~rps_pivot.model.perception.PerceptionKernel`) that
     runs the compiled ``core``."""
+    last: list = [None, None, None]  # params, speck_area and their constants, as last called
 
     def kernel(batch, p, radius, pivot, rho, e_t, in_packing, speck_area, sources):
         if pivot.dtype != np.float64:
@@ -38,18 +50,19 @@ def kernel_of(core):
                 f"the perception kernel takes a float64 pivot (as observations carry it), "
                 f"got {pivot.dtype}"
             )
+        if last[0] is not p or last[1] != speck_area:
+            last[:] = p, speck_area, _constants(p, speck_area)
+        floats, ints = last[2]
         vx, vy = batch.vision_x, batch.vision_y
         dt = vx.dtype
         given = in_packing is not None
-        nbins, k0 = _edge_bins(p.edge_bin, p.r_vision)
         src = sources
+        nb = batch.neighbours
         # float64 sources (the world's); others take numpy's arithmetic
         compiled = all(
-            a.dtype == np.float64
-            for a in (src.lead_angle, src.lead_range, src.travel_points, src.clean_points)
+            a.dtype == np.float64 for a in (src.lead_angle, src.lead_range, nb, src.hits)
         )
-        no_points, no_owner = np.zeros((0, 2)), np.zeros(0, np.int64)
-        out = core(
+        flags, values = core(
             vx,
             vy,
             batch.vision_spill,
@@ -62,39 +75,68 @@ def kernel_of(core):
             _operand(dt, p.edge_band[1]),
             _operand(dt, max(p.edge_band[1], p.edge_lookahead)),
             rho,
-            float(p.vision_resolution**2),
-            float(speck_area),
-            float(p.edge_bin),
-            float(p.r_vision),
-            nbins,
-            k0,
-            bool(p.capacity_speed),
-            float(p.d),
-            float(p.capacity_target * p.v_clean * p.d),
-            float(p.capacity_target * p.v_clean),
-            float(p.v_travel),
-            float(p.v_clean),
-            src.lead_owner if compiled else no_owner,
-            src.lead_angle if compiled else no_owner[:0].astype(float),
-            src.lead_range if compiled else no_owner[:0].astype(float),
-            float(p.lane_width),
-            float(p.xi4),
-            float(p.spacing_gap),
-            src.travel_points if compiled else no_points,
-            src.travel_owner if compiled else no_owner,
-            src.travel_range if compiled else no_points[:, 0],
-            src.clean_points if compiled else no_points,
-            src.clean_owner if compiled else no_owner,
-            src.clean_range if compiled else no_points[:, 0],
-            float(p.d0),
-            float(1.0 / p.d0),
-            float(p.xi2),
+            floats,
+            ints,
+            src.lead_owner if compiled else _NO_OWNER,
+            src.lead_angle if compiled else _NO_RANGE,
+            src.lead_range if compiled else _NO_RANGE,
+            nb if compiled else _NO_POINTS,
+            batch.neighbour_signals if compiled else _NO_OWNER,
+            batch.neighbour_owner if compiled else _NO_OWNER,
+            src.neighbour_range if compiled else _NO_RANGE,
+            src.hits if compiled else _NO_POINTS,
+            src.hit_owner if compiled else _NO_OWNER,
+            src.hit_range if compiled else _NO_RANGE,
+            pivot,
         )
-        if not compiled:
-            out = (*out[:6], _spacing_speeds(src, rho, p), *_repulsions(src, rho.shape[0], p))
-        return Passes(*out)
+        n = rho.shape[0]
+        if compiled:
+            spacing = values[3 * n : 4 * n]
+            travel = values[4 * n : 6 * n].reshape(n, 2)
+            clean = values[6 * n :].reshape(n, 2)
+        else:
+            spacing = _spacing_speeds(src, rho, p)
+            travel, clean = _repulsions(batch, src, rho, p)
+        return Passes(
+            flags[0],
+            flags[1],
+            values[:n],
+            flags[2],
+            values[n : 2 * n],
+            values[2 * n : 3 * n],
+            spacing,
+            travel,
+            clean,
+        )
 
     return kernel
+
+
+def _constants(p, speck_area) -> tuple[np.ndarray, np.ndarray]:
+    """The float64 and int64 constants of :func:`_core` (its ``floats`` and ``ints``)."""
+    nbins, k0 = _edge_bins(p.edge_bin, p.r_vision)
+    floats = np.array(
+        [
+            p.vision_resolution**2,
+            speck_area,
+            p.edge_bin,
+            p.r_vision,
+            p.d,
+            p.capacity_target * p.v_clean * p.d,
+            p.capacity_target * p.v_clean,
+            p.v_travel,
+            p.v_clean,
+            p.lane_width,
+            p.xi4,
+            p.spacing_gap,
+            p.d0,
+            1.0 / p.d0,
+            p.xi2,
+        ],
+        dtype=np.float64,
+    )
+    ints = np.array([nbins, k0, p.capacity_speed, p.repel_equal_priority], dtype=np.int64)
+    return floats, ints
 
 
 @functools.lru_cache(maxsize=64, typed=True)
@@ -110,48 +152,40 @@ def _core(
     vspill,
     given_in,
     given,
-    pivot,
-    e_t,
+    p_t,
+    t_t,
     r2_max,
     band_lo,
     band_hi,
     band_reach,
     rho,
-    res2,
-    speck_area,
-    bin_width,
-    reach,
-    nbins,
-    k0,
-    capacity_speed,
-    d,
-    rate,
-    bound_min,
-    v_travel,
-    v_clean,
+    floats,
+    ints,
     lead_owner,
     lead_angle,
     lead_range,
-    lane_width,
-    xi4,
-    spacing_gap,
-    travel_points,
-    travel_owner,
-    travel_range,
-    clean_points,
-    clean_owner,
-    clean_range,
-    d0,
-    inv_d0,
-    xi2,
+    nb,
+    nb_signal,
+    nb_owner,
+    nb_range,
+    hits,
+    hit_owner,
+    hit_range,
+    pivot64,
 ):
+    res2, speck_area, bin_width, reach, d, rate, bound_min, v_travel, v_clean = floats[:9]
+    lane_width, xi4, spacing_gap, d0, inv_d0, xi2 = floats[9:]
+    nbins, k0 = ints[0], ints[1]
+    capacity_speed, repel_equal = ints[2] != 0, ints[3] != 0
     n, k_count = vx.shape
-    spill_seen = np.zeros(n, dtype=np.bool_)
-    boundary_seen = np.zeros(n, dtype=np.bool_)
-    edge = np.empty(n)
-    nearest_ahead = np.zeros(n, dtype=np.bool_)
-    nearest_radius = np.zeros(n)
-    speed_bound = np.empty(n)
+    # two arrays out (each one returned costs a boxing): the flags, then the floats
+    flags = np.zeros((3, n), dtype=np.bool_)
+    spill_seen, boundary_seen, nearest_ahead = flags[0], flags[1], flags[2]
+    values = np.zeros(8 * n)
+    edge, nearest_radius, speed_bound = values[:n], values[n : 2 * n], values[2 * n : 3 * n]
+    spacing = values[3 * n : 4 * n]
+    travel = values[4 * n : 6 * n].reshape((n, 2))
+    clean = values[6 * n :].reshape((n, 2))
     # per robot: the bins of the near band (row 0) and of the far band (row 1)
     total = np.zeros((2, nbins))
     spilled = np.zeros((2, nbins))
@@ -173,7 +207,7 @@ def _core(
         lo_strip = rho[i] - d
         rho_div = rho[i] if not (rho[i] < 1e-9) else 1e-9  # np.maximum(rho, 1e-9), NaN kept
         # first pass (no branches, so it vectorises): distances, flags, counts
-        px, py, tx, ty = pivot[i, 0], pivot[i, 1], e_t[i, 0], e_t[i, 1]
+        px, py, tx, ty = p_t[i, 0], p_t[i, 1], t_t[i, 0], t_t[i, 1]
         for k in range(k_count):
             rel_x = vx[i, k] - px
             rel_y = vy[i, k] - py
@@ -289,34 +323,36 @@ def _core(
             arc = rho[o] * dphi
             if arc < l_star[o] or arc != arc:
                 l_star[o] = arc
-    spacing = np.empty(n)
     for i in range(n):
         slack = l_star[i] - spacing_gap
         spacing[i] = xi4 * (slack if not (slack < 0.0) else 0.0)
-    # eq. 9's sums of the eq. 7 terms within d0, per robot in input order from 0.0 (bincount)
-    travel = np.zeros((n, 2))
-    clean = np.zeros((n, 2))
-    for which in range(2):
-        points, owner, dist, out = (
-            (travel_points, travel_owner, travel_range, travel)
-            if which == 0
-            else (clean_points, clean_owner, clean_range, clean)
-        )
-        for q in range(points.shape[0]):
-            r = dist[q]
-            if r <= d0 and r > 1e-9:
-                mag = xi2 * (1.0 / r - inv_d0) / (r * r)
-                f = -(mag / r)
-                out[owner[q], 0] += f * points[q, 0]
-                out[owner[q], 1] += f * points[q, 1]
-    return (
-        spill_seen,
-        boundary_seen,
-        edge,
-        nearest_ahead,
-        nearest_radius,
-        speed_bound,
-        spacing,
-        travel,
-        clean,
-    )
+    # eq. 9's sums of the eq. 7 terms within d0, per robot from 0.0 in numpy's order (the
+    # neighbours, the hits, for travel the pivot)
+    m_count, h_count = nb.shape[0], hits.shape[0]
+    for t in range(m_count + h_count + n):
+        if t < m_count:
+            x, y, r, o = nb[t, 0], nb[t, 1], nb_range[t], nb_owner[t]
+            sig = nb_signal[t]
+            to_clean = sig == FAILED_SIGNAL
+            if repel_equal:
+                to_travel = sig != PIVOT_SIGNAL
+            else:
+                to_travel = sig == _S3 or sig == _S4 or to_clean
+        elif t < m_count + h_count:
+            h = t - m_count
+            x, y, r, o = hits[h, 0], hits[h, 1], hit_range[h], hit_owner[h]
+            to_travel, to_clean = True, True
+        else:
+            o = t - m_count - h_count
+            x, y, r = pivot64[o, 0], pivot64[o, 1], rho[o]
+            to_travel, to_clean = True, False
+        if r <= d0 and r > 1e-9:
+            mag = xi2 * (1.0 / r - inv_d0) / (r * r)
+            f = -(mag / r)
+            if to_travel:
+                travel[o, 0] += f * x
+                travel[o, 1] += f * y
+            if to_clean:
+                clean[o, 0] += f * x
+                clean[o, 1] += f * y
+    return flags, values

@@ -95,18 +95,16 @@ def _edge_bins(bin_width: float, reach: float) -> tuple[int, int]:
 
 
 class Sources(NamedTuple):
-    """The point sources of the spacing and repulsion laws, with their distances (numpy's
-    ``arctan2`` and ``hypot``); neighbour and owner arrays in input order."""
+    """Distances and angles of the point sources of the spacing and repulsion laws (numpy's
+    ``arctan2`` and ``hypot``, for both paths)."""
 
     lead_owner: np.ndarray  # (L,) row of each cleaning robot in sight (eq. 14's candidates)
     lead_angle: np.ndarray  # (L,) its angle about the pivot ahead of the robot
     lead_range: np.ndarray  # (L,) its distance to the pivot
-    travel_points: np.ndarray  # (T, 2) what robots in States 1/2 yield to
-    travel_owner: np.ndarray  # (T,)
-    travel_range: np.ndarray  # (T,) their distances to the robot
-    clean_points: np.ndarray  # (C, 2) what robots in States 3/4 yield to
-    clean_owner: np.ndarray  # (C,)
-    clean_range: np.ndarray  # (C,)
+    neighbour_range: np.ndarray  # (M,) each neighbour's distance to its robot
+    hits: np.ndarray  # (H, 2) distance-sensor hits of unknown obstacles (_obstacle_hits)
+    hit_owner: np.ndarray  # (H,)
+    hit_range: np.ndarray  # (H,) their distances to the robot
 
 
 class Passes(NamedTuple):
@@ -183,8 +181,7 @@ def perceive(
     in_spill = batch.spill_here & (rho <= r_here)
     if speck_area is None:
         speck_area = p.speck_area(Packing(shape, radius).area)
-    hits, hit_owner = _obstacle_hits(batch)
-    sources = _sources(batch, pivot, rho, p, hits, hit_owner)
+    sources = _sources(batch, pivot)
     if kernel is None:
         r2, in_packing = _in_packing(batch, pivot, shape, radius)
         out = _passes(batch, p, rho, e_t, r2, in_packing, speck_area, sources)
@@ -196,8 +193,8 @@ def perceive(
     # than the pivot and than r_vision - 0.09 (a robot with a point that near is in sight, so
     # its hits were dropped: the hit is an unknown obstacle, not a robot out of sight).
     blocked = np.zeros(n, bool)
+    hits, hit_owner, hit_range = sources.hits, sources.hit_owner, sources.hit_range
     if hits.shape[0]:
-        hit_range = np.hypot(hits[:, 0], hits[:, 1])
         cos_off = np.einsum("ij,ij->i", hits, pivot[hit_owner]) / np.maximum(
             hit_range * rho[hit_owner], 1e-12
         )
@@ -320,7 +317,7 @@ def _passes(
     return Passes(
         *_vision_passes(batch, p, rho, e_t, r2, in_packing, speck_area),
         _spacing_speeds(sources, rho, p),
-        *_repulsions(sources, rho.shape[0], p),
+        *_repulsions(batch, sources, rho, p),
     )
 
 
@@ -355,23 +352,9 @@ def _obstacle_hits(batch: ObservationBatch) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(pts), np.concatenate(owner)
 
 
-def _sources(
-    batch: ObservationBatch,
-    pivot: np.ndarray,
-    rho: np.ndarray,
-    p: ControllerParams,
-    hits: np.ndarray,
-    hit_owner: np.ndarray,
-) -> Sources:
-    """The :class:`Sources` of every row: leaders in sight (cleaning robots, eq. 14) and the
-    repulsion sources of both priority classes (eq. 7).
-
-    Robots in States 1/2 yield to the pivot and to robots in States 3/4 and, with
-    ``repel_equal_priority``, also to each other (eq. 7: "higher or equal priority"). Cleaning
-    robots (States 3/4, top priority) yield only to obstacles and stopped robots. ``hits``
-    and ``hit_owner`` are :func:`_obstacle_hits`.
-    """
-    n = pivot.shape[0]
+def _sources(batch: ObservationBatch, pivot: np.ndarray) -> Sources:
+    """The :class:`Sources` of every row: leaders in sight (cleaning robots, eq. 14), the
+    neighbours' and obstacle hits' distances."""
     sig = batch.neighbour_signals
     nb, own = batch.neighbours, batch.neighbour_owner
     lead = (sig == _S3) | (sig == _S4)
@@ -385,37 +368,41 @@ def _sources(
         lead_range = np.hypot(w[:, 0], w[:, 1])
     else:
         lead_owner, lead_angle, lead_range = own[:0], np.zeros(0), np.zeros(0)
+    hits, hit_owner = _obstacle_hits(batch)
+    return Sources(
+        lead_owner,
+        lead_angle,
+        lead_range,
+        np.hypot(nb[:, 0], nb[:, 1]),
+        hits,
+        hit_owner,
+        np.hypot(hits[:, 0], hits[:, 1]),
+    )
+
+
+def _repulsions(
+    batch: ObservationBatch, sources: Sources, rho: np.ndarray, p: ControllerParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 9's repulsive sums (eq. 7 terms within d0) for both priority classes.
+
+    Robots in States 1/2 yield to the pivot and to robots in States 3/4 and, with
+    ``repel_equal_priority``, also to each other (eq. 7: "higher or equal priority"). Cleaning
+    robots (States 3/4, top priority) yield only to obstacles and stopped robots.
+    """
+    n = rho.shape[0]
+    sig = batch.neighbour_signals
     if p.repel_equal_priority:
         travel_mask = sig != PIVOT_SIGNAL
     else:
         travel_mask = (sig == _S3) | (sig == _S4) | (sig == FAILED_SIGNAL)
     clean_mask = sig == FAILED_SIGNAL
-    # without hits (no distance sensors, or nothing hit) the sums skip the empty arrays
-    extra, extra_owner = ([hits], [hit_owner]) if hits.shape[0] else ([], [])
-    travel = np.concatenate([nb[travel_mask], *extra, pivot])
-    clean = np.concatenate([nb[clean_mask], *extra])
-    return Sources(
-        lead_owner,
-        lead_angle,
-        lead_range,
-        travel,
-        np.concatenate([own[travel_mask], *extra_owner, np.arange(n)]),
-        np.hypot(travel[:, 0], travel[:, 1]),
-        clean,
-        np.concatenate([own[clean_mask], *extra_owner]),
-        np.hypot(clean[:, 0], clean[:, 1]),
-    )
 
-
-def _repulsions(sources: Sources, n: int, p: ControllerParams) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 9's repulsive sums (eq. 7 terms within d0) for both priority classes."""
-
-    def summed(points: np.ndarray, owner: np.ndarray, rho: np.ndarray) -> np.ndarray:
+    def summed(points: np.ndarray, owner: np.ndarray, dist: np.ndarray) -> np.ndarray:
         out = np.zeros((n, 2))
         if points.shape[0] == 0:
             return out
-        near = (rho <= p.d0) & (rho > 1e-9)
-        r = rho[near]
+        near = (dist <= p.d0) & (dist > 1e-9)
+        r = dist[near]
         mag = p.xi2 * (1.0 / r - 1.0 / p.d0) / r**2
         push, who = -(mag / r)[:, None] * points[near], owner[near]
         # bincount sums in input order from zero, as np.add.at would (same floats, faster)
@@ -423,6 +410,18 @@ def _repulsions(sources: Sources, n: int, p: ControllerParams) -> tuple[np.ndarr
         out[:, 1] = np.bincount(who, weights=push[:, 1], minlength=n)
         return out
 
+    nb, own, nb_range = batch.neighbours, batch.neighbour_owner, sources.neighbour_range
     s = sources
-    travel = summed(s.travel_points, s.travel_owner, s.travel_range)
-    return travel, summed(s.clean_points, s.clean_owner, s.clean_range)
+    # without hits (no distance sensors, or nothing hit) the sums skip the empty arrays
+    extra = ([s.hits], [s.hit_owner], [s.hit_range]) if s.hits.shape[0] else ([], [], [])
+    travel = summed(
+        np.concatenate([nb[travel_mask], *extra[0], batch.pivot]),
+        np.concatenate([own[travel_mask], *extra[1], np.arange(n)]),
+        np.concatenate([nb_range[travel_mask], *extra[2], rho]),
+    )
+    clean = summed(
+        np.concatenate([nb[clean_mask], *extra[0]]),
+        np.concatenate([own[clean_mask], *extra[1]]),
+        np.concatenate([nb_range[clean_mask], *extra[2]]),
+    )
+    return travel, clean
