@@ -1,15 +1,22 @@
-"""The vision passes of :func:`~rps_pivot.model.perception.perceive`, compiled.
+"""The passes of :func:`~rps_pivot.model.perception.perceive`, compiled.
 
-:func:`_core` does what ``perception._vision_passes`` and :func:`~rps_pivot.model.perception.
-edge_radii` do over the (n, K) vision samples, operation for operation: the samples about the
-pivot and in the packing (a circle's test in the samples' dtype, as numpy's NEP 50 rules do it;
-a polygon's flags come from numpy, whose ``arctan2`` this kernel leaves alone), the spill counts,
-the near and far bands ahead binned by their radius about the pivot, the spill edge on each,
-the nearest spill sample of a robot that sees spill but none on its bands, and the
-capacity-speed strip sums (accumulated in sample order from 0.0, as ``np.bincount`` does). It
-gives the same floats, bit for bit; ``tests/test_accel_perception.py`` compares the two on
-random batches and whole runs. Written in the subset of Python that numba compiles;
-:func:`rps_pivot.accel.perception_kernel` compiles it.
+:func:`_core` does what ``perception._passes`` does (``_vision_passes`` with
+:func:`~rps_pivot.model.perception.edge_radii`, ``_spacing_speeds``, ``_repulsions``), operation
+for operation and in the same order:
+
+* over the (n, K) vision samples: their squares of distance to the pivot and the test against
+  the packing in the samples' dtype (numpy's NEP 50 rules: a Python float meets a float32 array
+  as float32; a polygon's flags come from numpy, whose SIMD ``arctan2`` this kernel leaves
+  alone), the spill counts, the near and far bands ahead binned by their radius about the pivot
+  and the spill edge on each, the nearest spill sample of a robot that sees spill but none on
+  its bands (``argmin``: the first of equals), the capacity-speed strip sums;
+* eq. 15's arc to the leader ahead (``np.minimum.at``) and eq. 9's repulsive sums, from the
+  angles and distances numpy computed (``perception._sources``).
+
+Sums accumulate per robot from 0.0 in input order, as ``np.bincount`` does. It gives the same
+floats, bit for bit; ``tests/test_accel_perception.py`` compares the two on random and
+hand-made batches and on whole runs. Written in the subset of Python that numba compiles (no
+fastmath); :func:`rps_pivot.accel.perception_kernel` compiles it.
 """
 
 from __future__ import annotations
@@ -206,7 +213,7 @@ def _core(
         lo_bins = rho[i] - reach
         lo_strip = rho[i] - d
         rho_div = rho[i] if not (rho[i] < 1e-9) else 1e-9  # np.maximum(rho, 1e-9), NaN kept
-        # first pass (no branches, so it vectorises): distances, flags, counts
+        # first passes (no branches): distances, flags, counts
         px, py, tx, ty = p_t[i, 0], p_t[i, 1], t_t[i, 0], t_t[i, 1]
         for k in range(k_count):
             rel_x = vx[i, k] - px
@@ -329,21 +336,21 @@ def _core(
     # eq. 9's sums of the eq. 7 terms within d0, per robot from 0.0 in numpy's order (the
     # neighbours, the hits, for travel the pivot)
     m_count, h_count = nb.shape[0], hits.shape[0]
-    for t in range(m_count + h_count + n):
-        if t < m_count:
-            x, y, r, o = nb[t, 0], nb[t, 1], nb_range[t], nb_owner[t]
-            sig = nb_signal[t]
+    for q in range(m_count + h_count + n):
+        if q < m_count:
+            x, y, r, o = nb[q, 0], nb[q, 1], nb_range[q], nb_owner[q]
+            sig = nb_signal[q]
             to_clean = sig == FAILED_SIGNAL
             if repel_equal:
                 to_travel = sig != PIVOT_SIGNAL
             else:
                 to_travel = sig == _S3 or sig == _S4 or to_clean
-        elif t < m_count + h_count:
-            h = t - m_count
+        elif q < m_count + h_count:
+            h = q - m_count
             x, y, r, o = hits[h, 0], hits[h, 1], hit_range[h], hit_owner[h]
             to_travel, to_clean = True, True
         else:
-            o = t - m_count - h_count
+            o = q - m_count - h_count
             x, y, r = pivot64[o, 0], pivot64[o, 1], rho[o]
             to_travel, to_clean = True, False
         if r <= d0 and r > 1e-9:

@@ -6,6 +6,10 @@ local, body-frame observation) into :class:`Percepts`: the spill edge ahead on i
 sources (eq. 7: robots in States 3/4, the pivot within ``d0``, distance-sensor hits). The same
 per-robot arithmetic as one robot's, vectorised over robots; the controller's laws
 (:mod:`rps_pivot.model.control`) act on the result.
+
+The passes over the vision samples and the point sources (:func:`_passes`) may be replaced by a
+compiled kernel with the same arithmetic (:func:`rps_pivot.accel.perception_kernel`, local runs
+only); what needs ``arctan2`` or ``hypot`` on arrays stays here, in numpy, for both.
 """
 
 from __future__ import annotations
