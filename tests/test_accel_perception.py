@@ -78,7 +78,7 @@ def test_random_batches(n, shape, kernel):
     distance-sensor hits."""
     rng = np.random.default_rng([n, len(shape)])
     world = spill_world(rng, shape)
-    seen = {"lost": 0, "edge": 0, "unseen": 0, "bounded": 0, "led": 0, "pushed": 0}
+    seen = dict.fromkeys("lost edge unseen bounded led pushed unfixed blind".split(), 0)
     for trial in range(12):
         params = dataclasses.replace(
             PARAMS,
@@ -118,6 +118,8 @@ def test_random_batches(n, shape, kernel):
             distances=distances if trial % 2 else None,
             vision_ok=vision_ok,
         )
+        seen["unfixed"] += int((~batch.pivot_fix).sum())
+        seen["blind"] += int((~batch.vision_ok).sum())
         batch = placeholder(batch)
         area = Packing(shape, 1.0).area
         speck = [None, 0.0, params.speck_area(area), 0.02][trial % 4]
@@ -133,6 +135,7 @@ def test_random_batches(n, shape, kernel):
     assert seen["edge"] > 0 and seen["unseen"] > 0 and seen["pushed"] > 0
     if n >= 6:
         assert seen["lost"] > 0 and seen["bounded"] > 0 and seen["led"] > 0
+        assert seen["unfixed"] > 0 and seen["blind"] > 0
 
 
 def test_vision_failures_and_stacked_rows(kernel):
