@@ -142,7 +142,9 @@ def _constants(p, speck_area) -> tuple[np.ndarray, np.ndarray]:
         ],
         dtype=np.float64,
     )
-    ints = np.array([nbins, k0, p.capacity_speed, p.repel_equal_priority], dtype=np.int64)
+    # the signal codes too: numba's cache would keep another module's constants as compiled
+    codes = [PIVOT_SIGNAL, FAILED_SIGNAL, _S3, _S4]
+    ints = np.array([nbins, k0, p.capacity_speed, p.repel_equal_priority, *codes], np.int64)
     return floats, ints
 
 
@@ -184,6 +186,7 @@ def _core(
     lane_width, xi4, spacing_gap, d0, inv_d0, xi2 = floats[9:]
     nbins, k0 = ints[0], ints[1]
     capacity_speed, repel_equal = ints[2] != 0, ints[3] != 0
+    pivot_signal, failed_signal, s3, s4 = ints[4], ints[5], ints[6], ints[7]
     n, k_count = vx.shape
     # two arrays out (each one returned costs a boxing): the flags, then the floats
     flags = np.zeros((3, n), dtype=np.bool_)
@@ -340,11 +343,11 @@ def _core(
         if q < m_count:
             x, y, r, o = nb[q, 0], nb[q, 1], nb_range[q], nb_owner[q]
             sig = nb_signal[q]
-            to_clean = sig == FAILED_SIGNAL
+            to_clean = sig == failed_signal
             if repel_equal:
-                to_travel = sig != PIVOT_SIGNAL
+                to_travel = sig != pivot_signal
             else:
-                to_travel = sig == _S3 or sig == _S4 or to_clean
+                to_travel = sig == s3 or sig == s4 or to_clean
         elif q < m_count + h_count:
             h = q - m_count
             x, y, r, o = hits[h, 0], hits[h, 1], hit_range[h], hit_owner[h]
