@@ -1,4 +1,5 @@
-"""The compiled vision passes of perceive (rps_pivot.accel) give numpy's Percepts, bit for bit."""
+"""The compiled passes of perceive (rps_pivot.accel: vision, spacing, repulsion) give numpy's
+Percepts, bit for bit."""
 
 from __future__ import annotations
 
