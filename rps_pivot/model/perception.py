@@ -6,12 +6,18 @@ local, body-frame observation) into :class:`Percepts`: the spill edge ahead on i
 sources (eq. 7: robots in States 3/4, the pivot within ``d0``, distance-sensor hits). The same
 per-robot arithmetic as one robot's, vectorised over robots; the controller's laws
 (:mod:`rps_pivot.model.control`) act on the result.
+
+The passes over the vision samples and the point sources (:func:`_passes`) may be replaced by a
+compiled kernel with the same arithmetic (:func:`rps_pivot.accel.perception_kernel`, local runs
+only); what needs ``arctan2`` or ``hypot`` on arrays stays here, in numpy, for both.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -54,8 +60,7 @@ def edge_radii(
     between the last spill bin and the next one.
     """
     n = rho.shape[0]
-    nbins = math.ceil(2 * reach / bin_width) + 1
-    k0 = min(int(reach // bin_width), nbins - 1)
+    nbins, k0 = _edge_bins(bin_width, reach)
     idx = ((radii - (rho - reach)[owner]) / bin_width).astype(np.int64)
     idx = np.minimum(np.maximum(idx, 0), nbins - 1)
     flat = owner * nbins + idx
@@ -87,6 +92,47 @@ def edge_radii(
     return edge, here
 
 
+def _edge_bins(bin_width: float, reach: float) -> tuple[int, int]:
+    """:func:`edge_radii`'s number of radial bins and the bin of the robot's own radius."""
+    nbins = math.ceil(2 * reach / bin_width) + 1
+    return nbins, min(int(reach // bin_width), nbins - 1)
+
+
+class Sources(NamedTuple):
+    """Distances and angles of the point sources of the spacing and repulsion laws (numpy's
+    ``arctan2`` and ``hypot``, for both paths)."""
+
+    lead_owner: np.ndarray  # (L,) row of each cleaning robot in sight (eq. 14's candidates)
+    lead_angle: np.ndarray  # (L,) its angle about the pivot ahead of the robot
+    lead_range: np.ndarray  # (L,) its distance to the pivot
+    neighbour_range: np.ndarray  # (M,) each neighbour's distance to its robot
+    hits: np.ndarray  # (H, 2) distance-sensor hits of unknown obstacles (_obstacle_hits)
+    hit_owner: np.ndarray  # (H,)
+    hit_range: np.ndarray  # (H,) their distances to the robot
+
+
+class Passes(NamedTuple):
+    """What :func:`perceive` takes from the vision samples and the point sources (arrays over
+    the robots)."""
+
+    spill_seen: np.ndarray  # more than speck_area of spill in the packing in sight
+    boundary_seen: np.ndarray  # spill and clean ground of the packing both in sight
+    edge: np.ndarray  # spill edge on the bands ahead (NaN: none)
+    nearest_ahead: np.ndarray  # the nearest spill sample lies ahead (where edge is NaN)
+    nearest_radius: np.ndarray  # its distance to the pivot
+    speed_bound: np.ndarray  # cleaning speed bound
+    spacing_speed: np.ndarray  # eq. 17 speed from the leader in sight
+    repulsion_travel: np.ndarray  # (n, 2) eq. 9 repulsion for States 1/2
+    repulsion_clean: np.ndarray  # (n, 2) repulsion for States 3/4 (obstacles only)
+
+
+#: a compiled body of :func:`_passes` (``rps_pivot.accel.perception_kernel()``):
+#: ``kernel(batch, params, radius, pivot, rho, e_t, in_packing, speck_area, sources)``,
+#: with ``in_packing`` the (n, K) flags of a polygon (None: a circle of ``radius``), ``sources``
+#: the :class:`Sources`; it returns :func:`_passes`'s :class:`Passes`, bit for bit
+PerceptionKernel = Callable[..., Passes]
+
+
 @dataclass(frozen=True, eq=False)
 class Percepts:
     """What each robot makes of its own observation (arrays over the stacked robots)."""
@@ -115,11 +161,15 @@ def perceive(
     shape: str,
     radius: float,
     speck_area: float | None = None,
+    kernel: PerceptionKernel | None = None,
 ) -> Percepts:
     """Percepts of every row of ``batch``; row ``r`` depends on row ``r``'s observation only.
 
     ``speck_area`` is the spill area below which what a robot sees is ignored (default:
-    ``params.speck_area`` of the packing).
+    ``params.speck_area`` of the packing). ``kernel`` (e.g.
+    :func:`rps_pivot.accel.perception_kernel`) replaces the numpy passes over the vision
+    samples and the point sources (:func:`_passes`) with the same arithmetic, compiled (None:
+    numpy).
     """
     p = params
     n = len(batch)
@@ -132,27 +182,78 @@ def perceive(
     phi = batch.compass + np.arctan2(e_r[:, 1], e_r[:, 0])
     circle = shape == "circle"
     r_here = np.full(n, radius) if circle else radial_function(shape, radius, 0.0, phi)
+    in_spill = batch.spill_here & (rho <= r_here)
+    if speck_area is None:
+        speck_area = p.speck_area(Packing(shape, radius).area)
+    sources = _sources(batch, pivot)
+    if kernel is None:
+        r2, in_packing = _in_packing(batch, pivot, shape, radius)
+        out = _passes(batch, p, rho, e_t, r2, in_packing, speck_area, sources)
+    else:
+        # the kernel tests a circle itself; a polygon's r_P (arctan2) stays numpy's
+        in_packing = None if circle else _in_packing(batch, pivot, shape, radius)[1]
+        out = kernel(batch, p, radius, pivot, rho, e_t, in_packing, speck_area, sources)
+    # The way to the pivot is blocked: a hit within 45 degrees of the pivot's bearing, nearer
+    # than the pivot and than r_vision - 0.09 (a robot with a point that near is in sight, so
+    # its hits were dropped: the hit is an unknown obstacle, not a robot out of sight).
+    blocked = np.zeros(n, bool)
+    hits, hit_owner, hit_range = sources.hits, sources.hit_owner, sources.hit_range
+    if hits.shape[0]:
+        cos_off = np.einsum("ij,ij->i", hits, pivot[hit_owner]) / np.maximum(
+            hit_range * rho[hit_owner], 1e-12
+        )
+        near = hit_range < np.minimum(rho[hit_owner], p.r_vision - ROBOT_HIT_RADIUS)
+        on_way = (cos_off >= math.cos(math.pi / 4)) & near
+        blocked = np.bincount(hit_owner[on_way], minlength=n) > 0
+    return Percepts(
+        rho=rho,
+        e_r=e_r,
+        e_t=e_t,
+        phi=phi,
+        r_here=r_here,
+        in_spill=in_spill,
+        **out._asdict(),
+        blocked=blocked,
+    )
 
+
+def _in_packing(
+    batch: ObservationBatch, pivot: np.ndarray, shape: str, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Squared distances (n, K) of the vision samples to the pivot, in the samples' dtype, and
+    whether each lies in the packing."""
     vx, vy = batch.vision_x, batch.vision_y
-    has_vision = vx.shape[1] > 0
     p32 = pivot.astype(vx.dtype)
     rel_x = vx - p32[:, :1]
     rel_y = vy - p32[:, 1:]
     r2 = rel_x * rel_x + rel_y * rel_y
-    if circle:
-        in_packing = r2 <= radius**2
-    else:
-        ang = batch.compass[:, None] + np.arctan2(rel_y, rel_x)
-        in_packing = r2 <= radial_function(shape, radius, 0.0, ang) ** 2
+    if shape == "circle":
+        return r2, r2 <= radius**2
+    ang = batch.compass[:, None] + np.arctan2(rel_y, rel_x)
+    return r2, r2 <= radial_function(shape, radius, 0.0, ang) ** 2
+
+
+def _vision_passes(
+    batch: ObservationBatch,
+    p: ControllerParams,
+    rho: np.ndarray,
+    e_t: np.ndarray,
+    r2: np.ndarray,
+    in_packing: np.ndarray,
+    speck_area: float,
+) -> tuple[np.ndarray, ...]:
+    """The passes over the (n, K) vision samples (``r2`` and ``in_packing`` of
+    :func:`_in_packing`): spill in sight, the edge on the bands ahead, the nearest spill sample
+    of a robot whose bands show none, the capacity speed bound."""
+    n = rho.shape[0]
+    vx, vy = batch.vision_x, batch.vision_y
+    has_vision = vx.shape[1] > 0
     spill = batch.vision_spill & in_packing
     count = np.count_nonzero(spill, axis=1)
-    if speck_area is None:
-        speck_area = p.speck_area(Packing(shape, radius).area)
     # min_spill_area = 0: every spill sample in sight counts (but nothing seen is not spill)
     spill_seen = (count > 0) & (count * p.vision_resolution**2 >= speck_area)
     # clean ground of the packing in sight as well: the spill boundary is seen
     boundary_seen = spill_seen & (np.count_nonzero(in_packing, axis=1) > count)
-    in_spill = batch.spill_here & (rho <= r_here)
 
     t32 = e_t.astype(vx.dtype)
     along = vx * t32[:, :1] + vy * t32[:, 1:]
@@ -202,60 +303,38 @@ def perceive(
         bound = np.maximum(rate / np.maximum(width, 1e-9), p.capacity_target * p.v_clean)
         bound = np.minimum(bound, p.v_travel)
         speed_bound = np.where(m > 0, bound, p.v_clean)
+    return spill_seen, boundary_seen, edge, nearest_ahead, nearest_radius, speed_bound
 
-    spacing = _spacing_speeds(batch, pivot, rho, p)
-    hits, hit_owner = _obstacle_hits(batch)
-    rep_travel, rep_clean = _repulsions(batch, pivot, p, hits, hit_owner)
-    # The way to the pivot is blocked: a hit within 45 degrees of the pivot's bearing, nearer
-    # than the pivot and than r_vision - 0.09 (a robot with a point that near is in sight, so
-    # its hits were dropped: the hit is an unknown obstacle, not a robot out of sight).
-    hit_range = np.hypot(hits[:, 0], hits[:, 1])
-    cos_off = np.einsum("ij,ij->i", hits, pivot[hit_owner]) / np.maximum(
-        hit_range * rho[hit_owner], 1e-12
-    )
-    near = hit_range < np.minimum(rho[hit_owner], p.r_vision - ROBOT_HIT_RADIUS)
-    on_way = (cos_off >= math.cos(math.pi / 4)) & near
-    blocked = np.bincount(hit_owner[on_way], minlength=n) > 0
-    return Percepts(
-        rho=rho,
-        e_r=e_r,
-        e_t=e_t,
-        phi=phi,
-        r_here=r_here,
-        in_spill=in_spill,
-        spill_seen=spill_seen,
-        boundary_seen=boundary_seen,
-        edge=edge,
-        nearest_ahead=nearest_ahead,
-        nearest_radius=nearest_radius,
-        speed_bound=speed_bound,
-        spacing_speed=spacing,
-        repulsion_travel=rep_travel,
-        repulsion_clean=rep_clean,
-        blocked=blocked,
+
+def _passes(
+    batch: ObservationBatch,
+    p: ControllerParams,
+    rho: np.ndarray,
+    e_t: np.ndarray,
+    r2: np.ndarray,
+    in_packing: np.ndarray,
+    speck_area: float,
+    sources: Sources,
+) -> Passes:
+    """The numpy passes: over the vision samples (:func:`_vision_passes`), the spacing speeds
+    and the repulsions from ``sources``."""
+    return Passes(
+        *_vision_passes(batch, p, rho, e_t, r2, in_packing, speck_area),
+        _spacing_speeds(sources, rho, p),
+        *_repulsions(batch, sources, rho, p),
     )
 
 
-def _spacing_speeds(
-    batch: ObservationBatch, pivot: np.ndarray, rho: np.ndarray, p: ControllerParams
-) -> np.ndarray:
+def _spacing_speeds(sources: Sources, rho: np.ndarray, p: ControllerParams) -> np.ndarray:
     """Eqs. 14-17: ``xi_4 (l* - gap)``, l* the arc length to the leader ahead (eq. 15 cap).
 
     Leaders are cleaning robots ahead (counter-clockwise, within a quarter turn) on the same
     lane (radial gap below ``lane_width``); a stopped robot is an obstacle, not a leader.
     """
-    n = rho.shape[0]
-    sig = batch.neighbour_signals
-    lead = (sig == _S3) | (sig == _S4)
-    l_star = np.full(n, p.r_vision)
-    if lead.any():
-        own = batch.neighbour_owner[lead]
-        w_self = -pivot[own]
-        w = batch.neighbours[lead] - pivot[own]
-        cross = w_self[:, 0] * w[:, 1] - w_self[:, 1] * w[:, 0]
-        dot = np.einsum("ij,ij->i", w, w_self)
-        dphi = np.arctan2(cross, dot)
-        gap = np.abs(np.hypot(w[:, 0], w[:, 1]) - rho[own])
+    l_star = np.full(rho.shape[0], p.r_vision)
+    own, dphi = sources.lead_owner, sources.lead_angle
+    if own.size:
+        gap = np.abs(sources.lead_range - rho[own])
         ahead = (dphi > 0) & (dphi < math.pi / 2) & (gap < p.lane_width)
         np.minimum.at(l_star, own[ahead], rho[own[ahead]] * dphi[ahead])
     return p.xi4 * np.maximum(l_star - p.spacing_gap, 0.0)
@@ -277,21 +356,44 @@ def _obstacle_hits(batch: ObservationBatch) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(pts), np.concatenate(owner)
 
 
+def _sources(batch: ObservationBatch, pivot: np.ndarray) -> Sources:
+    """The :class:`Sources` of every row: leaders in sight (cleaning robots, eq. 14), the
+    neighbours' and obstacle hits' distances."""
+    sig = batch.neighbour_signals
+    nb, own = batch.neighbours, batch.neighbour_owner
+    lead = (sig == _S3) | (sig == _S4)
+    if lead.any():
+        lead_owner = own[lead]
+        w_self = -pivot[lead_owner]
+        w = nb[lead] - pivot[lead_owner]
+        cross = w_self[:, 0] * w[:, 1] - w_self[:, 1] * w[:, 0]
+        dot = np.einsum("ij,ij->i", w, w_self)
+        lead_angle = np.arctan2(cross, dot)
+        lead_range = np.hypot(w[:, 0], w[:, 1])
+    else:
+        lead_owner, lead_angle, lead_range = own[:0], np.zeros(0), np.zeros(0)
+    hits, hit_owner = _obstacle_hits(batch)
+    return Sources(
+        lead_owner,
+        lead_angle,
+        lead_range,
+        np.hypot(nb[:, 0], nb[:, 1]),
+        hits,
+        hit_owner,
+        np.hypot(hits[:, 0], hits[:, 1]),
+    )
+
+
 def _repulsions(
-    batch: ObservationBatch,
-    pivot: np.ndarray,
-    p: ControllerParams,
-    hits: np.ndarray,
-    hit_owner: np.ndarray,
+    batch: ObservationBatch, sources: Sources, rho: np.ndarray, p: ControllerParams
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 9's repulsive sums (eq. 7 terms within d0) for both priority classes.
 
     Robots in States 1/2 yield to the pivot and to robots in States 3/4 and, with
     ``repel_equal_priority``, also to each other (eq. 7: "higher or equal priority"). Cleaning
-    robots (States 3/4, top priority) yield only to obstacles and stopped robots. ``hits``
-    and ``hit_owner`` are :func:`_obstacle_hits`.
+    robots (States 3/4, top priority) yield only to obstacles and stopped robots.
     """
-    n = pivot.shape[0]
+    n = rho.shape[0]
     sig = batch.neighbour_signals
     if p.repel_equal_priority:
         travel_mask = sig != PIVOT_SIGNAL
@@ -299,13 +401,12 @@ def _repulsions(
         travel_mask = (sig == _S3) | (sig == _S4) | (sig == FAILED_SIGNAL)
     clean_mask = sig == FAILED_SIGNAL
 
-    def summed(points: np.ndarray, owner: np.ndarray) -> np.ndarray:
+    def summed(points: np.ndarray, owner: np.ndarray, dist: np.ndarray) -> np.ndarray:
         out = np.zeros((n, 2))
         if points.shape[0] == 0:
             return out
-        rho = np.hypot(points[:, 0], points[:, 1])
-        near = (rho <= p.d0) & (rho > 1e-9)
-        r = rho[near]
+        near = (dist <= p.d0) & (dist > 1e-9)
+        r = dist[near]
         mag = p.xi2 * (1.0 / r - 1.0 / p.d0) / r**2
         push, who = -(mag / r)[:, None] * points[near], owner[near]
         # bincount sums in input order from zero, as np.add.at would (same floats, faster)
@@ -313,14 +414,18 @@ def _repulsions(
         out[:, 1] = np.bincount(who, weights=push[:, 1], minlength=n)
         return out
 
-    nb, own = batch.neighbours, batch.neighbour_owner
+    nb, own, nb_range = batch.neighbours, batch.neighbour_owner, sources.neighbour_range
+    s = sources
     # without hits (no distance sensors, or nothing hit) the sums skip the empty arrays
-    extra, extra_owner = ([hits], [hit_owner]) if hits.shape[0] else ([], [])
+    extra = ([s.hits], [s.hit_owner], [s.hit_range]) if s.hits.shape[0] else ([], [], [])
     travel = summed(
-        np.concatenate([nb[travel_mask], *extra, pivot]),
-        np.concatenate([own[travel_mask], *extra_owner, np.arange(n)]),
+        np.concatenate([nb[travel_mask], *extra[0], batch.pivot]),
+        np.concatenate([own[travel_mask], *extra[1], np.arange(n)]),
+        np.concatenate([nb_range[travel_mask], *extra[2], rho]),
     )
     clean = summed(
-        np.concatenate([nb[clean_mask], *extra]), np.concatenate([own[clean_mask], *extra_owner])
+        np.concatenate([nb[clean_mask], *extra[0]]),
+        np.concatenate([own[clean_mask], *extra[1]]),
+        np.concatenate([nb_range[clean_mask], *extra[2]]),
     )
     return travel, clean
