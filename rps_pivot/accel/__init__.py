@@ -10,7 +10,8 @@ shares of a step; :func:`rps_pivot.studies.scenarios.run_local` hands them to
 * :func:`observation_kernel`: the per-planet arithmetic of
   :meth:`ObservationBuilder.build <rps_pivot.model.sensing.ObservationBuilder.build>` (vision
   samples, robots in sight, the pivot's estimate);
-* :func:`perception_kernel`: the vision passes of :func:`~rps_pivot.model.perception.perceive`;
+* :func:`perception_kernel`: :func:`~rps_pivot.model.perception.perceive`'s vision passes,
+  spacing speeds and repulsion sums;
 * :func:`certificate_kernel`: the rows of the mission's certificate,
   :func:`~rps_pivot.model.safety.qp_rows`.
 
@@ -59,13 +60,14 @@ def sweep_kernel() -> SweepKernel | None:
 
 
 def observation_kernel():
-    """The compiled vision samples of ``ObservationBuilder.build`` (None as for
+    """The compiled per-planet arithmetic of ``ObservationBuilder.build`` (None as for
     :func:`sweep_kernel`)."""
     return _compiled("vision") if _enabled() else None
 
 
 def perception_kernel():
-    """The compiled vision passes of ``perceive`` (None as for :func:`sweep_kernel`)."""
+    """The compiled vision passes, spacing speeds and repulsion sums of ``perceive`` (None as for
+    :func:`sweep_kernel`)."""
     return _compiled("perception") if _enabled() else None
 
 
@@ -97,4 +99,5 @@ def _compiled(module: str):
     # compiled on the first call; cache=True keeps the machine code next to the module. A
     # module's compiled functions are its _core, or those that its _COMPILED names.
     jit = numba.njit(cache=True, nogil=True)
-    return mod.kernel_of(*(jit(getattr(mod, name)) for name in getattr(mod, "_COMPILED", ("_core",))))
+    names = getattr(mod, "_COMPILED", ("_core",))
+    return mod.kernel_of(*(jit(getattr(mod, name)) for name in names))
