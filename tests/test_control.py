@@ -22,7 +22,12 @@ from rps_pivot.model.control import (
 )
 from rps_pivot.model.geometry import Packing
 from rps_pivot.model.perception import edge_radii
-from rps_pivot.model.sensing import DistanceSensors, Observation, ObservationBuilder
+from rps_pivot.model.sensing import (
+    DistanceSensors,
+    Observation,
+    ObservationBatch,
+    ObservationBuilder,
+)
 from rps_pivot.model.world import SpillWorld
 
 #: the distance sensors' layout as the rps API states it (the mission reads it from there)
@@ -234,6 +239,19 @@ def test_vision_failure_stops_the_robot_for_good():
     np.testing.assert_array_equal(ctrl.step(failed), [0.0, 0.0])
     assert ctrl.mode == Mode.STOPPED
     np.testing.assert_array_equal(ctrl.step(obs), [0.0, 0.0])
+
+
+def test_an_observation_without_vision_samples_steps():
+    """A blind observation (no vision samples at all) stacks into a batch with K = 0."""
+    world = disc_world()
+    ctrl = controller()
+    obs = observe(world, poses_of([0.5, 0.0, 0.0]))[1]
+    blind = dataclasses.replace(obs, vision_xy=np.zeros((0, 2)), vision_spill=np.zeros(0, bool))
+    batch = ObservationBatch.stack([blind, blind])
+    assert batch.vision_x.shape == (2, 0) and batch.vision_spill.shape == (2, 0)
+    u = ctrl.step(blind)
+    assert u.shape == (2,) and np.all(np.isfinite(u))
+    assert ctrl.mode == Mode.DEPLOY and u[0] > 0  # still deploying toward dP, ahead
 
 
 # -- State 4 spacing (eqs. 14-17) -------------------------------------------------------------

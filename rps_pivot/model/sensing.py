@@ -171,13 +171,13 @@ class ObservationBatch:
             compass=np.array([o.compass for o in observations], dtype=float),
             vision_x=np.array(
                 [padded(o.vision_xy, (k, 2), float)[:, 0] for o in observations]
-            ).reshape(-1, k),
+            ).reshape(len(observations), k),
             vision_y=np.array(
                 [padded(o.vision_xy, (k, 2), float)[:, 1] for o in observations]
-            ).reshape(-1, k),
+            ).reshape(len(observations), k),
             vision_spill=np.array(
                 [padded(o.vision_spill, (k,), bool) for o in observations], dtype=bool
-            ).reshape(-1, k),
+            ).reshape(len(observations), k),
             spill_here=np.array([o.spill_here for o in observations], dtype=bool),
             neighbours=np.concatenate([o.neighbours.reshape(-1, 2) for o in observations])
             if observations
