@@ -28,7 +28,14 @@ import os
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
-__all__ = ["ENV_VARS", "SOLVERS", "ShimSettings", "current_settings", "use_settings"]
+__all__ = [
+    "ENV_VARS",
+    "SOLVERS",
+    "ShimSettings",
+    "current_settings",
+    "current_solver",
+    "use_settings",
+]
 
 ENV_VARS = {
     "arena": "RPS_SHIM_ARENA",
@@ -140,6 +147,15 @@ def _parse_bool(var: str, raw: str) -> bool:
     )
 
 
+def _parse_solver(raw: str) -> str:
+    name = raw.strip().lower()
+    if name not in SOLVERS:
+        raise ValueError(
+            f"{ENV_VARS['solver']}={raw!r} is not a barrier solver; expected one of {SOLVERS}"
+        )
+    return name
+
+
 def _from_env(environ: Mapping[str, str]) -> dict[str, object]:
     values: dict[str, object] = {}
     if (raw := environ.get(ENV_VARS["arena"])) is not None and raw.strip():
@@ -174,12 +190,7 @@ def _from_env(environ: Mapping[str, str]) -> dict[str, object]:
     if (raw := environ.get(ENV_VARS["report_path"])) is not None and raw.strip():
         values["report_path"] = raw.strip()
     if (raw := environ.get(ENV_VARS["solver"])) is not None and raw.strip():
-        name = raw.strip().lower()
-        if name not in SOLVERS:
-            raise ValueError(
-                f"{ENV_VARS['solver']}={raw!r} is not a barrier solver; expected one of {SOLVERS}"
-            )
-        values["solver"] = name
+        values["solver"] = _parse_solver(raw)
     if (raw := environ.get(ENV_VARS["startup_limit"])) is not None and raw.strip():
         try:
             limit = int(raw.strip())
@@ -212,6 +223,21 @@ def current_settings(environ: Mapping[str, str] | None = None) -> ShimSettings:
         return _resolved(raw, tuple(sorted(overrides.items())))
     except TypeError:  # an unhashable override value: resolve it uncached
         return _resolve(raw, overrides)
+
+
+def current_solver(environ: Mapping[str, str] | None = None) -> str:
+    """``current_settings().solver``, resolved alone (the barrier QP reads it on every call).
+
+    Parameters
+    ----------
+    environ : mapping, optional
+        Environment to read instead of ``os.environ``.
+    """
+    overrides = _overrides.get() or {}
+    if "solver" in overrides:  # validated by use_settings
+        return str(overrides["solver"])
+    raw = (os.environ if environ is None else environ).get(ENV_VARS["solver"])
+    return _parse_solver(raw) if raw is not None and raw.strip() else ShimSettings.solver
 
 
 def _resolve(raw: tuple[str | None, ...], overrides: Mapping[str, object]) -> ShimSettings:

@@ -192,3 +192,21 @@ def test_solver_setting_and_env(monkeypatch):
         current_settings()
     monkeypatch.delenv("RPS_SHIM_SOLVER")
     assert bc.create_uni_barrier_certificate().si.solver == "osqp"
+
+
+def test_current_solver_is_the_settings_solver(monkeypatch):
+    """The solver read alone (on every _solve_qp call) is the one the settings resolve."""
+    from robotarium_shim.settings import current_settings, current_solver, use_settings
+
+    for raw in (None, "", " TESTBED ", "osqp"):
+        if raw is None:
+            monkeypatch.delenv("RPS_SHIM_SOLVER", raising=False)
+        else:
+            monkeypatch.setenv("RPS_SHIM_SOLVER", raw)
+        assert current_solver() == current_settings().solver
+        with use_settings(solver="testbed"):
+            assert current_solver() == current_settings().solver == "testbed"
+    monkeypatch.setenv("RPS_SHIM_SOLVER", "quadprog")
+    with pytest.raises(ValueError, match="RPS_SHIM_SOLVER='quadprog' is not a barrier solver"):
+        current_solver()
+    assert current_solver({"RPS_SHIM_SOLVER": "testbed"}) == "testbed"

@@ -17,7 +17,7 @@ import numpy as np
 
 from robotarium_shim import errors as _errors
 from robotarium_shim.arena import get_profile
-from robotarium_shim.settings import current_settings
+from robotarium_shim.settings import current_settings, current_solver
 
 from ._barrier_osqp import OsqpBackend
 from ._barrier_qp import BarrierStats, QpFailure, solve_qp_cvxopt, testbed_rows
@@ -39,7 +39,7 @@ def _report_failure(message: str) -> None:
 
 def selected_solver() -> str:
     """The ``solver`` setting in force (``"osqp"`` or ``"testbed"``)."""
-    return current_settings().solver
+    return current_solver()
 
 
 class BarrierCertificate:
