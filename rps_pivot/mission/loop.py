@@ -346,7 +346,7 @@ class CoverageMission:
         n, k, rounds = self.config.n_robots, st.k, st.rounds
         before = [c.memory.mode for c in self.controllers]  # after the operator and faults
         body = np.zeros((2, n))
-        body[:, obs.robots] = np.array(step_team(self.controllers, obs)).T
+        body[:, obs.robots] = step_team(self.controllers, obs).T
         after = [c.memory.mode for c in self.controllers]
         if after != before:
             for i, (mode, previous) in enumerate(zip(after, before, strict=True), start=1):

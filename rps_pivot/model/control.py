@@ -327,21 +327,22 @@ class PerceptRows:
             setattr(self, name, getattr(k, name).tolist())
 
 
-def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> list[np.ndarray]:
-    """Step every controller on its own row of ``batch``; returns body-frame velocities.
+def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> np.ndarray:
+    """Step every controller on its own row of ``batch``; returns body-frame velocities (n, 2).
 
     The perception arithmetic runs once for the stacked rows (each row only sees its own
     observation); the mode logic then runs per controller. All controllers must share
     parameters and packing.
     """
-    out: list[np.ndarray] = [np.zeros(2) for _ in controllers]
+    out = np.zeros((len(controllers), 2))
     if not controllers:
         return out
     lead = controllers[0]
-    for r, ctrl in enumerate(controllers):
-        if ctrl.mode != Mode.STOPPED and not batch.vision_ok[r]:
+    vision_ok = batch.vision_ok.tolist()
+    for ctrl, ok in zip(controllers, vision_ok, strict=True):
+        if not ok and ctrl.memory.mode != Mode.STOPPED:
             ctrl.stop()
-    live = [r for r, ctrl in enumerate(controllers) if ctrl.mode != Mode.STOPPED]
+    live = [r for r, ctrl in enumerate(controllers) if ctrl.memory.mode != Mode.STOPPED]
     if not live:
         return out
     fix = np.ones(len(batch), bool) if batch.pivot_fix is None else batch.pivot_fix
@@ -350,13 +351,14 @@ def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> l
         pivot = np.where(fix[:, None], batch.pivot, np.array([1e3, 0.0]))
         batch = dataclasses.replace(batch, pivot=pivot)
     k = perceive(batch, lead.params, lead.shape, lead.radius, lead.speck_area, lead.kernel)
-    bearing = batch.compass + np.arctan2(batch.pivot[:, 1], batch.pivot[:, 0])
+    bearing = (batch.compass + np.arctan2(batch.pivot[:, 1], batch.pivot[:, 0])).tolist()
     rows = PerceptRows(k)
+    fixed = fix.tolist()
     for r in live:
         ctrl = controllers[r]
-        if fix[r]:
-            ctrl.memory.pivot_bearing = float(bearing[r])
-            out[r] = np.array(ctrl.decide(rows, r))
+        if fixed[r]:
+            ctrl.memory.pivot_bearing = bearing[r]
+            out[r] = ctrl.decide(rows, r)
         else:
             out[r] = ctrl.without_fix(float(batch.compass[r]), k.repulsion_travel[r])
     return out
