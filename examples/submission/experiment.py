@@ -34,7 +34,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from enum import IntEnum
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import shapely
@@ -1985,6 +1985,12 @@ def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: f
 PIVOT_SIGNAL = 0
 FAILED_SIGNAL = -1
 
+#: kernel(builder, x, y, planets, ci, si, spill, bounds, resolution, ok, rng, cos_b, sin_b, fix,
+#: turn) -> (seen (n, K) bool, body_x (n, K) float32, body_y (n, K) float32, here (n,) bool,
+#: owner (M,) int64, other (M,) int64, neighbours (M, 2), pivot (n, 2), pivot_fix (n,) bool,
+#: pivot_heading (n,)): :meth:`ObservationBuilder._local_numpy`'s arguments and results
+ObservationKernel = Callable[..., tuple[np.ndarray, ...]]
+
 
 @dataclass(frozen=True, eq=False)
 class DistanceSensors:
@@ -2131,13 +2137,13 @@ class ObservationBatch:
             compass=np.array([o.compass for o in observations], dtype=float),
             vision_x=np.array(
                 [padded(o.vision_xy, (k, 2), float)[:, 0] for o in observations]
-            ).reshape(-1, k),
+            ).reshape(len(observations), k),
             vision_y=np.array(
                 [padded(o.vision_xy, (k, 2), float)[:, 1] for o in observations]
-            ).reshape(-1, k),
+            ).reshape(len(observations), k),
             vision_spill=np.array(
                 [padded(o.vision_spill, (k,), bool) for o in observations], dtype=bool
-            ).reshape(-1, k),
+            ).reshape(len(observations), k),
             spill_here=np.array([o.spill_here for o in observations], dtype=bool),
             neighbours=np.concatenate([o.neighbours.reshape(-1, 2) for o in observations])
             if observations
@@ -2221,6 +2227,10 @@ class ObservationBuilder:
         self._scaled: tuple[np.ndarray, np.ndarray] = (np.zeros((1, 0)), np.zeros((1, 0)))
         self._flat: np.ndarray | None = None
         self._flat_key: tuple[int, int] | None = None
+        #: a compiled body of :meth:`_local_numpy` (the vision samples, the robots in sight, the
+        #: pivot's estimate; e.g. ``rps_pivot.accel.observation_kernel()``) with its results
+        #: (called with the builder first); None: numpy
+        self.kernel: ObservationKernel | None = None
 
     def _flat_offsets(self, offsets: np.ndarray, nx: int) -> np.ndarray:
         if self._flat_key != (id(offsets), nx):
@@ -2275,11 +2285,98 @@ class ObservationBuilder:
         """
         n = poses.shape[1]
         x, y, th = poses
+        planets = np.flatnonzero(np.arange(n) != pivot_index)
+        th_p = th[planets]
+        ci, si = np.cos(th_p), np.sin(th_p)
+        ok = (
+            np.ones(planets.size, bool)
+            if vision_ok is None
+            else np.asarray(vision_ok, bool)[planets]
+        )
+
+        # Pivot estimate from radio signal strength: range and bearing with Gaussian noise, only
+        # within the radio range (beyond it: no fix, NaN).
+        px, py = x[pivot_index], y[pivot_index]
+        rel_x, rel_y = px - x, py - y
+        rng_true = np.hypot(rel_x, rel_y)
+        fix = np.ones(n, bool) if self.r_comm is None else rng_true <= self.r_comm
+        bearing = np.arctan2(rel_y, rel_x) - th
+        if self.range_noise > 0:
+            rng_true = np.abs(rng_true + self.rng.normal(0.0, self.range_noise, n))
+        if self.bearing_noise > 0:
+            bearing = bearing + self.rng.normal(0.0, self.bearing_noise, n)
+        # the pivot's compass reading (sent with its radio beacon) minus the planet's own
+        turn = np.angle(np.exp(1j * (th[pivot_index] - th_p)))
+
+        local = (x, y, planets, ci, si, spill, bounds, resolution, ok)
+        radio = (rng_true, np.cos(bearing), np.sin(bearing), fix, turn)
+        if self.kernel is None:
+            parts = self._local_numpy(*local, *radio)
+        else:
+            parts = self.kernel(self, *local, *radio)
+        seen, body_x, body_y, here, owner, other, nb, pivot, pivot_fix, pivot_heading = parts
+
+        # Neighbours in sight: dropouts, then noisy range and bearing.
+        if self.neighbour_dropout > 0 and owner.size:
+            seen_now = self.rng.random(owner.size) >= self.neighbour_dropout
+            owner, other, nb = owner[seen_now], other[seen_now], nb[seen_now]
+        if (self.neighbour_range_noise > 0 or self.neighbour_bearing_noise > 0) and owner.size:
+            dist = np.hypot(nb[:, 0], nb[:, 1])
+            ang = np.arctan2(nb[:, 1], nb[:, 0])
+            if self.neighbour_range_noise > 0:
+                dist = np.abs(dist + self.rng.normal(0.0, self.neighbour_range_noise, dist.size))
+            if self.neighbour_bearing_noise > 0:
+                ang = ang + self.rng.normal(0.0, self.neighbour_bearing_noise, ang.size)
+            nb = np.stack([dist * np.cos(ang), dist * np.sin(ang)], axis=1)
+        return ObservationBatch(
+            robots=planets,
+            pivot=pivot,
+            compass=th_p - packing_heading,
+            vision_x=body_x,
+            vision_y=body_y,
+            vision_spill=seen,
+            spill_here=here,
+            neighbours=nb,
+            neighbour_signals=np.asarray(signals)[other],
+            neighbour_owner=owner,
+            distances=None if distances is None else np.asarray(distances, float).T[planets],
+            vision_ok=ok,
+            pivot_fix=pivot_fix,
+            pivot_heading=pivot_heading,
+            sensors=self.sensors,
+        )
+
+    def _local_numpy(
+        self,
+        x: np.ndarray,
+        y: np.ndarray,
+        planets: np.ndarray,
+        ci: np.ndarray,
+        si: np.ndarray,
+        spill: np.ndarray,
+        bounds: tuple[float, float, float, float],
+        resolution: float,
+        ok: np.ndarray,
+        rng: np.ndarray,
+        cos_b: np.ndarray,
+        sin_b: np.ndarray,
+        fix: np.ndarray,
+        turn: np.ndarray,
+    ) -> tuple[np.ndarray, ...]:
+        """The per-planet arithmetic of :meth:`build`, in numpy (see :data:`ObservationKernel`).
+
+        Every planet's vision samples (spill seen, masked by its vision health ``ok``; their
+        body-frame x and y, float32), the spill under it (masked by ``ok``), the robots within
+        r_vision (owner row, robot, body-frame position) and the pivot's estimate from the
+        noisy range ``rng`` and the cosine and sine of the bearing (N,) (NaN without a
+        ``fix``), the fix, and the pivot's heading ``turn`` (NaN without a fix). A
+        :attr:`kernel` replaces it with the same arithmetic in the same order.
+        """
+        n = x.shape[0]
         x_min, _, y_min, _ = bounds
         ny, nx = spill.shape
         offsets = self._offsets(resolution)
         reach = self._reach
-        planets = np.flatnonzero(np.arange(n) != pivot_index)
         xp, yp = x[planets], y[planets]
 
         # Vision samples of all planets at once: cell indices, then body-frame coordinates.
@@ -2304,7 +2401,6 @@ class ObservationBuilder:
         # body = R(-theta) (centre of the robot's cell - robot + offset of the sample)
         cx = x_min + (col0 + 0.5) * resolution - xp
         cy = y_min + (row0 + 0.5) * resolution - yp
-        ci, si = np.cos(th[planets]), np.sin(th[planets])
         # float32: the samples are 2 cm apart, and half the bytes make the team's pass faster
         c32, s32 = ci.astype(np.float32)[:, None], si.astype(np.float32)[:, None]
         ox32, oy32 = self._scaled_offsets(resolution)
@@ -2317,22 +2413,6 @@ class ObservationBuilder:
         )
         here = flat_spill[cell] & inside_here
 
-        # Pivot estimate from radio signal strength: range and bearing with Gaussian noise, only
-        # within the radio range (beyond it: no fix, NaN).
-        px, py = x[pivot_index], y[pivot_index]
-        rel_x, rel_y = px - x, py - y
-        rng_true = np.hypot(rel_x, rel_y)
-        fix = np.ones(n, bool) if self.r_comm is None else rng_true <= self.r_comm
-        bearing = np.arctan2(rel_y, rel_x) - th
-        if self.range_noise > 0:
-            rng_true = np.abs(rng_true + self.rng.normal(0.0, self.range_noise, n))
-        if self.bearing_noise > 0:
-            bearing = bearing + self.rng.normal(0.0, self.bearing_noise, n)
-        pivot_body = np.empty((n, 2))
-        np.multiply(rng_true, np.cos(bearing), out=pivot_body[:, 0])
-        np.multiply(rng_true, np.sin(bearing), out=pivot_body[:, 1])
-        pivot_body[~fix] = np.nan
-
         # Neighbours within r_vision, in each robot's frame.
         ddx = x[None, :] - x[:, None]
         ddy = y[None, :] - y[:, None]
@@ -2344,42 +2424,16 @@ class ObservationBuilder:
         co, so = ci[owner], si[owner]
         np.add(co * rx, so * ry, out=nb[:, 0])
         np.add(-so * rx, co * ry, out=nb[:, 1])
-        if self.neighbour_dropout > 0 and owner.size:
-            seen_now = self.rng.random(owner.size) >= self.neighbour_dropout
-            owner, other, nb = owner[seen_now], other[seen_now], nb[seen_now]
-        if (self.neighbour_range_noise > 0 or self.neighbour_bearing_noise > 0) and owner.size:
-            dist = np.hypot(nb[:, 0], nb[:, 1])
-            ang = np.arctan2(nb[:, 1], nb[:, 0])
-            if self.neighbour_range_noise > 0:
-                dist = np.abs(dist + self.rng.normal(0.0, self.neighbour_range_noise, dist.size))
-            if self.neighbour_bearing_noise > 0:
-                ang = ang + self.rng.normal(0.0, self.neighbour_bearing_noise, ang.size)
-            nb = np.stack([dist * np.cos(ang), dist * np.sin(ang)], axis=1)
-        ok = (
-            np.ones(planets.size, bool)
-            if vision_ok is None
-            else np.asarray(vision_ok, bool)[planets]
-        )
-        return ObservationBatch(
-            robots=planets,
-            pivot=pivot_body[planets],
-            compass=th[planets] - packing_heading,
-            vision_x=body_x,
-            vision_y=body_y,
-            vision_spill=seen & ok[:, None],
-            spill_here=here & ok,
-            neighbours=nb,
-            neighbour_signals=np.asarray(signals)[other],
-            neighbour_owner=owner,
-            distances=None if distances is None else np.asarray(distances, float).T[planets],
-            vision_ok=ok,
-            pivot_fix=fix[planets],
-            # the compass reading comes with the radio beacon: none beyond r_comm
-            pivot_heading=np.where(
-                fix[planets], np.angle(np.exp(1j * (th[pivot_index] - th[planets]))), np.nan
-            ),
-            sensors=self.sensors,
-        )
+
+        pivot_body = np.empty((n, 2))
+        np.multiply(rng, cos_b, out=pivot_body[:, 0])
+        np.multiply(rng, sin_b, out=pivot_body[:, 1])
+        pivot_body[~fix] = np.nan
+        pivot_fix = fix[planets]
+        # the compass reading comes with the radio beacon: none beyond r_comm
+        heading = np.where(pivot_fix, turn, np.nan)
+        vision = (seen & ok[:, None], body_x, body_y, here & ok)
+        return *vision, owner, other, nb, pivot_body[planets], pivot_fix, heading
 
 
 # -------------------- inlined from rps_pivot.mission.api (api.py)
@@ -3167,6 +3221,9 @@ class StaticPointCertificate:
         self.fallbacks = 0
         self.failures = 0
         self._relaxing = False
+        #: a compiled :func:`qp_rows` (e.g. ``rps_pivot.accel.certificate_kernel()``) with the
+        #: same arithmetic in the same order; ``None``: :func:`qp_rows`
+        self.kernel: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
 
     def __call__(
         self, dxu: np.ndarray, x: np.ndarray, static: np.ndarray, walls: np.ndarray | None = None
@@ -3182,13 +3239,13 @@ class StaticPointCertificate:
             return dxu.copy()
         ell = self.params.projection_distance
         points, vhat = project(x, dxu, ell)
-        a, b = qp_rows(points, static, self.bounds, self.params, walls)
+        rows = qp_rows if self.kernel is None else self.kernel
+        a, b = rows(points, static, self.bounds, self.params, walls)
         self.calls += 1
         # Barrier rows come first, the 8 n octagon rows last. With every barrier bound >= 0,
         # stopping is feasible, so the QP as posed is.
-        relaxed = b.copy()
-        np.maximum(b[: b.size - 8 * n], 0.0, out=relaxed[: b.size - 8 * n])
-        relaxes = bool((relaxed != b).any())
+        barrier = b.size - 8 * n
+        relaxes = not bool((b[:barrier] >= 0.0).all())  # a bound below 0 (or NaN)
         v = None
         if not (self._relaxing and relaxes):
             v = self._solve(n, vhat, a, b)
@@ -3201,6 +3258,8 @@ class StaticPointCertificate:
             # slide along each other instead of freezing for good. The certificate stays in
             # this mode while any bound is negative: proving infeasibility again each step is
             # the expensive part of a solve (thousands of iterations for a local solver).
+            relaxed = b.copy()
+            np.maximum(b[:barrier], 0.0, out=relaxed[:barrier])
             v = self._solve(n, vhat, a, relaxed)
             if v is not None:
                 self.fallbacks += 1
@@ -3256,8 +3315,7 @@ def edge_radii(
     between the last spill bin and the next one.
     """
     n = rho.shape[0]
-    nbins = math.ceil(2 * reach / bin_width) + 1
-    k0 = min(int(reach // bin_width), nbins - 1)
+    nbins, k0 = _edge_bins(bin_width, reach)
     idx = ((radii - (rho - reach)[owner]) / bin_width).astype(np.int64)
     idx = np.minimum(np.maximum(idx, 0), nbins - 1)
     flat = owner * nbins + idx
@@ -3289,6 +3347,47 @@ def edge_radii(
     return edge, here
 
 
+def _edge_bins(bin_width: float, reach: float) -> tuple[int, int]:
+    """:func:`edge_radii`'s number of radial bins and the bin of the robot's own radius."""
+    nbins = math.ceil(2 * reach / bin_width) + 1
+    return nbins, min(int(reach // bin_width), nbins - 1)
+
+
+class Sources(NamedTuple):
+    """Distances and angles of the point sources of the spacing and repulsion laws (numpy's
+    ``arctan2`` and ``hypot``, for both paths)."""
+
+    lead_owner: np.ndarray  # (L,) row of each cleaning robot in sight (eq. 14's candidates)
+    lead_angle: np.ndarray  # (L,) its angle about the pivot ahead of the robot
+    lead_range: np.ndarray  # (L,) its distance to the pivot
+    neighbour_range: np.ndarray  # (M,) each neighbour's distance to its robot
+    hits: np.ndarray  # (H, 2) distance-sensor hits of unknown obstacles (_obstacle_hits)
+    hit_owner: np.ndarray  # (H,)
+    hit_range: np.ndarray  # (H,) their distances to the robot
+
+
+class Passes(NamedTuple):
+    """What :func:`perceive` takes from the vision samples and the point sources (arrays over
+    the robots)."""
+
+    spill_seen: np.ndarray  # more than speck_area of spill in the packing in sight
+    boundary_seen: np.ndarray  # spill and clean ground of the packing both in sight
+    edge: np.ndarray  # spill edge on the bands ahead (NaN: none)
+    nearest_ahead: np.ndarray  # the nearest spill sample lies ahead (where edge is NaN)
+    nearest_radius: np.ndarray  # its distance to the pivot
+    speed_bound: np.ndarray  # cleaning speed bound
+    spacing_speed: np.ndarray  # eq. 17 speed from the leader in sight
+    repulsion_travel: np.ndarray  # (n, 2) eq. 9 repulsion for States 1/2
+    repulsion_clean: np.ndarray  # (n, 2) repulsion for States 3/4 (obstacles only)
+
+
+#: a compiled body of :func:`_passes` (``rps_pivot.accel.perception_kernel()``):
+#: ``kernel(batch, params, radius, pivot, rho, e_t, in_packing, speck_area, sources)``,
+#: with ``in_packing`` the (n, K) flags of a polygon (None: a circle of ``radius``), ``sources``
+#: the :class:`Sources`; it returns :func:`_passes`'s :class:`Passes`, bit for bit
+PerceptionKernel = Callable[..., Passes]
+
+
 @dataclass(frozen=True, eq=False)
 class Percepts:
     """What each robot makes of its own observation (arrays over the stacked robots)."""
@@ -3317,11 +3416,15 @@ def perceive(
     shape: str,
     radius: float,
     speck_area: float | None = None,
+    kernel: PerceptionKernel | None = None,
 ) -> Percepts:
     """Percepts of every row of ``batch``; row ``r`` depends on row ``r``'s observation only.
 
     ``speck_area`` is the spill area below which what a robot sees is ignored (default:
-    ``params.speck_area`` of the packing).
+    ``params.speck_area`` of the packing). ``kernel`` (e.g.
+    :func:`rps_pivot.accel.perception_kernel`) replaces the numpy passes over the vision
+    samples and the point sources (:func:`_passes`) with the same arithmetic, compiled (None:
+    numpy).
     """
     p = params
     n = len(batch)
@@ -3334,27 +3437,78 @@ def perceive(
     phi = batch.compass + np.arctan2(e_r[:, 1], e_r[:, 0])
     circle = shape == "circle"
     r_here = np.full(n, radius) if circle else radial_function(shape, radius, 0.0, phi)
+    in_spill = batch.spill_here & (rho <= r_here)
+    if speck_area is None:
+        speck_area = p.speck_area(Packing(shape, radius).area)
+    sources = _sources(batch, pivot)
+    if kernel is None:
+        r2, in_packing = _in_packing(batch, pivot, shape, radius)
+        out = _passes(batch, p, rho, e_t, r2, in_packing, speck_area, sources)
+    else:
+        # the kernel tests a circle itself; a polygon's r_P (arctan2) stays numpy's
+        in_packing = None if circle else _in_packing(batch, pivot, shape, radius)[1]
+        out = kernel(batch, p, radius, pivot, rho, e_t, in_packing, speck_area, sources)
+    # The way to the pivot is blocked: a hit within 45 degrees of the pivot's bearing, nearer
+    # than the pivot and than r_vision - 0.09 (a robot with a point that near is in sight, so
+    # its hits were dropped: the hit is an unknown obstacle, not a robot out of sight).
+    blocked = np.zeros(n, bool)
+    hits, hit_owner, hit_range = sources.hits, sources.hit_owner, sources.hit_range
+    if hits.shape[0]:
+        cos_off = np.einsum("ij,ij->i", hits, pivot[hit_owner]) / np.maximum(
+            hit_range * rho[hit_owner], 1e-12
+        )
+        near = hit_range < np.minimum(rho[hit_owner], p.r_vision - ROBOT_HIT_RADIUS)
+        on_way = (cos_off >= math.cos(math.pi / 4)) & near
+        blocked = np.bincount(hit_owner[on_way], minlength=n) > 0
+    return Percepts(
+        rho=rho,
+        e_r=e_r,
+        e_t=e_t,
+        phi=phi,
+        r_here=r_here,
+        in_spill=in_spill,
+        **out._asdict(),
+        blocked=blocked,
+    )
 
+
+def _in_packing(
+    batch: ObservationBatch, pivot: np.ndarray, shape: str, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Squared distances (n, K) of the vision samples to the pivot, in the samples' dtype, and
+    whether each lies in the packing."""
     vx, vy = batch.vision_x, batch.vision_y
-    has_vision = vx.shape[1] > 0
     p32 = pivot.astype(vx.dtype)
     rel_x = vx - p32[:, :1]
     rel_y = vy - p32[:, 1:]
     r2 = rel_x * rel_x + rel_y * rel_y
-    if circle:
-        in_packing = r2 <= radius**2
-    else:
-        ang = batch.compass[:, None] + np.arctan2(rel_y, rel_x)
-        in_packing = r2 <= radial_function(shape, radius, 0.0, ang) ** 2
+    if shape == "circle":
+        return r2, r2 <= radius**2
+    ang = batch.compass[:, None] + np.arctan2(rel_y, rel_x)
+    return r2, r2 <= radial_function(shape, radius, 0.0, ang) ** 2
+
+
+def _vision_passes(
+    batch: ObservationBatch,
+    p: ControllerParams,
+    rho: np.ndarray,
+    e_t: np.ndarray,
+    r2: np.ndarray,
+    in_packing: np.ndarray,
+    speck_area: float,
+) -> tuple[np.ndarray, ...]:
+    """The passes over the (n, K) vision samples (``r2`` and ``in_packing`` of
+    :func:`_in_packing`): spill in sight, the edge on the bands ahead, the nearest spill sample
+    of a robot whose bands show none, the capacity speed bound."""
+    n = rho.shape[0]
+    vx, vy = batch.vision_x, batch.vision_y
+    has_vision = vx.shape[1] > 0
     spill = batch.vision_spill & in_packing
     count = np.count_nonzero(spill, axis=1)
-    if speck_area is None:
-        speck_area = p.speck_area(Packing(shape, radius).area)
     # min_spill_area = 0: every spill sample in sight counts (but nothing seen is not spill)
     spill_seen = (count > 0) & (count * p.vision_resolution**2 >= speck_area)
     # clean ground of the packing in sight as well: the spill boundary is seen
     boundary_seen = spill_seen & (np.count_nonzero(in_packing, axis=1) > count)
-    in_spill = batch.spill_here & (rho <= r_here)
 
     t32 = e_t.astype(vx.dtype)
     along = vx * t32[:, :1] + vy * t32[:, 1:]
@@ -3404,60 +3558,38 @@ def perceive(
         bound = np.maximum(rate / np.maximum(width, 1e-9), p.capacity_target * p.v_clean)
         bound = np.minimum(bound, p.v_travel)
         speed_bound = np.where(m > 0, bound, p.v_clean)
+    return spill_seen, boundary_seen, edge, nearest_ahead, nearest_radius, speed_bound
 
-    spacing = _spacing_speeds(batch, pivot, rho, p)
-    hits, hit_owner = _obstacle_hits(batch)
-    rep_travel, rep_clean = _repulsions(batch, pivot, p, hits, hit_owner)
-    # The way to the pivot is blocked: a hit within 45 degrees of the pivot's bearing, nearer
-    # than the pivot and than r_vision - 0.09 (a robot with a point that near is in sight, so
-    # its hits were dropped: the hit is an unknown obstacle, not a robot out of sight).
-    hit_range = np.hypot(hits[:, 0], hits[:, 1])
-    cos_off = np.einsum("ij,ij->i", hits, pivot[hit_owner]) / np.maximum(
-        hit_range * rho[hit_owner], 1e-12
-    )
-    near = hit_range < np.minimum(rho[hit_owner], p.r_vision - ROBOT_HIT_RADIUS)
-    on_way = (cos_off >= math.cos(math.pi / 4)) & near
-    blocked = np.bincount(hit_owner[on_way], minlength=n) > 0
-    return Percepts(
-        rho=rho,
-        e_r=e_r,
-        e_t=e_t,
-        phi=phi,
-        r_here=r_here,
-        in_spill=in_spill,
-        spill_seen=spill_seen,
-        boundary_seen=boundary_seen,
-        edge=edge,
-        nearest_ahead=nearest_ahead,
-        nearest_radius=nearest_radius,
-        speed_bound=speed_bound,
-        spacing_speed=spacing,
-        repulsion_travel=rep_travel,
-        repulsion_clean=rep_clean,
-        blocked=blocked,
+
+def _passes(
+    batch: ObservationBatch,
+    p: ControllerParams,
+    rho: np.ndarray,
+    e_t: np.ndarray,
+    r2: np.ndarray,
+    in_packing: np.ndarray,
+    speck_area: float,
+    sources: Sources,
+) -> Passes:
+    """The numpy passes: over the vision samples (:func:`_vision_passes`), the spacing speeds
+    and the repulsions from ``sources``."""
+    return Passes(
+        *_vision_passes(batch, p, rho, e_t, r2, in_packing, speck_area),
+        _spacing_speeds(sources, rho, p),
+        *_repulsions(batch, sources, rho, p),
     )
 
 
-def _spacing_speeds(
-    batch: ObservationBatch, pivot: np.ndarray, rho: np.ndarray, p: ControllerParams
-) -> np.ndarray:
+def _spacing_speeds(sources: Sources, rho: np.ndarray, p: ControllerParams) -> np.ndarray:
     """Eqs. 14-17: ``xi_4 (l* - gap)``, l* the arc length to the leader ahead (eq. 15 cap).
 
     Leaders are cleaning robots ahead (counter-clockwise, within a quarter turn) on the same
     lane (radial gap below ``lane_width``); a stopped robot is an obstacle, not a leader.
     """
-    n = rho.shape[0]
-    sig = batch.neighbour_signals
-    lead = (sig == _S3) | (sig == _S4)
-    l_star = np.full(n, p.r_vision)
-    if lead.any():
-        own = batch.neighbour_owner[lead]
-        w_self = -pivot[own]
-        w = batch.neighbours[lead] - pivot[own]
-        cross = w_self[:, 0] * w[:, 1] - w_self[:, 1] * w[:, 0]
-        dot = np.einsum("ij,ij->i", w, w_self)
-        dphi = np.arctan2(cross, dot)
-        gap = np.abs(np.hypot(w[:, 0], w[:, 1]) - rho[own])
+    l_star = np.full(rho.shape[0], p.r_vision)
+    own, dphi = sources.lead_owner, sources.lead_angle
+    if own.size:
+        gap = np.abs(sources.lead_range - rho[own])
         ahead = (dphi > 0) & (dphi < math.pi / 2) & (gap < p.lane_width)
         np.minimum.at(l_star, own[ahead], rho[own[ahead]] * dphi[ahead])
     return p.xi4 * np.maximum(l_star - p.spacing_gap, 0.0)
@@ -3479,21 +3611,44 @@ def _obstacle_hits(batch: ObservationBatch) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(pts), np.concatenate(owner)
 
 
+def _sources(batch: ObservationBatch, pivot: np.ndarray) -> Sources:
+    """The :class:`Sources` of every row: leaders in sight (cleaning robots, eq. 14), the
+    neighbours' and obstacle hits' distances."""
+    sig = batch.neighbour_signals
+    nb, own = batch.neighbours, batch.neighbour_owner
+    lead = (sig == _S3) | (sig == _S4)
+    if lead.any():
+        lead_owner = own[lead]
+        w_self = -pivot[lead_owner]
+        w = nb[lead] - pivot[lead_owner]
+        cross = w_self[:, 0] * w[:, 1] - w_self[:, 1] * w[:, 0]
+        dot = np.einsum("ij,ij->i", w, w_self)
+        lead_angle = np.arctan2(cross, dot)
+        lead_range = np.hypot(w[:, 0], w[:, 1])
+    else:
+        lead_owner, lead_angle, lead_range = own[:0], np.zeros(0), np.zeros(0)
+    hits, hit_owner = _obstacle_hits(batch)
+    return Sources(
+        lead_owner,
+        lead_angle,
+        lead_range,
+        np.hypot(nb[:, 0], nb[:, 1]),
+        hits,
+        hit_owner,
+        np.hypot(hits[:, 0], hits[:, 1]),
+    )
+
+
 def _repulsions(
-    batch: ObservationBatch,
-    pivot: np.ndarray,
-    p: ControllerParams,
-    hits: np.ndarray,
-    hit_owner: np.ndarray,
+    batch: ObservationBatch, sources: Sources, rho: np.ndarray, p: ControllerParams
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 9's repulsive sums (eq. 7 terms within d0) for both priority classes.
 
     Robots in States 1/2 yield to the pivot and to robots in States 3/4 and, with
     ``repel_equal_priority``, also to each other (eq. 7: "higher or equal priority"). Cleaning
-    robots (States 3/4, top priority) yield only to obstacles and stopped robots. ``hits``
-    and ``hit_owner`` are :func:`_obstacle_hits`.
+    robots (States 3/4, top priority) yield only to obstacles and stopped robots.
     """
-    n = pivot.shape[0]
+    n = rho.shape[0]
     sig = batch.neighbour_signals
     if p.repel_equal_priority:
         travel_mask = sig != PIVOT_SIGNAL
@@ -3501,13 +3656,12 @@ def _repulsions(
         travel_mask = (sig == _S3) | (sig == _S4) | (sig == FAILED_SIGNAL)
     clean_mask = sig == FAILED_SIGNAL
 
-    def summed(points: np.ndarray, owner: np.ndarray) -> np.ndarray:
+    def summed(points: np.ndarray, owner: np.ndarray, dist: np.ndarray) -> np.ndarray:
         out = np.zeros((n, 2))
         if points.shape[0] == 0:
             return out
-        rho = np.hypot(points[:, 0], points[:, 1])
-        near = (rho <= p.d0) & (rho > 1e-9)
-        r = rho[near]
+        near = (dist <= p.d0) & (dist > 1e-9)
+        r = dist[near]
         mag = p.xi2 * (1.0 / r - 1.0 / p.d0) / r**2
         push, who = -(mag / r)[:, None] * points[near], owner[near]
         # bincount sums in input order from zero, as np.add.at would (same floats, faster)
@@ -3515,15 +3669,19 @@ def _repulsions(
         out[:, 1] = np.bincount(who, weights=push[:, 1], minlength=n)
         return out
 
-    nb, own = batch.neighbours, batch.neighbour_owner
+    nb, own, nb_range = batch.neighbours, batch.neighbour_owner, sources.neighbour_range
+    s = sources
     # without hits (no distance sensors, or nothing hit) the sums skip the empty arrays
-    extra, extra_owner = ([hits], [hit_owner]) if hits.shape[0] else ([], [])
+    extra = ([s.hits], [s.hit_owner], [s.hit_range]) if s.hits.shape[0] else ([], [], [])
     travel = summed(
-        np.concatenate([nb[travel_mask], *extra, pivot]),
-        np.concatenate([own[travel_mask], *extra_owner, np.arange(n)]),
+        np.concatenate([nb[travel_mask], *extra[0], batch.pivot]),
+        np.concatenate([own[travel_mask], *extra[1], np.arange(n)]),
+        np.concatenate([nb_range[travel_mask], *extra[2], rho]),
     )
     clean = summed(
-        np.concatenate([nb[clean_mask], *extra]), np.concatenate([own[clean_mask], *extra_owner])
+        np.concatenate([nb[clean_mask], *extra[0]]),
+        np.concatenate([own[clean_mask], *extra[1]]),
+        np.concatenate([nb_range[clean_mask], *extra[2]]),
     )
     return travel, clean
 
@@ -4135,8 +4293,16 @@ def repulsive_velocity(q: np.ndarray, sources: np.ndarray, gain: float, d0: floa
 
 def saturate(u: np.ndarray, limit: float) -> np.ndarray:
     """Scale ``u`` down to norm ``limit`` if it is longer."""
-    norm = math.hypot(u[0], u[1])
-    return u * (limit / norm) if norm > limit else u
+    return np.array(_saturated(u[0], u[1], limit))
+
+
+def _saturated(ux: float, uy: float, limit: float) -> tuple[float, float]:
+    """:func:`saturate` on the components of ``u``."""
+    norm = math.hypot(ux, uy)
+    if norm > limit:
+        f = limit / norm
+        return ux * f, uy * f
+    return ux, uy
 
 
 # ---------------------------------------------------------------------------------------------
@@ -4183,6 +4349,10 @@ class PlanetController:
         self.epsilon = params.gather_radius(n_planets)
         self.speck_area = params.speck_area(Packing(shape, radius).area)
         self.memory = PlanetMemory()
+        #: a compiled body of perception's passes (e.g. ``rps_pivot.accel.perception_kernel()``)
+        #: with the results of the numpy passes (``perception._passes``); None: numpy.
+        #: :func:`step_team` uses the first controller's
+        self.kernel: PerceptionKernel | None = None
 
     # -- public API ------------------------------------------------------------------------
 
@@ -4236,16 +4406,19 @@ class PlanetController:
         """One control step: update the mode from ``obs`` and return the body-frame velocity."""
         return step_team([self], ObservationBatch.stack([obs], self.sensors))[0]
 
-    def decide(self, k: Percepts, r: int) -> np.ndarray:
-        """Mode update and velocity of Algorithm 1 from this robot's percepts (row ``r``)."""
+    def decide(self, k: PerceptRows, r: int) -> tuple[float, float]:
+        """Mode update and velocity of Algorithm 1 from this robot's percepts (row ``r``).
+
+        The velocity's components are computed one by one in plain floats, with the same
+        operations in the same order as the vector expressions in the comments.
+        """
         mem = self.memory
         p = self.params
-        rho = float(k.rho[r])
+        rho = k.rho[r]
         e_r = k.e_r[r]
-        e_t = k.e_t[r]
-        r_here = float(k.r_here[r])
-        in_spill = bool(k.in_spill[r])
-        spill_seen = bool(k.spill_seen[r])
+        r_here = k.r_here[r]
+        in_spill = k.in_spill[r]
+        spill_seen = k.spill_seen[r]
         mem.sees_spill = spill_seen
 
         if mem.mode == Mode.HERD:
@@ -4253,57 +4426,61 @@ class PlanetController:
             # ring, inside it only make way (the pivot repels within d0, eq. 7).
             mem.gathered = rho <= self.epsilon - 0.5 * p.epsilon_margin
             if mem.gathered:
-                return saturate(k.repulsion_travel[r].copy(), p.v_travel)
-            return self._to_pivot(k, r, rho, e_r, e_t)
+                return _saturated(*k.repulsion_travel[r], p.v_travel)
+            return self._to_pivot(k, r, rho)
 
         if mem.mode == Mode.DEPLOY:
             traversed_out = mem.was_in_spill and not in_spill and rho < r_here
             mem.was_in_spill = in_spill
-            goal = (r_here - rho) * e_r  # the goal on dP, relative to the robot
             if traversed_out:
                 mem.mode = Mode.TRACK_SPILL
             elif abs(r_here - rho) <= p.goal_tolerance:
                 mem.mode = Mode.TRACK_PACKING if spill_seen else Mode.TO_PIVOT
             else:
-                u = attractive_velocity(np.zeros(2), goal, p.xi1) + k.repulsion_travel[r]
-                return saturate(u, p.v_travel)
+                # u = xi1 (goal - 0) + repulsion, goal = (r_P - rho) e_r on dP (eq. 6)
+                gain, rep = r_here - rho, k.repulsion_travel[r]
+                return _saturated(
+                    p.xi1 * (gain * e_r[0] - 0.0) + rep[0],
+                    p.xi1 * (gain * e_r[1] - 0.0) + rep[1],
+                    p.v_travel,
+                )
 
-        if mem.mode == Mode.TO_PIVOT and not (in_spill or bool(k.boundary_seen[r])):
+        if mem.mode == Mode.TO_PIVOT and not (in_spill or k.boundary_seen[r]):
             mem.gathered = mem.gathered or rho <= self.epsilon - 0.5 * p.epsilon_margin
-            return self._to_pivot(k, r, rho, e_r, e_t)
+            return self._to_pivot(k, r, rho)
         mem.gathered = False
         came_from = mem.mode
 
         if not spill_seen:
-            return self._leave_coverage(k, r, rho, e_r, e_t)
+            return self._leave_coverage(k, r, rho)
 
         # Coverage operation, riding the spill edge measured just ahead of the strip.
-        speed = min(float(k.speed_bound[r]), p.xi3 * rho, float(k.spacing_speed[r]))
-        edge_radius = float(k.edge[r])
+        speed = min(k.speed_bound[r], p.xi3 * rho, k.spacing_speed[r])
+        edge_radius = k.edge[r]
         if math.isnan(edge_radius):
             # Spill in sight but not on the band ahead. Spill further ahead: hold its radius and
             # move on until the band reaches it. Spill only behind: head for the pivot, where the
             # rest of the spill lies (moving clockwise would go against the team's flow).
             if not k.nearest_ahead[r]:
-                return self._leave_coverage(k, r, rho, e_r, e_t)
-            edge_radius = float(k.nearest_radius[r])
+                return self._leave_coverage(k, r, rho)
+            edge_radius = k.nearest_radius[r]
         tolerance = p.packing_hysteresis if mem.mode == Mode.TRACK_PACKING else p.packing_tolerance
         on_packing = edge_radius >= r_here - tolerance
         mem.mode = Mode.TRACK_PACKING if on_packing else Mode.TRACK_SPILL
         if came_from == Mode.TO_PIVOT and not p.state_2_3_transitions:
             mem.mode = Mode.TRACK_SPILL  # Fig. 3: from State 2 only to State 4 (then 4 -> 3)
+        tx, ty = k.e_t[r]
         if on_packing:
             target_r = r_here + p.boundary_offset
-            tangent = e_t
             if self.shape != "circle":
                 # eq. 13 direction, bent along a polygon's edge by the slope of r_P(theta)
-                phi, h = float(k.phi[r]), 1e-3
+                phi, h = k.phi[r], 1e-3
                 slope = (self.packing_radius(phi + h) - self.packing_radius(phi - h)) / (2 * h)
-                tangent = slope * e_r + rho * e_t
-                tangent = tangent / math.hypot(tangent[0], tangent[1])
+                tx, ty = slope * e_r[0] + rho * tx, slope * e_r[1] + rho * ty
+                norm = math.hypot(tx, ty)
+                tx, ty = tx / norm, ty / norm
         else:
             target_r = edge_radius + p.boundary_offset
-            tangent = e_t
         # Inward, the radial term turns the robot at most max_turn off the boundary tangent, so
         # it keeps moving on (and its strip keeps sweeping ahead) while it changes lanes.
         # Outward steps (the spill reaches further out ahead) are taken steeply: a shallow
@@ -4312,25 +4489,26 @@ class PlanetController:
         outward = speed * math.sin(p.max_turn_out)
         u_radial = min(max(p.k_radial * (target_r - rho), -inward), outward)
         u_tangent = math.sqrt(max(speed**2 - u_radial**2, 0.0))
-        u = u_tangent * tangent + u_radial * e_r + k.repulsion_clean[r]
-        return saturate(u, p.v_travel)
+        # u = u_tangent tangent + u_radial e_r + repulsion
+        rep = k.repulsion_clean[r]
+        return _saturated(
+            u_tangent * tx + u_radial * e_r[0] + rep[0],
+            u_tangent * ty + u_radial * e_r[1] + rep[1],
+            p.v_travel,
+        )
 
-    def _leave_coverage(
-        self, k: Percepts, r: int, rho: float, e_r: np.ndarray, e_t: np.ndarray
-    ) -> np.ndarray:
+    def _leave_coverage(self, k: PerceptRows, r: int, rho: float) -> tuple[float, float]:
         """Coverage is over for this robot: State 2. Without ``state_2_3_transitions`` (Fig. 3
         has no 3 -> 2) a robot in State 3 first passes through State 4 (one step, holding
         still), from which it enters State 2 at its next step."""
         mem = self.memory
         if mem.mode == Mode.TRACK_PACKING and not self.params.state_2_3_transitions:
             mem.mode = Mode.TRACK_SPILL
-            return saturate(k.repulsion_clean[r].copy(), self.params.v_travel)
+            return _saturated(*k.repulsion_clean[r], self.params.v_travel)
         mem.mode = Mode.TO_PIVOT
-        return self._to_pivot(k, r, rho, e_r, e_t)
+        return self._to_pivot(k, r, rho)
 
-    def _to_pivot(
-        self, k: Percepts, r: int, rho: float, e_r: np.ndarray, e_t: np.ndarray
-    ) -> np.ndarray:
+    def _to_pivot(self, k: PerceptRows, r: int, rho: float) -> tuple[float, float]:
         """State 2, eq. 12. Near the gathering ring a counter-clockwise slide is added so that
         a robot arriving behind gathered ones moves round them into a free gap instead of
         stalling head-on. Farther out, a robot whose distance sensors see an unknown obstacle
@@ -4340,32 +4518,51 @@ class PlanetController:
         (eq. 7) and the certificate cancel; moving round the pivot takes it along the wall and
         past its end, after which eq. 12 applies again."""
         p = self.params
-        u = attractive_velocity(rho * e_r, np.zeros(2), p.xi3)
+        e_r, e_t = k.e_r[r], k.e_t[r]
+        # u = xi3 (0 - rho e_r)
+        ux, uy = p.xi3 * (0.0 - rho * e_r[0]), p.xi3 * (0.0 - rho * e_r[1])
         if self.memory.gathered:
             # Inside the ring: keep closing in gently so late arrivals find room.
-            u = u * (p.v_clean / max(math.hypot(u[0], u[1]), 1e-9))
+            f = p.v_clean / max(math.hypot(ux, uy), 1e-9)
+            ux, uy = ux * f, uy * f
         elif rho <= self.epsilon + p.d0:
-            u = u + p.gather_slide * math.hypot(u[0], u[1]) * e_t
+            f = p.gather_slide * math.hypot(ux, uy)
+            ux, uy = ux + f * e_t[0], uy + f * e_t[1]
         elif p.obstacle_slide and k.blocked[r]:
-            u = math.hypot(u[0], u[1]) * e_t
-        return saturate(u + k.repulsion_travel[r], p.v_travel)
+            f = math.hypot(ux, uy)
+            ux, uy = f * e_t[0], f * e_t[1]
+        rep = k.repulsion_travel[r]
+        return _saturated(ux + rep[0], uy + rep[1], p.v_travel)
 
 
-def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> list[np.ndarray]:
-    """Step every controller on its own row of ``batch``; returns body-frame velocities.
+class PerceptRows:
+    """:class:`~rps_pivot.model.perception.Percepts` as plain Python lists (row ``r`` of
+    every field at index ``r``), for the per-robot mode logic: indexing a list is cheaper
+    than indexing an array, and the floats are the same."""
+
+    __slots__ = tuple(f.name for f in dataclasses.fields(Percepts))
+
+    def __init__(self, k: Percepts) -> None:
+        for name in self.__slots__:
+            setattr(self, name, getattr(k, name).tolist())
+
+
+def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> np.ndarray:
+    """Step every controller on its own row of ``batch``; returns body-frame velocities (n, 2).
 
     The perception arithmetic runs once for the stacked rows (each row only sees its own
     observation); the mode logic then runs per controller. All controllers must share
     parameters and packing.
     """
-    out: list[np.ndarray] = [np.zeros(2) for _ in controllers]
+    out = np.zeros((len(controllers), 2))
     if not controllers:
         return out
     lead = controllers[0]
-    for r, ctrl in enumerate(controllers):
-        if ctrl.mode != Mode.STOPPED and not batch.vision_ok[r]:
+    vision_ok = batch.vision_ok.tolist()
+    for ctrl, ok in zip(controllers, vision_ok, strict=True):
+        if not ok and ctrl.memory.mode != Mode.STOPPED:
             ctrl.stop()
-    live = [r for r, ctrl in enumerate(controllers) if ctrl.mode != Mode.STOPPED]
+    live = [r for r, ctrl in enumerate(controllers) if ctrl.memory.mode != Mode.STOPPED]
     if not live:
         return out
     fix = np.ones(len(batch), bool) if batch.pivot_fix is None else batch.pivot_fix
@@ -4373,13 +4570,15 @@ def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> l
         # rows without a fix: a far placeholder keeps the shared arithmetic finite (unused)
         pivot = np.where(fix[:, None], batch.pivot, np.array([1e3, 0.0]))
         batch = dataclasses.replace(batch, pivot=pivot)
-    k = perceive(batch, lead.params, lead.shape, lead.radius, lead.speck_area)
-    bearing = batch.compass + np.arctan2(batch.pivot[:, 1], batch.pivot[:, 0])
+    k = perceive(batch, lead.params, lead.shape, lead.radius, lead.speck_area, lead.kernel)
+    bearing = (batch.compass + np.arctan2(batch.pivot[:, 1], batch.pivot[:, 0])).tolist()
+    rows = PerceptRows(k)
+    fixed = fix.tolist()
     for r in live:
         ctrl = controllers[r]
-        if fix[r]:
-            ctrl.memory.pivot_bearing = float(bearing[r])
-            out[r] = ctrl.decide(k, r)
+        if fixed[r]:
+            ctrl.memory.pivot_bearing = bearing[r]
+            out[r] = ctrl.decide(rows, r)
         else:
             out[r] = ctrl.without_fix(float(batch.compass[r]), k.repulsion_travel[r])
     return out
@@ -4515,6 +4714,23 @@ class CoverageMission:
             neighbour_dropout=p.neighbour_dropout,
         )
         self.initial_conditions = initial_conditions(config, self.packing, self.r_comm, self.rng)
+        self._certificate_kernel: Callable | None = None
+
+    def use_kernels(
+        self,
+        sweep: Callable | None = None,
+        observation: Callable | None = None,
+        perception: Callable | None = None,
+        certificate: Callable | None = None,
+    ) -> None:
+        """Compiled bodies (``rps_pivot.accel.kernels()``) for the world's sweep, the planets'
+        observations and perception, and the certificate's rows; ``None`` keeps numpy's. They
+        give the same results; a bundle, on the testbed, runs without them."""
+        self.world.kernel = sweep
+        self.observer.kernel = observation
+        for ctrl in self.controllers:
+            ctrl.kernel = perception
+        self._certificate_kernel = certificate
 
     def make_robotarium(self, **kwargs: Any):
         """A Robotarium for this mission (poses from :attr:`initial_conditions`)."""
@@ -4567,6 +4783,7 @@ class CoverageMission:
             if self.api.solve_qp is None:
                 raise ValueError("safety='cbf' needs the rps API's solve_qp (RpsApi.solve_qp)")
             certificate = StaticPointCertificate(self.api.solve_qp, cfg.bounds)
+            certificate.kernel = self._certificate_kernel
         self.certificate = certificate
         local = None
         if cfg.safety == "cbf-local":
@@ -4679,13 +4896,15 @@ class CoverageMission:
         Returns the commands and the robots held still (stopped or frozen; not the pivot).
         """
         n, k, rounds = self.config.n_robots, st.k, st.rounds
-        before = [c.mode for c in self.controllers]
+        before = [c.memory.mode for c in self.controllers]  # after the operator and faults
         body = np.zeros((2, n))
-        body[:, obs.robots] = np.array(step_team(self.controllers, obs)).T
-        for i, (ctrl, mode) in enumerate(zip(self.controllers, before, strict=True), start=1):
-            if ctrl.mode != mode:
-                st.rec.event(k, "mode", robot=i, mode=int(ctrl.mode), previous=int(mode))
-        modes = st.modes = np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers])
+        body[:, obs.robots] = step_team(self.controllers, obs).T
+        after = [c.memory.mode for c in self.controllers]
+        if after != before:
+            for i, (mode, previous) in enumerate(zip(after, before, strict=True), start=1):
+                if mode != previous:
+                    st.rec.event(k, "mode", robot=i, mode=int(mode), previous=int(previous))
+        modes = st.modes = np.array([PIVOT_SIGNAL, *after], dtype=np.int64)
         st.mode_time[np.arange(n), modes] += 1
         stopped = int(Mode.STOPPED)
         st.signals = np.where(modes == stopped, FAILED_SIGNAL, modes)
