@@ -1,13 +1,24 @@
 """The body of :meth:`SpillWorld.sweep <rps_pivot.model.world.SpillWorld.sweep>`, compiled.
 
-:func:`_core` does what ``SpillWorld._sweep_numpy`` and ``raster._strip_pieces`` do, operation
-for operation and in the same order (the pieces of every strip's first even-odd interval on
-each scanline, then of its second; sums accumulated in the order numpy's ``bincount`` and
-``add.at`` take them; ``lexsort`` and ``unique`` as stable sorts), so it gives the same floats,
-bit for bit; ``tests/test_accel.py`` compares the two on random steps and on whole runs. The
-quads' vertices (the only transcendental functions) come from numpy
-(``raster._quad_vertices``), and numpy sums the mass deltas it returns. Written in the subset of
-Python that numba compiles; :func:`rps_pivot.accel.sweep_kernel` compiles it.
+:func:`_core` gives what ``SpillWorld._sweep_numpy`` and ``raster._strip_pieces`` give, the same
+floats bit for bit (``tests/test_accel.py`` compares the two on random steps and on whole runs):
+every value is computed by the same operations on the same operands, and every sum takes its
+terms in the order numpy takes them. Only the order in which independent values are computed
+differs:
+
+* The strips are cut one by one, raster row by raster row. On each row the even-odd intervals
+  of its scanlines are found as ``_strip_pieces`` finds them; each cell of the row then sums
+  its pieces in numpy's order (first intervals, scanline by scanline, then second intervals):
+  the strip's share of the cell (``bincount``), and the cell's swept area, whose adds from
+  second intervals are booked after all strips' first intervals (``add.at`` takes them in
+  that order).
+* The (robot, cell) pairs come out in (robot, row, column) order, as numpy's dense count over
+  the strips' boxes gives them, without the boxes.
+* The cells' ``unique`` is a merge of the strips' runs of pairs, each sorted already.
+
+The transcendental functions (the sines and cosines of the headings) come from numpy, and numpy
+sums the mass deltas the kernel returns. Written in the subset of Python that numba compiles;
+:func:`rps_pivot.accel.sweep_kernel` compiles it.
 """
 
 from __future__ import annotations
@@ -16,215 +27,263 @@ import math
 
 import numpy as np
 
-from rps_pivot.model.raster import _quad_vertices
-
 
 def kernel_of(core):
     """The ``SpillWorld.kernel`` that runs the compiled ``core``."""
 
     def kernel(world, prev_pose, pose, active, d, capacity):
-        robots = np.flatnonzero(np.asarray(active, dtype=bool))
-        n = pose.shape[1]
-        if robots.size == 0:
-            return np.zeros(n), np.zeros(0, dtype=np.intp), np.zeros(0)
-        qx, qy = _quad_vertices(prev_pose, pose, robots, d)
         return core(
-            qx,
-            qy,
-            robots,
-            np.ascontiguousarray(pose[0]),
-            np.ascontiguousarray(pose[1]),
+            prev_pose,
+            pose,
+            np.asarray(active, dtype=bool),
+            np.sin(prev_pose[2]),
+            np.cos(prev_pose[2]),
+            np.sin(pose[2]),
+            np.cos(pose[2]),
+            d,
+            -1.0 if capacity is None else float(capacity),
             world.bounds[0],
             world.bounds[2],
             world.resolution,
-            world.nx,
-            world.ny,
             world.lines_per_cell,
-            world.initial_spill.reshape(-1),
-            world.swept.reshape(-1),
-            world.remaining.reshape(-1),
-            world.spill.reshape(-1),
+            world.initial_spill,
+            world.swept,
+            world.remaining,
+            world.spill,
             world.clean_below,
-            -1.0 if capacity is None else float(capacity),
             world.cell_area,
-            n,
         )
 
     return kernel
 
 
 def _core(
-    qx,
-    qy,
-    robots,
-    pose_x,
-    pose_y,
+    prev_pose,
+    pose,
+    active,
+    sin_a,
+    cos_a,
+    sin_b,
+    cos_b,
+    d,
+    capacity,
     x0,
     y0,
     res,
-    nx,
-    ny,
     m,
-    initial,
-    swept,
-    rem,
-    spill,
+    initial_2d,
+    swept_2d,
+    rem_2d,
+    spill_2d,
     clean_below,
-    capacity,
     cell_area,
-    n,
 ):
-    # one pass, kept whole so the order of the arithmetic is plain
+    n = pose.shape[1]
+    ny, nx = rem_2d.shape
+    initial = initial_2d.reshape(-1)
+    swept = swept_2d.reshape(-1)
+    rem = rem_2d.reshape(-1)
+    spill = spill_2d.reshape(-1)
     out = np.zeros(n)
     no_cells = np.zeros(0, dtype=np.int64)
     no_delta = np.zeros(0)
-    k_count = qx.shape[0]
     h = res / m
     n_lines = ny * m
-    # the quads' edges, endpoints ordered by (y, x) (raster._canonical_edges)
-    y_lo = np.empty((k_count, 4))
-    y_hi = np.empty((k_count, 4))
-    x_lo = np.empty((k_count, 4))
-    slope = np.empty((k_count, 4))
+    unit = res * m
+    x_max = x0 + nx * res
+    k_count = 0
+    for i in range(n):
+        if active[i]:
+            k_count += 1
+    if k_count == 0:
+        return out, no_cells, no_delta
+    # the quads A, B, B + d left(th_B), A + d left(th_A) (raster._quad_vertices), their scanline
+    # range, and a bound on their pairs: their box of cells (raster._strip_pieces)
+    robots = np.empty(k_count, dtype=np.int64)
+    qx = np.empty((k_count, 4))
+    qy = np.empty((k_count, 4))
     j_lo = np.empty(k_count, dtype=np.int64)
     j_hi = np.empty(k_count, dtype=np.int64)
-    total_rows = 0
-    for k in range(k_count):
+    size = 0
+    k = 0
+    for i in range(n):
+        if not active[i]:
+            continue
+        robots[k] = i
+        qx[k, 0], qx[k, 1] = prev_pose[0, i], pose[0, i]
+        qy[k, 0], qy[k, 1] = prev_pose[1, i], pose[1, i]
+        qx[k, 2] = pose[0, i] - d * sin_b[i]
+        qx[k, 3] = prev_pose[0, i] - d * sin_a[i]
+        qy[k, 2] = pose[1, i] + d * cos_b[i]
+        qy[k, 3] = prev_pose[1, i] + d * cos_a[i]
         q_min, q_max = qy[k, 0], qy[k, 0]
+        x_lo_k, x_hi_k = qx[k, 0], qx[k, 0]
         for e in range(4):
-            f = (e + 1) % 4
-            ax, ay, bx, by = qx[k, e], qy[k, e], qx[k, f], qy[k, f]
-            if ay > by or (ay == by and ax > bx):
-                ax, ay, bx, by = bx, by, ax, ay
-            y_lo[k, e], y_hi[k, e], x_lo[k, e] = ay, by, ax
-            dy = by - ay
-            slope[k, e] = (bx - ax) / (dy if dy > 0.0 else 1.0)
             q_min = min(q_min, qy[k, e])
             q_max = max(q_max, qy[k, e])
+            x_lo_k = min(x_lo_k, qx[k, e])
+            x_hi_k = max(x_hi_k, qx[k, e])
         j_lo[k] = int(max(np.floor((q_min - y0) / h - 0.5), 0.0))
         j_hi[k] = int(min(np.ceil((q_max - y0) / h - 0.5), float(n_lines - 1)))
-        total_rows += max(j_hi[k] - j_lo[k] + 1, 0)
-    if total_rows == 0:
-        return out, no_cells, no_delta
-    # each strip's box of cells
-    r0 = np.empty(k_count, dtype=np.int64)
-    c0b = np.empty(k_count, dtype=np.int64)
-    height = np.empty(k_count, dtype=np.int64)
-    width = np.empty(k_count, dtype=np.int64)
-    for k in range(k_count):
-        r0[k] = j_lo[k] // m
-        height[k] = max(j_hi[k] // m - r0[k] + 1, 0)
-        x_min_k, x_max_k = qx[k, 0], qx[k, 0]
-        for e in range(4):
-            x_min_k = min(x_min_k, qx[k, e])
-            x_max_k = max(x_max_k, qx[k, e])
-        a = int(np.floor((x_min_k - x0) / res)) - 1
-        b = int(np.floor((x_max_k - x0) / res)) + 1
-        a, b = min(max(a, 0), nx - 1), min(max(b, 0), nx - 1)
-        c0b[k], width[k] = a, b - a + 1
-    start = np.empty(k_count, dtype=np.int64)
-    acc = 0
-    for k in range(k_count):
-        start[k] = acc
-        acc += height[k] * width[k]
-    size = acc
-    count = np.zeros(size, dtype=np.int64)
-    weight = np.zeros(size)
-    # The even-odd intervals of every scanline row, first intervals, then second ones; each
-    # kept interval split into pieces over the cells it spans, and each piece booked as the
-    # world's bookkeeping does (SpillWorld._sweep_numpy) in that order: swept area of the
-    # initial spill, then the count and share of wet cells in the strip's box.
-    second_lo = np.empty(total_rows)
-    second_hi = np.empty(total_rows)
-    second_keep = np.empty(total_rows, dtype=np.bool_)
-    x_max = x0 + nx * res
-    v = np.empty(4)
-    any_wet = False
-    for half in range(2):
-        row = 0
+        a = min(max(int(np.floor((x_lo_k - x0) / res)) - 1, 0), nx - 1)
+        b = min(max(int(np.floor((x_hi_k - x0) / res)) + 1, 0), nx - 1)
+        size += max(j_hi[k] // m - j_lo[k] // m + 1, 0) * (b - a + 1)
+        k += 1
+    # the (robot, cell) pairs, strip by strip in (row, column) order
+    rid = np.empty(size, dtype=np.int64)
+    flat = np.empty(size, dtype=np.int64)
+    frac = np.empty(size)
+    run_start = np.empty(k_count + 1, dtype=np.int64)
+    # one raster row: its scanlines' first even-odd intervals (from 0) and second ones (from m),
+    # and each column's sum of the strip's shares and whether a piece fell there
+    lo = np.empty(2 * m)
+    hi = np.empty(2 * m)
+    row_weight = np.zeros(nx)
+    row_hit = np.zeros(nx, dtype=np.bool_)
+    y_lo = np.empty(4)
+    y_hi = np.empty(4)
+    x_lo = np.empty(4)
+    slope = np.empty(4)
+    second = np.zeros(k_count, dtype=np.bool_)
+    n_pairs = 0
+    # Pass 0 cuts every strip: the pairs, and the swept area of the first intervals' pieces;
+    # pass 1 cuts again the strips with second intervals and books their pieces' swept area
+    # (numpy's add.at takes all first intervals' pieces before the second ones').
+    for cut in range(2):
         for k in range(k_count):
-            for line in range(j_lo[k], j_hi[k] + 1):
-                if half == 0:
+            if cut == 1 and not second[k]:
+                continue
+            run_start[k] = n_pairs if cut == 0 else run_start[k]
+            # the quad's edges, endpoints ordered by (y, x) (raster._canonical_edges)
+            for e in range(4):
+                f = (e + 1) % 4
+                ax, ay, bx, by = qx[k, e], qy[k, e], qx[k, f], qy[k, f]
+                if ay > by or (ay == by and ax > bx):
+                    ax, ay, bx, by = bx, by, ax, ay
+                y_lo[e], y_hi[e], x_lo[e] = ay, by, ax
+                dy = by - ay
+                slope[e] = (bx - ax) / (dy if dy > 0.0 else 1.0)
+            ya0, ya1, ya2, ya3 = y_lo[0], y_lo[1], y_lo[2], y_lo[3]
+            yb0, yb1, yb2, yb3 = y_hi[0], y_hi[1], y_hi[2], y_hi[3]
+            xa0, xa1, xa2, xa3 = x_lo[0], x_lo[1], x_lo[2], x_lo[3]
+            sl0, sl1, sl2, sl3 = slope[0], slope[1], slope[2], slope[3]
+            for r in range(j_lo[k] // m, j_hi[k] // m + 1):
+                n_first, n_second = 0, 0
+                for line in range(max(j_lo[k], r * m), min(j_hi[k], r * m + m - 1) + 1):
                     py = y0 + (line + 0.5) * h
-                    for e in range(4):
-                        if y_lo[k, e] <= py and py < y_hi[k, e]:
-                            v[e] = x_lo[k, e] + (py - y_lo[k, e]) * slope[k, e]
-                        else:
-                            v[e] = np.inf
-                    c0, c1 = min(v[0], v[1]), max(v[0], v[1])
-                    c2, c3 = min(v[2], v[3]), max(v[2], v[3])
+                    v0 = xa0 + (py - ya0) * sl0 if ya0 <= py and py < yb0 else np.inf
+                    v1 = xa1 + (py - ya1) * sl1 if ya1 <= py and py < yb1 else np.inf
+                    v2 = xa2 + (py - ya2) * sl2 if ya2 <= py and py < yb2 else np.inf
+                    v3 = xa3 + (py - ya3) * sl3 if ya3 <= py and py < yb3 else np.inf
+                    c0, c1 = min(v0, v1), max(v0, v1)
+                    c2, c3 = min(v2, v3), max(v2, v3)
                     c0, c2 = min(c0, c2), max(c0, c2)
                     c1, c3 = min(c1, c3), max(c1, c3)
                     c1, c2 = min(c1, c2), max(c1, c2)
-                    second_lo[row] = min(max(c2, x0), x_max)
-                    second_hi[row] = min(max(c3, x0), x_max)
-                    second_keep[row] = np.isfinite(c3) and second_hi[row] > second_lo[row]
-                    lo = min(max(c0, x0), x_max)
-                    hi = min(max(c1, x0), x_max)
-                    keep = np.isfinite(c1) and hi > lo
-                else:
-                    lo, hi, keep = second_lo[row], second_hi[row], second_keep[row]
-                row += 1
-                if not keep:
+                    if np.isfinite(c1):
+                        lo_x, hi_x = min(max(c0, x0), x_max), min(max(c1, x0), x_max)
+                        if hi_x > lo_x:
+                            lo[n_first], hi[n_first] = lo_x, hi_x
+                            n_first += 1
+                    if np.isfinite(c3):
+                        lo_x, hi_x = min(max(c2, x0), x_max), min(max(c3, x0), x_max)
+                        if hi_x > lo_x:
+                            lo[m + n_second], hi[m + n_second] = lo_x, hi_x
+                            n_second += 1
+                if n_second > 0:
+                    second[k] = True
+                # the pieces: first intervals, then second ones, each scanline's in column order
+                col_min, col_max = nx, -1
+                for u in range(0 if cut == 0 else n_first, n_first + n_second):
+                    t = u if u < n_first else m + u - n_first
+                    a = min(int(np.floor((lo[t] - x0) / res)), nx - 1)
+                    b = min(int(np.floor((hi[t] - x0) / res)), nx - 1)
+                    col_min, col_max = min(col_min, a), max(col_max, b)
+                    for col in range(a, b + 1):
+                        left = max(lo[t], x0 + col * res)
+                        right = min(hi[t], x0 + (col + 1) * res)
+                        share = max(right - left, 0.0) / unit
+                        cell = r * nx + col
+                        if initial[cell] and (t < m) == (cut == 0):
+                            swept[cell] += share
+                        if cut == 0:
+                            row_weight[col] += share
+                            row_hit[col] = True
+                if cut == 1 or col_max < col_min:
                     continue
-                c_lo = min(int(np.floor((lo - x0) / res)), nx - 1)
-                c_hi = min(int(np.floor((hi - x0) / res)), nx - 1)
-                r = line // m
-                for col in range(c_lo, c_hi + 1):
-                    left = max(lo, x0 + col * res)
-                    right = min(hi, x0 + (col + 1) * res)
-                    share = max(right - left, 0.0) / (res * m)
-                    cell = r * nx + col
-                    if initial[cell]:
-                        swept[cell] += share
-                    if rem[cell] > 0.0:
-                        any_wet = True
-                        local = start[k] + (r - r0[k]) * width[k] + (col - c0b[k])
-                        count[local] += 1
-                        weight[local] += share
-    if not any_wet:
+                if n_pairs + col_max - col_min + 1 > size:
+                    raise RuntimeError("sweep kernel: a strip reaches beyond its box of cells")
+                for col in range(col_min, col_max + 1):
+                    if row_hit[col]:
+                        cell = r * nx + col
+                        if rem[cell] > 0.0:
+                            rid[n_pairs] = robots[k]
+                            flat[n_pairs] = cell
+                            frac[n_pairs] = min(row_weight[col], 1.0)
+                            n_pairs += 1
+                        row_weight[col], row_hit[col] = 0.0, False
+        run_start[k_count] = n_pairs
+    if n_pairs == 0:
         return out, no_cells, no_delta
-    n_pairs = 0
-    for j in range(size):
-        if count[j] > 0:
-            n_pairs += 1
-    rid = np.empty(n_pairs, dtype=np.int64)
-    flat = np.empty(n_pairs, dtype=np.int64)
-    frac = np.empty(n_pairs)
     demand = np.empty(n_pairs)
-    q = 0
-    for j in range(size):
-        if count[j] > 0:
-            k = np.searchsorted(start, j, side="right") - 1
-            dr, dc = (j - start[k]) // width[k], (j - start[k]) % width[k]
-            rid[q] = robots[k]
-            flat[q] = (r0[k] + dr) * nx + c0b[k] + dc
-            frac[q] = min(weight[j], 1.0)
-            demand[q] = min(rem[flat[q]], frac[q])
-            q += 1
+    for q in range(n_pairs):
+        demand[q] = min(rem[flat[q]], frac[q])
+    over = False
     if capacity >= 0.0:
         want = np.zeros(n)
         for q in range(n_pairs):
             want[rid[q]] += demand[q]
-        over = False
         for i in range(n):
             if want[i] * cell_area > capacity:
                 over = True
-        if over:
-            near = np.empty(n_pairs)
-            for q in range(n_pairs):
-                cx = x0 + (flat[q] % nx + 0.5) * res
-                cy = y0 + (flat[q] // nx + 0.5) * res
-                near[q] = math.hypot(cx - pose_x[rid[q]], cy - pose_y[rid[q]])
-            # lexsort((near, rid)): stable by near, then stable by robot. The pairs come robot
-            # by robot (rid never decreases), so that is a stable sort by near within each
-            # robot's run of pairs.
-            order = np.empty(n_pairs, dtype=np.int64)
-            first = 0
-            for last in range(1, n_pairs + 1):
-                if last == n_pairs or rid[last] != rid[first]:
-                    order[first:last] = first + np.argsort(near[first:last], kind="mergesort")
-                    first = last
+    near = np.zeros(n_pairs)
+    near_max = 0.0
+    if over:
+        for q in range(n_pairs):
+            cx = x0 + (flat[q] % nx + 0.5) * res
+            cy = y0 + (flat[q] // nx + 0.5) * res
+            near[q] = math.hypot(cx - pose[0, rid[q]], cy - pose[1, rid[q]])
+            near_max = max(near_max, near[q])
+    # Two stable sorts by (group, key): the rationing's lexsort((near, rid)) (groups: the
+    # robot and a bin of near), then unique(flat, return_inverse=True)'s sort of the cells
+    # (groups: the raster row; one robot's cells are distinct and ascending already). A
+    # counting sort by group, then an insertion sort by key within each group: the groups
+    # rise with the key, so that is the stable sort by key.
+    group = np.empty(n_pairs, dtype=np.int64)
+    key = np.empty(n_pairs)
+    order = np.empty(n_pairs, dtype=np.int64)
+    cells = flat[:n_pairs]
+    inv = np.arange(n_pairs)
+    bins = 64
+    scale = (bins - 1) / near_max if near_max > 0.0 else 0.0
+    for task in range(2):
+        if (task == 0 and not over) or (task == 1 and rid[0] == rid[n_pairs - 1]):
+            continue
+        for q in range(n_pairs):
+            if task == 0:
+                group[q] = rid[q] * bins + min(int(near[q] * scale), bins - 1)
+                key[q] = near[q]
+            else:
+                group[q] = flat[q] // nx
+                key[q] = flat[q]
+        n_groups = n * bins if task == 0 else ny
+        start = np.zeros(n_groups + 1, dtype=np.int64)
+        for q in range(n_pairs):
+            start[group[q] + 1] += 1
+        for g in range(n_groups):
+            start[g + 1] += start[g]
+        for q in range(n_pairs):
+            order[start[group[q]]] = q
+            start[group[q]] += 1
+        for t in range(1, n_pairs):
+            q = order[t]
+            u = t
+            while u > 0 and group[order[u - 1]] == group[q] and key[order[u - 1]] > key[q]:
+                order[u] = order[u - 1]
+                u -= 1
+            order[u] = q
+        if task == 0:
+            # each robot takes its demands nearest first, up to its capacity
             cap = capacity / cell_area
             cum = 0.0
             group_rid, group_base = -1, 0.0
@@ -236,12 +295,17 @@ def _core(
                     group_rid, group_base = rid[q], cum - dem
                 before_me = cum - dem - group_base
                 demand[q] = min(max(cap - before_me, 0.0), dem)
-    if rid[0] == rid[n_pairs - 1]:
-        cells = flat.copy()
-        inv = np.arange(n_pairs)
-    else:
-        cells = np.unique(flat)
-        inv = np.searchsorted(cells, flat)
+        else:
+            cells = np.empty(n_pairs, dtype=np.int64)
+            n_cells = 0
+            for t in range(n_pairs):
+                q = order[t]
+                if n_cells == 0 or flat[q] != cells[n_cells - 1]:
+                    cells[n_cells] = flat[q]
+                    n_cells += 1
+                inv[q] = n_cells - 1
+            cells = cells[:n_cells]
+    cells = cells.copy()
     n_cells = cells.size
     asked = np.zeros(n_cells)
     for q in range(n_pairs):
