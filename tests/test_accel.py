@@ -9,7 +9,7 @@ import pytest
 from shapely.geometry import Point
 
 from rps_pivot.accel import ENV_VAR, sweep_kernel
-from rps_pivot.model import geometry
+from rps_pivot.model import geometry, raster
 from rps_pivot.model.world import SpillWorld
 
 
@@ -56,6 +56,59 @@ def test_kernel_sweeps_exactly_as_numpy(n):
             rationed += 1
         pose = nxt
     assert rationed > 20  # the capacity did bind
+
+
+def _second_intervals(world: SpillWorld, prev: np.ndarray, pose: np.ndarray, d: float) -> bool:
+    """Whether some scanline crosses a strip four times (a second even-odd interval)."""
+    qx, qy = raster._quad_vertices(prev, pose, np.arange(pose.shape[1]), d)
+    m = world.lines_per_cell
+    _, _, x_cut, span, _, _ = raster._scanlines(
+        qx, qy, world.bounds[2], world.resolution / m, world.ny * m
+    )
+    return bool(np.isfinite(raster._sort4(np.where(span, x_cut, np.inf))[3]).any())
+
+
+def test_kernel_many_strips_mixed_capacity():
+    """A crowd on one spill: strips overlapping each other, bow-tie strips (reversing while
+    turning: scanlines with a second interval), column-major poses, and a capacity that binds
+    for some robots of a step and not for others."""
+    pytest.importorskip("numba")
+    kernel = sweep_kernel()
+    rng = np.random.default_rng(7)
+    n = 12
+    packing = geometry.Packing("circle", 1.0, (0.0, 0.0))
+    plain = SpillWorld.from_geometry((-1.0, 1.0, -1.0, 1.0), Point(0, 0).buffer(0.7), packing)
+    fast = copy.deepcopy(plain)
+    fast.kernel = kernel
+    pose = np.vstack([rng.uniform(-0.15, 0.15, (2, n)), rng.uniform(-3, 3, n)])
+    mixed = bowties = shared = 0
+    for _ in range(150):
+        nxt = pose.copy()
+        nxt[:2] = np.clip(nxt[:2] + rng.normal(0.0, 0.015, (2, n)), -0.3, 0.3)
+        nxt[2] += rng.normal(0.0, 1.0, n)  # sharp turns: bow-ties
+        capacity = float(rng.choice([2e-4, 6e-4]))
+        d = 0.12
+        active = rng.random(n) < 0.9
+        want = plain.sweep(pose, nxt, active, d, capacity)
+        got = fast.sweep(np.asfortranarray(pose), np.asfortranarray(nxt), active, d, capacity)
+        np.testing.assert_array_equal(got, want)
+        for a, b in zip(_state(fast), _state(plain), strict=True):
+            np.testing.assert_array_equal(a, b)
+        at_cap = np.isclose(want, capacity, rtol=1e-9)
+        mixed += bool(at_cap.any() and ((want > 0.0) & ~at_cap).any())
+        bowties += _second_intervals(plain, pose[:, active], nxt[:, active], d)
+        robot, cell, _ = raster.sweep_coverage(
+            pose,
+            nxt,
+            active,
+            d,
+            (plain.bounds[0], plain.bounds[2]),
+            plain.resolution,
+            plain.remaining.shape,
+        )
+        shared += np.unique(robot * (cell.max() + 1) + cell).size > np.unique(cell).size
+        pose = nxt
+    assert mixed > 50 and bowties > 50 and shared > 100
 
 
 def test_kernel_switch(monkeypatch):

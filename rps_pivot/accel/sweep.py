@@ -7,17 +7,19 @@ terms in the order numpy takes them. Only the order in which independent values 
 differs:
 
 * The strips are cut one by one, raster row by raster row. On each row the even-odd intervals
-  of its scanlines are found as ``_strip_pieces`` finds them; each cell of the row then sums
-  its pieces in numpy's order (first intervals, scanline by scanline, then second intervals):
-  the strip's share of the cell (``bincount``), and the cell's swept area, whose adds from
-  second intervals are booked after all strips' first intervals (``add.at`` takes them in
-  that order).
+  of its scanlines are found as ``_strip_pieces`` finds them; then their pieces (first
+  intervals, scanline by scanline, then second intervals) add to the strip's share of each
+  cell (``bincount``) and to the cell's swept area; the second intervals' swept area is booked
+  in a second pass after all strips' first intervals (``add.at`` takes them in that order).
 * The (robot, cell) pairs come out in (robot, row, column) order, as numpy's dense count over
   the strips' boxes gives them, without the boxes.
-* The cells' ``unique`` is a merge of the strips' runs of pairs, each sorted already.
+* The stable sorts (``lexsort((near, rid))`` of the nearest-first rationing, ``unique``'s sort
+  of the cells) are counting sorts by a coarse group (robot and bin of distance; raster row)
+  followed by insertion sorts within each group: the same permutation.
 
-The transcendental functions (the sines and cosines of the headings) come from numpy, and numpy
-sums the mass deltas the kernel returns. Written in the subset of Python that numba compiles;
+The transcendental functions (the sines and cosines of the headings, for the whole team: numpy
+computes them element by element) come from numpy, and numpy sums the mass deltas the kernel
+returns. Written in the subset of Python that numba compiles;
 :func:`rps_pivot.accel.sweep_kernel` compiles it.
 """
 
@@ -32,14 +34,14 @@ def kernel_of(core):
     """The ``SpillWorld.kernel`` that runs the compiled ``core``."""
 
     def kernel(world, prev_pose, pose, active, d, capacity):
+        # the headings before and after, contiguous as raster._quad_vertices has them
+        headings = np.concatenate((prev_pose[2], pose[2]))
         return core(
             prev_pose,
             pose,
             np.asarray(active, dtype=bool),
-            np.sin(prev_pose[2]),
-            np.cos(prev_pose[2]),
-            np.sin(pose[2]),
-            np.cos(pose[2]),
+            np.sin(headings),
+            np.cos(headings),
             d,
             -1.0 if capacity is None else float(capacity),
             world.bounds[0],
@@ -61,10 +63,8 @@ def _core(
     prev_pose,
     pose,
     active,
-    sin_a,
-    cos_a,
-    sin_b,
-    cos_b,
+    sines,
+    cosines,
     d,
     capacity,
     x0,
@@ -112,10 +112,10 @@ def _core(
         robots[k] = i
         qx[k, 0], qx[k, 1] = prev_pose[0, i], pose[0, i]
         qy[k, 0], qy[k, 1] = prev_pose[1, i], pose[1, i]
-        qx[k, 2] = pose[0, i] - d * sin_b[i]
-        qx[k, 3] = prev_pose[0, i] - d * sin_a[i]
-        qy[k, 2] = pose[1, i] + d * cos_b[i]
-        qy[k, 3] = prev_pose[1, i] + d * cos_a[i]
+        qx[k, 2] = pose[0, i] - d * sines[n + i]
+        qx[k, 3] = prev_pose[0, i] - d * sines[i]
+        qy[k, 2] = pose[1, i] + d * cosines[n + i]
+        qy[k, 3] = prev_pose[1, i] + d * cosines[i]
         q_min, q_max = qy[k, 0], qy[k, 0]
         x_lo_k, x_hi_k = qx[k, 0], qx[k, 0]
         for e in range(4):
