@@ -111,6 +111,32 @@ def test_kernel_many_strips_mixed_capacity():
     assert mixed > 50 and bowties > 50 and shared > 100
 
 
+def test_kernel_long_strips_sum_mass_as_numpy():
+    """Wide strips over long steps change thousands of cells at once, a packing holds part of
+    them: the mass changes are numpy's pairwise sums (its split of long runs included)."""
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(3)
+    packing = geometry.Packing("circle", 0.45, (0.2, 0.0))
+    plain = SpillWorld.from_geometry((-1.5, 1.5, -1.5, 1.5), Point(0, 0).buffer(0.9), packing)
+    fast = copy.deepcopy(plain)
+    fast.kernel = sweep_kernel()
+    most = 0
+    for _ in range(30):
+        n = int(rng.integers(1, 4))
+        pose = np.vstack([rng.uniform(-0.8, 0.8, (2, n)), rng.uniform(-3, 3, n)])
+        nxt = pose + np.vstack([rng.uniform(-0.3, 0.3, (2, n)), rng.normal(0.0, 0.2, n)])
+        d = float(rng.uniform(0.2, 0.9))
+        left = plain.remaining.copy()
+        want = plain.sweep(pose, nxt, np.ones(n, dtype=bool), d)
+        got = fast.sweep(pose, nxt, np.ones(n, dtype=bool), d)
+        np.testing.assert_array_equal(got, want)
+        for a, b in zip(_state(fast), _state(plain), strict=True):
+            np.testing.assert_array_equal(a, b)
+        most = max(most, int(np.count_nonzero(plain.remaining != left)))
+    assert most > 2000
+    assert 0.0 < plain.remaining_area() < plain.total_remaining_area()
+
+
 def test_kernel_switch(monkeypatch):
     monkeypatch.setenv(ENV_VAR, "0")
     assert sweep_kernel() is None

@@ -18,9 +18,9 @@ differs:
   followed by insertion sorts within each group: the same permutation.
 
 The transcendental functions (the sines and cosines of the headings, for the whole team: numpy
-computes them element by element) come from numpy, and numpy sums the mass deltas the kernel
-returns. Written in the subset of Python that numba compiles;
-:func:`rps_pivot.accel.sweep_kernel` compiles it.
+computes them element by element) come from numpy. The changes of the counted spill are summed
+in numpy's pairwise order (``sum`` of a contiguous float64 array). Written in the subset of
+Python that numba compiles; :func:`rps_pivot.accel.sweep_kernel` compiles it.
 """
 
 from __future__ import annotations
@@ -52,6 +52,7 @@ def kernel_of(core):
             world.swept,
             world.remaining,
             world.spill,
+            world.in_packing,
             world.clean_below,
             world.cell_area,
         )
@@ -75,6 +76,7 @@ def _core(
     swept_2d,
     rem_2d,
     spill_2d,
+    packing_2d,
     clean_below,
     cell_area,
 ):
@@ -84,9 +86,8 @@ def _core(
     swept = swept_2d.reshape(-1)
     rem = rem_2d.reshape(-1)
     spill = spill_2d.reshape(-1)
+    in_packing = packing_2d.reshape(-1)
     out = np.zeros(n)
-    no_cells = np.zeros(0, dtype=np.int64)
-    no_delta = np.zeros(0)
     h = res / m
     n_lines = ny * m
     unit = res * m
@@ -96,7 +97,7 @@ def _core(
         if active[i]:
             k_count += 1
     if k_count == 0:
-        return out, no_cells, no_delta
+        return out, 0.0, 0.0
     # the quads A, B, B + d left(th_B), A + d left(th_A) (raster._quad_vertices), their scanline
     # range, and a bound on their pairs: their box of cells (raster._strip_pieces)
     robots = np.empty(k_count, dtype=np.int64)
@@ -224,7 +225,7 @@ def _core(
                         row_weight[col], row_hit[col] = 0.0, False
         run_start[k_count] = n_pairs
     if n_pairs == 0:
-        return out, no_cells, no_delta
+        return out, 0.0, 0.0
     demand = np.empty(n_pairs)
     for q in range(n_pairs):
         demand[q] = min(rem[flat[q]], frac[q])
@@ -329,10 +330,60 @@ def _core(
     for i in range(n):
         out[i] += taken[i] * cell_area
     delta = np.empty(n_cells)
+    inside = np.empty(n_cells)
+    n_inside = 0
     for c in range(n_cells):
         after = max(before[c] - min(asked[c], avail[c]), 0.0)
         rem[cells[c]] = after
         now = after > clean_below
         spill[cells[c]] = now
         delta[c] = (after if now else 0.0) - (before[c] if before[c] > clean_below else 0.0)
-    return out, cells, delta
+        if in_packing[cells[c]]:
+            inside[n_inside] = delta[c]
+            n_inside += 1
+    # float(delta.sum()), float(delta[in_packing[cells]].sum()): numpy's pairwise sums (blocks
+    # of at most 128 summed in 8 lanes, longer runs halved at a multiple of 8, the halves
+    # added), the recursion unrolled on a stack of (start, length, halves done)
+    sums = np.zeros(2)
+    frame = np.zeros((64, 3), dtype=np.int64)
+    partial = np.zeros(64)
+    for which in range(2):
+        values, count = (delta, n_cells) if which == 0 else (inside, n_inside)
+        depth, n_partial = 1, 0
+        frame[0, 0], frame[0, 1], frame[0, 2] = 0, count, 0
+        while depth > 0:
+            first, length, done = frame[depth - 1, 0], frame[depth - 1, 1], frame[depth - 1, 2]
+            if length <= 128:
+                depth -= 1
+                if length < 8:
+                    total = 0.0
+                    for i in range(first, first + length):
+                        total += values[i]
+                else:
+                    lane = values[first : first + 8].copy()
+                    i = first + 8
+                    while i < first + length - length % 8:
+                        for j in range(8):
+                            lane[j] += values[i + j]
+                        i += 8
+                    total = ((lane[0] + lane[1]) + (lane[2] + lane[3])) + (
+                        (lane[4] + lane[5]) + (lane[6] + lane[7])
+                    )
+                    for rest in range(i, first + length):
+                        total += values[rest]
+                partial[n_partial] = total
+                n_partial += 1
+                continue
+            half = length // 2 - (length // 2) % 8
+            if done == 2:
+                depth -= 1
+                n_partial -= 1
+                partial[n_partial - 1] = partial[n_partial - 1] + partial[n_partial]
+                continue
+            frame[depth - 1, 2] = done + 1
+            frame[depth, 0] = first if done == 0 else first + half
+            frame[depth, 1] = half if done == 0 else length - half
+            frame[depth, 2] = 0
+            depth += 1
+        sums[which] = 0.0 + partial[0]
+    return out, sums[0], sums[1]

@@ -44,8 +44,9 @@ __all__ = [
     "SweepKernel",
 ]
 
-#: kernel(world, prev_pose, pose, active, d, capacity) -> (removed (N,), cells, mass delta)
-SweepKernel = Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
+#: kernel(world, prev_pose, pose, active, d, capacity) -> (removed (N,), change of the spill
+#: counted anywhere, change of the spill counted in the packing) (the changes in cells)
+SweepKernel = Callable[..., tuple[np.ndarray, float, float]]
 
 
 class SpillWorld:
@@ -257,12 +258,11 @@ class SpillWorld:
         if capacity is not None and not (math.isfinite(capacity) and capacity >= 0.0):
             raise ValueError(f"capacity must be None or a finite value >= 0, got {capacity!r}")
         if self.kernel is None:
-            out, cells, delta = self._sweep_numpy(prev_pose, pose, active, d, capacity)
+            out, total, inside = self._sweep_numpy(prev_pose, pose, active, d, capacity)
         else:
-            out, cells, delta = self.kernel(self, prev_pose, pose, active, d, capacity)
-        if cells.size:
-            self._mass_total += float(delta.sum())
-            self._mass_in += float(delta[self.in_packing.reshape(-1)[cells]].sum())
+            out, total, inside = self.kernel(self, prev_pose, pose, active, d, capacity)
+        self._mass_total += total
+        self._mass_in += inside
         return out
 
     def _sweep_numpy(
@@ -272,12 +272,13 @@ class SpillWorld:
         active: np.ndarray,
         d: float,
         capacity: float | None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, float, float]:
         """:meth:`sweep` on checked input, in numpy: the removal of each robot (N,), and the
-        cells whose remainder changed with the change of their counted spill (for the mass).
-        A :attr:`kernel` replaces it with the same arithmetic in the same order."""
+        change of the spill counted anywhere and in the packing (in cells: numpy's sums over
+        the cells whose remainder changed, in ascending order). A :attr:`kernel` replaces
+        it with the same arithmetic in the same order."""
         n = pose.shape[1]
-        none = np.zeros(0, dtype=np.intp), np.zeros(0)
+        none = 0.0, 0.0
         slot, cell, share, robots, box = _strip_pieces(
             prev_pose,
             pose,
@@ -349,4 +350,5 @@ class SpillWorld:
         now = after > self.clean_below
         self.spill.reshape(-1)[cells] = now
         delta = np.where(now, after, 0.0) - np.where(was, before, 0.0)
-        return out, cells, delta
+        inside = delta[self.in_packing.reshape(-1)[cells]]
+        return out, float(delta.sum()), float(inside.sum())
