@@ -172,15 +172,24 @@ def _core(
                 n_first, n_second = 0, 0
                 for line in range(max(j_lo[k], r * m), min(j_hi[k], r * m + m - 1) + 1):
                     py = y0 + (line + 0.5) * h
-                    v0 = xa0 + (py - ya0) * sl0 if ya0 <= py and py < yb0 else np.inf
-                    v1 = xa1 + (py - ya1) * sl1 if ya1 <= py and py < yb1 else np.inf
-                    v2 = xa2 + (py - ya2) * sl2 if ya2 <= py and py < yb2 else np.inf
-                    v3 = xa3 + (py - ya3) * sl3 if ya3 <= py and py < yb3 else np.inf
-                    c0, c1 = min(v0, v1), max(v0, v1)
-                    c2, c3 = min(v2, v3), max(v2, v3)
-                    c0, c2 = min(c0, c2), max(c0, c2)
-                    c1, c3 = min(c1, c3), max(c1, c3)
-                    c1, c2 = min(c1, c2), max(c1, c2)
+                    s0, s1 = ya0 <= py and py < yb0, ya1 <= py and py < yb1
+                    s2, s3 = ya2 <= py and py < yb2, ya3 <= py and py < yb3
+                    if s1 and s3 and not (s0 or s2):
+                        # between the long sides B, B + d left(th_B) and A + d left(th_A), A:
+                        # what the sorting network gives for two crossings
+                        v1 = xa1 + (py - ya1) * sl1
+                        v3 = xa3 + (py - ya3) * sl3
+                        c0, c1, c2, c3 = min(v1, v3), max(v1, v3), np.inf, np.inf
+                    else:
+                        v0 = xa0 + (py - ya0) * sl0 if s0 else np.inf
+                        v1 = xa1 + (py - ya1) * sl1 if s1 else np.inf
+                        v2 = xa2 + (py - ya2) * sl2 if s2 else np.inf
+                        v3 = xa3 + (py - ya3) * sl3 if s3 else np.inf
+                        c0, c1 = min(v0, v1), max(v0, v1)
+                        c2, c3 = min(v2, v3), max(v2, v3)
+                        c0, c2 = min(c0, c2), max(c0, c2)
+                        c1, c3 = min(c1, c3), max(c1, c3)
+                        c1, c2 = min(c1, c2), max(c1, c2)
                     if np.isfinite(c1):
                         lo_x, hi_x = min(max(c0, x0), x_max), min(max(c1, x0), x_max)
                         if hi_x > lo_x:
