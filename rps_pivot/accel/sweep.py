@@ -7,10 +7,11 @@ terms in the order numpy takes them. Only the order in which independent values 
 differs:
 
 * The strips are cut one by one, raster row by raster row. On each row the even-odd intervals
-  of its scanlines are found as ``_strip_pieces`` finds them; then their pieces (first
-  intervals, scanline by scanline, then second intervals) add to the strip's share of each
-  cell (``bincount``) and to the cell's swept area; the second intervals' swept area is booked
-  in a second pass after all strips' first intervals (``add.at`` takes them in that order).
+  of its scanlines are found as ``_strip_pieces`` finds them; then, cell by cell, the pieces
+  the intervals cut from it (first intervals, scanline by scanline, then second intervals) add
+  to the strip's share of the cell (``bincount``) and to the cell's swept area; the second
+  intervals' swept area is booked in a second pass after all strips' first intervals
+  (``add.at`` takes them in that order).
 * The (robot, cell) pairs come out in (robot, row, column) order, as numpy's dense count over
   the strips' boxes gives them, without the boxes.
 * The stable sorts (``lexsort((near, rid))`` of the nearest-first rationing, ``unique``'s sort
@@ -136,11 +137,13 @@ def _core(
     frac = np.empty(size)
     run_start = np.empty(k_count + 1, dtype=np.int64)
     # one raster row: its scanlines' first even-odd intervals (from 0) and second ones (from m),
-    # and each column's sum of the strip's shares and whether a piece fell there
+    # then all of them in that order with their first and last column
     lo = np.empty(2 * m)
     hi = np.empty(2 * m)
-    row_weight = np.zeros(nx)
-    row_hit = np.zeros(nx, dtype=np.bool_)
+    cut_lo = np.empty(2 * m)
+    cut_hi = np.empty(2 * m)
+    cut_a = np.empty(2 * m, dtype=np.int64)
+    cut_b = np.empty(2 * m, dtype=np.int64)
     y_lo = np.empty(4)
     y_hi = np.empty(4)
     x_lo = np.empty(4)
@@ -202,36 +205,40 @@ def _core(
                             n_second += 1
                 if n_second > 0:
                     second[k] = True
-                # the pieces: first intervals, then second ones, each scanline's in column order
-                col_min, col_max = nx, -1
-                for u in range(0 if cut == 0 else n_first, n_first + n_second):
+                # each interval's columns, first intervals, then second ones
+                n_cut, col_min, col_max = n_first + n_second, nx, -1
+                for u in range(n_cut):
                     t = u if u < n_first else m + u - n_first
-                    a = min(int(np.floor((lo[t] - x0) / res)), nx - 1)
-                    b = min(int(np.floor((hi[t] - x0) / res)), nx - 1)
-                    col_min, col_max = min(col_min, a), max(col_max, b)
-                    for col in range(a, b + 1):
-                        left = max(lo[t], x0 + col * res)
-                        right = min(hi[t], x0 + (col + 1) * res)
-                        share = max(right - left, 0.0) / unit
-                        cell = r * nx + col
-                        if initial[cell] and (t < m) == (cut == 0):
-                            swept[cell] += share
-                        if cut == 0:
-                            row_weight[col] += share
-                            row_hit[col] = True
-                if cut == 1 or col_max < col_min:
+                    cut_lo[u], cut_hi[u] = lo[t], hi[t]
+                    cut_a[u] = min(int(np.floor((lo[t] - x0) / res)), nx - 1)
+                    cut_b[u] = min(int(np.floor((hi[t] - x0) / res)), nx - 1)
+                    col_min, col_max = min(col_min, cut_a[u]), max(col_max, cut_b[u])
+                if col_max < col_min:
                     continue
-                if n_pairs + col_max - col_min + 1 > size:
+                if cut == 0 and n_pairs + col_max - col_min + 1 > size:
                     raise RuntimeError("sweep kernel: a strip reaches beyond its box of cells")
+                # each cell's pieces in that order: the strip's share of the cell, and its swept
+                # area (in pass 0 the first intervals', in pass 1 the second ones')
                 for col in range(col_min, col_max + 1):
-                    if row_hit[col]:
-                        cell = r * nx + col
-                        if rem[cell] > 0.0:
-                            rid[n_pairs] = robots[k]
-                            flat[n_pairs] = cell
-                            frac[n_pairs] = min(row_weight[col], 1.0)
-                            n_pairs += 1
-                        row_weight[col], row_hit[col] = 0.0, False
+                    left_edge, right_edge = x0 + col * res, x0 + (col + 1) * res
+                    cell = r * nx + col
+                    area, weight, hit = swept[cell], 0.0, False
+                    for u in range(n_cut):
+                        if cut_a[u] <= col and col <= cut_b[u]:
+                            left = max(cut_lo[u], left_edge)
+                            right = min(cut_hi[u], right_edge)
+                            share = max(right - left, 0.0) / unit
+                            hit = True
+                            weight += share
+                            if (u < n_first) == (cut == 0):
+                                area += share
+                    if initial[cell]:
+                        swept[cell] = area
+                    if cut == 0 and hit and rem[cell] > 0.0:
+                        rid[n_pairs] = robots[k]
+                        flat[n_pairs] = cell
+                        frac[n_pairs] = min(weight, 1.0)
+                        n_pairs += 1
         run_start[k_count] = n_pairs
     if n_pairs == 0:
         return out, 0.0, 0.0
