@@ -134,6 +134,8 @@ def _core(
     # the (robot, cell) pairs, strip by strip in (row, column) order
     rid = np.empty(size, dtype=np.int64)
     flat = np.empty(size, dtype=np.int64)
+    row_of = np.empty(size, dtype=np.int64)
+    col_of = np.empty(size, dtype=np.int64)
     frac = np.empty(size)
     run_start = np.empty(k_count + 1, dtype=np.int64)
     # one raster row: its scanlines' first even-odd intervals (from 0) and second ones (from m),
@@ -237,6 +239,7 @@ def _core(
                     if cut == 0 and hit and rem[cell] > 0.0:
                         rid[n_pairs] = robots[k]
                         flat[n_pairs] = cell
+                        row_of[n_pairs], col_of[n_pairs] = r, col
                         frac[n_pairs] = min(weight, 1.0)
                         n_pairs += 1
         run_start[k_count] = n_pairs
@@ -257,48 +260,53 @@ def _core(
     near_max = 0.0
     if over:
         for q in range(n_pairs):
-            cx = x0 + (flat[q] % nx + 0.5) * res
-            cy = y0 + (flat[q] // nx + 0.5) * res
+            cx = x0 + (col_of[q] + 0.5) * res  # index_to_world(flat // nx, flat % nx)
+            cy = y0 + (row_of[q] + 0.5) * res
             near[q] = math.hypot(cx - pose[0, rid[q]], cy - pose[1, rid[q]])
             near_max = max(near_max, near[q])
-    # Two stable sorts by (group, key): the rationing's lexsort((near, rid)) (groups: the
-    # robot and a bin of near), then unique(flat, return_inverse=True)'s sort of the cells
-    # (groups: the raster row; one robot's cells are distinct and ascending already). A
-    # counting sort by group, then an insertion sort by key within each group: the groups
-    # rise with the key, so that is the stable sort by key.
+    # Two stable sorts, by stable counting sorts: the rationing's lexsort((near, rid)) (by the
+    # robot and a bin of near, then an insertion sort by near within each bin: the bins rise
+    # with near), then unique(flat, return_inverse=True)'s sort of the cells (by column, then
+    # by row; one robot's cells are distinct and ascending already).
     group = np.empty(n_pairs, dtype=np.int64)
-    key = np.empty(n_pairs)
     order = np.empty(n_pairs, dtype=np.int64)
-    cells = flat[:n_pairs]
+    sorted_ = np.empty(n_pairs, dtype=np.int64)
+    cells = flat[:n_pairs].copy()
+    n_cells = n_pairs
     inv = np.arange(n_pairs)
     bins = 64
+    start = np.empty(max(n * bins, nx, ny) + 1, dtype=np.int64)
     scale = (bins - 1) / near_max if near_max > 0.0 else 0.0
     for task in range(2):
         if (task == 0 and not over) or (task == 1 and rid[0] == rid[n_pairs - 1]):
             continue
         for q in range(n_pairs):
-            if task == 0:
-                group[q] = rid[q] * bins + min(int(near[q] * scale), bins - 1)
-                key[q] = near[q]
-            else:
-                group[q] = flat[q] // nx
-                key[q] = flat[q]
-        n_groups = n * bins if task == 0 else ny
-        start = np.zeros(n_groups + 1, dtype=np.int64)
-        for q in range(n_pairs):
-            start[group[q] + 1] += 1
-        for g in range(n_groups):
-            start[g + 1] += start[g]
-        for q in range(n_pairs):
-            order[start[group[q]]] = q
-            start[group[q]] += 1
-        for t in range(1, n_pairs):
-            q = order[t]
-            u = t
-            while u > 0 and group[order[u - 1]] == group[q] and key[order[u - 1]] > key[q]:
-                order[u] = order[u - 1]
-                u -= 1
-            order[u] = q
+            order[q] = q
+        for by in range(1 if task == 0 else 2):
+            for q in range(n_pairs):
+                if task == 0:
+                    group[q] = rid[q] * bins + min(int(near[q] * scale), bins - 1)
+                else:
+                    group[q] = col_of[q] if by == 0 else row_of[q]
+            n_groups = n * bins if task == 0 else (nx if by == 0 else ny)
+            start[: n_groups + 1] = 0
+            for q in range(n_pairs):
+                start[group[q] + 1] += 1
+            for g in range(n_groups):
+                start[g + 1] += start[g]
+            for t in range(n_pairs):
+                q = order[t]
+                sorted_[start[group[q]]] = q
+                start[group[q]] += 1
+            order[:] = sorted_
+        if task == 0:
+            for t in range(1, n_pairs):
+                q = order[t]
+                u = t
+                while u > 0 and group[order[u - 1]] == group[q] and near[order[u - 1]] > near[q]:
+                    order[u] = order[u - 1]
+                    u -= 1
+                order[u] = q
         if task == 0:
             # each robot takes its demands nearest first, up to its capacity
             cap = capacity / cell_area
@@ -313,7 +321,6 @@ def _core(
                 before_me = cum - dem - group_base
                 demand[q] = min(max(cap - before_me, 0.0), dem)
         else:
-            cells = np.empty(n_pairs, dtype=np.int64)
             n_cells = 0
             for t in range(n_pairs):
                 q = order[t]
@@ -321,9 +328,6 @@ def _core(
                     cells[n_cells] = flat[q]
                     n_cells += 1
                 inv[q] = n_cells - 1
-            cells = cells[:n_cells]
-    cells = cells.copy()
-    n_cells = cells.size
     asked = np.zeros(n_cells)
     for q in range(n_pairs):
         asked[inv[q]] += demand[q]
