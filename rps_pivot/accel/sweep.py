@@ -14,9 +14,10 @@ differs:
   (``add.at`` takes them in that order).
 * The (robot, cell) pairs come out in (robot, row, column) order, as numpy's dense count over
   the strips' boxes gives them, without the boxes.
-* The stable sorts (``lexsort((near, rid))`` of the nearest-first rationing, ``unique``'s sort
-  of the cells) are counting sorts by a coarse group (robot and bin of distance; raster row)
-  followed by insertion sorts within each group: the same permutation.
+* The stable sorts give numpy's permutations by other means: ``lexsort((near, rid))`` of the
+  nearest-first rationing is a counting sort by robot and bin of distance, then an insertion
+  sort within each bin; ``unique``'s sort of the cells is a counting sort by column, then one
+  by row.
 
 The transcendental functions (the sines and cosines of the headings, for the whole team: numpy
 computes them element by element) come from numpy. The changes of the counted spill are summed
@@ -137,7 +138,6 @@ def _core(
     row_of = np.empty(size, dtype=np.int64)
     col_of = np.empty(size, dtype=np.int64)
     frac = np.empty(size)
-    run_start = np.empty(k_count + 1, dtype=np.int64)
     # one raster row: its scanlines' first even-odd intervals (from 0) and second ones (from m),
     # then all of them in that order with their first and last column
     lo = np.empty(2 * m)
@@ -159,7 +159,6 @@ def _core(
         for k in range(k_count):
             if cut == 1 and not second[k]:
                 continue
-            run_start[k] = n_pairs if cut == 0 else run_start[k]
             # the quad's edges, endpoints ordered by (y, x) (raster._canonical_edges)
             for e in range(4):
                 f = (e + 1) % 4
@@ -242,7 +241,6 @@ def _core(
                         row_of[n_pairs], col_of[n_pairs] = r, col
                         frac[n_pairs] = min(weight, 1.0)
                         n_pairs += 1
-        run_start[k_count] = n_pairs
     if n_pairs == 0:
         return out, 0.0, 0.0
     demand = np.empty(n_pairs)
@@ -264,10 +262,10 @@ def _core(
             cy = y0 + (row_of[q] + 0.5) * res
             near[q] = math.hypot(cx - pose[0, rid[q]], cy - pose[1, rid[q]])
             near_max = max(near_max, near[q])
-    # Two stable sorts, by stable counting sorts: the rationing's lexsort((near, rid)) (by the
-    # robot and a bin of near, then an insertion sort by near within each bin: the bins rise
-    # with near), then unique(flat, return_inverse=True)'s sort of the cells (by column, then
-    # by row; one robot's cells are distinct and ascending already).
+    # Two stable sorts. The rationing's lexsort((near, rid)): a counting sort by robot and bin
+    # of near (the bins rise with near), then an insertion sort by near within each bin.
+    # unique(flat, return_inverse=True)'s sort of the cells: counting sorts by column, then by
+    # row (one robot's cells are distinct and ascending already).
     group = np.empty(n_pairs, dtype=np.int64)
     order = np.empty(n_pairs, dtype=np.int64)
     sorted_ = np.empty(n_pairs, dtype=np.int64)
