@@ -138,10 +138,10 @@ def _core(
     row_of = np.empty(size, dtype=np.int64)
     col_of = np.empty(size, dtype=np.int64)
     frac = np.empty(size)
-    # one raster row: its scanlines' first even-odd intervals (from 0) and second ones (from m),
-    # then all of them in that order with their first and last column
-    lo = np.empty(2 * m)
-    hi = np.empty(2 * m)
+    # one raster row: its scanlines' second even-odd intervals, then all of them (first ones,
+    # then second ones) with their first and last column
+    lo = np.empty(m)
+    hi = np.empty(m)
     cut_lo = np.empty(2 * m)
     cut_hi = np.empty(2 * m)
     cut_a = np.empty(2 * m, dtype=np.int64)
@@ -197,22 +197,22 @@ def _core(
                     if np.isfinite(c1):
                         lo_x, hi_x = min(max(c0, x0), x_max), min(max(c1, x0), x_max)
                         if hi_x > lo_x:
-                            lo[n_first], hi[n_first] = lo_x, hi_x
+                            cut_lo[n_first], cut_hi[n_first] = lo_x, hi_x
                             n_first += 1
                     if np.isfinite(c3):
                         lo_x, hi_x = min(max(c2, x0), x_max), min(max(c3, x0), x_max)
                         if hi_x > lo_x:
-                            lo[m + n_second], hi[m + n_second] = lo_x, hi_x
+                            lo[n_second], hi[n_second] = lo_x, hi_x
                             n_second += 1
                 if n_second > 0:
                     second[k] = True
-                # each interval's columns, first intervals, then second ones
+                # the intervals, first ones then second ones, and their columns
                 n_cut, col_min, col_max = n_first + n_second, nx, -1
                 for u in range(n_cut):
-                    t = u if u < n_first else m + u - n_first
-                    cut_lo[u], cut_hi[u] = lo[t], hi[t]
-                    cut_a[u] = min(int(np.floor((lo[t] - x0) / res)), nx - 1)
-                    cut_b[u] = min(int(np.floor((hi[t] - x0) / res)), nx - 1)
+                    if u >= n_first:
+                        cut_lo[u], cut_hi[u] = lo[u - n_first], hi[u - n_first]
+                    cut_a[u] = min(int(np.floor((cut_lo[u] - x0) / res)), nx - 1)
+                    cut_b[u] = min(int(np.floor((cut_hi[u] - x0) / res)), nx - 1)
                     col_min, col_max = min(col_min, cut_a[u]), max(col_max, cut_b[u])
                 if col_max < col_min:
                     continue
