@@ -102,11 +102,11 @@ def _core(
         return out, 0.0, 0.0
     # the quads A, B, B + d left(th_B), A + d left(th_A) (raster._quad_vertices), their scanline
     # range, and a bound on their pairs: their box of cells (raster._strip_pieces)
-    robots = np.empty(k_count, dtype=np.int64)
-    qx = np.empty((k_count, 4))
-    qy = np.empty((k_count, 4))
-    j_lo = np.empty(k_count, dtype=np.int64)
-    j_hi = np.empty(k_count, dtype=np.int64)
+    # (the arrays of one size share one allocation: numba's allocations cost)
+    per_strip = np.empty((3, k_count), dtype=np.int64)
+    robots, j_lo, j_hi = per_strip[0], per_strip[1], per_strip[2]
+    quads = np.empty((2, k_count, 4))
+    qx, qy = quads[0], quads[1]
     size = 0
     k = 0
     for i in range(n):
@@ -133,23 +133,17 @@ def _core(
         size += max(j_hi[k] // m - j_lo[k] // m + 1, 0) * (b - a + 1)
         k += 1
     # the (robot, cell) pairs, strip by strip in (row, column) order
-    rid = np.empty(size, dtype=np.int64)
-    flat = np.empty(size, dtype=np.int64)
-    row_of = np.empty(size, dtype=np.int64)
-    col_of = np.empty(size, dtype=np.int64)
+    per_pair = np.empty((4, size), dtype=np.int64)
+    rid, flat, row_of, col_of = per_pair[0], per_pair[1], per_pair[2], per_pair[3]
     frac = np.empty(size)
     # one raster row: its scanlines' second even-odd intervals, then all of them (first ones,
     # then second ones) with their first and last column
-    lo = np.empty(m)
-    hi = np.empty(m)
-    cut_lo = np.empty(2 * m)
-    cut_hi = np.empty(2 * m)
-    cut_a = np.empty(2 * m, dtype=np.int64)
-    cut_b = np.empty(2 * m, dtype=np.int64)
-    y_lo = np.empty(4)
-    y_hi = np.empty(4)
-    x_lo = np.empty(4)
-    slope = np.empty(4)
+    # (and the quad's edges)
+    scratch = np.empty((8, max(2 * m, 4)))
+    lo, hi, cut_lo, cut_hi = scratch[0], scratch[1], scratch[2], scratch[3]
+    y_lo, y_hi, x_lo, slope = scratch[4], scratch[5], scratch[6], scratch[7]
+    cut_ab = np.empty((2, 2 * m), dtype=np.int64)
+    cut_a, cut_b = cut_ab[0], cut_ab[1]
     second = np.zeros(k_count, dtype=np.bool_)
     n_pairs = 0
     # Pass 0 cuts every strip: the pairs, and the swept area of the first intervals' pieces;
@@ -243,18 +237,19 @@ def _core(
                         n_pairs += 1
     if n_pairs == 0:
         return out, 0.0, 0.0
-    demand = np.empty(n_pairs)
+    team = np.zeros((2, n))
+    want, taken = team[0], team[1]
+    by_pair = np.zeros((2, n_pairs))
+    demand, near = by_pair[0], by_pair[1]
     for q in range(n_pairs):
         demand[q] = min(rem[flat[q]], frac[q])
     over = False
     if capacity >= 0.0:
-        want = np.zeros(n)
         for q in range(n_pairs):
             want[rid[q]] += demand[q]
         for i in range(n):
             if want[i] * cell_area > capacity:
                 over = True
-    near = np.zeros(n_pairs)
     near_max = 0.0
     if over:
         for q in range(n_pairs):
@@ -266,12 +261,11 @@ def _core(
     # of near (the bins rise with near), then an insertion sort by near within each bin.
     # unique(flat, return_inverse=True)'s sort of the cells: counting sorts by column, then by
     # row (one robot's cells are distinct and ascending already).
-    group = np.empty(n_pairs, dtype=np.int64)
-    order = np.empty(n_pairs, dtype=np.int64)
-    sorted_ = np.empty(n_pairs, dtype=np.int64)
-    cells = flat[:n_pairs].copy()
+    sorting = np.empty((5, n_pairs), dtype=np.int64)
+    group, order, sorted_, cells, inv = sorting[0], sorting[1], sorting[2], sorting[3], sorting[4]
+    for q in range(n_pairs):
+        cells[q], inv[q] = flat[q], q
     n_cells = n_pairs
-    inv = np.arange(n_pairs)
     bins = 64
     start = np.empty(max(n * bins, nx, ny) + 1, dtype=np.int64)
     scale = (bins - 1) / near_max if near_max > 0.0 else 0.0
@@ -326,29 +320,25 @@ def _core(
                     cells[n_cells] = flat[q]
                     n_cells += 1
                 inv[q] = n_cells - 1
-    asked = np.zeros(n_cells)
+    by_cell = np.zeros((6, n_cells))
+    asked, before, avail, most = by_cell[0], by_cell[1], by_cell[2], by_cell[3]
     for q in range(n_pairs):
         asked[inv[q]] += demand[q]
-    before = np.empty(n_cells)
-    avail = np.empty(n_cells)
     for c in range(n_cells):
         before[c] = rem[cells[c]]
         avail[c] = before[c]
     if n_cells < n_pairs:
-        most = np.zeros(n_cells)
         for q in range(n_pairs):
             most[inv[q]] = max(most[inv[q]], frac[q])
         for c in range(n_cells):
             avail[c] = min(before[c], most[c])
-    taken = np.zeros(n)
     for q in range(n_pairs):
         c = inv[q]
         ratio = avail[c] / max(asked[c], 1e-300) if asked[c] > avail[c] else 1.0
         taken[rid[q]] += demand[q] * ratio
     for i in range(n):
         out[i] += taken[i] * cell_area
-    delta = np.empty(n_cells)
-    inside = np.empty(n_cells)
+    delta, inside = by_cell[4], by_cell[5]
     n_inside = 0
     for c in range(n_cells):
         after = max(before[c] - min(asked[c], avail[c]), 0.0)
@@ -362,11 +352,12 @@ def _core(
     # float(delta.sum()), float(delta[in_packing[cells]].sum()): numpy's pairwise sums (blocks
     # of at most 128 summed in 8 lanes, longer runs halved at a multiple of 8, the halves
     # added), the recursion unrolled on a stack of (start, length, halves done)
-    sums = np.zeros(2)
+    sums = np.zeros(2 + 64 + 8)
+    partial, lane = sums[2:66], sums[66:]
     frame = np.zeros((64, 3), dtype=np.int64)
-    partial = np.zeros(64)
     for which in range(2):
-        values, count = (delta, n_cells) if which == 0 else (inside, n_inside)
+        values = by_cell[4 + which]
+        count = n_cells if which == 0 else n_inside
         depth, n_partial = 1, 0
         frame[0, 0], frame[0, 1], frame[0, 2] = 0, count, 0
         while depth > 0:
@@ -378,7 +369,7 @@ def _core(
                     for i in range(first, first + length):
                         total += values[i]
                 else:
-                    lane = values[first : first + 8].copy()
+                    lane[:] = values[first : first + 8]
                     i = first + 8
                     while i < first + length - length % 8:
                         for j in range(8):
