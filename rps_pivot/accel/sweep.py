@@ -144,6 +144,7 @@ def _core(
     y_lo, y_hi, x_lo, slope = scratch[4], scratch[5], scratch[6], scratch[7]
     cut_ab = np.empty((2, 2 * m), dtype=np.int64)
     cut_a, cut_b = cut_ab[0], cut_ab[1]
+    first_at = np.empty(8, dtype=np.int64)
     second = np.zeros(k_count, dtype=np.bool_)
     n_pairs = 0
     # Pass 0 cuts every strip: the pairs, and the swept area of the first intervals' pieces;
@@ -163,15 +164,35 @@ def _core(
                 dy = by - ay
                 slope[e] = (bx - ax) / (dy if dy > 0.0 else 1.0)
             ya0, ya1, ya2, ya3 = y_lo[0], y_lo[1], y_lo[2], y_lo[3]
-            yb0, yb1, yb2, yb3 = y_hi[0], y_hi[1], y_hi[2], y_hi[3]
             xa0, xa1, xa2, xa3 = x_lo[0], x_lo[1], x_lo[2], x_lo[3]
             sl0, sl1, sl2, sl3 = slope[0], slope[1], slope[2], slope[3]
+            # which edges span a scanline (y_lo <= py < y_hi) changes only at the first line at
+            # or above an edge's end (py rises with the line): edge e spans the lines
+            # [first_at[e], first_at[4 + e])
+            for i in range(8):
+                bound = y_lo[i] if i < 4 else y_hi[i - 4]
+                j = np.ceil((bound - y0) / h - 0.5)
+                j = int(min(max(j, float(j_lo[k])), float(j_hi[k] + 1)))
+                while j > j_lo[k] and y0 + (j - 1 + 0.5) * h >= bound:
+                    j -= 1
+                while j <= j_hi[k] and y0 + (j + 0.5) * h < bound:
+                    j += 1
+                first_at[i] = j
+            s0 = s1 = s2 = s3 = False
+            change = j_lo[k]
             for r in range(j_lo[k] // m, j_hi[k] // m + 1):
                 n_first, n_second = 0, 0
                 for line in range(max(j_lo[k], r * m), min(j_hi[k], r * m + m - 1) + 1):
                     py = y0 + (line + 0.5) * h
-                    s0, s1 = ya0 <= py and py < yb0, ya1 <= py and py < yb1
-                    s2, s3 = ya2 <= py and py < yb2, ya3 <= py and py < yb3
+                    if line >= change:
+                        s0 = first_at[0] <= line and line < first_at[4]
+                        s1 = first_at[1] <= line and line < first_at[5]
+                        s2 = first_at[2] <= line and line < first_at[6]
+                        s3 = first_at[3] <= line and line < first_at[7]
+                        change = j_hi[k] + 1
+                        for i in range(8):
+                            if first_at[i] > line:
+                                change = min(change, first_at[i])
                     if s1 and s3 and not (s0 or s2):
                         # between the long sides B, B + d left(th_B) and A + d left(th_A), A:
                         # what the sorting network gives for two crossings
