@@ -178,7 +178,7 @@ def _core(
                 while j <= j_hi[k] and y0 + (j + 0.5) * h < bound:
                     j += 1
                 first_at[i] = j
-            s0 = s1 = s2 = s3 = False
+            s0 = s1 = s2 = s3 = between_long_sides = False
             change = j_lo[k]
             for r in range(j_lo[k] // m, j_hi[k] // m + 1):
                 n_first, n_second = 0, 0
@@ -189,13 +189,13 @@ def _core(
                         s1 = first_at[1] <= line and line < first_at[5]
                         s2 = first_at[2] <= line and line < first_at[6]
                         s3 = first_at[3] <= line and line < first_at[7]
+                        # between the long sides B, B + d left(th_B) and A + d left(th_A), A
+                        between_long_sides = s1 and s3 and not (s0 or s2)
                         change = j_hi[k] + 1
                         for i in range(8):
                             if first_at[i] > line:
                                 change = min(change, first_at[i])
-                    if s1 and s3 and not (s0 or s2):
-                        # between the long sides B, B + d left(th_B) and A + d left(th_A), A:
-                        # what the sorting network gives for two crossings
+                    if between_long_sides:  # what the sorting network gives for two crossings
                         v1 = xa1 + (py - ya1) * sl1
                         v3 = xa3 + (py - ya3) * sl3
                         c0, c1, c2, c3 = min(v1, v3), max(v1, v3), np.inf, np.inf
