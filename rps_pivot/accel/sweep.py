@@ -1,12 +1,27 @@
 """The body of :meth:`SpillWorld.sweep <rps_pivot.model.world.SpillWorld.sweep>`, compiled.
 
-:func:`_core` does what ``SpillWorld._sweep_numpy`` and ``raster._strip_pieces`` do, operation
-for operation and in the same order (the pieces of every strip's first even-odd interval on
-each scanline, then of its second; sums accumulated in the order numpy's ``bincount`` and
-``add.at`` take them; ``lexsort`` and ``unique`` as stable sorts), so it gives the same floats,
-bit for bit; ``tests/test_accel.py`` compares the two on random steps and on whole runs. The
-quads' vertices (the only transcendental functions) come from numpy
-(``raster._quad_vertices``), and numpy sums the mass deltas it returns. Written in the subset of
+:func:`_core` gives what ``SpillWorld._sweep_numpy`` and ``raster._strip_pieces`` give, the same
+floats bit for bit (``tests/test_accel.py`` compares the two on random steps and on whole runs):
+every value is computed by the same operations on the same operands, and every sum takes its
+terms in the order numpy takes them. Only the order in which independent values are computed
+differs:
+
+* The strips are cut one by one, raster row by raster row. On each row the even-odd intervals
+  of its scanlines are found as ``_strip_pieces`` finds them; then, cell by cell, the pieces
+  the intervals cut from it (first intervals, scanline by scanline, then second intervals) add
+  to the strip's share of the cell (``bincount``) and to the cell's swept area; the second
+  intervals' swept area is booked in a second pass after all strips' first intervals
+  (``add.at`` takes them in that order).
+* The (robot, cell) pairs come out in (robot, row, column) order, as numpy's dense count over
+  the strips' boxes gives them, without the boxes.
+* The stable sorts give numpy's permutations by other means: ``lexsort((near, rid))`` of the
+  nearest-first rationing is a counting sort by robot and bin of distance, then an insertion
+  sort within each bin; ``unique``'s sort of the cells is a counting sort by column, then one
+  by row.
+
+The transcendental functions (the sines and cosines of the headings, for the whole team: numpy
+computes them element by element) come from numpy. The changes of the counted spill are summed
+in numpy's pairwise order (``sum`` of a contiguous float64 array). Written in the subset of
 Python that numba compiles; :func:`rps_pivot.accel.sweep_kernel` compiles it.
 """
 
@@ -16,215 +31,297 @@ import math
 
 import numpy as np
 
-from rps_pivot.model.raster import _quad_vertices
-
 
 def kernel_of(core):
     """The ``SpillWorld.kernel`` that runs the compiled ``core``."""
 
     def kernel(world, prev_pose, pose, active, d, capacity):
-        robots = np.flatnonzero(np.asarray(active, dtype=bool))
-        n = pose.shape[1]
-        if robots.size == 0:
-            return np.zeros(n), np.zeros(0, dtype=np.intp), np.zeros(0)
-        qx, qy = _quad_vertices(prev_pose, pose, robots, d)
+        # the headings before and after, contiguous as raster._quad_vertices has them
+        headings = np.concatenate((prev_pose[2], pose[2]))
         return core(
-            qx,
-            qy,
-            robots,
-            np.ascontiguousarray(pose[0]),
-            np.ascontiguousarray(pose[1]),
+            prev_pose,
+            pose,
+            np.asarray(active, dtype=bool),
+            np.sin(headings),
+            np.cos(headings),
+            d,
+            -1.0 if capacity is None else float(capacity),
             world.bounds[0],
             world.bounds[2],
             world.resolution,
-            world.nx,
-            world.ny,
             world.lines_per_cell,
-            world.initial_spill.reshape(-1),
-            world.swept.reshape(-1),
-            world.remaining.reshape(-1),
-            world.spill.reshape(-1),
+            world.initial_spill,
+            world.swept,
+            world.remaining,
+            world.spill,
+            world.in_packing,
             world.clean_below,
-            -1.0 if capacity is None else float(capacity),
             world.cell_area,
-            n,
         )
 
     return kernel
 
 
 def _core(
-    qx,
-    qy,
-    robots,
-    pose_x,
-    pose_y,
+    prev_pose,
+    pose,
+    active,
+    sines,
+    cosines,
+    d,
+    capacity,
     x0,
     y0,
     res,
-    nx,
-    ny,
     m,
-    initial,
-    swept,
-    rem,
-    spill,
+    initial_2d,
+    swept_2d,
+    rem_2d,
+    spill_2d,
+    packing_2d,
     clean_below,
-    capacity,
     cell_area,
-    n,
 ):
-    # one pass, kept whole so the order of the arithmetic is plain
+    n = pose.shape[1]
+    ny, nx = rem_2d.shape
+    initial = initial_2d.reshape(-1)
+    swept = swept_2d.reshape(-1)
+    rem = rem_2d.reshape(-1)
+    spill = spill_2d.reshape(-1)
+    in_packing = packing_2d.reshape(-1)
     out = np.zeros(n)
-    no_cells = np.zeros(0, dtype=np.int64)
-    no_delta = np.zeros(0)
-    k_count = qx.shape[0]
     h = res / m
     n_lines = ny * m
-    # the quads' edges, endpoints ordered by (y, x) (raster._canonical_edges)
-    y_lo = np.empty((k_count, 4))
-    y_hi = np.empty((k_count, 4))
-    x_lo = np.empty((k_count, 4))
-    slope = np.empty((k_count, 4))
-    j_lo = np.empty(k_count, dtype=np.int64)
-    j_hi = np.empty(k_count, dtype=np.int64)
-    total_rows = 0
-    for k in range(k_count):
+    unit = res * m
+    x_max = x0 + nx * res
+    k_count = 0
+    for i in range(n):
+        if active[i]:
+            k_count += 1
+    if k_count == 0:
+        return out, 0.0, 0.0
+    # the quads A, B, B + d left(th_B), A + d left(th_A) (raster._quad_vertices), their scanline
+    # range, and a bound on their pairs: their box of cells (raster._strip_pieces)
+    # (the arrays of one size share one allocation: numba's allocations cost)
+    per_strip = np.empty((3, k_count), dtype=np.int64)
+    robots, j_lo, j_hi = per_strip[0], per_strip[1], per_strip[2]
+    quads = np.empty((2, k_count, 4))
+    qx, qy = quads[0], quads[1]
+    size = 0
+    k = 0
+    for i in range(n):
+        if not active[i]:
+            continue
+        robots[k] = i
+        qx[k, 0], qx[k, 1] = prev_pose[0, i], pose[0, i]
+        qy[k, 0], qy[k, 1] = prev_pose[1, i], pose[1, i]
+        qx[k, 2] = pose[0, i] - d * sines[n + i]
+        qx[k, 3] = prev_pose[0, i] - d * sines[i]
+        qy[k, 2] = pose[1, i] + d * cosines[n + i]
+        qy[k, 3] = prev_pose[1, i] + d * cosines[i]
         q_min, q_max = qy[k, 0], qy[k, 0]
+        x_lo_k, x_hi_k = qx[k, 0], qx[k, 0]
         for e in range(4):
-            f = (e + 1) % 4
-            ax, ay, bx, by = qx[k, e], qy[k, e], qx[k, f], qy[k, f]
-            if ay > by or (ay == by and ax > bx):
-                ax, ay, bx, by = bx, by, ax, ay
-            y_lo[k, e], y_hi[k, e], x_lo[k, e] = ay, by, ax
-            dy = by - ay
-            slope[k, e] = (bx - ax) / (dy if dy > 0.0 else 1.0)
             q_min = min(q_min, qy[k, e])
             q_max = max(q_max, qy[k, e])
+            x_lo_k = min(x_lo_k, qx[k, e])
+            x_hi_k = max(x_hi_k, qx[k, e])
         j_lo[k] = int(max(np.floor((q_min - y0) / h - 0.5), 0.0))
         j_hi[k] = int(min(np.ceil((q_max - y0) / h - 0.5), float(n_lines - 1)))
-        total_rows += max(j_hi[k] - j_lo[k] + 1, 0)
-    if total_rows == 0:
-        return out, no_cells, no_delta
-    # each strip's box of cells
-    r0 = np.empty(k_count, dtype=np.int64)
-    c0b = np.empty(k_count, dtype=np.int64)
-    height = np.empty(k_count, dtype=np.int64)
-    width = np.empty(k_count, dtype=np.int64)
-    for k in range(k_count):
-        r0[k] = j_lo[k] // m
-        height[k] = max(j_hi[k] // m - r0[k] + 1, 0)
-        x_min_k, x_max_k = qx[k, 0], qx[k, 0]
-        for e in range(4):
-            x_min_k = min(x_min_k, qx[k, e])
-            x_max_k = max(x_max_k, qx[k, e])
-        a = int(np.floor((x_min_k - x0) / res)) - 1
-        b = int(np.floor((x_max_k - x0) / res)) + 1
-        a, b = min(max(a, 0), nx - 1), min(max(b, 0), nx - 1)
-        c0b[k], width[k] = a, b - a + 1
-    start = np.empty(k_count, dtype=np.int64)
-    acc = 0
-    for k in range(k_count):
-        start[k] = acc
-        acc += height[k] * width[k]
-    size = acc
-    count = np.zeros(size, dtype=np.int64)
-    weight = np.zeros(size)
-    # The even-odd intervals of every scanline row, first intervals, then second ones; each
-    # kept interval split into pieces over the cells it spans, and each piece booked as the
-    # world's bookkeeping does (SpillWorld._sweep_numpy) in that order: swept area of the
-    # initial spill, then the count and share of wet cells in the strip's box.
-    second_lo = np.empty(total_rows)
-    second_hi = np.empty(total_rows)
-    second_keep = np.empty(total_rows, dtype=np.bool_)
-    x_max = x0 + nx * res
-    v = np.empty(4)
-    any_wet = False
-    for half in range(2):
-        row = 0
-        for k in range(k_count):
-            for line in range(j_lo[k], j_hi[k] + 1):
-                if half == 0:
-                    py = y0 + (line + 0.5) * h
-                    for e in range(4):
-                        if y_lo[k, e] <= py and py < y_hi[k, e]:
-                            v[e] = x_lo[k, e] + (py - y_lo[k, e]) * slope[k, e]
-                        else:
-                            v[e] = np.inf
-                    c0, c1 = min(v[0], v[1]), max(v[0], v[1])
-                    c2, c3 = min(v[2], v[3]), max(v[2], v[3])
-                    c0, c2 = min(c0, c2), max(c0, c2)
-                    c1, c3 = min(c1, c3), max(c1, c3)
-                    c1, c2 = min(c1, c2), max(c1, c2)
-                    second_lo[row] = min(max(c2, x0), x_max)
-                    second_hi[row] = min(max(c3, x0), x_max)
-                    second_keep[row] = np.isfinite(c3) and second_hi[row] > second_lo[row]
-                    lo = min(max(c0, x0), x_max)
-                    hi = min(max(c1, x0), x_max)
-                    keep = np.isfinite(c1) and hi > lo
-                else:
-                    lo, hi, keep = second_lo[row], second_hi[row], second_keep[row]
-                row += 1
-                if not keep:
-                    continue
-                c_lo = min(int(np.floor((lo - x0) / res)), nx - 1)
-                c_hi = min(int(np.floor((hi - x0) / res)), nx - 1)
-                r = line // m
-                for col in range(c_lo, c_hi + 1):
-                    left = max(lo, x0 + col * res)
-                    right = min(hi, x0 + (col + 1) * res)
-                    share = max(right - left, 0.0) / (res * m)
-                    cell = r * nx + col
-                    if initial[cell]:
-                        swept[cell] += share
-                    if rem[cell] > 0.0:
-                        any_wet = True
-                        local = start[k] + (r - r0[k]) * width[k] + (col - c0b[k])
-                        count[local] += 1
-                        weight[local] += share
-    if not any_wet:
-        return out, no_cells, no_delta
+        a = min(max(int(np.floor((x_lo_k - x0) / res)) - 1, 0), nx - 1)
+        b = min(max(int(np.floor((x_hi_k - x0) / res)) + 1, 0), nx - 1)
+        size += max(j_hi[k] // m - j_lo[k] // m + 1, 0) * (b - a + 1)
+        k += 1
+    # the (robot, cell) pairs, strip by strip in (row, column) order
+    per_pair = np.empty((4, size), dtype=np.int64)
+    rid, flat, row_of, col_of = per_pair[0], per_pair[1], per_pair[2], per_pair[3]
+    frac = np.empty(size)
+    # one raster row: its scanlines' second even-odd intervals, then all of them (first ones,
+    # then second ones) with their first and last column
+    # (and the quad's edges)
+    scratch = np.empty((8, max(2 * m, 4)))
+    lo, hi, cut_lo, cut_hi = scratch[0], scratch[1], scratch[2], scratch[3]
+    y_lo, y_hi, x_lo, slope = scratch[4], scratch[5], scratch[6], scratch[7]
+    cut_ab = np.empty((2, 2 * m), dtype=np.int64)
+    cut_a, cut_b = cut_ab[0], cut_ab[1]
+    first_at = np.empty(8, dtype=np.int64)
+    second = np.zeros(k_count, dtype=np.bool_)
     n_pairs = 0
-    for j in range(size):
-        if count[j] > 0:
-            n_pairs += 1
-    rid = np.empty(n_pairs, dtype=np.int64)
-    flat = np.empty(n_pairs, dtype=np.int64)
-    frac = np.empty(n_pairs)
-    demand = np.empty(n_pairs)
-    q = 0
-    for j in range(size):
-        if count[j] > 0:
-            k = np.searchsorted(start, j, side="right") - 1
-            dr, dc = (j - start[k]) // width[k], (j - start[k]) % width[k]
-            rid[q] = robots[k]
-            flat[q] = (r0[k] + dr) * nx + c0b[k] + dc
-            frac[q] = min(weight[j], 1.0)
-            demand[q] = min(rem[flat[q]], frac[q])
-            q += 1
+    # Pass 0 cuts every strip: the pairs, and the swept area of the first intervals' pieces;
+    # pass 1 cuts again the strips with second intervals and books their pieces' swept area
+    # (numpy's add.at takes all first intervals' pieces before the second ones').
+    for cut in range(2):
+        for k in range(k_count):
+            if cut == 1 and not second[k]:
+                continue
+            # the quad's edges, endpoints ordered by (y, x) (raster._canonical_edges)
+            for e in range(4):
+                f = (e + 1) % 4
+                ax, ay, bx, by = qx[k, e], qy[k, e], qx[k, f], qy[k, f]
+                if ay > by or (ay == by and ax > bx):
+                    ax, ay, bx, by = bx, by, ax, ay
+                y_lo[e], y_hi[e], x_lo[e] = ay, by, ax
+                dy = by - ay
+                slope[e] = (bx - ax) / (dy if dy > 0.0 else 1.0)
+            ya0, ya1, ya2, ya3 = y_lo[0], y_lo[1], y_lo[2], y_lo[3]
+            xa0, xa1, xa2, xa3 = x_lo[0], x_lo[1], x_lo[2], x_lo[3]
+            sl0, sl1, sl2, sl3 = slope[0], slope[1], slope[2], slope[3]
+            # which edges span a scanline (y_lo <= py < y_hi) changes only at the first line at
+            # or above an edge's end (py rises with the line): edge e spans the lines
+            # [first_at[e], first_at[4 + e])
+            for i in range(8):
+                bound = y_lo[i] if i < 4 else y_hi[i - 4]
+                j = np.ceil((bound - y0) / h - 0.5)
+                j = int(min(max(j, float(j_lo[k])), float(j_hi[k] + 1)))
+                while j > j_lo[k] and y0 + (j - 1 + 0.5) * h >= bound:
+                    j -= 1
+                while j <= j_hi[k] and y0 + (j + 0.5) * h < bound:
+                    j += 1
+                first_at[i] = j
+            s0 = s1 = s2 = s3 = between_long_sides = False
+            change = j_lo[k]
+            for r in range(j_lo[k] // m, j_hi[k] // m + 1):
+                n_first, n_second = 0, 0
+                for line in range(max(j_lo[k], r * m), min(j_hi[k], r * m + m - 1) + 1):
+                    py = y0 + (line + 0.5) * h
+                    if line >= change:
+                        s0 = first_at[0] <= line and line < first_at[4]
+                        s1 = first_at[1] <= line and line < first_at[5]
+                        s2 = first_at[2] <= line and line < first_at[6]
+                        s3 = first_at[3] <= line and line < first_at[7]
+                        # between the long sides B, B + d left(th_B) and A + d left(th_A), A
+                        between_long_sides = s1 and s3 and not (s0 or s2)
+                        change = j_hi[k] + 1
+                        for i in range(8):
+                            if first_at[i] > line:
+                                change = min(change, first_at[i])
+                    if between_long_sides:  # what the sorting network gives for two crossings
+                        v1 = xa1 + (py - ya1) * sl1
+                        v3 = xa3 + (py - ya3) * sl3
+                        c0, c1, c2, c3 = min(v1, v3), max(v1, v3), np.inf, np.inf
+                    else:
+                        v0 = xa0 + (py - ya0) * sl0 if s0 else np.inf
+                        v1 = xa1 + (py - ya1) * sl1 if s1 else np.inf
+                        v2 = xa2 + (py - ya2) * sl2 if s2 else np.inf
+                        v3 = xa3 + (py - ya3) * sl3 if s3 else np.inf
+                        c0, c1 = min(v0, v1), max(v0, v1)
+                        c2, c3 = min(v2, v3), max(v2, v3)
+                        c0, c2 = min(c0, c2), max(c0, c2)
+                        c1, c3 = min(c1, c3), max(c1, c3)
+                        c1, c2 = min(c1, c2), max(c1, c2)
+                    if np.isfinite(c1):
+                        lo_x, hi_x = min(max(c0, x0), x_max), min(max(c1, x0), x_max)
+                        if hi_x > lo_x:
+                            cut_lo[n_first], cut_hi[n_first] = lo_x, hi_x
+                            n_first += 1
+                    if np.isfinite(c3):
+                        lo_x, hi_x = min(max(c2, x0), x_max), min(max(c3, x0), x_max)
+                        if hi_x > lo_x:
+                            lo[n_second], hi[n_second] = lo_x, hi_x
+                            n_second += 1
+                if n_second > 0:
+                    second[k] = True
+                # the intervals, first ones then second ones, and their columns
+                n_cut, col_min, col_max = n_first + n_second, nx, -1
+                for u in range(n_cut):
+                    if u >= n_first:
+                        cut_lo[u], cut_hi[u] = lo[u - n_first], hi[u - n_first]
+                    cut_a[u] = min(int(np.floor((cut_lo[u] - x0) / res)), nx - 1)
+                    cut_b[u] = min(int(np.floor((cut_hi[u] - x0) / res)), nx - 1)
+                    col_min, col_max = min(col_min, cut_a[u]), max(col_max, cut_b[u])
+                if col_max < col_min:
+                    continue
+                if cut == 0 and n_pairs + col_max - col_min + 1 > size:
+                    raise RuntimeError("sweep kernel: a strip reaches beyond its box of cells")
+                # each cell's pieces in that order: the strip's share of the cell, and its swept
+                # area (in pass 0 the first intervals', in pass 1 the second ones')
+                for col in range(col_min, col_max + 1):
+                    left_edge, right_edge = x0 + col * res, x0 + (col + 1) * res
+                    cell = r * nx + col
+                    area, weight, hit = swept[cell], 0.0, False
+                    for u in range(n_cut):
+                        if cut_a[u] <= col and col <= cut_b[u]:
+                            left = max(cut_lo[u], left_edge)
+                            right = min(cut_hi[u], right_edge)
+                            share = max(right - left, 0.0) / unit
+                            hit = True
+                            weight += share
+                            if (u < n_first) == (cut == 0):
+                                area += share
+                    if initial[cell]:
+                        swept[cell] = area
+                    if cut == 0 and hit and rem[cell] > 0.0:
+                        rid[n_pairs] = robots[k]
+                        flat[n_pairs] = cell
+                        row_of[n_pairs], col_of[n_pairs] = r, col
+                        frac[n_pairs] = min(weight, 1.0)
+                        n_pairs += 1
+    if n_pairs == 0:
+        return out, 0.0, 0.0
+    team = np.zeros((2, n))
+    want, taken = team[0], team[1]
+    by_pair = np.zeros((2, n_pairs))
+    demand, near = by_pair[0], by_pair[1]
+    for q in range(n_pairs):
+        demand[q] = min(rem[flat[q]], frac[q])
+    over = False
     if capacity >= 0.0:
-        want = np.zeros(n)
         for q in range(n_pairs):
             want[rid[q]] += demand[q]
-        over = False
         for i in range(n):
             if want[i] * cell_area > capacity:
                 over = True
-        if over:
-            near = np.empty(n_pairs)
+    near_max = 0.0
+    if over:
+        for q in range(n_pairs):
+            cx = x0 + (col_of[q] + 0.5) * res  # index_to_world(flat // nx, flat % nx)
+            cy = y0 + (row_of[q] + 0.5) * res
+            near[q] = math.hypot(cx - pose[0, rid[q]], cy - pose[1, rid[q]])
+            near_max = max(near_max, near[q])
+    # Two stable sorts. The rationing's lexsort((near, rid)): a counting sort by robot and bin
+    # of near (the bins rise with near), then an insertion sort by near within each bin.
+    # unique(flat, return_inverse=True)'s sort of the cells: counting sorts by column, then by
+    # row (one robot's cells are distinct and ascending already).
+    sorting = np.empty((5, n_pairs), dtype=np.int64)
+    group, order, sorted_, cells, inv = sorting[0], sorting[1], sorting[2], sorting[3], sorting[4]
+    for q in range(n_pairs):
+        cells[q], inv[q] = flat[q], q
+    n_cells = n_pairs
+    bins = 64
+    start = np.empty(max(n * bins, nx, ny) + 1, dtype=np.int64)
+    scale = (bins - 1) / near_max if near_max > 0.0 else 0.0
+    for task in range(2):
+        if (task == 0 and not over) or (task == 1 and rid[0] == rid[n_pairs - 1]):
+            continue
+        for q in range(n_pairs):
+            order[q] = q
+        for by in range(1 if task == 0 else 2):
             for q in range(n_pairs):
-                cx = x0 + (flat[q] % nx + 0.5) * res
-                cy = y0 + (flat[q] // nx + 0.5) * res
-                near[q] = math.hypot(cx - pose_x[rid[q]], cy - pose_y[rid[q]])
-            # lexsort((near, rid)): stable by near, then stable by robot. The pairs come robot
-            # by robot (rid never decreases), so that is a stable sort by near within each
-            # robot's run of pairs.
-            order = np.empty(n_pairs, dtype=np.int64)
-            first = 0
-            for last in range(1, n_pairs + 1):
-                if last == n_pairs or rid[last] != rid[first]:
-                    order[first:last] = first + np.argsort(near[first:last], kind="mergesort")
-                    first = last
+                if task == 0:
+                    group[q] = rid[q] * bins + min(int(near[q] * scale), bins - 1)
+                else:
+                    group[q] = col_of[q] if by == 0 else row_of[q]
+            n_groups = n * bins if task == 0 else (nx if by == 0 else ny)
+            start[: n_groups + 1] = 0
+            for q in range(n_pairs):
+                start[group[q] + 1] += 1
+            for g in range(n_groups):
+                start[g + 1] += start[g]
+            for t in range(n_pairs):
+                q = order[t]
+                sorted_[start[group[q]]] = q
+                start[group[q]] += 1
+            order[:] = sorted_
+        if task == 0:
+            for t in range(1, n_pairs):
+                q = order[t]
+                u = t
+                while u > 0 and group[order[u - 1]] == group[q] and near[order[u - 1]] > near[q]:
+                    order[u] = order[u - 1]
+                    u -= 1
+                order[u] = q
+        if task == 0:
+            # each robot takes its demands nearest first, up to its capacity
             cap = capacity / cell_area
             cum = 0.0
             group_rid, group_base = -1, 0.0
@@ -236,39 +333,87 @@ def _core(
                     group_rid, group_base = rid[q], cum - dem
                 before_me = cum - dem - group_base
                 demand[q] = min(max(cap - before_me, 0.0), dem)
-    if rid[0] == rid[n_pairs - 1]:
-        cells = flat.copy()
-        inv = np.arange(n_pairs)
-    else:
-        cells = np.unique(flat)
-        inv = np.searchsorted(cells, flat)
-    n_cells = cells.size
-    asked = np.zeros(n_cells)
+        else:
+            n_cells = 0
+            for t in range(n_pairs):
+                q = order[t]
+                if n_cells == 0 or flat[q] != cells[n_cells - 1]:
+                    cells[n_cells] = flat[q]
+                    n_cells += 1
+                inv[q] = n_cells - 1
+    by_cell = np.zeros((6, n_cells))
+    asked, before, avail, most = by_cell[0], by_cell[1], by_cell[2], by_cell[3]
     for q in range(n_pairs):
         asked[inv[q]] += demand[q]
-    before = np.empty(n_cells)
-    avail = np.empty(n_cells)
     for c in range(n_cells):
         before[c] = rem[cells[c]]
         avail[c] = before[c]
     if n_cells < n_pairs:
-        most = np.zeros(n_cells)
         for q in range(n_pairs):
             most[inv[q]] = max(most[inv[q]], frac[q])
         for c in range(n_cells):
             avail[c] = min(before[c], most[c])
-    taken = np.zeros(n)
     for q in range(n_pairs):
         c = inv[q]
         ratio = avail[c] / max(asked[c], 1e-300) if asked[c] > avail[c] else 1.0
         taken[rid[q]] += demand[q] * ratio
     for i in range(n):
         out[i] += taken[i] * cell_area
-    delta = np.empty(n_cells)
+    delta, inside = by_cell[4], by_cell[5]
+    n_inside = 0
     for c in range(n_cells):
         after = max(before[c] - min(asked[c], avail[c]), 0.0)
         rem[cells[c]] = after
         now = after > clean_below
         spill[cells[c]] = now
         delta[c] = (after if now else 0.0) - (before[c] if before[c] > clean_below else 0.0)
-    return out, cells, delta
+        if in_packing[cells[c]]:
+            inside[n_inside] = delta[c]
+            n_inside += 1
+    # float(delta.sum()), float(delta[in_packing[cells]].sum()): numpy's pairwise sums (blocks
+    # of at most 128 summed in 8 lanes, longer runs halved at a multiple of 8, the halves
+    # added), the recursion unrolled on a stack of (start, length, halves done)
+    sums = np.zeros(2 + 64 + 8)
+    partial, lane = sums[2:66], sums[66:]
+    frame = np.zeros((64, 3), dtype=np.int64)
+    for which in range(2):
+        values = by_cell[4 + which]
+        count = n_cells if which == 0 else n_inside
+        depth, n_partial = 1, 0
+        frame[0, 0], frame[0, 1], frame[0, 2] = 0, count, 0
+        while depth > 0:
+            first, length, done = frame[depth - 1, 0], frame[depth - 1, 1], frame[depth - 1, 2]
+            if length <= 128:
+                depth -= 1
+                if length < 8:
+                    total = 0.0
+                    for i in range(first, first + length):
+                        total += values[i]
+                else:
+                    lane[:] = values[first : first + 8]
+                    i = first + 8
+                    while i < first + length - length % 8:
+                        for j in range(8):
+                            lane[j] += values[i + j]
+                        i += 8
+                    total = ((lane[0] + lane[1]) + (lane[2] + lane[3])) + (
+                        (lane[4] + lane[5]) + (lane[6] + lane[7])
+                    )
+                    for rest in range(i, first + length):
+                        total += values[rest]
+                partial[n_partial] = total
+                n_partial += 1
+                continue
+            half = length // 2 - (length // 2) % 8
+            if done == 2:
+                depth -= 1
+                n_partial -= 1
+                partial[n_partial - 1] = partial[n_partial - 1] + partial[n_partial]
+                continue
+            frame[depth - 1, 2] = done + 1
+            frame[depth, 0] = first if done == 0 else first + half
+            frame[depth, 1] = half if done == 0 else length - half
+            frame[depth, 2] = 0
+            depth += 1
+        sums[which] = 0.0 + partial[0]
+    return out, sums[0], sums[1]
