@@ -367,7 +367,9 @@ def _sources(batch: ObservationBatch, pivot: np.ndarray) -> Sources:
         w_self = -pivot[lead_owner]
         w = nb[lead] - pivot[lead_owner]
         cross = w_self[:, 0] * w[:, 1] - w_self[:, 1] * w[:, 0]
-        dot = np.einsum("ij,ij->i", w, w_self)
+        # einsum("ij,ij->i")'s sum (from +0.0, in column order), without its set-up cost
+        dot = 0.0 + w[:, 0] * w_self[:, 0]
+        dot += w[:, 1] * w_self[:, 1]
         lead_angle = np.arctan2(cross, dot)
         lead_range = np.hypot(w[:, 0], w[:, 1])
     else:
