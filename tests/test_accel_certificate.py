@@ -1,4 +1,4 @@
-"""The compiled rows of the mission's certificate give qp_rows' A and b, bit for bit."""
+"""The compiled QP of the mission's certificate gives project's and qp_rows' floats, bit for bit."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rps_pivot.accel import ENV_VAR, certificate_kernel
-from rps_pivot.model.safety import CertificateParams, StaticPointCertificate, qp_rows
+from rps_pivot.model.safety import CertificateParams, StaticPointCertificate, project, qp_rows
 
 BOUNDS = (-1.5, 1.5, -1.5, 1.5)
 
@@ -21,7 +21,7 @@ def _case(rng: np.random.Generator, n: int, m: int, w: int, spread: float):
 
 
 @pytest.mark.parametrize("n", [1, 2, 6, 16])
-def test_kernel_rows_are_qp_rows(n):
+def test_kernel_is_project_then_qp_rows(n):
     """Random teams, crowded and spread out, with and without static robots and wall points,
     near the arena's walls and beyond them, for two parameter sets."""
     pytest.importorskip("numba")
@@ -33,11 +33,15 @@ def test_kernel_rows_are_qp_rows(n):
         params = CertificateParams() if step % 2 else CertificateParams(wall_clearance=0.2)
         m, w = int(rng.integers(0, 4)), int(rng.integers(-1, 8))
         spread = [0.3, 1.0, 1.6][step % 3]
-        points, static, walls = _case(rng, n, m, w, spread)
+        centres, static, walls = _case(rng, n, m, w, spread)
+        x = np.vstack([centres, rng.uniform(-np.pi, np.pi, n)])
+        dxu = np.vstack([rng.uniform(-0.2, 0.2, n), rng.uniform(-2.0, 2.0, n)])
+        points, vhat = project(x, dxu, params.projection_distance)
         a, b = qp_rows(points, static, BOUNDS, params, walls)
-        ka, kb = kernel(points, static, BOUNDS, params, walls)
-        np.testing.assert_array_equal(ka, a)
-        np.testing.assert_array_equal(kb, b)
+        c, s = np.cos(x[2]), np.sin(x[2])
+        kv, ka, kb = kernel(x, dxu, c, s, static, walls, BOUNDS, params)
+        for got, want in ((kv, vhat), (ka, a), (kb, b)):  # the same bits (signed zeros too)
+            assert got.shape == want.shape and got.tobytes() == want.tobytes()
         assert ka.dtype == a.dtype and ka.flags.c_contiguous
         binding += a.shape[0] - (n * (n - 1) // 2 + 12 * n)
     assert binding > 50  # static-point rows were in play

@@ -1,12 +1,15 @@
-"""The rows of the mission's barrier certificate (:func:`rps_pivot.model.safety.qp_rows`), compiled.
+"""The certificate's QP (:func:`rps_pivot.model.safety.project` then
+:func:`~rps_pivot.model.safety.qp_rows`), compiled.
 
-:func:`_bases` computes, for the robots' projected points, the differences whose cubes make the
-barrier bounds (pairs, static points, arena walls); numpy takes the cubes (numpy's ``x ** 3`` is
-not the libm ``pow`` that numba calls, so it stays in numpy); :func:`_fill` writes ``A`` and
-``b`` from them. Each entry is the same arithmetic as in ``qp_rows`` (the same operations in the
-same order), so ``A`` and ``b`` are the same floats (``tests/test_accel_certificate.py``).
-Written in the subset of Python that numba compiles; :func:`rps_pivot.accel.certificate_kernel`
-compiles it.
+:func:`_bases` projects the robots' points and commands (from the headings' cos and sin, which
+numpy takes) and computes the differences whose cubes make the barrier bounds (pairs, static
+robots then wall points, arena walls), all in one array; numpy cubes it in one call (numpy's
+``x ** 3`` is not the libm ``pow`` that numba calls, so it stays in numpy, and it gives each
+element the same float wherever it sits in the array); :func:`_fill` writes ``A`` and ``b``
+from the cubes. Each entry is the same arithmetic as in ``project`` and ``qp_rows`` (the same
+operations in the same order), so ``vhat``, ``A`` and ``b`` are the same floats
+(``tests/test_accel_certificate.py``). Written in the subset of Python that numba compiles;
+:func:`rps_pivot.accel.certificate_kernel` compiles it.
 """
 
 from __future__ import annotations
@@ -16,94 +19,109 @@ import math
 import numpy as np
 
 _COMPILED = ("_bases", "_fill")
+_NO_POINTS = np.zeros((2, 0))
 
 
 def kernel_of(bases, fill):
-    """The ``StaticPointCertificate.kernel`` (``qp_rows``' signature) that runs the compiled
-    ``bases`` and ``fill``."""
+    """The ``StaticPointCertificate.kernel``, ``(x, dxu, cos, sin, static, walls, bounds,
+    params) -> (vhat, A, b)``, that runs the compiled ``bases`` and ``fill``."""
     from rps_pivot.model.safety import _BOUNDARY, _OCTAGON
 
     normals = np.ascontiguousarray(np.vstack([_BOUNDARY, _OCTAGON]))
+    octagon = math.cos(math.pi / 8)
 
-    def kernel(points, static, bounds, params, walls=None):
-        others = static if walls is None else np.concatenate([static, walls], axis=1)
-        radii = np.full(others.shape[1], params.wall_radius)
-        radii[: static.shape[1]] = params.radius
-        r, gamma = params.radius, params.barrier_gain
+    def kernel(x, dxu, c, s, static, walls, bounds, params):
+        r, rw, gamma = params.radius, params.wall_radius, params.barrier_gain
         x_min, x_max, y_min, y_max = bounds
         half = r / 2.0
-        e0, e1, s_pair, gx, gy, d2, s_static, to_walls = bases(
-            np.ascontiguousarray(points[0]),
-            np.ascontiguousarray(points[1]),
-            np.ascontiguousarray(others[0]),
-            np.ascontiguousarray(others[1]),
-            radii,
+        vhat, e0, e1, gx, gy, d2, base = bases(
+            x,
+            dxu,
+            c,
+            s,
+            static,
+            _NO_POINTS if walls is None else walls,
+            params.projection_distance,
             r * r,
+            rw * rw,
             y_max - half,
             y_min,
             x_max - half,
             x_min,
             half,
         )
-        to_walls **= 3
-        to_walls *= params.boundary_gain * gamma
-        return fill(
+        limit = params.magnitude_limit
+        a, b = fill(
             e0,
             e1,
-            gamma * s_pair**3,
             gx,
             gy,
             d2,
-            gamma * s_static**3,
-            to_walls,
+            base**3,
+            gamma,
+            params.boundary_gain * gamma,
             2.0,
-            params.magnitude_limit,
-            params.magnitude_limit * math.cos(math.pi / 8),
+            limit,
+            limit * octagon,
             normals,
         )
+        return vhat, a, b
 
     return kernel
 
 
-def _bases(px, py, ox, oy, radii, rr, y_top, y_min, x_top, x_min, half):
-    n, m = px.shape[0], ox.shape[0]
-    npair = n * (n - 1) // 2
+def _bases(x, dxu, c, s, static, walls, ell, rr, rw2, y_top, y_min, x_top, x_min, half):
+    n, ms, mw = x.shape[1], static.shape[1], walls.shape[1]
+    m, npair = ms + mw, n * (n - 1) // 2
+    px = np.empty(n)
+    py = np.empty(n)
+    vhat = np.empty((2, n))
+    for i in range(n):  # project
+        px[i] = x[0, i] + ell * c[i]
+        py[i] = x[1, i] + ell * s[i]
+        vhat[0, i] = c[i] * dxu[0, i] - ell * s[i] * dxu[1, i]
+        vhat[1, i] = s[i] * dxu[0, i] + ell * c[i] * dxu[1, i]
+    # base: the pairs' h, then the static points' (robot-major), then the arena walls'
+    base = np.empty(npair + n * m + 4 * n)
     e0 = np.empty(npair)
     e1 = np.empty(npair)
-    s_pair = np.empty(npair)
     p = 0
     for i in range(n):  # pairs i < j, i outer (np.triu_indices)
         for j in range(i + 1, n):
             e0[p] = px[i] - px[j]
             e1[p] = py[i] - py[j]
-            s_pair[p] = (e0[p] * e0[p] + e1[p] * e1[p]) - rr
+            base[p] = (e0[p] * e0[p] + e1[p] * e1[p]) - rr
             p += 1
     gx = np.empty((n, m))
     gy = np.empty((n, m))
     d2 = np.empty((n, m))
-    s_static = np.empty((n, m))
     for i in range(n):
-        for o in range(m):
-            gx[i, o] = px[i] - ox[o]
-            gy[i, o] = py[i] - oy[o]
+        for o in range(m):  # static robots, then wall points
+            if o < ms:
+                gx[i, o] = px[i] - static[0, o]
+                gy[i, o] = py[i] - static[1, o]
+            else:
+                gx[i, o] = px[i] - walls[0, o - ms]
+                gy[i, o] = py[i] - walls[1, o - ms]
             d2[i, o] = gx[i, o] * gx[i, o] + gy[i, o] * gy[i, o]
-            s_static[i, o] = d2[i, o] - radii[o] * radii[o]
-    to_walls = np.empty((n, 4))  # per robot: +y, -y, +x, -x walls
-    for i in range(n):
-        to_walls[i, 0] = y_top - py[i]
-        to_walls[i, 1] = (py[i] - y_min) - half
-        to_walls[i, 2] = x_top - px[i]
-        to_walls[i, 3] = (px[i] - x_min) - half
-    return e0, e1, s_pair, gx, gy, d2, s_static, to_walls
+            base[p] = d2[i, o] - (rr if o < ms else rw2)
+            p += 1
+    for i in range(n):  # per robot: +y, -y, +x, -x walls
+        base[p] = y_top - py[i]
+        base[p + 1] = (py[i] - y_min) - half
+        base[p + 2] = x_top - px[i]
+        base[p + 3] = (px[i] - x_min) - half
+        p += 4
+    return vhat, e0, e1, gx, gy, d2, base
 
 
-def _fill(e0, e1, b_pair, gx, gy, d2, b_static, to_walls, two, limit, octagon_bound, normals):
+def _fill(e0, e1, gx, gy, d2, cubes, gamma, kb, two, limit, octagon_bound, normals):
     n, m = gx.shape[0], gx.shape[1]
     npair = e0.shape[0]
     nstat = 0
     for i in range(n):
         for o in range(m):
-            if b_static[i, o] < two * math.sqrt(d2[i, o]) * limit:
+            if gamma * cubes[npair + i * m + o] < two * math.sqrt(d2[i, o]) * limit:
                 nstat += 1
     top = npair + nstat
     a = np.zeros((top + 12 * n, 2 * n))
@@ -115,21 +133,23 @@ def _fill(e0, e1, b_pair, gx, gy, d2, b_static, to_walls, two, limit, octagon_bo
             a[p, 2 * i + 1] = -2.0 * e1[p]
             a[p, 2 * j] = 2.0 * e0[p]
             a[p, 2 * j + 1] = 2.0 * e1[p]
-            b[p] = b_pair[p]
+            b[p] = gamma * cubes[p]
             p += 1
     row = npair
     for i in range(n):  # robot-major, as np.nonzero
         for o in range(m):
-            if b_static[i, o] < two * math.sqrt(d2[i, o]) * limit:
+            bound = gamma * cubes[npair + i * m + o]
+            if bound < two * math.sqrt(d2[i, o]) * limit:
                 a[row, 2 * i] = -2.0 * gx[i, o]
                 a[row, 2 * i + 1] = -2.0 * gy[i, o]
-                b[row] = b_static[i, o]
+                b[row] = bound
                 row += 1
+    walls = npair + n * m
     for i in range(n):  # the boundary rows, then the octagon rows, of every robot
         for k in range(4):
             a[top + 4 * i + k, 2 * i] = normals[k, 0]
             a[top + 4 * i + k, 2 * i + 1] = normals[k, 1]
-            b[top + 4 * i + k] = to_walls[i, k]
+            b[top + 4 * i + k] = cubes[walls + 4 * i + k] * kb
         for k in range(8):
             a[top + 4 * n + 8 * i + k, 2 * i] = normals[4 + k, 0]
             a[top + 4 * n + 8 * i + k, 2 * i + 1] = normals[4 + k, 1]

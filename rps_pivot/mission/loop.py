@@ -414,13 +414,14 @@ class CoverageMission:
         """
         moving = ~still
         moving[PIVOT] = herding  # a pivot on the move is certified with the planets
-        if not moving.any():
+        certified = np.flatnonzero(moving)
+        if not certified.size:
             return dxu
-        held = ~moving
-        static = np.empty((2, int(np.count_nonzero(held))))
-        th = x[2, held]
-        np.add(x[0, held], PIVOT_PROJECTION * np.cos(th), out=static[0])
-        np.add(x[1, held], PIVOT_PROJECTION * np.sin(th), out=static[1])
+        held = np.flatnonzero(~moving)
+        static = np.empty((2, held.size))
+        th = x[2].take(held)
+        np.add(x[0].take(held), PIVOT_PROJECTION * np.cos(th), out=static[0])
+        np.add(x[1].take(held), PIVOT_PROJECTION * np.sin(th), out=static[1])
         walls = None
         if distances is not None:
             ends = np.asarray(r.get_distance_endpoints(), float)  # (2, 7, N)
@@ -429,9 +430,11 @@ class CoverageMission:
             gap = pts[:, :, None] - x[:2, None, :]
             on_robot = ((gap**2).sum(axis=0) <= ROBOT_HIT_RADIUS**2).any(axis=1)
             walls = pts[:, ~on_robot]
-        dxu = dxu.copy()
-        dxu[:, moving] = certify(dxu[:, moving], x[:, moving], static, walls)
-        return dxu
+        out = dxu.copy()
+        out[:, certified] = certify(
+            dxu.take(certified, axis=1), x.take(certified, axis=1), static, walls
+        )
+        return out
 
     def _faults(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(vision_ok, frozen, no_clean) flags (N,) of the faults active at step ``k``."""

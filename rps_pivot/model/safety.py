@@ -99,9 +99,12 @@ class CertificateParams:
         return self.wall_clearance + self.projection_distance
 
 
-def project(x: np.ndarray, dxu: np.ndarray, ell: float) -> tuple[np.ndarray, np.ndarray]:
-    """Projected points (2, N) ``ell`` ahead of poses ``x`` and their velocities under ``dxu``."""
-    c, s = np.cos(x[2]), np.sin(x[2])
+def project(
+    x: np.ndarray, dxu: np.ndarray, ell: float, cs: tuple[np.ndarray, np.ndarray] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Projected points (2, N) ``ell`` ahead of poses ``x`` and their velocities under ``dxu``
+    (``cs``: the headings' cos and sin, when known)."""
+    c, s = (np.cos(x[2]), np.sin(x[2])) if cs is None else cs
     points = np.empty((2, x.shape[1]))
     np.add(x[0], ell * c, out=points[0])
     np.add(x[1], ell * s, out=points[1])
@@ -111,9 +114,12 @@ def project(x: np.ndarray, dxu: np.ndarray, ell: float) -> tuple[np.ndarray, np.
     return points, dxi
 
 
-def unproject(x: np.ndarray, dxi: np.ndarray, ell: float) -> np.ndarray:
-    """Unicycle commands (2, N) whose projected points move at ``dxi``."""
-    c, s = np.cos(x[2]), np.sin(x[2])
+def unproject(
+    x: np.ndarray, dxi: np.ndarray, ell: float, cs: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
+    """Unicycle commands (2, N) whose projected points move at ``dxi`` (``cs`` as for
+    :func:`project`)."""
+    c, s = (np.cos(x[2]), np.sin(x[2])) if cs is None else cs
     out = np.empty((2, x.shape[1]))
     np.add(c * dxi[0], s * dxi[1], out=out[0])
     np.divide(-s * dxi[0] + c * dxi[1], ell, out=out[1])
@@ -242,9 +248,10 @@ class StaticPointCertificate:
         self.fallbacks = 0
         self.failures = 0
         self._relaxing = False
-        #: a compiled :func:`qp_rows` (e.g. ``rps_pivot.accel.certificate_kernel()``) with the
-        #: same arithmetic in the same order; ``None``: :func:`qp_rows`
-        self.kernel: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
+        #: a compiled :func:`project` then :func:`qp_rows` (e.g.
+        #: ``rps_pivot.accel.certificate_kernel()``), ``(x, dxu, cos, sin, static, walls, bounds,
+        #: params) -> (vhat, A, b)``, with the same arithmetic in the same order; ``None``: numpy's
+        self.kernel: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
 
     def __call__(
         self, dxu: np.ndarray, x: np.ndarray, static: np.ndarray, walls: np.ndarray | None = None
@@ -252,16 +259,19 @@ class StaticPointCertificate:
         dxu = np.asarray(dxu, float)
         x = np.asarray(x, float)
         static = np.asarray(static, float).reshape(2, -1)
-        walls = np.zeros((2, 0)) if walls is None else np.asarray(walls, float).reshape(2, -1)
+        walls = None if walls is None else np.asarray(walls, float).reshape(2, -1)
         n = x.shape[1]
         if dxu.shape != (2, n) or x.shape[0] != 3:
             raise ValueError(f"expected dxu (2, N) and x (3, N), got {dxu.shape} and {x.shape}")
         if n == 0:
             return dxu.copy()
         ell = self.params.projection_distance
-        points, vhat = project(x, dxu, ell)
-        rows = qp_rows if self.kernel is None else self.kernel
-        a, b = rows(points, static, self.bounds, self.params, walls)
+        cs = np.cos(x[2]), np.sin(x[2])  # for project and unproject
+        if self.kernel is None:
+            points, vhat = project(x, dxu, ell, cs)
+            a, b = qp_rows(points, static, self.bounds, self.params, walls)
+        else:
+            vhat, a, b = self.kernel(x, dxu, *cs, static, walls, self.bounds, self.params)
         self.calls += 1
         # Barrier rows come first, the 8 n octagon rows last. With every barrier bound >= 0,
         # stopping is feasible, so the QP as posed is.
@@ -288,13 +298,14 @@ class StaticPointCertificate:
         if v is None:  # the relaxed QP failed, or there was nothing to relax
             self.failures += 1
             return np.zeros((2, n))
-        return unproject(x, v, ell)
+        return unproject(x, v, ell, cs)
 
     def _solve(self, n: int, vhat: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
         try:
             v = self.solve_qp(n, vhat, a, b)
         except (ArithmeticError, ValueError):
             return None
-        if v is None or not np.all(np.isfinite(v)):
+        if v is None:
             return None
-        return np.asarray(v, float).reshape(2, n)
+        v = np.asarray(v, float)
+        return v.reshape(2, n) if np.isfinite(v).all() else None
