@@ -174,8 +174,8 @@ def solve_qp_exact(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np
     u0 = np.reshape(np.asarray(vhat, dtype=float), 2 * n, order="F")
     norms = np.sqrt(np.einsum("ij,ij->i", a, a))
     b = np.asarray(b, dtype=float).reshape(-1)
-    zero = norms == 0.0
-    if zero.any():
+    if not norms.all():  # an all-zero row
+        zero = norms == 0.0
         if (b[zero] < 0.0).any():
             return None
         a, b, norms = a[~zero], b[~zero], norms[~zero]
@@ -189,8 +189,8 @@ def solve_qp_exact(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np
     if b.min() >= 0.0:
         # v = 0 is feasible, so the projection lies within ||vhat|| of vhat: a unit row with more
         # slack than that holds strictly there and is left out (the same projection, fewer rows)
-        keep = slack <= math.sqrt(float(u0 @ u0))
-        unit, slack = unit[keep], slack[keep]
+        keep = (slack <= math.sqrt(float(u0 @ u0))).nonzero()[0]
+        unit, slack = unit.take(keep, axis=0), slack.take(keep)
     from scipy.optimize import nnls
 
     e = np.empty((2 * n + 1, unit.shape[0]))
@@ -206,6 +206,6 @@ def solve_qp_exact(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np
     if not abs(r[-1]) > 0.0:
         return None
     v = u0 + r[:-1] / -r[-1]
-    if not (np.all(np.isfinite(v)) and np.max((a @ v - b) / norms) <= EXACT_TOLERANCE):
+    if not (np.isfinite(v).all() and ((a @ v - b) / norms).max() <= EXACT_TOLERANCE):
         return None  # every row, those left out included
     return np.reshape(v, (2, n), order="F")

@@ -34,13 +34,14 @@ def kernel_of(bases, fill):
         r, rw, gamma = params.radius, params.wall_radius, params.barrier_gain
         x_min, x_max, y_min, y_max = bounds
         half = r / 2.0
-        vhat, e0, e1, gx, gy, d2, base = bases(
+        others = _NO_POINTS if walls is None else walls
+        points, vhat, base = bases(
             x,
             dxu,
             c,
             s,
             static,
-            _NO_POINTS if walls is None else walls,
+            others,
             params.projection_distance,
             r * r,
             rw * rw,
@@ -52,11 +53,9 @@ def kernel_of(bases, fill):
         )
         limit = params.magnitude_limit
         a, b = fill(
-            e0,
-            e1,
-            gx,
-            gy,
-            d2,
+            points,
+            static,
+            others,
             base**3,
             gamma,
             params.boundary_gain * gamma,
@@ -72,39 +71,28 @@ def kernel_of(bases, fill):
 
 def _bases(x, dxu, c, s, static, walls, ell, rr, rw2, y_top, y_min, x_top, x_min, half):
     n, ms, mw = x.shape[1], static.shape[1], walls.shape[1]
-    m, npair = ms + mw, n * (n - 1) // 2
-    px = np.empty(n)
-    py = np.empty(n)
+    points = np.empty((2, n))
     vhat = np.empty((2, n))
     for i in range(n):  # project
-        px[i] = x[0, i] + ell * c[i]
-        py[i] = x[1, i] + ell * s[i]
+        points[0, i] = x[0, i] + ell * c[i]
+        points[1, i] = x[1, i] + ell * s[i]
         vhat[0, i] = c[i] * dxu[0, i] - ell * s[i] * dxu[1, i]
         vhat[1, i] = s[i] * dxu[0, i] + ell * c[i] * dxu[1, i]
+    px, py = points[0], points[1]
     # base: the pairs' h, then the static points' (robot-major), then the arena walls'
-    base = np.empty(npair + n * m + 4 * n)
-    e0 = np.empty(npair)
-    e1 = np.empty(npair)
+    base = np.empty(n * (n - 1) // 2 + n * (ms + mw) + 4 * n)
     p = 0
     for i in range(n):  # pairs i < j, i outer (np.triu_indices)
         for j in range(i + 1, n):
-            e0[p] = px[i] - px[j]
-            e1[p] = py[i] - py[j]
-            base[p] = (e0[p] * e0[p] + e1[p] * e1[p]) - rr
+            e0 = px[i] - px[j]
+            e1 = py[i] - py[j]
+            base[p] = (e0 * e0 + e1 * e1) - rr
             p += 1
-    gx = np.empty((n, m))
-    gy = np.empty((n, m))
-    d2 = np.empty((n, m))
     for i in range(n):
-        for o in range(m):  # static robots, then wall points
-            if o < ms:
-                gx[i, o] = px[i] - static[0, o]
-                gy[i, o] = py[i] - static[1, o]
-            else:
-                gx[i, o] = px[i] - walls[0, o - ms]
-                gy[i, o] = py[i] - walls[1, o - ms]
-            d2[i, o] = gx[i, o] * gx[i, o] + gy[i, o] * gy[i, o]
-            base[p] = d2[i, o] - (rr if o < ms else rw2)
+        for o in range(ms + mw):  # static robots, then wall points
+            gx = px[i] - (static[0, o] if o < ms else walls[0, o - ms])
+            gy = py[i] - (static[1, o] if o < ms else walls[1, o - ms])
+            base[p] = (gx * gx + gy * gy) - (rr if o < ms else rw2)
             p += 1
     for i in range(n):  # per robot: +y, -y, +x, -x walls
         base[p] = y_top - py[i]
@@ -112,16 +100,22 @@ def _bases(x, dxu, c, s, static, walls, ell, rr, rw2, y_top, y_min, x_top, x_min
         base[p + 2] = x_top - px[i]
         base[p + 3] = (px[i] - x_min) - half
         p += 4
-    return vhat, e0, e1, gx, gy, d2, base
+    return points, vhat, base
 
 
-def _fill(e0, e1, gx, gy, d2, cubes, gamma, kb, two, limit, octagon_bound, normals):
-    n, m = gx.shape[0], gx.shape[1]
-    npair = e0.shape[0]
+def _fill(points, static, walls, cubes, gamma, kb, two, limit, octagon_bound, normals):
+    px, py = points[0], points[1]
+    n, ms, m = px.shape[0], static.shape[1], static.shape[1] + walls.shape[1]
+    others = np.empty((2, m))  # static robots, then wall points
+    others[:, :ms] = static
+    others[:, ms:] = walls
+    npair = n * (n - 1) // 2
     nstat = 0
     for i in range(n):
         for o in range(m):
-            if gamma * cubes[npair + i * m + o] < two * math.sqrt(d2[i, o]) * limit:
+            gx = px[i] - others[0, o]
+            gy = py[i] - others[1, o]
+            if gamma * cubes[npair + i * m + o] < two * math.sqrt(gx * gx + gy * gy) * limit:
                 nstat += 1
     top = npair + nstat
     a = np.zeros((top + 12 * n, 2 * n))
@@ -129,27 +123,31 @@ def _fill(e0, e1, gx, gy, d2, cubes, gamma, kb, two, limit, octagon_bound, norma
     p = 0
     for i in range(n):
         for j in range(i + 1, n):
-            a[p, 2 * i] = -2.0 * e0[p]
-            a[p, 2 * i + 1] = -2.0 * e1[p]
-            a[p, 2 * j] = 2.0 * e0[p]
-            a[p, 2 * j + 1] = 2.0 * e1[p]
+            e0 = px[i] - px[j]
+            e1 = py[i] - py[j]
+            a[p, 2 * i] = -2.0 * e0
+            a[p, 2 * i + 1] = -2.0 * e1
+            a[p, 2 * j] = 2.0 * e0
+            a[p, 2 * j + 1] = 2.0 * e1
             b[p] = gamma * cubes[p]
             p += 1
     row = npair
     for i in range(n):  # robot-major, as np.nonzero
         for o in range(m):
+            gx = px[i] - others[0, o]
+            gy = py[i] - others[1, o]
             bound = gamma * cubes[npair + i * m + o]
-            if bound < two * math.sqrt(d2[i, o]) * limit:
-                a[row, 2 * i] = -2.0 * gx[i, o]
-                a[row, 2 * i + 1] = -2.0 * gy[i, o]
+            if bound < two * math.sqrt(gx * gx + gy * gy) * limit:
+                a[row, 2 * i] = -2.0 * gx
+                a[row, 2 * i + 1] = -2.0 * gy
                 b[row] = bound
                 row += 1
-    walls = npair + n * m
+    walls_at = npair + n * m
     for i in range(n):  # the boundary rows, then the octagon rows, of every robot
         for k in range(4):
             a[top + 4 * i + k, 2 * i] = normals[k, 0]
             a[top + 4 * i + k, 2 * i + 1] = normals[k, 1]
-            b[top + 4 * i + k] = cubes[walls + 4 * i + k] * kb
+            b[top + 4 * i + k] = cubes[walls_at + 4 * i + k] * kb
         for k in range(8):
             a[top + 4 * n + 8 * i + k, 2 * i] = normals[4 + k, 0]
             a[top + 4 * n + 8 * i + k, 2 * i + 1] = normals[4 + k, 1]

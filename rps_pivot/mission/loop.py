@@ -414,10 +414,10 @@ class CoverageMission:
         """
         moving = ~still
         moving[PIVOT] = herding  # a pivot on the move is certified with the planets
-        certified = np.flatnonzero(moving)
+        certified = moving.nonzero()[0]
         if not certified.size:
             return dxu
-        held = np.flatnonzero(~moving)
+        held = (~moving).nonzero()[0]
         static = np.empty((2, held.size))
         th = x[2].take(held)
         np.add(x[0].take(held), PIVOT_PROJECTION * np.cos(th), out=static[0])
