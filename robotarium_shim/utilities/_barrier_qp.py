@@ -186,16 +186,18 @@ def solve_qp_exact(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np
     slack = b / norms - unit @ u0
     if slack.min() >= 0.0:
         return np.reshape(u0.copy(), (2, n), order="F")  # vhat is feasible: its own projection
+    unit_t = unit.T  # the columns of E
     if b.min() >= 0.0:
         # v = 0 is feasible, so the projection lies within ||vhat|| of vhat: a unit row with more
         # slack than that holds strictly there and is left out (the same projection, fewer rows)
         keep = (slack <= math.sqrt(float(u0 @ u0))).nonzero()[0]
-        unit, slack = unit.take(keep, axis=0), slack.take(keep)
+        unit_t, slack = unit_t[:, keep], slack[keep]
     from scipy.optimize import nnls
 
-    e = np.empty((2 * n + 1, unit.shape[0]))
-    np.negative(unit.T, out=e[:-1])
-    np.negative(slack, out=e[-1])
+    e = np.empty((2 * n + 1, slack.size))
+    e[:-1] = unit_t
+    e[-1] = slack
+    np.negative(e, out=e)
     f = np.zeros(2 * n + 1)
     f[-1] = 1.0
     try:
