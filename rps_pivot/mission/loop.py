@@ -417,11 +417,10 @@ class CoverageMission:
         certified = moving.nonzero()[0]
         if not certified.size:
             return dxu
-        held = (~moving).nonzero()[0]
-        static = np.empty((2, held.size))
-        th = x[2].take(held)
-        np.add(x[0].take(held), PIVOT_PROJECTION * np.cos(th), out=static[0])
-        np.add(x[1].take(held), PIVOT_PROJECTION * np.sin(th), out=static[1])
+        held = x.take((~moving).nonzero()[0], axis=1)
+        static = np.empty((2, held.shape[1]))
+        np.add(held[0], PIVOT_PROJECTION * np.cos(held[2]), out=static[0])
+        np.add(held[1], PIVOT_PROJECTION * np.sin(held[2]), out=static[1])
         walls = None
         if distances is not None:
             ends = np.asarray(r.get_distance_endpoints(), float)  # (2, 7, N)

@@ -122,7 +122,9 @@ def unproject(
     c, s = (np.cos(x[2]), np.sin(x[2])) if cs is None else cs
     out = np.empty((2, x.shape[1]))
     np.add(c * dxi[0], s * dxi[1], out=out[0])
-    np.divide(-s * dxi[0] + c * dxi[1], ell, out=out[1])
+    # (c v_y - s v_x) / ell: the same float as (-s v_x + c v_y) / ell
+    np.subtract(c * dxi[1], s * dxi[0], out=out[1])
+    out[1] /= ell
     return out
 
 
