@@ -12,8 +12,8 @@ shares of a step; :func:`rps_pivot.studies.scenarios.run_local` hands them to
   samples, robots in sight, the pivot's estimate);
 * :func:`perception_kernel`: :func:`~rps_pivot.model.perception.perceive`'s vision passes,
   spacing speeds and repulsion sums;
-* :func:`certificate_kernel`: the rows of the mission's certificate,
-  :func:`~rps_pivot.model.safety.qp_rows`.
+* :func:`certificate_kernel`: the mission's certificate QP, :func:`~rps_pivot.model.safety.project`
+  then :func:`~rps_pivot.model.safety.qp_rows` (``vhat``, ``A`` and ``b``).
 
 Each reproduces the numpy arithmetic operation for operation, so a run gives the same floats
 with or without them (``tests/test_accel*.py``). Testbed bundles never use them (the testbed has
@@ -72,8 +72,8 @@ def perception_kernel():
 
 
 def certificate_kernel():
-    """The compiled rows of the mission's certificate, ``qp_rows`` (None as for
-    :func:`sweep_kernel`)."""
+    """The compiled ``project`` then ``qp_rows`` of the mission's certificate: its QP's
+    ``vhat``, ``A`` and ``b`` (None as for :func:`sweep_kernel`)."""
     return _compiled("certificate") if _enabled() else None
 
 
