@@ -152,21 +152,25 @@ class Robotarium(ARobotarium):
 
     def _advance(self) -> None:
         """Count errors (not while initializing), threshold, integrate, sense, draw, pace."""
+        p = self.poses
+        th = p[2]
+        # the commanded wheel speeds and the headings serve both the error counts and the motion
+        wheels = self._uni_to_diff(self.velocities)
+        cos, sin = np.cos(th), np.sin(th)
         if not self._initializing:
-            self._count_errors()
+            self._count_errors(wheels, cos, sin)
         else:
             self._last_step_errors = StepErrors()
             self._pending_qp_failures = 0
 
         # np.minimum/np.maximum: np.clip's values, without its Python wrapper's cost
         limit = self.MAX_WHEEL_VELOCITY
-        wheels = np.minimum(np.maximum(self._uni_to_diff(self.velocities), -limit), limit)
+        np.minimum(np.maximum(wheels, -limit, out=wheels), limit, out=wheels)
         applied = self._diff_to_uni(wheels)
-        p = self.poses
-        th = p[2]
         dt = self.TIME_STEP
-        p[0] = p[0] + dt * applied[0] * np.cos(th)
-        p[1] = p[1] + dt * applied[0] * np.sin(th)
+        ds = dt * applied[0]
+        p[0] += ds * cos
+        p[1] += ds * sin
         p[2] = wrap_angle(th + dt * applied[1])
         self._sensors.record_motion(applied, wheels)
         if self.use_distance_sensors:
@@ -182,8 +186,8 @@ class Robotarium(ARobotarium):
                 time.sleep(remaining)
         self._previous_step_time = time.perf_counter()
 
-    def _count_errors(self) -> None:
-        n_close, n_out, n_act = self._step_counts()
+    def _count_errors(self, wheels: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> None:
+        n_close, n_out, n_act = self._step_counts(wheels, cos, sin)
         e = self._errors
         e.too_close += n_close
         e.too_close_iterations += int(n_close > 0)

@@ -240,7 +240,7 @@ class ARobotarium(ABC):
             raise RobotariumValueError(
                 f"velocities has shape {vel.shape}; expected (2, {idx.size}) for {idx.size} ids"
             )
-        if not np.isfinite(vel).all():
+        if np.count_nonzero(np.isfinite(vel)) != vel.size:  # as .all(), at half the cost
             bad = vel[~np.isfinite(vel)]
             raise RobotariumValueError(
                 f"velocities contains non-finite value(s) {bad.tolist()!r}; expected finite "
@@ -255,7 +255,10 @@ class ARobotarium(ABC):
         ``robots_outside_boundaries`` (steps), ``exceeded_actuator_limits`` (steps); a key is
         present only once its count is non-zero.
         """
-        n_close, n_out, n_act = self._step_counts()
+        th = self.poses[2]
+        n_close, n_out, n_act = self._step_counts(
+            self._uni_to_diff(self.velocities), np.cos(th), np.sin(th)
+        )
         for key, count in (
             ("robots_too_close", n_close),
             ("robots_outside_boundaries", int(n_out > 0)),
@@ -265,29 +268,33 @@ class ARobotarium(ABC):
                 errors[key] = errors.get(key, 0) + count
         return errors
 
-    def _step_counts(self) -> tuple[int, int, int]:
-        """(too-close pairs, robots outside, robots over the wheel limit) at this step."""
+    def _step_counts(
+        self, wheels: np.ndarray, cos: np.ndarray, sin: np.ndarray
+    ) -> tuple[int, int, int]:
+        """(too-close pairs, robots outside, robots over the wheel limit) at this step.
+
+        ``wheels`` are the commanded wheel speeds (:meth:`_uni_to_diff` of ``velocities``),
+        ``cos`` and ``sin`` those of the headings ``poses[2]``.
+        """
         p = self.poses
-        x0, x1, y0, y1 = self.BOUNDARIES.tolist()
-        outside = (p[0] < x0) | (p[0] > x1) | (p[1] < y0) | (p[1] > y1)
-        n_out = int(np.count_nonzero(outside))
-        v, w = self.velocities
-        r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
-        left = (1 / (2 * r)) * (2 * v - L * w)
-        right = (1 / (2 * r)) * (2 * v + L * w)
-        limit = self.MAX_WHEEL_VELOCITY
-        n_act = int(np.count_nonzero((np.abs(left) > limit) | (np.abs(right) > limit)))
+        bounds = self.BOUNDARIES.reshape(2, 2)  # [[x_min, x_max], [y_min, y_max]]
+        outside = (p[:2] < bounds[:, :1]) | (p[:2] > bounds[:, 1:])
+        n_out = int(np.count_nonzero(outside[0] | outside[1]))
+        over = np.abs(wheels) > self.MAX_WHEEL_VELOCITY
+        n_act = int(np.count_nonzero(over[0] | over[1]))
         n_close = 0
         n = self.number_of_robots
         if n > 1:
-            off = self.COLLISION_OFFSET
-            cx, cy = p[0] + off * np.cos(p[2]), p[1] + off * np.sin(p[2])
+            centres = np.empty((2, n))  # the collision centres, COLLISION_OFFSET ahead
+            np.multiply(self.COLLISION_OFFSET, cos, out=centres[0])
+            np.multiply(self.COLLISION_OFFSET, sin, out=centres[1])
+            np.add(p[:2], centres, out=centres)
             pairs = self.__dict__.get("_pair_index")
             if pairs is None or pairs[0].size != n * (n - 1) // 2:
                 pairs = self._pair_index = np.triu_indices(n, 1)
             iu, ju = pairs
-            d = np.hypot(cx[iu] - cx[ju], cy[iu] - cy[ju])
-            n_close = int(np.count_nonzero(d <= self.COLLISION_DIAMETER))
+            gap = centres[:, iu] - centres[:, ju]
+            n_close = int(np.count_nonzero(np.hypot(gap[0], gap[1]) <= self.COLLISION_DIAMETER))
         return n_close, n_out, n_act
 
     # ------------------------------------------------------------------ sensors
@@ -381,10 +388,11 @@ class ARobotarium(ABC):
     def _uni_to_diff(self, dxu: np.ndarray) -> np.ndarray:
         """Unicycle [v; omega] to wheel speeds [left; right] in rad/s (the testbed's arithmetic)."""
         r, L = self.WHEEL_RADIUS, self.BASE_LENGTH
+        v2, turn = 2 * dxu[0], L * dxu[1]
         out = np.empty((2, dxu.shape[1]))
-        np.multiply(1 / (2 * r), 2 * dxu[0] - L * dxu[1], out=out[0])
-        np.multiply(1 / (2 * r), 2 * dxu[0] + L * dxu[1], out=out[1])
-        return out
+        np.subtract(v2, turn, out=out[0])
+        np.add(v2, turn, out=out[1])
+        return np.multiply(1 / (2 * r), out, out=out)
 
     def _diff_to_uni(self, dxdd: np.ndarray) -> np.ndarray:
         """Wheel speeds [left; right] to unicycle [v; omega]."""

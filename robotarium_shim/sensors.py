@@ -219,10 +219,13 @@ class SensorSuite:
         self.previous_applied = np.zeros((2, n))
 
     def record_motion(self, applied: np.ndarray, wheel_speeds: np.ndarray) -> None:
-        """Integrate wheel angles and remember the applied commands of this step."""
+        """Integrate wheel angles and remember the applied commands of this step.
+
+        ``applied`` is kept as it is (not copied): pass an array nobody changes afterwards.
+        """
         self.previous_applied = self.applied
-        self.applied = applied.copy()
-        self.wheel_angles = self.wheel_angles + wheel_speeds * self.c.TIME_STEP
+        self.applied = applied
+        self.wheel_angles += wheel_speeds * self.c.TIME_STEP
 
     def update_distances(self, poses: np.ndarray) -> None:
         """Recompute the noisy distance readings for ``poses``."""

@@ -17,6 +17,15 @@ def _check_pair(dx: Any, states: Any, dx_name: str) -> tuple[np.ndarray, np.ndar
     return d, s
 
 
+def _to_body(d: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(forward, left): world vectors ``d`` (2, N) in the frames of headings ``theta`` (N,).
+
+    forward = cos d_x + sin d_y, left = cos d_y - sin d_x (the same floats as -sin d_x + cos d_y).
+    """
+    c, s = np.cos(theta), np.sin(theta)
+    return c * d[0] + s * d[1], c * d[1] - s * d[0]
+
+
 def create_si_to_uni_dynamics(
     linear_velocity_gain: float = 1, angular_velocity_limit: float = np.pi
 ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
@@ -44,16 +53,17 @@ def _si_to_uni(
 
     def si_to_uni_dyn(dxi: np.ndarray, poses: np.ndarray) -> np.ndarray:
         d, s = _check_pair(dxi, poses, "dxi")
-        c, sn = np.cos(s[2]), np.sin(s[2])
-        forward = c * d[0] + sn * d[1]
-        left = -sn * d[0] + c * d[1]
+        forward, left = _to_body(d, s[2])
         if backwards:
             # Reversed heading: forward and left components both change sign.
             reverse = forward < 0
             turn = np.arctan2(np.where(reverse, -left, left), np.where(reverse, -forward, forward))
         else:
             turn = np.arctan2(left, forward)
-        return np.vstack([k * forward, limit * turn / (np.pi / 2.0)])
+        out = np.empty((2, d.shape[1]))
+        np.multiply(k, forward, out=out[0])
+        np.divide(limit * turn, np.pi / 2.0, out=out[1])
+        return out
 
     return si_to_uni_dyn
 
@@ -69,10 +79,10 @@ def create_si_to_uni_mapping(
 
     def si_to_uni_dyn(dxi: np.ndarray, poses: np.ndarray) -> np.ndarray:
         d, s = _check_pair(dxi, poses, "dxi")
-        c, sn = np.cos(s[2]), np.sin(s[2])
-        out = np.empty((2, s.shape[1]))
-        np.add(c * d[0], sn * d[1], out=out[0])
-        np.divide(-sn * d[0] + c * d[1], ell, out=out[1])
+        forward, left = _to_body(d, s[2])
+        out = np.empty((2, d.shape[1]))
+        out[0] = forward
+        np.divide(left, ell, out=out[1])
         return out
 
     def uni_to_si_states(poses: np.ndarray) -> np.ndarray:

@@ -24,12 +24,13 @@ def to_world(body: np.ndarray, poses: np.ndarray) -> np.ndarray:
 
 
 def wheel_speeds(dxu: np.ndarray, wheel_radius: float, base: float) -> np.ndarray:
-    """(left, right) wheel speeds (2, N) of commands (2, N), with the testbed's exact arithmetic."""
-    v, w = dxu[0], dxu[1]
+    """(left, right) wheel speeds (2, N) of commands (2, N), with the testbed's exact arithmetic:
+    ``(1 / (2 r)) * (2 v -+ base omega)``."""
+    v2, turn = 2 * dxu[0], base * dxu[1]
     out = np.empty((2, dxu.shape[1]))
-    np.multiply(1 / (2 * wheel_radius), 2 * v - base * w, out=out[0])  # left
-    np.multiply(1 / (2 * wheel_radius), 2 * v + base * w, out=out[1])  # right
-    return out
+    np.subtract(v2, turn, out=out[0])  # left
+    np.add(v2, turn, out=out[1])  # right
+    return np.multiply(1 / (2 * wheel_radius), out, out=out)
 
 
 def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: float) -> np.ndarray:
@@ -37,9 +38,13 @@ def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: f
 
     Keeps the curvature. The 1% margin keeps the commanded wheel speeds strictly inside the
     testbed's actuator limit whatever the rounding of its arithmetic (:func:`wheel_speeds`).
+    Returns a new array.
     """
     dxu = np.asarray(dxu, float)
-    peak = np.abs(wheel_speeds(dxu, wheel_radius, base)).max(axis=0)
+    wheels = np.abs(wheel_speeds(dxu, wheel_radius, base))
+    peak = np.maximum(wheels[0], wheels[1])
     cap = WHEEL_MARGIN * max_wheel
-    scale = np.where(peak > cap, cap / np.maximum(peak, 1e-300), 1.0)
-    return dxu * scale[None, :]
+    over = peak > cap
+    if not over.any():  # nothing to scale (x * 1.0 is x)
+        return dxu.copy()
+    return dxu * np.where(over, cap / np.maximum(peak, 1e-300), 1.0)
