@@ -278,23 +278,22 @@ class ARobotarium(ABC):
         """
         p = self.poses
         bounds = self.BOUNDARIES.reshape(2, 2)  # [[x_min, x_max], [y_min, y_max]]
+        # (2, N) coordinates out of range / wheels over the limit; robots counted only if any
         outside = (p[:2] < bounds[:, :1]) | (p[:2] > bounds[:, 1:])
-        n_out = int(np.count_nonzero(outside[0] | outside[1]))
+        n_out = int(np.count_nonzero(outside[0] | outside[1])) if np.count_nonzero(outside) else 0
         over = np.abs(wheels) > self.MAX_WHEEL_VELOCITY
-        n_act = int(np.count_nonzero(over[0] | over[1]))
+        n_act = int(np.count_nonzero(over[0] | over[1])) if np.count_nonzero(over) else 0
         n_close = 0
         n = self.number_of_robots
         if n > 1:
-            centres = np.empty((2, n))  # the collision centres, COLLISION_OFFSET ahead
-            np.multiply(self.COLLISION_OFFSET, cos, out=centres[0])
-            np.multiply(self.COLLISION_OFFSET, sin, out=centres[1])
-            np.add(p[:2], centres, out=centres)
+            off = self.COLLISION_OFFSET  # the collision centres sit this far ahead
+            cx, cy = p[0] + off * cos, p[1] + off * sin
             pairs = self.__dict__.get("_pair_index")
             if pairs is None or pairs[0].size != n * (n - 1) // 2:
                 pairs = self._pair_index = np.triu_indices(n, 1)
             iu, ju = pairs
-            gap = centres[:, iu] - centres[:, ju]
-            n_close = int(np.count_nonzero(np.hypot(gap[0], gap[1]) <= self.COLLISION_DIAMETER))
+            d = np.hypot(cx[iu] - cx[ju], cy[iu] - cy[ju])  # 1-D takes: cheaper than 2-D
+            n_close = int(np.count_nonzero(d <= self.COLLISION_DIAMETER))
         return n_close, n_out, n_act
 
     # ------------------------------------------------------------------ sensors

@@ -290,6 +290,7 @@ class SensorSuite:
 
 
 def wrap_angle(theta: np.ndarray) -> np.ndarray:
-    """Wrap angles to (-pi, pi]."""
+    """Wrap angles (an array) to (-pi, pi]."""
     w = np.arctan2(np.sin(theta), np.cos(theta))
-    return np.where(w <= -np.pi, w + 2 * np.pi, w)
+    np.add(w, 2 * np.pi, out=w, where=w <= -np.pi)  # -pi to pi, in place
+    return w

@@ -41,10 +41,14 @@ def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: f
     Returns a new array.
     """
     dxu = np.asarray(dxu, float)
-    wheels = np.abs(wheel_speeds(dxu, wheel_radius, base))
-    peak = np.maximum(wheels[0], wheels[1])
     cap = WHEEL_MARGIN * max_wheel
+    # The larger |wheel| of a finite command is exactly (1 / (2 r)) * (|2 v| + |base omega|):
+    # |a -+ b| peaks at |a| + |b|, and rounding is monotone and symmetric.
+    peak = (1 / (2 * wheel_radius)) * (np.abs(2 * dxu[0]) + np.abs(base * dxu[1]))
     over = peak > cap
-    if not over.any():  # nothing to scale (x * 1.0 is x)
-        return dxu.copy()
+    if not np.count_nonzero(over):
+        return dxu.copy()  # what dxu * 1.0 gives
+    if np.count_nonzero(np.isfinite(peak)) != peak.size:  # inf or NaN: the wheels themselves
+        peak = np.abs(wheel_speeds(dxu, wheel_radius, base)).max(axis=0)
+        over = peak > cap
     return dxu * np.where(over, cap / np.maximum(peak, 1e-300), 1.0)
