@@ -156,9 +156,11 @@ class Robotarium(ARobotarium):
         th = p[2]
         # the commanded wheel speeds and the headings serve both the error counts and the motion
         wheels = self._uni_to_diff(self.velocities)
-        cos, sin = np.cos(th), np.sin(th)
+        heading = np.empty((2, self.number_of_robots))  # [cos; sin]
+        np.cos(th, out=heading[0])
+        np.sin(th, out=heading[1])
         if not self._initializing:
-            self._count_errors(wheels, cos, sin)
+            self._count_errors(wheels, heading)
         else:
             self._last_step_errors = StepErrors()
             self._pending_qp_failures = 0
@@ -168,9 +170,7 @@ class Robotarium(ARobotarium):
         np.minimum(np.maximum(wheels, -limit, out=wheels), limit, out=wheels)
         applied = self._diff_to_uni(wheels)
         dt = self.TIME_STEP
-        ds = dt * applied[0]
-        p[0] += ds * cos
-        p[1] += ds * sin
+        p[:2] += (dt * applied[0]) * heading
         p[2] = wrap_angle(th + dt * applied[1])
         self._sensors.record_motion(applied, wheels)
         if self.use_distance_sensors:
@@ -186,8 +186,8 @@ class Robotarium(ARobotarium):
                 time.sleep(remaining)
         self._previous_step_time = time.perf_counter()
 
-    def _count_errors(self, wheels: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> None:
-        n_close, n_out, n_act = self._step_counts(wheels, cos, sin)
+    def _count_errors(self, wheels: np.ndarray, heading: np.ndarray) -> None:
+        n_close, n_out, n_act = self._step_counts(wheels, heading)
         e = self._errors
         e.too_close += n_close
         e.too_close_iterations += int(n_close > 0)

@@ -256,9 +256,8 @@ class ARobotarium(ABC):
         present only once its count is non-zero.
         """
         th = self.poses[2]
-        n_close, n_out, n_act = self._step_counts(
-            self._uni_to_diff(self.velocities), np.cos(th), np.sin(th)
-        )
+        heading = np.array([np.cos(th), np.sin(th)])
+        n_close, n_out, n_act = self._step_counts(self._uni_to_diff(self.velocities), heading)
         for key, count in (
             ("robots_too_close", n_close),
             ("robots_outside_boundaries", int(n_out > 0)),
@@ -268,13 +267,11 @@ class ARobotarium(ABC):
                 errors[key] = errors.get(key, 0) + count
         return errors
 
-    def _step_counts(
-        self, wheels: np.ndarray, cos: np.ndarray, sin: np.ndarray
-    ) -> tuple[int, int, int]:
+    def _step_counts(self, wheels: np.ndarray, heading: np.ndarray) -> tuple[int, int, int]:
         """(too-close pairs, robots outside, robots over the wheel limit) at this step.
 
         ``wheels`` are the commanded wheel speeds (:meth:`_uni_to_diff` of ``velocities``),
-        ``cos`` and ``sin`` those of the headings ``poses[2]``.
+        ``heading`` (2, N) the cosines and sines of the headings ``poses[2]``.
         """
         p = self.poses
         bounds = self.BOUNDARIES.reshape(2, 2)  # [[x_min, x_max], [y_min, y_max]]
@@ -286,8 +283,8 @@ class ARobotarium(ABC):
         n_close = 0
         n = self.number_of_robots
         if n > 1:
-            off = self.COLLISION_OFFSET  # the collision centres sit this far ahead
-            cx, cy = p[0] + off * cos, p[1] + off * sin
+            # the collision centres, COLLISION_OFFSET ahead
+            cx, cy = p[:2] + self.COLLISION_OFFSET * heading
             pairs = self.__dict__.get("_pair_index")
             if pairs is None or pairs[0].size != n * (n - 1) // 2:
                 pairs = self._pair_index = np.triu_indices(n, 1)
