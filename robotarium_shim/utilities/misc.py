@@ -27,16 +27,17 @@ def as_matrix(
     ValueError
         Naming ``name`` when the shape is wrong or an entry is NaN or infinite.
     """
-    allowed = (rows,) if isinstance(rows, int) else tuple(rows)
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be a numeric array, got {type(value).__name__}") from exc
-    if arr.ndim != 2 or arr.shape[0] not in allowed:
+    shape = arr.shape
+    allowed = (rows,) if isinstance(rows, int) else rows
+    if len(shape) != 2 or shape[0] not in allowed:
         want = " or ".join(str(r) for r in allowed)
-        raise ValueError(f"{name} must be a {want}xN array, got shape {arr.shape}")
-    if cols is not None and arr.shape[1] != cols:
-        raise ValueError(f"{name} must have {cols} columns, got shape {arr.shape}")
+        raise ValueError(f"{name} must be a {want}xN array, got shape {shape}")
+    if cols is not None and shape[1] != cols:
+        raise ValueError(f"{name} must have {cols} columns, got shape {shape}")
     if np.count_nonzero(np.isfinite(arr)) != arr.size:  # as .all(), at half the cost
         raise ValueError(f"{name} must be finite, got NaN or inf in {name}")
     return arr
