@@ -159,15 +159,17 @@ class Robotarium(ARobotarium):
         heading = np.empty((2, self.number_of_robots))  # [cos; sin]
         np.cos(th, out=heading[0])
         np.sin(th, out=heading[1])
+        over_limit = 1  # robots with a wheel over the limit (unknown while initializing)
         if not self._initializing:
-            self._count_errors(wheels, heading)
+            over_limit = self._count_errors(wheels, heading)
         else:
             self._last_step_errors = StepErrors()
             self._pending_qp_failures = 0
 
-        # np.minimum/np.maximum: np.clip's values, without its Python wrapper's cost
-        limit = self.MAX_WHEEL_VELOCITY
-        np.minimum(np.maximum(wheels, -limit, out=wheels), limit, out=wheels)
+        if over_limit:  # otherwise clipping changes nothing
+            # np.minimum/np.maximum: np.clip's values, without its Python wrapper's cost
+            limit = self.MAX_WHEEL_VELOCITY
+            np.minimum(np.maximum(wheels, -limit, out=wheels), limit, out=wheels)
         applied = self._diff_to_uni(wheels)
         dt = self.TIME_STEP
         p[:2] += (dt * applied[0]) * heading
@@ -186,7 +188,8 @@ class Robotarium(ARobotarium):
                 time.sleep(remaining)
         self._previous_step_time = time.perf_counter()
 
-    def _count_errors(self, wheels: np.ndarray, heading: np.ndarray) -> None:
+    def _count_errors(self, wheels: np.ndarray, heading: np.ndarray) -> int:
+        """Count this step's errors; return the number of robots over the wheel limit."""
         n_close, n_out, n_act = self._step_counts(wheels, heading)
         e = self._errors
         e.too_close += n_close
@@ -200,6 +203,7 @@ class Robotarium(ARobotarium):
                 f"fail-fast mode: iteration {self._iterations} has {n_close} too-close pair(s) "
                 f"and {n_out} robot(s) outside the boundaries"
             )
+        return n_act
 
     def _record_qp_failure(self, count: int) -> None:
         if self._initializing:
