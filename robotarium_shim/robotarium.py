@@ -152,21 +152,27 @@ class Robotarium(ARobotarium):
 
     def _advance(self) -> None:
         """Count errors (not while initializing), threshold, integrate, sense, draw, pace."""
+        p = self.poses
+        th = p[2]
+        # the commanded wheel speeds and the headings serve both the error counts and the motion
+        wheels = self._uni_to_diff(self.velocities)
+        heading = np.empty((2, self.number_of_robots))  # [cos; sin]
+        np.cos(th, out=heading[0])
+        np.sin(th, out=heading[1])
+        over_limit = 1  # robots with a wheel over the limit (unknown while initializing)
         if not self._initializing:
-            self._count_errors()
+            over_limit = self._count_errors(wheels, heading)
         else:
             self._last_step_errors = StepErrors()
             self._pending_qp_failures = 0
 
-        # np.minimum/np.maximum: np.clip's values, without its Python wrapper's cost
-        limit = self.MAX_WHEEL_VELOCITY
-        wheels = np.minimum(np.maximum(self._uni_to_diff(self.velocities), -limit), limit)
+        if over_limit:  # otherwise clipping changes nothing
+            # np.minimum/np.maximum: np.clip's values, without its Python wrapper's cost
+            limit = self.MAX_WHEEL_VELOCITY
+            np.minimum(np.maximum(wheels, -limit, out=wheels), limit, out=wheels)
         applied = self._diff_to_uni(wheels)
-        p = self.poses
-        th = p[2]
         dt = self.TIME_STEP
-        p[0] = p[0] + dt * applied[0] * np.cos(th)
-        p[1] = p[1] + dt * applied[0] * np.sin(th)
+        p[:2] += (dt * applied[0]) * heading
         p[2] = wrap_angle(th + dt * applied[1])
         self._sensors.record_motion(applied, wheels)
         if self.use_distance_sensors:
@@ -182,8 +188,9 @@ class Robotarium(ARobotarium):
                 time.sleep(remaining)
         self._previous_step_time = time.perf_counter()
 
-    def _count_errors(self) -> None:
-        n_close, n_out, n_act = self._step_counts()
+    def _count_errors(self, wheels: np.ndarray, heading: np.ndarray) -> int:
+        """Count this step's errors; return the number of robots over the wheel limit."""
+        n_close, n_out, n_act = self._step_counts(wheels, heading)
         e = self._errors
         e.too_close += n_close
         e.too_close_iterations += int(n_close > 0)
@@ -196,6 +203,7 @@ class Robotarium(ARobotarium):
                 f"fail-fast mode: iteration {self._iterations} has {n_close} too-close pair(s) "
                 f"and {n_out} robot(s) outside the boundaries"
             )
+        return n_act
 
     def _record_qp_failure(self, count: int) -> None:
         if self._initializing:
