@@ -169,9 +169,8 @@ class CoverageMission:
         perception: Callable | None = None,
         certificate: Callable | None = None,
     ) -> None:
-        """Compiled bodies (``rps_pivot.accel.kernels()``) for the world's sweep, the planets'
-        observations and perception, and the certificate's rows; ``None`` keeps numpy's. They
-        give the same results; a bundle, on the testbed, runs without them."""
+        """Compiled bodies (``rps_pivot.accel.kernels()``) of the sweep, the observations, the
+        perception and the certificate's QP (``None``: numpy's); the same results either way."""
         self.world.kernel = sweep
         self.observer.kernel = observation
         for ctrl in self.controllers:
@@ -403,8 +402,7 @@ class CoverageMission:
     # -- helpers of the phases -------------------------------------------------------------
 
     def _certify(self, certify, dxu, x, still, herding, r, distances) -> np.ndarray:
-        """Barrier-certify the moving robots
-        (:class:`~rps_pivot.model.safety.StaticPointCertificate`).
+        """Barrier-certify the moving robots (:class:`~.safety.StaticPointCertificate`).
 
         The pivot (holding its station, or led by its operator when herding) and stopped robots
         are static points for the certificate, held still (the testbed's own certificate would
