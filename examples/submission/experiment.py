@@ -1958,12 +1958,13 @@ def to_world(body: np.ndarray, poses: np.ndarray) -> np.ndarray:
 
 
 def wheel_speeds(dxu: np.ndarray, wheel_radius: float, base: float) -> np.ndarray:
-    """(left, right) wheel speeds (2, N) of commands (2, N), with the testbed's exact arithmetic."""
-    v, w = dxu[0], dxu[1]
+    """(left, right) wheel speeds (2, N) of commands (2, N), with the testbed's exact arithmetic:
+    ``(1 / (2 r)) * (2 v -+ base omega)``."""
+    v2, turn = 2 * dxu[0], base * dxu[1]
     out = np.empty((2, dxu.shape[1]))
-    np.multiply(1 / (2 * wheel_radius), 2 * v - base * w, out=out[0])  # left
-    np.multiply(1 / (2 * wheel_radius), 2 * v + base * w, out=out[1])  # right
-    return out
+    np.subtract(v2, turn, out=out[0])  # left
+    np.add(v2, turn, out=out[1])  # right
+    return np.multiply(1 / (2 * wheel_radius), out, out=out)
 
 
 def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: float) -> np.ndarray:
@@ -1971,12 +1972,20 @@ def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: f
 
     Keeps the curvature. The 1% margin keeps the commanded wheel speeds strictly inside the
     testbed's actuator limit whatever the rounding of its arithmetic (:func:`wheel_speeds`).
+    Returns a new array.
     """
     dxu = np.asarray(dxu, float)
-    peak = np.abs(wheel_speeds(dxu, wheel_radius, base)).max(axis=0)
     cap = WHEEL_MARGIN * max_wheel
-    scale = np.where(peak > cap, cap / np.maximum(peak, 1e-300), 1.0)
-    return dxu * scale[None, :]
+    # The larger |wheel| of a finite command is exactly (1 / (2 r)) * (|2 v| + |base omega|):
+    # |a -+ b| peaks at |a| + |b|, and rounding is monotone and symmetric.
+    peak = (1 / (2 * wheel_radius)) * (np.abs(2 * dxu[0]) + np.abs(base * dxu[1]))
+    over = peak > cap
+    if not np.count_nonzero(over):
+        return dxu.copy()  # what dxu * 1.0 gives
+    if np.count_nonzero(np.isfinite(peak)) != peak.size:  # inf or NaN: the wheels themselves
+        peak = np.abs(wheel_speeds(dxu, wheel_radius, base)).max(axis=0)
+        over = peak > cap
+    return dxu * np.where(over, cap / np.maximum(peak, 1e-300), 1.0)
 
 
 # -------------------- inlined from rps_pivot.model.sensing (sensing.py)
@@ -2715,8 +2724,9 @@ def _strip_pieces(
 
 # -------------------- inlined from rps_pivot.model.world (world.py)
 
-#: kernel(world, prev_pose, pose, active, d, capacity) -> (removed (N,), cells, mass delta)
-SweepKernel = Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
+#: kernel(world, prev_pose, pose, active, d, capacity) -> (removed (N,), change of the spill
+#: counted anywhere, change of the spill counted in the packing) (the changes in cells)
+SweepKernel = Callable[..., tuple[np.ndarray, float, float]]
 
 
 class SpillWorld:
@@ -2928,12 +2938,11 @@ class SpillWorld:
         if capacity is not None and not (math.isfinite(capacity) and capacity >= 0.0):
             raise ValueError(f"capacity must be None or a finite value >= 0, got {capacity!r}")
         if self.kernel is None:
-            out, cells, delta = self._sweep_numpy(prev_pose, pose, active, d, capacity)
+            out, total, inside = self._sweep_numpy(prev_pose, pose, active, d, capacity)
         else:
-            out, cells, delta = self.kernel(self, prev_pose, pose, active, d, capacity)
-        if cells.size:
-            self._mass_total += float(delta.sum())
-            self._mass_in += float(delta[self.in_packing.reshape(-1)[cells]].sum())
+            out, total, inside = self.kernel(self, prev_pose, pose, active, d, capacity)
+        self._mass_total += total
+        self._mass_in += inside
         return out
 
     def _sweep_numpy(
@@ -2943,12 +2952,13 @@ class SpillWorld:
         active: np.ndarray,
         d: float,
         capacity: float | None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, float, float]:
         """:meth:`sweep` on checked input, in numpy: the removal of each robot (N,), and the
-        cells whose remainder changed with the change of their counted spill (for the mass).
-        A :attr:`kernel` replaces it with the same arithmetic in the same order."""
+        change of the spill counted anywhere and in the packing (in cells: numpy's sums over
+        the cells whose remainder changed, in ascending order). A :attr:`kernel` replaces
+        it with the same arithmetic in the same order."""
         n = pose.shape[1]
-        none = np.zeros(0, dtype=np.intp), np.zeros(0)
+        none = 0.0, 0.0
         slot, cell, share, robots, box = _strip_pieces(
             prev_pose,
             pose,
@@ -3020,7 +3030,8 @@ class SpillWorld:
         now = after > self.clean_below
         self.spill.reshape(-1)[cells] = now
         delta = np.where(now, after, 0.0) - np.where(was, before, 0.0)
-        return out, cells, delta
+        inside = delta[self.in_packing.reshape(-1)[cells]]
+        return out, float(delta.sum()), float(inside.sum())
 
 
 # -------------------- inlined from rps_pivot.model.safety (safety.py)
@@ -3078,9 +3089,12 @@ class CertificateParams:
         return self.wall_clearance + self.projection_distance
 
 
-def project(x: np.ndarray, dxu: np.ndarray, ell: float) -> tuple[np.ndarray, np.ndarray]:
-    """Projected points (2, N) ``ell`` ahead of poses ``x`` and their velocities under ``dxu``."""
-    c, s = np.cos(x[2]), np.sin(x[2])
+def project(
+    x: np.ndarray, dxu: np.ndarray, ell: float, cs: tuple[np.ndarray, np.ndarray] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Projected points (2, N) ``ell`` ahead of poses ``x`` and their velocities under ``dxu``
+    (``cs``: the headings' cos and sin, when known)."""
+    c, s = (np.cos(x[2]), np.sin(x[2])) if cs is None else cs
     points = np.empty((2, x.shape[1]))
     np.add(x[0], ell * c, out=points[0])
     np.add(x[1], ell * s, out=points[1])
@@ -3090,12 +3104,17 @@ def project(x: np.ndarray, dxu: np.ndarray, ell: float) -> tuple[np.ndarray, np.
     return points, dxi
 
 
-def unproject(x: np.ndarray, dxi: np.ndarray, ell: float) -> np.ndarray:
-    """Unicycle commands (2, N) whose projected points move at ``dxi``."""
-    c, s = np.cos(x[2]), np.sin(x[2])
+def unproject(
+    x: np.ndarray, dxi: np.ndarray, ell: float, cs: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
+    """Unicycle commands (2, N) whose projected points move at ``dxi`` (``cs`` as for
+    :func:`project`)."""
+    c, s = (np.cos(x[2]), np.sin(x[2])) if cs is None else cs
     out = np.empty((2, x.shape[1]))
     np.add(c * dxi[0], s * dxi[1], out=out[0])
-    np.divide(-s * dxi[0] + c * dxi[1], ell, out=out[1])
+    # (c v_y - s v_x) / ell: the same float as (-s v_x + c v_y) / ell
+    np.subtract(c * dxi[1], s * dxi[0], out=out[1])
+    out[1] /= ell
     return out
 
 
@@ -3221,9 +3240,10 @@ class StaticPointCertificate:
         self.fallbacks = 0
         self.failures = 0
         self._relaxing = False
-        #: a compiled :func:`qp_rows` (e.g. ``rps_pivot.accel.certificate_kernel()``) with the
-        #: same arithmetic in the same order; ``None``: :func:`qp_rows`
-        self.kernel: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None
+        #: a compiled :func:`project` then :func:`qp_rows` (e.g.
+        #: ``rps_pivot.accel.certificate_kernel()``), ``(x, dxu, cos, sin, static, walls, bounds,
+        #: params) -> (vhat, A, b)``, with the same arithmetic in the same order; ``None``: numpy's
+        self.kernel: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
 
     def __call__(
         self, dxu: np.ndarray, x: np.ndarray, static: np.ndarray, walls: np.ndarray | None = None
@@ -3231,16 +3251,19 @@ class StaticPointCertificate:
         dxu = np.asarray(dxu, float)
         x = np.asarray(x, float)
         static = np.asarray(static, float).reshape(2, -1)
-        walls = np.zeros((2, 0)) if walls is None else np.asarray(walls, float).reshape(2, -1)
+        walls = None if walls is None else np.asarray(walls, float).reshape(2, -1)
         n = x.shape[1]
         if dxu.shape != (2, n) or x.shape[0] != 3:
             raise ValueError(f"expected dxu (2, N) and x (3, N), got {dxu.shape} and {x.shape}")
         if n == 0:
             return dxu.copy()
         ell = self.params.projection_distance
-        points, vhat = project(x, dxu, ell)
-        rows = qp_rows if self.kernel is None else self.kernel
-        a, b = rows(points, static, self.bounds, self.params, walls)
+        cs = np.cos(x[2]), np.sin(x[2])  # for project and unproject
+        if self.kernel is None:
+            points, vhat = project(x, dxu, ell, cs)
+            a, b = qp_rows(points, static, self.bounds, self.params, walls)
+        else:
+            vhat, a, b = self.kernel(x, dxu, *cs, static, walls, self.bounds, self.params)
         self.calls += 1
         # Barrier rows come first, the 8 n octagon rows last. With every barrier bound >= 0,
         # stopping is feasible, so the QP as posed is.
@@ -3267,16 +3290,17 @@ class StaticPointCertificate:
         if v is None:  # the relaxed QP failed, or there was nothing to relax
             self.failures += 1
             return np.zeros((2, n))
-        return unproject(x, v, ell)
+        return unproject(x, v, ell, cs)
 
     def _solve(self, n: int, vhat: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
         try:
             v = self.solve_qp(n, vhat, a, b)
         except (ArithmeticError, ValueError):
             return None
-        if v is None or not np.all(np.isfinite(v)):
+        if v is None:
             return None
-        return np.asarray(v, float).reshape(2, n)
+        v = np.asarray(v, float)
+        return v.reshape(2, n) if np.isfinite(v).all() else None
 
 
 # -------------------- inlined from rps_pivot.model.perception (perception.py)
@@ -3622,7 +3646,9 @@ def _sources(batch: ObservationBatch, pivot: np.ndarray) -> Sources:
         w_self = -pivot[lead_owner]
         w = nb[lead] - pivot[lead_owner]
         cross = w_self[:, 0] * w[:, 1] - w_self[:, 1] * w[:, 0]
-        dot = np.einsum("ij,ij->i", w, w_self)
+        # einsum("ij,ij->i")'s sum (from +0.0, in column order), without its set-up cost
+        dot = 0.0 + w[:, 0] * w_self[:, 0]
+        dot += w[:, 1] * w_self[:, 1]
         lead_angle = np.arctan2(cross, dot)
         lead_range = np.hypot(w[:, 0], w[:, 1])
     else:
@@ -4723,9 +4749,8 @@ class CoverageMission:
         perception: Callable | None = None,
         certificate: Callable | None = None,
     ) -> None:
-        """Compiled bodies (``rps_pivot.accel.kernels()``) for the world's sweep, the planets'
-        observations and perception, and the certificate's rows; ``None`` keeps numpy's. They
-        give the same results; a bundle, on the testbed, runs without them."""
+        """Compiled bodies (``rps_pivot.accel.kernels()``) of the sweep, the observations, the
+        perception and the certificate's QP (``None``: numpy's); the same results either way."""
         self.world.kernel = sweep
         self.observer.kernel = observation
         for ctrl in self.controllers:
@@ -4955,8 +4980,7 @@ class CoverageMission:
     # -- helpers of the phases -------------------------------------------------------------
 
     def _certify(self, certify, dxu, x, still, herding, r, distances) -> np.ndarray:
-        """Barrier-certify the moving robots
-        (:class:`~rps_pivot.model.safety.StaticPointCertificate`).
+        """Barrier-certify the moving robots (:class:`~.safety.StaticPointCertificate`).
 
         The pivot (holding its station, or led by its operator when herding) and stopped robots
         are static points for the certificate, held still (the testbed's own certificate would
@@ -4966,13 +4990,13 @@ class CoverageMission:
         """
         moving = ~still
         moving[PIVOT] = herding  # a pivot on the move is certified with the planets
-        if not moving.any():
+        certified = moving.nonzero()[0]
+        if not certified.size:
             return dxu
-        held = ~moving
-        static = np.empty((2, int(np.count_nonzero(held))))
-        th = x[2, held]
-        np.add(x[0, held], PIVOT_PROJECTION * np.cos(th), out=static[0])
-        np.add(x[1, held], PIVOT_PROJECTION * np.sin(th), out=static[1])
+        held = x.take((~moving).nonzero()[0], axis=1)
+        static = np.empty((2, held.shape[1]))
+        np.add(held[0], PIVOT_PROJECTION * np.cos(held[2]), out=static[0])
+        np.add(held[1], PIVOT_PROJECTION * np.sin(held[2]), out=static[1])
         walls = None
         if distances is not None:
             ends = np.asarray(r.get_distance_endpoints(), float)  # (2, 7, N)
@@ -4981,9 +5005,11 @@ class CoverageMission:
             gap = pts[:, :, None] - x[:2, None, :]
             on_robot = ((gap**2).sum(axis=0) <= ROBOT_HIT_RADIUS**2).any(axis=1)
             walls = pts[:, ~on_robot]
-        dxu = dxu.copy()
-        dxu[:, moving] = certify(dxu[:, moving], x[:, moving], static, walls)
-        return dxu
+        out = dxu.copy()
+        out[:, certified] = certify(
+            dxu.take(certified, axis=1), x.take(certified, axis=1), static, walls
+        )
+        return out
 
     def _faults(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(vision_ok, frozen, no_clean) flags (N,) of the faults active at step ``k``."""
