@@ -1,6 +1,6 @@
 """Scenario speed: steps per second of Sc. 2 at N = 16 (cbf, headless), and Table I wall time.
 
-Run ``python benchmarks/scenario.py [--steps K] [--seeds S] [--table] [--profile P]``.
+Run ``python benchmarks/scenario.py [--steps K] [--seeds S] [--table] [--phases] [--profile P]``.
 
 Printed against baselines measured in the same process:
 
@@ -82,6 +82,46 @@ def mission_run(n: int, steps: int, seed: int = 0, profile: str = "improved"):
     return run_local(config)
 
 
+PHASES = ("record", "operator", "sense", "decide", "certify", "actuate")
+
+
+def phase_times(n: int, steps: int, profile: str) -> dict[str, float]:
+    """Microseconds per step of each phase of ``CoverageMission`` (and of its largest parts),
+    from ``perf_counter`` timers around them in one mission run (the timers cost a little)."""
+    from rps_pivot.mission.loop import CoverageMission
+    from rps_pivot.model import control
+    from rps_pivot.model.sensing import ObservationBuilder
+    from rps_pivot.model.world import SpillWorld
+
+    spent: dict[str, float] = {}
+    patched = [(CoverageMission, name, name) for name in PHASES] + [
+        (SpillWorld, "sweep", "  sweep (in record)"),
+        (ObservationBuilder, "build", "  observations (in sense)"),
+        (control, "perceive", "  perception (in decide)"),
+    ]
+
+    def timed(f, key):
+        def call(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                spent[key] = spent.get(key, 0.0) + time.perf_counter() - t0
+
+        return call
+
+    originals = [(owner, name, getattr(owner, name)) for owner, name, _ in patched]
+    try:
+        for owner, name, key in patched:
+            setattr(owner, name, timed(getattr(owner, name), key))
+        iters = int(mission_run(n, steps, profile=profile).summary["iterations"])
+    finally:
+        for owner, name, f in originals:
+            setattr(owner, name, f)
+    order = [key for _, _, key in patched]
+    return {key: 1e6 * spent.get(key, 0.0) / iters for key in order}
+
+
 def table_wall_time(seeds: int) -> tuple[float, dict[int, list[int | None]]]:
     """Wall time of the four Table I cases x ``seeds`` seeds, run one after the other."""
     k_stop: dict[int, list[int | None]] = {}
@@ -101,6 +141,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="interleaved repetitions")
     parser.add_argument("--seeds", type=int, default=5, help="seeds per Table I case")
     parser.add_argument("--table", action="store_true", help="also time Table I sequentially")
+    parser.add_argument("--phases", action="store_true", help="also print us per step by phase")
     args = parser.parse_args()
 
     print("load average before: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
@@ -127,6 +168,10 @@ def main() -> None:
     print(f"  ratio to testbed real time       : {best_mission / real_time:8.1f}x")
     verdict = "met" if best_mission >= TARGET else "NOT met"
     print(f"  target {TARGET:.0f} steps/s             : {verdict}")
+    if args.phases:
+        print(f"us per step by phase (N={n}, {args.steps} iterations, timers included):")
+        for key, us in phase_times(n, args.steps, args.profile).items():
+            print(f"  {key:26s} {us:7.1f}")
     if args.table:
         wall, k_stop = table_wall_time(args.seeds)
         print(f"Table I, 4 cases x {args.seeds} seeds, sequential: {wall:.1f} s")
