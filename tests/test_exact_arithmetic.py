@@ -1,8 +1,7 @@
 """The per-step fast paths give the same floats as the plain formulas, bit for bit.
 
-``limit_wheels`` decides and scales from (1 / (2 r)) (|2 v| + |base omega|) instead of the two
-wheel speeds, the si -> uni maps rotate with one shared helper, the shim counts its errors
-with the step's own wheel speeds and headings: each is checked here against the formula it
+``limit_wheels`` scales from ``wheel_speeds``, which forms 2 v and base omega once, and the
+si -> uni maps rotate with one shared helper: each is checked here against the formula it
 replaces, on random commands with NaN, inf, signed zeros, huge values and commands placed on
 the wheel cap.
 """
