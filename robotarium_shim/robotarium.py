@@ -154,11 +154,7 @@ class Robotarium(ARobotarium):
         """Count errors (not while initializing), threshold, integrate, sense, draw, pace."""
         p = self.poses
         th = p[2]
-        # the commanded wheel speeds and the headings serve both the error counts and the motion
-        wheels = self._uni_to_diff(self.velocities)
-        heading = np.empty((2, self.number_of_robots))  # [cos; sin]
-        np.cos(th, out=heading[0])
-        np.sin(th, out=heading[1])
+        wheels, heading = self._step_inputs()  # for the error counts and the motion
         over_limit = 1  # robots with a wheel over the limit (unknown while initializing)
         if not self._initializing:
             over_limit = self._count_errors(wheels, heading)

@@ -255,9 +255,7 @@ class ARobotarium(ABC):
         ``robots_outside_boundaries`` (steps), ``exceeded_actuator_limits`` (steps); a key is
         present only once its count is non-zero.
         """
-        th = self.poses[2]
-        heading = np.array([np.cos(th), np.sin(th)])
-        n_close, n_out, n_act = self._step_counts(self._uni_to_diff(self.velocities), heading)
+        n_close, n_out, n_act = self._step_counts(*self._step_inputs())
         for key, count in (
             ("robots_too_close", n_close),
             ("robots_outside_boundaries", int(n_out > 0)),
@@ -267,11 +265,19 @@ class ARobotarium(ABC):
                 errors[key] = errors.get(key, 0) + count
         return errors
 
+    def _step_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """This step's commanded wheel speeds (2, N) and the cosines and sines (2, N) of the
+        headings, which the error counts and the motion share."""
+        th = self.poses[2]
+        heading = np.empty((2, self.number_of_robots))  # [cos; sin]
+        np.cos(th, out=heading[0])
+        np.sin(th, out=heading[1])
+        return self._uni_to_diff(self.velocities), heading
+
     def _step_counts(self, wheels: np.ndarray, heading: np.ndarray) -> tuple[int, int, int]:
         """(too-close pairs, robots outside, robots over the wheel limit) at this step.
 
-        ``wheels`` are the commanded wheel speeds (:meth:`_uni_to_diff` of ``velocities``),
-        ``heading`` (2, N) the cosines and sines of the headings ``poses[2]``.
+        ``wheels`` and ``heading`` are :meth:`_step_inputs`.
         """
         p = self.poses
         bounds = self.BOUNDARIES.reshape(2, 2)  # [[x_min, x_max], [y_min, y_max]]
