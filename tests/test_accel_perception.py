@@ -11,21 +11,19 @@ from shapely.geometry import Point
 from shapely.ops import unary_union
 
 from robotarium_shim.robotarium_abc import ARobotarium
+from rps_pivot.mission.api import distance_sensors
 from rps_pivot.model.config import ControllerParams
 from rps_pivot.model.geometry import Packing
 from rps_pivot.model.modes import Mode
 from rps_pivot.model.perception import Percepts, perceive
 from rps_pivot.model.sensing import (
     FAILED_SIGNAL,
-    DistanceSensors,
     ObservationBatch,
     ObservationBuilder,
 )
 from rps_pivot.model.world import SpillWorld
 
-SENSORS = DistanceSensors.from_orientation(
-    ARobotarium.DISTANCE_SENSORS_ORIENTATION, ARobotarium.CENTER_OFFSET
-)
+SENSORS = distance_sensors(ARobotarium)  # the layout the rps API states, as the mission reads it
 BOUNDS = (-1.5, 1.5, -1.5, 1.5)
 RES = 0.01
 PARAMS = ControllerParams()
