@@ -1975,17 +1975,10 @@ def limit_wheels(dxu: np.ndarray, max_wheel: float, wheel_radius: float, base: f
     Returns a new array.
     """
     dxu = np.asarray(dxu, float)
+    peak = np.abs(wheel_speeds(dxu, wheel_radius, base)).max(axis=0)
     cap = WHEEL_MARGIN * max_wheel
-    # The larger |wheel| of a finite command is exactly (1 / (2 r)) * (|2 v| + |base omega|):
-    # |a -+ b| peaks at |a| + |b|, and rounding is monotone and symmetric.
-    peak = (1 / (2 * wheel_radius)) * (np.abs(2 * dxu[0]) + np.abs(base * dxu[1]))
-    over = peak > cap
-    if not np.count_nonzero(over):
-        return dxu.copy()  # what dxu * 1.0 gives
-    if np.count_nonzero(np.isfinite(peak)) != peak.size:  # inf or NaN: the wheels themselves
-        peak = np.abs(wheel_speeds(dxu, wheel_radius, base)).max(axis=0)
-        over = peak > cap
-    return dxu * np.where(over, cap / np.maximum(peak, 1e-300), 1.0)
+    scale = np.where(peak > cap, cap / np.maximum(peak, 1e-300), 1.0)
+    return dxu * scale[None, :]
 
 
 # -------------------- inlined from rps_pivot.model.sensing (sensing.py)
