@@ -180,9 +180,8 @@ class ARobotarium(ABC):
             self.poses = self._profile.charger_poses(n, self._rng, self.ROBOT_DIAMETER)
         self.poses[2] = wrap_angle(self.poses[2])
 
+        # the readings are NaN until the first step() simulates them, as on the testbed
         self._sensors = SensorSuite(n, self._rng, self, self.obstacles)
-        if self.use_distance_sensors:
-            self._sensors.update_distances(self.poses)
 
         self.show_figure = show_figure if settings.show_figure is None else settings.show_figure
         self._figure = None
@@ -307,12 +306,12 @@ class ARobotarium(ABC):
             )
 
     def get_distances(self) -> np.ndarray:
-        """7 x N distance readings in metres (-1: nothing within range or dropout)."""
+        """7 x N distance readings in metres (-1: nothing detected; NaN before the first step)."""
         self._need_distance_sensors()
         return self._sensors.distances.copy()
 
     def get_distance_endpoints(self) -> np.ndarray:
-        """2 x 7 x N world points of the readings (NaN where a reading is -1)."""
+        """2 x 7 x N world points of the readings (NaN where nothing is detected)."""
         self._need_distance_sensors()
         return self._sensors.endpoints(self.poses)
 

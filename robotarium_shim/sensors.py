@@ -1,10 +1,13 @@
 """Simulated robot sensors (pure vectorised numpy).
 
-Distance sensors: 7 rays per robot from body-frame mounts; a ray reads the distance to the
-nearest line-segment obstacle or other robot (disc of ``ROBOT_DIAMETER``) within range, or -1.
-Readings get Gaussian noise (sigma ``0.03 x distance``), dropouts (-1) and outliers
-(uniform in ``[0, range]``). Encoders, accelerometer, gyro, magnetometer and heading readings
-are derived from the applied unicycle motion with Gaussian noise. Every draw uses the
+Distance sensors (the testbed's model): 7 rays per robot from body-frame mounts; a ray hits
+the nearest line-segment obstacle or other robot (disc of ``ROBOT_DIAMETER``) closer than the
+range. Only a ray that hits gets noise: a dropout (-1) with probability ``0.035``, else an
+outlier (uniform in ``[0, range]``) with probability ``0.014``, else the true distance plus
+Gaussian noise of sigma ``0.03 x distance``, clipped to ``[0, range]``. A ray that hits nothing
+reads exactly -1, every step. Before the first ``step()`` every reading is NaN. Encoders,
+accelerometer, gyro, magnetometer and heading readings are derived from the applied unicycle
+motion with Gaussian noise. Every draw uses the
 Generator passed in (one per Robotarium).
 """
 
@@ -113,9 +116,17 @@ def ray_segment_distances(
 
 
 def ray_disc_distances(
-    origins: np.ndarray, directions: np.ndarray, centres: np.ndarray, radius: float
+    origins: np.ndarray,
+    directions: np.ndarray,
+    centres: np.ndarray,
+    radius: float,
+    max_range: float = np.inf,
 ) -> np.ndarray:
     """Distance along each robot's rays to the nearest *other* robot disc (inf when none).
+
+    As the testbed: a disc counts when the foot of its centre on the ray lies within
+    ``[0, max_range]`` of the origin and the near crossing is ahead of the origin (a ray
+    starting inside a disc does not see it).
 
     Parameters
     ----------
@@ -125,6 +136,8 @@ def ray_disc_distances(
         2 x N disc centres, robot ``j``'s disc is skipped for robot ``j``'s own rays.
     radius : float
         Disc radius.
+    max_range : float
+        Ray length.
 
     Returns
     -------
@@ -137,13 +150,11 @@ def ray_disc_distances(
     # w[k, i, j]: from disc j's centre to ray (k, i)'s origin.
     wx = origins[0][..., None] - centres[0]
     wy = origins[1][..., None] - centres[1]
-    b = directions[0][..., None] * wx + directions[1][..., None] * wy
+    foot = -(directions[0][..., None] * wx + directions[1][..., None] * wy)
     c = wx * wx + wy * wy - radius * radius
-    disc = b * b - c
-    root = np.sqrt(np.maximum(disc, 0.0))
-    t_far = -b + root
-    t_near = np.maximum(-b - root, 0.0)  # origin inside a disc reads 0
-    hit = (disc >= 0) & (t_far >= 0)
+    disc = foot * foot - c
+    t_near = foot - np.sqrt(np.maximum(disc, 0.0))
+    hit = (disc >= 0) & (foot >= 0) & (foot <= max_range) & (t_near >= 0)
     hit &= ~np.eye(n, dtype=bool)[None, :, :]
     return np.where(hit, t_near, np.inf).min(axis=-1)
 
@@ -157,7 +168,7 @@ def true_distances(
     sensor_range: float,
     mounts: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Noise-free readings: K x N distances within range, -1 where nothing is hit.
+    """Noise-free readings: K x N distances closer than the range, -1 where nothing is hit.
 
     ``robot_diameter=None`` ignores the other robots (only the segments are seen).
     """
@@ -165,8 +176,10 @@ def true_distances(
     d = ray_segment_distances(origins, directions, obstacles)
     if robot_diameter is not None:
         centres = poses[:2] + center_offset * np.vstack([np.cos(poses[2]), np.sin(poses[2])])
-        d = np.minimum(d, ray_disc_distances(origins, directions, centres, robot_diameter / 2))
-    return np.where(d <= sensor_range, d, -1.0)
+        d = np.minimum(
+            d, ray_disc_distances(origins, directions, centres, robot_diameter / 2, sensor_range)
+        )
+    return np.where(d < sensor_range, d, -1.0)
 
 
 def apply_distance_noise(
@@ -178,19 +191,22 @@ def apply_distance_noise(
     dropout: float,
     outlier: float,
 ) -> np.ndarray:
-    """Apply Gaussian noise, dropouts and outliers to noise-free readings.
+    """The testbed's noise on noise-free readings (-1: no hit).
 
-    Each reading is independently a dropout (-1) with probability ``dropout``, else an outlier
-    (uniform in ``[0, sensor_range]``) with probability ``outlier``, else the hit distance plus
-    noise of sigma ``noise_ratio x distance`` clipped to ``[0, sensor_range]`` (-1 stays -1).
+    A reading that hits (``>= 0``) is a dropout (-1) with probability ``dropout``; else an
+    outlier (uniform in ``[0, sensor_range]``) with probability ``outlier``; else the hit
+    distance plus noise of sigma ``noise_ratio x distance``, clipped to ``[0, sensor_range]``.
+    A reading of -1 (nothing hit) stays exactly -1. The draws are made for every ray (four
+    arrays of ``distances.shape``), so the generator advances the same way whatever is hit.
     """
-    valid = distances >= 0
-    noisy = distances + rng.standard_normal(distances.shape) * noise_ratio * np.abs(distances)
-    noisy = np.where(valid, np.clip(noisy, 0.0, sensor_range), -1.0)
-    u = rng.random(distances.shape)
-    out = rng.uniform(0.0, sensor_range, size=distances.shape)
-    noisy = np.where(u < dropout + outlier, out, noisy)
-    return np.where(u < dropout, -1.0, noisy)
+    d = np.asarray(distances, dtype=float)
+    hit = d >= 0
+    drop = rng.random(d.shape) < dropout
+    is_outlier = rng.random(d.shape) < outlier
+    outliers = rng.uniform(0.0, sensor_range, size=d.shape)
+    noisy = np.clip(d + noise_ratio * d * rng.standard_normal(d.shape), 0.0, sensor_range)
+    noisy = np.where(is_outlier, outliers, noisy)
+    return np.where(hit & ~drop, noisy, -1.0)
 
 
 class SensorSuite:
@@ -213,7 +229,7 @@ class SensorSuite:
         self.rng = rng
         self.c = constants
         self.obstacles = obstacles
-        self.distances = -np.ones((7, n))
+        self.distances = np.full((7, n), np.nan)  # no reading before the first step
         self.wheel_angles = np.zeros((2, n))
         self.applied = np.zeros((2, n))
         self.previous_applied = np.zeros((2, n))
@@ -247,7 +263,7 @@ class SensorSuite:
         )
 
     def endpoints(self, poses: np.ndarray) -> np.ndarray:
-        """2 x 7 x N world points of the current readings (NaN where a reading is -1)."""
+        """2 x 7 x N world points of the current readings (NaN where nothing is detected)."""
         origins, directions = sensor_rays(poses, self.c.CENTER_OFFSET)
         d = np.where(self.distances >= 0, self.distances, np.nan)
         return origins + directions * d

@@ -119,17 +119,87 @@ def test_other_robot_is_seen_as_disc():
 
 def test_noise_model_rates():
     rng = np.random.default_rng(1)
-    d = np.full((7, 10_000 // 7 + 1), 0.8)[:, :1429].reshape(7, -1)
+    d = np.full((7, 4000), 0.8)
     out = apply_distance_noise(
         d, rng, sensor_range=1.2, noise_ratio=0.03, dropout=0.035, outlier=0.014
     )
-    assert out.size >= 10_000
-    assert np.mean(out == -1.0) == pytest.approx(0.035, abs=0.005)
+    n = out.size
+    # dropout first; the outlier only among the readings that did not drop out
+    p_drop, p_out = 0.035, (1 - 0.035) * 0.014
+    assert np.mean(out == -1.0) == pytest.approx(p_drop, abs=4 * np.sqrt(p_drop / n))
     good = out[(out >= 0) & (np.abs(out - 0.8) < 0.2)]
-    assert np.std(good) == pytest.approx(0.03 * 0.8, rel=0.1)
+    assert np.std(good) == pytest.approx(0.03 * 0.8, rel=0.05)
+    assert np.mean(good) == pytest.approx(0.8, abs=4 * 0.024 / np.sqrt(good.size))
     far = np.mean((out >= 0) & (np.abs(out - 0.8) > 0.15))  # outliers away from the truth
-    assert far == pytest.approx(0.014 * (1 - 0.3 / 1.2), abs=0.004)
+    p_far = p_out * (1 - 0.3 / 1.2)
+    assert far == pytest.approx(p_far, abs=4 * np.sqrt(p_far / n))
     assert np.all(out <= 1.2)
+
+
+def test_noise_never_touches_a_ray_that_hits_nothing():
+    rng = np.random.default_rng(2)
+    d = np.full((7, 20_000), -1.0)
+    out = apply_distance_noise(
+        d, rng, sensor_range=1.2, noise_ratio=0.03, dropout=0.035, outlier=0.014
+    )
+    assert np.all(out == -1.0)  # no phantom outliers, no noise
+
+
+def test_readings_are_nan_before_the_first_step():
+    r = make([[0.0, 0.3], [0.0, 0.0], [0.0, 0.0]], obstacles=wall(WALL_X))
+    assert np.all(np.isnan(r.get_distances()))
+    assert np.all(np.isnan(r.get_distance_endpoints()))
+    r.get_poses()
+    r.step()
+    d = r.get_distances()
+    assert not np.any(np.isnan(d))
+    assert np.all((d == -1.0) | ((d >= 0) & (d <= 1.2)))
+
+
+def test_sensor_statistics_over_many_steps():
+    # Ten robots in a column facing a long wall: rays 2, 3, 4 (pi/4, 0, -pi/4) always hit the
+    # wall or a neighbour; the rear rays (0 and 6, heading pi) face an empty arena and must
+    # read exactly -1 on every step, as on the testbed.
+    ys = np.linspace(-0.9, 0.9, 10)
+    poses = np.vstack([np.zeros(10), ys, np.zeros(10)])
+    r = make(poses, obstacles=wall(WALL_X))
+    truth = true_distances(
+        poses, wall(WALL_X), center_offset=0.01, robot_diameter=0.11, sensor_range=1.2
+    )
+    assert np.all(truth[[0, 6]] == -1.0) and np.all(truth[2:5] >= 0)
+    front, rear = [], []
+    for _ in range(400):
+        r.get_poses()
+        r.step()
+        d = r.get_distances()
+        front.append(d[2:5])
+        rear.append(d[[0, 6]])
+    front, rear = np.array(front), np.array(rear)
+    assert np.all(rear == -1.0)
+    n = front.size
+    p_drop, p_out = 0.035, 0.965 * 0.014
+    assert np.mean(front == -1.0) == pytest.approx(p_drop, abs=4 * np.sqrt(p_drop / n))
+    err = front - truth[2:5][None]
+    valid = front >= 0
+    rel = err[valid] / np.broadcast_to(truth[2:5][None], front.shape)[valid]
+    core = np.abs(rel) < 0.15  # five sigma of the Gaussian part
+    assert np.std(rel[core]) == pytest.approx(0.03, rel=0.05)
+    far = np.mean(valid & ~np.isclose(front, truth[2:5][None], rtol=0.15))
+    assert 0.3 * p_out < far < 1.1 * p_out  # outliers (some land near the truth)
+
+
+def test_a_disc_is_seen_as_the_testbed_sees_it():
+    # robot 0's ray from the origin along +x against robot 1's disc; robot 1 looks elsewhere
+    o = np.array([[[0.0, 5.0]], [[0.0, 3.0]]])
+    u = np.array([[[1.0, 1.0]], [[0.0, 0.0]]])
+
+    def seen(x1: float, max_range: float = np.inf) -> float:
+        centres = np.array([[-5.0, x1], [0.0, 0.0]])
+        return float(ray_disc_distances(o, u, centres, 0.055, max_range)[0, 0])
+
+    assert seen(0.02) == np.inf  # the origin inside the disc: the testbed needs a crossing ahead
+    assert seen(1.23, 1.2) == np.inf  # the centre's foot beyond the range, the edge within it
+    assert seen(1.0, 1.2) == pytest.approx(1.0 - 0.055, abs=1e-12)
 
 
 def test_dropout_rate_through_robotarium():
@@ -166,6 +236,8 @@ def test_same_seed_same_readings_different_seed_differs():
 
 def test_endpoints_shape_and_values():
     r = make([[0.0], [0.0], [0.0]], obstacles=wall(WALL_X))
+    r.get_poses()
+    r.step()
     ep = r.get_distance_endpoints()
     d = r.get_distances()
     assert ep.shape == (2, 7, 1) and d.shape == (7, 1)
@@ -213,3 +285,78 @@ def test_distance_sensors_off_raises():
         )
     with pytest.raises(RuntimeError, match="use_distance_sensors=True"):
         r.get_distances()
+
+
+# ------------------------------------------------------------------ goal seeking on the sensors
+AVOID = 0.15  # m kept from every confirmed obstacle point
+CONFIRM = 5  # readings within AVOID of a candidate point that make it an obstacle
+
+
+def _seek_goal_with_sensors(seed: int, cap: int) -> int | None:
+    """Robot 0 drives from (-1.2, 0) to (1.2, 0) through four parked robots, avoiding only
+    what its distance sensors confirm (a candidate point becomes an obstacle after CONFIRM
+    readings within AVOID of it); the others hold still. Iterations to the goal, or None.
+
+    The behaviour of the public v2 example ``sensors/distance_sensor_avoidance.py``, written
+    here: phantom readings on rays that hit nothing become phantom obstacles and stall it.
+    """
+    from robotarium_shim.utilities.barrier_certificates import _solve_qp
+    from robotarium_shim.utilities.controllers import create_si_position_controller
+    from robotarium_shim.utilities.transformations import create_si_to_uni_dynamics
+
+    x0, x1, y0, y1 = -1.6, 1.6, -1.0, 1.0
+    walls = np.array(
+        [
+            [[x0, y0], [x1, y0]],
+            [[x0, y1], [x1, y1]],
+            [[x0, y0], [x0, y1]],
+            [[x1, y0], [x1, y1]],
+        ]
+    )
+    start = np.array([[-1.2, -0.6, 0.0, 0.0, 0.6], [0.0, 0.0, 0.6, -0.6, 0.0], np.zeros(5)])
+    goal = np.array([1.2, 0.0])
+    r = make(start, seed=seed, obstacles=walls)
+    go = create_si_position_controller()
+    to_uni = create_si_to_uni_dynamics()
+    normals = np.array([[np.cos(a), np.sin(a)] for a in np.arange(8) * np.pi / 4])
+    candidates = np.zeros((0, 2))
+    votes = np.zeros(0, int)
+    x = r.get_poses()
+    r.step()
+    for k in range(cap):
+        x = r.get_poses()
+        me = x[:2, 0]
+        if np.hypot(*(me - goal)) < AVOID:
+            return k
+        d, ends = r.get_distances()[:, 0], r.get_distance_endpoints()[:, :, 0]
+        for p in ends[:, (d > 0) & (d < 1.0)].T:
+            near = np.hypot(*(candidates - p).T) <= AVOID if votes.size else np.zeros(0, bool)
+            if near.any():
+                votes[np.flatnonzero(near)[0]] += 1
+            else:
+                candidates = np.vstack([candidates, p])
+                votes = np.append(votes, 1)
+        obstacles = candidates[votes >= CONFIRM]
+        targets = x[:2].copy()
+        targets[:, 0] = goal
+        dxi = go(x[:2], targets)
+        dxi[:, 1:] = 0.0
+        gap = me - obstacles
+        if obstacles.size and np.min(np.hypot(*gap.T)) < 0.25:
+            # a small turn to the left breaks the dead lock of a point straight ahead
+            u = dxi[:, 0] / max(np.hypot(*dxi[:, 0]), 1e-9)
+            dxi[:, 0] += 0.05 * np.array([-u[1], u[0]])
+        A = np.vstack([-2 * gap, normals])
+        b = np.concatenate([0.1 * (np.sum(gap**2, axis=1) - AVOID**2), np.full(8, 0.14)])
+        v = _solve_qp(1, dxi[:, :1], A, b)
+        dxi[:, 0] = 0.0 if v is None else v.ravel()
+        r.set_velocities(np.arange(5), to_uni(dxi, x))
+        r.step()
+    return None
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_goal_seeking_on_distance_sensors_reaches_the_goal(seed):
+    # On the public v2 simulator its example of this behaviour takes 2,273 iterations.
+    k = _seek_goal_with_sensors(seed, cap=3500)
+    assert k is not None and 1000 < k < 3500

@@ -34,19 +34,21 @@ _CENTER_OFFSET = 0.01
 
 
 def valid_distances(distances: Any) -> np.ndarray:
-    """Boolean 7xN mask of readings that hit something (the testbed reports -1 otherwise)."""
+    """Boolean 7xN mask of readings that hit something.
+
+    The testbed reports -1 where nothing is detected and NaN before the first step; both are
+    not valid.
+    """
     d = np.asarray(distances, dtype=float)
     if d.ndim != 2 or d.shape[0] != DISTANCE_SENSOR_MOUNTS.shape[0]:
         raise ValueError(f"distances must be a 7xN array, got shape {d.shape}")
-    if np.any(np.isnan(d)):
-        raise ValueError("distances must not contain NaN (no hit reads -1)")
     return d >= 0
 
 
 def distance_endpoints(
     poses: Any, distances: Any, center_offset: float = _CENTER_OFFSET
 ) -> np.ndarray:
-    """World points (2x7xN) of distance readings; NaN where a reading is -1."""
+    """World points (2x7xN) of distance readings; NaN where nothing is detected."""
     p = as_matrix("poses", poses, 3)
     d = np.asarray(distances, dtype=float)
     if d.shape != (DISTANCE_SENSOR_MOUNTS.shape[0], p.shape[1]):
