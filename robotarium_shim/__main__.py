@@ -2,11 +2,14 @@
 
     python -m robotarium_shim SCRIPT.py [--arena testbed|paper] [--fast] [--no-figure]
                                         [--seed S] [--strict] [--report FILE.json]
+                                        [--hardware gternal|off] [--hardware-draw M]
                                         [script args...]
 
 Runner options may come before or right after the script; everything else (and everything
 after ``--``) is passed to the script as ``sys.argv[1:]``. Exit code 1 when the script's last
-``debug()`` verdict is ``will_not_run``; bad runner arguments print one line and exit 2.
+``debug()`` verdict is ``will_not_run``; bad runner arguments print one line and exit 2; a
+script that raises prints its own traceback (without the runner's frames) and exits 3;
+Ctrl-C prints one line and exits 130.
 
 ``--strict`` runs the script as the testbed would: the rps API v1 names are absent, and the
 script cannot import what the testbed lacks (:data:`TESTBED_MISSING`: osqp, cvxpy, tqdm, dask,
@@ -29,8 +32,12 @@ from dataclasses import dataclass, field
 
 USAGE = (
     "usage: python -m robotarium_shim SCRIPT.py [--arena testbed|paper] [--fast] "
-    "[--no-figure] [--seed S] [--strict] [--report FILE.json] [script args...]"
+    "[--no-figure] [--seed S] [--strict] [--report FILE.json] [--hardware gternal|off] "
+    "[--hardware-draw M] [script args...]"
 )
+
+#: exit codes of the runner
+EXIT_OK, EXIT_WILL_NOT_RUN, EXIT_USAGE, EXIT_SCRIPT_RAISED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 HELP = f"""{USAGE}
 
@@ -57,9 +64,15 @@ options:
                       the testbed lacks (osqp, cvxpy, tqdm, dask, rps_pivot, ...) cannot be
                       imported
   --report FILE.json  r.debug() also writes its report to FILE.json (the folder must exist)
+  --hardware NAME     gternal: the robots' actuation, latency, tracking noise, loop stretch
+                      and timeout brake (docs/hardware.md); off (the default): the exact
+                      simulator (also RPS_SHIM_HARDWARE)
+  --hardware-draw M   which draw (integer >= 0) of the hardware's per-robot errors
+                      (also RPS_SHIM_HARDWARE_DRAW; default 0)
 
 exit status: 0 when the script ran, 1 when its last r.debug() verdict is "will NOT run",
-2 for bad runner arguments or a script that is missing, empty or not Python.
+2 for bad runner arguments or a script that is missing, empty or not Python, 3 when the
+script raised an exception (its traceback is printed), 130 when interrupted (Ctrl-C).
 """
 
 #: top-level packages a testbed script cannot import (the testbed has numpy, scipy,
@@ -181,7 +194,7 @@ def parse_args(argv: Sequence[str]) -> RunnerArgs:
             rest.extend(args[i + 1 :])
             break
         key, eq, inline = a.partition("=")
-        if key in ("--arena", "--seed", "--report"):
+        if key in ("--arena", "--seed", "--report", "--hardware", "--hardware-draw"):
             if eq:
                 value = inline
             elif i + 1 < len(args):
@@ -193,6 +206,23 @@ def parse_args(argv: Sequence[str]) -> RunnerArgs:
                 if not value:
                     raise UsageError("--report needs a file name")
                 overrides["report_path"] = _writable_report(value)
+            elif key == "--hardware":
+                from robotarium_shim.hardware import resolve_hardware
+
+                try:
+                    overrides["hardware"] = resolve_hardware(value)
+                except ValueError:
+                    raise UsageError(
+                        f"--hardware {value!r} is unknown; expected gternal or off"
+                    ) from None
+            elif key == "--hardware-draw":
+                try:
+                    draw = int(value)
+                except ValueError:
+                    raise UsageError(f"--hardware-draw {value!r} is not an integer") from None
+                if draw < 0:
+                    raise UsageError(f"--hardware-draw {value!r} must be a non-negative integer")
+                overrides["hardware_draw"] = draw
             elif key == "--arena":
                 if value not in PROFILES:
                     raise UsageError(
@@ -346,12 +376,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         if str(exc) == "help":
             print(HELP, end="")
-            return 0
+            return EXIT_OK
         print(f"robotarium_shim: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     except (ValueError, TypeError) as exc:
         print(f"robotarium_shim: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
 
     if parsed.overrides.get("show_figure") is False:
         import matplotlib
@@ -385,14 +415,31 @@ def main(argv: Sequence[str] | None = None) -> int:
                 stack.enter_context(testbed_imports())
             runpy.run_path(script, run_name="__main__")
         report = _last_report.get()
+    except KeyboardInterrupt:
+        print("robotarium_shim: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        print_script_traceback(exc, script, sys.stderr)
+        return EXIT_SCRIPT_RAISED
     finally:
         _last_report.reset(token)
         sys.argv = old_argv
         if sys.path and sys.path[0] == os.path.dirname(script):
             del sys.path[0]
     if report is not None and report.verdict == "will_not_run":
-        return 1
-    return 0
+        return EXIT_WILL_NOT_RUN
+    return EXIT_OK
+
+
+def print_script_traceback(exc: BaseException, script: str, stream) -> None:
+    """Print ``exc``'s traceback from the script's first frame on (not the runner's frames)."""
+    import traceback
+
+    tb = exc.__traceback__
+    while tb is not None and os.path.abspath(tb.tb_frame.f_code.co_filename) != script:
+        tb = tb.tb_next
+    # an exception raised before the script's first line ran keeps the whole traceback
+    traceback.print_exception(type(exc), exc, tb or exc.__traceback__, file=stream)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,9 @@ modules that scripts and the verifier use are importable from here too.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 import time
 import warnings
 
@@ -137,6 +139,10 @@ class Robotarium(ARobotarium):
             )
         self._checked_poses_already = True
         self._called_step_already = False
+        if self._hardware is not None:  # what the tracker reports
+            measured = self._hardware.measured()
+            measured[2] = wrap_angle(measured[2])
+            return measured
         return self.poses.copy()
 
     def step(self) -> None:
@@ -152,6 +158,9 @@ class Robotarium(ARobotarium):
 
     def _advance(self) -> None:
         """Count errors (not while initializing), threshold, integrate, sense, draw, pace."""
+        compute = time.perf_counter() - self._previous_step_time  # the script's own time
+        if not self._initializing:
+            self._compute_times.append(compute)
         p = self.poses
         th = p[2]
         wheels, heading = self._step_inputs()  # for the error counts and the motion
@@ -162,14 +171,22 @@ class Robotarium(ARobotarium):
             self._last_step_errors = StepErrors()
             self._pending_qp_failures = 0
 
-        if over_limit:  # otherwise clipping changes nothing
-            # np.minimum/np.maximum: np.clip's values, without its Python wrapper's cost
-            limit = self.MAX_WHEEL_VELOCITY
-            np.minimum(np.maximum(wheels, -limit, out=wheels), limit, out=wheels)
-        applied = self._diff_to_uni(wheels)
         dt = self.TIME_STEP
-        p[:2] += (dt * applied[0]) * heading
-        p[2] = wrap_angle(th + dt * applied[1])
+        hw = self._hardware
+        if hw is not None:  # the robots' own chain (robotarium_shim.hardware)
+            applied, wheels, _ = hw.advance(
+                p, self.velocities, 0.0 if self._initializing else compute
+            )
+            p[2] = wrap_angle(p[2])
+            hw.record_pose(p)
+        else:
+            if over_limit:  # otherwise clipping changes nothing
+                # np.minimum/np.maximum: np.clip's values, without its Python wrapper's cost
+                limit = self.MAX_WHEEL_VELOCITY
+                np.minimum(np.maximum(wheels, -limit, out=wheels), limit, out=wheels)
+            applied = self._diff_to_uni(wheels)
+            p[:2] += (dt * applied[0]) * heading
+            p[2] = wrap_angle(th + dt * applied[1])
         self._sensors.record_motion(applied, wheels)
         if self.use_distance_sensors:
             self._sensors.update_distances(p)
@@ -256,6 +273,8 @@ class Robotarium(ARobotarium):
 
     def _write_report(self, report: DebugReport, path: str) -> None:
         """Write ``report`` (plus how the Robotarium was built) as JSON, atomically."""
+        compute = np.asarray(self._compute_times, dtype=float)
+        hw = self._hardware
         write_report(
             report,
             path,
@@ -263,6 +282,21 @@ class Robotarium(ARobotarium):
                 "skip_initialization": self.skip_initialization,
                 "sim_in_real_time": self.sim_in_real_time,
                 "strict": self._settings.strict,
+                "min_pair_distance": _finite_or_none(self._min_pair_distance),
+                "min_wall_margin": _finite_or_none(self._min_wall_margin),
+                "compute_ms": {
+                    "steps": int(compute.size),
+                    "median": float(np.median(compute)) * 1e3 if compute.size else None,
+                    "p99": float(np.percentile(compute, 99)) * 1e3 if compute.size else None,
+                    "max": float(compute.max()) * 1e3 if compute.size else None,
+                },
+                "hardware": None
+                if hw is None
+                else {
+                    "model": dataclasses.asdict(hw.model),
+                    "draw": self._settings.hardware_draw,
+                    "robot_seconds": hw.elapsed,
+                },
             },
         )
 
@@ -437,11 +471,35 @@ class RobotariumHarness:
         """The "never reaches its initial conditions" hard error, if recorded."""
         return self._r._startup_error
 
+    @property
+    def min_pair_distance(self) -> float:
+        """Smallest distance between collision centres over the counted steps (inf: none)."""
+        return float(self._r._min_pair_distance)
+
+    @property
+    def min_wall_margin(self) -> float:
+        """Smallest margin of a pose inside ``BOUNDARIES`` over the counted steps (m)."""
+        return float(self._r._min_wall_margin)
+
+    @property
+    def compute_times(self) -> np.ndarray:
+        """The script's own wall time before each counted step, seconds."""
+        return np.asarray(self._r._compute_times, dtype=float)
+
+    @property
+    def hardware(self):
+        """The run's :class:`~robotarium_shim.hardware.HardwareState` (None: model off)."""
+        return self._r._hardware
+
     def report(
         self, *, declared_duration: float | None = None, declared_robots: int | None = None
     ) -> DebugReport:
         """The verdict :meth:`Robotarium.debug` would print, without printing."""
         return Robotarium._assess(self._r, declared_duration, declared_robots)
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
 
 
 def harness(robotarium: Robotarium) -> RobotariumHarness:

@@ -81,14 +81,18 @@ class ARobotarium(ABC):
 
     def __init__(self, **kwargs) -> None:
         """Validate the keyword arguments, seat the robots and open the figure (no drive)."""
+        settings = current_settings()
+        hardware = settings.hardware
+        if "hardware" in kwargs and not settings.strict:  # the shim's own keyword
+            hardware = kwargs.pop("hardware")
         unknown = sorted(set(kwargs) - set(_KWARGS_DEFAULTS))
         if unknown:
             raise TypeError(
                 f"Robotarium() got unexpected keyword argument(s) {unknown}; expected some of "
                 f"{sorted(_KWARGS_DEFAULTS)}"
+                + ("" if settings.strict else " (or the shim's hardware=)")
             )
         opts = {**_KWARGS_DEFAULTS, **kwargs}
-        settings = current_settings()
         self._settings: ShimSettings = settings
         self._profile = get_profile(settings.arena)
         self.BOUNDARIES = np.array(self._profile.boundaries, dtype=float)
@@ -182,6 +186,10 @@ class ARobotarium(ABC):
 
         # the readings are NaN until the first step() simulates them, as on the testbed
         self._sensors = SensorSuite(n, self._rng, self, self.obstacles)
+        self._hardware = _hardware_state(hardware, n, settings, self.poses)
+        self._compute_times: list[float] = []  # the script's own seconds per step (not drive)
+        self._min_pair_distance = np.inf  # collision centres, over the counted steps
+        self._min_wall_margin = np.inf  # poses inside BOUNDARIES (negative: outside)
 
         self.show_figure = show_figure if settings.show_figure is None else settings.show_figure
         self._figure = None
@@ -281,7 +289,8 @@ class ARobotarium(ABC):
         p = self.poses
         bounds = self.BOUNDARIES.reshape(2, 2)  # [[x_min, x_max], [y_min, y_max]]
         # (2, N) coordinates out of range / wheels over the limit; robots counted only if any
-        outside = (p[:2] < bounds[:, :1]) | (p[:2] > bounds[:, 1:])
+        low, high = p[:2] - bounds[:, :1], bounds[:, 1:] - p[:2]
+        outside = (low < 0) | (high < 0)
         n_out = int(np.count_nonzero(outside[0] | outside[1])) if np.count_nonzero(outside) else 0
         over = np.abs(wheels) > self.MAX_WHEEL_VELOCITY
         n_act = int(np.count_nonzero(over[0] | over[1])) if np.count_nonzero(over) else 0
@@ -296,6 +305,10 @@ class ARobotarium(ABC):
             iu, ju = pairs
             d = np.hypot(cx[iu] - cx[ju], cy[iu] - cy[ju])  # 1-D takes: cheaper than 2-D
             n_close = int(np.count_nonzero(d <= self.COLLISION_DIAMETER))
+            self._min_pair_distance = min(self._min_pair_distance, float(d.min()))
+        if n:
+            margin = float(min(low.min(), high.min()))
+            self._min_wall_margin = min(self._min_wall_margin, margin)
         return n_close, n_out, n_act
 
     # ------------------------------------------------------------------ sensors
@@ -422,6 +435,24 @@ class ARobotarium(ABC):
         if not np.all(np.isfinite(obs)):
             raise RobotariumValueError("obstacles contains non-finite values")
         return obs
+
+
+#: Mixed into the shim seed for the hardware model's own generator ("GTER").
+_HARDWARE_STREAM = 0x47544552
+
+
+def _hardware_state(hardware: object, n: int, settings: ShimSettings, poses: np.ndarray):
+    """The run's :class:`~robotarium_shim.hardware.HardwareState`, or None (model off)."""
+    from robotarium_shim.hardware import HardwareState, resolve_hardware
+
+    try:
+        model = resolve_hardware(hardware)
+    except ValueError as exc:
+        raise RobotariumValueError(str(exc)) from None
+    if model is None:
+        return None
+    rng = np.random.default_rng([settings.seed, settings.hardware_draw, _HARDWARE_STREAM])
+    return HardwareState(model, n, rng, poses)
 
 
 def _float_array(name: str, value: object, expected: str) -> np.ndarray:

@@ -16,6 +16,9 @@ Environment variables
                         testbed's settings)
 ``RPS_SHIM_STARTUP_LIMIT``  integer; the start-up drive gives up after this many iterations
                         (unset: no cap, as on the testbed)
+``RPS_SHIM_HARDWARE``   hardware model: ``gternal`` (:mod:`robotarium_shim.hardware`) or
+                        ``off`` (default: the exact simulator)
+``RPS_SHIM_HARDWARE_DRAW``  integer; which draw of the hardware model's per-robot errors
 """
 
 from __future__ import annotations
@@ -47,6 +50,8 @@ ENV_VARS = {
     "report_path": "RPS_SHIM_REPORT",
     "solver": "RPS_SHIM_SOLVER",
     "startup_limit": "RPS_SHIM_STARTUP_LIMIT",
+    "hardware": "RPS_SHIM_HARDWARE",
+    "hardware_draw": "RPS_SHIM_HARDWARE_DRAW",
 }
 
 #: Barrier QP solvers: OSQP (set up once, updated in place) or the testbed's cvxopt settings.
@@ -85,6 +90,12 @@ class ShimSettings:
     startup_limit : int or None
         Iterations after which the start-up drive gives up and the Robotarium records the hard
         error "never reaches its initial conditions" (``None``: no cap, as on the testbed).
+    hardware : GTernalModel or None
+        The hardware model (:mod:`robotarium_shim.hardware`); a name (``"gternal"``) or
+        ``"off"`` given here is resolved on creation. ``None``: the exact simulator.
+    hardware_draw : int
+        Which draw of the hardware's random errors (with ``seed``, seeds the model's own
+        generator, so the charger draw does not change with it).
     """
 
     arena: str = "testbed"
@@ -96,8 +107,19 @@ class ShimSettings:
     report_path: str | None = None
     solver: str = "osqp"
     startup_limit: int | None = None
+    hardware: object = None
+    hardware_draw: int = 0
 
     def __post_init__(self) -> None:
+        from robotarium_shim.hardware import resolve_hardware
+
+        object.__setattr__(self, "hardware", resolve_hardware(self.hardware))
+        if (
+            isinstance(self.hardware_draw, bool)
+            or not isinstance(self.hardware_draw, int)
+            or self.hardware_draw < 0
+        ):
+            raise ValueError(f"hardware_draw={self.hardware_draw!r} must be a non-negative int")
         if self.solver not in SOLVERS:
             raise ValueError(
                 f"solver={self.solver!r} is not a barrier solver; expected one of {SOLVERS}"
@@ -201,6 +223,26 @@ def _from_env(environ: Mapping[str, str]) -> dict[str, object]:
         if limit < 1:
             raise ValueError(f"{ENV_VARS['startup_limit']}={raw!r} must be a positive int")
         values["startup_limit"] = limit
+    if (raw := environ.get(ENV_VARS["hardware"])) is not None and raw.strip():
+        from robotarium_shim.hardware import resolve_hardware
+
+        try:
+            values["hardware"] = resolve_hardware(raw)
+        except ValueError:
+            raise ValueError(
+                f"{ENV_VARS['hardware']}={raw!r} is not a hardware model; expected gternal or off"
+            ) from None
+    if (raw := environ.get(ENV_VARS["hardware_draw"])) is not None and raw.strip():
+        try:
+            draw = int(raw.strip())
+        except ValueError:
+            raise ValueError(
+                f"{ENV_VARS['hardware_draw']}={raw!r} is not an integer; expected a "
+                "non-negative int"
+            ) from None
+        if draw < 0:
+            raise ValueError(f"{ENV_VARS['hardware_draw']}={raw!r} must be a non-negative int")
+        values["hardware_draw"] = draw
     return values
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import re
 import subprocess
@@ -259,9 +260,18 @@ def test_help_explains_every_flag():
     from robotarium_shim.__main__ import HELP, USAGE, main
 
     flags = set(re.findall(r"--[a-z-]+", USAGE))
-    assert flags == {"--arena", "--fast", "--no-figure", "--seed", "--strict", "--report"}
+    assert flags == {
+        "--arena",
+        "--fast",
+        "--no-figure",
+        "--seed",
+        "--strict",
+        "--report",
+        "--hardware",
+        "--hardware-draw",
+    }
     for flag in flags:
-        (line,) = [ln for ln in HELP.splitlines() if ln.strip().startswith(flag)]
+        (line,) = [ln for ln in HELP.splitlines() if ln.strip().split()[:1] == [flag]]
         assert len(line.split(maxsplit=2)) == 3  # the flag, its argument or text, an explanation
     assert main(["--help"]) == 0
 
@@ -313,3 +323,83 @@ def test_progress_line_on_a_terminal(tmp_path, monkeypatch, capsys):
     text = stream.getvalue()
     assert "step 3, 0 s of ~70 s" in text and text.endswith("\n")
     assert shim.Robotarium.step.__name__ == "step"  # restored
+
+
+def test_a_script_that_raises_shows_its_own_traceback_and_exits_3(tmp_path):
+    res = run_shim(
+        tmp_path,
+        """
+        def inner():
+            raise ValueError("bad thing 42")
+
+        inner()
+        """,
+        "--fast",
+    )
+    assert res.returncode == 3  # distinct from 1 ("will NOT run") and 2 (bad arguments)
+    lines = res.stderr.strip().splitlines()
+    assert lines[0] == "Traceback (most recent call last):"
+    assert lines[-1] == "ValueError: bad thing 42"
+    frames = [ln for ln in lines if ln.lstrip().startswith("File ")]
+    assert len(frames) == 2 and all("script.py" in f for f in frames)  # no runner frames
+    assert "runpy" not in res.stderr and "__main__.py" not in res.stderr
+
+
+def test_keyboard_interrupt_is_one_line_and_exit_130(tmp_path):
+    res = run_shim(tmp_path, "raise KeyboardInterrupt\n", "--fast")
+    assert res.returncode == 130
+    assert res.stderr == "robotarium_shim: interrupted\n"
+
+
+def test_sigint_during_a_real_time_run_is_one_line_and_exit_130(tmp_path):
+    import signal
+    import time
+
+    path = tmp_path / "script.py"
+    path.write_text("import time\nprint('started', flush=True)\ntime.sleep(60)\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RPS_SHIM_")}
+    env["PYTHONPATH"] = str(ROOT)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "robotarium_shim", "--fast", str(path)],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout.readline().strip() == "started"
+        time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130
+    assert err == "robotarium_shim: interrupted\n"
+
+
+def test_hardware_options_of_the_runner(tmp_path):
+    script = """
+    import json
+    import numpy as np
+    import rps.robotarium as robotarium
+    from robotarium_shim.robotarium import harness
+
+    r = robotarium.Robotarium(number_of_robots=1, initial_conditions=np.zeros((3, 1)),
+                              skip_initialization=True, sim_in_real_time=False)
+    hw = harness(r).hardware
+    print(json.dumps(None if hw is None else [hw.model.axle_length, float(hw.gain_v[0])]))
+    """
+    off = run_shim(tmp_path, script, "--fast")
+    on = run_shim(tmp_path, script, "--fast", "--hardware", "gternal")
+    draw = run_shim(tmp_path, script, "--fast", "--hardware=gternal", "--hardware-draw", "4")
+    env = run_shim(tmp_path, script, "--fast", env={"RPS_SHIM_HARDWARE": "gternal"})
+    assert off.stdout.strip() == "null", off.stderr
+    assert on.returncode == 0 and on.stdout == env.stdout, on.stderr
+    assert json.loads(on.stdout)[0] == 0.105
+    assert json.loads(draw.stdout)[1] != json.loads(on.stdout)[1]
+    bad = run_shim(tmp_path, script, "--hardware", "rover")
+    assert bad.returncode == 2 and "'rover'" in bad.stderr and "Traceback" not in bad.stderr
+    bad = run_shim(tmp_path, script, "--hardware-draw", "-1")
+    assert bad.returncode == 2 and "'-1'" in bad.stderr
