@@ -22,7 +22,9 @@ keyword ``hardware=``), each ``step()`` instead runs the chain a real robot runs
 6. **tracking**: ``get_poses()`` returns the true pose ``pose_latency`` iterations old plus
    Gaussian noise (``pose_noise_xy`` per axis, ``pose_noise_theta``).
 
-Errors are counted on the true poses and the commanded velocities, as before. Every draw comes
+Errors are counted on the true poses and the commanded velocities, as before. The testbed's
+start-up drive (:meth:`Robotarium.initialize`) runs on the exact simulator; the model takes
+over where it ends (its own deadlocks are the testbed's, not the script's). Every draw comes
 from the model's own generator, seeded from the shim seed and the setting ``hardware_draw``, so
 the charger draw of a start stays the same across hardware draws. The parameters, their
 defaults and their sources are listed in ``docs/hardware.md``.
@@ -174,6 +176,13 @@ class HardwareState:
         self.history = [poses.copy() for _ in range(m.pose_latency + 1)]
         self.elapsed = 0.0  # seconds of robot time
         self.durations: list[float] = []
+
+    def reset(self, poses: np.ndarray) -> None:
+        """Start over at ``poses`` (at rest, no command in flight; the gains are kept)."""
+        m = self.model
+        self.wheels = np.zeros((2, self.n))
+        self.commands = [np.zeros((2, self.n)) for _ in range(m.command_latency)]
+        self.history = [poses.copy() for _ in range(m.pose_latency + 1)]
 
     def wheel_targets(self, command: np.ndarray) -> np.ndarray:
         """The firmware's clipped wheel-speed targets (2, N) of unicycle ``command``."""

@@ -172,11 +172,9 @@ class Robotarium(ARobotarium):
             self._pending_qp_failures = 0
 
         dt = self.TIME_STEP
-        hw = self._hardware
+        hw = None if self._initializing else self._hardware
         if hw is not None:  # the robots' own chain (robotarium_shim.hardware)
-            applied, wheels, _ = hw.advance(
-                p, self.velocities, 0.0 if self._initializing else compute
-            )
+            applied, wheels, _ = hw.advance(p, self.velocities, compute)
             p[2] = wrap_angle(p[2])
             hw.record_pose(p)
         else:
@@ -229,7 +227,8 @@ class Robotarium(ARobotarium):
         """Drive the robots from the chargers to ``initial_conditions`` (the testbed's drive).
 
         See :mod:`robotarium_shim.startup`. No errors are counted meanwhile; the iterations
-        count toward the run time. With the ``startup_limit`` setting (read at call time), a
+        count toward the run time. The drive runs on the exact simulator even with a hardware
+        model on (the model starts where it ends). With the ``startup_limit`` setting (read at call time), a
         drive that needs more iterations stops there and records the hard error "never
         reaches its initial conditions" (shown by :meth:`debug`).
         """
@@ -247,6 +246,8 @@ class Robotarium(ARobotarium):
             self.velocities[:] = 0.0
             self._called_step_already = True
             self._checked_poses_already = False
+            if self._hardware is not None:  # the hardware takes over where the drive ended
+                self._hardware.reset(self.poses)
         if reached:
             self._startup_iterations = self._iterations
         else:

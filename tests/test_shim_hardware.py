@@ -191,19 +191,21 @@ def test_the_firmware_axle_and_wheel_limit():
     assert r.poses[2, 0] == pytest.approx(10 * DT * 1.0, abs=1e-12)  # 0.105 both ways
 
 
-def test_same_seed_same_run_and_draws_keep_the_charger_draw():
+def test_same_seed_same_run_and_draws_keep_the_start():
+    model = GTernalModel(compute_time=0.0)  # measured computation would make runs differ
+
     def run(seed, draw):
         with use_settings(fast=True, seed=seed, hardware_draw=draw, startup_limit=50):
-            r = Robotarium(number_of_robots=3, sim_in_real_time=False, hardware="gternal")
-        chargers = harness(r).hardware.history[0]
+            r = Robotarium(number_of_robots=3, sim_in_real_time=False, hardware=model)
+        start = harness(r).hardware.history[0].copy()  # where the (exact) start-up drive ended
         out = drive(r, [[0.1, 0.1, 0.1], [0.2, 0.0, -0.2]], 30)
-        return chargers, np.array(out), r.get_poses()
+        return start, np.array(out), r.get_poses()
 
     a, b, c = run(5, 0), run(5, 0), run(5, 1)
     assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert np.array_equal(a[0], c[0])  # another hardware draw: the same charger draw and drive
     assert not np.array_equal(a[1], c[1])
-    first = [run(5, d)[0] for d in (0, 1)]
-    assert first[0].shape == first[1].shape == (3, 3)
+    assert not np.array_equal(run(6, 0)[0], a[0])
 
 
 def test_errors_are_counted_on_the_true_poses():

@@ -2,6 +2,7 @@
 
     rps-pivot verify experiment.py [--starts K] [--seed S] [--solver osqp|testbed] [--jobs J]
                      [--declared-duration S] [--robots N] [--timeout S]
+                     [--hardware gternal --draws M]
 
 The testbed draws new charger poses for every submission, so a script must be safe from every
 draw. ``verify`` runs the script K times (K charger draws: shim seeds derived from S with
@@ -20,6 +21,14 @@ steps are only a warning, as on the testbed. The declared values default to the 
 ``ROBOTS`` / ``DECLARED_DURATION_S`` constants (what ``rps-pivot bundle`` writes); the coverage
 comes from the metrics the script saved. ``--solver testbed`` solves the shim's barrier QPs
 with cvxopt at the testbed's loose settings (needs cvxopt), so tolerance effects show too.
+
+``--hardware gternal --draws M`` runs every start once on the exact simulator (the ideal run) and
+M times on the shim's GTernal hardware model (:mod:`robotarium_shim.hardware`, draws 0..M-1 of
+its per-robot errors; the charger draw stays the start's). Per start and draw it reports the
+hard errors, the smallest distance between collision centres (and its margin to
+``COLLISION_DIAMETER`` = 0.135 m), the smallest wall margin, the coverage, k_stop and k_converge
+and their change from the ideal run, and the script's own computation per iteration (median
+and 99th percentile; a warning above 20 ms, as the testbed stretches iterations over 33 ms).
 """
 
 from __future__ import annotations
@@ -49,6 +58,16 @@ MAX_ITERATIONS = 27_000
 DURATION_RATIO = 1.5
 SOLVERS = ("osqp", "testbed")
 NEVER_REACHES = "never reaches its initial conditions"
+#: hardware models of ``--hardware`` (``off``: the exact simulator)
+HARDWARE = ("off", "gternal")
+#: upper bounds of ``--starts`` and ``--draws`` (each start is a process of minutes)
+MAX_STARTS = 1000
+MAX_DRAWS = 100
+#: the testbed's too-close distance between collision centres, m, and its iteration, s
+COLLISION_DIAMETER = 0.135
+LOOP_SECONDS = 0.033
+#: the script's computation per iteration (99th percentile) above which verify warns, s
+COMPUTE_WARNING = 0.020
 
 
 @dataclass
@@ -57,6 +76,7 @@ class StartResult:
 
     start: int
     seed: int
+    draw: int | None = None  # hardware draw (None: the exact simulator)
     report: dict[str, Any] | None = None
     coverage: float | None = None
     metrics_file: str | None = None
@@ -80,6 +100,15 @@ class StartResult:
     def count(self, key: str) -> int | None:
         return None if self.report is None else self.report.get(key)
 
+    def value(self, key: str) -> Any:
+        """A value of the shim's report (``min_pair_distance``, ...), None if absent."""
+        return None if self.report is None else self.report.get(key)
+
+    def compute_ms(self, stat: str) -> float | None:
+        """The script's computation per iteration: ``median``, ``p99`` or ``max``, ms."""
+        c = self.value("compute_ms") or {}
+        return c.get(stat)
+
 
 _VERDICT_ORDER = {"ok": 0, "warnings": 1, "rejected": 2}
 
@@ -96,6 +125,9 @@ class Verification:
     starts: list[StartResult] = field(default_factory=list)
     reasons: list[str] = field(default_factory=list)  # static, for every start
     warnings: list[str] = field(default_factory=list)
+    hardware: str = "off"
+    draws: int = 0
+    ideal: list[StartResult] = field(default_factory=list)  # hardware: the exact runs
 
     @property
     def accepted(self) -> bool:
@@ -110,6 +142,8 @@ class Verification:
 
     def lines(self) -> list[str]:
         """The report ``rps-pivot verify`` prints."""
+        if self.hardware != "off":
+            return self._hardware_lines()
         out = [
             f"rps-pivot verify {Path(self.script).name}: {len(self.starts)} start(s) from seed "
             f"{self.seed}, solver {self.solver} (strict testbed mode: testbed arena, testbed "
@@ -166,6 +200,82 @@ class Verification:
             f"{len(self.starts)} start(s): {self.worst}; {bad} rejected)"
         )
         return out
+
+    def _hardware_lines(self) -> list[str]:
+        out = [
+            f"rps-pivot verify {Path(self.script).name} --hardware {self.hardware}: "
+            f"{len(self.ideal)} start(s) x {self.draws} draw(s) from seed {self.seed}, solver "
+            f"{self.solver} (strict testbed mode; each start also run on the exact simulator: "
+            "'ideal')",
+            "start  draw   verdict    too-close  out-of-b  min-dist  margin   wall-m  "
+            "coverage  k_stop (d)     k_conv (d)     compute ms med/p99",
+        ]
+        ideal = {s.start: s for s in self.ideal}
+        for s in sorted(
+            self.ideal + self.starts, key=lambda r: (r.start, r.draw is not None, r.draw or 0)
+        ):
+            ref = ideal.get(s.start)
+            md, wall = s.value("min_pair_distance"), s.value("min_wall_margin")
+            margin = None if md is None else md - COLLISION_DIAMETER
+            cov = "-" if s.coverage is None else f"{100 * s.coverage:.2f}%"
+            draw = "ideal" if s.draw is None else s.draw
+            compute = f"{_num(s.compute_ms('median'), '.1f')}/{_num(s.compute_ms('p99'), '.1f')}"
+            out.append(
+                f"{s.start:>5}  {draw:>5}  {s.verdict:<9}  "
+                f"{_dash(s.count('too_close')):>9}  {_dash(s.count('out_of_bounds')):>8}  "
+                f"{_num(md, '.3f'):>8}  {_num(margin, '+.3f'):>6}  {_num(wall, '.3f'):>7}  "
+                f"{cov:>8}  {_against(s, ref, 'k_stop'):<13}  "
+                f"{_against(s, ref, 'k_converge'):<13}  {compute}"
+            )
+        for s in self.ideal + self.starts:
+            where = f"start {s.start} {'ideal' if s.draw is None else f'draw {s.draw}'}"
+            for r in s.reasons:
+                out.append(f"{where}: REJECTED: {r}")
+            for w in s.warnings:
+                out.append(f"{where}: warning: {w}")
+        out.extend(f"REJECTED: {r}" for r in self.reasons)
+        out.extend(f"warning: {w}" for w in self.warnings)
+        hw = self.starts
+        mds = [s.value("min_pair_distance") for s in hw if s.value("min_pair_distance") is not None]
+        walls = [s.value("min_wall_margin") for s in hw if s.value("min_wall_margin") is not None]
+        covs = [s.coverage for s in hw if s.coverage is not None]
+        p99 = [s.compute_ms("p99") for s in hw if s.compute_ms("p99") is not None]
+        if mds:
+            out.append(
+                f"hardware runs: smallest collision-centre distance {min(mds):.3f} m (margin "
+                f"{min(mds) - COLLISION_DIAMETER:+.3f} m to {COLLISION_DIAMETER} m)"
+                + (f", smallest wall margin {min(walls):.3f} m" if walls else "")
+            )
+        out.append(
+            f"hardware runs: coverage min {100 * min(covs):.2f}%, max {100 * max(covs):.2f}%"
+            if covs
+            else "hardware runs: coverage n/a (no metrics with a 'coverage' entry)"
+        )
+        if p99:
+            out.append(
+                f"script computation per iteration: p99 up to {max(p99):.1f} ms (the testbed "
+                f"stretches an iteration beyond {1e3 * LOOP_SECONDS:.0f} ms)"
+            )
+        bad = sum(not s.accepted for s in hw)
+        out.append(
+            f"verdict: {'accepted' if self.accepted else 'REJECTED'} on the hardware model "
+            f"({bad} of {len(hw)} hardware run(s) rejected; ideal runs: "
+            f"{sum(not s.accepted for s in self.ideal)} rejected)"
+        )
+        return out
+
+
+def _num(value: float | None, fmt: str) -> str:
+    return "-" if value is None else format(value, fmt)
+
+
+def _against(run: StartResult, ideal: StartResult | None, key: str) -> str:
+    """``k (+d)``: the run's ``key`` and its change from the ideal run's."""
+    k = run.summary.get(key)
+    if k is None:
+        return "never"
+    ref = None if ideal is None or run is ideal else ideal.summary.get(key)
+    return f"{k}" if ref is None else f"{k} ({int(k) - int(ref):+d})"
 
 
 def _dash(value: Any) -> str:
@@ -260,9 +370,13 @@ def run_start(
     declared_duration: float | None,
     declared_robots: int | None,
     timeout: float,
+    draw: int | None = None,
 ) -> StartResult:
-    """Run ``script`` once in strict testbed mode with shim seed ``seed`` and judge it."""
-    result = StartResult(start, seed)
+    """Run ``script`` once in strict testbed mode with shim seed ``seed`` and judge it.
+
+    ``draw``: run on the GTernal hardware model with that draw of its errors (None: exact).
+    """
+    result = StartResult(start, seed, draw)
     with tempfile.TemporaryDirectory(prefix="rps-verify-") as tmp:
         folder = Path(tmp)
         report_path = folder / ".debug-report.json"
@@ -270,6 +384,9 @@ def run_start(
         env["MPLBACKEND"] = "Agg"
         env["RPS_SHIM_SOLVER"] = solver
         env["RPS_SHIM_STARTUP_LIMIT"] = str(MAX_ITERATIONS)
+        if draw is not None:
+            env["RPS_SHIM_HARDWARE"] = "gternal"
+            env["RPS_SHIM_HARDWARE_DRAW"] = str(draw)
         cmd = [
             sys.executable,
             "-m",
@@ -327,6 +444,13 @@ def run_start(
         result.warnings.append(
             f"{rep['actuator']} steps with commands over the actuator limit (a testbed warning)"
         )
+    p99 = result.compute_ms("p99")
+    if draw is not None and p99 is not None and p99 > 1e3 * COMPUTE_WARNING:
+        result.warnings.append(
+            f"the script's computation per iteration reaches {p99:.1f} ms (p99), over "
+            f"{1e3 * COMPUTE_WARNING:.0f} ms; beyond {1e3 * LOOP_SECONDS:.0f} ms the testbed "
+            "stretches the iteration while the robots keep the last command"
+        )
     return result
 
 
@@ -340,19 +464,41 @@ def verify_script(
     declared_duration: float | None = None,
     declared_robots: int | None = None,
     timeout: float = 3600.0,
+    hardware: str = "off",
+    draws: int = 1,
 ) -> Verification:
-    """Run ``script`` over ``starts`` charger draws in strict testbed mode and judge it."""
+    """Run ``script`` over ``starts`` charger draws in strict testbed mode and judge it.
+
+    With ``hardware="gternal"`` every start runs once exactly and ``draws`` times on the
+    hardware model (see the module docstring).
+    """
     script = Path(script)
     if not script.is_file():
         raise ValueError(f"script {str(script)!r} does not exist or is not a file")
     if script.suffix != ".py":
         raise ValueError(f"script {str(script)!r} is not a .py file")
     try:
-        tree = ast.parse(script.read_text(), filename=str(script))
-    except (SyntaxError, UnicodeDecodeError) as exc:
+        source = script.read_text()
+        tree = ast.parse(source, filename=str(script))
+    except (SyntaxError, UnicodeDecodeError, ValueError) as exc:
         raise ValueError(f"script {str(script)!r} is not valid Python: {exc}") from None
+    if not source.strip():
+        raise ValueError(f"script {str(script)!r} is empty; expected a testbed script")
     if isinstance(starts, bool) or not isinstance(starts, int) or starts < 1:
         raise ValueError(f"--starts must be a positive integer, got {starts!r}")
+    if starts > MAX_STARTS:
+        raise ValueError(
+            f"--starts {starts} is more than the limit of {MAX_STARTS} starts (each start runs "
+            "the whole script in its own process)"
+        )
+    if hardware not in HARDWARE:
+        raise ValueError(f"--hardware must be one of {list(HARDWARE)}, got {hardware!r}")
+    if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
+        raise ValueError(f"--draws must be a positive integer, got {draws!r}")
+    if draws > MAX_DRAWS:
+        raise ValueError(f"--draws {draws} is more than the limit of {MAX_DRAWS} draws")
+    if draws > 1 and hardware == "off":
+        raise ValueError(f"--draws {draws} needs --hardware gternal (the exact run has no draws)")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"--seed must be a non-negative integer, got {seed!r}")
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
@@ -376,6 +522,8 @@ def verify_script(
         declared_robots = int(constants["ROBOTS"])
 
     result = Verification(str(script), solver, seed, declared_duration, declared_robots)
+    if hardware != "off":
+        result.hardware, result.draws = hardware, draws
     top, nested = static_imports(tree)
     for name in top:
         result.reasons.append(f"imports {name}, which the testbed does not have")
@@ -393,17 +541,26 @@ def verify_script(
         "declared_robots": declared_robots,
         "timeout": timeout,
     }
-    if jobs == 1 or starts == 1:
-        result.starts = [run_start(script, k, s, **kwargs) for k, s in enumerate(seeds)]
+    if hardware == "off":
+        runs = [(k, s, None) for k, s in enumerate(seeds)]
+    else:  # per start: the ideal run, then the draws
+        runs = [(k, s, d) for k, s in enumerate(seeds) for d in (None, *range(draws))]
+    if jobs == 1 or len(runs) == 1:
+        done = [run_start(script, k, s, draw=d, **kwargs) for k, s, d in runs]
     else:
         from joblib import Parallel, delayed
 
-        # each start is its own process: threads only wait for them
-        result.starts = list(
-            Parallel(n_jobs=min(jobs, starts), backend="threading")(
-                delayed(run_start)(script, k, s, **kwargs) for k, s in enumerate(seeds)
+        # each run is its own process: threads only wait for them
+        done = list(
+            Parallel(n_jobs=min(jobs, len(runs)), backend="threading")(
+                delayed(run_start)(script, k, s, draw=d, **kwargs) for k, s, d in runs
             )
         )
+    if hardware == "off":
+        result.starts = done
+    else:
+        result.ideal = [r for r in done if r.draw is None]
+        result.starts = [r for r in done if r.draw is not None]
     return result
 
 
@@ -442,6 +599,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="wall-time limit per start, seconds",
     )
+    parser.add_argument(
+        "--hardware",
+        choices=HARDWARE,
+        default="off",
+        help="gternal: also run every start on the shim's GTernal hardware model (gain errors, "
+        "wheel lag, latency, tracking noise, loop stretch; docs/hardware.md); off (default)",
+    )
+    parser.add_argument(
+        "--draws",
+        type=integer,
+        default=1,
+        metavar="M",
+        help="hardware draws per start with --hardware gternal (default 1)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -455,6 +626,8 @@ def run(args: argparse.Namespace) -> int:
         declared_duration=args.declared_duration,
         declared_robots=args.robots,
         timeout=args.timeout,
+        hardware=args.hardware,
+        draws=args.draws,
     )
     print("\n".join(result.lines()))
     return 0 if result.accepted else 1
