@@ -26,8 +26,10 @@ use it without importing each other.
 
 from __future__ import annotations
 
+import contextlib
 import contextvars
 import weakref
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -42,6 +44,7 @@ __all__ = [
     "StepErrors",
     "active_robotarium",
     "record_qp_failure",
+    "recording_robotariums",
     "set_active",
 ]
 
@@ -109,9 +112,29 @@ _active_robotarium: contextvars.ContextVar[weakref.ref | None] = contextvars.Con
 )
 
 
+_recorded: contextvars.ContextVar[list | None] = contextvars.ContextVar(
+    "robotarium_shim_recorded_robotariums", default=None
+)
+
+
 def set_active(robotarium: LiveRobotarium) -> None:
     """Make ``robotarium`` the live Robotarium of this context (held by a weak reference)."""
     _active_robotarium.set(weakref.ref(robotarium))
+    kept = _recorded.get()
+    if kept is not None:
+        kept.append(robotarium)
+
+
+@contextlib.contextmanager
+def recording_robotariums() -> Iterator[list]:
+    """Inside the block, every Robotarium constructed (in this context) is appended to the
+    yielded list, which keeps it alive: a study reads its counts after the run returned."""
+    kept: list = []
+    token = _recorded.set(kept)
+    try:
+        yield kept
+    finally:
+        _recorded.reset(token)
 
 
 def active_robotarium() -> LiveRobotarium | None:

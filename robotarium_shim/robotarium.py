@@ -228,9 +228,9 @@ class Robotarium(ARobotarium):
 
         See :mod:`robotarium_shim.startup`. No errors are counted meanwhile; the iterations
         count toward the run time. The drive runs on the exact simulator even with a hardware
-        model on (the model starts where it ends). With the ``startup_limit`` setting (read at call time), a
-        drive that needs more iterations stops there and records the hard error "never
-        reaches its initial conditions" (shown by :meth:`debug`).
+        model on (the model starts where it ends). With the ``startup_limit`` setting (read at
+        call time), a drive that needs more iterations stops there and records the hard error
+        "never reaches its initial conditions" (shown by :meth:`debug`).
         """
         goals = np.asarray(initial_conditions, dtype=float)
         if goals.shape != (3, self.number_of_robots):

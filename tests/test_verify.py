@@ -153,6 +153,11 @@ def test_solver_testbed_without_cvxopt_is_one_clear_error(tmp_path, monkeypatch)
         (["--jobs", "0"], "--jobs must be a positive integer"),
         (["--solver", "gurobi"], "invalid choice"),
         (["--timeout", "0"], "--timeout must be > 0"),
+        (["--starts", "100000000"], "--starts 100000000 is more than the limit of 1000"),
+        (["--draws", "3"], "--draws 3 needs --hardware gternal"),
+        (["--hardware", "gternal", "--draws", "0"], "--draws must be a positive integer"),
+        (["--hardware", "gternal", "--draws", "1000"], "--draws 1000 is more than the limit"),
+        (["--hardware", "rover"], "invalid choice"),
     ],
 )
 def test_bad_verify_options_exit_2_with_one_line(tmp_path, extra, match):
@@ -221,3 +226,57 @@ def test_lattice_start_poses_that_cannot_fit_raise():
 
     with pytest.raises(ValueError, match="cannot lay out 40 planets"):
         lattice_start_poses(40, (-1.6, 1.6, -1.0, 1.0), (0.0, 0.0), 1.0)
+
+
+def test_an_empty_script_is_bad_input_exit_2(tmp_path):
+    for body in ("", "\n  \n"):
+        path = _script(tmp_path, body, name="empty.py")
+        done = subprocess.run(
+            [sys.executable, "-m", "rps_pivot.cli", "verify", str(path)],
+            capture_output=True,
+            text=True,
+        )
+        assert done.returncode == 2 and "Traceback" not in done.stderr
+        assert done.stderr.count("\n") == 1 and "is empty" in done.stderr, done.stderr
+
+
+_APPROACH = """
+import numpy as np
+import rps.robotarium as robotarium
+
+ROBOTS = 2
+N = 2
+x0 = np.array([[-0.3, 0.3], [0.0, 0.0], [0.0, np.pi]])
+r = robotarium.Robotarium(number_of_robots=N, initial_conditions=x0, skip_initialization=True)
+k_stop = None
+for k in range(60):
+    x = r.get_poses()
+    gap = x[0, 1] - x[0, 0]
+    v = 0.1 if gap > 0.35 else 0.0
+    if v == 0.0 and k_stop is None:
+        k_stop = k
+    r.set_velocities(np.arange(N), np.array([[v, v], [0.0, 0.0]]))
+    r.step()
+np.save("metrics.npy", {"coverage": 1.0, "k_stop": k_stop, "k_converge": k_stop})
+r.debug()
+"""
+
+
+def test_verify_on_the_hardware_model_reports_margins_per_start_and_draw(tmp_path):
+    path = _script(tmp_path, _APPROACH)
+    result = verify.verify_script(path, starts=2, hardware="gternal", draws=2)
+    assert len(result.ideal) == 2 and len(result.starts) == 4
+    assert {(s.start, s.draw) for s in result.starts} == {(0, 0), (0, 1), (1, 0), (1, 1)}
+    assert result.accepted
+    for s in result.ideal:
+        # exact: the robots stop once their poses are 0.35 m apart, 0.3 m between the centres
+        assert s.value("min_pair_distance") == pytest.approx(0.35 - 2 * 0.025, abs=0.0067)
+        assert s.value("min_wall_margin") == pytest.approx(1.0, abs=1e-9)
+    hw = [s.value("min_pair_distance") for s in result.starts]
+    assert len(set(hw)) == 4  # every draw its own errors
+    assert all(abs(d - 0.3) < 0.05 for d in hw)
+    text = "\n".join(result.lines())
+    assert "2 start(s) x 2 draw(s)" in text and "ideal" in text
+    assert "smallest collision-centre distance" in text and "margin" in text
+    assert all(s.compute_ms("median") is not None for s in result.starts)
+    assert all(s.summary.get("k_stop") is not None for s in result.starts)

@@ -25,9 +25,11 @@ Runs are independent jobs executed in worker processes with joblib's loky backen
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -49,11 +51,25 @@ QUICK_ITERATIONS = 400
 
 
 def execute(spec: RunSpec) -> RunOutcome:
-    """Run one :class:`RunSpec` on the local shim (in the calling process)."""
+    """Run one :class:`RunSpec` on the local shim (in the calling process).
+
+    With ``spec.hardware`` the run is on that hardware model (draw = the seed). The summary
+    gains ``min_collision_distance`` and ``min_wall_margin``: the smallest distance between
+    collision centres and the smallest wall margin of the true poses, as the shim counted them.
+    """
+    from robotarium_shim.errors import recording_robotariums
+    from robotarium_shim.robotarium import harness
+    from robotarium_shim.settings import use_settings
+
     from .scenarios import run_local
 
     config = spec.case.config(spec.safety, spec.seed, spec.max_iterations)
-    result = run_local(config, snapshot_every=spec.snapshot_every)
+    with (
+        use_settings(hardware=spec.hardware, hardware_draw=spec.seed),
+        recording_robotariums() as built,
+    ):
+        result = run_local(config, snapshot_every=spec.snapshot_every)
+    used = harness(max(built, key=lambda r: r.number_of_robots))
     record = _jsonable(
         {
             "id": spec.id,
@@ -67,8 +83,16 @@ def execute(spec: RunSpec) -> RunOutcome:
     )
     # the testbed's too-close count: one per pair and step
     record["summary"]["too_close_pairs"] = int(np.sum(result.series["too_close"]))
+    record["summary"]["min_collision_distance"] = _finite(used.min_pair_distance)
+    record["summary"]["min_wall_margin"] = _finite(used.min_wall_margin)
+    if spec.hardware is not None:
+        record["hardware"] = _jsonable(dataclasses.asdict(spec.hardware))
     md = np.asarray(result.series["min_distance"], dtype=np.float32)
     return RunOutcome(spec, record, md, result if spec.keep else None)
+
+
+def _finite(value: float) -> float | None:
+    return float(value) if np.isfinite(value) else None
 
 
 def _execute_safe(spec: RunSpec) -> tuple[RunSpec, RunOutcome | None, str | None]:
@@ -160,8 +184,13 @@ def comparison_specs(
     keep: Callable[[Case, str, int], bool] | None = None,
     snapshot_every: int = 0,
     modes: Sequence[str] = MODES,
+    hardware: Any = None,
+    variant: str = "",
 ) -> list[RunSpec]:
-    """Every (case, mode, seed) run; ``keep(case, mode, seed)`` marks runs returned whole."""
+    """Every (case, mode, seed) run; ``keep(case, mode, seed)`` marks runs returned whole.
+
+    ``hardware``: the shim's hardware model of every run (``variant`` labels it in the ids).
+    """
     _check_inputs(cases, seeds, max_iterations, modes)
     specs = []
     for case in cases:
@@ -169,7 +198,16 @@ def comparison_specs(
             for seed in seeds:
                 k = bool(keep(case, mode, seed)) if keep is not None else False
                 specs.append(
-                    RunSpec(case, mode, seed, max_iterations, k, snapshot_every if k else 0)
+                    RunSpec(
+                        case,
+                        mode,
+                        seed,
+                        max_iterations,
+                        k,
+                        snapshot_every if k else 0,
+                        hardware,
+                        variant,
+                    )
                 )
     return specs
 
@@ -205,21 +243,37 @@ def compare_safety(
     force: bool = False,
     progress: bool = False,
     modes: Sequence[str] = MODES,
+    hardware: str = "off",
 ) -> dict[str, Path]:
     """Run the comparison and write its outputs into ``out`` (complete, or absent on failure).
 
-    Returns the paths of ``csv``, ``md`` and ``png``.
+    ``hardware="gternal"`` runs every case on the shim's default GTernal model
+    (:func:`study_hardware`; draw = seed). Returns the paths of ``csv``, ``md`` and ``png``.
     """
     from tqdm import tqdm
 
     cases = default_cases() if cases is None else list(cases)
     seeds = list(seeds)
-    specs = comparison_specs(cases, seeds, max_iterations, modes=modes)
+    model = study_hardware(hardware)
+    specs = comparison_specs(cases, seeds, max_iterations, modes=modes, hardware=model)
     with staged_folder(out, force) as tmp:
         with tqdm(total=len(specs), unit="run", file=sys.stderr, disable=not progress) as bar:
             outcomes = run_all(specs, jobs, tmp, on_done=lambda _s: bar.update(1))
         paths = write_outputs(tmp, cases, outcomes, seeds)
     return {k: Path(out) / p.name for k, p in paths.items()}
+
+
+def study_hardware(name: str):
+    """The hardware model of ``compare-safety --hardware NAME`` (None for ``off``).
+
+    The shim's model of that name with ``compute_time=0``: the loop stretch depends on the
+    script's computation on the testbed, which ``rps-pivot verify --hardware`` measures per
+    script; in a study it would measure this machine's load instead.
+    """
+    from robotarium_shim.hardware import resolve_hardware
+
+    model = resolve_hardware(name)
+    return None if model is None else model.replace(compute_time=0.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -236,6 +290,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=MODES,
         metavar="M[,M]",
         help=f"safety modes to compare, comma-separated (default: {','.join(MODES)})",
+    )
+    parser.add_argument(
+        "--hardware",
+        choices=("off", "gternal"),
+        default="off",
+        help="run on the shim's GTernal hardware model (docs/hardware.md; draw = seed) or "
+        "the exact simulator (off, the default)",
     )
     add_run_options(parser)
 
@@ -277,6 +338,7 @@ def run(args: argparse.Namespace) -> int:
             force=args.force,
             progress=show_progress(args.quiet),
             modes=args.modes,
+            hardware=args.hardware,
         )
     except RunFailure as exc:
         for rid, error in exc.errors.items():

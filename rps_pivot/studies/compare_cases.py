@@ -107,10 +107,15 @@ class RunSpec:
     max_iterations: int | None = None
     keep: bool = False
     snapshot_every: int = 0
+    #: the shim's hardware model (:class:`robotarium_shim.hardware.GTernalModel`; None: exact)
+    #: and a label for it in the run id; the hardware draw is the seed
+    hardware: Any = None
+    variant: str = ""
 
     @property
     def id(self) -> str:
-        return f"{self.case.label}-{self.safety}-s{self.seed}"
+        tail = f"-{self.variant}" if self.variant else ""
+        return f"{self.case.label}-{self.safety}-s{self.seed}{tail}"
 
 
 @dataclass
