@@ -78,3 +78,40 @@ def test_sc345_script_refuses_the_testbed_arena(tmp_path: Path):
     proc = run_script(tmp_path, "sc345_robustness.py", "testbed", "--scenario", "sc5")
     assert proc.returncode != 0
     assert "paper arena" in proc.stderr
+
+
+def test_hardware_robustness_study_smoke(tmp_path: Path, monkeypatch):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "hardware_robustness", ROOT / "experiments" / "hardware_robustness.py"
+    )
+    study = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "hardware_robustness", study)  # for its dataclass
+    spec.loader.exec_module(study)
+    # one factor at a time around the default: exact, default, 3 gains, 3 latencies, 3 noises
+    labels = [s.label for s in study.settings()]
+    assert labels == [
+        "exact", "default", "gain0%", "gain5%", "gain20%", "latency0it", "latency2it",
+        "latency4it", "noise0mm", "noise2mm", "noise5mm",
+    ]  # fmt: skip
+    assert study.gain_model(study.GTernalModel(), 0.2).coupling_sigma_wv == 0.4
+    out = tmp_path / "study"
+    code = study.main(
+        ["--out", str(out), "--cases", "sc2-n6", "--seeds", "1", "--modes", "cbf",
+         "--max-iterations", "12"]
+    )  # fmt: skip
+    assert code == 0
+    assert {"table.md", "table.csv", "robustness.png", "runs"} <= {p.name for p in out.iterdir()}
+    assert len(list((out / "runs").glob("*.json"))) == len(labels)
+    text = (out / "table.md").read_text()
+    assert text.count("| sc2-n6 | cbf |") == len(labels) and "Break points (safety" in text
+    # a too-close step breaks safety at the smallest such value; none: holds
+    rows = [
+        {"mode": "apf", "factor": "latency", "value": v, "runs_too_close": int(v >= 2),
+         "coverage_min": 1.0}
+        for v in (0, 2, 4)
+    ]  # fmt: skip
+    assert study.break_points(rows)[("apf", "latency")] == 2
+    assert study.break_points(rows)[("apf", "gain")] is None
+    assert study.main(["--out", str(out), "--cases", "sc9"]) == 2

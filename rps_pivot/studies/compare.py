@@ -54,8 +54,9 @@ def execute(spec: RunSpec) -> RunOutcome:
     """Run one :class:`RunSpec` on the local shim (in the calling process).
 
     With ``spec.hardware`` the run is on that hardware model (draw = the seed). The summary
-    gains ``min_collision_distance`` and ``min_wall_margin``: the smallest distance between
-    collision centres and the smallest wall margin of the true poses, as the shim counted them.
+    gains ``coverage`` (share of the spill cleaned), ``min_collision_distance`` and
+    ``min_wall_margin``: the smallest distance between collision centres and the smallest wall
+    margin of the true poses, as the shim counted them.
     """
     from robotarium_shim.errors import recording_robotariums
     from robotarium_shim.robotarium import harness
@@ -83,6 +84,9 @@ def execute(spec: RunSpec) -> RunOutcome:
     )
     # the testbed's too-close count: one per pair and step
     record["summary"]["too_close_pairs"] = int(np.sum(result.series["too_close"]))
+    area = np.asarray(result.series["total_area"], dtype=float)
+    if area.size and area[0] > 0:  # share of the whole spill cleaned
+        record["summary"].setdefault("coverage", float(1.0 - area[-1] / area[0]))
     record["summary"]["min_collision_distance"] = _finite(used.min_pair_distance)
     record["summary"]["min_wall_margin"] = _finite(used.min_wall_margin)
     if spec.hardware is not None:
