@@ -228,3 +228,22 @@ def test_report_helpers():
     assert markdown_table(["a", "b"], [[1, "x|y"]]) == "| a | b |\n|---|---|\n| 1 | x\\|y |\n"
     with pytest.raises(ValueError, match="2 cells, header has 1"):
         markdown_table(["a"], [[1, 2]])
+
+
+def test_a_run_on_the_hardware_model_reports_true_pose_margins():
+    from robotarium_shim.hardware import GTernalModel
+    from rps_pivot.studies.compare import comparison_specs, execute, study_hardware
+
+    model = study_hardware("gternal")
+    assert model == GTernalModel(compute_time=0.0) and study_hardware("off") is None
+    specs = comparison_specs([sc2_case(2)], [0], 40, modes=("cbf",), hardware=model, variant="hw")
+    assert specs[0].id == "sc2-n2-cbf-s0-hw" and specs[0].hardware is model
+    on = execute(specs[0]).record
+    off = execute(comparison_specs([sc2_case(2)], [0], 40, modes=("cbf",))[0]).record
+    assert on["hardware"]["gain_sigma_v"] == 0.1 and "hardware" not in off
+    for rec in (on, off):
+        s = rec["summary"]
+        assert 0.135 < s["min_collision_distance"] < 3 and 0 < s["min_wall_margin"] < 1.6
+        assert 0.0 <= s["coverage"] <= 1.0
+    # the same seed on the model: other motion than the exact simulator
+    assert on["summary"]["distance_total"] != off["summary"]["distance_total"]
