@@ -97,7 +97,9 @@ def _execute_safe(job: Job) -> tuple[str, dict[str, Any] | None, str | None]:
 # Backends: each yields (job id, record or None, error or None) as jobs complete
 
 
-def _local_backend(jobs: Sequence[Job], n_jobs: int) -> Iterator[tuple]:
+def local_backend(jobs: Sequence[Job], n_jobs: int) -> Iterator[tuple]:
+    """Run ``jobs`` on ``n_jobs`` loky workers (1: in-process), yielding ``(id, record, error)``
+    as each completes; a job that raises gives ``record`` None and the error's text."""
     from joblib import Parallel, delayed
 
     if n_jobs == 1:  # in-process: no worker start-up, the reference for speed-ups
@@ -207,7 +209,7 @@ def run_sweep(
         if scheduler is not None or dask_local is not None:
             results = _dask_backend(pending, scheduler, dask_local)
         else:
-            results = _local_backend(pending, min(jobs or os.cpu_count() or 1, len(pending)))
+            results = local_backend(pending, min(jobs or os.cpu_count() or 1, len(pending)))
         bar = tqdm(
             total=len(pending), desc=spec.name, unit="run", file=sys.stderr, disable=not progress
         )
