@@ -68,6 +68,7 @@ def record(args: argparse.Namespace) -> int:
         history = meta.get("history", [])
         selected = {st.job_key(*pj) for pj in st.reference_jobs(None, args.only, args.profile)}
         keep = [r for r in old if st.key_of(r) not in selected]
+    where = st.environment()  # before the runs: the tree they run, not one edited meanwhile
     rows, failed, seconds = _run(args)
     for jid, error in failed.items():
         print(f"failed: {jid}: {error}", file=sys.stderr)
@@ -77,7 +78,7 @@ def record(args: argparse.Namespace) -> int:
         )
         return 1
     entry = {
-        **st.environment(),
+        **where,
         "runs": len(rows),
         "only": args.only,
         "profile": args.profile,
