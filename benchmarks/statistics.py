@@ -3,6 +3,7 @@
     python benchmarks/statistics.py compare [--only sc2[,sc1]] [--profile paper] [--seeds K]
                                             [--jobs 2] [--reference FILE]
     python benchmarks/statistics.py record [--only ...] [--profile ...] [--jobs 2] [--reference F]
+    python benchmarks/statistics.py show [--reference FILE]
 
 ``compare`` re-runs the reference's groups (the first K seeds of each with ``--seeds K``) and
 prints, per group (preset/shape/N/profile) and metric, the reference's mean +- SE beside the new
@@ -10,7 +11,8 @@ one, z and a flag; then the pass rule's verdict. Exit code 0: passed; 1: failed 
 or more flags than chance explains); 2: bad input. ``record`` re-records the reference
 (``benchmarks/reference/statistics.json``) atomically; with ``--only``/``--profile`` it replaces
 just those groups' runs and keeps the rest. A change that moves the statistics re-records the
-reference in the same commit, with the comparison's table in its message.
+reference in the same commit, with the comparison's table in its message. ``show`` prints the
+reference's headline per group (completion, mean k_stop, k_converge, operator actions).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from pathlib import Path
 from rps_pivot.studies import statistics as st
 from rps_pivot.studies.cmdline import positive_int, show_progress
 
-REFERENCE = Path(__file__).resolve().parent / "reference" / "statistics.json"
+REFERENCE = st.REFERENCE
 
 
 def _names(text: str) -> list[str]:
@@ -47,6 +49,8 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--jobs", type=positive_int, default=2, metavar="N", help="workers (2)")
         p.add_argument("--reference", type=Path, default=REFERENCE, metavar="FILE")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
+    show = sub.add_parser("show", help="the reference's headline per group")
+    show.add_argument("--reference", type=Path, default=REFERENCE, metavar="FILE")
     return parser
 
 
@@ -96,6 +100,7 @@ def compare(args: argparse.Namespace) -> int:
     from rps_pivot.studies import statistics_compare as sc
 
     reference, meta = st.read_reference(args.reference)
+    st.check_covered(reference, st.reference_jobs(args.seeds, args.only, args.profile))
     rows, failed, seconds = _run(args)
     result = sc.compare(reference, rows, failed=failed)
     print(
@@ -106,10 +111,21 @@ def compare(args: argparse.Namespace) -> int:
     return 0 if result.passed else 1
 
 
+def show(args: argparse.Namespace) -> int:
+    from rps_pivot.studies.statistics_compare import headline
+
+    rows, meta = st.read_reference(args.reference)
+    print(
+        f"reference: {args.reference} (commit {meta.get('commit', '?')}, {meta.get('date', '?')})"
+    )
+    print(headline(rows))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return record(args) if args.command == "record" else compare(args)
+        return {"record": record, "compare": compare, "show": show}[args.command](args)
     except ValueError as exc:
         print(f"statistics: error: {exc}", file=sys.stderr)
         return 2

@@ -366,7 +366,7 @@ def test_qp_failure_is_counted_by_the_live_robotarium() -> None:
 
 def test_solve_qp_is_exact_by_its_optimality_conditions() -> None:
     """_solve_qp's default answer is the projection: feasible, and KKT holds to rounding."""
-    from robotarium_shim.utilities._barrier_qp import EXACT_TOLERANCE, solve_qp_exact
+    from robotarium_shim.utilities._barrier_qp import solve_qp_exact
 
     rng = np.random.default_rng(12)
     active_total = 0
@@ -375,24 +375,31 @@ def test_solve_qp_is_exact_by_its_optimality_conditions() -> None:
         a = rng.normal(size=(m, 2 * n)) * (rng.random((m, 2 * n)) < 0.3)
         b = rng.random(m) + 0.1  # v = 0 is feasible
         vhat = rng.normal(size=(2, n))
-        v = solve_qp_exact(n, vhat, a, b)
-        assert v is not None
-        x = v.reshape(-1, order="F")
-        norms = np.linalg.norm(a, axis=1)
-        norms[norms == 0] = 1.0
-        gap = (a @ x - b) / norms
-        assert gap.max() <= EXACT_TOLERANCE
-        # stationarity: x - vhat = -A_act^T lam with lam >= 0 on the rows that hold with equality
-        act = np.flatnonzero(gap >= -1e-9)
-        active_total += act.size
-        step = x - vhat.reshape(-1, order="F")
-        if act.size == 0:
-            assert np.abs(step).max() <= 1e-12
-            continue
-        lam, *_ = np.linalg.lstsq(a[act].T, -step, rcond=None)
-        assert np.abs(a[act].T @ lam + step).max() <= 1e-9
-        assert lam.min() >= -1e-9
+        active_total += _assert_projection(vhat, a, b, solve_qp_exact(n, vhat, a, b))
     assert active_total >= 60  # the draws do reach the constraints
+
+
+def _assert_projection(vhat: np.ndarray, a: np.ndarray, b: np.ndarray, v) -> int:
+    """Assert that ``v`` is the projection of ``vhat`` on ``a x <= b`` by the KKT conditions
+    (feasible; ``x - vhat = -A_act^T lam``, ``lam >= 0`` on the rows that hold with equality);
+    return how many rows are active."""
+    from robotarium_shim.utilities._barrier_qp import EXACT_TOLERANCE
+
+    assert v is not None
+    x = v.reshape(-1, order="F")
+    norms = np.linalg.norm(a, axis=1)
+    norms[norms == 0] = 1.0
+    gap = (a @ x - b) / norms
+    assert gap.max() <= EXACT_TOLERANCE
+    act = np.flatnonzero(gap >= -1e-9)
+    step = x - vhat.reshape(-1, order="F")
+    if act.size == 0:
+        assert np.abs(step).max() <= 1e-12
+        return 0
+    lam, *_ = np.linalg.lstsq(a[act].T, -step, rcond=None)
+    assert np.abs(a[act].T @ lam + step).max() <= 1e-9
+    assert lam.min() >= -1e-9
+    return int(act.size)
 
 
 def test_solve_qp_exact_agrees_with_cvxopt_at_tight_tolerance_and_flags_infeasible() -> None:
@@ -401,22 +408,35 @@ def test_solve_qp_exact_agrees_with_cvxopt_at_tight_tolerance_and_flags_infeasib
 
     from robotarium_shim.utilities._barrier_qp import solve_qp_exact
 
+    # cvxopt's interior point may stop short of 1e-10 (status "unknown", its build and CPU
+    # decide): each answer is held to the KKT conditions, and compared with cvxopt at the
+    # tightest of these tolerances that cvxopt reports optimal
+    tolerances = (1e-10, 1e-9, 1e-8)
     rng = np.random.default_rng(3)
+    reached = []
     for _ in range(20):
         n, m = int(rng.integers(2, 8)), int(rng.integers(4, 40))
         a = rng.normal(size=(m, 2 * n))
         b = rng.random(m)
         vhat = rng.normal(size=(2, n))
-        res = solvers.qp(
-            matrix(2.0 * np.eye(2 * n)),
-            matrix(-2.0 * vhat.reshape(-1, order="F")),
-            matrix(a),
-            matrix(b),
-            options={"show_progress": False, "abstol": 1e-10, "reltol": 1e-10, "feastol": 1e-10},
-        )
-        assert res["status"] == "optimal"
-        want = np.reshape(np.array(res["x"]), (2, n), order="F")
-        np.testing.assert_allclose(solve_qp_exact(n, vhat, a, b), want, atol=1e-6)
+        v = solve_qp_exact(n, vhat, a, b)
+        _assert_projection(vhat, a, b, v)
+        for tol in tolerances:
+            res = solvers.qp(
+                matrix(2.0 * np.eye(2 * n)),
+                matrix(-2.0 * vhat.reshape(-1, order="F")),
+                matrix(a),
+                matrix(b),
+                options={"show_progress": False, "abstol": tol, "reltol": tol, "feastol": tol},
+            )
+            if res["status"] == "optimal":
+                reached.append(tol)
+                want = np.reshape(np.array(res["x"]), (2, n), order="F")
+                np.testing.assert_allclose(v, want, atol=1e4 * tol)
+                break
+        else:
+            raise AssertionError(f"cvxopt reached none of {tolerances} on a feasible QP")
+    assert reached.count(1e-10) >= 15  # most draws are compared at the tightest tolerance
     # x0 <= -1 and -x0 <= -1: no point meets both; an all-zero row with a negative bound
     a = np.array([[1.0, 0.0], [-1.0, 0.0]])
     assert solve_qp_exact(1, np.zeros((2, 1)), a, np.array([-1.0, -1.0])) is None

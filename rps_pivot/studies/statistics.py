@@ -28,6 +28,8 @@ from rps_pivot.model.metrics import atomic_write
 
 from .sweep_spec import Job, SweepSpec
 
+#: The stored reference (in the repository, beside the command that records it).
+REFERENCE = Path(__file__).resolve().parents[2] / "benchmarks" / "reference" / "statistics.json"
 #: Version of the reference file's format.
 FORMAT = 1
 
@@ -132,6 +134,17 @@ def row_of(preset: str, job: Job, summary: Mapping[str, Any]) -> dict[str, Any]:
 def key_of(row: Mapping[str, Any]) -> tuple[Any, ...]:
     """The group key (preset, shape, n, profile) of a row."""
     return tuple(row[f] for f in KEY_FIELDS)
+
+
+def check_covered(reference: Sequence[Mapping[str, Any]], jobs: Sequence[tuple[str, Job]]) -> None:
+    """Raise ``ValueError`` naming the first job whose group and seed the reference lacks."""
+    have = {(*key_of(r), r["seed"]) for r in reference}
+    for preset, job in jobs:
+        if (*job_key(preset, job), job.seed) not in have:
+            named = ", ".join(
+                f"{f}={v}" for f, v in zip(KEY_FIELDS, job_key(preset, job), strict=True)
+            )
+            raise ValueError(f"the reference has no run of {named} with seed {job.seed}")
 
 
 def run_rows(

@@ -55,6 +55,8 @@ HELP = "run a parameter sweep (grid x seeds) in parallel and aggregate its metri
 
 #: Summary fields that measure the machine, not the run; excluded when comparing runs.
 WALL_CLOCK_FIELDS = ("wall_seconds", "steps_per_second", "qp_seconds_per_step")
+#: Series that measure the machine (RunResult.series), likewise excluded.
+WALL_CLOCK_SERIES = ("qp_seconds",)
 #: Iterations between two samples of the stored area curve.
 AREA_EVERY = 10
 
