@@ -160,7 +160,8 @@ def test_a_seed_missing_from_the_reference_is_an_error():
 
 def test_sample_text_and_headline():
     assert sc.Sample.of([1000, 1100, None]).text() == "1050±50 (n=2)"
-    assert sc.Sample.of([0.99, 0.99]).text() == "0.990000±0.000000 (n=2)"
+    assert sc.Sample.of([0.99, 0.99]).text() == "0.99±0 (n=2)"
+    assert sc.Sample.of([0.99, 0.9904]).text() == "0.99020±0.00020 (n=2)"
     assert sc.Sample.of([None]).text() == "- (n=0)"
     table = sc.headline(_rows(end_reason="team", operator_action_count=0))
     assert "sc2/circle/6/paper | 5/5" in table and "team 5" in table

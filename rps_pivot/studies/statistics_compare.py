@@ -59,8 +59,9 @@ class Sample:
             return "- (n=0)"
         if self.se is None:
             return f"{self.mean:.6g} (n={self.n})"
-        scale = max(self.se, 1e-9 * abs(self.mean))  # float noise in a constant prints as 0
-        digits = 0 if scale == 0 else min(6, max(0, 1 - math.floor(math.log10(scale))))
+        if self.se <= 1e-9 * abs(self.mean):  # a constant (up to float noise in its mean)
+            return f"{self.mean:.6g}±0 (n={self.n})"
+        digits = min(6, max(0, 1 - math.floor(math.log10(self.se))))
         return f"{self.mean:.{digits}f}±{self.se:.{digits}f} (n={self.n})"
 
 
