@@ -127,10 +127,10 @@ def test_both_profiles_complete_under_the_capacity(small_runs):
 
 
 def test_paper_profile_has_only_fig3_transitions(small_runs):
-    s2, s3 = int(Mode.TO_PIVOT), int(Mode.TRACK_PACKING)
+    s2, s3 = Mode.TO_PIVOT.name, Mode.TRACK_PACKING.name  # events name the modes
     paper = _transitions(small_runs["paper"])
     assert (s2, s3) not in paper and (s3, s2) not in paper
-    assert (int(Mode.TRACK_SPILL), s2) in paper  # coverage ends through State 4
+    assert (Mode.TRACK_SPILL.name, s2) in paper  # coverage ends through State 4
 
 
 def test_only_the_improved_profile_cleans_while_deploying(small_runs):

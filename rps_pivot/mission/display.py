@@ -15,12 +15,38 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SPILL_RGBA", "TRAIL_LENGTH", "MissionDisplay", "robot_colours", "spill_rgba"]
+__all__ = [
+    "SPILL_RGBA",
+    "STATE_COLOURS",
+    "STATE_NAMES",
+    "TRAIL_LENGTH",
+    "MissionDisplay",
+    "robot_colours",
+    "spill_rgba",
+]
 
 #: colour and opacity of the remaining spill (RGBA in [0, 1])
 SPILL_RGBA = (0.45, 0.30, 0.10, 0.45)
 #: how many of the latest positions a trajectory line shows
 TRAIL_LENGTH = 300
+#: colour of each hybrid state, by its code (rps_pivot.model.modes.Mode), in every figure
+STATE_COLOURS = {
+    0: "#7f7f7f",  # STOPPED
+    1: "#1f77b4",  # DEPLOY (State 1)
+    2: "#9467bd",  # TO_PIVOT (State 2)
+    3: "#2ca02c",  # TRACK_PACKING (State 3)
+    4: "#ff7f0e",  # TRACK_SPILL (State 4)
+    5: "#17becf",  # HERD
+}
+#: legend name of each hybrid state, by its code
+STATE_NAMES = {
+    0: "stopped",
+    1: "State 1: deploy",
+    2: "State 2: to the pivot",
+    3: "State 3: packing boundary",
+    4: "State 4: spill edge",
+    5: "herding",
+}
 
 
 def robot_colours(n: int) -> np.ndarray:

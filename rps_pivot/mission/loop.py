@@ -102,6 +102,7 @@ class CoverageMission:
     api : the rps API (default: :func:`~rps_pivot.mission.api.load_rps`).
     show_figure : draw the spill and trajectories on the Robotarium figure.
     snapshot_every : store the remaining-spill raster every this many iterations (0: never).
+    snapshot_at : iterations at which the raster is stored as well.
     """
 
     def __init__(
@@ -110,11 +111,13 @@ class CoverageMission:
         api: RpsApi | None = None,
         show_figure: bool = False,
         snapshot_every: int = 0,
+        snapshot_at: tuple[int, ...] = (),
     ) -> None:
         self.config = config
         self.api = api if api is not None else load_rps()
         self.show_figure = show_figure
         self.snapshot_every = snapshot_every
+        self.snapshot_at = frozenset(snapshot_at)
         self.rng = np.random.default_rng(config.seed)
         base = geometry.Packing(
             shape=config.shape,
@@ -295,7 +298,7 @@ class CoverageMission:
         if st.obstacles_on.any():
             segments = segments_of(self.config.obstacles, st.obstacles_on)
             st.clearance[k] = segment_clearance(x[:2], segments)
-        if self.snapshot_every and k % self.snapshot_every == 0:
+        if (self.snapshot_every and k % self.snapshot_every == 0) or k in self.snapshot_at:
             st.rec.snapshot(k, self.world.spill)
         return area
 

@@ -2,6 +2,9 @@
 
 Every field is a measurement of the run (the recorder's series, the rounds' counts, the
 certificates' failures); ``wall_seconds`` and ``steps_per_second`` are its only timings.
+``units`` names the unit of each quantity and ``modes`` the hybrid states by their codes (the
+``modes`` series holds the codes; events and ``time_in_state`` use the names). The result's
+snapshots always hold the spill at the first and at the last iteration.
 """
 
 from __future__ import annotations
@@ -13,6 +16,29 @@ import numpy as np
 from rps_pivot.model.config import to_mapping
 from rps_pivot.model.metrics import RunResult
 from rps_pivot.model.modes import CLEANING_MODES, Mode
+
+
+#: unit of each summary quantity (the series of the same name share it)
+UNITS: dict[str, str] = {
+    "iteration": "one Robotarium step of TIME_STEP = 0.033 s",
+    "k_stop, k_converge, iterations": "iterations",
+    "time_in_state": "robot-steps: planets x iterations spent in each state (the pivot is not counted)",
+    "a0, final_area, residue_area, capacity_per_step, area, total_area, cleaned": "m^2",
+    "distance*, min_distance, epsilon, r_comm, max_pivot_distance, obstacle_clearance": "m",
+    "capacity_peak, capacity_mean, overlap_ratio, covered_fraction": "fraction (1 = 100%)",
+    "too_close_steps, out_of_bounds_steps, actuator_steps, capacity_exceeded_steps": "iterations",
+    "wall_seconds, qp_seconds_per_step": "s (wall clock)",
+    "steps_per_second": "iterations per wall-clock second",
+}
+
+
+def _named_event(event: dict[str, Any]) -> dict[str, Any]:
+    """``event`` with its mode codes (``mode``, ``previous``) replaced by the modes' names."""
+    named = dict(event)
+    for key in ("mode", "previous"):
+        if key in named and isinstance(named[key], (int, np.integer)):
+            named[key] = Mode(int(named[key])).name
+    return named
 
 
 def capacity_summary(mission, series: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -78,11 +104,16 @@ def summarise(mission, st, r, wall: float) -> RunResult:
         "qp_fallbacks": mission.certificate.fallbacks if mission.certificate is not None else 0,
         "qp_seconds_per_step": float(np.mean(series["qp_seconds"])),
         "time_in_state": {m.name: int(mode_time[1:, m].sum()) for m in Mode},
+        "modes": {int(m): m.name for m in Mode},
+        "units": UNITS,
         "wall_seconds": wall,
         "steps_per_second": iterations / wall if wall > 0 else None,
         **extra,
     }
-    return RunResult(to_mapping(cfg), summary, series, list(rec.events), dict(rec.snapshots))
+    snapshots = {0: mission.world.initial_spill.copy(), **rec.snapshots}
+    snapshots.setdefault(k, mission.world.spill.copy())
+    events = [_named_event(e) for e in rec.events]
+    return RunResult(to_mapping(cfg), summary, series, events, dict(sorted(snapshots.items())))
 
 
 def _rounds_summary(mission, st) -> dict[str, Any]:

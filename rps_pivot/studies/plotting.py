@@ -17,7 +17,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from rps_pivot.mission.display import robot_colours, spill_rgba
+from rps_pivot.mission.display import STATE_COLOURS, STATE_NAMES, robot_colours, spill_rgba
 from rps_pivot.model.config import ARENAS
 from rps_pivot.model.geometry import Packing
 from rps_pivot.model.metrics import RunResult, atomic_write
@@ -33,12 +33,20 @@ __all__ = [
     "packing_of",
     "plot_area",
     "save_figure",
+    "run_legend",
+    "run_title",
     "save_run_figures",
+    "snapshot_figure",
+    "trajectories_figure",
 ]
 
 #: panel order of Fig. 4
 PAPER_SHAPE_ORDER = ("triangle", "square", "hexagon", "circle")
 PIVOT = 0
+#: the spill at the start and the spill left, as drawn under the paths
+INITIAL_SPILL_RGBA = (0.80, 0.68, 0.50, 0.35)
+REMAINING_SPILL_RGBA = (0.45, 0.30, 0.10, 0.75)
+OBSTACLE_COLOUR = "firebrick"
 
 
 def packing_of(result: RunResult) -> Packing:
@@ -86,13 +94,52 @@ def _outline(ax: Axes, result: RunResult, **kw) -> None:
 
 def _mark_pivot(ax: Axes, xy: np.ndarray) -> None:
     ax.plot(xy[0], xy[1], "o", ms=11, mfc="white", mec="k", zorder=5)
-    ax.annotate("1", xy, ha="center", va="center", fontsize=8, zorder=6)
+    ax.annotate(str(PIVOT), xy, ha="center", va="center", fontsize=8, zorder=6)
+
+
+def _last_snapshot(result: RunResult, k: int) -> int | None:
+    """The latest stored snapshot at or before iteration ``k`` (None if there is none)."""
+    stored = [s for s in result.snapshots if s <= k]
+    return max(stored) if stored else None
+
+
+def _tiles(result: RunResult) -> list[Packing]:
+    """Every packing of a sequential run (from its summary's tile centres), else the one."""
+    cfg = result.config
+    centers = result.summary.get("tile_centers")
+    if cfg.get("tiling", "single") == "single" or not centers:
+        return [packing_of(result)]
+    radius, heading = float(cfg["packing_radius"]), float(cfg["packing_heading"])
+    return [Packing(cfg["shape"], radius, tuple(c), heading) for c in centers]
+
+
+def _state_runs(xy: np.ndarray, modes: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """(mode, polyline) pieces of a path ``xy`` (K, 2) whose modes (K,) stay constant; each
+    piece starts at the last point of the one before, so the path stays joined."""
+    cuts = np.flatnonzero(np.diff(modes)) + 1
+    starts, ends = np.r_[0, cuts], np.r_[cuts, len(modes)]
+    return [(int(modes[a]), xy[max(a - 1, 0) : b]) for a, b in zip(starts, ends, strict=True)]
+
+
+def _coverage_faults(result: RunResult) -> list[dict[str, Any]]:
+    return [f for f in result.config.get("faults", ()) if f.get("kind") == "coverage"]
 
 
 def draw_trajectories(
-    ax: Axes, result: RunResult, upto: int | None = None, starts: bool = True
-) -> None:
-    """Draw the packing outline, every planet's path up to iteration ``upto`` and the pivot.
+    ax: Axes,
+    result: RunResult,
+    upto: int | None = None,
+    starts: bool = True,
+    spill: bool = True,
+    trail: int | None = None,
+) -> list[Any]:
+    """Draw one run at iteration ``upto``: spill, packing, obstacles, paths by state, robots.
+
+    The spill at the start (light) and the spill left at the latest stored snapshot at or
+    before ``upto`` (dark), the packing outline (every tile of a sequential run), the
+    obstacles present by then, each planet's path coloured by its hybrid state, a coverage
+    failure's stretch underlaid in red, and each robot at ``upto`` labelled with its index in
+    the config (0 is the pivot, a white disc).
 
     Parameters
     ----------
@@ -100,26 +147,128 @@ def draw_trajectories(
     result : the run.
     upto : last iteration drawn (inclusive); ``None`` draws the whole run.
     starts : mark each planet's start position with a hollow square.
+    spill : draw the spill rasters (when the result stores snapshots).
+    trail : iterations of path drawn behind each robot (``None``: all).
+
+    Returns
+    -------
+    Legend handles of what was drawn (for :func:`run_legend`).
     """
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     poses = _poses(result)
-    k = poses.shape[0] - 1 if upto is None else int(np.clip(upto, 0, poses.shape[0] - 1))
+    last = poses.shape[0] - 1
+    k = last if upto is None else int(np.clip(upto, 0, last))
+    lo = 0 if trail is None else max(0, k - int(trail))
     n = poses.shape[2]
-    colours = robot_colours(n)
+    modes = np.asarray(result.series.get("modes", np.ones((poses.shape[0], n), np.int8)))
     _setup_arena(ax, result)
-    _outline(ax, result)
+    handles: list[Any] = []
+    if spill and result.snapshots:
+        extent = arena_bounds(result)
+        first, now = min(result.snapshots), _last_snapshot(result, k)
+        image = dict(extent=extent, origin="lower", interpolation="nearest", zorder=0)
+        ax.imshow(spill_rgba(result.snapshots[first], INITIAL_SPILL_RGBA), **image)
+        handles.append(Patch(color=INITIAL_SPILL_RGBA, label=f"spill at k = {first}"))
+        if now is not None and now != first:
+            ax.imshow(spill_rgba(result.snapshots[now], REMAINING_SPILL_RGBA), **image)
+            handles.append(Patch(color=REMAINING_SPILL_RGBA, label=f"spill left at k = {now}"))
+    for i, tile in enumerate(_tiles(result)):
+        xy = np.asarray(tile.polygon().exterior.coords)
+        label = f"packing ({result.config.get('shape')})" if i == 0 else None
+        line = ax.plot(xy[:, 0], xy[:, 1], "k--", lw=1.0, zorder=1, label=label)[0]
+        if i == 0:
+            handles.append(line)
+    for start, segs in _obstacle_segments(result):
+        if start > k:
+            continue
+        for j, seg in enumerate(segs):
+            line = ax.plot(
+                seg[:, 0], seg[:, 1], "-", color=OBSTACLE_COLOUR, lw=3, solid_capstyle="round"
+            )[0]
+            if j == 0:
+                line.set_label(f"obstacle (from k = {start})")
+                handles.append(line)
+    for fault in _coverage_faults(result):
+        i, a = int(fault["robot"]), max(int(fault["start"]), lo)
+        b = min(k, last if fault["end"] is None else int(fault["end"]) - 1)
+        if a <= b and i < n:
+            end = "" if fault["end"] is None else f"..{int(fault['end']) - 1}"
+            (line,) = ax.plot(
+                poses[a : b + 1, 0, i], poses[a : b + 1, 1, i], "-", color="red", lw=5,
+                alpha=0.35, solid_capstyle="round", zorder=1.5,
+                label=f"robot {i} cannot clean (k = {int(fault['start'])}{end})",
+            )  # fmt: skip
+            handles.append(line)
+    seen: set[int] = set()
     for i in range(n):
         if i == PIVOT:
+            ax.plot(poses[lo : k + 1, 0, i], poses[lo : k + 1, 1, i], "k-", lw=1.2, zorder=2)
             continue
-        ax.plot(poses[: k + 1, 0, i], poses[: k + 1, 1, i], "-", color=colours[i], lw=1.0)
+        pieces = _state_runs(poses[lo : k + 1, :2, i], modes[lo : k + 1, i])
+        seen.update(m for m, _ in pieces)
+        ax.add_collection(
+            LineCollection(
+                [xy for _, xy in pieces],
+                colors=[STATE_COLOURS.get(m, "k") for m, _ in pieces],
+                linewidths=1.1,
+                zorder=2,
+            )
+        )
         if starts:
-            ax.plot(poses[0, 0, i], poses[0, 1, i], "s", ms=5, mfc="none", mec=colours[i])
-        ax.plot(poses[k, 0, i], poses[k, 1, i], "o", ms=5, color=colours[i])
+            ax.plot(poses[0, 0, i], poses[0, 1, i], "s", ms=5, mfc="none", mec="k", zorder=3)
+        ax.plot(
+            poses[k, 0, i], poses[k, 1, i], "o", ms=9, mec="k", mew=0.6, zorder=4,
+            color=STATE_COLOURS.get(int(modes[k, i]), "w"),
+        )  # fmt: skip
+        ax.annotate(str(i), poses[k, :2, i], ha="center", va="center", fontsize=6, zorder=5)
     _mark_pivot(ax, poses[k, :2, PIVOT])
+    states = [
+        Line2D([], [], color=STATE_COLOURS[m], lw=2, label=STATE_NAMES[m])
+        for m in sorted(seen)
+        if m in STATE_COLOURS
+    ]
+    markers = [
+        Line2D([], [], ls="", marker="o", ms=9, mfc="white", mec="k", label="pivot (robot 0)"),
+        Line2D([], [], ls="", marker="o", ms=7, mfc="0.8", mec="k", label=f"robot i at k = {k}"),
+    ]
+    if starts:
+        markers.insert(1, Line2D([], [], ls="", marker="s", mfc="none", mec="k", label="start"))
+    return handles + states + markers
+
+
+def run_legend(ax: Axes, handles: Sequence[Any]) -> None:
+    """The legend of :func:`draw_trajectories`' handles, outside the axes on the right."""
+    ax.legend(
+        handles=list(handles), loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8,
+        frameon=False, borderaxespad=0.0,
+    )  # fmt: skip
+
+
+def run_title(result: RunResult) -> str:
+    """What a run is: preset (or coverage kind), packing, team, safety, seed."""
+    cfg, s = result.config, result.summary
+    name = s.get("preset") or s.get("scenario") or "run"
+    n = cfg.get("n_robots")
+    return (
+        f"{name}: {cfg.get('shape')} packing, N = {n} (pivot + {n - 1 if n else '?'}), "
+        f"{cfg.get('safety')}, seed {cfg.get('seed')}"
+    )
 
 
 def _stop_marker(ax: Axes, x: np.ndarray, y: np.ndarray, k_stop, colour) -> None:
     if k_stop is not None and 0 <= int(k_stop) < len(y):
         ax.plot(x[int(k_stop)], y[int(k_stop)], "*", ms=12, color=colour, mec="k", zorder=5)
+
+
+def _stop_handle() -> Any:
+    from matplotlib.lines import Line2D
+
+    return Line2D(
+        [], [], ls="", marker="*", ms=12, color="0.7", mec="k", label="k_stop (A <= 1% of A(0))"
+    )
 
 
 def _line_colours(m: int) -> list:
@@ -139,25 +288,54 @@ def _check_labels(results: Sequence[RunResult], labels: Sequence[str] | None) ->
 
 
 def plot_area(
-    results: Sequence[RunResult], labels: Sequence[str] | None = None, ax: Axes | None = None
+    results: Sequence[RunResult],
+    labels: Sequence[str] | None = None,
+    ax: Axes | None = None,
+    title: str | None = None,
 ) -> Figure:
-    """Remaining spill area A(k) of each result, with a star at its k_stop.
+    """Remaining spill area A(k) of each result, with a star at its k_stop (in the legend).
 
+    One result also gets the 1% line that defines k_stop and a dotted line at k_converge.
     Returns the figure of ``ax`` (a new one when ``ax`` is ``None``).
     """
     labels = _check_labels(results, labels)
     if ax is None:
-        fig = Figure(figsize=(5, 3.5), layout="constrained")
+        fig = Figure(figsize=(6, 3.8), layout="constrained")
         ax = fig.add_subplot()
+    stops = False
     for res, label, colour in zip(results, labels, _line_colours(len(results)), strict=True):
         area = np.asarray(res.series["area"])
         k = np.arange(area.size)
         ax.plot(k, area, "-", color=colour, label=label)
         _stop_marker(ax, k, area, res.summary.get("k_stop"), colour)
+        stops = stops or res.summary.get("k_stop") is not None
+    handles, _ = ax.get_legend_handles_labels()
+    if len(results) == 1:
+        s = results[0].summary
+        a0 = s.get("a0")
+        if a0 is not None:
+            handles.append(
+                ax.axhline(0.01 * a0, color="0.5", lw=0.8, ls="--", label="1% of A(0)")
+            )
+        if s.get("k_converge") is not None:
+            handles.append(
+                ax.axvline(
+                    s["k_converge"], color="0.3", lw=0.8, ls=":",
+                    label=f"k_converge = {s['k_converge']} (planets gathered)",
+                )  # fmt: skip
+            )
+        if s.get("k_stop") is not None:
+            stop = _stop_handle()
+            stop.set_label(f"k_stop = {s['k_stop']} (A <= 1% of A(0))")
+            handles.append(stop)
+    elif stops:
+        handles.append(_stop_handle())
     ax.set_xlabel("iteration k")
     ax.set_ylabel("remaining area A (m²)")
     ax.set_ylim(bottom=0.0)
-    ax.legend(fontsize=8)
+    ax.legend(handles=handles, fontsize=8)
+    if title is not None:
+        ax.set_title(title, fontsize=10)
     return ax.figure
 
 
@@ -169,11 +347,15 @@ def fig4_trajectories(results_by_shape: Mapping[str, RunResult]) -> Figure:
     order += [s for s in results_by_shape if s not in order]
     fig = Figure(figsize=(9, 9), layout="constrained")
     axes = fig.subplots(2, 2).ravel()
+    handles: dict[str, Any] = {}
     for ax, shape in zip(axes, order, strict=False):
-        draw_trajectories(ax, results_by_shape[shape])
+        for h in draw_trajectories(ax, results_by_shape[shape]):
+            handles.setdefault(h.get_label(), h)
         ax.set_title(f"{shape} packing")
     for ax in axes[len(order) :]:
         ax.set_axis_off()
+    handles.pop("packing (circle)", None)
+    fig.legend(handles=list(handles.values()), loc="outside lower center", ncols=4, fontsize=8)
     return fig
 
 
@@ -189,25 +371,40 @@ def fig5_snapshots(result: RunResult, ks: Sequence[int]) -> Figure:
     if len(ks) == 0:
         raise ValueError("ks must name at least one iteration")
     fig = Figure(figsize=(3.2 * len(ks), 3.4), layout="constrained")
-    for ax, snap_k in _snapshot_panels(fig, result, ks):
-        draw_trajectories(ax, result, upto=snap_k, starts=False)
+    handles: list[Any] = []
+    for ax, snap_k in _snapshot_panels(fig, result, ks, draw_spill=False):
+        handles = draw_trajectories(ax, result, upto=snap_k, starts=False)
+    kept = [h for h in handles if not h.get_label().startswith("spill left")]
+    fig.legend(handles=kept, loc="outside lower center", ncols=min(len(kept), 5), fontsize=7)
     return fig
 
 
-def _snapshot_panels(fig: Figure, result: RunResult, ks: Sequence[int]) -> list[tuple[Any, int]]:
-    """One panel per iteration of ``ks``: the remaining spill of the nearest stored snapshot,
-    titled with its iteration; returns (axes, snapshot iteration) pairs to draw on."""
+def snapshot_figure(result: RunResult, ks: Sequence[int]) -> Figure:
+    """The run at each iteration of ``ks`` (its stored snapshot nearest to it), one panel each,
+    titled with the run; ``snapshots.png`` of ``rps-pivot run --snapshots``."""
+    fig = fig5_snapshots(result, ks)
+    fig.suptitle(run_title(result), fontsize=10)
+    return fig
+
+
+def _snapshot_panels(
+    fig: Figure, result: RunResult, ks: Sequence[int], draw_spill: bool = True
+) -> list[tuple[Any, int]]:
+    """One panel per iteration of ``ks``: the remaining spill of the nearest stored snapshot
+    (unless ``draw_spill`` is false), titled with its iteration; returns (axes, snapshot
+    iteration) pairs to draw on."""
     if not result.snapshots:
         raise ValueError("result has no snapshots; run it with snapshot_every > 0")
     panels = []
     for ax, k in zip(np.atleast_1d(fig.subplots(1, len(ks))), ks, strict=True):
         snap = _nearest_snapshot(result, int(k))
-        ax.imshow(
-            spill_rgba(result.snapshots[snap], (0.3, 0.3, 0.3, 0.6)),
-            extent=arena_bounds(result),
-            origin="lower",
-            interpolation="nearest",
-        )
+        if draw_spill:
+            ax.imshow(
+                spill_rgba(result.snapshots[snap], REMAINING_SPILL_RGBA),
+                extent=arena_bounds(result),
+                origin="lower",
+                interpolation="nearest",
+            )
         ax.set_title(f"k = {snap}")
         panels.append((ax, snap))
     return panels
@@ -285,12 +482,6 @@ def _obstacle_segments(result: RunResult) -> list[tuple[int, np.ndarray]]:
     return out
 
 
-def _draw_obstacles(ax: Axes, result: RunResult) -> None:
-    for _, segs in _obstacle_segments(result):
-        for seg in segs:
-            ax.plot(seg[:, 0], seg[:, 1], "-", color="firebrick", lw=3, solid_capstyle="round")
-
-
 def fig6cd(result: RunResult) -> Figure:
     """Figs. 6c-d (Sc. 4): (c) the spill and paths when the obstacle appears, (d) the run."""
     events = _obstacle_segments(result)
@@ -301,18 +492,9 @@ def fig6cd(result: RunResult) -> Figure:
     k_obs = events[0][0]
     fig = Figure(figsize=(9, 4.5), layout="constrained")
     ax_c, ax_d = fig.subplots(1, 2)
-    snap = _nearest_snapshot(result, k_obs)
-    ax_c.imshow(
-        spill_rgba(result.snapshots[snap], (0.3, 0.3, 0.3, 0.6)),
-        extent=arena_bounds(result),
-        origin="lower",
-        interpolation="nearest",
-    )
     draw_trajectories(ax_c, result, upto=k_obs, starts=False)
-    _draw_obstacles(ax_c, result)
     ax_c.set_title(f"(c) obstacle appears at k = {k_obs}")
-    draw_trajectories(ax_d, result)
-    _draw_obstacles(ax_d, result)
+    run_legend(ax_d, draw_trajectories(ax_d, result))
     ax_d.set_title("(d) trajectories avoiding it")
     return fig
 
@@ -323,11 +505,7 @@ def fig8(result: RunResult, ks: Sequence[int] | None = None) -> Figure:
     centers = result.summary.get("tile_centers")
     if result.config.get("tiling", "single") == "single" or not centers:
         raise ValueError("result is not a sequential coverage run (tiling 'single')")
-    cfg = result.config
-    tiles = [
-        Packing(cfg["shape"], float(cfg["packing_radius"]), tuple(c), float(cfg["packing_heading"]))
-        for c in centers
-    ]
+    tiles = _tiles(result)
     poses = _poses(result)
     if ks is None:
         ks = np.linspace(0, poses.shape[0] - 1, 4).astype(int)
@@ -370,7 +548,7 @@ def fig9de(faulty: RunResult, nominal: RunResult | None = None) -> Figure:
     )
     _mark_pivot(ax_d, poses[-1, :2, PIVOT])
     ax_d.legend(fontsize=7, loc="upper right")
-    ax_d.set_title(f"(d) robot {robot + 1}")
+    ax_d.set_title(f"(d) robot {robot}")
     area = np.asarray(faulty.series["area"])
     ax_e.plot(np.arange(area.size), area, "--", color="red", label="with failure")
     _stop_marker(ax_e, np.arange(area.size), area, faulty.summary.get("k_stop"), "red")
@@ -399,16 +577,29 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     return path
 
 
+def trajectories_figure(result: RunResult, upto: int | None = None) -> Figure:
+    """``trajectories.png``: the run (:func:`draw_trajectories`) titled and with its legend,
+    sized to the arena's aspect so that it fills the figure."""
+    x0, x1, y0, y1 = arena_bounds(result)
+    height = 5.0
+    fig = Figure(figsize=(height * (x1 - x0) / (y1 - y0) + 2.6, height), layout="constrained")
+    ax = fig.add_subplot()
+    run_legend(ax, draw_trajectories(ax, result, upto=upto))
+    s = result.summary
+    ax.set_title(
+        f"{run_title(result)}\nk_stop = {s.get('k_stop')}, k_converge = {s.get('k_converge')}, "
+        f"{s.get('iterations', _poses(result).shape[0])} iterations",
+        fontsize=9,
+    )
+    return fig
+
+
 def save_run_figures(result: RunResult, folder: str | Path) -> list[Path]:
     """Write ``trajectories.png`` and ``area.png`` of one run into ``folder``; their paths."""
     folder = Path(folder)
-    traj = Figure(figsize=(6, 6), layout="constrained")
-    ax = traj.add_subplot()
-    draw_trajectories(ax, result)
     cfg = result.config
-    ax.set_title(f"{cfg.get('shape')} packing, N = {cfg.get('n_robots')}, {cfg.get('safety')}")
-    area = plot_area([result], [f"N = {cfg.get('n_robots')}"])
+    area = plot_area([result], [f"A(k), N = {cfg.get('n_robots')}"], title=run_title(result))
     return [
-        save_figure(traj, folder / "trajectories.png"),
+        save_figure(trajectories_figure(result), folder / "trajectories.png"),
         save_figure(area, folder / "area.png"),
     ]

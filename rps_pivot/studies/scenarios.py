@@ -8,8 +8,10 @@ and returns the :class:`~rps_pivot.model.metrics.RunResult` with the shim's verd
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
+
+import numpy as np
 
 from rps_pivot.model.config import (
     ARENAS,
@@ -104,20 +106,34 @@ def run_local(
     *,
     show_figure: bool = False,
     snapshot_every: int = 0,
+    snapshot_at: Sequence[int] = (),
     progress: Callable[[int], None] | None = None,
+    preset: str | None = None,
 ) -> RunResult:
     """Run ``config`` on the local shim and return its result.
 
-    The summary gains ``verdict`` and ``verdict_reasons``: what the testbed's verifier rules say
-    about the run (the shim's :meth:`~robotarium_shim.robotarium.Robotarium.report`). The mission
-    runs the compiled kernels of :mod:`rps_pivot.accel` when numba is installed (the same
-    results; ``RPS_PIVOT_ACCEL=0`` turns them off).
+    Parameters
+    ----------
+    config : the scenario.
+    show_figure : draw the live Robotarium figure.
+    snapshot_every : store the remaining-spill raster every this many iterations (0: never;
+        the first and the last iteration are always stored).
+    snapshot_at : iterations at which the raster is stored as well.
+    progress : called with each finished iteration k.
+    preset : the name of the preset ``config`` came from, recorded in the summary.
+
+    The summary gains ``preset``, ``version`` (of rps-pivot), ``verdict`` and
+    ``verdict_reasons``: what the testbed's verifier rules say about the run (the shim's
+    :meth:`~robotarium_shim.robotarium.Robotarium.report`). The mission runs the compiled
+    kernels of :mod:`rps_pivot.accel` when numba is installed (the same results;
+    ``RPS_PIVOT_ACCEL=0`` turns them off).
     """
     if not isinstance(config, ScenarioConfig):
         hint = f" (e.g. run_local(scenario_config({config!r})))" if isinstance(config, str) else ""
         raise TypeError(
             f"run_local expects a ScenarioConfig{hint}, got {type(config).__name__} {config!r}"
         )
+    check_run_options(snapshot_every, snapshot_at, progress, preset)
     from robotarium_shim import alias
     from robotarium_shim.settings import use_settings
     from rps_pivot.accel import kernels
@@ -125,15 +141,47 @@ def run_local(
 
     alias.install()
     with use_settings(arena=config.arena, fast=True, show_figure=show_figure):
-        mission = CoverageMission(config, show_figure=show_figure, snapshot_every=snapshot_every)
+        mission = CoverageMission(
+            config,
+            show_figure=show_figure,
+            snapshot_every=snapshot_every,
+            snapshot_at=tuple(int(k) for k in snapshot_at),
+        )
         mission.use_kernels(**kernels())  # compiled when numba is there: the same results
         r = mission.make_robotarium(skip_initialization=True)
         result = mission.run(r, progress=progress)
         report = r.report()
+    from .cmdline import version
+
+    result.summary["preset"] = preset
+    result.summary["version"] = version()
     result.summary["verdict"] = report.verdict
     result.summary["verdict_reasons"] = list(report.reasons)
     result.summary["actuator_steps"] = report.actuator
     return result
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def check_run_options(
+    snapshot_every: Any, snapshot_at: Any, progress: Any, preset: Any = None
+) -> None:
+    """``ValueError``/``TypeError`` naming the value unless :func:`run_local`'s options are valid."""
+    if not _is_int(snapshot_every) or snapshot_every < 0:
+        raise ValueError(f"snapshot_every must be an integer >= 0 (0: never), got {snapshot_every!r}")
+    if isinstance(snapshot_at, (str, bytes)) or not isinstance(snapshot_at, Iterable):
+        raise TypeError(f"snapshot_at must be a sequence of iterations, got {snapshot_at!r}")
+    bad = [k for k in snapshot_at if not _is_int(k) or k < 0]
+    if bad:
+        raise ValueError(f"snapshot_at must hold integer iterations >= 0, got {bad[0]!r}")
+    if progress is not None and not callable(progress):
+        raise TypeError(
+            f"progress must be a callable taking the iteration k, or None; got {progress!r}"
+        )
+    if preset is not None and not isinstance(preset, str):
+        raise TypeError(f"preset must be a preset name or None, got {preset!r}")
 
 
 def active_arena(robotarium: Any) -> str:
@@ -142,8 +190,6 @@ def active_arena(robotarium: Any) -> str:
     ``robotarium`` is the ``rps.robotarium`` module: a robot-less instance reads its
     ``BOUNDARIES``, which are matched against the profiles.
     """
-    import numpy as np
-
     bounds = robotarium.Robotarium(number_of_robots=0, show_figure=False).BOUNDARIES
     for name, b in ARENAS.items():
         if np.allclose(b, bounds):
