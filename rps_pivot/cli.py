@@ -1,9 +1,10 @@
 """The ``rps-pivot`` command.
 
-    rps-pivot run SCENARIO [--n N] [--shape S] [--safety apf|cbf]
+    rps-pivot run SCENARIO [--n N] [--shape S] [--safety apf|cbf|cbf-local]
                   [--arena paper|testbed] [--radius R] [--seed S] [--max-iterations K]
-                  [--config FILE.toml] [--out DIR] [--force] [--snapshot-every K] [--figure]
-                  [--no-plots] [--quiet]
+                  [--profile P] [--config FILE.toml] [--set KEY=VALUE ...] [--print-config]
+                  [--out DIR] [--force] [--snapshot-every K] [--snapshots K1,K2,...] [--gif]
+                  [--figure] [--no-plots] [--quiet]
 
 Subcommands come from :data:`COMMANDS`, a map from the command name to the module that
 implements it. Such a module exposes ``add_arguments(parser)`` and ``run(args) -> int`` and
@@ -19,9 +20,10 @@ output paths (:func:`check_output_folder`, :func:`check_writable`) before any si
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +36,9 @@ from rps_pivot.model.config import (
     ScenarioConfig,
     read_toml,
     scenario_from_mapping,
+    to_mapping,
+    to_toml,
+    tomllib,
 )
 from rps_pivot.studies.cmdline import (
     check_output_folder,
@@ -140,30 +145,75 @@ def main(argv: Sequence[str] | None = None) -> int:
 # the `run` command
 
 
+def _preset_default(name: str, shown: Any = None) -> str:
+    """``(default: V; sc5: W, ...)``: a ScenarioConfig field's default and the presets that
+    set another value."""
+    from rps_pivot.studies.scenarios import PRESETS
+
+    default = next(f.default for f in dataclasses.fields(ScenarioConfig) if f.name == name)
+    others = {p: v[name] for p, v in PRESETS.items() if name in v and v[name] != default}
+    text = f"{default if shown is None else shown}"
+    if others:
+        text += "; " + ", ".join(f"{p}: {v}" for p, v in others.items())
+    return f" (default: {text})"
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rps-pivot run``."""
     from rps_pivot.studies.scenarios import PRESETS
 
     parser.add_argument("scenario", choices=sorted(PRESETS), help="named scenario of the paper")
-    parser.add_argument("--n", type=integer, help="robots, pivot included (2..50)")
-    parser.add_argument("--shape", choices=SHAPES, help="packing shape")
-    parser.add_argument("--safety", choices=SAFETY_MODES, help="safety mode")
-    parser.add_argument("--arena", choices=tuple(ARENAS), help="arena profile")
     parser.add_argument(
-        "--radius", type=float, help="packing circumradius, m (the testbed arena takes <= 0.95)"
+        "--n", type=integer, help="robots, pivot included (2..50)" + _preset_default("n_robots")
     )
-    parser.add_argument("--seed", type=integer, help="seed of every random draw")
-    parser.add_argument("--max-iterations", type=integer, help="iteration cap")
+    parser.add_argument("--shape", choices=SHAPES, help="packing shape" + _preset_default("shape"))
     parser.add_argument(
-        "--profile", choices=PROFILES, help=f"parameter profile (default {DEFAULT_PROFILE})"
+        "--safety", choices=SAFETY_MODES, help="safety mode" + _preset_default("safety")
     )
     parser.add_argument(
-        "--config", metavar="FILE.toml", help="TOML scenario keys applied over the preset"
+        "--arena",
+        choices=tuple(ARENAS),
+        help="arena profile: paper 3 m x 3 m, testbed 3.2 m x 2 m" + _preset_default("arena"),
+    )
+    parser.add_argument(
+        "--radius",
+        type=float,
+        help="packing circumradius, m (the testbed arena takes <= 0.95)"
+        + _preset_default("packing_radius"),
+    )
+    parser.add_argument(
+        "--seed", type=integer, help="seed of every random draw" + _preset_default("seed")
+    )
+    parser.add_argument(
+        "--max-iterations", type=integer, help="iteration cap" + _preset_default("max_iterations")
+    )
+    parser.add_argument(
+        "--profile", choices=PROFILES, help=f"parameter profile (default: {DEFAULT_PROFILE})"
+    )
+    parser.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        help="TOML scenario keys applied over the preset (default: none; --print-config "
+        "writes one)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="overrides",
+        help="set one scenario key (a TOML value), after --config and before the flags above; "
+        "repeatable, e.g. --set controller.d=0.3 --set spill=partial (default: none)",
+    )
+    parser.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the scenario as the TOML that --config takes and exit without running",
     )
     parser.add_argument(
         "--out",
         metavar="DIR",
-        help="output folder (default runs/<scenario>-<shape>-n<N>-<safety>-s<seed>)",
+        help="output folder (default: runs/<scenario>-<shape>-n<N>-<safety>-s<seed>)",
     )
     parser.add_argument("--force", action="store_true", help="replace an existing output folder")
     parser.add_argument(
@@ -171,15 +221,71 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=integer,
         default=0,
         metavar="K",
-        help="store the remaining-spill raster every K iterations (0: never)",
+        help="store the remaining-spill raster every K iterations (0: only the first and last)",
     )
-    parser.add_argument("--figure", action="store_true", help="show the live Robotarium figure")
+    parser.add_argument(
+        "--snapshots",
+        type=iterations,
+        metavar="K1,K2,...",
+        help="also write snapshots.png: the run at these iterations (default: none)",
+    )
+    parser.add_argument(
+        "--gif", action="store_true", help="also write animation.gif: the run animated"
+    )
+    parser.add_argument(
+        "--figure", action="store_true", help="show the live Robotarium figure (needs a display)"
+    )
     parser.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def iterations(text: str) -> tuple[int, ...]:
+    """argparse type: a comma-separated list of iterations >= 0."""
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    try:
+        values = tuple(int(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected iterations >= 0 separated by commas, got {text!r}"
+        ) from None
+    if not values or any(v < 0 for v in values):
+        raise argparse.ArgumentTypeError(
+            f"expected iterations >= 0 separated by commas, got {text!r}"
+        )
+    return values
+
+
+def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """``data`` with each ``KEY=VALUE`` of ``overrides`` set (``controller.FIELD=VALUE`` in the
+    controller table). VALUE is read as a TOML value, or else taken as a plain string."""
+    data = dict(data)
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--set expects KEY=VALUE (e.g. controller.d=0.3), got {item!r}")
+        try:
+            value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw.strip()
+        head, dot, field = key.partition(".")
+        if not dot:
+            data[key] = value
+        elif head == "controller" and field and "." not in field:
+            table = data.get("controller") or {}
+            if not isinstance(table, Mapping):
+                table = to_mapping(table)
+            data["controller"] = {**table, field: value}
+        else:
+            raise ValueError(
+                f"--set {item!r}: expected KEY=VALUE or controller.FIELD=VALUE "
+                "(faults and obstacles go in a --config file)"
+            )
+    return data
+
+
 def config_from_args(args: argparse.Namespace) -> ScenarioConfig:
-    """The scenario preset, then the ``--config`` file, then the explicit flags."""
+    """The scenario preset, then the ``--config`` file, then ``--set``, then the explicit flags."""
     from rps_pivot.studies.scenarios import PRESETS
 
     data: dict[str, Any] = dict(PRESETS[args.scenario])
@@ -187,6 +293,10 @@ def config_from_args(args: argparse.Namespace) -> ScenarioConfig:
     if args.config is not None:
         data.update(read_toml(args.config))
         where = str(args.config)
+    overrides = getattr(args, "overrides", [])
+    if overrides:
+        data = apply_overrides(data, overrides)
+        where += " with --set"
     flags = {
         "n_robots": args.n,
         "shape": args.shape,
@@ -209,26 +319,40 @@ def default_out(scenario: str, config: ScenarioConfig) -> Path:
     return Path("runs") / name
 
 
-#: what ``write_run_folder`` puts into a run folder (figures are ``*.png``)
+#: what ``write_run_folder`` puts into a run folder (figures are ``*.png``, ``animation.gif``)
 RUN_FILES = ("summary.json", "series.npz")
+GIF = "animation.gif"
+#: snapshots stored per run for --gif (its frames show the latest one at or before them)
+GIF_SNAPSHOTS = 200
 
 
 def is_run_folder(folder: Path) -> bool:
     """Whether ``folder`` holds exactly a previous ``rps-pivot run``'s output."""
     entries = list(folder.iterdir()) if folder.is_dir() else []
     names = {p.name for p in entries}
-    ours = all(p.is_file() and (p.name in RUN_FILES or p.suffix == ".png") for p in entries)
+    ours = all(
+        p.is_file() and (p.name in RUN_FILES or p.name == GIF or p.suffix == ".png")
+        for p in entries
+    )
     return ours and "summary.json" in names
 
 
-def write_run_folder(result, target: Path, plots: bool = True, force: bool = False) -> list[Path]:
+def write_run_folder(
+    result,
+    target: Path,
+    plots: bool = True,
+    force: bool = False,
+    gif: bool = False,
+    snapshots: Sequence[int] = (),
+) -> list[Path]:
     """Save ``result`` (and its figures) into ``target`` all at once.
 
-    Everything is written into a temporary folder next to ``target`` that is renamed at the end,
-    so an error never leaves a half-written output folder. Returns the written files (their
-    final paths).
+    ``plots`` writes ``trajectories.png`` and ``area.png``, ``snapshots`` (iterations) a
+    ``snapshots.png`` of the run at each of them, ``gif`` an ``animation.gif``. Everything is
+    written into a temporary folder next to ``target`` that is renamed at the end, so an error
+    never leaves a half-written output folder. Returns the written files (their final paths).
     """
-    from rps_pivot.studies.plotting import save_run_figures
+    from rps_pivot.studies.plotting import save_figure, save_run_figures, snapshot_figure
 
     target = Path(target)
     with staged_folder(target, force) as tmp:
@@ -236,6 +360,12 @@ def write_run_folder(result, target: Path, plots: bool = True, force: bool = Fal
         files = [tmp / name for name in RUN_FILES]
         if plots:
             files += save_run_figures(result, tmp)
+        if snapshots:
+            files.append(save_figure(snapshot_figure(result, snapshots), tmp / "snapshots.png"))
+        if gif:
+            from rps_pivot.studies.animation import write_gif
+
+            files.append(write_gif(result, tmp / GIF)[0])
     return [target / f.name for f in files]
 
 
@@ -248,31 +378,88 @@ def summary_line(result) -> str:
     )
 
 
+def check_figure_display() -> None:
+    """``ValueError`` saying why unless matplotlib can open a window for ``--figure``."""
+    import os
+
+    import matplotlib
+
+    from robotarium_shim.figure import backend_is_interactive
+
+    if not backend_is_interactive():
+        display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        why = "no DISPLAY is set" if not display else "MPLBACKEND or matplotlibrc chose it"
+        raise ValueError(
+            f"--figure needs a window, but matplotlib's backend is {matplotlib.get_backend()!r} "
+            f"({why}); run without --figure (the PNG figures are written) or with --gif"
+        )
+
+
+def print_config(args: argparse.Namespace, config: ScenarioConfig) -> None:
+    """The scenario as TOML, with a header saying how to use it."""
+    print(f"# rps-pivot run {args.scenario}: the whole scenario; edit it and pass it back with")
+    print(f"#   rps-pivot run {args.scenario} --config FILE.toml")
+    print(to_toml(config), end="")
+
+
 def run(args: argparse.Namespace) -> int:
     """``rps-pivot run``: simulate, save metrics and figures, print where they went."""
     from tqdm import tqdm
 
+    from rps_pivot.studies.cmdline import kernels_need_compiling
     from rps_pivot.studies.scenarios import run_local
 
     if args.snapshot_every < 0:
         raise ValueError(f"--snapshot-every must be >= 0, got {args.snapshot_every}")
     config = config_from_args(args)
+    if args.print_config:
+        print_config(args, config)
+        return 0
+    late = [k for k in args.snapshots or () if k >= config.max_iterations]
+    if late:
+        raise ValueError(
+            f"--snapshots {late[0]} is not an iteration of a run capped at max_iterations = "
+            f"{config.max_iterations}"
+        )
+    if args.figure:
+        check_figure_display()
     target = Path(args.out) if args.out is not None else default_out(args.scenario, config)
     # the default folder of a run is replaced by the same run again; an explicit --out is not
     replaces = target.is_dir() and any(target.iterdir())
     force = args.force or (args.out is None and is_run_folder(target))
     check_output_folder(target, force)
     progress = show_progress(args.quiet)
+    if progress and kernels_need_compiling():
+        print(
+            f"{PROG}: compiling the numba kernels (first run after an install, about 20 s; "
+            "cached for later runs)",
+            file=sys.stderr,
+        )
+    snapshot_every = args.snapshot_every
+    if args.gif and not snapshot_every:
+        snapshot_every = max(1, config.max_iterations // GIF_SNAPSHOTS)
+    # the cap is the bar's total while running; a run that ends earlier ends it at 100%
     with tqdm(total=config.max_iterations, file=sys.stderr, disable=not progress, unit="it") as bar:
         result = run_local(
             config,
             show_figure=args.figure,
-            snapshot_every=args.snapshot_every,
+            snapshot_every=snapshot_every,
+            snapshot_at=args.snapshots or (),
             progress=lambda _k: bar.update(1),
+            preset=args.scenario,
         )
-    files = write_run_folder(result, target, plots=not args.no_plots, force=force)
+        bar.total = bar.n
+        bar.refresh()
+    files = write_run_folder(
+        result,
+        target,
+        plots=not args.no_plots,
+        force=force,
+        gif=args.gif,
+        snapshots=args.snapshots or (),
+    )
     metrics = [str(f) for f in files if f.suffix in (".json", ".npz")]
-    figures = [str(f) for f in files if f.suffix == ".png"]
+    figures = [str(f) for f in files if f.suffix in (".png", ".gif")]
     print(f"metrics: {', '.join(metrics)}")
     print(f"figures: {', '.join(figures) if figures else '(none, --no-plots)'}")
     print(

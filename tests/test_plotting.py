@@ -6,11 +6,18 @@ import dataclasses
 from pathlib import Path
 from types import SimpleNamespace
 
+import matplotlib.colors
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from rps_pivot.mission.display import MissionDisplay, robot_colours, spill_rgba
+from rps_pivot.mission.display import (
+    STATE_COLOURS,
+    STATE_NAMES,
+    MissionDisplay,
+    robot_colours,
+    spill_rgba,
+)
 from rps_pivot.model.geometry import Packing, spill_from_packing
 from rps_pivot.model.world import SpillWorld
 from rps_pivot.studies import plotting
@@ -38,8 +45,8 @@ def with_k_stop(result, k_stop):
 
 
 def n_lines_of_trajectories(n_robots: int) -> int:
-    # outline + per planet (path, start, end) + pivot marker
-    return 1 + 3 * (n_robots - 1) + 1
+    # outline + pivot path + per planet (start, end) + pivot marker; planet paths are collections
+    return 1 + 1 + 2 * (n_robots - 1) + 1
 
 
 def test_packing_of_rebuilds_the_config_packing(runs):
@@ -67,9 +74,72 @@ def test_fig4_has_four_panels_and_trajectory_lines(runs):
     assert len(fig.axes[0].lines) == n_lines_of_trajectories(2)
     assert len(fig.axes[1].lines) == n_lines_of_trajectories(3)
     assert not fig.axes[2].axison and not fig.axes[3].axison
-    path = fig.axes[1].lines[1]  # first planet's path
-    np.testing.assert_allclose(path.get_xdata(), runs[3].series["poses"][:, 0, 1])
-    assert fig.axes[1].texts[0].get_text() == "1"
+    assert len(fig.legends) == 1
+    # robots labelled with their index in the config: the pivot is robot 0
+    assert sorted(t.get_text() for t in fig.axes[1].texts) == ["0", "1", "2"]
+
+
+def test_paths_are_coloured_by_state_and_join_up(runs):
+    res = runs[3]
+    fig = Figure()
+    ax = fig.add_subplot()
+    handles = plotting.draw_trajectories(ax, res)
+    poses, modes = res.series["poses"], res.series["modes"]
+    for i, coll in zip((1, 2), ax.collections, strict=True):
+        pieces = coll.get_segments()
+        path = np.concatenate([pieces[0]] + [p[1:] for p in pieces[1:]])
+        np.testing.assert_allclose(path, poses[:, :2, i], rtol=0, atol=1e-6)  # nothing lost
+        runs_of_modes = [
+            int(m) for m in modes[np.r_[0, np.flatnonzero(np.diff(modes[:, i])) + 1], i]
+        ]
+        assert len(pieces) == len(runs_of_modes)
+        expected = [matplotlib.colors.to_rgba(STATE_COLOURS[m]) for m in runs_of_modes]
+        np.testing.assert_allclose(coll.get_colors(), expected)
+    labels = [h.get_label() for h in handles]
+    seen = sorted({int(m) for m in np.unique(modes[:, 1:])})
+    assert [STATE_NAMES[m] for m in seen] == [lab for lab in labels if lab.startswith("State")]
+    assert "pivot (robot 0)" in labels and "packing (circle)" in labels
+    # the spill at the start and the spill left at the end (always stored)
+    last = poses.shape[0] - 1
+    assert sorted(res.snapshots) == [0, 100, 200, last]
+    assert [f"spill at k = 0", f"spill left at k = {last}"] == labels[:2]
+    assert len(ax.images) == 2
+    np.testing.assert_array_equal(ax.images[1].get_array()[..., 3] > 0, res.snapshots[last])
+
+
+def test_run_figures_name_the_run_and_fit_the_arena(runs, tmp_path):
+    res = dataclasses.replace(runs[3], summary={**runs[3].summary, "preset": "sc2"})
+    fig = plotting.trajectories_figure(res)
+    (ax,) = fig.axes
+    assert ax.get_title().startswith("sc2: circle packing, N = 3 (pivot + 2), cbf, seed 0")
+    assert ax.get_legend() is not None
+    testbed = dataclasses.replace(res, config={**res.config, "arena": "testbed"})
+    w, h = plotting.trajectories_figure(testbed).get_size_inches()
+    assert w / h > 1.6 * 5.0 / 5.0 and h == 5.0  # 3.2 m x 2 m: wider than the square arena
+    area = plotting.plot_area([with_k_stop(res, 50)], ["A"], title=plotting.run_title(res))
+    labels = [t.get_text() for t in area.axes[0].get_legend().get_texts()]
+    assert labels[0] == "A" and "1% of A(0)" in labels
+    assert any(lab.startswith("k_stop = 50") for lab in labels)
+    assert area.axes[0].get_title().startswith("sc2:")
+
+
+def test_obstacles_appear_at_their_iteration_and_faults_are_marked(runs):
+    res = runs[3]
+    config = {
+        **res.config,
+        "obstacles": [{"start": 150, "segments": [[[0.2, 0.2], [0.4, 0.4]]]}],
+        "faults": [{"kind": "coverage", "robot": 2, "start": 50, "end": 120}],
+    }
+    res = dataclasses.replace(res, config=config)
+    for upto, walls in ((100, 0), (200, 1)):
+        ax = Figure().add_subplot()
+        labels = [h.get_label() for h in plotting.draw_trajectories(ax, res, upto=upto)]
+        assert sum(lab == "obstacle (from k = 150)" for lab in labels) == walls
+        (fault,) = [h for h in ax.lines if h.get_label().startswith("robot 2 cannot clean")]
+        assert fault.get_label() == "robot 2 cannot clean (k = 50..119)"
+        np.testing.assert_allclose(
+            fault.get_xdata(), res.series["poses"][50 : min(upto, 119) + 1, 0, 2]
+        )
 
 
 def test_fig4_rejects_more_than_four(runs):
@@ -79,19 +149,18 @@ def test_fig4_rejects_more_than_four(runs):
 
 def test_fig5_picks_nearest_snapshot_and_draws_it(runs):
     res = runs[3]
-    assert sorted(res.snapshots) == [0, 100, 200]
-    fig = plotting.fig5_snapshots(res, [0, 140, 290])
+    fig = plotting.fig5_snapshots(res, [0, 140, 240])
     assert [ax.get_title() for ax in fig.axes] == ["k = 0", "k = 100", "k = 200"]
     ax = fig.axes[2]
-    image = ax.images[0].get_array()
+    image = ax.images[-1].get_array()
     np.testing.assert_array_equal(image[..., 3] > 0, res.snapshots[200])
     # trajectories stop at the snapshot
-    assert len(ax.lines[1].get_xdata()) == 201
+    assert len(ax.lines[1].get_xdata()) == 201  # the pivot's path
 
 
 def test_fig5_needs_snapshots(runs):
     with pytest.raises(ValueError, match="snapshot"):
-        plotting.fig5_snapshots(runs[2], [0])
+        plotting.fig5_snapshots(dataclasses.replace(runs[2], snapshots={}), [0])
 
 
 def test_fig7_two_rows_per_team_size(runs):

@@ -388,4 +388,53 @@ def to_mapping(config: Any) -> dict[str, Any]:
 
     :func:`scenario_from_mapping` of it gives back an equal config.
     """
+    if not dataclasses.is_dataclass(config) or isinstance(config, type):
+        raise TypeError(
+            "to_mapping expects a config dataclass (ScenarioConfig, ControllerParams, Fault, "
+            f"ObstacleEvent), got {type(config).__name__} {config!r}"
+        )
     return dataclasses.asdict(config)
+
+
+def _toml_value(value: Any, where: str) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ValueError(f"{where} = {value!r} has no TOML form (finite numbers only)")
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v, where) for v in value) + "]"
+    raise ValueError(f"{where} = {value!r} has no TOML form")
+
+
+def _toml_table(mapping: Mapping[str, Any], where: str) -> list[str]:
+    """``key = value`` lines of the plain entries of ``mapping`` (``None`` left to defaults)."""
+    return [
+        f"{key} = {_toml_value(value, f'{where}.{key}')}"
+        for key, value in mapping.items()
+        if value is not None
+        and not isinstance(value, Mapping)
+        and key not in ("faults", "obstacles")
+    ]
+
+
+def to_toml(config: ScenarioConfig) -> str:
+    """``config`` as the TOML document ``--config`` and :func:`load_scenario` take.
+
+    Every field is written (``None`` ones, which mean "derived", are left out), so the file
+    pins the whole scenario: :func:`load_scenario` of it gives back an equal config.
+    """
+    if not isinstance(config, ScenarioConfig):
+        raise TypeError(f"to_toml expects a ScenarioConfig, got {type(config).__name__} {config!r}")
+    data = to_mapping(config)
+    lines = _toml_table(data, "scenario")
+    lines += ["", "[controller]", *_toml_table(data["controller"], "controller")]
+    for key in ("faults", "obstacles"):
+        for entry in data[key]:
+            lines += ["", f"[[{key}]]", *_toml_table(entry, key)]
+    return "\n".join(lines) + "\n"

@@ -1,9 +1,10 @@
 """GIF animation of a run: robots, trails and the remaining spill, from a :class:`RunResult`.
 
-Frames are drawn at evenly spaced iterations from the result's ``poses``; the spill shown in a
-frame is the latest stored snapshot at or before that iteration (none if the run stored no
-snapshots). The packing outline is drawn for single-packing runs only. The file is written with
-:class:`matplotlib.animation.PillowWriter` into a temporary file that is renamed into place.
+Frames are drawn at evenly spaced iterations from the result's ``poses``, each as the figure
+``trajectories.png`` draws the run (:func:`~rps_pivot.studies.plotting.draw_trajectories`); the
+spill shown in a frame is the latest stored snapshot at or before that iteration. The file is
+written with :class:`matplotlib.animation.PillowWriter` into a temporary file that is renamed
+into place.
 """
 
 from __future__ import annotations
@@ -37,80 +38,65 @@ def write_gif(
     max_frames: int = 100,
     fps: int = 10,
     dpi: int = 70,
-    trail: int = 400,
+    trail: int | None = 400,
 ) -> tuple[Path, int]:
     """Animate ``result`` into the GIF ``path``; returns the path and the number of frames.
+
+    Each frame is :func:`~rps_pivot.studies.plotting.draw_trajectories` at its iteration (the
+    spill of the latest stored snapshot, paths by state, the obstacles present by then), with
+    the legend of the whole run.
 
     Parameters
     ----------
     max_frames : upper bound on frames (see :func:`frame_iterations`).
     fps : frames per second of the GIF.
     dpi : resolution of each frame.
-    trail : iterations of trajectory shown behind each planet.
+    trail : iterations of trajectory shown behind each planet (``None``: the whole path).
     """
     from matplotlib.animation import PillowWriter
-    from matplotlib.figure import Figure
 
-    from rps_pivot.mission.display import robot_colours, spill_rgba
-
-    from .plotting import PIVOT, arena_bounds, packing_of
+    from .plotting import _poses, draw_trajectories, run_legend, run_title, trajectories_figure
 
     path = Path(path)
     if path.suffix.lower() != ".gif":
         raise ValueError(f"write_gif writes .gif files; got {str(path)!r}")
     if not path.parent.is_dir():
         raise ValueError(f"folder {str(path.parent)!r} does not exist")
-    if not isinstance(fps, int) or fps < 1:
-        raise ValueError(f"fps must be an integer >= 1, got {fps!r}")
-    if not isinstance(trail, int) or trail < 1:
-        raise ValueError(f"trail must be an integer >= 1, got {trail!r}")
-    poses = np.asarray(result.series.get("poses", np.zeros((0, 3, 0))))
-    if poses.ndim != 3 or poses.shape[0] == 0 or poses.shape[1] != 3:
-        raise ValueError(f"result has no (K, 3, N) poses series (got shape {poses.shape})")
-    ks = frame_iterations(poses.shape[0], max_frames)
-    n = poses.shape[2]
-    snap_ks = np.array(sorted(result.snapshots), dtype=int)
-
-    fig = Figure(figsize=(5, 5), layout="constrained")
-    ax = fig.add_subplot()
-    bounds = arena_bounds(result)
-    ax.set_xlim(bounds[0], bounds[1])
-    ax.set_ylim(bounds[2], bounds[3])
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    if result.config.get("tiling", "single") == "single":  # one packing, centred
-        outline = np.asarray(packing_of(result).polygon().exterior.coords)
-        ax.plot(outline[:, 0], outline[:, 1], "k--", lw=1.0)
-    image = None
-    buffer = None
-    if snap_ks.size:
-        first = result.snapshots[int(snap_ks[0])]
-        buffer = spill_rgba(first)
-        image = ax.imshow(buffer, extent=bounds, origin="lower", interpolation="nearest")
-    colours = robot_colours(n)
-    trails = [ax.plot([], [], "-", lw=1.0, color=colours[i])[0] for i in range(n)]
-    dots = ax.scatter(poses[0, 0], poses[0, 1], s=40, c=colours, edgecolors="k", zorder=5)
-    cfg = result.config
-    title = ax.set_title("")
-    label = f"{cfg.get('shape')} packing, N = {cfg.get('n_robots')}, {cfg.get('safety')}"
-
-    with atomic_path(path, suffix=".tmp.gif") as tmp:
-        writer = PillowWriter(fps=fps)
-        with writer.saving(fig, tmp, dpi):
-            shown = None
-            for k in ks:
-                if image is not None:
-                    before = snap_ks[snap_ks <= k]
-                    sk = int(before[-1]) if before.size else int(snap_ks[0])
-                    if sk != shown:
-                        image.set_data(spill_rgba(result.snapshots[sk], out=buffer))
-                        shown = sk
-                lo = max(0, int(k) - trail)
-                for i, line in enumerate(trails):
-                    if i != PIVOT:
-                        line.set_data(poses[lo : k + 1, 0, i], poses[lo : k + 1, 1, i])
-                dots.set_offsets(poses[k, :2].T)
-                title.set_text(f"{label}: k = {int(k)}")
-                writer.grab_frame()
+    for name, value in (("fps", fps), ("dpi", dpi)):
+        if not _is_int(value) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if trail is not None and (not _is_int(trail) or trail < 1):
+        raise ValueError(f"trail must be an integer >= 1 or None, got {trail!r}")
+    ks = frame_iterations(_poses(result).shape[0], max_frames)
+    fig = trajectories_figure(result)  # sized to the arena, with the whole run's legend
+    (ax,) = fig.axes
+    whole = list(ax.get_legend().legend_handles)  # every state and obstacle of the run
+    title = run_title(result)
+    try:
+        with atomic_path(path, suffix=".tmp.gif") as tmp:
+            writer = PillowWriter(fps=fps)
+            with writer.saving(fig, tmp, dpi):
+                for k in ks:
+                    ax.clear()
+                    now = draw_trajectories(ax, result, upto=int(k), trail=trail)
+                    run_legend(ax, _frame_legend(whole, now))
+                    ax.set_title(f"{title}\nk = {int(k)}", fontsize=9)
+                    writer.grab_frame()
+    except OSError as exc:
+        raise ValueError(
+            f"cannot write GIF {str(path)!r}: {exc.strerror or type(exc).__name__}"
+        ) from None
     return path, int(ks.size)
+
+
+def _frame_legend(whole: list, now: list) -> list:
+    """The whole run's legend entries, with the frame's own spill entry (none before any
+    cleaning), so that the legend stays put while the frames play."""
+    spill = [h for h in now if h.get_label().startswith("spill left")]
+    kept = [h for h in whole if not h.get_label().startswith("spill left")]
+    at = next((i for i, h in enumerate(kept) if h.get_label().startswith("spill")), -1) + 1
+    return kept[:at] + spill + kept[at:]
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)

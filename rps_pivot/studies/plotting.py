@@ -232,7 +232,7 @@ def draw_trajectories(
     ]
     markers = [
         Line2D([], [], ls="", marker="o", ms=9, mfc="white", mec="k", label="pivot (robot 0)"),
-        Line2D([], [], ls="", marker="o", ms=7, mfc="0.8", mec="k", label=f"robot i at k = {k}"),
+        Line2D([], [], ls="", marker="o", ms=7, mfc="0.8", mec="k", label="robot i (in its state)"),
     ]
     if starts:
         markers.insert(1, Line2D([], [], ls="", marker="s", mfc="none", mec="k", label="start"))
@@ -314,13 +314,14 @@ def plot_area(
         s = results[0].summary
         a0 = s.get("a0")
         if a0 is not None:
-            handles.append(
-                ax.axhline(0.01 * a0, color="0.5", lw=0.8, ls="--", label="1% of A(0)")
-            )
+            handles.append(ax.axhline(0.01 * a0, color="0.5", lw=0.8, ls="--", label="1% of A(0)"))
         if s.get("k_converge") is not None:
             handles.append(
                 ax.axvline(
-                    s["k_converge"], color="0.3", lw=0.8, ls=":",
+                    s["k_converge"],
+                    color="0.3",
+                    lw=0.8,
+                    ls=":",
                     label=f"k_converge = {s['k_converge']} (planets gathered)",
                 )  # fmt: skip
             )

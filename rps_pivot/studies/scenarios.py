@@ -170,7 +170,9 @@ def check_run_options(
 ) -> None:
     """``ValueError``/``TypeError`` naming the value unless :func:`run_local`'s options are valid."""
     if not _is_int(snapshot_every) or snapshot_every < 0:
-        raise ValueError(f"snapshot_every must be an integer >= 0 (0: never), got {snapshot_every!r}")
+        raise ValueError(
+            f"snapshot_every must be an integer >= 0 (0: never), got {snapshot_every!r}"
+        )
     if isinstance(snapshot_at, (str, bytes)) or not isinstance(snapshot_at, Iterable):
         raise TypeError(f"snapshot_at must be a sequence of iterations, got {snapshot_at!r}")
     bad = [k for k in snapshot_at if not _is_int(k) or k < 0]
