@@ -102,7 +102,7 @@ def test_paths_are_coloured_by_state_and_join_up(runs):
     # the spill at the start and the spill left at the end (always stored)
     last = poses.shape[0] - 1
     assert sorted(res.snapshots) == [0, 100, 200, last]
-    assert [f"spill at k = 0", f"spill left at k = {last}"] == labels[:2]
+    assert ["spill at k = 0", f"spill left at k = {last}"] == labels[:2]
     assert len(ax.images) == 2
     np.testing.assert_array_equal(ax.images[1].get_array()[..., 3] > 0, res.snapshots[last])
 

@@ -17,12 +17,11 @@ from rps_pivot.model.config import to_mapping
 from rps_pivot.model.metrics import RunResult
 from rps_pivot.model.modes import CLEANING_MODES, Mode
 
-
 #: unit of each summary quantity (the series of the same name share it)
 UNITS: dict[str, str] = {
     "iteration": "one Robotarium step of TIME_STEP = 0.033 s",
     "k_stop, k_converge, iterations": "iterations",
-    "time_in_state": "robot-steps: planets x iterations spent in each state (the pivot is not counted)",
+    "time_in_state": "robot-steps: planet x iteration pairs in each state (pivot not counted)",
     "a0, final_area, residue_area, capacity_per_step, area, total_area, cleaned": "m^2",
     "distance*, min_distance, epsilon, r_comm, max_pivot_distance, obstacle_clearance": "m",
     "capacity_peak, capacity_mean, overlap_ratio, covered_fraction": "fraction (1 = 100%)",

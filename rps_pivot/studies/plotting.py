@@ -32,9 +32,9 @@ __all__ = [
     "fig9abc",
     "packing_of",
     "plot_area",
-    "save_figure",
     "run_legend",
     "run_title",
+    "save_figure",
     "save_run_figures",
     "snapshot_figure",
     "trajectories_figure",
@@ -323,7 +323,7 @@ def plot_area(
                     lw=0.8,
                     ls=":",
                     label=f"k_converge = {s['k_converge']} (planets gathered)",
-                )  # fmt: skip
+                )
             )
         if s.get("k_stop") is not None:
             stop = _stop_handle()

@@ -168,7 +168,8 @@ def _is_int(value: Any) -> bool:
 def check_run_options(
     snapshot_every: Any, snapshot_at: Any, progress: Any, preset: Any = None
 ) -> None:
-    """``ValueError``/``TypeError`` naming the value unless :func:`run_local`'s options are valid."""
+    """``ValueError``/``TypeError`` naming the value unless :func:`run_local`'s options are
+    valid."""
     if not _is_int(snapshot_every) or snapshot_every < 0:
         raise ValueError(
             f"snapshot_every must be an integer >= 0 (0: never), got {snapshot_every!r}"
