@@ -293,6 +293,7 @@ def config_from_args(args: argparse.Namespace) -> ScenarioConfig:
     if args.config is not None:
         data.update(read_toml(args.config))
         where = str(args.config)
+        scenario_from_mapping(data, where=where)  # the file is a scenario of its own
     overrides = getattr(args, "overrides", [])
     if overrides:
         data = apply_overrides(data, overrides)

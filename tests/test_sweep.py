@@ -402,7 +402,8 @@ def test_coverage_curves_are_normalised_and_padded(small_sweep):
     spec, out, _ = small_sweep
     records = sweep.load_records(spec, out)
     k, curves = sweep_plots.coverage_curves(records)
-    assert k[0] == 0 and np.all(np.diff(k) == sweep.AREA_EVERY)
+    assert k[0] == 0 and np.all(np.diff(k)[:-1] == sweep.AREA_EVERY)
+    assert k[-1] == max(r["area_curve"]["k"][-1] for r in records)  # every k, the last too
     assert curves.shape == (4, k.size)
     assert np.all(curves <= 1.0 + 1e-12) and np.all(curves >= 0.0)
     assert np.all(np.diff(curves, axis=1) <= 1e-12)

@@ -24,12 +24,20 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 from .params import (
     DEFAULT_PROFILE,
+    MAX_SPEED,
     OPERATOR_DEFAULTS,
     PROFILES,
     ControllerParams,
+    _as_int,
     _check,
     _finite_positive,
+    _is_int,
 )
+
+#: most iterations of one run (about 9 hours of testbed time): its series are allocated up front
+MAX_ITERATIONS = 1_000_000
+#: finest and coarsest raster cell, m (a finer raster of a 3 m arena would not fit in memory)
+RESOLUTION_RANGE = (0.002, 0.1)
 
 SHAPES = ("circle", "square", "triangle", "hexagon")
 SPILLS = ("packing", "partial", "blob", "polygon")
@@ -54,20 +62,22 @@ class Fault:
     end: int | None = None
 
     def __post_init__(self) -> None:
+        for name in ("robot", "start", "end"):
+            _as_int(self, name)
         _check(
             self.kind in ("coverage", "mobility", "sensing"),
             f"fault kind must be one of coverage, mobility, sensing, got {self.kind!r}",
         )
         _check(
-            isinstance(self.robot, int) and self.robot >= 1,
+            _is_int(self.robot) and self.robot >= 1,
             f"fault robot must be a planet index >= 1, got {self.robot!r}",
         )
         _check(
-            isinstance(self.start, int) and self.start >= 0,
+            _is_int(self.start) and self.start >= 0,
             f"fault start must be an iteration >= 0, got {self.start!r}",
         )
         _check(
-            self.end is None or (isinstance(self.end, int) and self.end > self.start),
+            self.end is None or (_is_int(self.end) and self.end > self.start),
             f"fault end must be None or an iteration > start={self.start}, got {self.end!r}",
         )
 
@@ -86,8 +96,9 @@ class ObstacleEvent:
     segments: tuple[tuple[tuple[float, float], tuple[float, float]], ...]
 
     def __post_init__(self) -> None:
+        _as_int(self, "start")
         _check(
-            isinstance(self.start, int) and self.start >= 0,
+            _is_int(self.start) and self.start >= 0,
             f"obstacle start must be an iteration >= 0, got {self.start!r}",
         )
         _check(len(self.segments) > 0, "obstacle event needs at least one segment")
@@ -180,6 +191,8 @@ class ScenarioConfig:
     operator_revisit: bool | None = None
 
     def __post_init__(self) -> None:
+        for name in ("n_robots", "seed", "max_iterations", "sweep_lines", "operator_rounds"):
+            _as_int(self, name)
         _check(self.profile in PROFILES, f"profile must be one of {PROFILES}, got {self.profile!r}")
         if self.controller is None:
             object.__setattr__(self, "controller", ControllerParams.profile(self.profile))
@@ -217,18 +230,24 @@ class ScenarioConfig:
             f"start must be 'random' or 'inside', got {self.start!r}",
         )
         _check(
-            isinstance(self.seed, int) and self.seed >= 0,
+            _is_int(self.seed) and self.seed >= 0,
             f"seed must be an integer >= 0, got {self.seed!r}",
         )
         _check(
-            isinstance(self.max_iterations, int) and self.max_iterations > 0,
-            f"max_iterations must be a positive integer, got {self.max_iterations!r}",
+            _is_int(self.max_iterations) and 0 < self.max_iterations <= MAX_ITERATIONS,
+            f"max_iterations must be a positive integer (at most {MAX_ITERATIONS}), "
+            f"got {self.max_iterations!r}",
         )
         _check(self.tiling in TILINGS, f"tiling must be one of {TILINGS}, got {self.tiling!r}")
         if self.spill_radius is not None:
             _finite_positive("spill_radius", self.spill_radius)
         _finite_positive("spill_aspect", self.spill_aspect)
         _finite_positive("herd_speed", self.herd_speed)
+        _check(
+            self.herd_speed <= MAX_SPEED,
+            f"herd_speed must be at most {MAX_SPEED} m/s, the robots' top speed, "
+            f"got {self.herd_speed!r}",
+        )
         _finite_positive("processing_capacity", self.processing_capacity)
         _check(
             isinstance(self.spill_threshold, (int, float)) and 0.0 <= self.spill_threshold < 1.0,
@@ -243,11 +262,26 @@ class ScenarioConfig:
             f"coverage_target must be in (0, 1], got {self.coverage_target!r}",
         )
         _check(
-            len(self.spill_center) == 2 and all(math.isfinite(v) for v in self.spill_center),
+            isinstance(self.spill_center, (tuple, list))
+            and len(self.spill_center) == 2
+            and all(_finite_number(v) for v in self.spill_center),
             f"spill_center must be a finite (x, y) pair, got {self.spill_center!r}",
+        )
+        _check(
+            isinstance(self.spill_coords, (tuple, list))
+            and all(
+                isinstance(p, (tuple, list)) and len(p) == 2 and all(_finite_number(v) for v in p)
+                for p in self.spill_coords
+            ),
+            f"spill_coords must be (x, y) pairs of finite numbers, got {self.spill_coords!r}",
         )
         _finite_positive("packing_radius", self.packing_radius)
         _finite_positive("resolution", self.resolution)
+        lo, hi = RESOLUTION_RANGE
+        _check(
+            lo <= self.resolution <= hi,
+            f"resolution must be in [{lo}, {hi}] m, got {self.resolution!r}",
+        )
         _check(
             math.isfinite(self.packing_heading),
             f"packing_heading must be finite, got {self.packing_heading!r}",
@@ -268,6 +302,12 @@ class ScenarioConfig:
             "the pivot",
         )
         x_min, x_max, y_min, y_max = ARENAS[self.arena]
+        cx, cy = self.spill_center
+        _check(
+            x_min < cx < x_max and y_min < cy < y_max,
+            f"spill_center {tuple(self.spill_center)!r} is outside the {self.arena} arena "
+            f"(x in ({x_min}, {x_max}), y in ({y_min}, {y_max}))",
+        )
         half = min(x_max - x_min, y_max - y_min) / 2.0
         _check(
             self.packing_radius <= half - 0.05,
@@ -291,6 +331,10 @@ class ScenarioConfig:
 
 # ---------------------------------------------------------------------------------------------
 # TOML / mapping loading
+
+
+def _finite_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _fields_of(cls: type, data: Any, where: str) -> dict[str, Any]:
@@ -333,7 +377,16 @@ def _build(cls: type, data: Any, where: str) -> Any:
     """Build dataclass ``cls`` from table ``data`` (an instance of ``cls`` is kept as it is)."""
     if isinstance(data, cls):
         return data
-    return cls(**_fields_of(cls, data, where))
+    kwargs = _fields_of(cls, data, where)
+    required = [
+        f.name
+        for f in dataclasses.fields(cls)
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    ]
+    missing = [name for name in required if name not in kwargs]
+    if missing:
+        raise ValueError(f"{where} lacks the key(s) {missing}; a {cls.__name__} needs {required}")
+    return cls(**kwargs)
 
 
 def _items(value: Any, where: str) -> tuple[Any, ...]:

@@ -183,12 +183,30 @@ class RunResult:
 
     @classmethod
     def load(cls, folder: str | Path) -> RunResult:
-        """Read a result written by :meth:`save`."""
+        """Read a result written by :meth:`save`; ``ValueError`` naming the file that is missing
+        or is not one :meth:`save` wrote."""
         folder = Path(folder)
-        doc = json.loads((folder / "summary.json").read_text())
-        with np.load(folder / "series.npz") as data:
-            series = {k: data[k] for k in data.files if not k.startswith("snapshot_")}
-            snaps = {int(k.split("_")[1]): data[k] for k in data.files if k.startswith("snapshot_")}
+        summary, arrays = folder / "summary.json", folder / "series.npz"
+        for path in (summary, arrays):
+            if not path.is_file():
+                raise ValueError(f"{str(path)!r} does not exist; is {str(folder)!r} a run folder?")
+        try:
+            doc = json.loads(summary.read_text())
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(
+                f"{str(summary)!r} is not a run's summary (invalid JSON: {exc})"
+            ) from None
+        lacking = [k for k in ("config", "summary") if not isinstance(doc, dict) or k not in doc]
+        if lacking:
+            raise ValueError(f"{str(summary)!r} is not a run's summary (it lacks {lacking})")
+        try:
+            with np.load(arrays) as data:
+                series = {k: data[k] for k in data.files if not k.startswith("snapshot_")}
+                snaps = {
+                    int(k.split("_")[1]): data[k] for k in data.files if k.startswith("snapshot_")
+                }
+        except (OSError, ValueError, EOFError) as exc:
+            raise ValueError(f"{str(arrays)!r} is not a run's series (unreadable: {exc})") from None
         return cls(doc["config"], doc["summary"], series, doc.get("events", []), snaps)
 
 

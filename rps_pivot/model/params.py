@@ -8,19 +8,29 @@ the paper, named readings in ``docs/paper.md``); :data:`PROFILES` names the two 
 from __future__ import annotations
 
 import math
-import sys
+import numbers
 from dataclasses import dataclass
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    pass
-else:  # pragma: no cover - exercised on Python 3.10 only
-    pass
+#: the robots' top linear speed (the Robotarium's MAX_LINEAR_VELOCITY), m/s: a law of the world
+MAX_SPEED = 0.2
 
 
 def _check(condition: bool, message: str) -> None:
     if not condition:
         raise ValueError(message)
+
+
+def _is_int(value: Any) -> bool:
+    """An integer (numpy's too), not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def _as_int(obj: Any, name: str) -> None:
+    """Store field ``name`` of frozen ``obj`` as a plain int when it is a numpy integer."""
+    value = getattr(obj, name)
+    if _is_int(value) and type(value) is not int:
+        object.__setattr__(obj, name, int(value))
 
 
 def _finite_positive(name: str, value: float) -> None:
@@ -217,6 +227,12 @@ class ControllerParams:
             "neighbour_bearing_noise",
         ):
             _finite_nonneg(name, getattr(self, name))
+        for name in ("v_clean", "v_travel"):
+            _check(
+                getattr(self, name) <= MAX_SPEED,
+                f"{name} must be at most {MAX_SPEED} m/s, the robots' top speed, "
+                f"got {getattr(self, name)!r}",
+            )
         _check(
             isinstance(self.neighbour_dropout, (int, float)) and 0.0 <= self.neighbour_dropout < 1,
             f"neighbour_dropout must be a probability in [0, 1), got {self.neighbour_dropout!r}",
@@ -230,6 +246,12 @@ class ControllerParams:
                 getattr(self, name) <= math.pi / 2,
                 f"{name} must be at most pi/2 (a right angle), got {getattr(self, name)!r}",
             )
+        _check(
+            isinstance(self.edge_band, (tuple, list))
+            and len(self.edge_band) == 2
+            and all(isinstance(v, (int, float)) and math.isfinite(v) for v in self.edge_band),
+            f"edge_band must be a (near, far) pair of finite numbers, got {self.edge_band!r}",
+        )
         near, far = self.edge_band
         _check(
             0 <= near < far <= self.r_vision,

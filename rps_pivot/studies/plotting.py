@@ -202,10 +202,23 @@ def draw_trajectories(
                 label=f"robot {i} cannot clean (k = {int(fault['start'])}{end})",
             )  # fmt: skip
             handles.append(line)
+    for fault in result.config.get("faults", ()):
+        i, a = int(fault["robot"]), int(fault["start"])
+        if fault.get("kind") in ("mobility", "sensing") and a <= k and i < n:
+            (line,) = ax.plot(
+                poses[a, 0, i], poses[a, 1, i], "x", color="red", ms=10, mew=2, zorder=4.5,
+                label=f"robot {i} stops (k = {a}, {fault['kind']})",
+            )  # fmt: skip
+            handles.append(line)
     seen: set[int] = set()
     for i in range(n):
         if i == PIVOT:
-            ax.plot(poses[lo : k + 1, 0, i], poses[lo : k + 1, 1, i], "k-", lw=1.2, zorder=2)
+            (line,) = ax.plot(
+                poses[lo : k + 1, 0, i], poses[lo : k + 1, 1, i], "k-", lw=1.2, zorder=2
+            )
+            if np.ptp(poses[: k + 1, :2, i], axis=0).max() > 0.05:  # it moved (led the team)
+                line.set_label("pivot's path")
+                handles.append(line)
             continue
         pieces = _state_runs(poses[lo : k + 1, :2, i], modes[lo : k + 1, i])
         seen.update(m for m, _ in pieces)
@@ -278,8 +291,13 @@ def _line_colours(m: int) -> list:
 
 
 def _check_labels(results: Sequence[RunResult], labels: Sequence[str] | None) -> list[str]:
+    if isinstance(results, (RunResult, Mapping, str)):
+        raise TypeError(f"expected a list of RunResult, got {type(results).__name__}")
     if len(results) == 0:
         raise ValueError("need at least one result to plot")
+    bad = [type(r).__name__ for r in results if not isinstance(r, RunResult)]
+    if bad:
+        raise TypeError(f"expected a list of RunResult, got an item of type {bad[0]}")
     if labels is None:
         return [f"N = {r.config.get('n_robots', '?')}" for r in results]
     if len(labels) != len(results):
@@ -412,8 +430,18 @@ def _snapshot_panels(
 
 
 def _sorted_by_n(results_by_n: Mapping[int, RunResult]) -> list[tuple[int, RunResult]]:
+    if not isinstance(results_by_n, Mapping):
+        raise TypeError(
+            "expected a mapping of team size N to RunResult (e.g. {11: result}), got "
+            f"{type(results_by_n).__name__}"
+        )
     if len(results_by_n) == 0:
         raise ValueError("need at least one result to plot")
+    for n, res in results_by_n.items():
+        if not isinstance(res, RunResult) or isinstance(n, bool) or not isinstance(n, int):
+            raise TypeError(
+                f"expected team size N (an int) -> RunResult, got {n!r} -> {type(res).__name__}"
+            )
     return sorted(results_by_n.items())
 
 
@@ -583,7 +611,7 @@ def trajectories_figure(result: RunResult, upto: int | None = None) -> Figure:
     sized to the arena's aspect so that it fills the figure."""
     x0, x1, y0, y1 = arena_bounds(result)
     height = 5.0
-    fig = Figure(figsize=(height * (x1 - x0) / (y1 - y0) + 2.6, height), layout="constrained")
+    fig = Figure(figsize=(height * (x1 - x0) / (y1 - y0) + 3.0, height), layout="constrained")
     ax = fig.add_subplot()
     run_legend(ax, draw_trajectories(ax, result, upto=upto))
     s = result.summary

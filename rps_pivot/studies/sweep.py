@@ -184,7 +184,8 @@ def run_sweep(
     jobs : local worker processes (default: all cores); ignored with a Dask backend.
     scheduler : address of a running Dask scheduler.
     dask_local : start a Dask LocalCluster with this many workers (0: all cores).
-    progress : show a tqdm bar with ETA on stderr.
+    progress : show a tqdm bar with ETA on stderr, when stderr is a terminal (never into a
+        pipe or a log file).
     on_record : called in the driver with each new record after it is written.
     """
     from tqdm import tqdm
@@ -209,7 +210,11 @@ def run_sweep(
         else:
             results = _local_backend(pending, min(jobs or os.cpu_count() or 1, len(pending)))
         bar = tqdm(
-            total=len(pending), desc=spec.name, unit="run", file=sys.stderr, disable=not progress
+            total=len(pending),
+            desc=spec.name,
+            unit="run",
+            file=sys.stderr,
+            disable=not (progress and sys.stderr.isatty()),
         )
         try:
             for jid, record, error in results:
@@ -254,7 +259,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--aggregate-only", action="store_true", help="rebuild results.csv from stored runs"
     )
     parser.add_argument("--plots", action="store_true", help="write PNG plots into the folder")
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write into a non-empty folder that does not hold this sweep's outputs",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+#: what a sweep folder holds: its records, its table and its plots
+SWEEP_ENTRIES = ("runs", "results.csv")
+
+
+def foreign_entries(out: Path) -> list[str]:
+    """Names in ``out`` that no sweep writes (its ``runs/``, ``results.csv``, ``*.png``)."""
+    if not out.is_dir():
+        return []
+    return sorted(
+        p.name
+        for p in out.iterdir()
+        if p.name not in SWEEP_ENTRIES and p.suffix != ".png" and not p.name.startswith(".")
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -266,6 +291,12 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise ValueError(f"sweep output {str(out)!r} exists and is not a folder")
     check_writable(out, "sweep output", inside=True)
+    foreign = foreign_entries(out)
+    if foreign and not args.force:
+        raise ValueError(
+            f"sweep output {str(out)!r} holds files that are not a sweep's (e.g. "
+            f"{foreign[0]!r}); pass --force to write beside them"
+        )
     if args.aggregate_only:
         table = aggregate(spec, out)
         if table is None:

@@ -169,8 +169,9 @@ def coverage_curves(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Common iteration grid and the (runs, K) matrix of A(k)/A(0) of ``records``.
 
-    Curves are interpolated onto the grid; a run that ended early keeps its last value (the
-    mission stops once covered and gathered, so its area no longer changes).
+    Curves are interpolated onto the grid, which ends at the last iteration of the longest run;
+    a run that ended early keeps its last value (the mission stops once covered and gathered,
+    so its area no longer changes).
     """
     if not records:
         raise ValueError("coverage_curves needs at least one run record")
@@ -179,6 +180,8 @@ def coverage_curves(
     if every is None:
         every = max(1, int(np.diff(curves[0]["k"][:2])[0]) if len(curves[0]["k"]) > 1 else 1)
     grid = np.arange(0, end + 1, every, dtype=float)
+    if grid[-1] != end:  # the last iteration of the longest run, off the grid's step
+        grid = np.append(grid, float(end))
     out = np.empty((len(records), grid.size))
     for i, (record, curve) in enumerate(zip(records, curves, strict=True)):
         k = np.asarray(curve["k"], dtype=float)

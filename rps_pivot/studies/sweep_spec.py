@@ -12,6 +12,7 @@ import dataclasses
 import hashlib
 import itertools
 import json
+import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -31,6 +32,8 @@ RECORD_VERSION = 1
 
 
 _SPEC_KEYS = {"sweep", "grid"}
+#: most runs (seeds x grid cells) of one spec: each is a record on disk and a job in memory
+MAX_RUNS = 100_000
 
 
 _SWEEP_KEYS = {"scenario", "seeds", "base"}
@@ -191,6 +194,12 @@ def parse_spec(data: Mapping[str, Any], name: str = "sweep") -> SweepSpec:
         if len(set(map(_canon, values))) != len(values):
             raise ValueError(f"[grid] {key} has repeated values: {values!r}")
         grid.append((key, tuple(values)))
+    runs = len(seeds) * math.prod(len(v) for _, v in grid)
+    if runs > MAX_RUNS:
+        raise ValueError(
+            f"the sweep has {runs} runs ({len(seeds)} seeds x {runs // len(seeds)} grid cells); "
+            f"at most {MAX_RUNS} are allowed in one spec"
+        )
     spec = SweepSpec(scenario, seeds, _deepcopy(base), tuple(grid), name)
     build_config(spec.cell_mapping((), seeds[0]), "[sweep] base")
     spec.jobs()
@@ -237,8 +246,10 @@ def _parse_seeds(seeds: Any) -> tuple[int, ...]:
         return isinstance(v, int) and not isinstance(v, bool)
 
     if is_int(seeds):
-        if seeds < 1:
-            raise ValueError(f"[sweep] seeds must be a count >= 1 or a list, got {seeds!r}")
+        if not 1 <= seeds <= MAX_RUNS:
+            raise ValueError(
+                f"[sweep] seeds must be a count in 1..{MAX_RUNS} or a list, got {seeds!r}"
+            )
         return tuple(range(seeds))
     if isinstance(seeds, list) and seeds and all(is_int(s) and s >= 0 for s in seeds):
         if len(set(seeds)) != len(seeds):
