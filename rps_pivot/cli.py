@@ -42,6 +42,7 @@ from rps_pivot.model.config import (
 )
 from rps_pivot.studies.cmdline import (
     check_output_folder,
+    check_path,
     check_writable,
     integer,
     show_progress,
@@ -293,11 +294,15 @@ def config_from_args(args: argparse.Namespace) -> ScenarioConfig:
     if args.config is not None:
         data.update(read_toml(args.config))
         where = str(args.config)
-        scenario_from_mapping(data, where=where)  # the file is a scenario of its own
+        try:  # the file is a scenario of its own: a flag does not hide a bad value in it
+            scenario_from_mapping(data, where=where)
+        except ValueError as exc:
+            text = str(exc)
+            raise ValueError(text if where in text else f"{where}: {text}") from None
     overrides = getattr(args, "overrides", [])
     if overrides:
         data = apply_overrides(data, overrides)
-        where += " with --set"
+        where = "--set" if args.config is None else f"{where} and --set"
     flags = {
         "n_robots": args.n,
         "shape": args.shape,
@@ -424,7 +429,10 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.figure:
         check_figure_display()
-    target = Path(args.out) if args.out is not None else default_out(args.scenario, config)
+    if args.out is not None:
+        target = check_path(args.out, "output folder")
+    else:
+        target = default_out(args.scenario, config)
     # the default folder of a run is replaced by the same run again; an explicit --out is not
     replaces = target.is_dir() and any(target.iterdir())
     force = args.force or (args.out is None and is_run_folder(target))

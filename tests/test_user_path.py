@@ -9,11 +9,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rps_pivot import cli
-from rps_pivot.model.config import load_scenario, scenario_from_mapping, to_mapping
+from rps_pivot.model.config import load_scenario, scenario_from_mapping, to_mapping, to_toml
+from rps_pivot.model.metrics import RunResult
+from rps_pivot.model.modes import Mode
 from rps_pivot.studies import compare, sweep, sweep_spec
+from rps_pivot.studies.plotting import fig9abc, plot_area
 from rps_pivot.studies.scenarios import PRESETS, run_local, scenario_config
 from rps_pivot.testbed import presets as testbed
 
@@ -37,35 +41,6 @@ def saved_config(folder: Path):
 # every preset through run, --config, sweep and bundle
 
 
-def _toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        items = ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items() if v is not None)
-        return "{" + items + "}"
-    raise TypeError(f"no TOML for {value!r}")
-
-
-def to_toml(mapping: dict) -> str:
-    """A TOML document of a config mapping (None values are left to their defaults)."""
-    lines, tables = [], []
-    for key, value in mapping.items():
-        if value is None:
-            continue
-        if isinstance(value, dict):
-            tables.append(f"[{key}]")
-            tables += [f"{k} = {_toml_value(v)}" for k, v in value.items() if v is not None]
-        else:
-            lines.append(f"{key} = {_toml_value(value)}")
-    return "\n".join(lines + tables) + "\n"
-
-
 @pytest.mark.parametrize("name", NAMES)
 def test_every_preset_runs_from_the_cli(tmp_path, capsys, name):
     out = tmp_path / "r"
@@ -77,13 +52,20 @@ def test_every_preset_runs_from_the_cli(tmp_path, capsys, name):
     assert config == scenario_config(name, max_iterations=CAP)
     assert summary["iterations"] == CAP
     assert f"{name} " in stdout.splitlines()[-1]
+    # what the run was, in what units, with the modes by name
+    assert summary["preset"] == name and summary["version"]
+    assert summary["units"]["time_in_state"].startswith("robot-steps")
+    assert summary["modes"] == {str(int(m)): m.name for m in Mode}
+    assert sum(summary["time_in_state"].values()) == CAP * (config.n_robots - 1)
+    events = json.loads((out / "summary.json").read_text())["events"]
+    assert all(e["mode"] in Mode.__members__ for e in events if e["kind"] == "mode")
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_every_preset_loads_from_its_own_toml(tmp_path, capsys, name):
     expected = scenario_config(name, max_iterations=CAP, seed=3)
     path = tmp_path / "c.toml"
-    path.write_text(to_toml(to_mapping(expected)))
+    path.write_text(to_toml(expected))
     assert load_scenario(path) == expected  # faults and obstacles as TOML tables
     out = tmp_path / "r"
     rc, _, err = run_cli(
@@ -157,6 +139,16 @@ FILES = {
     "SPEC_BADSCEN": '[sweep]\nscenario = "sc9"\n',
     "SPEC_BADGRID": SPEC + "[grid]\nn_robots = []\n",
     "NOT_TEXT": b"\xff\xfe\x00binary",
+    "MAXINF": "max_iterations = inf\n",
+    "MAXZERO": "max_iterations = 0\n",
+    "FAST": "[controller]\nv_travel = 1e308\n",
+    "EDGE": "[controller]\nedge_band = [0.1]\n",
+    "COORDS_NAN": 'spill = "polygon"\nspill_coords = [[0, 0], [0.5, nan], [0, 0.5]]\n',
+    "FAULT_NOSTART": '[[faults]]\nkind = "coverage"\nrobot = 1\n',
+    "FAR": 'spill = "blob"\nspill_center = [50.0, 0.0]\n',
+    "SPEC_HUGE": '[sweep]\nscenario = "sc2"\nseeds = 1000000000\n',
+    "SPEC_HUGE_GRID": SPEC.replace("seeds = 1", "seeds = 1000")
+    + f"[grid]\nn_robots = {list(range(2, 50))}\nshape = ['circle', 'square', 'triangle']\n",
     "EMPTY": "",
 }
 
@@ -190,6 +182,24 @@ BAD = [
     (["run", "sc2", "--out", "FULL"], "is not empty; pass --force"),
     (["run", "sc2", "--out", "/proc/x"], "cannot write output folder '/proc/x'"),
     (["run", "sc2", "--out", "FILE/x"], "is not a folder"),
+    (["run", "sc2", "--out", "/nonexistent/a/b"], "the folder '/nonexistent' does not exist"),
+    (["run", "sc2", "--out", ""], "output folder must be a non-empty path, got ''"),
+    (["run", "sc2", "--out", "LOOP"], "is a broken symbolic link or a symlink loop"),
+    (["run", "sc2", "--out", ".", "--force"], "'.' is the current folder or holds it"),
+    (["run", "sc2", "--config", "MAXINF", "--max-iterations", "10"], "MAXINF.toml: max_iterations"),
+    (["run", "sc2", "--config", "MAXZERO", "--max-iterations", "10"], "got 0"),
+    (["run", "sc2", "--config", "FAST"], "v_travel must be at most 0.2 m/s"),
+    (["run", "sc2", "--config", "EDGE"], "edge_band must be a (near, far) pair"),
+    (["run", "sc2", "--config", "COORDS_NAN"], "spill_coords must be (x, y) pairs of finite"),
+    (["run", "sc3", "--config", "FAULT_NOSTART"], "faults[0] lacks the key(s) ['start']"),
+    (["run", "sc2", "--config", "FAR"], "spill_center (50.0, 0.0) is outside the paper arena"),
+    (["run", "sc2", "--set", "controller.d"], "--set expects KEY=VALUE"),
+    (["run", "sc2", "--set", "controller.dd=3"], "unknown key(s) ['dd'] in --set.controller"),
+    (["run", "sc2", "--set", "faults.x=1"], "faults and obstacles go in a --config file"),
+    (["run", "sc2", "--set", "controller.d=x"], "d must be a finite number > 0, got 'x'"),
+    (["run", "sc2", "--snapshots", "1,a"], "--snapshots: expected iterations >= 0"),
+    (["run", "sc2", "--snapshots", "20000"], "capped at max_iterations = 12000"),
+    (["run", "sc2", "--figure"], "--figure needs a window, but matplotlib's backend is"),
     # sweep
     (["sweep", "missing.toml"], "does not exist"),
     (["sweep", "BADTOML"], "is not valid TOML"),
@@ -198,6 +208,11 @@ BAD = [
     (["sweep", "SPEC", "--out", "FILE"], "exists and is not a folder"),
     (["sweep", "SPEC", "--out", "/proc/sweep"], "cannot write sweep output '/proc/sweep'"),
     (["sweep", "SPEC", "--jobs", "0"], "--jobs: expected an integer >= 1, got 0"),
+    (["sweep", "SPEC", "--out", "FULL"], "holds files that are not a sweep's (e.g. 'keep.txt')"),
+    (["sweep", "SPEC", "--out", "/nonexistent/a"], "the folder '/nonexistent' does not exist"),
+    (["sweep", "SPEC", "--out", ""], "sweep output must be a non-empty path"),
+    (["sweep", "SPEC_HUGE"], "seeds must be a count in 1..100000 or a list, got 1000000000"),
+    (["sweep", "SPEC_HUGE_GRID"], "the sweep has 144000 runs (1000 seeds x 144 grid cells)"),
     (["sweep", "SPEC", "--dask-local", "0"], "--dask-local: expected an integer >= 1, got 0"),
     (["sweep", "SPEC", "--jobs", "2", "--dask-local", "2"], "not allowed with argument"),
     (["sweep", "SPEC", "--aggregate-only", "--out", "EMPTY_DIR"], "no finished runs"),
@@ -208,6 +223,7 @@ BAD = [
     (["bundle", "sc2", "-o", "FILE"], "must be a .py file"),
     (["bundle", "sc2", "--n", "30", "-o", "x.py"], "at most 20 robots"),
     (["bundle", "sc2"], "required: -o/--output"),
+    (["bundle", "sc2", "-o", "/nonexistent/x.py"], "the folder '/nonexistent' does not exist"),
     (["verify", "missing.py"], "does not exist"),
     # reproduce and compare-safety
     (["reproduce"], "required: --out"),
@@ -217,6 +233,7 @@ BAD = [
     (["compare-safety", "--out", "/proc/cmp"], "cannot write output folder '/proc/cmp'"),
     (["compare-safety", "--out", "FILE"], "exists and is not a folder"),
     (["compare-safety", "--jobs", "0"], "expected an integer >= 1, got 0"),
+    (["compare-safety", "--out", "/nonexistent/a/b"], "the folder '/nonexistent' does not exist"),
     # the command itself
     (["nope"], "invalid choice: 'nope'"),
     ([], "required: COMMAND"),
@@ -227,7 +244,8 @@ def _snapshot(folder: Path) -> dict[str, bytes | None]:
     return {
         str(p.relative_to(folder)): (p.read_bytes() if p.is_file() else None)
         for p in sorted(folder.rglob("*"))
-    }
+        if not p.is_symlink()
+    } | {str(p.relative_to(folder)): b"link" for p in folder.iterdir() if p.is_symlink()}
 
 
 @pytest.mark.parametrize(("argv", "message"), BAD, ids=[" ".join(a) or "-" for a, _ in BAD])
@@ -249,7 +267,8 @@ def test_malformed_input_is_one_line_exit_2_nothing_written(
     (tmp_path / "FULL" / "keep.txt").write_text("user data")
     (tmp_path / "EMPTY_DIR").mkdir()
     (tmp_path / "DIR").mkdir()
-    names = {"DIR", "FILE", "FULL", "EMPTY_DIR"}
+    (tmp_path / "LOOP").symlink_to("LOOP")
+    names = {"DIR", "FILE", "FULL", "EMPTY_DIR", "LOOP"}
 
     def resolve(a: str) -> str:
         head, sep, rest = a.partition("/")
@@ -349,6 +368,85 @@ def test_help_shows_defaults(capsys):
     rc, out, _ = run_cli(capsys, "run", "--help")
     assert "(default: 0)" in out  # --snapshot-every
     assert "(default: False)" not in out and "(default: None)" not in out
+    flat = " ".join(out.split())
+    assert "(default: paper)" in flat and "(default: 8; sc2: 6," in flat  # --arena, --n
+    assert "(default: 12000; sc5: 27000)" in flat
+    rc, out, _ = run_cli(capsys, "bundle", "--help")
+    flat = " ".join(out.split())
+    assert "arena testbed" in flat and "(default: cbf)" in flat and "(default: 0.8 sc1," in flat
+
+
+# ---------------------------------------------------------------------------------------------
+# printing a preset as TOML, --set, the GIF and snapshots, the progress bar
+
+
+def test_print_config_is_the_toml_that_config_takes(tmp_path, capsys):
+    rc, out, err = run_cli(capsys, "run", "sc4", "--print-config", "--set", "controller.d=0.3")
+    assert rc == 0, err
+    path = tmp_path / "sc4.toml"
+    path.write_text(out)
+    expected = scenario_config("sc4", controller={"d": 0.3})
+    assert load_scenario(path) == expected
+    assert out.startswith("# rps-pivot run sc4") and "[[obstacles]]" in out
+    assert not list(Path.cwd().glob("runs/sc4*"))  # printing runs nothing
+    rc, out, err = run_cli(
+        capsys, "run", "sc4", "--config", path, "--set", "seed=4", "--set", "spill=partial",
+        "--seed", "5", "--print-config",
+    )  # fmt: skip
+    assert rc == 0, err
+    path.write_text(out)
+    # the flags win over --set, --set over the file
+    assert load_scenario(path) == scenario_config(
+        "sc4", controller={"d": 0.3}, seed=5, spill="partial"
+    )
+
+
+def test_run_writes_a_gif_and_snapshots_from_the_same_run(tmp_path, capsys):
+    from PIL import Image
+
+    out = tmp_path / "r"
+    argv = ("run", "sc2", "--n", "3", "--max-iterations", "40", "--out", out, "--quiet")
+    rc, stdout, err = run_cli(capsys, *argv, "--gif", "--snapshots", "10,25")
+    assert rc == 0, err
+    names = sorted(p.name for p in out.iterdir())
+    assert names == [
+        "animation.gif", "area.png", "series.npz", "snapshots.png", "summary.json",
+        "trajectories.png",
+    ]  # fmt: skip
+    assert "animation.gif" in stdout and "snapshots.png" in stdout
+    with Image.open(out / "animation.gif") as im:
+        assert im.n_frames == 40
+    result = RunResult.load(out)
+    assert {0, 10, 25, 39} <= set(result.snapshots)  # asked for, first and last
+    assert cli.is_run_folder(out)
+
+
+def test_progress_bar_ends_at_100_percent(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(cli, "show_progress", lambda quiet: True)
+    monkeypatch.setattr("rps_pivot.studies.cmdline.kernels_need_compiling", lambda: False)
+    rc, _, err = run_cli(
+        capsys, "run", "sc2", "--n", "2", "--max-iterations", "30", "--out", tmp_path / "r",
+        "--no-plots",
+    )  # fmt: skip
+    assert rc == 0, err
+    last = err.replace("\r", "\n").strip().splitlines()[-1]
+    assert "100%" in last and "30/30" in last, last
+
+
+def test_sweep_api_draws_no_bar_into_a_pipe(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+    code = (
+        "from rps_pivot.studies import sweep, sweep_spec\n"
+        "spec = sweep_spec.parse_spec({'sweep': {'scenario': 'sc2', 'seeds': 1, "
+        "'base': {'max_iterations': 10, 'n_robots': 2}}})\n"
+        "sweep.run_sweep(spec, 'out', jobs=1)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+        timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -378,8 +476,79 @@ def test_scenario_config_takes_tables_as_toml_does():
         (lambda: run_local({"n_robots": 3}), TypeError, "expects a ScenarioConfig, got dict"),
         (lambda: load_scenario(ROOT), ValueError, "is a folder; expected a TOML file"),
         (lambda: load_scenario(ROOT / "nope.toml"), ValueError, "nope.toml' does not exist"),
+        (lambda: run_local(_cfg(), snapshot_every=-1), ValueError, "snapshot_every must be an"),
+        (lambda: run_local(_cfg(), snapshot_every="x"), ValueError, "got 'x'"),
+        (lambda: run_local(_cfg(), snapshot_at=[5, -1]), ValueError, "snapshot_at .* got -1"),
+        (lambda: run_local(_cfg(), progress=5), TypeError, "progress must be a callable"),
+        (
+            lambda: scenario_config(
+                "sc2", spill="polygon", spill_coords=[(0, 0), (0.5, float("nan")), (0, 0.5)]
+            ),
+            ValueError,
+            "spill_coords must be",
+        ),
+        (
+            lambda: scenario_config("sc2", spill="polygon", spill_coords=[(0,), (1, 0), (0, 1)]),
+            ValueError,
+            "spill_coords must be",
+        ),
+        (lambda: scenario_config("sc2", controller={"edge_band": [0.1]}), ValueError, "edge_band"),
+        (lambda: scenario_config("sc2", spill_center=(50.0, 0.0)), ValueError, "spill_center"),
+        (lambda: scenario_config("sc2", max_iterations=10**9), ValueError, "at most 1000000"),
+        (lambda: scenario_config("sc2", resolution=1e-6), ValueError, "resolution must be in"),
+        (
+            lambda: scenario_config("sc3", faults=[{"kind": "coverage", "robot": 1}]),
+            ValueError,
+            r"faults\[0\] lacks the key\(s\) \['start'\]",
+        ),
+        (lambda: to_mapping("x"), TypeError, r"to_mapping expects a config dataclass .*got str"),
+        (lambda: to_toml({"n_robots": 3}), TypeError, "to_toml expects a ScenarioConfig"),
+        (lambda: fig9abc({11: "x"}), TypeError, "team size N .* -> str"),
+        (lambda: fig9abc([None]), TypeError, "expected a mapping of team size N"),
+        (lambda: plot_area(None), TypeError, "expected a list of RunResult"),
+        (lambda: plot_area(["x"]), TypeError, "an item of type str"),
+        (
+            lambda: sweep_spec.parse_spec({"sweep": {"scenario": "sc2", "seeds": 10**9}}),
+            ValueError,
+            "seeds must be a count in 1..100000",
+        ),
     ],
 )
 def test_python_api_errors_name_the_value(call, error, message):
     with pytest.raises(error, match=message):
         call()
+
+
+def _cfg():
+    return scenario_config("sc2", n_robots=2, max_iterations=5)
+
+
+def test_numpy_integers_are_integers():
+    config = scenario_config(
+        "sc3", n_robots=np.int64(4), seed=np.int64(2), max_iterations=np.int32(10),
+        faults=[{"kind": "coverage", "robot": np.int64(3), "start": np.int64(1)}],
+    )  # fmt: skip
+    assert config == scenario_config(
+        "sc3", n_robots=4, seed=2, max_iterations=10,
+        faults=[{"kind": "coverage", "robot": 3, "start": 1}],
+    )  # fmt: skip
+    assert type(config.seed) is int and type(config.faults[0].robot) is int
+    json.dumps(to_mapping(config))  # plain ints: JSON-able
+    with pytest.raises(ValueError, match="seed must be an integer >= 0, got True"):
+        scenario_config("sc2", seed=True)
+
+
+def test_load_of_a_corrupt_run_folder_names_the_file(tmp_path):
+    RunResult({"a": 1}, {"b": 2}, {"area": np.zeros(3)}).save(tmp_path)
+    (tmp_path / "summary.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"summary.json' is not a run's summary \(invalid JSON"):
+        RunResult.load(tmp_path)
+    (tmp_path / "summary.json").write_text("[1, 2]")
+    with pytest.raises(ValueError, match=r"summary\.json' is not a run's summary"):
+        RunResult.load(tmp_path)
+    (tmp_path / "summary.json").write_text('{"config": {}, "summary": {}}')
+    (tmp_path / "series.npz").write_bytes(b"garbage")
+    with pytest.raises(ValueError, match=r"series\.npz' is not a run's series"):
+        RunResult.load(tmp_path)
+    with pytest.raises(ValueError, match=r"nowhere/summary\.json' does not exist"):
+        RunResult.load(tmp_path / "nowhere")

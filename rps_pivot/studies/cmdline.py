@@ -85,6 +85,7 @@ def check_output_folder(target: str | Path, force: bool) -> Path:
 
     ``ValueError`` if it is a file, a non-empty folder without ``force``, or not writable.
     """
+    check_path(target, "output folder")
     return check_writable(check_target(target, force), "output folder")
 
 

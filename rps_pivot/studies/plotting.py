@@ -291,7 +291,7 @@ def _line_colours(m: int) -> list:
 
 
 def _check_labels(results: Sequence[RunResult], labels: Sequence[str] | None) -> list[str]:
-    if isinstance(results, (RunResult, Mapping, str)):
+    if isinstance(results, (RunResult, Mapping, str)) or not isinstance(results, Sequence):
         raise TypeError(f"expected a list of RunResult, got {type(results).__name__}")
     if len(results) == 0:
         raise ValueError("need at least one result to plot")

@@ -284,10 +284,11 @@ def foreign_entries(out: Path) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``sweep`` command: 0 on success, 1 if a run failed; bad input raises ValueError."""
-    from .cmdline import check_writable, show_progress
+    from .cmdline import check_path, check_writable, show_progress
 
     spec = load_spec(args.spec)
-    out = Path(args.out) if args.out else Path("sweeps") / spec.name
+    out = check_path(args.out, "sweep output") if args.out is not None else None
+    out = out if out is not None else Path("sweeps") / spec.name
     if out.exists() and not out.is_dir():
         raise ValueError(f"sweep output {str(out)!r} exists and is not a folder")
     check_writable(out, "sweep output", inside=True)

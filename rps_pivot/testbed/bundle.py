@@ -200,19 +200,47 @@ def write_bundle(
     return out, inlined
 
 
+def _testbed_default(field: str) -> str:
+    """`` (default: V)``, or ``V1 scenarios; V2 ...`` when the testbed variants differ."""
+    from .presets import testbed_config, testbed_scenarios
+
+    by_value: dict[Any, list[str]] = {}
+    for name in testbed_scenarios():
+        by_value.setdefault(getattr(testbed_config(name), field), []).append(name)
+    if len(by_value) == 1:
+        return f" (default: {next(iter(by_value))})"
+    return " (default: " + "; ".join(f"{v} {', '.join(n)}" for v, n in by_value.items()) + ")"
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``rps-pivot bundle``."""
     from rps_pivot.model.config import SAFETY_MODES, SHAPES
 
     from .presets import testbed_scenarios
 
-    parser.add_argument("scenario", choices=testbed_scenarios(), help="scenario to run")
-    parser.add_argument("--n", type=integer, help="robots, pivot included (2..20)")
-    parser.add_argument("--shape", choices=SHAPES, help="packing shape")
-    parser.add_argument("--radius", type=float, help="packing circumradius, m")
-    parser.add_argument("--safety", choices=SAFETY_MODES, help="safety mode")
-    parser.add_argument("--seed", type=integer, help="seed of every random draw")
-    parser.add_argument("--max-iterations", type=integer, help="iteration cap of the mission")
+    parser.add_argument(
+        "scenario",
+        choices=testbed_scenarios(),
+        help="scenario to run, in its testbed variant (arena testbed, 3.2 m x 2 m)",
+    )
+    parser.add_argument(
+        "--n", type=integer, help="robots, pivot included (2..20)" + _testbed_default("n_robots")
+    )
+    parser.add_argument("--shape", choices=SHAPES, help="packing shape" + _testbed_default("shape"))
+    parser.add_argument(
+        "--radius", type=float, help="packing circumradius, m" + _testbed_default("packing_radius")
+    )
+    parser.add_argument(
+        "--safety", choices=SAFETY_MODES, help="safety mode" + _testbed_default("safety")
+    )
+    parser.add_argument(
+        "--seed", type=integer, help="seed of every random draw" + _testbed_default("seed")
+    )
+    parser.add_argument(
+        "--max-iterations",
+        type=integer,
+        help="iteration cap of the mission" + _testbed_default("max_iterations"),
+    )
     parser.add_argument("-o", "--output", required=True, metavar="FILE.py", help="script to write")
     parser.add_argument("--force", action="store_true", help="replace an existing file")
 
