@@ -1,9 +1,10 @@
 """Live drawing of a coverage mission on the Robotarium figure.
 
-:class:`MissionDisplay` adds three layers to the Robotarium's axes: the spill left in the packing
-(a translucent raster), the packing outline and one trajectory line per planet. The artists are
-created once; :meth:`MissionDisplay.update` only replaces their data, so calling it every few
-steps costs little. On the testbed the figure is projected onto the floor, so the spill and the
+:class:`MissionDisplay` adds to the Robotarium's axes: the spill left in the packing (a
+translucent raster), the packing outline, one trajectory line per planet in the colour of its
+current state, the iteration counter and a legend of the states. The artists are created once;
+:meth:`MissionDisplay.update` only replaces their data, so calling it every few steps costs
+little. On the testbed the figure is projected onto the floor, so the spill and the
 trails are seen in the experiment video.
 
 Imports only numpy and matplotlib (inlined into testbed scripts).
@@ -119,9 +120,30 @@ class MissionDisplay:
         (self.outline,) = axes.plot(outline[:, 0], outline[:, 1], "k--", lw=1.0, zorder=1)
         axes.set_xlim(xlim)
         axes.set_ylim(ylim)
+        self.counter = axes.text(
+            0.01, 0.99, "k = 0", transform=axes.transAxes, ha="left", va="top", fontsize=9,
+            zorder=6, bbox={"boxstyle": "round", "fc": "white", "alpha": 0.7, "lw": 0},
+        )  # fmt: skip
+        self.legend = self._add_legend(axes)
+        self._updates = 0
         self._history: list[np.ndarray] = []
         self.lines: list[Any] = []
         self._n: int | None = None
+
+    @staticmethod
+    def _add_legend(axes: Any) -> Any:
+        from matplotlib.lines import Line2D
+        from matplotlib.patches import Patch
+
+        handles = [
+            Patch(color=SPILL_RGBA, label="spill left"),
+            Line2D([], [], color="k", ls="--", label="packing"),
+        ]
+        handles += [
+            Line2D([], [], color=STATE_COLOURS[m], lw=2, label=STATE_NAMES[m])
+            for m in (1, 2, 3, 4, 0)
+        ]
+        return axes.legend(handles=handles, loc="lower left", fontsize=7, framealpha=0.7)
 
     def set_packing(self, packing: Any) -> None:
         """Move the outline to the packing now being covered (sequential coverage)."""
@@ -158,12 +180,20 @@ class MissionDisplay:
         self.image.set_data(self._rgba)
 
         recorded = getattr(recorder, "poses", None)
+        self._updates += 1
         if recorded:
             trail = np.stack(recorded[-self.trail_length :])[:, :2, :]
+            k = len(recorded) - 1
         else:
             self._history.append(poses[:2].copy())
             del self._history[: -self.trail_length]
             trail = np.stack(self._history)
+            k = None
+        self.counter.set_text(f"k = {k}" if k is not None else f"update {self._updates}")
+        modes = getattr(recorder, "modes", None)
+        now = np.asarray(modes[-1]) if modes else None
         planets = [i for i in range(n) if i != self.pivot_index]
         for line, i in zip(self.lines, planets, strict=True):
             line.set_data(trail[:, 0, i], trail[:, 1, i])
+            if now is not None:
+                line.set_color(STATE_COLOURS.get(int(now[i]), "k"))
