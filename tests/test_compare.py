@@ -136,9 +136,9 @@ def test_findings_are_computed_from_numbers():
     text = findings(rows, 0.135)
     assert "APF only: 2 of 2 runs had too-close pair counts (14 in all" in text
     assert "7.0 per run" in text
-    assert "0.100 m (c1), below the 0.135 m" in text
+    assert "0.100 m (c1; the 0.135 m too-close distance is between collision centres" in text
     assert "Barrier-certified: 0 of 2 runs had too-close pair counts" in text
-    assert "0.200 m (c1), above" in text
+    assert "0.200 m (c1;" in text
     assert "Local certificate: 0 of 2 runs had too-close pair counts" in text
     assert "2 of 2 completed" in text
     # (165 - 150) / 150, then (165 - 165) / 165
@@ -228,3 +228,14 @@ def test_report_helpers():
     assert markdown_table(["a", "b"], [[1, "x|y"]]) == "| a | b |\n|---|---|\n| 1 | x\\|y |\n"
     with pytest.raises(ValueError, match="2 cells, header has 1"):
         markdown_table(["a"], [[1, 2]])
+
+
+def test_collision_distance_is_between_the_points_ahead_of_the_poses():
+    # two robots 0.185 m apart: facing each other their collision centres (0.025 m ahead) are
+    # 0.135 m apart, facing away 0.235 m, side by side 0.185 m
+    facing = [[[-0.0925, 0.0925], [0.0, 0.0], [0.0, np.pi]]]
+    away = [[[-0.0925, 0.0925], [0.0, 0.0], [np.pi, 0.0]]]
+    side = [[[-0.0925, 0.0925], [0.0, 0.0], [np.pi / 2, np.pi / 2]]]
+    poses = np.array(facing + away + side)
+    got = compare_report.collision_distance(poses, 0.025)
+    np.testing.assert_allclose(got, [0.135, 0.235, 0.185], rtol=0, atol=1e-12)

@@ -34,8 +34,8 @@ import numpy as np
 from rps_pivot.model.metrics import _jsonable
 
 from .cmdline import default_jobs, positive_int
-from .compare_cases import MODES, Case, RunOutcome, RunSpec, default_cases
-from .compare_report import write_outputs
+from .compare_cases import MODES, Case, RunOutcome, RunSpec, collision_offset, default_cases
+from .compare_report import collision_distance, write_outputs
 from .report import staged_folder
 
 HELP = "compare APF-only, centralized and local barrier certificates on Sc. 1 and Sc. 2"
@@ -67,7 +67,7 @@ def execute(spec: RunSpec) -> RunOutcome:
     )
     # the testbed's too-close count: one per pair and step
     record["summary"]["too_close_pairs"] = int(np.sum(result.series["too_close"]))
-    md = np.asarray(result.series["min_distance"], dtype=np.float32)
+    md = collision_distance(result.series["poses"], collision_offset()).astype(np.float32)
     return RunOutcome(spec, record, md, result if spec.keep else None)
 
 

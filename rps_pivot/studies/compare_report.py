@@ -199,10 +199,10 @@ def findings(rows: Sequence[Mapping[str, Any]], threshold: float) -> str:
                 f" ({pairs:.0f} in all, most in {worst['case']}: "
                 f"{worst['too_close_pairs_mean']:.1f} per run on average)"
             )
-        side = "below" if closest["min_distance_min"] < threshold else "above"
         text += (
             f"; the closest approach of two robot centres was {closest['min_distance_min']:.3f} m "
-            f"({closest['case']}), {side} the {threshold:.3f} m collision diameter; "
+            f"({closest['case']}; the {threshold:.3f} m too-close distance is between collision "
+            "centres, see the figure); "
             f"{ok} of {runs} runs got the testbed verdict ok; {done} of {runs} completed; "
             f"{oob:.0f} out-of-bounds steps in all."
         )
@@ -223,10 +223,29 @@ def findings(rows: Sequence[Mapping[str, Any]], threshold: float) -> str:
     return " ".join(sentences)
 
 
+#: steps per chunk of :func:`collision_distance` (bounds its (steps, N, N) temporaries)
+_CHUNK = 2048
+
+
+def collision_distance(poses: np.ndarray, offset: float) -> np.ndarray:
+    """Per step, the smallest distance between two robots' collision centres: the points
+    ``offset`` ahead of each pose (K, 3, N) along its heading, as the testbed measures them."""
+    from rps_pivot.model.metrics import min_pair_distance
+
+    poses = np.asarray(poses, dtype=float)
+    heading = poses[:, 2, :]
+    centres = np.stack(
+        (poses[:, 0] + offset * np.cos(heading), poses[:, 1] + offset * np.sin(heading)), axis=-1
+    )  # (K, N, 2)
+    parts = [min_pair_distance(centres[i : i + _CHUNK]) for i in range(0, len(centres), _CHUNK)]
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
 def plot_min_distance(
     outcomes: Mapping[str, RunOutcome], cases: Sequence[Case], seed: int, threshold: float
 ):
-    """Minimum centre distance over time of ``seed``'s runs, one panel per case, every mode."""
+    """Smallest distance between two robots' collision centres over time (what the testbed's
+    too-close rule measures) of ``seed``'s runs, one panel per case, every mode."""
     from matplotlib.figure import Figure
 
     modes = [m for m in MODES if any(o.spec.safety == m for o in outcomes.values())]
@@ -244,11 +263,11 @@ def plot_min_distance(
             finite = md[np.isfinite(md)]
             top = max(top, float(finite.max()) if finite.size else top)
             colour, name = MODE_COLOURS[mode], MODE_NAMES[mode]
-            ax.plot(np.arange(md.size), md, "-", lw=0.8, color=colour, label=name)
-        ax.axhline(threshold, color="red", ls="--", lw=1.0, label=f"collision {threshold:.3f} m")
+            ax.plot(np.arange(md.size), md, "-", lw=0.8, color=colour, label=f"{mode} ({name})")
+        ax.axhline(threshold, color="red", ls="--", lw=1.0, label=f"too close: < {threshold:.3f} m")
         ax.set_ylim(0.0, 1.05 * top)
         ax.set_xlabel("iteration k")
-        ax.set_ylabel("min centre distance (m)")
+        ax.set_ylabel(f"min collision-centre distance (m)\n({collision_offset():.3f} m ahead)")
         ax.set_title(f"{case.label}, seed {seed}")
         ax.legend(fontsize=7, loc="best")
     for ax in axes[len(panels) :]:
@@ -293,7 +312,7 @@ def write_outputs(
         "",
         f"Data: [safety.csv]({csv_path.name}); per-run records in `runs/`.",
         "",
-        f"![minimum distance over time]({png.name})",
+        f"![minimum collision-centre distance over time]({png.name})",
         "",
     ]
     md_path = write_text(folder / "safety.md", "\n".join(md))
