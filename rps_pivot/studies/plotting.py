@@ -3,7 +3,8 @@
 Every function here only reads results and returns a matplotlib :class:`~matplotlib.figure.Figure`;
 nothing is shown. :func:`save_figure` writes a PNG atomically. The packing outline is rebuilt from
 each result's config (shape, circumradius, heading; centre at the origin), the arena from its
-``arena`` name. Paths are coloured by hybrid state (:data:`~rps_pivot.mission.display.STATE_COLOURS`)
+``arena`` name. Paths are coloured by hybrid state
+(:data:`~rps_pivot.mission.display.STATE_COLOURS`)
 and every robot is labelled with its index in the config: robot 0 is the pivot (the paper
 numbers from 1). :func:`trajectories_figure` and :func:`plot_area` are the figures of
 ``rps-pivot run``.
