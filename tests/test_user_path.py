@@ -552,3 +552,18 @@ def test_load_of_a_corrupt_run_folder_names_the_file(tmp_path):
         RunResult.load(tmp_path)
     with pytest.raises(ValueError, match=r"nowhere/summary\.json' does not exist"):
         RunResult.load(tmp_path / "nowhere")
+
+
+def test_the_first_run_after_an_install_says_it_compiles(tmp_path, monkeypatch):
+    from rps_pivot.studies.cmdline import kernels_need_compiling
+
+    pytest.importorskip("numba")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))  # an empty cache: a fresh install
+    monkeypatch.delenv("RPS_PIVOT_ACCEL", raising=False)
+    assert kernels_need_compiling()
+    for module in ("sweep", "vision", "perception", "certificate"):
+        (tmp_path / f"{module}._core-1.py311.nbi").write_bytes(b"")
+    assert not kernels_need_compiling()
+    (tmp_path / "vision._core-1.py311.nbi").unlink()
+    monkeypatch.setenv("RPS_PIVOT_ACCEL", "0")  # kernels off: nothing to compile
+    assert not kernels_need_compiling()

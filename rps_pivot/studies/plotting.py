@@ -346,6 +346,24 @@ def plot_area(
                     label=f"k_converge = {s['k_converge']} (planets gathered)",
                 )
             )
+        res = results[0]
+        for start, _ in _obstacle_segments(res):
+            handles.append(
+                ax.axvline(
+                    start, color=OBSTACLE_COLOUR, lw=1.0, label=f"obstacle appears (k = {start})"
+                )
+            )
+        for fault in res.config.get("faults", ()):
+            a, b = int(fault["start"]), fault["end"]
+            label = f"robot {fault['robot']}: {fault['kind']} failure"
+            if b is None:
+                handles.append(
+                    ax.axvline(a, color="red", lw=1.0, ls="-.", label=f"{label} (k = {a})")
+                )
+            else:
+                span = ax.axvspan(a, int(b), color="red", alpha=0.12, lw=0)
+                span.set_label(f"{label} (k = {a}..{int(b) - 1})")
+                handles.append(span)
         if s.get("k_stop") is not None:
             stop = _stop_handle()
             stop.set_label(f"k_stop = {s['k_stop']} (A <= 1% of A(0))")
