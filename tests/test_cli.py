@@ -23,7 +23,7 @@ def run_cli(capsys, *argv: str) -> tuple[int, str, str]:
 
 
 def test_run_writes_metrics_and_figures(tmp_path: Path, capsys):
-    out_dir = tmp_path / "nested" / "r1"
+    out_dir = tmp_path / "r1"
     rc, out, err = run_cli(
         capsys, "run", "sc2", "--n", "3", "--max-iterations", "60", "--seed", "2",
         "--out", str(out_dir), "--quiet",
@@ -104,12 +104,17 @@ def test_failure_while_writing_leaves_nothing(tmp_path: Path, capsys, monkeypatc
         raise ValueError("figure backend broke")
 
     monkeypatch.setattr(plotting, "save_run_figures", broken)
-    target = tmp_path / "a" / "b" / "out"
+    monkeypatch.chdir(tmp_path)
+    target = Path("runs") / "out"  # the default home runs/ is made when missing
     argv = ["run", "sc2", "--n", "2", "--max-iterations", "20", "--out", str(target), "--quiet"]
     rc, _, err = run_cli(capsys, *argv)
     assert rc == 2
     assert err == "rps-pivot: error: figure backend broke\n"
-    assert list(tmp_path.iterdir()) == []  # the parents it made are gone too
+    assert list(tmp_path.iterdir()) == []  # the runs/ it made is gone too
+    # any other missing folder is an error, before any work
+    rc, _, err = run_cli(capsys, "run", "sc2", "--out", str(tmp_path / "a" / "b" / "out"))
+    assert rc == 2 and "the folder" in err and "does not exist" in err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_version(capsys):

@@ -117,7 +117,7 @@ def test_job_id_changes_with_any_config_value():
         ({"sweep": {"scenario": "sc2", "seed": 3}}, r"unknown key\(s\) \['seed'\] in \[sweep\]"),
         ({"sweep": {"scenario": "sc9"}}, "scenario must be one of .* got 'sc9'"),
         ({"grid": {"n_robots": [2]}}, r"needs a \[sweep\] table"),
-        ({"sweep": {"scenario": "sc2", "seeds": 0}}, "seeds must be a count >= 1"),
+        ({"sweep": {"scenario": "sc2", "seeds": 0}}, "seeds must be a count in 1..100000"),
         ({"sweep": {"scenario": "sc2", "seeds": [1, -1]}}, "seeds must be .* got \\[1, -1\\]"),
         ({"sweep": {"scenario": "sc2", "base": {"n_robot": 3}}}, r"\['n_robot'\]"),
         (
