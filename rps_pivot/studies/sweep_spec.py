@@ -256,7 +256,8 @@ def _parse_seeds(seeds: Any) -> tuple[int, ...]:
             raise ValueError(f"[sweep] seeds has repeated values: {seeds!r}")
         return tuple(seeds)
     raise ValueError(
-        f"[sweep] seeds must be a count in 1..{MAX_RUNS} or a non-empty list of integers >= 0, got {seeds!r}"
+        f"[sweep] seeds must be a count in 1..{MAX_RUNS} or a non-empty list of integers >= 0, "
+        f"got {seeds!r}"
     )
 
 
