@@ -212,9 +212,8 @@ def plot_coverage(
         if len(group) > 1:
             half = stats.t.ppf(0.975, len(group) - 1) * curves.std(axis=0, ddof=1)
             half /= math.sqrt(len(group))
-            ax.fill_between(
-                k, 100 * (mean - half), 100 * (mean + half), color=line.get_color(), alpha=0.25
-            )
+            low, high = np.clip(mean - half, 0, 1), np.clip(mean + half, 0, 1)  # a share of A(0)
+            ax.fill_between(k, 100 * low, 100 * high, color=line.get_color(), alpha=0.25)
     ax.axhline(1.0, color="k", lw=0.8, ls=":", label="1% (k_stop)")
     ax.set_xlabel("iteration k")
     ax.set_ylabel("spill left A(k)/A(0) (%)")
