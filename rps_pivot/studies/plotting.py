@@ -379,6 +379,15 @@ def plot_area(
     return ax.figure
 
 
+def _generic(label: str) -> str:
+    """A legend label shared by panels of different runs ("packing (square)" -> "packing")."""
+    if label.startswith("packing"):
+        return "packing"
+    if label.startswith("spill left"):
+        return "spill left at the end"
+    return label
+
+
 def fig4_trajectories(results_by_shape: Mapping[str, RunResult]) -> Figure:
     """Fig. 4: one panel per packing shape (2 x 2) with the trajectories of the whole run."""
     if not 1 <= len(results_by_shape) <= 4:
@@ -390,11 +399,12 @@ def fig4_trajectories(results_by_shape: Mapping[str, RunResult]) -> Figure:
     handles: dict[str, Any] = {}
     for ax, shape in zip(axes, order, strict=False):
         for h in draw_trajectories(ax, results_by_shape[shape]):
-            handles.setdefault(h.get_label(), h)
+            handles.setdefault(_generic(h.get_label()), h)
         ax.set_title(f"{shape} packing")
     for ax in axes[len(order) :]:
         ax.set_axis_off()
-    handles.pop("packing (circle)", None)
+    for label, h in handles.items():
+        h.set_label(label)
     fig.legend(handles=list(handles.values()), loc="outside lower center", ncols=4, fontsize=8)
     return fig
 
@@ -472,6 +482,7 @@ def fig7_team_sizes(results_by_n: Mapping[int, RunResult]) -> Figure:
     m = len(items)
     fig = Figure(figsize=(3.2 * m, 6.6), layout="constrained")
     axes = fig.subplots(2, m, squeeze=False)
+    handles: dict[str, Any] = {}
     for col, (n, res) in enumerate(items):
         top, bottom = axes[0, col], axes[1, col]
         poses = _poses(res)
@@ -482,11 +493,16 @@ def fig7_team_sizes(results_by_n: Mapping[int, RunResult]) -> Figure:
         colours = robot_colours(poses.shape[2])
         for i in range(poses.shape[2]):
             if i != PIVOT:
-                top.plot(poses[0, 0, i], poses[0, 1, i], "o", ms=6, color=colours[i], mec="k")
+                top.plot(poses[0, 0, i], poses[0, 1, i], "o", ms=9, color=colours[i], mec="k")
+                top.annotate(str(i), poses[0, :2, i], ha="center", va="center", fontsize=6)
         _mark_pivot(top, poses[0, :2, PIVOT])
         top.set_title(f"N = {n}: initial")
-        draw_trajectories(bottom, res)
+        for h in draw_trajectories(bottom, res):
+            handles.setdefault(_generic(h.get_label()), h)
         bottom.set_title(f"N = {n}: trajectories")
+    for label, h in handles.items():
+        h.set_label(label)
+    fig.legend(handles=list(handles.values()), loc="outside lower center", ncols=5, fontsize=8)
     return fig
 
 
@@ -543,7 +559,9 @@ def fig6cd(result: RunResult) -> Figure:
     fig = Figure(figsize=(9, 4.5), layout="constrained")
     ax_c, ax_d = fig.subplots(1, 2)
     draw_trajectories(ax_c, result, upto=k_obs, starts=False)
-    ax_c.set_title(f"(c) obstacle appears at k = {k_obs}")
+    last = _poses(result).shape[0] - 1
+    ended = f" (the run ended at k = {last})" if k_obs > last else ""
+    ax_c.set_title(f"(c) obstacle appears at k = {k_obs}{ended}", fontsize=10)
     run_legend(ax_d, draw_trajectories(ax_d, result))
     ax_d.set_title("(d) trajectories avoiding it")
     return fig
@@ -594,7 +612,9 @@ def fig9de(faulty: RunResult, nominal: RunResult | None = None) -> Figure:
         "-",
         color="red",
         lw=1.6,
-        label=f"coverage failure (k = {start}..{end})",
+        label=f"coverage failure (k = {start}.."
+        + ("end" if fault["end"] is None else f"{int(fault['end']) - 1}")
+        + ")",
     )
     _mark_pivot(ax_d, poses[-1, :2, PIVOT])
     ax_d.legend(fontsize=7, loc="upper right")
