@@ -573,21 +573,17 @@ def fig8(result: RunResult, ks: Sequence[int] | None = None) -> Figure:
     centers = result.summary.get("tile_centers")
     if result.config.get("tiling", "single") == "single" or not centers:
         raise ValueError("result is not a sequential coverage run (tiling 'single')")
-    tiles = _tiles(result)
     poses = _poses(result)
     if ks is None:
         ks = np.linspace(0, poses.shape[0] - 1, 4).astype(int)
-    colours = robot_colours(poses.shape[2])
-    fig = Figure(figsize=(3.4 * len(ks), 3.6), layout="constrained")
-    for ax, snap in _snapshot_panels(fig, result, ks):
-        _setup_arena(ax, result)
-        for t in tiles:
-            xy = np.asarray(t.polygon().exterior.coords)
-            ax.plot(xy[:, 0], xy[:, 1], ":", color="0.5", lw=0.8)
-        for i in range(1, poses.shape[2]):
-            ax.plot(poses[: snap + 1, 0, i], poses[: snap + 1, 1, i], "-", color=colours[i], lw=0.8)
-        ax.plot(poses[: snap + 1, 0, PIVOT], poses[: snap + 1, 1, PIVOT], "k-", lw=1.2)
-        _mark_pivot(ax, poses[snap, :2, PIVOT])
+    fig = Figure(figsize=(3.4 * len(ks), 4.2), layout="constrained")
+    handles: dict[str, Any] = {}
+    for ax, snap in _snapshot_panels(fig, result, ks, draw_spill=False):
+        for h in draw_trajectories(ax, result, upto=snap, starts=False):
+            handles.setdefault(_generic(h.get_label()), h)
+    for label, h in handles.items():
+        h.set_label(label if label != "spill left at the end" else "spill left then")
+    fig.legend(handles=list(handles.values()), loc="outside lower center", ncols=6, fontsize=7)
     return fig
 
 
