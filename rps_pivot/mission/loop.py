@@ -101,8 +101,7 @@ class CoverageMission:
     config : the scenario.
     api : the rps API (default: :func:`~rps_pivot.mission.api.load_rps`).
     show_figure : draw the spill and trajectories on the Robotarium figure.
-    snapshot_every : store the remaining-spill raster every this many iterations (0: never).
-    snapshot_at : iterations at which the raster is stored as well.
+    snapshot_every, snapshot_at : store the spill raster every K steps (0: never) and at these.
     """
 
     def __init__(
@@ -116,8 +115,7 @@ class CoverageMission:
         self.config = config
         self.api = api if api is not None else load_rps()
         self.show_figure = show_figure
-        self.snapshot_every = snapshot_every
-        self.snapshot_at = frozenset(snapshot_at)
+        self.snapshot_every, self.snapshot_at = snapshot_every, frozenset(snapshot_at)
         self.rng = np.random.default_rng(config.seed)
         base = geometry.Packing(
             shape=config.shape,

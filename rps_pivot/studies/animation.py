@@ -1,7 +1,7 @@
 """GIF animation of a run: robots, trails and the remaining spill, from a :class:`RunResult`.
 
 Frames are drawn at evenly spaced iterations from the result's ``poses``, each as the figure
-``trajectories.png`` draws the run (:func:`~rps_pivot.studies.plotting.draw_trajectories`); the
+``trajectories.png`` draws the run (:func:`~rps_pivot.studies.run_figures.draw_trajectories`); the
 spill shown in a frame is the latest stored snapshot at or before that iteration. The file is
 written with :class:`matplotlib.animation.PillowWriter` into a temporary file that is renamed
 into place.
@@ -55,7 +55,7 @@ def write_gif(
     """
     from matplotlib.animation import PillowWriter
 
-    from .plotting import _poses, draw_trajectories, run_legend, run_title, trajectories_figure
+    from .run_figures import draw_trajectories, poses_of, run_legend, run_title, trajectories_figure
 
     path = Path(path)
     if path.suffix.lower() != ".gif":
@@ -67,7 +67,7 @@ def write_gif(
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     if trail is not None and (not _is_int(trail) or trail < 1):
         raise ValueError(f"trail must be an integer >= 1 or None, got {trail!r}")
-    ks = frame_iterations(_poses(result).shape[0], max_frames)
+    ks = frame_iterations(poses_of(result).shape[0], max_frames)
     fig = trajectories_figure(result)  # sized to the arena, with the whole run's legend
     (ax,) = fig.axes
     whole = list(ax.get_legend().legend_handles)  # every state and obstacle of the run
