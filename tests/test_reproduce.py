@@ -151,6 +151,10 @@ def test_write_gif_bad_input(tmp_path):
     empty = RunResult(_synthetic(5).config, {}, {"poses": np.zeros((0, 3, 3))})
     with pytest.raises(ValueError, match="poses"):
         write_gif(empty, tmp_path / "a.gif")
+    with pytest.raises(ValueError, match=r"^cannot write GIF '/proc/x\.gif': "):
+        write_gif(_synthetic(5), "/proc/x.gif")  # names the file asked for, not a temporary
+    with pytest.raises(ValueError, match="trail must be an integer >= 1 or None, got 0"):
+        write_gif(_synthetic(5), tmp_path / "a.gif", trail=0)
     assert list(tmp_path.iterdir()) == []
 
 
