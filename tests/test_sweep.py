@@ -117,7 +117,7 @@ def test_job_id_changes_with_any_config_value():
         ({"sweep": {"scenario": "sc2", "seed": 3}}, r"unknown key\(s\) \['seed'\] in \[sweep\]"),
         ({"sweep": {"scenario": "sc9"}}, "scenario must be one of .* got 'sc9'"),
         ({"grid": {"n_robots": [2]}}, r"needs a \[sweep\] table"),
-        ({"sweep": {"scenario": "sc2", "seeds": 0}}, "seeds must be a count >= 1"),
+        ({"sweep": {"scenario": "sc2", "seeds": 0}}, "seeds must be a count in 1..100000"),
         ({"sweep": {"scenario": "sc2", "seeds": [1, -1]}}, "seeds must be .* got \\[1, -1\\]"),
         ({"sweep": {"scenario": "sc2", "base": {"n_robot": 3}}}, r"\['n_robot'\]"),
         (
@@ -402,7 +402,8 @@ def test_coverage_curves_are_normalised_and_padded(small_sweep):
     spec, out, _ = small_sweep
     records = sweep.load_records(spec, out)
     k, curves = sweep_plots.coverage_curves(records)
-    assert k[0] == 0 and np.all(np.diff(k) == sweep.AREA_EVERY)
+    assert k[0] == 0 and np.all(np.diff(k)[:-1] == sweep.AREA_EVERY)
+    assert k[-1] == max(r["area_curve"]["k"][-1] for r in records)  # every k, the last too
     assert curves.shape == (4, k.size)
     assert np.all(curves <= 1.0 + 1e-12) and np.all(curves >= 0.0)
     assert np.all(np.diff(curves, axis=1) <= 1e-12)
