@@ -11,9 +11,7 @@ modules that scripts and the verifier use are importable from here too.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
-import math
 import time
 import warnings
 
@@ -39,6 +37,7 @@ from robotarium_shim.verdict import (
     _last_report,
     assess,
     last_debug_report,
+    run_extras,
     write_report,
 )
 
@@ -274,8 +273,6 @@ class Robotarium(ARobotarium):
 
     def _write_report(self, report: DebugReport, path: str) -> None:
         """Write ``report`` (plus how the Robotarium was built) as JSON, atomically."""
-        compute = np.asarray(self._compute_times, dtype=float)
-        hw = self._hardware
         write_report(
             report,
             path,
@@ -283,21 +280,13 @@ class Robotarium(ARobotarium):
                 "skip_initialization": self.skip_initialization,
                 "sim_in_real_time": self.sim_in_real_time,
                 "strict": self._settings.strict,
-                "min_pair_distance": _finite_or_none(self._min_pair_distance),
-                "min_wall_margin": _finite_or_none(self._min_wall_margin),
-                "compute_ms": {
-                    "steps": int(compute.size),
-                    "median": float(np.median(compute)) * 1e3 if compute.size else None,
-                    "p99": float(np.percentile(compute, 99)) * 1e3 if compute.size else None,
-                    "max": float(compute.max()) * 1e3 if compute.size else None,
-                },
-                "hardware": None
-                if hw is None
-                else {
-                    "model": dataclasses.asdict(hw.model),
-                    "draw": self._settings.hardware_draw,
-                    "robot_seconds": hw.elapsed,
-                },
+                **run_extras(
+                    self._min_pair_distance,
+                    self._min_wall_margin,
+                    self._compute_times,
+                    self._hardware,
+                    self._settings.hardware_draw,
+                ),
             },
         )
 
@@ -497,10 +486,6 @@ class RobotariumHarness:
     ) -> DebugReport:
         """The verdict :meth:`Robotarium.debug` would print, without printing."""
         return Robotarium._assess(self._r, declared_duration, declared_robots)
-
-
-def _finite_or_none(value: float) -> float | None:
-    return float(value) if math.isfinite(value) else None
 
 
 def harness(robotarium: Robotarium) -> RobotariumHarness:

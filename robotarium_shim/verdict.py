@@ -26,6 +26,7 @@ __all__ = [
     "DebugReport",
     "assess",
     "last_debug_report",
+    "run_extras",
     "write_report",
 ]
 
@@ -196,6 +197,38 @@ def assess(
         stdout=stdout,
         startup_iterations=startup_iterations,
     )
+
+
+def run_extras(
+    min_pair_distance: float,
+    min_wall_margin: float,
+    compute_times: list[float],
+    hardware,
+    hardware_draw: int,
+) -> dict[str, object]:
+    """What the report adds beyond the verdict: the smallest collision-centre distance and wall
+    margin, the script's computation per iteration (ms) and the hardware model (or None)."""
+    import math
+
+    import numpy as np
+
+    t = 1e3 * np.asarray(compute_times, dtype=float)
+    stats = {"median": 50, "p99": 99, "max": 100}
+    return {
+        "min_pair_distance": float(min_pair_distance) if math.isfinite(min_pair_distance) else None,
+        "min_wall_margin": float(min_wall_margin) if math.isfinite(min_wall_margin) else None,
+        "compute_ms": {
+            "steps": int(t.size),
+            **{k: float(np.percentile(t, q)) if t.size else None for k, q in stats.items()},
+        },
+        "hardware": None
+        if hardware is None
+        else {
+            "model": dataclasses.asdict(hardware.model),
+            "draw": hardware_draw,
+            "robot_seconds": hardware.elapsed,
+        },
+    }
 
 
 def write_report(report: DebugReport, path: str, extra: Mapping[str, object]) -> None:
