@@ -22,6 +22,7 @@ __all__ = [
     "TESTBED_CVXOPT_OPTIONS",
     "BarrierStats",
     "QpFailure",
+    "check_qp",
     "solve_qp_cvxopt",
     "solve_qp_exact",
     "testbed_rows",
@@ -126,6 +127,34 @@ def testbed_rows(
     return A, b
 
 
+def check_qp(
+    n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``vhat`` (2n,) robot by robot, ``A`` (rows, 2n) and ``b`` (rows,) as float arrays.
+
+    Raises
+    ------
+    ValueError
+        A shape that does not fit ``n`` robots, or a value that is not finite (NaN leaves a
+        least-distance problem without rows; inf, rows no solver can weigh).
+    """
+    u = np.asarray(vhat, dtype=float)
+    if u.size != 2 * n:
+        raise ValueError(f"vhat has {u.size} entries; expected 2*N = {2 * n}")
+    u = np.reshape(u, 2 * n, order="F") if u.ndim == 2 else u.reshape(-1)
+    a = np.asarray(A, dtype=float)
+    rhs = np.asarray(b, dtype=float).reshape(-1)
+    if a.ndim != 2 or a.shape[1] != 2 * n:
+        raise ValueError(f"A has shape {a.shape}; expected (rows, 2*N) = (rows, {2 * n})")
+    if a.shape[0] != rhs.size:
+        raise ValueError(f"A has {a.shape[0]} rows but b has {rhs.size} entries")
+    for name, value in (("vhat", u), ("A", a), ("b", rhs)):
+        if not np.isfinite(value).all():
+            bad = value[~np.isfinite(value)].reshape(-1)[0]
+            raise ValueError(f"{name} must be finite, got {bad} in {name}")
+    return u, a, rhs
+
+
 def solve_qp_cvxopt(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     """The testbed's solve of ``min ||v - vhat||^2 s.t. A v <= b``: 2 x n, or None if not optimal.
 
@@ -134,15 +163,11 @@ def solve_qp_cvxopt(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> n
     """
     from cvxopt import matrix, solvers, sparse
 
+    u, a, rhs = check_qp(n, vhat, A, b)
     H = sparse(matrix(2.0 * np.identity(2 * n)))
-    f = matrix(-2.0 * np.reshape(vhat, 2 * n, order="F"))
     try:
         res = solvers.qp(
-            H,
-            f,
-            matrix(np.asarray(A, dtype=float)),
-            matrix(np.asarray(b, dtype=float).reshape(-1)),
-            options=dict(TESTBED_CVXOPT_OPTIONS),
+            H, matrix(-2.0 * u), matrix(a), matrix(rhs), options=dict(TESTBED_CVXOPT_OPTIONS)
         )
     except (ValueError, ArithmeticError, TypeError):
         return None
@@ -168,12 +193,10 @@ def solve_qp_exact(n: int, vhat: np.ndarray, A: np.ndarray, b: np.ndarray) -> np
     row is dropped when its bound is >= 0 and makes the QP infeasible otherwise. When every bound
     is >= 0 (``v = 0`` feasible), rows whose slack at ``vhat`` exceeds ``||vhat||`` cannot be
     active and are left out. The answer is kept only if it meets every row to
-    :data:`EXACT_TOLERANCE`.
+    :data:`EXACT_TOLERANCE`. Bad shapes and values raise ``ValueError`` (:func:`check_qp`).
     """
-    a = np.asarray(A, dtype=float)
-    u0 = np.reshape(np.asarray(vhat, dtype=float), 2 * n, order="F")
+    u0, a, b = check_qp(n, vhat, A, b)
     norms = np.sqrt(np.einsum("ij,ij->i", a, a))
-    b = np.asarray(b, dtype=float).reshape(-1)
     if not norms.all():  # an all-zero row
         zero = norms == 0.0
         if (b[zero] < 0.0).any():

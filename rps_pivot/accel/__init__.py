@@ -12,8 +12,8 @@ shares of a step; :func:`rps_pivot.studies.scenarios.run_local` hands them to
   samples, robots in sight, the pivot's estimate);
 * :func:`perception_kernel`: :func:`~rps_pivot.model.perception.perceive`'s vision passes,
   spacing speeds and repulsion sums;
-* :func:`certificate_kernel`: the mission's certificate QP, :func:`~rps_pivot.model.safety.project`
-  then :func:`~rps_pivot.model.safety.qp_rows` (``vhat``, ``A`` and ``b``).
+* :func:`certificate_kernel`: the mission's certificate QP (:func:`~rps_pivot.model.safety.qp_rows`
+  and the shim's exact ``solve_qp``), solved group by group of robots linked by constraints.
 
 Each reproduces the numpy arithmetic operation for operation, so a run gives the same floats
 with or without them (``tests/test_accel*.py``). Testbed bundles never use them (the testbed has
@@ -72,8 +72,8 @@ def perception_kernel():
 
 
 def certificate_kernel():
-    """The compiled ``project`` then ``qp_rows`` of the mission's certificate: its QP's
-    ``vhat``, ``A`` and ``b`` (None as for :func:`sweep_kernel`)."""
+    """The compiled exact solve of the mission's certificate QP (None as for
+    :func:`sweep_kernel`)."""
     return _compiled("certificate") if _enabled() else None
 
 
@@ -97,7 +97,11 @@ def _compiled(module: str):
 
     mod = importlib.import_module(f"{__name__}.{module}")
     # compiled on the first call; cache=True keeps the machine code next to the module. A
-    # module's compiled functions are its _core, or those that its _COMPILED names.
+    # module's compiled functions are its _core, or those that its _COMPILED names; each
+    # replaces its Python body in the module, so that the others call it compiled.
     jit = numba.njit(cache=True, nogil=True)
     names = getattr(mod, "_COMPILED", ("_core",))
-    return mod.kernel_of(*(jit(getattr(mod, name)) for name in names))
+    for name in names:
+        if not isinstance(getattr(mod, name), numba.core.registry.CPUDispatcher):
+            setattr(mod, name, jit(getattr(mod, name)))
+    return mod.kernel_of(*(getattr(mod, name) for name in names))

@@ -1,15 +1,17 @@
-"""The certificate's QP (:func:`rps_pivot.model.safety.project` then
-:func:`~rps_pivot.model.safety.qp_rows`), compiled.
+"""The certificate's QP (:func:`rps_pivot.model.safety.qp_rows` solved by the shim's exact
+``solve_qp``), compiled: one exact least-distance solve per group of robots linked by rows.
 
-:func:`_bases` projects the robots' points and commands (from the headings' cos and sin, which
-numpy takes) and computes the differences whose cubes make the barrier bounds (pairs, static
-robots then wall points, arena walls), all in one array; numpy cubes it in one call (numpy's
-``x ** 3`` is not the libm ``pow`` that numba calls, so it stays in numpy, and it gives each
-element the same float wherever it sits in the array); :func:`_fill` writes ``A`` and ``b``
-from the cubes. Each entry is the same arithmetic as in ``project`` and ``qp_rows`` (the same
-operations in the same order), so ``vhat``, ``A`` and ``b`` are the same floats
-(``tests/test_accel_certificate.py``). Written in the subset of Python that numba compiles;
-:func:`rps_pivot.accel.certificate_kernel` compiles it.
+Every row of the QP holds one robot (static points, walls, the speed octagon) or two (a pair),
+so its projection splits over the groups of robots that pair rows link: each group is projected
+on its own rows, and a group whose nominal velocities meet its rows keeps them. Rows that
+cannot bind are left out as ``qp_rows`` leaves them (and boundary rows with a bound of at least
+the speed limit too); when stopping is feasible (every bound >= 0), so are rows whose slack
+exceeds ``||vhat||`` (the projection lies within that of ``vhat``), which also unlinks robots.
+Each group's projection is Lawson and Hanson's least-distance problem, solved by their NNLS
+active-set method on unit rows, as the shim's ``solve_qp_exact`` solves the whole QP. The
+answer is checked on every row to :data:`ROW_TOLERANCE`; one that misses it is not settled,
+and the certificate then takes the numpy path (``tests/test_accel_certificate.py`` holds the
+two to 1e-9 m/s on random crowds). :func:`rps_pivot.accel.certificate_kernel` compiles it.
 """
 
 from __future__ import annotations
@@ -18,138 +20,264 @@ import math
 
 import numpy as np
 
-_COMPILED = ("_bases", "_fill")
+_COMPILED = ("_least_squares", "_nnls", "_rows", "_project")
+#: largest miss of a row (unit rows, m/s) of a settled answer: the shim's EXACT_TOLERANCE
+ROW_TOLERANCE = 1e-9
 _NO_POINTS = np.zeros((2, 0))
+# statuses of _project
+_FEASIBLE, _INFEASIBLE, _UNSURE = 0, 1, 2
 
 
-def kernel_of(bases, fill):
-    """The ``StaticPointCertificate.kernel``, ``(x, dxu, cos, sin, static, walls, bounds,
-    params) -> (vhat, A, b)``, that runs the compiled ``bases`` and ``fill``."""
-    from rps_pivot.model.safety import _BOUNDARY, _OCTAGON
+def kernel_of(least_squares, nnls, rows, project):
+    """The ``StaticPointCertificate.kernel`` (a
+    :data:`~rps_pivot.model.safety.CertificateKernel`) that runs the compiled functions."""
+    from rps_pivot.model.safety import _BOUNDARY, _OCTAGON, KernelAnswer
 
     normals = np.ascontiguousarray(np.vstack([_BOUNDARY, _OCTAGON]))
-    octagon = math.cos(math.pi / 8)
 
-    def kernel(x, dxu, c, s, static, walls, bounds, params):
-        r, rw, gamma = params.radius, params.wall_radius, params.barrier_gain
+    def kernel(points, vhat, static, walls, bounds, params, floor, warm):
         x_min, x_max, y_min, y_max = bounds
-        half = r / 2.0
-        others = _NO_POINTS if walls is None else walls
-        points, vhat, base = bases(
-            x,
-            dxu,
-            c,
-            s,
-            static,
-            others,
-            params.projection_distance,
-            r * r,
-            rw * rw,
-            y_max - half,
-            y_min,
-            x_max - half,
-            x_min,
-            half,
-        )
+        r = params.radius
         limit = params.magnitude_limit
-        a, b = fill(
+        ri, rj, g, b, keys, relaxes = rows(
             points,
-            static,
-            others,
-            base**3,
-            gamma,
-            params.boundary_gain * gamma,
-            2.0,
-            limit,
-            limit * octagon,
+            np.ascontiguousarray(static),
+            _NO_POINTS if walls is None else np.ascontiguousarray(walls),
+            np.array([y_max - r / 2, y_min + r / 2, x_max - r / 2, x_min + r / 2]),
             normals,
+            r * r,
+            params.wall_radius**2,
+            params.barrier_gain,
+            params.boundary_gain * params.barrier_gain,
+            limit,
+            limit * math.cos(math.pi / 8),
+            floor,
         )
-        return vhat, a, b
+        known = np.isin(keys, warm) if warm.size else np.zeros(keys.size, dtype=bool)
+        v, status, active = project(vhat, ri, rj, g, b, known, ROW_TOLERANCE)
+        if status == _INFEASIBLE:
+            return KernelAnswer(None, relaxes, True, keys[:0])
+        return KernelAnswer(v, relaxes, status == _FEASIBLE, keys[active])
 
     return kernel
 
 
-def _bases(x, dxu, c, s, static, walls, ell, rr, rw2, y_top, y_min, x_top, x_min, half):
-    n, ms, mw = x.shape[1], static.shape[1], walls.shape[1]
-    points = np.empty((2, n))
-    vhat = np.empty((2, n))
-    for i in range(n):  # project
-        points[0, i] = x[0, i] + ell * c[i]
-        points[1, i] = x[1, i] + ell * s[i]
-        vhat[0, i] = c[i] * dxu[0, i] - ell * s[i] * dxu[1, i]
-        vhat[1, i] = s[i] * dxu[0, i] + ell * c[i] * dxu[1, i]
-    px, py = points[0], points[1]
-    # base: the pairs' h, then the static points' (robot-major), then the arena walls'
-    base = np.empty(n * (n - 1) // 2 + n * (ms + mw) + 4 * n)
-    p = 0
-    for i in range(n):  # pairs i < j, i outer (np.triu_indices)
-        for j in range(i + 1, n):
-            e0 = px[i] - px[j]
-            e1 = py[i] - py[j]
-            base[p] = (e0 * e0 + e1 * e1) - rr
-            p += 1
+def _rows(points, static, walls, edges, normals, rr, rw2, gamma, kb, limit, octagon, floor):
+    """The rows ``g . (v_i - v_j) <= b`` (j = -1: ``g . v_i <= b``) that can bind, their keys,
+    and whether a barrier bound is below 0 (floored at 0 with ``floor``)."""
+    n, ms, mw = points.shape[1], static.shape[1], walls.shape[1]
+    size = n * (n - 1) // 2 + n * (ms + mw) + 12 * n
+    ri = np.empty(size, dtype=np.int64)
+    rj = np.full(size, -1, dtype=np.int64)
+    key = np.empty(size, dtype=np.int64)  # i, then what the row holds i to (for warm starts)
+    codes = n + ms + mw + 12
+    g = np.empty((size, 2))
+    b = np.empty(size)
+    others = np.empty((2, n + ms + mw))  # the robots, static robots, wall points
+    others[:, :n], others[:, n : n + ms], others[:, n + ms :] = points, static, walls
+    m = 0
+    relaxes = False
     for i in range(n):
-        for o in range(ms + mw):  # static robots, then wall points
-            gx = px[i] - (static[0, o] if o < ms else walls[0, o - ms])
-            gy = py[i] - (static[1, o] if o < ms else walls[1, o - ms])
-            base[p] = (gx * gx + gy * gy) - (rr if o < ms else rw2)
-            p += 1
-    for i in range(n):  # per robot: +y, -y, +x, -x walls
-        base[p] = y_top - py[i]
-        base[p + 1] = (py[i] - y_min) - half
-        base[p + 2] = x_top - px[i]
-        base[p + 3] = (px[i] - x_min) - half
-        p += 4
-    return points, vhat, base
+        px, py = points[0, i], points[1, i]
+        for o in range(i + 1, n + ms + mw):
+            ex, ey = px - others[0, o], py - others[1, o]
+            d2 = ex * ex + ey * ey
+            h = d2 - (rw2 if o >= n + ms else rr)
+            bound = gamma * h * h * h
+            if bound >= (4.0 if o < n else 2.0) * math.sqrt(d2) * limit:
+                continue  # cannot bind
+            if not bound >= 0.0:
+                relaxes = True
+                bound = 0.0 if floor else bound
+            ri[m], rj[m], g[m, 0], g[m, 1], b[m] = i, o if o < n else -1, -2 * ex, -2 * ey, bound
+            key[m] = i * codes + o
+            m += 1
+        for k in range(12):  # +y, -y, +x, -x walls, then the octagon
+            bound = octagon
+            if k < 4:
+                gap = edges[k] - (py if k < 2 else px)
+                gap = gap if k % 2 == 0 else -gap
+                bound = kb * gap * gap * gap
+                if bound >= limit:
+                    continue  # cannot bind
+                if not bound >= 0.0:
+                    relaxes = True
+                    bound = 0.0 if floor else bound
+            ri[m], g[m, 0], g[m, 1], b[m] = i, normals[k, 0], normals[k, 1], bound
+            key[m] = i * codes + n + ms + mw + k
+            m += 1
+    return ri[:m], rj[:m], g[:m], b[:m], key[:m], relaxes
 
 
-def _fill(points, static, walls, cubes, gamma, kb, two, limit, octagon_bound, normals):
-    px, py = points[0], points[1]
-    n, ms, m = px.shape[0], static.shape[1], static.shape[1] + walls.shape[1]
-    others = np.empty((2, m))  # static robots, then wall points
-    others[:, :ms] = static
-    others[:, ms:] = walls
-    npair = n * (n - 1) // 2
-    nstat = 0
+def _project(vhat, ri, rj, g, b, warm, tolerance):
+    """The projection of ``vhat`` (2, N) on the rows, group by group, its status and the rows
+    active in it; ``warm``: the rows to try first."""
+    n, m = vhat.shape[1], ri.shape[0]
+    v = vhat.copy()
+    active = np.zeros(m, dtype=np.bool_)
+    unit = np.empty((m, 2))
+    slack = np.empty(m)
+    keep = np.ones(m, dtype=np.bool_)
+    stop_ok = True
+    for q in range(m):
+        i, j = ri[q], rj[q]
+        norm = math.sqrt(g[q, 0] ** 2 + g[q, 1] ** 2) * (math.sqrt(2.0) if j >= 0 else 1.0)
+        if not norm > 0.0:
+            if not b[q] >= 0.0:
+                return v, _INFEASIBLE, active
+            keep[q] = False
+            continue
+        unit[q, 0], unit[q, 1] = g[q, 0] / norm, g[q, 1] / norm
+        dx, dy = vhat[0, i], vhat[1, i]
+        if j >= 0:
+            dx, dy = dx - vhat[0, j], dy - vhat[1, j]
+        slack[q] = b[q] / norm - (unit[q, 0] * dx + unit[q, 1] * dy)
+        stop_ok = stop_ok and b[q] >= 0.0
+    if stop_ok:  # the projection lies within ||vhat|| of vhat
+        reach = math.sqrt(np.sum(vhat * vhat))
+        for q in range(m):
+            keep[q] = keep[q] and slack[q] <= reach
+    # groups of robots linked by pair rows (union-find), and which of them need a solve
+    root = np.arange(n)
+    for q in range(m):
+        if keep[q] and rj[q] >= 0:
+            a, c = ri[q], rj[q]
+            while root[a] != a:
+                a = root[a]
+            while root[c] != c:
+                c = root[c]
+            root[max(a, c)] = min(a, c)
     for i in range(n):
-        for o in range(m):
-            gx = px[i] - others[0, o]
-            gy = py[i] - others[1, o]
-            if gamma * cubes[npair + i * m + o] < two * math.sqrt(gx * gx + gy * gy) * limit:
-                nstat += 1
-    top = npair + nstat
-    a = np.zeros((top + 12 * n, 2 * n))
-    b = np.empty(top + 12 * n)
-    p = 0
-    for i in range(n):
-        for j in range(i + 1, n):
-            e0 = px[i] - px[j]
-            e1 = py[i] - py[j]
-            a[p, 2 * i] = -2.0 * e0
-            a[p, 2 * i + 1] = -2.0 * e1
-            a[p, 2 * j] = 2.0 * e0
-            a[p, 2 * j + 1] = 2.0 * e1
-            b[p] = gamma * cubes[p]
-            p += 1
-    row = npair
-    for i in range(n):  # robot-major, as np.nonzero
-        for o in range(m):
-            gx = px[i] - others[0, o]
-            gy = py[i] - others[1, o]
-            bound = gamma * cubes[npair + i * m + o]
-            if bound < two * math.sqrt(gx * gx + gy * gy) * limit:
-                a[row, 2 * i] = -2.0 * gx
-                a[row, 2 * i + 1] = -2.0 * gy
-                b[row] = bound
-                row += 1
-    walls_at = npair + n * m
-    for i in range(n):  # the boundary rows, then the octagon rows, of every robot
-        for k in range(4):
-            a[top + 4 * i + k, 2 * i] = normals[k, 0]
-            a[top + 4 * i + k, 2 * i + 1] = normals[k, 1]
-            b[top + 4 * i + k] = cubes[walls_at + 4 * i + k] * kb
-        for k in range(8):
-            a[top + 4 * n + 8 * i + k, 2 * i] = normals[4 + k, 0]
-            a[top + 4 * n + 8 * i + k, 2 * i + 1] = normals[4 + k, 1]
-            b[top + 4 * n + 8 * i + k] = octagon_bound
-    return a, b
+        root[i] = root[root[i]]  # roots are below their members: one pass flattens
+    violated = np.zeros(n, dtype=np.bool_)
+    for q in range(m):
+        if keep[q] and slack[q] < 0.0:
+            violated[root[ri[q]]] = True
+    at = np.empty(n, dtype=np.int64)  # a robot's place in its group
+    for group in range(n):
+        if not violated[group]:
+            continue
+        members = np.nonzero(root == group)[0]
+        for k in range(members.shape[0]):
+            at[members[k]] = k
+        mine = np.nonzero(keep & (root[ri] == group))[0]
+        size = 2 * members.shape[0]
+        e = np.zeros((size + 1, mine.shape[0]))  # [-unit rows^T; -slack]
+        for c in range(mine.shape[0]):
+            q = mine[c]
+            e[2 * at[ri[q]], c], e[2 * at[ri[q]] + 1, c] = -unit[q, 0], -unit[q, 1]
+            if rj[q] >= 0:
+                e[2 * at[rj[q]], c], e[2 * at[rj[q]] + 1, c] = unit[q, 0], unit[q, 1]
+            e[size, c] = -slack[q]
+        f = np.zeros(size + 1)
+        f[size] = 1.0
+        y, done = _nnls(e, f, warm[mine])
+        if not done:
+            return v, _UNSURE, active
+        res = e @ y - f
+        # an LDP's residual is 1 / sqrt(1 + ||x||^2) when feasible, 0 when not
+        if not np.sum(res * res) > 1e-12:
+            return v, _INFEASIBLE, active
+        for c in range(mine.shape[0]):
+            active[mine[c]] = y[c] > 0.0
+        for k in range(members.shape[0]):
+            v[0, members[k]] -= res[2 * k] / res[size]
+            v[1, members[k]] -= res[2 * k + 1] / res[size]
+    for q in range(m):  # every row, those left out included
+        i, j = ri[q], rj[q]
+        dx, dy = v[0, i], v[1, i]
+        if j >= 0:
+            dx, dy = dx - v[0, j], dy - v[1, j]
+        norm = math.sqrt(g[q, 0] ** 2 + g[q, 1] ** 2) * (math.sqrt(2.0) if j >= 0 else 1.0)
+        if not (g[q, 0] * dx + g[q, 1] * dy - b[q]) <= tolerance * max(norm, 1e-300):
+            return v, _UNSURE, active
+    return v, _FEASIBLE, active
+
+
+def _nnls(e, f, start):
+    """Lawson and Hanson's NNLS: ``y >= 0`` minimising ``||e y - f||``, and whether it ended
+    within its iteration limit. The columns of ``start`` are tried first: those whose least
+    squares come out below 0 are dropped until the rest give ``y > 0``, its start."""
+    m, n = e.shape
+    y = np.zeros(n)
+    passive = start.copy()
+    tol = 10.0 * max(m, n) * 2.220446049250313e-16 * max(1.0, np.abs(e).sum(axis=0).max())
+    while passive.any():
+        cols = np.nonzero(passive)[0]
+        z = _least_squares(e[:, cols], f)
+        if z.min() > tol:
+            y[cols] = z
+            break
+        for k in range(cols.shape[0]):
+            passive[cols[k]] = z[k] > tol
+    w = e.T @ (f - e @ y)
+    for _ in range(3 * n + 1):
+        j, best = -1, tol
+        for k in range(n):
+            if not passive[k] and w[k] > best:
+                j, best = k, w[k]
+        if j < 0:
+            return y, True
+        passive[j] = True
+        solved = False
+        for _ in range(3 * n + 1):
+            cols = np.nonzero(passive)[0]
+            z = _least_squares(e[:, cols], f)
+            if z.min() > 0.0:
+                y[:] = 0.0
+                y[cols] = z
+                solved = True
+                break
+            alpha = 1.0  # the longest step toward z that keeps y >= 0
+            for k in range(cols.shape[0]):
+                if z[k] <= 0.0:
+                    step = y[cols[k]] - z[k]
+                    alpha = min(alpha, y[cols[k]] / step if step > 0.0 else 0.0)
+            for k in range(cols.shape[0]):
+                y[cols[k]] += alpha * (z[k] - y[cols[k]])
+                if y[cols[k]] <= tol:
+                    y[cols[k]] = 0.0
+                    passive[cols[k]] = False
+        if not solved:
+            return y, False
+        w = e.T @ (f - e @ y)
+    return y, False
+
+
+def _least_squares(a, f):
+    """``z`` minimising ``||a z - f||`` (a: (m, p), full column rank), by Householder QR."""
+    m, p = a.shape
+    r = a.copy()
+    t = f.copy()
+    for k in range(min(p, m)):
+        norm = 0.0
+        for i in range(k, m):
+            norm += r[i, k] * r[i, k]
+        norm = math.sqrt(norm)
+        if norm == 0.0:
+            continue
+        alpha = -norm if r[k, k] > 0.0 else norm
+        uu = norm * norm - r[k, k] * r[k, k] + (r[k, k] - alpha) ** 2
+        r[k, k] -= alpha  # column k below the diagonal is now the reflector u
+        for c in range(k + 1, p):
+            dot = 0.0
+            for i in range(k, m):
+                dot += r[i, k] * r[i, c]
+            dot *= 2.0 / uu
+            for i in range(k, m):
+                r[i, c] -= dot * r[i, k]
+        dot = 0.0
+        for i in range(k, m):
+            dot += r[i, k] * t[i]
+        dot *= 2.0 / uu
+        for i in range(k, m):
+            t[i] -= dot * r[i, k]
+        r[k, k] = alpha
+    z = np.zeros(p)
+    for k in range(min(p, m) - 1, -1, -1):
+        if r[k, k] != 0.0:
+            acc = t[k]
+            for c in range(k + 1, p):
+                acc -= r[k, c] * z[c]
+            z[k] = acc / r[k, k]
+    return z

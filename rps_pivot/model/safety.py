@@ -43,6 +43,7 @@ import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -250,10 +251,10 @@ class StaticPointCertificate:
         self.fallbacks = 0
         self.failures = 0
         self._relaxing = False
-        #: a compiled :func:`project` then :func:`qp_rows` (e.g.
-        #: ``rps_pivot.accel.certificate_kernel()``), ``(x, dxu, cos, sin, static, walls, bounds,
-        #: params) -> (vhat, A, b)``, with the same arithmetic in the same order; ``None``: numpy's
-        self.kernel: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+        #: a compiled solve of the certificate's QP (``rps_pivot.accel.certificate_kernel()``);
+        #: ``None``: :func:`qp_rows` and ``solve_qp``
+        self.kernel: CertificateKernel | None = None
+        self._warm = np.zeros(0, np.int64)  # the kernel's rows active in its last answer
 
     def __call__(
         self, dxu: np.ndarray, x: np.ndarray, static: np.ndarray, walls: np.ndarray | None = None
@@ -269,31 +270,25 @@ class StaticPointCertificate:
             return dxu.copy()
         ell = self.params.projection_distance
         cs = np.cos(x[2]), np.sin(x[2])  # for project and unproject
-        if self.kernel is None:
-            points, vhat = project(x, dxu, ell, cs)
-            a, b = qp_rows(points, static, self.bounds, self.params, walls)
-        else:
-            vhat, a, b = self.kernel(x, dxu, *cs, static, walls, self.bounds, self.params)
+        points, vhat = project(x, dxu, ell, cs)
         self.calls += 1
-        # Barrier rows come first, the 8 n octagon rows last. With every barrier bound >= 0,
-        # stopping is feasible, so the QP as posed is.
-        barrier = b.size - 8 * n
-        relaxes = not bool((b[:barrier] >= 0.0).all())  # a bound below 0 (or NaN)
-        v = None
-        if not (self._relaxing and relaxes):
-            v = self._solve(n, vhat, a, b)
-            if v is not None:
+        rows: list = []  # qp_rows' (A, b), once built
+        qp = (points, vhat, static, walls, rows)
+        # While relaxing, the relaxed QP is the one posed: without a negative bound the two are
+        # one QP, and with one, proving infeasibility again each step is the expensive part.
+        v, relaxes = self._solve_qp(*qp, floor=self._relaxing)
+        if self._relaxing:
+            if v is not None and relaxes:
+                self.fallbacks += 1
+            elif v is not None:
                 self._relaxing = False
-        if v is None and relaxes:
+        elif v is None and relaxes:
             # Infeasible as posed (e.g. a crowd wedged round the still pivot, every pair a
             # hair inside its radius). Solve with every barrier row at "do not approach"
             # (bound floored at 0, the speed octagon kept): feasible, and robots may still
             # slide along each other instead of freezing for good. The certificate stays in
-            # this mode while any bound is negative: proving infeasibility again each step is
-            # the expensive part of a solve (thousands of iterations for a local solver).
-            relaxed = b.copy()
-            np.maximum(b[:barrier], 0.0, out=relaxed[:barrier])
-            v = self._solve(n, vhat, a, relaxed)
+            # this mode while any bound is negative.
+            v, _ = self._solve_qp(*qp, floor=True)
             if v is not None:
                 self.fallbacks += 1
                 self._relaxing = True
@@ -301,6 +296,27 @@ class StaticPointCertificate:
             self.failures += 1
             return np.zeros((2, n))
         return unproject(x, v, ell, cs)
+
+    def _solve_qp(self, points, vhat, static, walls, rows: list, floor: bool):
+        """The certified velocities (2, N) or None, and whether a barrier bound is below 0:
+        by the kernel, or by :func:`qp_rows` (cached in ``rows``) and ``solve_qp``."""
+        n = points.shape[1]
+        if self.kernel is not None and not rows:
+            got = self.kernel(
+                points, vhat, static, walls, self.bounds, self.params, floor, self._warm
+            )
+            if got.settled:
+                self._warm = got.active
+                return got.v, got.relaxes
+        if not rows:
+            rows.append(qp_rows(points, static, self.bounds, self.params, walls))
+        a, b = rows[0]
+        barrier = b.size - 8 * n
+        relaxes = not bool((b[:barrier] >= 0.0).all())  # a bound below 0 (or NaN)
+        if floor and relaxes:
+            b = b.copy()
+            np.maximum(b[:barrier], 0.0, out=b[:barrier])
+        return self._solve(n, vhat, a, b), relaxes
 
     def _solve(self, n: int, vhat: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
         try:
@@ -311,3 +327,19 @@ class StaticPointCertificate:
             return None
         v = np.asarray(v, float)
         return v.reshape(2, n) if np.isfinite(v).all() else None
+
+
+class KernelAnswer(NamedTuple):
+    """A :data:`CertificateKernel`'s answer."""
+
+    v: np.ndarray | None  # (2, N) certified velocities; None: the QP is infeasible
+    relaxes: bool  # some barrier bound (pair, static point or wall) is below 0 (or NaN)
+    settled: bool  # False: the answer misses a row by more than rounding (the numpy path then)
+    active: np.ndarray  # the kernel's keys of the rows active in ``v``, to start from next time
+
+
+#: ``kernel(points, vhat, static, walls, bounds, params, floor, warm) -> KernelAnswer``: the
+#: projection of ``vhat`` onto the certificate's rows (:func:`qp_rows`, every barrier bound
+#: floored at 0 with ``floor``), solved exactly, starting from the rows ``warm`` (the last
+#: answer's ``active``)
+CertificateKernel = Callable[..., KernelAnswer]
