@@ -1,28 +1,12 @@
 """The body of :meth:`SpillWorld.sweep <rps_pivot.model.world.SpillWorld.sweep>`, compiled.
 
-:func:`_core` gives what ``SpillWorld._sweep_numpy`` and ``raster._strip_pieces`` give, the same
-floats bit for bit (``tests/test_accel.py`` compares the two on random steps and on whole runs):
-every value is computed by the same operations on the same operands, and every sum takes its
-terms in the order numpy takes them. Only the order in which independent values are computed
-differs:
-
-* The strips are cut one by one, raster row by raster row. On each row the even-odd intervals
-  of its scanlines are found as ``_strip_pieces`` finds them; then, cell by cell, the pieces
-  the intervals cut from it (first intervals, scanline by scanline, then second intervals) add
-  to the strip's share of the cell (``bincount``) and to the cell's swept area; the second
-  intervals' swept area is booked in a second pass after all strips' first intervals
-  (``add.at`` takes them in that order).
-* The (robot, cell) pairs come out in (robot, row, column) order, as numpy's dense count over
-  the strips' boxes gives them, without the boxes.
-* The stable sorts give numpy's permutations by other means: ``lexsort((near, rid))`` of the
-  nearest-first rationing is a counting sort by robot and bin of distance, then an insertion
-  sort within each bin; ``unique``'s sort of the cells is a counting sort by column, then one
-  by row.
-
-The transcendental functions (the sines and cosines of the headings, for the whole team: numpy
-computes them element by element) come from numpy. The changes of the counted spill are summed
-in numpy's pairwise order (``sum`` of a contiguous float64 array). Written in the subset of
-Python that numba compiles; :func:`rps_pivot.accel.sweep_kernel` compiles it.
+:func:`_core` does what ``SpillWorld._sweep_numpy`` and ``raster._strip_pieces`` do, strip by
+strip and scanline by scanline instead of over arrays: the quads' canonical edges (so that
+consecutive strips still tile), their even-odd intervals on each scanline, the pieces they cut
+from the cells, the (robot, cell) pairs with the strip's share of each, the capacity's
+nearest-first rationing, the split of cells swept by several robots and the changes of the
+counted spill. It is held to the numpy code at 1e-12 (``tests/test_accel.py``); sums are taken
+in its own order. :func:`rps_pivot.accel.sweep_kernel` compiles it.
 """
 
 from __future__ import annotations
@@ -31,19 +15,17 @@ import math
 
 import numpy as np
 
+_COMPILED = ("_grown", "_core")
 
-def kernel_of(core):
+
+def kernel_of(grown, core):
     """The ``SpillWorld.kernel`` that runs the compiled ``core``."""
 
     def kernel(world, prev_pose, pose, active, d, capacity):
-        # the headings before and after, contiguous as raster._quad_vertices has them
-        headings = np.concatenate((prev_pose[2], pose[2]))
         return core(
-            prev_pose,
-            pose,
+            np.ascontiguousarray(prev_pose),
+            np.ascontiguousarray(pose),
             np.asarray(active, dtype=bool),
-            np.sin(headings),
-            np.cos(headings),
             d,
             -1.0 if capacity is None else float(capacity),
             world.bounds[0],
@@ -66,8 +48,6 @@ def _core(
     prev_pose,
     pose,
     active,
-    sines,
-    cosines,
     d,
     capacity,
     x0,
@@ -84,336 +64,149 @@ def _core(
 ):
     n = pose.shape[1]
     ny, nx = rem_2d.shape
-    initial = initial_2d.reshape(-1)
-    swept = swept_2d.reshape(-1)
-    rem = rem_2d.reshape(-1)
-    spill = spill_2d.reshape(-1)
-    in_packing = packing_2d.reshape(-1)
+    initial, swept = initial_2d.reshape(-1), swept_2d.reshape(-1)
+    rem, spill, in_packing = rem_2d.reshape(-1), spill_2d.reshape(-1), packing_2d.reshape(-1)
     out = np.zeros(n)
-    h = res / m
-    n_lines = ny * m
-    unit = res * m
-    x_max = x0 + nx * res
-    k_count = 0
-    for i in range(n):
-        if active[i]:
-            k_count += 1
-    if k_count == 0:
-        return out, 0.0, 0.0
-    # the quads A, B, B + d left(th_B), A + d left(th_A) (raster._quad_vertices), their scanline
-    # range, and a bound on their pairs: their box of cells (raster._strip_pieces)
-    # (the arrays of one size share one allocation: numba's allocations cost)
-    per_strip = np.empty((3, k_count), dtype=np.int64)
-    robots, j_lo, j_hi = per_strip[0], per_strip[1], per_strip[2]
-    quads = np.empty((2, k_count, 4))
-    qx, qy = quads[0], quads[1]
-    size = 0
-    k = 0
+    h, unit, x_max = res / m, res * m, x0 + nx * res
+    qx, qy = np.empty(4), np.empty(4)
+    y_lo, y_hi, x_lo, slope = np.empty(4), np.empty(4), np.empty(4), np.empty(4)
+    cut = np.empty(4)
+    los, his = np.empty(2 * m), np.empty(2 * m)
+    col_a, col_b = np.empty(2 * m, dtype=np.int64), np.empty(2 * m, dtype=np.int64)
+    rid = np.empty(0, dtype=np.int64)
+    flat = np.empty(0, dtype=np.int64)
+    frac = np.empty(0)
+    n_pairs = 0
     for i in range(n):
         if not active[i]:
             continue
-        robots[k] = i
-        qx[k, 0], qx[k, 1] = prev_pose[0, i], pose[0, i]
-        qy[k, 0], qy[k, 1] = prev_pose[1, i], pose[1, i]
-        qx[k, 2] = pose[0, i] - d * sines[n + i]
-        qx[k, 3] = prev_pose[0, i] - d * sines[i]
-        qy[k, 2] = pose[1, i] + d * cosines[n + i]
-        qy[k, 3] = prev_pose[1, i] + d * cosines[i]
-        q_min, q_max = qy[k, 0], qy[k, 0]
-        x_lo_k, x_hi_k = qx[k, 0], qx[k, 0]
+        # the quad A, B, B + d left(th_B), A + d left(th_A) and its edges, endpoints by (y, x)
+        qx[0], qy[0], qx[1], qy[1] = prev_pose[0, i], prev_pose[1, i], pose[0, i], pose[1, i]
+        qx[2], qy[2] = pose[0, i] - d * math.sin(pose[2, i]), pose[1, i] + d * math.cos(pose[2, i])
+        qx[3] = prev_pose[0, i] - d * math.sin(prev_pose[2, i])
+        qy[3] = prev_pose[1, i] + d * math.cos(prev_pose[2, i])
         for e in range(4):
-            q_min = min(q_min, qy[k, e])
-            q_max = max(q_max, qy[k, e])
-            x_lo_k = min(x_lo_k, qx[k, e])
-            x_hi_k = max(x_hi_k, qx[k, e])
-        j_lo[k] = int(max(np.floor((q_min - y0) / h - 0.5), 0.0))
-        j_hi[k] = int(min(np.ceil((q_max - y0) / h - 0.5), float(n_lines - 1)))
-        a = min(max(int(np.floor((x_lo_k - x0) / res)) - 1, 0), nx - 1)
-        b = min(max(int(np.floor((x_hi_k - x0) / res)) + 1, 0), nx - 1)
-        size += max(j_hi[k] // m - j_lo[k] // m + 1, 0) * (b - a + 1)
-        k += 1
-    # the (robot, cell) pairs, strip by strip in (row, column) order
-    per_pair = np.empty((4, size), dtype=np.int64)
-    rid, flat, row_of, col_of = per_pair[0], per_pair[1], per_pair[2], per_pair[3]
-    frac = np.empty(size)
-    # one raster row: its scanlines' second even-odd intervals, then all of them (first ones,
-    # then second ones) with their first and last column
-    # (and the quad's edges)
-    scratch = np.empty((8, max(2 * m, 4)))
-    lo, hi, cut_lo, cut_hi = scratch[0], scratch[1], scratch[2], scratch[3]
-    y_lo, y_hi, x_lo, slope = scratch[4], scratch[5], scratch[6], scratch[7]
-    cut_ab = np.empty((2, 2 * m), dtype=np.int64)
-    cut_a, cut_b = cut_ab[0], cut_ab[1]
-    first_at = np.empty(8, dtype=np.int64)
-    second = np.zeros(k_count, dtype=np.bool_)
-    n_pairs = 0
-    # Pass 0 cuts every strip: the pairs, and the swept area of the first intervals' pieces;
-    # pass 1 cuts again the strips with second intervals and books their pieces' swept area
-    # (numpy's add.at takes all first intervals' pieces before the second ones').
-    for cut in range(2):
-        for k in range(k_count):
-            if cut == 1 and not second[k]:
+            ax, ay, bx, by = qx[e], qy[e], qx[(e + 1) % 4], qy[(e + 1) % 4]
+            if ay > by or (ay == by and ax > bx):
+                ax, ay, bx, by = bx, by, ax, ay
+            y_lo[e], y_hi[e], x_lo[e] = ay, by, ax
+            slope[e] = (bx - ax) / (by - ay if by > ay else 1.0)
+        j_lo = int(max(math.floor((qy.min() - y0) / h - 0.5), 0.0))
+        j_hi = int(min(math.ceil((qy.max() - y0) / h - 0.5), ny * m - 1.0))
+        if j_hi < j_lo:
+            continue
+        # the strip's box of cells (a spare column each side for the rounding of crossings)
+        r0, height = j_lo // m, j_hi // m - j_lo // m + 1
+        c0 = min(max(math.floor((qx.min() - x0) / res) - 1, 0), nx - 1)
+        width = min(max(math.floor((qx.max() - x0) / res) + 1, 0), nx - 1) - c0 + 1
+        share_of = np.zeros(height * width)
+        hit = np.zeros(height * width, dtype=np.bool_)
+        for r in range(r0, r0 + height):
+            # the even-odd intervals (half open) of the row's scanlines
+            n_cut = 0
+            for j in range(max(j_lo, r * m), min(j_hi, r * m + m - 1) + 1):
+                py = y0 + (j + 0.5) * h
+                for e in range(4):
+                    spans = y_lo[e] <= py and py < y_hi[e]
+                    cut[e] = x_lo[e] + (py - y_lo[e]) * slope[e] if spans else np.inf
+                c0_, c1_ = min(cut[0], cut[1]), max(cut[0], cut[1])  # a sorting network
+                c2_, c3_ = min(cut[2], cut[3]), max(cut[2], cut[3])
+                c0_, c2_ = min(c0_, c2_), max(c0_, c2_)
+                c1_, c3_ = min(c1_, c3_), max(c1_, c3_)
+                c1_, c2_ = min(c1_, c2_), max(c1_, c2_)
+                for lo, hi in ((c0_, c1_), (c2_, c3_)):
+                    lo, hi = min(max(lo, x0), x_max), min(max(hi, x0), x_max)
+                    if math.isfinite(hi) and hi > lo:
+                        los[n_cut], his[n_cut] = lo, hi
+                        col_a[n_cut] = min(math.floor((lo - x0) / res), nx - 1)
+                        col_b[n_cut] = min(math.floor((hi - x0) / res), nx - 1)
+                        n_cut += 1
+            if n_cut == 0:
                 continue
-            # the quad's edges, endpoints ordered by (y, x) (raster._canonical_edges)
-            for e in range(4):
-                f = (e + 1) % 4
-                ax, ay, bx, by = qx[k, e], qy[k, e], qx[k, f], qy[k, f]
-                if ay > by or (ay == by and ax > bx):
-                    ax, ay, bx, by = bx, by, ax, ay
-                y_lo[e], y_hi[e], x_lo[e] = ay, by, ax
-                dy = by - ay
-                slope[e] = (bx - ax) / (dy if dy > 0.0 else 1.0)
-            ya0, ya1, ya2, ya3 = y_lo[0], y_lo[1], y_lo[2], y_lo[3]
-            xa0, xa1, xa2, xa3 = x_lo[0], x_lo[1], x_lo[2], x_lo[3]
-            sl0, sl1, sl2, sl3 = slope[0], slope[1], slope[2], slope[3]
-            # which edges span a scanline (y_lo <= py < y_hi) changes only at the first line at
-            # or above an edge's end (py rises with the line): edge e spans the lines
-            # [first_at[e], first_at[4 + e])
-            for i in range(8):
-                bound = y_lo[i] if i < 4 else y_hi[i - 4]
-                j = np.ceil((bound - y0) / h - 0.5)
-                j = int(min(max(j, float(j_lo[k])), float(j_hi[k] + 1)))
-                while j > j_lo[k] and y0 + (j - 1 + 0.5) * h >= bound:
-                    j -= 1
-                while j <= j_hi[k] and y0 + (j + 0.5) * h < bound:
-                    j += 1
-                first_at[i] = j
-            s0 = s1 = s2 = s3 = between_long_sides = False
-            change = j_lo[k]
-            for r in range(j_lo[k] // m, j_hi[k] // m + 1):
-                n_first, n_second = 0, 0
-                for line in range(max(j_lo[k], r * m), min(j_hi[k], r * m + m - 1) + 1):
-                    py = y0 + (line + 0.5) * h
-                    if line >= change:
-                        s0 = first_at[0] <= line and line < first_at[4]
-                        s1 = first_at[1] <= line and line < first_at[5]
-                        s2 = first_at[2] <= line and line < first_at[6]
-                        s3 = first_at[3] <= line and line < first_at[7]
-                        # between the long sides B, B + d left(th_B) and A + d left(th_A), A
-                        between_long_sides = s1 and s3 and not (s0 or s2)
-                        change = j_hi[k] + 1
-                        for i in range(8):
-                            if first_at[i] > line:
-                                change = min(change, first_at[i])
-                    if between_long_sides:  # what the sorting network gives for two crossings
-                        v1 = xa1 + (py - ya1) * sl1
-                        v3 = xa3 + (py - ya3) * sl3
-                        c0, c1, c2, c3 = min(v1, v3), max(v1, v3), np.inf, np.inf
-                    else:
-                        v0 = xa0 + (py - ya0) * sl0 if s0 else np.inf
-                        v1 = xa1 + (py - ya1) * sl1 if s1 else np.inf
-                        v2 = xa2 + (py - ya2) * sl2 if s2 else np.inf
-                        v3 = xa3 + (py - ya3) * sl3 if s3 else np.inf
-                        c0, c1 = min(v0, v1), max(v0, v1)
-                        c2, c3 = min(v2, v3), max(v2, v3)
-                        c0, c2 = min(c0, c2), max(c0, c2)
-                        c1, c3 = min(c1, c3), max(c1, c3)
-                        c1, c2 = min(c1, c2), max(c1, c2)
-                    if np.isfinite(c1):
-                        lo_x, hi_x = min(max(c0, x0), x_max), min(max(c1, x0), x_max)
-                        if hi_x > lo_x:
-                            cut_lo[n_first], cut_hi[n_first] = lo_x, hi_x
-                            n_first += 1
-                    if np.isfinite(c3):
-                        lo_x, hi_x = min(max(c2, x0), x_max), min(max(c3, x0), x_max)
-                        if hi_x > lo_x:
-                            lo[n_second], hi[n_second] = lo_x, hi_x
-                            n_second += 1
-                if n_second > 0:
-                    second[k] = True
-                # the intervals, first ones then second ones, and their columns
-                n_cut, col_min, col_max = n_first + n_second, nx, -1
+            lo_col, hi_col = col_a[:n_cut].min(), col_b[:n_cut].max()
+            if lo_col < c0 or hi_col >= c0 + width:
+                raise RuntimeError("sweep kernel: a strip reaches beyond its box of cells")
+            for col in range(lo_col, hi_col + 1):
+                left, right = x0 + col * res, x0 + (col + 1) * res
+                share, touched = 0.0, False
                 for u in range(n_cut):
-                    if u >= n_first:
-                        cut_lo[u], cut_hi[u] = lo[u - n_first], hi[u - n_first]
-                    cut_a[u] = min(int(np.floor((cut_lo[u] - x0) / res)), nx - 1)
-                    cut_b[u] = min(int(np.floor((cut_hi[u] - x0) / res)), nx - 1)
-                    col_min, col_max = min(col_min, cut_a[u]), max(col_max, cut_b[u])
-                if col_max < col_min:
-                    continue
-                if cut == 0 and n_pairs + col_max - col_min + 1 > size:
-                    raise RuntimeError("sweep kernel: a strip reaches beyond its box of cells")
-                # each cell's pieces in that order: the strip's share of the cell, and its swept
-                # area (in pass 0 the first intervals', in pass 1 the second ones')
-                for col in range(col_min, col_max + 1):
-                    left_edge, right_edge = x0 + col * res, x0 + (col + 1) * res
-                    cell = r * nx + col
-                    area, weight, hit = swept[cell], 0.0, False
-                    for u in range(n_cut):
-                        if cut_a[u] <= col and col <= cut_b[u]:
-                            left = max(cut_lo[u], left_edge)
-                            right = min(cut_hi[u], right_edge)
-                            share = max(right - left, 0.0) / unit
-                            hit = True
-                            weight += share
-                            if (u < n_first) == (cut == 0):
-                                area += share
-                    if initial[cell]:
-                        swept[cell] = area
-                    if cut == 0 and hit and rem[cell] > 0.0:
-                        rid[n_pairs] = robots[k]
-                        flat[n_pairs] = cell
-                        row_of[n_pairs], col_of[n_pairs] = r, col
-                        frac[n_pairs] = min(weight, 1.0)
-                        n_pairs += 1
+                    if col_a[u] <= col and col <= col_b[u]:
+                        share += max(min(his[u], right) - max(los[u], left), 0.0) / unit
+                        touched = True
+                cell = r * nx + col
+                if touched and initial[cell]:
+                    swept[cell] += share
+                if touched and rem[cell] > 0.0:
+                    at = (r - r0) * width + col - c0
+                    share_of[at] += share
+                    hit[at] = True
+        grow = n_pairs + int(hit.sum())
+        if grow > rid.shape[0]:
+            rid, flat, frac = _grown(rid, grow), _grown(flat, grow), _grown(frac, grow)
+        for at in range(height * width):
+            if hit[at]:
+                rid[n_pairs] = i
+                flat[n_pairs] = (r0 + at // width) * nx + c0 + at % width
+                frac[n_pairs] = min(share_of[at], 1.0)
+                n_pairs += 1
     if n_pairs == 0:
         return out, 0.0, 0.0
-    team = np.zeros((2, n))
-    want, taken = team[0], team[1]
-    by_pair = np.zeros((2, n_pairs))
-    demand, near = by_pair[0], by_pair[1]
-    for q in range(n_pairs):
-        demand[q] = min(rem[flat[q]], frac[q])
-    over = False
+    rid, flat, frac = rid[:n_pairs], flat[:n_pairs], frac[:n_pairs]
+    demand = np.minimum(rem[flat], frac)
     if capacity >= 0.0:
+        want = np.zeros(n)
         for q in range(n_pairs):
             want[rid[q]] += demand[q]
-        for i in range(n):
-            if want[i] * cell_area > capacity:
-                over = True
-    near_max = 0.0
-    if over:
-        for q in range(n_pairs):
-            cx = x0 + (col_of[q] + 0.5) * res  # index_to_world(flat // nx, flat % nx)
-            cy = y0 + (row_of[q] + 0.5) * res
-            near[q] = math.hypot(cx - pose[0, rid[q]], cy - pose[1, rid[q]])
-            near_max = max(near_max, near[q])
-    # Two stable sorts. The rationing's lexsort((near, rid)): a counting sort by robot and bin
-    # of near (the bins rise with near), then an insertion sort by near within each bin.
-    # unique(flat, return_inverse=True)'s sort of the cells: counting sorts by column, then by
-    # row (one robot's cells are distinct and ascending already).
-    sorting = np.empty((5, n_pairs), dtype=np.int64)
-    group, order, sorted_, cells, inv = sorting[0], sorting[1], sorting[2], sorting[3], sorting[4]
-    for q in range(n_pairs):
-        cells[q], inv[q] = flat[q], q
-    n_cells = n_pairs
-    bins = 64
-    start = np.empty(max(n * bins, nx, ny) + 1, dtype=np.int64)
-    scale = (bins - 1) / near_max if near_max > 0.0 else 0.0
-    for task in range(2):
-        if (task == 0 and not over) or (task == 1 and rid[0] == rid[n_pairs - 1]):
-            continue
-        for q in range(n_pairs):
-            order[q] = q
-        for by in range(1 if task == 0 else 2):
+        if (want * cell_area > capacity).any():
+            # each robot (its pairs are together) takes its cells nearest first
+            near = np.empty(n_pairs)
             for q in range(n_pairs):
-                if task == 0:
-                    group[q] = rid[q] * bins + min(int(near[q] * scale), bins - 1)
-                else:
-                    group[q] = col_of[q] if by == 0 else row_of[q]
-            n_groups = n * bins if task == 0 else (nx if by == 0 else ny)
-            start[: n_groups + 1] = 0
-            for q in range(n_pairs):
-                start[group[q] + 1] += 1
-            for g in range(n_groups):
-                start[g + 1] += start[g]
-            for t in range(n_pairs):
-                q = order[t]
-                sorted_[start[group[q]]] = q
-                start[group[q]] += 1
-            order[:] = sorted_
-        if task == 0:
-            for t in range(1, n_pairs):
-                q = order[t]
-                u = t
-                while u > 0 and group[order[u - 1]] == group[q] and near[order[u - 1]] > near[q]:
-                    order[u] = order[u - 1]
-                    u -= 1
-                order[u] = q
-        if task == 0:
-            # each robot takes its demands nearest first, up to its capacity
-            cap = capacity / cell_area
-            cum = 0.0
-            group_rid, group_base = -1, 0.0
-            for t in range(n_pairs):
-                q = order[t]
-                dem = demand[q]
-                cum += dem
-                if rid[q] != group_rid:  # the first of its robot: cum[start] - dem[start]
-                    group_rid, group_base = rid[q], cum - dem
-                before_me = cum - dem - group_base
-                demand[q] = min(max(cap - before_me, 0.0), dem)
-        else:
-            n_cells = 0
-            for t in range(n_pairs):
-                q = order[t]
-                if n_cells == 0 or flat[q] != cells[n_cells - 1]:
-                    cells[n_cells] = flat[q]
-                    n_cells += 1
-                inv[q] = n_cells - 1
-    by_cell = np.zeros((6, n_cells))
-    asked, before, avail, most = by_cell[0], by_cell[1], by_cell[2], by_cell[3]
+                cx = x0 + (flat[q] % nx + 0.5) * res
+                cy = y0 + (flat[q] // nx + 0.5) * res
+                near[q] = math.hypot(cx - pose[0, rid[q]], cy - pose[1, rid[q]])
+            start = 0
+            for q in range(1, n_pairs + 1):
+                if q < n_pairs and rid[q] == rid[start]:
+                    continue
+                left = capacity / cell_area
+                for t in start + np.argsort(near[start:q], kind="mergesort"):
+                    take = min(max(left, 0.0), demand[t])
+                    left -= demand[t]
+                    demand[t] = take
+                start = q
+    # the cells (unique), what each is asked for and can give
+    order = np.argsort(flat, kind="mergesort")
+    inv = np.empty(n_pairs, dtype=np.int64)
+    cells = np.empty(n_pairs, dtype=np.int64)
+    n_cells = 0
+    for q in order:
+        if n_cells == 0 or flat[q] != cells[n_cells - 1]:
+            cells[n_cells] = flat[q]
+            n_cells += 1
+        inv[q] = n_cells - 1
+    asked, most = np.zeros(n_cells), np.zeros(n_cells)
     for q in range(n_pairs):
         asked[inv[q]] += demand[q]
+        most[inv[q]] = max(most[inv[q]], frac[q])
+    total, inside = 0.0, 0.0
     for c in range(n_cells):
-        before[c] = rem[cells[c]]
-        avail[c] = before[c]
-    if n_cells < n_pairs:
-        for q in range(n_pairs):
-            most[inv[q]] = max(most[inv[q]], frac[q])
-        for c in range(n_cells):
-            avail[c] = min(before[c], most[c])
-    for q in range(n_pairs):
-        c = inv[q]
-        ratio = avail[c] / max(asked[c], 1e-300) if asked[c] > avail[c] else 1.0
-        taken[rid[q]] += demand[q] * ratio
-    for i in range(n):
-        out[i] += taken[i] * cell_area
-    delta, inside = by_cell[4], by_cell[5]
-    n_inside = 0
-    for c in range(n_cells):
-        after = max(before[c] - min(asked[c], avail[c]), 0.0)
+        before = rem[cells[c]]
+        avail = min(before, most[c]) if n_cells < n_pairs else before
+        most[c] = avail / max(asked[c], 1e-300) if asked[c] > avail else 1.0  # the ratio
+        after = max(before - min(asked[c], avail), 0.0)
         rem[cells[c]] = after
-        now = after > clean_below
-        spill[cells[c]] = now
-        delta[c] = (after if now else 0.0) - (before[c] if before[c] > clean_below else 0.0)
+        spill[cells[c]] = after > clean_below
+        delta = (after if after > clean_below else 0.0) - (before if before > clean_below else 0.0)
+        total += delta
         if in_packing[cells[c]]:
-            inside[n_inside] = delta[c]
-            n_inside += 1
-    # float(delta.sum()), float(delta[in_packing[cells]].sum()): numpy's pairwise sums (blocks
-    # of at most 128 summed in 8 lanes, longer runs halved at a multiple of 8, the halves
-    # added), the recursion unrolled on a stack of (start, length, halves done)
-    sums = np.zeros(2 + 64 + 8)
-    partial, lane = sums[2:66], sums[66:]
-    frame = np.zeros((64, 3), dtype=np.int64)
-    for which in range(2):
-        values = by_cell[4 + which]
-        count = n_cells if which == 0 else n_inside
-        depth, n_partial = 1, 0
-        frame[0, 0], frame[0, 1], frame[0, 2] = 0, count, 0
-        while depth > 0:
-            first, length, done = frame[depth - 1, 0], frame[depth - 1, 1], frame[depth - 1, 2]
-            if length <= 128:
-                depth -= 1
-                if length < 8:
-                    total = 0.0
-                    for i in range(first, first + length):
-                        total += values[i]
-                else:
-                    lane[:] = values[first : first + 8]
-                    i = first + 8
-                    while i < first + length - length % 8:
-                        for j in range(8):
-                            lane[j] += values[i + j]
-                        i += 8
-                    total = ((lane[0] + lane[1]) + (lane[2] + lane[3])) + (
-                        (lane[4] + lane[5]) + (lane[6] + lane[7])
-                    )
-                    for rest in range(i, first + length):
-                        total += values[rest]
-                partial[n_partial] = total
-                n_partial += 1
-                continue
-            half = length // 2 - (length // 2) % 8
-            if done == 2:
-                depth -= 1
-                n_partial -= 1
-                partial[n_partial - 1] = partial[n_partial - 1] + partial[n_partial]
-                continue
-            frame[depth - 1, 2] = done + 1
-            frame[depth, 0] = first if done == 0 else first + half
-            frame[depth, 1] = half if done == 0 else length - half
-            frame[depth, 2] = 0
-            depth += 1
-        sums[which] = 0.0 + partial[0]
-    return out, sums[0], sums[1]
+            inside += delta
+    for q in range(n_pairs):
+        out[rid[q]] += demand[q] * most[inv[q]] * cell_area
+    return out, total, inside
+
+
+def _grown(a, size):
+    """``a`` in a new array of at least ``size`` (doubling)."""
+    b = np.empty(max(size, 2 * a.shape[0]), dtype=a.dtype)
+    b[: a.shape[0]] = a
+    return b
