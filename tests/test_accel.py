@@ -5,6 +5,7 @@ QP: test_accel_certificate.py)."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -79,3 +80,118 @@ def test_kernel_switch(monkeypatch):
     monkeypatch.setenv(ENV_VAR, "maybe")
     with pytest.raises(ValueError, match="RPS_PIVOT_ACCEL='maybe' is not a boolean"):
         sweep_kernel()
+
+
+def _scene(rng, n, shape="circle"):
+    """A blotchy spill (holes, islands, edges every way), a builder with random sensing
+    options, and build's arguments: a pivot with planets near it, beyond r_comm and over the
+    raster's edge, close pairs, random signals, distance readings and vision failures."""
+    from shapely.ops import unary_union
+
+    from robotarium_shim.robotarium_abc import ARobotarium
+    from rps_pivot.mission.api import distance_sensors
+    from rps_pivot.model.sensing import ObservationBuilder
+
+    blobs = [Point(rng.uniform(-0.8, 0.8, 2)).buffer(rng.uniform(0.05, 0.45)) for _ in range(9)]
+    holes = unary_union([Point(rng.uniform(-0.6, 0.6, 2)).buffer(0.1) for _ in range(3)])
+    res = float(rng.choice([0.01, 0.013]))
+    world = SpillWorld.from_geometry(
+        (-1.5, 1.5, -1.5, 1.5),
+        unary_union(blobs).difference(holes),
+        geometry.Packing(shape, 1.0),
+        resolution=res,
+    )
+    options = {
+        "r_vision": float(rng.choice([0.4, 0.17])),
+        "sample_spacing": float(rng.choice([0.02, 0.01])),
+        "range_noise": float(rng.choice([0.0, 0.01])),
+        "bearing_noise": float(rng.choice([0.0, 0.05])),
+        "r_comm": [None, 1.0][rng.integers(2)],
+        "neighbour_range_noise": float(rng.choice([0.0, 0.02])),
+        "neighbour_dropout": float(rng.choice([0.0, 0.3])),
+        "sensors": distance_sensors(ARobotarium),
+    }
+    seed = int(rng.integers(1 << 30))
+    plain = ObservationBuilder(**options, rng=np.random.default_rng(seed))
+    fast = ObservationBuilder(**options, rng=np.random.default_rng(seed))
+    poses = np.zeros((3, n + 1))
+    poses[:2, 0] = rng.uniform(-0.3, 0.3, 2)
+    reach, ang = rng.uniform(0.0, 1.3, n), rng.uniform(-np.pi, np.pi, n)
+    poses[0, 1:] = poses[0, 0] + reach * np.cos(ang)
+    poses[1, 1:] = poses[1, 0] + reach * np.sin(ang)
+    if n > 1:
+        poses[:2, 2] = poses[:2, 1] + 0.03  # a close neighbour
+        poses[:2, -1] = [1.45, -1.6]  # over the raster's edge
+    poses[2] = rng.uniform(-np.pi, np.pi, n + 1)
+    signals = np.concatenate([[0], rng.integers(-1, 5, n)])
+    distances = np.where(rng.random((7, n + 1)) < 0.3, rng.uniform(0.0, 0.25, (7, n + 1)), -1.0)
+    args = (
+        poses,
+        0,
+        float(rng.uniform(-np.pi, np.pi)),
+        world.spill,
+        world.bounds,
+        res,
+        signals,
+        distances if rng.random() < 0.5 else None,
+        rng.random(n + 1) > 0.2,
+    )
+    return plain, fast, args
+
+
+@pytest.mark.parametrize("n", [1, 6, 16, 50])
+def test_observation_kernel_is_the_numpy_builder(n):
+    kernel = _kernel("observation")
+    rng = np.random.default_rng(100 + n)
+    for _ in range(30):
+        plain, fast, args = _scene(rng, n)
+        fast.kernel = kernel
+        want, got = plain.build(*args), fast.build(*args)
+        for f in dataclasses.fields(want):
+            a, b = getattr(got, f.name), getattr(want, f.name)
+            if isinstance(b, np.ndarray):
+                _close(a, b, f.name, rtol=1e-6 if b.dtype == np.float32 else 1e-12)
+            else:
+                assert a is b, f.name
+        assert fast.rng.random() == plain.rng.random()  # the same draws
+
+
+@pytest.mark.parametrize("shape", ["circle", "hexagon", "triangle"])
+@pytest.mark.parametrize("n", [1, 6, 16])
+def test_perception_kernel_is_the_numpy_passes(n, shape):
+    """Random batches and parameters: the capacity speed, equal-priority repulsion, far bands
+    on and off, strips of two widths, speck areas; rows with no fix, failed vision, leaders,
+    distance-sensor hits. Every branch is reached over the cases (counted)."""
+    from rps_pivot.model.config import ControllerParams
+    from rps_pivot.model.perception import perceive
+
+    kernel = _kernel("perception")
+    rng = np.random.default_rng([n, len(shape)])
+    seen = dict.fromkeys("lost edge unseen bounded led pushed".split(), 0)
+    for trial in range(16):
+        params = dataclasses.replace(
+            ControllerParams(),
+            capacity_speed=bool(trial % 2),
+            repel_equal_priority=bool(trial // 2 % 2),
+            edge_lookahead=[0.12, 0.0, 0.3][trial % 3],
+            d=[0.33, 0.1][trial // 3 % 2],
+        )
+        builder, _, args = _scene(rng, n, shape)
+        batch = builder.build(*args)
+        pivot = np.where(batch.pivot_fix[:, None], batch.pivot, np.array([1e3, 0.0]))
+        batch = dataclasses.replace(batch, pivot=pivot)  # step_team's placeholder
+        speck = [None, 0.0, 0.02][trial % 3]
+        want = perceive(batch, params, shape, 1.0, speck)
+        got = perceive(batch, params, shape, 1.0, speck, kernel=kernel)
+        for f in dataclasses.fields(want):
+            _close(getattr(got, f.name), getattr(want, f.name), f.name, rtol=1e-9, atol=1e-9)
+        seen["lost"] += int((np.isnan(want.edge) & want.spill_seen).sum())
+        seen["edge"] += int((~np.isnan(want.edge)).sum())
+        seen["unseen"] += int((~want.spill_seen).sum())
+        seen["bounded"] += int((want.speed_bound != params.v_clean).sum())
+        free = params.xi4 * max(params.r_vision - params.spacing_gap, 0.0)
+        seen["led"] += int((want.spacing_speed != free).sum())
+        seen["pushed"] += int((want.repulsion_travel != 0).any(axis=1).sum())
+    assert seen["edge"] > 0 and seen["unseen"] > 0
+    if n >= 6:
+        assert min(seen.values()) > 0, seen

@@ -1,27 +1,18 @@
 """The passes of :func:`~rps_pivot.model.perception.perceive`, compiled.
 
 :func:`_core` does what ``perception._passes`` does (``_vision_passes`` with
-:func:`~rps_pivot.model.perception.edge_radii`, ``_spacing_speeds``, ``_repulsions``), operation
-for operation and in the same order:
-
-* over the (n, K) vision samples: their squares of distance to the pivot and the test against
-  the packing in the samples' dtype (numpy's NEP 50 rules: a Python float meets a float32 array
-  as float32; a polygon's flags come from numpy, whose SIMD ``arctan2`` this kernel leaves
-  alone), the spill counts, the near and far bands ahead binned by their radius about the pivot
-  and the spill edge on each, the nearest spill sample of a robot that sees spill but none on
-  its bands (``argmin``: the first of equals), the capacity-speed strip sums;
-* eq. 15's arc to the leader ahead (``np.minimum.at``) and eq. 9's repulsive sums, from the
-  angles and distances numpy computed (``perception._sources``).
-
-Sums accumulate per robot from 0.0 in input order, as ``np.bincount`` does. It gives the same
-floats, bit for bit; ``tests/test_accel_perception.py`` compares the two on random and
-hand-made batches and on whole runs. Written in the subset of Python that numba compiles (no
-fastmath); :func:`rps_pivot.accel.perception_kernel` compiles it.
+:func:`~rps_pivot.model.perception.edge_radii`, ``_spacing_speeds``, ``_repulsions``), robot by
+robot and sample by sample: the spill and packing counts of the vision samples (in their dtype,
+as numpy takes float32 samples with the constants cast to it), the near and far bands ahead
+binned about the pivot and the spill edge on each, the nearest spill sample where the bands
+show none, the capacity-speed strip sums, eq. 15's arc to the leader ahead and eq. 9's
+repulsive sums, from the angles and distances numpy computed (``perception._sources``). It is
+held to the numpy passes at stated tolerances (``tests/test_accel.py``).
+:func:`rps_pivot.accel.perception_kernel` compiles it.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
@@ -31,19 +22,11 @@ from rps_pivot.model.perception import (
     _S4,
     Passes,
     _edge_bins,
-    _repulsions,
-    _spacing_speeds,
 )
 from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL
 
-#: numpy's float -> int64 cast (x86 cvttsd2si) gives this for NaN and out-of-range values
-_INT_MIN = -9223372036854775808
-_INT_LIMIT = 9.223372036854775807e18
-# the in-packing flags of a circle (computed by the kernel); no sources
+# the in-packing flags of a circle (computed by the kernel)
 _NO_FLAGS = np.zeros((0, 0), dtype=np.bool_)
-_NO_OWNER = np.zeros(0, dtype=np.int64)
-_NO_RANGE = np.zeros(0)
-_NO_POINTS = np.zeros((0, 2))
 
 
 def kernel_of(core):
@@ -64,11 +47,6 @@ def kernel_of(core):
         dt = vx.dtype
         given = in_packing is not None
         src = sources
-        nb = batch.neighbours
-        # float64 sources (the world's); others take numpy's arithmetic
-        compiled = all(
-            a.dtype == np.float64 for a in (src.lead_angle, src.lead_range, nb, src.hits)
-        )
         flags, values = core(
             vx,
             vy,
@@ -77,43 +55,36 @@ def kernel_of(core):
             given,
             pivot.astype(dt),
             e_t.astype(dt),
-            _operand(dt, radius**2),
-            _operand(dt, p.edge_band[0]),
-            _operand(dt, p.edge_band[1]),
-            _operand(dt, max(p.edge_band[1], p.edge_lookahead)),
+            dt.type(radius**2),
+            dt.type(p.edge_band[0]),
+            dt.type(p.edge_band[1]),
+            dt.type(max(p.edge_band[1], p.edge_lookahead)),
             rho,
             floats,
             ints,
-            src.lead_owner if compiled else _NO_OWNER,
-            src.lead_angle if compiled else _NO_RANGE,
-            src.lead_range if compiled else _NO_RANGE,
-            nb if compiled else _NO_POINTS,
-            batch.neighbour_signals if compiled else _NO_OWNER,
-            batch.neighbour_owner if compiled else _NO_OWNER,
-            src.neighbour_range if compiled else _NO_RANGE,
-            src.hits if compiled else _NO_POINTS,
-            src.hit_owner if compiled else _NO_OWNER,
-            src.hit_range if compiled else _NO_RANGE,
+            src.lead_owner,
+            src.lead_angle,
+            src.lead_range,
+            batch.neighbours,
+            batch.neighbour_signals,
+            batch.neighbour_owner,
+            src.neighbour_range,
+            src.hits,
+            src.hit_owner,
+            src.hit_range,
             pivot,
         )
         n = rho.shape[0]
-        if compiled:
-            spacing = values[3 * n : 4 * n]
-            travel = values[4 * n : 6 * n].reshape(n, 2)
-            clean = values[6 * n :].reshape(n, 2)
-        else:
-            spacing = _spacing_speeds(src, rho, p)
-            travel, clean = _repulsions(batch, src, rho, p)
         return Passes(
-            flags[0],
-            flags[1],
-            values[:n],
-            flags[2],
-            values[n : 2 * n],
-            values[2 * n : 3 * n],
-            spacing,
-            travel,
-            clean,
+            spill_seen=flags[0],
+            boundary_seen=flags[1],
+            edge=values[:n],
+            nearest_ahead=flags[2],
+            nearest_radius=values[n : 2 * n],
+            speed_bound=values[2 * n : 3 * n],
+            spacing_speed=values[3 * n : 4 * n],
+            repulsion_travel=values[4 * n : 6 * n].reshape(n, 2),
+            repulsion_clean=values[6 * n :].reshape(n, 2),
         )
 
     return kernel
@@ -146,13 +117,6 @@ def _constants(p, speck_area) -> tuple[np.ndarray, np.ndarray]:
     codes = [PIVOT_SIGNAL, FAILED_SIGNAL, _S3, _S4]
     ints = np.array([nbins, k0, p.capacity_speed, p.repel_equal_priority, *codes], np.int64)
     return floats, ints
-
-
-@functools.lru_cache(maxsize=64, typed=True)
-def _operand(dtype: np.dtype, value: float):
-    """``value`` as numpy's NEP 50 rules make it when an array of ``dtype`` meets it (a Python
-    float takes the array's dtype, a numpy float64 stays float64)."""
-    return np.result_type(dtype, value).type(value)
 
 
 def _core(
@@ -240,12 +204,8 @@ def _core(
                 sp = spill_row[k]
                 radius = np.sqrt(r2_row[k])
                 band = 1 if along > band_hi else 0
-                x = (radius - lo_bins) / bin_width
-                if x != x or x >= _INT_LIMIT or x < -_INT_LIMIT:
-                    j = _INT_MIN
-                else:
-                    j = int(x)
-                j = min(max(j, 0), nbins - 1)
+                x = (radius - lo_bins) / bin_width  # its bin, within the band (NaN: the first)
+                j = 0 if not x >= 0.0 else (nbins - 1 if x >= nbins - 1 else int(x))
                 total[band, j] += 1.0
                 if sp:
                     spilled[band, j] += 1.0

@@ -1,18 +1,13 @@
 """The per-planet arithmetic of :meth:`ObservationBuilder.build
 <rps_pivot.model.sensing.ObservationBuilder.build>`, compiled.
 
-:func:`_core` does what ``ObservationBuilder._local_numpy`` does, operation for operation and
-in the same order: the cell of each planet (``floor`` of the offset over the resolution, as
-int64), the spill seen at each vision sample (cells off the raster see none), the body-frame
-coordinates of the samples (the cell centre's rotation in float64 rounded to float32, then the
-float32 products and sums in numpy's order), the spill under the planet, the robots within
-r_vision (in ``nonzero``'s row-major order, their rotation in float64) and the pivot's
-estimate from the noisy range and bearing (NaN beyond radio range). Plain float32 and float64
-arithmetic is correctly rounded in both, and numba contracts no multiply-add without fastmath,
-so the results are the same bits (``tests/test_accel_vision.py``). The transcendental
-functions (cosines and sines of the headings and bearings, the pivot's range, bearing and
-relative heading) come from numpy, and numpy draws the sensing noise as before. Written in the
-subset of Python that numba compiles; :func:`rps_pivot.accel.observation_kernel` compiles it.
+:func:`_core` does what ``ObservationBuilder._local_numpy`` does, planet by planet: the cell of
+each planet, the spill seen at each vision sample (cells off the raster see none), the
+samples' body-frame coordinates (float32, as numpy keeps them), the spill under the planet,
+the robots within r_vision (in ``nonzero``'s order) and the pivot's estimate from the noisy
+range and bearing (NaN beyond radio range). The transcendental functions and the sensing noise
+stay numpy's. It is held to the numpy code at stated tolerances (``tests/test_accel.py``).
+:func:`rps_pivot.accel.observation_kernel` compiles it.
 """
 
 from __future__ import annotations

@@ -8,8 +8,8 @@ per-robot arithmetic as one robot's, vectorised over robots; the controller's la
 (:mod:`rps_pivot.model.control`) act on the result.
 
 The passes over the vision samples and the point sources (:func:`_passes`) may be replaced by a
-compiled kernel with the same arithmetic (:func:`rps_pivot.accel.perception_kernel`, local runs
-only); what needs ``arctan2`` or ``hypot`` on arrays stays here, in numpy, for both.
+compiled kernel held to them at stated tolerances (:func:`rps_pivot.accel.perception_kernel`,
+local runs only); what needs ``arctan2`` or ``hypot`` on arrays stays here, in numpy, for both.
 """
 
 from __future__ import annotations
@@ -129,7 +129,7 @@ class Passes(NamedTuple):
 #: a compiled body of :func:`_passes` (``rps_pivot.accel.perception_kernel()``):
 #: ``kernel(batch, params, radius, pivot, rho, e_t, in_packing, speck_area, sources)``,
 #: with ``in_packing`` the (n, K) flags of a polygon (None: a circle of ``radius``), ``sources``
-#: the :class:`Sources`; it returns :func:`_passes`'s :class:`Passes`, bit for bit
+#: the :class:`Sources`; it returns :func:`_passes`'s :class:`Passes`
 PerceptionKernel = Callable[..., Passes]
 
 
@@ -367,10 +367,7 @@ def _sources(batch: ObservationBatch, pivot: np.ndarray) -> Sources:
         w_self = -pivot[lead_owner]
         w = nb[lead] - pivot[lead_owner]
         cross = w_self[:, 0] * w[:, 1] - w_self[:, 1] * w[:, 0]
-        # einsum("ij,ij->i")'s sum (from +0.0, in column order), without its set-up cost
-        dot = 0.0 + w[:, 0] * w_self[:, 0]
-        dot += w[:, 1] * w_self[:, 1]
-        lead_angle = np.arctan2(cross, dot)
+        lead_angle = np.arctan2(cross, w[:, 0] * w_self[:, 0] + w[:, 1] * w_self[:, 1])
         lead_range = np.hypot(w[:, 0], w[:, 1])
     else:
         lead_owner, lead_angle, lead_range = own[:0], np.zeros(0), np.zeros(0)
