@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Point
 
-from rps_pivot.accel import ENV_VAR, kernels, sweep_kernel
+from rps_pivot.accel import ENV_VAR, kernel, kernels
 from rps_pivot.model import geometry
 from rps_pivot.model.world import SpillWorld
 
@@ -76,10 +76,10 @@ def test_sweep_kernel_is_the_numpy_sweep(n):
 
 def test_kernel_switch(monkeypatch):
     monkeypatch.setenv(ENV_VAR, "0")
-    assert sweep_kernel() is None
+    assert kernel("sweep") is None
     monkeypatch.setenv(ENV_VAR, "maybe")
     with pytest.raises(ValueError, match="RPS_PIVOT_ACCEL='maybe' is not a boolean"):
-        sweep_kernel()
+        kernel("sweep")
 
 
 def _scene(rng, n, shape="circle"):

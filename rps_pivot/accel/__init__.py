@@ -1,23 +1,16 @@
-"""Optional compiled kernels for local runs: the same results as the numpy code they replace.
+"""Optional compiled kernels for local runs, held to the numpy code they replace.
 
 With numba installed (``pip install "rps-pivot[fast]"``), compiled bodies replace the largest
 shares of a step; :func:`rps_pivot.studies.scenarios.run_local` hands them to
 :meth:`CoverageMission.use_kernels <rps_pivot.mission.loop.CoverageMission.use_kernels>`
-(:func:`kernels` gives them all):
+(:func:`kernels` gives them all): the world's sweep (``sweep``), the observations' per-planet
+arithmetic (``observation``), perception's passes (``perception``) and the certificate's QP
+(``certificate``).
 
-* :func:`sweep_kernel`: :meth:`SpillWorld.sweep <rps_pivot.model.world.SpillWorld.sweep>`, the
-  coverage model;
-* :func:`observation_kernel`: the per-planet arithmetic of
-  :meth:`ObservationBuilder.build <rps_pivot.model.sensing.ObservationBuilder.build>` (vision
-  samples, robots in sight, the pivot's estimate);
-* :func:`perception_kernel`: :func:`~rps_pivot.model.perception.perceive`'s vision passes,
-  spacing speeds and repulsion sums;
-* :func:`certificate_kernel`: the mission's certificate QP (:func:`~rps_pivot.model.safety.qp_rows`
-  and the shim's exact ``solve_qp``), solved group by group of robots linked by constraints.
-
-Each reproduces the numpy arithmetic operation for operation, so a run gives the same floats
-with or without them (``tests/test_accel*.py``). Testbed bundles never use them (the testbed has
-no numba): they run the numpy code. ``RPS_PIVOT_ACCEL=0`` turns them off.
+numpy is the specification: each kernel is held to its numpy code by ``tests/test_accel*.py``
+at stated tolerances, not to its float order, so a run with them is the same run as without
+within rounding (and, the runs being chaotic, the same statistics). Testbed bundles never use
+them (the testbed has no numba). ``RPS_PIVOT_ACCEL=0`` turns them off.
 """
 
 from __future__ import annotations
@@ -25,66 +18,40 @@ from __future__ import annotations
 import functools
 import os
 
-from rps_pivot.model.world import SweepKernel
-
-__all__ = [
-    "ENV_VAR",
-    "certificate_kernel",
-    "kernels",
-    "observation_kernel",
-    "perception_kernel",
-    "sweep_kernel",
-]
+__all__ = ["ENV_VAR", "MODULES", "kernel", "kernels"]
 
 #: environment variable: 0/false/no/off turns the kernels off, 1/true/yes/on (default) on
 ENV_VAR = "RPS_PIVOT_ACCEL"
 _ON, _OFF = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+#: each kernel (by the names of ``CoverageMission.use_kernels``' arguments) and its module
+MODULES = {
+    "sweep": "sweep",
+    "observation": "vision",
+    "perception": "perception",
+    "certificate": "certificate",
+}
 
 
-def _enabled() -> bool:
-    raw = os.environ.get(ENV_VAR, "1").strip().lower()
-    if raw not in _ON + _OFF:
-        raise ValueError(f"{ENV_VAR}={raw!r} is not a boolean; expected one of {_ON + _OFF}")
-    return raw in _ON
-
-
-def sweep_kernel() -> SweepKernel | None:
-    """The compiled sweep kernel, or None when numba is missing or ``RPS_PIVOT_ACCEL`` is off.
+def kernel(name: str):
+    """The compiled kernel ``name`` (a key of :data:`MODULES`), or None when numba is missing or
+    ``RPS_PIVOT_ACCEL`` is off.
 
     Raises
     ------
     ValueError
-        ``RPS_PIVOT_ACCEL`` is set to something other than a boolean word.
+        ``RPS_PIVOT_ACCEL`` is set to something other than a boolean word, or an unknown name.
     """
-    return _compiled("sweep") if _enabled() else None
-
-
-def observation_kernel():
-    """The compiled per-planet arithmetic of ``ObservationBuilder.build`` (None as for
-    :func:`sweep_kernel`)."""
-    return _compiled("vision") if _enabled() else None
-
-
-def perception_kernel():
-    """The compiled vision passes, spacing speeds and repulsion sums of ``perceive`` (None as for
-    :func:`sweep_kernel`)."""
-    return _compiled("perception") if _enabled() else None
-
-
-def certificate_kernel():
-    """The compiled exact solve of the mission's certificate QP (None as for
-    :func:`sweep_kernel`)."""
-    return _compiled("certificate") if _enabled() else None
+    if name not in MODULES:
+        raise ValueError(f"no kernel {name!r}; expected one of {sorted(MODULES)}")
+    raw = os.environ.get(ENV_VAR, "1").strip().lower()
+    if raw not in _ON + _OFF:
+        raise ValueError(f"{ENV_VAR}={raw!r} is not a boolean; expected one of {_ON + _OFF}")
+    return _compiled(MODULES[name]) if raw in _ON else None
 
 
 def kernels() -> dict:
-    """Every kernel, by the names of ``CoverageMission.use_kernels``' arguments."""
-    return {
-        "sweep": sweep_kernel(),
-        "observation": observation_kernel(),
-        "perception": perception_kernel(),
-        "certificate": certificate_kernel(),
-    }
+    """Every kernel (:func:`kernel`), by the names of ``CoverageMission.use_kernels``' arguments."""
+    return {name: kernel(name) for name in MODULES}
 
 
 @functools.cache

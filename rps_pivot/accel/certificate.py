@@ -1,17 +1,16 @@
 """The certificate's QP (:func:`rps_pivot.model.safety.qp_rows` solved by the shim's exact
 ``solve_qp``), compiled: one exact least-distance solve per group of robots linked by rows.
 
-Every row of the QP holds one robot (static points, walls, the speed octagon) or two (a pair),
-so its projection splits over the groups of robots that pair rows link: each group is projected
-on its own rows, and a group whose nominal velocities meet its rows keeps them. Rows that
-cannot bind are left out as ``qp_rows`` leaves them (and boundary rows with a bound of at least
-the speed limit too); when stopping is feasible (every bound >= 0), so are rows whose slack
-exceeds ``||vhat||`` (the projection lies within that of ``vhat``), which also unlinks robots.
-Each group's projection is Lawson and Hanson's least-distance problem, solved by their NNLS
-active-set method on unit rows, as the shim's ``solve_qp_exact`` solves the whole QP. The
-answer is checked on every row to :data:`ROW_TOLERANCE`; one that misses it is not settled,
-and the certificate then takes the numpy path (``tests/test_accel_certificate.py`` holds the
-two to 1e-9 m/s on random crowds). :func:`rps_pivot.accel.certificate_kernel` compiles it.
+Every row holds one robot (static points, walls, the speed octagon) or two (a pair), so the
+projection splits over the groups of robots that pair rows link; a group whose nominal
+velocities meet its rows keeps them. Rows that cannot bind are left out (speeds are at most
+the octagon's limit L: a pair row whose bound is at least ``4 ||e|| L``, a static one at least
+``2 ||e|| L``, a wall row at least L), and when stopping is feasible, rows with more slack than
+``||vhat||``. Each group is Lawson and Hanson's least-distance problem, solved by their NNLS
+active-set method (as ``solve_qp_exact`` solves the whole QP), warm-started from the rows
+active in the last answer. Every row is then checked to :data:`ROW_TOLERANCE`; an answer that
+misses it is not settled, and the certificate takes the numpy path
+(``tests/test_accel_certificate.py``: 1e-9 m/s to numpy's on random crowds).
 """
 
 from __future__ import annotations
@@ -20,7 +19,7 @@ import math
 
 import numpy as np
 
-_COMPILED = ("_least_squares", "_nnls", "_rows", "_project")
+_COMPILED = ("_least_squares", "_lhs", "_nnls", "_rows", "_project")
 #: largest miss of a row (unit rows, m/s) of a settled answer: the shim's EXACT_TOLERANCE
 ROW_TOLERANCE = 1e-9
 _NO_POINTS = np.zeros((2, 0))
@@ -28,7 +27,7 @@ _NO_POINTS = np.zeros((2, 0))
 _FEASIBLE, _INFEASIBLE, _UNSURE = 0, 1, 2
 
 
-def kernel_of(least_squares, nnls, rows, project):
+def kernel_of(least_squares, lhs, nnls, rows, project):
     """The ``StaticPointCertificate.kernel`` (a
     :data:`~rps_pivot.model.safety.CertificateKernel`) that runs the compiled functions."""
     from rps_pivot.model.safety import _BOUNDARY, _OCTAGON, KernelAnswer
@@ -36,23 +35,14 @@ def kernel_of(least_squares, nnls, rows, project):
     normals = np.ascontiguousarray(np.vstack([_BOUNDARY, _OCTAGON]))
 
     def kernel(points, vhat, static, walls, bounds, params, floor, warm):
-        x_min, x_max, y_min, y_max = bounds
-        r = params.radius
-        limit = params.magnitude_limit
-        ri, rj, g, b, keys, relaxes = rows(
-            points,
-            np.ascontiguousarray(static),
-            _NO_POINTS if walls is None else np.ascontiguousarray(walls),
-            np.array([y_max - r / 2, y_min + r / 2, x_max - r / 2, x_min + r / 2]),
-            normals,
-            r * r,
-            params.wall_radius**2,
-            params.barrier_gain,
-            params.boundary_gain * params.barrier_gain,
-            limit,
-            limit * math.cos(math.pi / 8),
-            floor,
-        )
+        (x_min, x_max, y_min, y_max), r, gamma = bounds, params.radius, params.barrier_gain
+        walls = _NO_POINTS if walls is None else np.ascontiguousarray(walls)
+        # the walls' lines (+y, -y, +x, -x), r^2, r_w^2, the gains, L, the octagon's bound
+        c = [y_max - r / 2, y_min + r / 2, x_max - r / 2, x_min + r / 2, r * r]
+        c += [params.wall_radius**2, gamma, params.boundary_gain * gamma]
+        c += [params.magnitude_limit, params.magnitude_limit * math.cos(math.pi / 8)]
+        static = np.ascontiguousarray(static)
+        ri, rj, g, b, keys, relaxes = rows(points, static, walls, normals, np.array(c), floor)
         known = np.isin(keys, warm) if warm.size else np.zeros(keys.size, dtype=bool)
         v, status, active = project(vhat, ri, rj, g, b, known, ROW_TOLERANCE)
         if status == _INFEASIBLE:
@@ -62,9 +52,10 @@ def kernel_of(least_squares, nnls, rows, project):
     return kernel
 
 
-def _rows(points, static, walls, edges, normals, rr, rw2, gamma, kb, limit, octagon, floor):
+def _rows(points, static, walls, normals, c, floor):
     """The rows ``g . (v_i - v_j) <= b`` (j = -1: ``g . v_i <= b``) that can bind, their keys,
     and whether a barrier bound is below 0 (floored at 0 with ``floor``)."""
+    edges, rr, rw2, gamma, kb, limit, octagon = c[:4], c[4], c[5], c[6], c[7], c[8], c[9]
     n, ms, mw = points.shape[1], static.shape[1], walls.shape[1]
     size = n * (n - 1) // 2 + n * (ms + mw) + 12 * n
     ri = np.empty(size, dtype=np.int64)
@@ -115,28 +106,15 @@ def _project(vhat, ri, rj, g, b, warm, tolerance):
     n, m = vhat.shape[1], ri.shape[0]
     v = vhat.copy()
     active = np.zeros(m, dtype=np.bool_)
-    unit = np.empty((m, 2))
-    slack = np.empty(m)
-    keep = np.ones(m, dtype=np.bool_)
-    stop_ok = True
-    for q in range(m):
-        i, j = ri[q], rj[q]
-        norm = math.sqrt(g[q, 0] ** 2 + g[q, 1] ** 2) * (math.sqrt(2.0) if j >= 0 else 1.0)
-        if not norm > 0.0:
-            if not b[q] >= 0.0:
-                return v, _INFEASIBLE, active
-            keep[q] = False
-            continue
-        unit[q, 0], unit[q, 1] = g[q, 0] / norm, g[q, 1] / norm
-        dx, dy = vhat[0, i], vhat[1, i]
-        if j >= 0:
-            dx, dy = dx - vhat[0, j], dy - vhat[1, j]
-        slack[q] = b[q] / norm - (unit[q, 0] * dx + unit[q, 1] * dy)
-        stop_ok = stop_ok and b[q] >= 0.0
-    if stop_ok:  # the projection lies within ||vhat|| of vhat
-        reach = math.sqrt(np.sum(vhat * vhat))
-        for q in range(m):
-            keep[q] = keep[q] and slack[q] <= reach
+    norm, slack = np.empty(m), np.empty(m)
+    for q in range(m):  # unit rows: g / norm . (v_i - v_j) <= slack at vhat
+        norm[q] = math.sqrt(g[q, 0] ** 2 + g[q, 1] ** 2) * (math.sqrt(2.0) if rj[q] >= 0 else 1.0)
+        slack[q] = (b[q] - _lhs(g, ri, rj, q, vhat)) / norm[q] if norm[q] > 0.0 else np.inf
+        if not (norm[q] > 0.0 or b[q] >= 0.0):
+            return v, _INFEASIBLE, active
+    keep = slack < np.inf
+    if (b >= 0.0).all():  # stopping is feasible: the projection lies within ||vhat|| of vhat
+        keep &= slack <= math.sqrt(np.sum(vhat * vhat))
     # groups of robots linked by pair rows (union-find), and which of them need a solve
     root = np.arange(n)
     for q in range(m):
@@ -165,9 +143,10 @@ def _project(vhat, ri, rj, g, b, warm, tolerance):
         e = np.zeros((size + 1, mine.shape[0]))  # [-unit rows^T; -slack]
         for c in range(mine.shape[0]):
             q = mine[c]
-            e[2 * at[ri[q]], c], e[2 * at[ri[q]] + 1, c] = -unit[q, 0], -unit[q, 1]
+            ux, uy = g[q, 0] / norm[q], g[q, 1] / norm[q]
+            e[2 * at[ri[q]], c], e[2 * at[ri[q]] + 1, c] = -ux, -uy
             if rj[q] >= 0:
-                e[2 * at[rj[q]], c], e[2 * at[rj[q]] + 1, c] = unit[q, 0], unit[q, 1]
+                e[2 * at[rj[q]], c], e[2 * at[rj[q]] + 1, c] = ux, uy
             e[size, c] = -slack[q]
         f = np.zeros(size + 1)
         f[size] = 1.0
@@ -184,14 +163,17 @@ def _project(vhat, ri, rj, g, b, warm, tolerance):
             v[0, members[k]] -= res[2 * k] / res[size]
             v[1, members[k]] -= res[2 * k + 1] / res[size]
     for q in range(m):  # every row, those left out included
-        i, j = ri[q], rj[q]
-        dx, dy = v[0, i], v[1, i]
-        if j >= 0:
-            dx, dy = dx - v[0, j], dy - v[1, j]
-        norm = math.sqrt(g[q, 0] ** 2 + g[q, 1] ** 2) * (math.sqrt(2.0) if j >= 0 else 1.0)
-        if not (g[q, 0] * dx + g[q, 1] * dy - b[q]) <= tolerance * max(norm, 1e-300):
+        if not _lhs(g, ri, rj, q, v) - b[q] <= tolerance * max(norm[q], 1e-300):
             return v, _UNSURE, active
     return v, _FEASIBLE, active
+
+
+def _lhs(g, ri, rj, q, v):
+    """Row ``q``'s ``g . (v_i - v_j)`` (``g . v_i`` for one robot)."""
+    dx, dy = v[0, ri[q]], v[1, ri[q]]
+    if rj[q] >= 0:
+        dx, dy = dx - v[0, rj[q]], dy - v[1, rj[q]]
+    return g[q, 0] * dx + g[q, 1] * dy
 
 
 def _nnls(e, f, start):

@@ -8,25 +8,59 @@ binned about the pivot and the spill edge on each, the nearest spill sample wher
 show none, the capacity-speed strip sums, eq. 15's arc to the leader ahead and eq. 9's
 repulsive sums, from the angles and distances numpy computed (``perception._sources``). It is
 held to the numpy passes at stated tolerances (``tests/test_accel.py``).
-:func:`rps_pivot.accel.perception_kernel` compiles it.
+``accel.kernel("perception")`` compiles it.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-from rps_pivot.model.perception import (
-    _S3,
-    _S4,
-    Passes,
-    _edge_bins,
-)
+from rps_pivot.model.perception import _S3, _S4, Passes, _edge_bins
 from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL
 
 # the in-packing flags of a circle (computed by the kernel)
 _NO_FLAGS = np.zeros((0, 0), dtype=np.bool_)
+
+
+class Constants(NamedTuple):
+    """The parameters :func:`_core` reads (numba takes a named tuple as it is)."""
+
+    res2: float
+    speck_area: float
+    bin_width: float
+    reach: float
+    d: float
+    rate: float
+    bound_min: float
+    v_travel: float
+    v_clean: float
+    lane_width: float
+    xi4: float
+    spacing_gap: float
+    d0: float
+    xi2: float
+    nbins: int
+    k0: int
+    capacity_speed: bool
+    repel_equal: bool
+    # the signal codes too: numba's cache would keep another module's constants as compiled
+    pivot_signal: int
+    failed_signal: int
+    s3: int
+    s4: int
+
+    @classmethod
+    def of(cls, p, speck_area: float) -> Constants:
+        nbins, k0 = _edge_bins(p.edge_bin, p.r_vision)
+        rate, low = p.capacity_target * p.v_clean * p.d, p.capacity_target * p.v_clean
+        values = (p.vision_resolution**2, speck_area, p.edge_bin, p.r_vision, p.d, rate, low)
+        values += (p.v_travel, p.v_clean, p.lane_width, p.xi4, p.spacing_gap, p.d0, p.xi2)
+        flags = (bool(p.capacity_speed), bool(p.repel_equal_priority))
+        codes = (PIVOT_SIGNAL, FAILED_SIGNAL, _S3, _S4)
+        return cls(*(float(v) for v in values), nbins, k0, *flags, *codes)
 
 
 def kernel_of(core):
@@ -36,43 +70,18 @@ def kernel_of(core):
 
     def kernel(batch, p, radius, pivot, rho, e_t, in_packing, speck_area, sources):
         if pivot.dtype != np.float64:
-            raise TypeError(
-                f"the perception kernel takes a float64 pivot (as observations carry it), "
-                f"got {pivot.dtype}"
-            )
+            raise TypeError(f"the perception kernel takes a float64 pivot, got {pivot.dtype}")
         if last[0] is not p or last[1] != speck_area:
-            last[:] = p, speck_area, _constants(p, speck_area)
-        floats, ints = last[2]
-        vx, vy = batch.vision_x, batch.vision_y
-        dt = vx.dtype
+            last[:] = p, speck_area, Constants.of(p, speck_area)
+        dt = batch.vision_x.dtype
+        # the packing's radius^2 and the bands' limits in the samples' dtype, as numpy has them
+        limits = np.array([radius**2, *p.edge_band, max(p.edge_band[1], p.edge_lookahead)], dt)
         given = in_packing is not None
-        src = sources
+        b = batch
+        vision = b.vision_x, b.vision_y, b.vision_spill, in_packing if given else _NO_FLAGS, given
+        frame = pivot.astype(dt), e_t.astype(dt), limits, rho, last[2], sources
         flags, values = core(
-            vx,
-            vy,
-            batch.vision_spill,
-            in_packing if given else _NO_FLAGS,
-            given,
-            pivot.astype(dt),
-            e_t.astype(dt),
-            dt.type(radius**2),
-            dt.type(p.edge_band[0]),
-            dt.type(p.edge_band[1]),
-            dt.type(max(p.edge_band[1], p.edge_lookahead)),
-            rho,
-            floats,
-            ints,
-            src.lead_owner,
-            src.lead_angle,
-            src.lead_range,
-            batch.neighbours,
-            batch.neighbour_signals,
-            batch.neighbour_owner,
-            src.neighbour_range,
-            src.hits,
-            src.hit_owner,
-            src.hit_range,
-            pivot,
+            *vision, *frame, b.neighbours, b.neighbour_signals, b.neighbour_owner, pivot
         )
         n = rho.shape[0]
         return Passes(
@@ -90,67 +99,9 @@ def kernel_of(core):
     return kernel
 
 
-def _constants(p, speck_area) -> tuple[np.ndarray, np.ndarray]:
-    """The float64 and int64 constants of :func:`_core` (its ``floats`` and ``ints``)."""
-    nbins, k0 = _edge_bins(p.edge_bin, p.r_vision)
-    floats = np.array(
-        [
-            p.vision_resolution**2,
-            speck_area,
-            p.edge_bin,
-            p.r_vision,
-            p.d,
-            p.capacity_target * p.v_clean * p.d,
-            p.capacity_target * p.v_clean,
-            p.v_travel,
-            p.v_clean,
-            p.lane_width,
-            p.xi4,
-            p.spacing_gap,
-            p.d0,
-            1.0 / p.d0,
-            p.xi2,
-        ],
-        dtype=np.float64,
-    )
-    # the signal codes too: numba's cache would keep another module's constants as compiled
-    codes = [PIVOT_SIGNAL, FAILED_SIGNAL, _S3, _S4]
-    ints = np.array([nbins, k0, p.capacity_speed, p.repel_equal_priority, *codes], np.int64)
-    return floats, ints
-
-
-def _core(
-    vx,
-    vy,
-    vspill,
-    given_in,
-    given,
-    p_t,
-    t_t,
-    r2_max,
-    band_lo,
-    band_hi,
-    band_reach,
-    rho,
-    floats,
-    ints,
-    lead_owner,
-    lead_angle,
-    lead_range,
-    nb,
-    nb_signal,
-    nb_owner,
-    nb_range,
-    hits,
-    hit_owner,
-    hit_range,
-    pivot64,
-):
-    res2, speck_area, bin_width, reach, d, rate, bound_min, v_travel, v_clean = floats[:9]
-    lane_width, xi4, spacing_gap, d0, inv_d0, xi2 = floats[9:]
-    nbins, k0 = ints[0], ints[1]
-    capacity_speed, repel_equal = ints[2] != 0, ints[3] != 0
-    pivot_signal, failed_signal, s3, s4 = ints[4], ints[5], ints[6], ints[7]
+def _core(vx, vy, vspill, given_in, given, p_t, t_t, limits, rho, c, src, nb, nb_sig, nb_own, piv):
+    r2_max, band_lo, band_hi, band_reach = limits[0], limits[1], limits[2], limits[3]
+    reach, d, nbins, k0 = c.reach, c.d, c.nbins, c.k0
     n, k_count = vx.shape
     # two arrays out (each one returned costs a boxing): the flags, then the floats
     flags = np.zeros((3, n), dtype=np.bool_)
@@ -173,27 +124,16 @@ def _core(
     for i in range(n):
         total[:, :] = 0.0
         spilled[:, :] = 0.0
-        count = 0
-        packed = 0
-        m = 0
-        wet_sum = 0.0
-        lo_bins = rho[i] - reach
-        lo_strip = rho[i] - d
+        count, packed, m, wet_sum = 0, 0, 0, 0.0
+        lo_bins, lo_strip = rho[i] - reach, rho[i] - d
         rho_div = rho[i] if not (rho[i] < 1e-9) else 1e-9  # np.maximum(rho, 1e-9), NaN kept
-        # first passes (no branches): distances, flags, counts
+        # first pass: distances, flags, counts
         px, py, tx, ty = p_t[i, 0], p_t[i, 1], t_t[i, 0], t_t[i, 1]
         for k in range(k_count):
-            rel_x = vx[i, k] - px
-            rel_y = vy[i, k] - py
+            rel_x, rel_y = vx[i, k] - px, vy[i, k] - py
             r2_row[k] = rel_x * rel_x + rel_y * rel_y
             along_row[k] = vx[i, k] * tx + vy[i, k] * ty
-        if given:
-            for k in range(k_count):
-                in_row[k] = given_in[i, k]
-        else:
-            for k in range(k_count):
-                in_row[k] = r2_row[k] <= r2_max
-        for k in range(k_count):
+            in_row[k] = given_in[i, k] if given else r2_row[k] <= r2_max
             spill_row[k] = vspill[i, k] & in_row[k]
             count += np.int64(spill_row[k])
             packed += np.int64(in_row[k])
@@ -204,26 +144,22 @@ def _core(
                 sp = spill_row[k]
                 radius = np.sqrt(r2_row[k])
                 band = 1 if along > band_hi else 0
-                x = (radius - lo_bins) / bin_width  # its bin, within the band (NaN: the first)
+                x = (radius - lo_bins) / c.bin_width  # its bin, within the band (NaN: the first)
                 j = 0 if not x >= 0.0 else (nbins - 1 if x >= nbins - 1 else int(x))
                 total[band, j] += 1.0
                 if sp:
                     spilled[band, j] += 1.0
-                if capacity_speed and band == 0 and radius <= rho[i] and radius >= lo_strip:
+                if c.capacity_speed and band == 0 and radius <= rho[i] and radius >= lo_strip:
                     m += 1
                     if sp:
                         wet_sum += radius / rho_div
-        seen = count > 0 and count * res2 >= speck_area
+        seen = count > 0 and count * c.res2 >= c.speck_area
         spill_seen[i] = seen
         boundary_seen[i] = seen and packed > count
 
         # edge_radii on each band
         for band in range(2):
-            here = False
-            has_below = False
-            has_above = False
-            last_below = 0
-            first_above = k0 + 1
+            has_below, has_above, last_below, first_above = False, False, 0, k0 + 1
             for j in range(nbins):
                 t = total[band, j]
                 frac[j] = spilled[band, j] / (t if t > 0 else 1.0)
@@ -248,12 +184,12 @@ def _core(
                     break
             nxt = min(top + 1, nbins - 1)
             f0, f1 = frac[top], frac[nxt]
-            centre = lo_bins + (top + 0.5) * bin_width
+            centre = lo_bins + (top + 0.5) * c.bin_width
             if top + 1 < nbins and total[band, nxt] > 0:
                 gap = f0 - f1
-                step = bin_width * (f0 - 0.5) / (gap if not (gap < 1e-9) else 1e-9)
+                step = c.bin_width * (f0 - 0.5) / (gap if not (gap < 1e-9) else 1e-9)
             else:
-                step = 0.5 * bin_width
+                step = 0.5 * c.bin_width
             edges[band] = centre + step
         near, far = edges[0], edges[1]
         if near != near or far > near:
@@ -277,47 +213,47 @@ def _core(
             nearest_radius[i] = np.sqrt(r2_row[best_k])
 
         # the capacity speed bound from the strip's wet share
-        if capacity_speed and m > 0:
+        if c.capacity_speed and m > 0:
             width = d * wet_sum / m
-            bound = rate / (width if not (width < 1e-9) else 1e-9)
-            bound = bound if not (bound < bound_min) else bound_min
-            speed_bound[i] = bound if not (bound > v_travel) else v_travel
+            bound = c.rate / (width if not (width < 1e-9) else 1e-9)
+            bound = bound if not (bound < c.bound_min) else c.bound_min
+            speed_bound[i] = bound if not (bound > c.v_travel) else c.v_travel
         else:
-            speed_bound[i] = v_clean
+            speed_bound[i] = c.v_clean
 
     # eqs. 14-17: the arc length to the leader ahead (np.minimum.at: NaN wins), the speed
     l_star = np.full(n, reach)
-    for q in range(lead_owner.shape[0]):
-        o, dphi = lead_owner[q], lead_angle[q]
-        if dphi > 0 and dphi < math.pi / 2 and abs(lead_range[q] - rho[o]) < lane_width:
+    for q in range(src.lead_owner.shape[0]):
+        o, dphi = src.lead_owner[q], src.lead_angle[q]
+        if dphi > 0 and dphi < math.pi / 2 and abs(src.lead_range[q] - rho[o]) < c.lane_width:
             arc = rho[o] * dphi
             if arc < l_star[o] or arc != arc:
                 l_star[o] = arc
     for i in range(n):
-        slack = l_star[i] - spacing_gap
-        spacing[i] = xi4 * (slack if not (slack < 0.0) else 0.0)
-    # eq. 9's sums of the eq. 7 terms within d0, per robot from 0.0 in numpy's order (the
-    # neighbours, the hits, for travel the pivot)
-    m_count, h_count = nb.shape[0], hits.shape[0]
+        slack = l_star[i] - c.spacing_gap
+        spacing[i] = c.xi4 * (slack if not (slack < 0.0) else 0.0)
+    # eq. 9's sums of the eq. 7 terms within c.d0, per robot from 0.0 in numpy's order (the
+    # neighbours, the src.hits, for travel the pivot)
+    m_count, h_count = nb.shape[0], src.hits.shape[0]
     for q in range(m_count + h_count + n):
         if q < m_count:
-            x, y, r, o = nb[q, 0], nb[q, 1], nb_range[q], nb_owner[q]
-            sig = nb_signal[q]
-            to_clean = sig == failed_signal
-            if repel_equal:
-                to_travel = sig != pivot_signal
+            x, y, r, o = nb[q, 0], nb[q, 1], src.neighbour_range[q], nb_own[q]
+            sig = nb_sig[q]
+            to_clean = sig == c.failed_signal
+            if c.repel_equal:
+                to_travel = sig != c.pivot_signal
             else:
-                to_travel = sig == s3 or sig == s4 or to_clean
+                to_travel = sig == c.s3 or sig == c.s4 or to_clean
         elif q < m_count + h_count:
             h = q - m_count
-            x, y, r, o = hits[h, 0], hits[h, 1], hit_range[h], hit_owner[h]
+            x, y, r, o = src.hits[h, 0], src.hits[h, 1], src.hit_range[h], src.hit_owner[h]
             to_travel, to_clean = True, True
         else:
             o = q - m_count - h_count
-            x, y, r = pivot64[o, 0], pivot64[o, 1], rho[o]
+            x, y, r = piv[o, 0], piv[o, 1], rho[o]
             to_travel, to_clean = True, False
-        if r <= d0 and r > 1e-9:
-            mag = xi2 * (1.0 / r - inv_d0) / (r * r)
+        if r <= c.d0 and r > 1e-9:
+            mag = c.xi2 * (1.0 / r - 1.0 / c.d0) / (r * r)
             f = -(mag / r)
             if to_travel:
                 travel[o, 0] += f * x

@@ -6,7 +6,7 @@ consecutive strips still tile), their even-odd intervals on each scanline, the p
 from the cells, the (robot, cell) pairs with the strip's share of each, the capacity's
 nearest-first rationing, the split of cells swept by several robots and the changes of the
 counted spill. It is held to the numpy code at 1e-12 (``tests/test_accel.py``); sums are taken
-in its own order. :func:`rps_pivot.accel.sweep_kernel` compiles it.
+in its own order. ``accel.kernel("sweep")`` compiles it.
 """
 
 from __future__ import annotations
@@ -22,46 +22,17 @@ def kernel_of(grown, core):
     """The ``SpillWorld.kernel`` that runs the compiled ``core``."""
 
     def kernel(world, prev_pose, pose, active, d, capacity):
-        return core(
-            np.ascontiguousarray(prev_pose),
-            np.ascontiguousarray(pose),
-            np.asarray(active, dtype=bool),
-            d,
-            -1.0 if capacity is None else float(capacity),
-            world.bounds[0],
-            world.bounds[2],
-            world.resolution,
-            world.lines_per_cell,
-            world.initial_spill,
-            world.swept,
-            world.remaining,
-            world.spill,
-            world.in_packing,
-            world.clean_below,
-            world.cell_area,
-        )
+        w, cap = world, -1.0 if capacity is None else float(capacity)
+        a, b, on = np.ascontiguousarray(prev_pose), np.ascontiguousarray(pose), active.astype(bool)
+        x0, y0, res, m = w.bounds[0], w.bounds[2], w.resolution, w.lines_per_cell
+        rasters = w.initial_spill, w.swept, w.remaining, w.spill, w.in_packing
+        return core(a, b, on, d, cap, x0, y0, res, m, *rasters, w.clean_below, w.cell_area)
 
     return kernel
 
 
-def _core(
-    prev_pose,
-    pose,
-    active,
-    d,
-    capacity,
-    x0,
-    y0,
-    res,
-    m,
-    initial_2d,
-    swept_2d,
-    rem_2d,
-    spill_2d,
-    packing_2d,
-    clean_below,
-    cell_area,
-):
+def _core(prev_pose, pose, active, d, capacity, x0, y0, res, m, *rasters_and_cells):
+    initial_2d, swept_2d, rem_2d, spill_2d, packing_2d, clean_below, cell_area = rasters_and_cells
     n = pose.shape[1]
     ny, nx = rem_2d.shape
     initial, swept = initial_2d.reshape(-1), swept_2d.reshape(-1)

@@ -7,7 +7,7 @@ samples' body-frame coordinates (float32, as numpy keeps them), the spill under 
 the robots within r_vision (in ``nonzero``'s order) and the pivot's estimate from the noisy
 range and bearing (NaN beyond radio range). The transcendental functions and the sensing noise
 stay numpy's. It is held to the numpy code at stated tolerances (``tests/test_accel.py``).
-:func:`rps_pivot.accel.observation_kernel` compiles it.
+``accel.kernel("observation")`` compiles it.
 """
 
 from __future__ import annotations
@@ -25,59 +25,20 @@ def kernel_of(core):
     ):
         if spill.dtype != np.bool_:
             raise TypeError(f"spill must be a boolean raster, got dtype {spill.dtype}")
-        resolution = float(resolution)
-        offsets = builder._offsets(resolution)
-        ox32, oy32 = builder._scaled_offsets(resolution)
-        return core(
-            np.ascontiguousarray(x, dtype=np.float64),
-            np.ascontiguousarray(y, dtype=np.float64),
-            planets,
-            ci,
-            si,
-            np.ascontiguousarray(spill),
-            float(bounds[0]),
-            float(bounds[2]),
-            resolution,
-            offsets,
-            builder._flat_offsets(offsets, spill.shape[1]),
-            builder._reach,
-            ox32[0],
-            oy32[0],
-            builder.r_vision**2,
-            ok,
-            rng,
-            cos_b,
-            sin_b,
-            fix,
-            turn,
-        )
+        res = float(resolution)
+        offsets, (ox32, oy32) = builder._offsets(res), builder._scaled_offsets(res)
+        flat = builder._flat_offsets(offsets, spill.shape[1])
+        grid = float(bounds[0]), float(bounds[2]), res, offsets, flat, builder._reach
+        xy = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
+        radio = ok, rng, cos_b, sin_b, fix, turn
+        vision = ox32[0], oy32[0], builder.r_vision**2
+        return core(*xy, planets, ci, si, np.ascontiguousarray(spill), *radio, *grid, *vision)
 
     return kernel
 
 
-def _core(
-    x,
-    y,
-    planets,
-    ci,
-    si,
-    spill,
-    x_min,
-    y_min,
-    res,
-    offsets,
-    flat,
-    reach,
-    ox32,
-    oy32,
-    r2,
-    ok,
-    rng,
-    cos_b,
-    sin_b,
-    fix,
-    turn,
-):
+def _core(x, y, planets, ci, si, spill, ok, rng, cos_b, sin_b, fix, turn, *grid_and_vision):
+    x_min, y_min, res, offsets, flat, reach, ox32, oy32, r2 = grid_and_vision
     n = planets.shape[0]
     n_all = x.shape[0]
     k_count = offsets.shape[0]

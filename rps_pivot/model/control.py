@@ -129,7 +129,7 @@ class PlanetController:
         self.epsilon = params.gather_radius(n_planets)
         self.speck_area = params.speck_area(Packing(shape, radius).area)
         self.memory = PlanetMemory()
-        #: a compiled body of perception's passes (e.g. ``rps_pivot.accel.perception_kernel()``)
+        #: a compiled body of perception's passes (e.g. ``rps_pivot.accel.kernel("perception")``)
         #: with the results of the numpy passes (``perception._passes``); None: numpy.
         #: :func:`step_team` uses the first controller's
         self.kernel: PerceptionKernel | None = None

@@ -8,7 +8,7 @@ per-robot arithmetic as one robot's, vectorised over robots; the controller's la
 (:mod:`rps_pivot.model.control`) act on the result.
 
 The passes over the vision samples and the point sources (:func:`_passes`) may be replaced by a
-compiled kernel held to them at stated tolerances (:func:`rps_pivot.accel.perception_kernel`,
+compiled kernel held to them at stated tolerances (``accel.kernel("perception")``,
 local runs only); what needs ``arctan2`` or ``hypot`` on arrays stays here, in numpy, for both.
 """
 
@@ -126,7 +126,7 @@ class Passes(NamedTuple):
     repulsion_clean: np.ndarray  # (n, 2) repulsion for States 3/4 (obstacles only)
 
 
-#: a compiled body of :func:`_passes` (``rps_pivot.accel.perception_kernel()``):
+#: a compiled body of :func:`_passes` (``rps_pivot.accel.kernel("perception")``):
 #: ``kernel(batch, params, radius, pivot, rho, e_t, in_packing, speck_area, sources)``,
 #: with ``in_packing`` the (n, K) flags of a polygon (None: a circle of ``radius``), ``sources``
 #: the :class:`Sources`; it returns :func:`_passes`'s :class:`Passes`
@@ -166,10 +166,9 @@ def perceive(
     """Percepts of every row of ``batch``; row ``r`` depends on row ``r``'s observation only.
 
     ``speck_area`` is the spill area below which what a robot sees is ignored (default:
-    ``params.speck_area`` of the packing). ``kernel`` (e.g.
-    :func:`rps_pivot.accel.perception_kernel`) replaces the numpy passes over the vision
-    samples and the point sources (:func:`_passes`) with the same arithmetic, compiled (None:
-    numpy).
+    ``params.speck_area`` of the packing). ``kernel`` (e.g. ``accel.kernel("perception")``)
+    replaces the numpy passes over the vision samples and the point sources (:func:`_passes`),
+    compiled and held to them at stated tolerances (None: numpy).
     """
     p = params
     n = len(batch)

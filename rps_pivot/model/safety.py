@@ -251,7 +251,7 @@ class StaticPointCertificate:
         self.fallbacks = 0
         self.failures = 0
         self._relaxing = False
-        #: a compiled solve of the certificate's QP (``rps_pivot.accel.certificate_kernel()``);
+        #: a compiled solve of the certificate's QP (``rps_pivot.accel.kernel("certificate")``);
         #: ``None``: :func:`qp_rows` and ``solve_qp``
         self.kernel: CertificateKernel | None = None
         self._warm = np.zeros(0, np.int64)  # the kernel's rows active in its last answer

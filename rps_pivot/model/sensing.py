@@ -262,7 +262,7 @@ class ObservationBuilder:
         self._flat: np.ndarray | None = None
         self._flat_key: tuple[int, int] | None = None
         #: a compiled body of :meth:`_local_numpy` (the vision samples, the robots in sight, the
-        #: pivot's estimate; e.g. ``rps_pivot.accel.observation_kernel()``) with its results
+        #: pivot's estimate; e.g. ``rps_pivot.accel.kernel("observation")``) with its results
         #: (called with the builder first); None: numpy
         self.kernel: ObservationKernel | None = None
 
@@ -404,7 +404,7 @@ class ObservationBuilder:
         r_vision (owner row, robot, body-frame position) and the pivot's estimate from the
         noisy range ``rng`` and the cosine and sine of the bearing (N,) (NaN without a
         ``fix``), the fix, and the pivot's heading ``turn`` (NaN without a fix). A
-        :attr:`kernel` replaces it with the same arithmetic in the same order.
+        :attr:`kernel` replaces it, compiled and held to it at stated tolerances.
         """
         n = x.shape[0]
         x_min, _, y_min, _ = bounds

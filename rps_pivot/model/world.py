@@ -106,7 +106,7 @@ class SpillWorld:
         self.swept = np.zeros((self.ny, self.nx))
         self._cell_area = res * res
         self._mass_total = float(remaining[self.spill].sum())
-        #: a compiled body of :meth:`sweep` (e.g. ``rps_pivot.accel.sweep_kernel()``) with the
+        #: a compiled body of :meth:`sweep` (e.g. ``rps_pivot.accel.kernel("sweep")``) with the
         #: results of :meth:`_sweep_numpy` (called with the world first); None: numpy
         self.kernel: SweepKernel | None = None
         self.set_packing(packing)
@@ -276,7 +276,7 @@ class SpillWorld:
         """:meth:`sweep` on checked input, in numpy: the removal of each robot (N,), and the
         change of the spill counted anywhere and in the packing (in cells: numpy's sums over
         the cells whose remainder changed, in ascending order). A :attr:`kernel` replaces
-        it with the same arithmetic in the same order."""
+        it, compiled and held to it at stated tolerances."""
         n = pose.shape[1]
         none = 0.0, 0.0
         slot, cell, share, robots, box = _strip_pieces(
