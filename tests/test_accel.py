@@ -24,15 +24,12 @@ def _kernel(name):
 
 
 def _close(got, want, name, rtol=1e-12, atol=1e-12):
-    """Floats to the tolerance, everything else equal."""
-    assert type(got) is type(want) or isinstance(want, np.ndarray), name
+    """Floats to the tolerance (and dtype), everything else equal."""
     if isinstance(want, np.ndarray) and want.dtype.kind == "f":
         assert got.dtype == want.dtype, name
         np.testing.assert_allclose(got, want, rtol=rtol, atol=atol, err_msg=name)
-    elif isinstance(want, np.ndarray):
-        np.testing.assert_array_equal(got, want, err_msg=name, strict=True)
     else:
-        assert got == pytest.approx(want, rel=rtol, abs=atol), name
+        np.testing.assert_array_equal(got, want, err_msg=name, strict=True)
 
 
 @pytest.mark.parametrize("n", [1, 3, 12])
@@ -63,11 +60,10 @@ def test_sweep_kernel_is_the_numpy_sweep(n):
         want = plain.sweep(pose, nxt, active, d, capacity)
         got = fast.sweep(pose, nxt, active, d, capacity)
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
-        for field in ("remaining", "swept"):
-            _close(getattr(fast, field), getattr(plain, field), field, atol=1e-12)
-        np.testing.assert_array_equal(fast.spill, plain.spill)
-        _close(fast.remaining_area(), plain.remaining_area(), "A(t)", atol=1e-12)
-        _close(fast.total_remaining_area(), plain.total_remaining_area(), "total", atol=1e-12)
+        for field in ("remaining", "swept", "spill"):
+            _close(getattr(fast, field), getattr(plain, field), field)
+        for area in ("remaining_area", "total_remaining_area"):
+            assert getattr(fast, area)() == pytest.approx(getattr(plain, area)(), abs=1e-12)
         rationed += capacity is not None and bool(np.isclose(want.max(), capacity, rtol=1e-9))
         pose = nxt
     assert rationed > 5  # the capacity did bind
@@ -185,13 +181,16 @@ def test_perception_kernel_is_the_numpy_passes(n, shape):
         got = perceive(batch, params, shape, 1.0, speck, kernel=kernel)
         for f in dataclasses.fields(want):
             _close(getattr(got, f.name), getattr(want, f.name), f.name, rtol=1e-9, atol=1e-9)
-        seen["lost"] += int((np.isnan(want.edge) & want.spill_seen).sum())
-        seen["edge"] += int((~np.isnan(want.edge)).sum())
-        seen["unseen"] += int((~want.spill_seen).sum())
-        seen["bounded"] += int((want.speed_bound != params.v_clean).sum())
         free = params.xi4 * max(params.r_vision - params.spacing_gap, 0.0)
-        seen["led"] += int((want.spacing_speed != free).sum())
-        seen["pushed"] += int((want.repulsion_travel != 0).any(axis=1).sum())
+        for branch, rows in {
+            "lost": np.isnan(want.edge) & want.spill_seen,
+            "edge": ~np.isnan(want.edge),
+            "unseen": ~want.spill_seen,
+            "bounded": want.speed_bound != params.v_clean,
+            "led": want.spacing_speed != free,
+            "pushed": (want.repulsion_travel != 0).any(axis=1),
+        }.items():
+            seen[branch] += int(rows.sum())
     assert seen["edge"] > 0 and seen["unseen"] > 0
     if n >= 6:
         assert min(seen.values()) > 0, seen
