@@ -1,6 +1,5 @@
-"""The compiled kernels (rps_pivot.accel) against the numpy code they replace, on random input
-that reaches their branches: the sweep, the observations and the perception (the certificate's
-QP: test_accel_certificate.py)."""
+"""The compiled kernels (rps_pivot.accel) against the numpy code they replace, at stated
+tolerances, on random input that reaches their branches."""
 
 from __future__ import annotations
 
@@ -11,9 +10,14 @@ import numpy as np
 import pytest
 from shapely.geometry import Point
 
+from robotarium_shim.utilities._barrier_qp import solve_qp_exact
+from robotarium_shim.utilities.barrier_certificates import _solve_qp
 from rps_pivot.accel import ENV_VAR, kernel, kernels
 from rps_pivot.model import geometry
+from rps_pivot.model.safety import CertificateParams, StaticPointCertificate, qp_rows
 from rps_pivot.model.world import SpillWorld
+
+ARENA = (-1.5, 1.5, -1.5, 1.5)
 
 
 def _kernel(name):
@@ -41,7 +45,7 @@ def test_sweep_kernel_is_the_numpy_sweep(n):
     kernel = _kernel("sweep")
     rng = np.random.default_rng(n)
     packing = geometry.Packing("circle", 0.6, (0.2, 0.0))
-    plain = SpillWorld.from_geometry((-1.5, 1.5, -1.5, 1.5), Point(0, 0).buffer(0.9), packing)
+    plain = SpillWorld.from_geometry(ARENA, Point(0, 0).buffer(0.9), packing)
     fast = copy.deepcopy(plain)
     fast.kernel = kernel
     pose = np.vstack([rng.uniform(-0.6, 0.6, (2, n)), rng.uniform(-3, 3, n)])
@@ -91,25 +95,15 @@ def _scene(rng, n, shape="circle"):
     blobs = [Point(rng.uniform(-0.8, 0.8, 2)).buffer(rng.uniform(0.05, 0.45)) for _ in range(9)]
     holes = unary_union([Point(rng.uniform(-0.6, 0.6, 2)).buffer(0.1) for _ in range(3)])
     res = float(rng.choice([0.01, 0.013]))
-    world = SpillWorld.from_geometry(
-        (-1.5, 1.5, -1.5, 1.5),
-        unary_union(blobs).difference(holes),
-        geometry.Packing(shape, 1.0),
-        resolution=res,
-    )
-    options = {
-        "r_vision": float(rng.choice([0.4, 0.17])),
-        "sample_spacing": float(rng.choice([0.02, 0.01])),
-        "range_noise": float(rng.choice([0.0, 0.01])),
-        "bearing_noise": float(rng.choice([0.0, 0.05])),
-        "r_comm": [None, 1.0][rng.integers(2)],
-        "neighbour_range_noise": float(rng.choice([0.0, 0.02])),
-        "neighbour_dropout": float(rng.choice([0.0, 0.3])),
-        "sensors": distance_sensors(ARobotarium),
-    }
-    seed = int(rng.integers(1 << 30))
-    plain = ObservationBuilder(**options, rng=np.random.default_rng(seed))
-    fast = ObservationBuilder(**options, rng=np.random.default_rng(seed))
+    spill = unary_union(blobs).difference(holes)
+    world = SpillWorld.from_geometry(ARENA, spill, geometry.Packing(shape, 1.0), resolution=res)
+    choices = {"r_vision": (0.4, 0.17), "sample_spacing": (0.02, 0.01), "range_noise": (0, 0.01)}
+    choices |= {"bearing_noise": (0, 0.05), "r_comm": (None, 1.0), "neighbour_dropout": (0, 0.3)}
+    options = {key: pair[rng.integers(2)] for key, pair in choices.items()}
+    options["neighbour_range_noise"] = options["range_noise"] * 2
+    seed, sensors = int(rng.integers(1 << 30)), distance_sensors(ARobotarium)
+    plain = ObservationBuilder(**options, sensors=sensors, rng=np.random.default_rng(seed))
+    fast = ObservationBuilder(**options, sensors=sensors, rng=np.random.default_rng(seed))
     poses = np.zeros((3, n + 1))
     poses[:2, 0] = rng.uniform(-0.3, 0.3, 2)
     reach, ang = rng.uniform(0.0, 1.3, n), rng.uniform(-np.pi, np.pi, n)
@@ -121,17 +115,9 @@ def _scene(rng, n, shape="circle"):
     poses[2] = rng.uniform(-np.pi, np.pi, n + 1)
     signals = np.concatenate([[0], rng.integers(-1, 5, n)])
     distances = np.where(rng.random((7, n + 1)) < 0.3, rng.uniform(0.0, 0.25, (7, n + 1)), -1.0)
-    args = (
-        poses,
-        0,
-        float(rng.uniform(-np.pi, np.pi)),
-        world.spill,
-        world.bounds,
-        res,
-        signals,
-        distances if rng.random() < 0.5 else None,
-        rng.random(n + 1) > 0.2,
-    )
+    heading, ok = float(rng.uniform(-np.pi, np.pi)), rng.random(n + 1) > 0.2
+    readings = distances if rng.random() < 0.5 else None
+    args = (poses, 0, heading, world.spill, world.bounds, res, signals, readings, ok)
     return plain, fast, args
 
 
@@ -194,3 +180,61 @@ def test_perception_kernel_is_the_numpy_passes(n, shape):
     assert seen["edge"] > 0 and seen["unseen"] > 0
     if n >= 6:
         assert min(seen.values()) > 0, seen
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 16, 40])
+def test_certificate_kernel_is_the_numpy_projection(n):
+    """Crowds (pairs inside their radius: negative bounds, infeasible QPs), spread teams, robots
+    beyond the arena's walls, coincident points (zero rows), static robots and wall points,
+    posed and floored, cold and warm-started."""
+    kernel, rng = _kernel("certificate"), np.random.default_rng(n)
+    seen = dict.fromkeys(["kept", "projected", "infeasible", "relaxes", "warm"], 0)
+    warm = np.zeros(0, np.int64)
+    for k in range(300 if n < 40 else 60):
+        params = CertificateParams() if k % 3 else CertificateParams(barrier_gain=40.0)
+        spread = rng.choice([0.15, 0.4, 1.0, 1.6])
+        points = rng.uniform(-spread, spread, (2, n))
+        if n > 1 and k % 10 == 0:
+            points[:, 1] = points[:, 0]
+        static = rng.uniform(-spread, spread, (2, int(rng.integers(0, 3))))
+        walls = None if k % 2 else rng.uniform(-spread, spread, (2, int(rng.integers(4))))
+        vhat = rng.normal(0.0, rng.choice([0.05, 0.15, 0.4]), (2, n))
+        floor = bool(rng.random() < 0.3)
+        got = kernel(points, vhat, static, walls, ARENA, params, floor, warm)
+        a, b = qp_rows(points, static, ARENA, params, walls)
+        barrier = b.size - 8 * n
+        assert got.relaxes == (not (b[:barrier] >= 0.0).all())
+        if floor:
+            b[:barrier] = np.maximum(b[:barrier], 0.0)
+        want = solve_qp_exact(n, vhat, a, b)
+        if not got.settled:  # then the numpy path answers: allowed, but rare
+            seen["unsettled"] = seen.get("unsettled", 0) + 1
+            continue
+        assert (got.v is None) == (want is None), k
+        seen["infeasible"] += want is None
+        if want is not None:
+            np.testing.assert_allclose(got.v, want, rtol=0.0, atol=1e-9, err_msg=f"case {k}")
+            seen["kept" if np.array_equal(got.v, vhat) else "projected"] += 1
+            seen["relaxes"] += got.relaxes
+            seen["warm"] += warm.size > 0
+            warm = got.active if k % 2 else warm[:0]  # half the solves start from the last rows
+    assert seen.pop("unsettled", 0) <= 3
+    exempt = ({"infeasible"} if n == 1 else set()) | ({"kept"} if n > 5 else set())
+    assert all(count > 0 for branch, count in seen.items() if branch not in exempt), seen
+
+
+def test_certificate_with_the_kernel_gives_the_numpy_commands():
+    """The same commands, relaxed mode and counters either way."""
+    rng = np.random.default_rng(1)
+    plain, fast = (
+        StaticPointCertificate(_solve_qp, ARENA),
+        StaticPointCertificate(_solve_qp, ARENA),
+    )
+    fast.kernel = _kernel("certificate")
+    for _ in range(200):
+        x = np.vstack([rng.uniform(-0.3, 0.3, (2, 8)), rng.uniform(-np.pi, np.pi, 8)])
+        dxu = np.vstack([rng.uniform(-0.2, 0.2, 8), rng.uniform(-2.0, 2.0, 8)])
+        static = rng.uniform(-0.3, 0.3, (2, 1))
+        np.testing.assert_allclose(fast(dxu, x, static), plain(dxu, x, static), atol=1e-8)
+    counts = [(c.calls, c.fallbacks, c.failures) for c in (fast, plain)]
+    assert counts[0] == counts[1] and plain.fallbacks > 0

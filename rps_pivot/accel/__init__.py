@@ -18,22 +18,17 @@ from __future__ import annotations
 import functools
 import os
 
-__all__ = ["ENV_VAR", "MODULES", "kernel", "kernels"]
+__all__ = ["ENV_VAR", "NAMES", "kernel", "kernels"]
 
 #: environment variable: 0/false/no/off turns the kernels off, 1/true/yes/on (default) on
 ENV_VAR = "RPS_PIVOT_ACCEL"
 _ON, _OFF = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
-#: each kernel (by the names of ``CoverageMission.use_kernels``' arguments) and its module
-MODULES = {
-    "sweep": "sweep",
-    "observation": "vision",
-    "perception": "perception",
-    "certificate": "certificate",
-}
+#: the kernels, by the names of ``CoverageMission.use_kernels``' arguments (their modules')
+NAMES = ("sweep", "observation", "perception", "certificate")
 
 
 def kernel(name: str):
-    """The compiled kernel ``name`` (a key of :data:`MODULES`), or None when numba is missing or
+    """The compiled kernel ``name`` (one of :data:`NAMES`), or None when numba is missing or
     ``RPS_PIVOT_ACCEL`` is off.
 
     Raises
@@ -41,17 +36,17 @@ def kernel(name: str):
     ValueError
         ``RPS_PIVOT_ACCEL`` is set to something other than a boolean word, or an unknown name.
     """
-    if name not in MODULES:
-        raise ValueError(f"no kernel {name!r}; expected one of {sorted(MODULES)}")
+    if name not in NAMES:
+        raise ValueError(f"no kernel {name!r}; expected one of {NAMES}")
     raw = os.environ.get(ENV_VAR, "1").strip().lower()
     if raw not in _ON + _OFF:
         raise ValueError(f"{ENV_VAR}={raw!r} is not a boolean; expected one of {_ON + _OFF}")
-    return _compiled(MODULES[name]) if raw in _ON else None
+    return _compiled(name) if raw in _ON else None
 
 
 def kernels() -> dict:
     """Every kernel (:func:`kernel`), by the names of ``CoverageMission.use_kernels``' arguments."""
-    return {name: kernel(name) for name in MODULES}
+    return {name: kernel(name) for name in NAMES}
 
 
 @functools.cache
@@ -63,9 +58,8 @@ def _compiled(module: str):
     import importlib
 
     mod = importlib.import_module(f"{__name__}.{module}")
-    # compiled on the first call; cache=True keeps the machine code next to the module. A
-    # module's compiled functions are its _core, or those that its _COMPILED names; each
-    # replaces its Python body in the module, so that the others call it compiled.
+    # compiled on first use (cache=True: once per install); each of a module's _COMPILED (or
+    # its _core) replaces its Python body there, so that the others call it compiled
     jit = numba.njit(cache=True, nogil=True)
     names = getattr(mod, "_COMPILED", ("_core",))
     for name in names:

@@ -1,16 +1,14 @@
 """The certificate's QP (:func:`rps_pivot.model.safety.qp_rows` solved by the shim's exact
 ``solve_qp``), compiled: one exact least-distance solve per group of robots linked by rows.
 
-Every row holds one robot (static points, walls, the speed octagon) or two (a pair), so the
-projection splits over the groups of robots that pair rows link; a group whose nominal
-velocities meet its rows keeps them. Rows that cannot bind are left out (speeds are at most
-the octagon's limit L: a pair row whose bound is at least ``4 ||e|| L``, a static one at least
-``2 ||e|| L``, a wall row at least L), and when stopping is feasible, rows with more slack than
+A row holds one robot (static points, walls, the octagon) or two (a pair), so the projection
+splits over the groups of robots that pair rows link. Rows that cannot bind are left out
+(speeds are at most the octagon's L: pair rows bounded by ``4 ||e|| L`` or more, static ones
+by ``2 ||e|| L``, walls by L), and, when stopping is feasible, rows with more slack than
 ``||vhat||``. Each group is Lawson and Hanson's least-distance problem, solved by their NNLS
-active-set method (as ``solve_qp_exact`` solves the whole QP), warm-started from the rows
-active in the last answer. Every row is then checked to :data:`ROW_TOLERANCE`; an answer that
-misses it is not settled, and the certificate takes the numpy path
-(``tests/test_accel_certificate.py``: 1e-9 m/s to numpy's on random crowds).
+(as ``solve_qp_exact`` solves the whole QP), warm-started from the last answer's active rows.
+An answer that misses a row by more than :data:`ROW_TOLERANCE` is not settled (the numpy path
+then answers). ``tests/test_accel.py``: 1e-9 m/s to numpy's on random crowds.
 """
 
 from __future__ import annotations
@@ -28,8 +26,7 @@ _FEASIBLE, _INFEASIBLE, _UNSURE = 0, 1, 2
 
 
 def kernel_of(least_squares, lhs, nnls, rows, project):
-    """The ``StaticPointCertificate.kernel`` (a
-    :data:`~rps_pivot.model.safety.CertificateKernel`) that runs the compiled functions."""
+    """The :data:`~rps_pivot.model.safety.CertificateKernel` that runs the compiled functions."""
     from rps_pivot.model.safety import _BOUNDARY, _OCTAGON, KernelAnswer
 
     normals = np.ascontiguousarray(np.vstack([_BOUNDARY, _OCTAGON]))

@@ -14,7 +14,7 @@ held to the numpy passes at stated tolerances (``tests/test_accel.py``).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections import namedtuple
 
 import numpy as np
 
@@ -25,42 +25,23 @@ from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL
 _NO_FLAGS = np.zeros((0, 0), dtype=np.bool_)
 
 
-class Constants(NamedTuple):
-    """The parameters :func:`_core` reads (numba takes a named tuple as it is)."""
+#: the parameters :func:`_core` reads (numba takes a named tuple as it is), and the signal codes:
+#: numba's cache would keep another module's constants as compiled
+Constants = namedtuple(
+    "Constants",
+    "res2 speck_area bin_width reach d rate bound_min v_travel v_clean lane_width xi4 "
+    "spacing_gap d0 xi2 nbins k0 capacity_speed repel_equal pivot_signal failed_signal s3 s4",
+)
 
-    res2: float
-    speck_area: float
-    bin_width: float
-    reach: float
-    d: float
-    rate: float
-    bound_min: float
-    v_travel: float
-    v_clean: float
-    lane_width: float
-    xi4: float
-    spacing_gap: float
-    d0: float
-    xi2: float
-    nbins: int
-    k0: int
-    capacity_speed: bool
-    repel_equal: bool
-    # the signal codes too: numba's cache would keep another module's constants as compiled
-    pivot_signal: int
-    failed_signal: int
-    s3: int
-    s4: int
 
-    @classmethod
-    def of(cls, p, speck_area: float) -> Constants:
-        nbins, k0 = _edge_bins(p.edge_bin, p.r_vision)
-        rate, low = p.capacity_target * p.v_clean * p.d, p.capacity_target * p.v_clean
-        values = (p.vision_resolution**2, speck_area, p.edge_bin, p.r_vision, p.d, rate, low)
-        values += (p.v_travel, p.v_clean, p.lane_width, p.xi4, p.spacing_gap, p.d0, p.xi2)
-        flags = (bool(p.capacity_speed), bool(p.repel_equal_priority))
-        codes = (PIVOT_SIGNAL, FAILED_SIGNAL, _S3, _S4)
-        return cls(*(float(v) for v in values), nbins, k0, *flags, *codes)
+def _constants(p, speck_area: float) -> Constants:
+    nbins, k0 = _edge_bins(p.edge_bin, p.r_vision)
+    rate, low = p.capacity_target * p.v_clean * p.d, p.capacity_target * p.v_clean
+    values = (p.vision_resolution**2, speck_area, p.edge_bin, p.r_vision, p.d, rate, low)
+    values += (p.v_travel, p.v_clean, p.lane_width, p.xi4, p.spacing_gap, p.d0, p.xi2)
+    flags = (bool(p.capacity_speed), bool(p.repel_equal_priority))
+    codes = (PIVOT_SIGNAL, FAILED_SIGNAL, _S3, _S4)
+    return Constants(*(float(v) for v in values), nbins, k0, *flags, *codes)
 
 
 def kernel_of(core):
@@ -72,7 +53,7 @@ def kernel_of(core):
         if pivot.dtype != np.float64:
             raise TypeError(f"the perception kernel takes a float64 pivot, got {pivot.dtype}")
         if last[0] is not p or last[1] != speck_area:
-            last[:] = p, speck_area, Constants.of(p, speck_area)
+            last[:] = p, speck_area, _constants(p, speck_area)
         dt = batch.vision_x.dtype
         # the packing's radius^2 and the bands' limits in the samples' dtype, as numpy has them
         limits = np.array([radius**2, *p.edge_band, max(p.edge_band[1], p.edge_lookahead)], dt)

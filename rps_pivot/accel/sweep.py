@@ -141,15 +141,11 @@ def _core(prev_pose, pose, active, d, capacity, x0, y0, res, m, *rasters_and_cel
                     continue
                 left = capacity / cell_area
                 for t in start + np.argsort(near[start:q], kind="mergesort"):
-                    take = min(max(left, 0.0), demand[t])
-                    left -= demand[t]
-                    demand[t] = take
+                    left, demand[t] = left - demand[t], min(max(left, 0.0), demand[t])
                 start = q
     # the cells (unique), what each is asked for and can give
     order = np.argsort(flat, kind="mergesort")
-    inv = np.empty(n_pairs, dtype=np.int64)
-    cells = np.empty(n_pairs, dtype=np.int64)
-    n_cells = 0
+    inv, cells, n_cells = np.empty(n_pairs, np.int64), np.empty(n_pairs, np.int64), 0
     for q in order:
         if n_cells == 0 or flat[q] != cells[n_cells - 1]:
             cells[n_cells] = flat[q]
@@ -168,9 +164,7 @@ def _core(prev_pose, pose, active, d, capacity, x0, y0, res, m, *rasters_and_cel
         rem[cells[c]] = after
         spill[cells[c]] = after > clean_below
         delta = (after if after > clean_below else 0.0) - (before if before > clean_below else 0.0)
-        total += delta
-        if in_packing[cells[c]]:
-            inside += delta
+        total, inside = total + delta, inside + (delta if in_packing[cells[c]] else 0.0)
     for q in range(n_pairs):
         out[rid[q]] += demand[q] * most[inv[q]] * cell_area
     return out, total, inside
