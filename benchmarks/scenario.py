@@ -1,6 +1,7 @@
-"""Scenario speed: steps per second of Sc. 2 at N = 16 (cbf, headless), and Table I wall time.
+"""Scenario speed: steps per second of Sc. 2 at N = 16 and 50 (cbf, headless), Table I wall time.
 
-Run ``python benchmarks/scenario.py [--steps K] [--seeds S] [--table] [--phases] [--profile P]``.
+Run ``python benchmarks/scenario.py [--n N ...] [--steps K] [--seeds S] [--table] [--phases]
+[--profile P]``.
 
 Printed against baselines measured in the same process:
 
@@ -12,9 +13,10 @@ Printed against baselines measured in the same process:
   does not depend on how busy the machine is;
 * real time on the testbed (1 / TIME_STEP = 30.3 steps/s).
 
-Target: at least 1500 steps/s for the mission at N = 16 (absolute, so the load average is
-printed beside it). Both loops are timed ``--repeat`` times, interleaved; the best of each is
-used.
+Targets: at least 1500 steps/s for the mission at N = 16 and 400 at N = 50 (absolute, so the
+load average and the ratio to the bare loop are printed beside them: on a busy machine the
+ratio is the measure). Both loops are timed ``--repeat`` times, interleaved; the best of each
+is used.
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ import numpy as np
 
 from rps_pivot.studies.scenarios import TABLE_I, run_local, scenario_config
 
-TARGET = 1500.0
+#: steps/s the mission must reach, by team size
+TARGETS = {16: 1500.0, 50: 400.0}
 DT = 0.033
 
 
@@ -133,42 +136,48 @@ def table_wall_time(seeds: int) -> tuple[float, dict[int, list[int | None]]]:
     return time.perf_counter() - t0, k_stop
 
 
+def speed(n: int, steps: int, repeat: int, profile: str) -> dict:
+    """The mission's and the bare loop's best steps/s at ``n`` robots, and the close pairs."""
+    mission_run(n, 30, profile=profile)  # imports and caches warm
+    best_mission, best_bare, pairs = 0.0, 0.0, 0.0
+    for _ in range(repeat):
+        res = mission_run(n, steps, profile=profile)
+        best_mission = max(best_mission, float(res.summary["steps_per_second"]))
+        poses = res.series["poses"]
+        pairs = close_pairs(poses)
+        best_bare = max(best_bare, bare_loop_steps_per_second(poses))
+    return {"mission": best_mission, "bare": best_bare, "pairs": pairs}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=600, help="iterations timed (default 600)")
-    parser.add_argument("--n", type=int, default=16, help="robots (default 16)")
+    parser.add_argument("--n", type=int, nargs="+", default=[16, 50], help="robots (16 50)")
     parser.add_argument("--profile", default="improved", help="controller profile (default)")
     parser.add_argument("--repeat", type=int, default=3, help="interleaved repetitions")
     parser.add_argument("--seeds", type=int, default=5, help="seeds per Table I case")
     parser.add_argument("--table", action="store_true", help="also time Table I sequentially")
     parser.add_argument("--phases", action="store_true", help="also print us per step by phase")
     args = parser.parse_args()
+    if any(n < 2 for n in args.n):
+        parser.error(f"--n must be at least 2 (a pivot and a planet), got {args.n}")
 
     print("load average before: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
-    mission_run(args.n, 30, profile=args.profile)  # imports and caches warm
-    best_mission, best_bare, iters, pairs = 0.0, 0.0, 0, 0.0
-    for _ in range(args.repeat):
-        res = mission_run(args.n, args.steps, profile=args.profile)
-        best_mission = max(best_mission, float(res.summary["steps_per_second"]))
-        iters = int(res.summary["iterations"])
-        poses = res.series["poses"]
-        pairs = close_pairs(poses)
-        bare = bare_loop_steps_per_second(poses)
-        best_bare = max(best_bare, bare)
-    real_time = 1.0 / DT
-    n = args.n
+    got = {n: speed(n, args.steps, args.repeat, args.profile) for n in args.n}
     print("load average after : {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
-    print(
-        f"bare Robotarium + certificate, N={n} (mission's poses replayed): {best_bare:8.1f} steps/s"
-    )
-    print(f"  robot pairs closer than 0.25 m per step (mission and replay): {pairs:.2f}")
-    print(f"Sc. 2 mission, N={n}, cbf, headless, {args.profile}: {best_mission:8.1f} steps/s")
-    print(f"  ({iters} iterations timed)")
-    print(f"  ratio to the bare loop           : {best_mission / best_bare:8.2f}")
-    print(f"  ratio to testbed real time       : {best_mission / real_time:8.1f}x")
-    verdict = "met" if best_mission >= TARGET else "NOT met"
-    print(f"  target {TARGET:.0f} steps/s             : {verdict}")
-    if args.phases:
+    print(f"Sc. 2 mission, cbf, headless, {args.profile}, {args.steps} iterations timed:")
+    print("   N  mission steps/s  bare loop steps/s  ratio  pairs < 0.25 m  target")
+    for n, g in got.items():
+        target = TARGETS.get(n)
+        verdict = (
+            "-"
+            if target is None
+            else f"{target:.0f}: " + ("met" if g["mission"] >= target else "NOT met")
+        )
+        speeds = f"{g['mission']:15.1f}  {g['bare']:17.1f}  {g['mission'] / g['bare']:5.2f}"
+        print(f"  {n:2d}  {speeds}  {g['pairs']:14.2f}  {verdict}")
+    print(f"  (testbed real time: {1.0 / DT:.1f} steps/s)")
+    for n in args.n if args.phases else ():
         print(f"us per step by phase (N={n}, {args.steps} iterations, timers included):")
         for key, us in phase_times(n, args.steps, args.profile).items():
             print(f"  {key:26s} {us:7.1f}")
