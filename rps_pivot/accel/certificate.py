@@ -40,8 +40,7 @@ def kernel_of(least_squares, lhs, nnls, rows, project):
         c += [params.magnitude_limit, params.magnitude_limit * math.cos(math.pi / 8)]
         static = np.ascontiguousarray(static)
         ri, rj, g, b, keys, relaxes = rows(points, static, walls, normals, np.array(c), floor)
-        known = np.isin(keys, warm) if warm.size else np.zeros(keys.size, dtype=bool)
-        v, status, active = project(vhat, ri, rj, g, b, known, ROW_TOLERANCE)
+        v, status, active = project(vhat, ri, rj, g, b, keys, np.sort(warm), ROW_TOLERANCE)
         if status == _INFEASIBLE:
             return KernelAnswer(None, relaxes, True, keys[:0])
         return KernelAnswer(v, relaxes, status == _FEASIBLE, keys[active])
@@ -97,9 +96,9 @@ def _rows(points, static, walls, normals, c, floor):
     return ri[:m], rj[:m], g[:m], b[:m], key[:m], relaxes
 
 
-def _project(vhat, ri, rj, g, b, warm, tolerance):
+def _project(vhat, ri, rj, g, b, keys, warm, tolerance):
     """The projection of ``vhat`` (2, N) on the rows, group by group, its status and the rows
-    active in it; ``warm``: the rows to try first."""
+    active in it; ``warm``: the (sorted) keys of the rows to try first."""
     n, m = vhat.shape[1], ri.shape[0]
     v = vhat.copy()
     active = np.zeros(m, dtype=np.bool_)
@@ -147,7 +146,8 @@ def _project(vhat, ri, rj, g, b, warm, tolerance):
             e[size, c] = -slack[q]
         f = np.zeros(size + 1)
         f[size] = 1.0
-        y, done = _nnls(e, f, warm[mine])
+        at_warm = np.minimum(np.searchsorted(warm, keys[mine]), max(warm.shape[0] - 1, 0))
+        y, done = _nnls(e, f, warm[at_warm] == keys[mine] if warm.shape[0] else mine < 0)
         if not done:
             return v, _UNSURE, active
         res = e @ y - f
