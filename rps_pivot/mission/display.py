@@ -1,9 +1,10 @@
 """Live drawing of a coverage mission on the Robotarium figure.
 
-:class:`MissionDisplay` adds three layers to the Robotarium's axes: the spill left in the packing
-(a translucent raster), the packing outline and one trajectory line per planet. The artists are
-created once; :meth:`MissionDisplay.update` only replaces their data, so calling it every few
-steps costs little. On the testbed the figure is projected onto the floor, so the spill and the
+:class:`MissionDisplay` adds to the Robotarium's axes: the spill left in the packing (a
+translucent raster), the packing outline, one trajectory line per planet in the colour of its
+current state, the iteration counter and a legend of the states. The artists are created once;
+:meth:`MissionDisplay.update` only replaces their data, so calling it every few steps costs
+little. On the testbed the figure is projected onto the floor, so the spill and the
 trails are seen in the experiment video.
 
 Imports only numpy and matplotlib (inlined into testbed scripts).
@@ -15,12 +16,38 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SPILL_RGBA", "TRAIL_LENGTH", "MissionDisplay", "robot_colours", "spill_rgba"]
+__all__ = [
+    "SPILL_RGBA",
+    "STATE_COLOURS",
+    "STATE_NAMES",
+    "TRAIL_LENGTH",
+    "MissionDisplay",
+    "robot_colours",
+    "spill_rgba",
+]
 
 #: colour and opacity of the remaining spill (RGBA in [0, 1])
 SPILL_RGBA = (0.45, 0.30, 0.10, 0.45)
 #: how many of the latest positions a trajectory line shows
 TRAIL_LENGTH = 300
+#: colour of each hybrid state, by its code (rps_pivot.model.modes.Mode), in every figure
+STATE_COLOURS = {
+    0: "#7f7f7f",  # STOPPED
+    1: "#1f77b4",  # DEPLOY (State 1)
+    2: "#9467bd",  # TO_PIVOT (State 2)
+    3: "#2ca02c",  # TRACK_PACKING (State 3)
+    4: "#ff7f0e",  # TRACK_SPILL (State 4)
+    5: "#17becf",  # HERD
+}
+#: legend name of each hybrid state, by its code
+STATE_NAMES = {
+    0: "stopped",
+    1: "State 1: deploy",
+    2: "State 2: to the pivot",
+    3: "State 3: packing boundary",
+    4: "State 4: spill edge",
+    5: "herding",
+}
 
 
 def robot_colours(n: int) -> np.ndarray:
@@ -93,9 +120,30 @@ class MissionDisplay:
         (self.outline,) = axes.plot(outline[:, 0], outline[:, 1], "k--", lw=1.0, zorder=1)
         axes.set_xlim(xlim)
         axes.set_ylim(ylim)
+        self.counter = axes.text(
+            0.01, 0.99, "k = 0", transform=axes.transAxes, ha="left", va="top", fontsize=9,
+            zorder=6, bbox={"boxstyle": "round", "fc": "white", "alpha": 0.7, "lw": 0},
+        )  # fmt: skip
+        self.legend = self._add_legend(axes)
+        self._updates = 0
         self._history: list[np.ndarray] = []
         self.lines: list[Any] = []
         self._n: int | None = None
+
+    @staticmethod
+    def _add_legend(axes: Any) -> Any:
+        from matplotlib.lines import Line2D
+        from matplotlib.patches import Patch
+
+        handles = [
+            Patch(color=SPILL_RGBA, label="spill left"),
+            Line2D([], [], color="k", ls="--", label="packing"),
+        ]
+        handles += [
+            Line2D([], [], color=STATE_COLOURS[m], lw=2, label=STATE_NAMES[m])
+            for m in (1, 2, 3, 4, 0)
+        ]
+        return axes.legend(handles=handles, loc="lower left", fontsize=7, framealpha=0.7)
 
     def set_packing(self, packing: Any) -> None:
         """Move the outline to the packing now being covered (sequential coverage)."""
@@ -132,12 +180,20 @@ class MissionDisplay:
         self.image.set_data(self._rgba)
 
         recorded = getattr(recorder, "poses", None)
+        self._updates += 1
         if recorded:
             trail = np.stack(recorded[-self.trail_length :])[:, :2, :]
+            k = len(recorded) - 1
         else:
             self._history.append(poses[:2].copy())
             del self._history[: -self.trail_length]
             trail = np.stack(self._history)
+            k = None
+        self.counter.set_text(f"k = {k}" if k is not None else f"update {self._updates}")
+        modes = getattr(recorder, "modes", None)
+        now = np.asarray(modes[-1]) if modes else None
         planets = [i for i in range(n) if i != self.pivot_index]
         for line, i in zip(self.lines, planets, strict=True):
             line.set_data(trail[:, 0, i], trail[:, 1, i])
+            if now is not None:
+                line.set_color(STATE_COLOURS.get(int(now[i]), "k"))
