@@ -14,7 +14,6 @@ held to the numpy passes at stated tolerances (``tests/test_accel.py``).
 from __future__ import annotations
 
 import math
-from collections import namedtuple
 
 import numpy as np
 
@@ -25,23 +24,16 @@ from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL
 _NO_FLAGS = np.zeros((0, 0), dtype=np.bool_)
 
 
-#: the parameters :func:`_core` reads (numba takes a named tuple as it is), and the signal codes:
-#: numba's cache would keep another module's constants as compiled
-Constants = namedtuple(
-    "Constants",
-    "res2 speck_area bin_width reach d rate bound_min v_travel v_clean lane_width xi4 "
-    "spacing_gap d0 xi2 nbins k0 capacity_speed repel_equal pivot_signal failed_signal s3 s4",
-)
-
-
-def _constants(p, speck_area: float) -> Constants:
+def _constants(p, speck_area: float) -> tuple[np.ndarray, np.ndarray]:
+    """The floats and ints _core reads (unpacked there by name: unboxing a named tuple of them
+    cost more than the passes); the signal codes too, which numba's cache would keep."""
     nbins, k0 = _edge_bins(p.edge_bin, p.r_vision)
     rate, low = p.capacity_target * p.v_clean * p.d, p.capacity_target * p.v_clean
     values = (p.vision_resolution**2, speck_area, p.edge_bin, p.r_vision, p.d, rate, low)
     values += (p.v_travel, p.v_clean, p.lane_width, p.xi4, p.spacing_gap, p.d0, p.xi2)
-    flags = (bool(p.capacity_speed), bool(p.repel_equal_priority))
-    codes = (PIVOT_SIGNAL, FAILED_SIGNAL, _S3, _S4)
-    return Constants(*(float(v) for v in values), nbins, k0, *flags, *codes)
+    ints = (nbins, k0, p.capacity_speed, p.repel_equal_priority)
+    ints += (PIVOT_SIGNAL, FAILED_SIGNAL, _S3, _S4)
+    return np.array(values, dtype=np.float64), np.array(ints, dtype=np.int64)
 
 
 def kernel_of(core):
@@ -60,7 +52,7 @@ def kernel_of(core):
         given = in_packing is not None
         b = batch
         vision = b.vision_x, b.vision_y, b.vision_spill, in_packing if given else _NO_FLAGS, given
-        frame = pivot.astype(dt), e_t.astype(dt), limits, rho, last[2], sources
+        frame = pivot.astype(dt), e_t.astype(dt), limits, rho, *last[2], sources
         flags, values = core(
             *vision, *frame, b.neighbours, b.neighbour_signals, b.neighbour_owner, pivot
         )
@@ -80,9 +72,14 @@ def kernel_of(core):
     return kernel
 
 
-def _core(vx, vy, vspill, given_in, given, p_t, t_t, limits, rho, c, src, nb, nb_sig, nb_own, piv):
+def _core(
+    vx, vy, vspill, given_in, given, p_t, t_t, limits, rho, fl, it, src, nb, nb_sig, nb_own, piv
+):
     r2_max, band_lo, band_hi, band_reach = limits[0], limits[1], limits[2], limits[3]
-    reach, d, nbins, k0 = c.reach, c.d, c.nbins, c.k0
+    res2, speck_area, bin_width, reach, d, rate, bound_min, v_travel, v_clean = fl[:9]
+    lane_width, xi4, spacing_gap, d0, xi2 = fl[9], fl[10], fl[11], fl[12], fl[13]
+    nbins, k0, capacity_speed, repel_equal = it[0], it[1], it[2] != 0, it[3] != 0
+    pivot_signal, failed_signal, s3, s4 = it[4], it[5], it[6], it[7]
     n, k_count = vx.shape
     # two arrays out (each one returned costs a boxing): the flags, then the floats
     flags = np.zeros((3, n), dtype=np.bool_)
@@ -125,16 +122,16 @@ def _core(vx, vy, vspill, given_in, given, p_t, t_t, limits, rho, c, src, nb, nb
                 sp = spill_row[k]
                 radius = np.sqrt(r2_row[k])
                 band = 1 if along > band_hi else 0
-                x = (radius - lo_bins) / c.bin_width  # its bin, within the band (NaN: the first)
+                x = (radius - lo_bins) / bin_width  # its bin, within the band (NaN: the first)
                 j = 0 if not x >= 0.0 else (nbins - 1 if x >= nbins - 1 else int(x))
                 total[band, j] += 1.0
                 if sp:
                     spilled[band, j] += 1.0
-                if c.capacity_speed and band == 0 and radius <= rho[i] and radius >= lo_strip:
+                if capacity_speed and band == 0 and radius <= rho[i] and radius >= lo_strip:
                     m += 1
                     if sp:
                         wet_sum += radius / rho_div
-        seen = count > 0 and count * c.res2 >= c.speck_area
+        seen = count > 0 and count * res2 >= speck_area
         spill_seen[i] = seen
         boundary_seen[i] = seen and packed > count
 
@@ -165,12 +162,12 @@ def _core(vx, vy, vspill, given_in, given, p_t, t_t, limits, rho, c, src, nb, nb
                     break
             nxt = min(top + 1, nbins - 1)
             f0, f1 = frac[top], frac[nxt]
-            centre = lo_bins + (top + 0.5) * c.bin_width
+            centre = lo_bins + (top + 0.5) * bin_width
             if top + 1 < nbins and total[band, nxt] > 0:
                 gap = f0 - f1
-                step = c.bin_width * (f0 - 0.5) / (gap if not (gap < 1e-9) else 1e-9)
+                step = bin_width * (f0 - 0.5) / (gap if not (gap < 1e-9) else 1e-9)
             else:
-                step = 0.5 * c.bin_width
+                step = 0.5 * bin_width
             edges[band] = centre + step
         near, far = edges[0], edges[1]
         if near != near or far > near:
@@ -194,37 +191,37 @@ def _core(vx, vy, vspill, given_in, given, p_t, t_t, limits, rho, c, src, nb, nb
             nearest_radius[i] = np.sqrt(r2_row[best_k])
 
         # the capacity speed bound from the strip's wet share
-        if c.capacity_speed and m > 0:
+        if capacity_speed and m > 0:
             width = d * wet_sum / m
-            bound = c.rate / (width if not (width < 1e-9) else 1e-9)
-            bound = bound if not (bound < c.bound_min) else c.bound_min
-            speed_bound[i] = bound if not (bound > c.v_travel) else c.v_travel
+            bound = rate / (width if not (width < 1e-9) else 1e-9)
+            bound = bound if not (bound < bound_min) else bound_min
+            speed_bound[i] = bound if not (bound > v_travel) else v_travel
         else:
-            speed_bound[i] = c.v_clean
+            speed_bound[i] = v_clean
 
     # eqs. 14-17: the arc length to the leader ahead (np.minimum.at: NaN wins), the speed
     l_star = np.full(n, reach)
     for q in range(src.lead_owner.shape[0]):
         o, dphi = src.lead_owner[q], src.lead_angle[q]
-        if dphi > 0 and dphi < math.pi / 2 and abs(src.lead_range[q] - rho[o]) < c.lane_width:
+        if dphi > 0 and dphi < math.pi / 2 and abs(src.lead_range[q] - rho[o]) < lane_width:
             arc = rho[o] * dphi
             if arc < l_star[o] or arc != arc:
                 l_star[o] = arc
     for i in range(n):
-        slack = l_star[i] - c.spacing_gap
-        spacing[i] = c.xi4 * (slack if not (slack < 0.0) else 0.0)
-    # eq. 9's sums of the eq. 7 terms within c.d0, per robot from 0.0 in numpy's order (the
+        slack = l_star[i] - spacing_gap
+        spacing[i] = xi4 * (slack if not (slack < 0.0) else 0.0)
+    # eq. 9's sums of the eq. 7 terms within d0, per robot from 0.0 in numpy's order (the
     # neighbours, the src.hits, for travel the pivot)
     m_count, h_count = nb.shape[0], src.hits.shape[0]
     for q in range(m_count + h_count + n):
         if q < m_count:
             x, y, r, o = nb[q, 0], nb[q, 1], src.neighbour_range[q], nb_own[q]
             sig = nb_sig[q]
-            to_clean = sig == c.failed_signal
-            if c.repel_equal:
-                to_travel = sig != c.pivot_signal
+            to_clean = sig == failed_signal
+            if repel_equal:
+                to_travel = sig != pivot_signal
             else:
-                to_travel = sig == c.s3 or sig == c.s4 or to_clean
+                to_travel = sig == s3 or sig == s4 or to_clean
         elif q < m_count + h_count:
             h = q - m_count
             x, y, r, o = src.hits[h, 0], src.hits[h, 1], src.hit_range[h], src.hit_owner[h]
@@ -233,8 +230,8 @@ def _core(vx, vy, vspill, given_in, given, p_t, t_t, limits, rho, c, src, nb, nb
             o = q - m_count - h_count
             x, y, r = piv[o, 0], piv[o, 1], rho[o]
             to_travel, to_clean = True, False
-        if r <= c.d0 and r > 1e-9:
-            mag = c.xi2 * (1.0 / r - 1.0 / c.d0) / (r * r)
+        if r <= d0 and r > 1e-9:
+            mag = xi2 * (1.0 / r - 1.0 / d0) / (r * r)
             f = -(mag / r)
             if to_travel:
                 travel[o, 0] += f * x
