@@ -1,49 +1,39 @@
 """The passes of :func:`~rps_pivot.model.perception.perceive`, compiled.
 
 :func:`_core` does what ``perception._passes`` does (``_vision_passes`` with
-:func:`~rps_pivot.model.perception.edge_radii`, ``_spacing_speeds``, ``_repulsions``), operation
-for operation and in the same order:
-
-* over the (n, K) vision samples: their squares of distance to the pivot and the test against
-  the packing in the samples' dtype (numpy's NEP 50 rules: a Python float meets a float32 array
-  as float32; a polygon's flags come from numpy, whose SIMD ``arctan2`` this kernel leaves
-  alone), the spill counts, the near and far bands ahead binned by their radius about the pivot
-  and the spill edge on each, the nearest spill sample of a robot that sees spill but none on
-  its bands (``argmin``: the first of equals), the capacity-speed strip sums;
-* eq. 15's arc to the leader ahead (``np.minimum.at``) and eq. 9's repulsive sums, from the
-  angles and distances numpy computed (``perception._sources``).
-
-Sums accumulate per robot from 0.0 in input order, as ``np.bincount`` does. It gives the same
-floats, bit for bit; ``tests/test_accel_perception.py`` compares the two on random and
-hand-made batches and on whole runs. Written in the subset of Python that numba compiles (no
-fastmath); :func:`rps_pivot.accel.perception_kernel` compiles it.
+:func:`~rps_pivot.model.perception.edge_radii`, ``_spacing_speeds``, ``_repulsions``), robot by
+robot and sample by sample: the spill and packing counts of the vision samples (in their dtype,
+as numpy takes float32 samples with the constants cast to it), the near and far bands ahead
+binned about the pivot and the spill edge on each, the nearest spill sample where the bands
+show none, the capacity-speed strip sums, eq. 15's arc to the leader ahead and eq. 9's
+repulsive sums, from the angles and distances numpy computed (``perception._sources``). It is
+held to the numpy passes at stated tolerances (``tests/test_accel.py``).
+``accel.kernel("perception")`` compiles it.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
 
-from rps_pivot.model.perception import (
-    _S3,
-    _S4,
-    Passes,
-    _edge_bins,
-    _repulsions,
-    _spacing_speeds,
-)
+from rps_pivot.model.perception import _S3, _S4, Passes, _edge_bins
 from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL
 
-#: numpy's float -> int64 cast (x86 cvttsd2si) gives this for NaN and out-of-range values
-_INT_MIN = -9223372036854775808
-_INT_LIMIT = 9.223372036854775807e18
-# the in-packing flags of a circle (computed by the kernel); no sources
+# the in-packing flags of a circle (computed by the kernel)
 _NO_FLAGS = np.zeros((0, 0), dtype=np.bool_)
-_NO_OWNER = np.zeros(0, dtype=np.int64)
-_NO_RANGE = np.zeros(0)
-_NO_POINTS = np.zeros((0, 2))
+
+
+def _constants(p, speck_area: float) -> tuple[np.ndarray, np.ndarray]:
+    """The floats and ints _core reads (unpacked there by name: unboxing a named tuple of them
+    cost more than the passes); the signal codes too, which numba's cache would keep."""
+    nbins, k0 = _edge_bins(p.edge_bin, p.r_vision)
+    rate, low = p.capacity_target * p.v_clean * p.d, p.capacity_target * p.v_clean
+    values = (p.vision_resolution**2, speck_area, p.edge_bin, p.r_vision, p.d, rate, low)
+    values += (p.v_travel, p.v_clean, p.lane_width, p.xi4, p.spacing_gap, p.d0, p.xi2)
+    ints = (nbins, k0, p.capacity_speed, p.repel_equal_priority)
+    ints += (PIVOT_SIGNAL, FAILED_SIGNAL, _S3, _S4)
+    return np.array(values, dtype=np.float64), np.array(ints, dtype=np.int64)
 
 
 def kernel_of(core):
@@ -53,140 +43,43 @@ def kernel_of(core):
 
     def kernel(batch, p, radius, pivot, rho, e_t, in_packing, speck_area, sources):
         if pivot.dtype != np.float64:
-            raise TypeError(
-                f"the perception kernel takes a float64 pivot (as observations carry it), "
-                f"got {pivot.dtype}"
-            )
+            raise TypeError(f"the perception kernel takes a float64 pivot, got {pivot.dtype}")
         if last[0] is not p or last[1] != speck_area:
             last[:] = p, speck_area, _constants(p, speck_area)
-        floats, ints = last[2]
-        vx, vy = batch.vision_x, batch.vision_y
-        dt = vx.dtype
+        dt = batch.vision_x.dtype
+        # the packing's radius^2 and the bands' limits in the samples' dtype, as numpy has them
+        limits = np.array([radius**2, *p.edge_band, max(p.edge_band[1], p.edge_lookahead)], dt)
         given = in_packing is not None
-        src = sources
-        nb = batch.neighbours
-        # float64 sources (the world's); others take numpy's arithmetic
-        compiled = all(
-            a.dtype == np.float64 for a in (src.lead_angle, src.lead_range, nb, src.hits)
-        )
+        b = batch
+        vision = b.vision_x, b.vision_y, b.vision_spill, in_packing if given else _NO_FLAGS, given
+        frame = pivot.astype(dt), e_t.astype(dt), limits, rho, *last[2], sources
         flags, values = core(
-            vx,
-            vy,
-            batch.vision_spill,
-            in_packing if given else _NO_FLAGS,
-            given,
-            pivot.astype(dt),
-            e_t.astype(dt),
-            _operand(dt, radius**2),
-            _operand(dt, p.edge_band[0]),
-            _operand(dt, p.edge_band[1]),
-            _operand(dt, max(p.edge_band[1], p.edge_lookahead)),
-            rho,
-            floats,
-            ints,
-            src.lead_owner if compiled else _NO_OWNER,
-            src.lead_angle if compiled else _NO_RANGE,
-            src.lead_range if compiled else _NO_RANGE,
-            nb if compiled else _NO_POINTS,
-            batch.neighbour_signals if compiled else _NO_OWNER,
-            batch.neighbour_owner if compiled else _NO_OWNER,
-            src.neighbour_range if compiled else _NO_RANGE,
-            src.hits if compiled else _NO_POINTS,
-            src.hit_owner if compiled else _NO_OWNER,
-            src.hit_range if compiled else _NO_RANGE,
-            pivot,
+            *vision, *frame, b.neighbours, b.neighbour_signals, b.neighbour_owner, pivot
         )
         n = rho.shape[0]
-        if compiled:
-            spacing = values[3 * n : 4 * n]
-            travel = values[4 * n : 6 * n].reshape(n, 2)
-            clean = values[6 * n :].reshape(n, 2)
-        else:
-            spacing = _spacing_speeds(src, rho, p)
-            travel, clean = _repulsions(batch, src, rho, p)
         return Passes(
-            flags[0],
-            flags[1],
-            values[:n],
-            flags[2],
-            values[n : 2 * n],
-            values[2 * n : 3 * n],
-            spacing,
-            travel,
-            clean,
+            spill_seen=flags[0],
+            boundary_seen=flags[1],
+            edge=values[:n],
+            nearest_ahead=flags[2],
+            nearest_radius=values[n : 2 * n],
+            speed_bound=values[2 * n : 3 * n],
+            spacing_speed=values[3 * n : 4 * n],
+            repulsion_travel=values[4 * n : 6 * n].reshape(n, 2),
+            repulsion_clean=values[6 * n :].reshape(n, 2),
         )
 
     return kernel
 
 
-def _constants(p, speck_area) -> tuple[np.ndarray, np.ndarray]:
-    """The float64 and int64 constants of :func:`_core` (its ``floats`` and ``ints``)."""
-    nbins, k0 = _edge_bins(p.edge_bin, p.r_vision)
-    floats = np.array(
-        [
-            p.vision_resolution**2,
-            speck_area,
-            p.edge_bin,
-            p.r_vision,
-            p.d,
-            p.capacity_target * p.v_clean * p.d,
-            p.capacity_target * p.v_clean,
-            p.v_travel,
-            p.v_clean,
-            p.lane_width,
-            p.xi4,
-            p.spacing_gap,
-            p.d0,
-            1.0 / p.d0,
-            p.xi2,
-        ],
-        dtype=np.float64,
-    )
-    # the signal codes too: numba's cache would keep another module's constants as compiled
-    codes = [PIVOT_SIGNAL, FAILED_SIGNAL, _S3, _S4]
-    ints = np.array([nbins, k0, p.capacity_speed, p.repel_equal_priority, *codes], np.int64)
-    return floats, ints
-
-
-@functools.lru_cache(maxsize=64, typed=True)
-def _operand(dtype: np.dtype, value: float):
-    """``value`` as numpy's NEP 50 rules make it when an array of ``dtype`` meets it (a Python
-    float takes the array's dtype, a numpy float64 stays float64)."""
-    return np.result_type(dtype, value).type(value)
-
-
 def _core(
-    vx,
-    vy,
-    vspill,
-    given_in,
-    given,
-    p_t,
-    t_t,
-    r2_max,
-    band_lo,
-    band_hi,
-    band_reach,
-    rho,
-    floats,
-    ints,
-    lead_owner,
-    lead_angle,
-    lead_range,
-    nb,
-    nb_signal,
-    nb_owner,
-    nb_range,
-    hits,
-    hit_owner,
-    hit_range,
-    pivot64,
+    vx, vy, vspill, given_in, given, p_t, t_t, limits, rho, fl, it, src, nb, nb_sig, nb_own, piv
 ):
-    res2, speck_area, bin_width, reach, d, rate, bound_min, v_travel, v_clean = floats[:9]
-    lane_width, xi4, spacing_gap, d0, inv_d0, xi2 = floats[9:]
-    nbins, k0 = ints[0], ints[1]
-    capacity_speed, repel_equal = ints[2] != 0, ints[3] != 0
-    pivot_signal, failed_signal, s3, s4 = ints[4], ints[5], ints[6], ints[7]
+    r2_max, band_lo, band_hi, band_reach = limits[0], limits[1], limits[2], limits[3]
+    res2, speck_area, bin_width, reach, d, rate, bound_min, v_travel, v_clean = fl[:9]
+    lane_width, xi4, spacing_gap, d0, xi2 = fl[9], fl[10], fl[11], fl[12], fl[13]
+    nbins, k0, capacity_speed, repel_equal = it[0], it[1], it[2] != 0, it[3] != 0
+    pivot_signal, failed_signal, s3, s4 = it[4], it[5], it[6], it[7]
     n, k_count = vx.shape
     # two arrays out (each one returned costs a boxing): the flags, then the floats
     flags = np.zeros((3, n), dtype=np.bool_)
@@ -209,27 +102,16 @@ def _core(
     for i in range(n):
         total[:, :] = 0.0
         spilled[:, :] = 0.0
-        count = 0
-        packed = 0
-        m = 0
-        wet_sum = 0.0
-        lo_bins = rho[i] - reach
-        lo_strip = rho[i] - d
+        count, packed, m, wet_sum = 0, 0, 0, 0.0
+        lo_bins, lo_strip = rho[i] - reach, rho[i] - d
         rho_div = rho[i] if not (rho[i] < 1e-9) else 1e-9  # np.maximum(rho, 1e-9), NaN kept
-        # first passes (no branches): distances, flags, counts
+        # first pass: distances, flags, counts
         px, py, tx, ty = p_t[i, 0], p_t[i, 1], t_t[i, 0], t_t[i, 1]
         for k in range(k_count):
-            rel_x = vx[i, k] - px
-            rel_y = vy[i, k] - py
+            rel_x, rel_y = vx[i, k] - px, vy[i, k] - py
             r2_row[k] = rel_x * rel_x + rel_y * rel_y
             along_row[k] = vx[i, k] * tx + vy[i, k] * ty
-        if given:
-            for k in range(k_count):
-                in_row[k] = given_in[i, k]
-        else:
-            for k in range(k_count):
-                in_row[k] = r2_row[k] <= r2_max
-        for k in range(k_count):
+            in_row[k] = given_in[i, k] if given else r2_row[k] <= r2_max
             spill_row[k] = vspill[i, k] & in_row[k]
             count += np.int64(spill_row[k])
             packed += np.int64(in_row[k])
@@ -240,12 +122,8 @@ def _core(
                 sp = spill_row[k]
                 radius = np.sqrt(r2_row[k])
                 band = 1 if along > band_hi else 0
-                x = (radius - lo_bins) / bin_width
-                if x != x or x >= _INT_LIMIT or x < -_INT_LIMIT:
-                    j = _INT_MIN
-                else:
-                    j = int(x)
-                j = min(max(j, 0), nbins - 1)
+                x = (radius - lo_bins) / bin_width  # its bin, within the band (NaN: the first)
+                j = 0 if not x >= 0.0 else (nbins - 1 if x >= nbins - 1 else int(x))
                 total[band, j] += 1.0
                 if sp:
                     spilled[band, j] += 1.0
@@ -259,11 +137,7 @@ def _core(
 
         # edge_radii on each band
         for band in range(2):
-            here = False
-            has_below = False
-            has_above = False
-            last_below = 0
-            first_above = k0 + 1
+            has_below, has_above, last_below, first_above = False, False, 0, k0 + 1
             for j in range(nbins):
                 t = total[band, j]
                 frac[j] = spilled[band, j] / (t if t > 0 else 1.0)
@@ -327,9 +201,9 @@ def _core(
 
     # eqs. 14-17: the arc length to the leader ahead (np.minimum.at: NaN wins), the speed
     l_star = np.full(n, reach)
-    for q in range(lead_owner.shape[0]):
-        o, dphi = lead_owner[q], lead_angle[q]
-        if dphi > 0 and dphi < math.pi / 2 and abs(lead_range[q] - rho[o]) < lane_width:
+    for q in range(src.lead_owner.shape[0]):
+        o, dphi = src.lead_owner[q], src.lead_angle[q]
+        if dphi > 0 and dphi < math.pi / 2 and abs(src.lead_range[q] - rho[o]) < lane_width:
             arc = rho[o] * dphi
             if arc < l_star[o] or arc != arc:
                 l_star[o] = arc
@@ -337,12 +211,12 @@ def _core(
         slack = l_star[i] - spacing_gap
         spacing[i] = xi4 * (slack if not (slack < 0.0) else 0.0)
     # eq. 9's sums of the eq. 7 terms within d0, per robot from 0.0 in numpy's order (the
-    # neighbours, the hits, for travel the pivot)
-    m_count, h_count = nb.shape[0], hits.shape[0]
+    # neighbours, the src.hits, for travel the pivot)
+    m_count, h_count = nb.shape[0], src.hits.shape[0]
     for q in range(m_count + h_count + n):
         if q < m_count:
-            x, y, r, o = nb[q, 0], nb[q, 1], nb_range[q], nb_owner[q]
-            sig = nb_signal[q]
+            x, y, r, o = nb[q, 0], nb[q, 1], src.neighbour_range[q], nb_own[q]
+            sig = nb_sig[q]
             to_clean = sig == failed_signal
             if repel_equal:
                 to_travel = sig != pivot_signal
@@ -350,14 +224,14 @@ def _core(
                 to_travel = sig == s3 or sig == s4 or to_clean
         elif q < m_count + h_count:
             h = q - m_count
-            x, y, r, o = hits[h, 0], hits[h, 1], hit_range[h], hit_owner[h]
+            x, y, r, o = src.hits[h, 0], src.hits[h, 1], src.hit_range[h], src.hit_owner[h]
             to_travel, to_clean = True, True
         else:
             o = q - m_count - h_count
-            x, y, r = pivot64[o, 0], pivot64[o, 1], rho[o]
+            x, y, r = piv[o, 0], piv[o, 1], rho[o]
             to_travel, to_clean = True, False
         if r <= d0 and r > 1e-9:
-            mag = xi2 * (1.0 / r - inv_d0) / (r * r)
+            mag = xi2 * (1.0 / r - 1.0 / d0) / (r * r)
             f = -(mag / r)
             if to_travel:
                 travel[o, 0] += f * x

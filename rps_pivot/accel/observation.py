@@ -1,18 +1,13 @@
 """The per-planet arithmetic of :meth:`ObservationBuilder.build
 <rps_pivot.model.sensing.ObservationBuilder.build>`, compiled.
 
-:func:`_core` does what ``ObservationBuilder._local_numpy`` does, operation for operation and
-in the same order: the cell of each planet (``floor`` of the offset over the resolution, as
-int64), the spill seen at each vision sample (cells off the raster see none), the body-frame
-coordinates of the samples (the cell centre's rotation in float64 rounded to float32, then the
-float32 products and sums in numpy's order), the spill under the planet, the robots within
-r_vision (in ``nonzero``'s row-major order, their rotation in float64) and the pivot's
-estimate from the noisy range and bearing (NaN beyond radio range). Plain float32 and float64
-arithmetic is correctly rounded in both, and numba contracts no multiply-add without fastmath,
-so the results are the same bits (``tests/test_accel_vision.py``). The transcendental
-functions (cosines and sines of the headings and bearings, the pivot's range, bearing and
-relative heading) come from numpy, and numpy draws the sensing noise as before. Written in the
-subset of Python that numba compiles; :func:`rps_pivot.accel.observation_kernel` compiles it.
+:func:`_core` does what ``ObservationBuilder._local_numpy`` does, planet by planet: the cell of
+each planet, the spill seen at each vision sample (cells off the raster see none), the
+samples' body-frame coordinates (float32, as numpy keeps them), the spill under the planet,
+the robots within r_vision (in ``nonzero``'s order) and the pivot's estimate from the noisy
+range and bearing (NaN beyond radio range). The transcendental functions and the sensing noise
+stay numpy's. It is held to the numpy code at stated tolerances (``tests/test_accel.py``).
+``accel.kernel("observation")`` compiles it.
 """
 
 from __future__ import annotations
@@ -30,59 +25,20 @@ def kernel_of(core):
     ):
         if spill.dtype != np.bool_:
             raise TypeError(f"spill must be a boolean raster, got dtype {spill.dtype}")
-        resolution = float(resolution)
-        offsets = builder._offsets(resolution)
-        ox32, oy32 = builder._scaled_offsets(resolution)
-        return core(
-            np.ascontiguousarray(x, dtype=np.float64),
-            np.ascontiguousarray(y, dtype=np.float64),
-            planets,
-            ci,
-            si,
-            np.ascontiguousarray(spill),
-            float(bounds[0]),
-            float(bounds[2]),
-            resolution,
-            offsets,
-            builder._flat_offsets(offsets, spill.shape[1]),
-            builder._reach,
-            ox32[0],
-            oy32[0],
-            builder.r_vision**2,
-            ok,
-            rng,
-            cos_b,
-            sin_b,
-            fix,
-            turn,
-        )
+        res = float(resolution)
+        offsets, (ox32, oy32) = builder._offsets(res), builder._scaled_offsets(res)
+        flat = builder._flat_offsets(offsets, spill.shape[1])
+        grid = float(bounds[0]), float(bounds[2]), res, offsets, flat, builder._reach
+        xy = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
+        radio = ok, rng, cos_b, sin_b, fix, turn
+        vision = ox32[0], oy32[0], builder.r_vision**2
+        return core(*xy, planets, ci, si, np.ascontiguousarray(spill), *radio, *grid, *vision)
 
     return kernel
 
 
-def _core(
-    x,
-    y,
-    planets,
-    ci,
-    si,
-    spill,
-    x_min,
-    y_min,
-    res,
-    offsets,
-    flat,
-    reach,
-    ox32,
-    oy32,
-    r2,
-    ok,
-    rng,
-    cos_b,
-    sin_b,
-    fix,
-    turn,
-):
+def _core(x, y, planets, ci, si, spill, ok, rng, cos_b, sin_b, fix, turn, *grid_and_vision):
+    x_min, y_min, res, offsets, flat, reach, ox32, oy32, r2 = grid_and_vision
     n = planets.shape[0]
     n_all = x.shape[0]
     k_count = offsets.shape[0]
