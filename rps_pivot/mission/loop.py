@@ -33,6 +33,7 @@ from rps_pivot.model import geometry
 from rps_pivot.model.config import ScenarioConfig
 from rps_pivot.model.control import PivotController, PlanetController, step_team
 from rps_pivot.model.local_certifier import LocalCertifier, arena_walls, certify_team
+from rps_pivot.model.messages import COVER, Command, PivotLedger, Radio, Transmitter
 from rps_pivot.model.metrics import Recorder, RunResult
 from rps_pivot.model.modes import CLEANING_MODES, Mode
 from rps_pivot.model.perception import ROBOT_HIT_RADIUS
@@ -72,7 +73,7 @@ class StepState:
     capacity: float
     wheels: tuple[float, float, float]  # MAX_WHEEL_VELOCITY, WHEEL_RADIUS, BASE_LENGTH
     cleans: np.ndarray  # mode -> whether it cleans
-    modes: np.ndarray  # (N,) last modes (the pivot's as PIVOT_SIGNAL)
+    modes: np.ndarray  # (N,) last modes (the pivot's as PIVOT_SIGNAL), as the robots signal
     signals: np.ndarray  # (N,) light signals
     active: np.ndarray  # (N,) robots cleaning during the last step
     mode_time: np.ndarray  # (N, modes) steps spent in each mode
@@ -146,7 +147,7 @@ class CoverageMission:
             PlanetController(p, config.shape, config.packing_radius, config.n_planets)
             for _ in range(config.n_planets)
         ]
-        self.epsilon = self.controllers[0].epsilon
+        self.epsilon = p.gather_radius(config.n_planets)
         self.pivot = PivotController()
         self.observer = ObservationBuilder(
             p.r_vision,
@@ -161,6 +162,18 @@ class CoverageMission:
         )
         self.initial_conditions = initial_conditions(config, self.packing, self.r_comm, self.rng)
         self._certificate_kernel: Callable | None = None
+        # what the robots tell each other: the radio (planet -> pivot within r_comm, the
+        # pivot's beacon with its command) and the pivot's ledger of what it heard
+        drops = np.random.default_rng([config.seed, 2])
+        self.radio = Radio(self.r_comm, config.radio_drop_rate, drops)
+        planets = tuple(range(1, config.n_robots))
+        self.ledger = PivotLedger(planets, p.report_timeout)
+        self.transmitters = [Transmitter(p.report_period) for _ in planets]
+        self.command = Command(0, COVER)
+        #: robots a fault has stopped (the world's record of the faults it imposed)
+        self.failed = np.zeros(config.n_robots, dtype=bool)
+        #: at the end of the run, every robot not stopped by a fault was within epsilon
+        self.gathered_at_end = False
 
     def use_kernels(
         self,
@@ -257,7 +270,7 @@ class CoverageMission:
             capacity=self.capacity,
             wheels=(float(r.MAX_WHEEL_VELOCITY), float(r.WHEEL_RADIUS), float(r.BASE_LENGTH)),
             cleans=cleans,
-            modes=np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers]),
+            modes=np.array([PIVOT_SIGNAL] + [int(Mode.DEPLOY)] * cfg.n_planets),
             signals=signals,
             active=np.zeros(n, dtype=bool),
             mode_time=np.zeros((n, len(Mode)), dtype=np.int64),
@@ -320,9 +333,10 @@ class CoverageMission:
         distances = self._distances(r, st.obstacles_on)
         vision_ok, frozen, no_clean = self._faults(k)
         for i, ctrl in enumerate(self.controllers, start=1):
-            if frozen[i] and ctrl.mode != Mode.STOPPED:
+            if frozen[i] and not self.failed[i]:
                 ctrl.stop()
                 st.rec.event(k, "mobility_failure", robot=i)
+        self.failed |= frozen | ~vision_ok  # a failed vision stops its robot (Algorithm 1)
         obs = self.observer.build(
             x,
             PIVOT,
@@ -343,10 +357,11 @@ class CoverageMission:
         Returns the commands and the robots held still (stopped or frozen; not the pivot).
         """
         n, k, rounds = self.config.n_robots, st.k, st.rounds
-        before = [c.memory.mode for c in self.controllers]  # after the operator and faults
+        before = st.modes[1:].tolist()  # what the robots signalled last step
+        self._beacon(x)
         body = np.zeros((2, n))
         body[:, obs.robots] = step_team(self.controllers, obs).T
-        after = [c.memory.mode for c in self.controllers]
+        after = self._radio(k, x, obs)
         if after != before:
             for i, (mode, previous) in enumerate(zip(after, before, strict=True), start=1):
                 if mode != previous:
@@ -397,6 +412,7 @@ class CoverageMission:
 
     def finish(self, st: StepState, r) -> RunResult:
         """The :class:`RunResult` of the run that ended at step ``st.k``."""
+        self.gathered_at_end = st.prev is not None and self._all_gathered(st.prev)
         return summarise(self, st, r, time.perf_counter() - st.started)
 
     # -- helpers of the phases -------------------------------------------------------------
@@ -478,22 +494,30 @@ class CoverageMission:
                 best, best_area = i, left
         return best
 
-    def _reset_live(self) -> None:
-        """A new round: every planet that has not failed starts Algorithm 1 again."""
-        for ctrl in self.controllers:
-            if ctrl.mode != Mode.STOPPED:
-                ctrl.reset()
+    def broadcast(self, phase: str) -> None:
+        """The pivot starts a new round (``COVER``) or leads the team on (``HERD``): its beacon
+        carries the command from the next step; reports about earlier rounds stop counting."""
+        self.ledger.new_round()
+        self.command = Command(self.ledger.round, phase)
 
-    def _team_finished(self) -> bool:
-        """Every live planet gathered in State 2 and seeing no spill (the robots' own states)."""
-        live = [c for c in self.controllers if c.mode != Mode.STOPPED]
-        return all(c.mode == Mode.TO_PIVOT and c.gathered and not c.memory.sees_spill for c in live)
+    def _beacon(self, x: np.ndarray) -> None:
+        """The planets within r_comm hear the pivot's command on its beacon."""
+        near = self.radio.in_range(x, PIVOT).tolist()
+        for i, ctrl in enumerate(self.controllers, start=1):
+            if near[i] and ctrl.hear(self.command):
+                self.radio.counts.commands_delivered += 1
 
-    def _team_gathered(self) -> bool:
-        """Every live planet reports itself gathered (its own state)."""
-        return all(c.gathered for c in self.controllers if c.mode != Mode.STOPPED)
+    def _radio(self, k: int, x: np.ndarray, obs: ObservationBatch) -> list[int]:
+        """Every planet's report: its light signal (its state, seen by the robots in sight) and,
+        when due, its radio report to the pivot. Returns the planets' states."""
+        reports = [ctrl.report(i) for i, ctrl in enumerate(self.controllers, start=1)]
+        due = [rep for rep, tx in zip(reports, self.transmitters, strict=True) if tx.due(k, rep)]
+        self.ledger.hear(k, self.radio.deliver(due, x, PIVOT))
+        self.radio.counts.light_signals_seen += int(obs.neighbour_owner.size)
+        return [rep.state for rep in reports]
 
     def _all_gathered(self, x: np.ndarray) -> bool:
+        """Every robot not stopped by a fault is within epsilon of the pivot (global poses: a
+        measurement, or the operator's test)."""
         rho = np.hypot(x[0, 1:] - x[0, PIVOT], x[1, 1:] - x[1, PIVOT])
-        alive = np.array([c.mode != Mode.STOPPED for c in self.controllers])
-        return bool(np.all(rho[alive] <= self.epsilon))
+        return bool(np.all(rho[~self.failed[1:]] <= self.epsilon))

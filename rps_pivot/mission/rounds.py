@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from rps_pivot.model.messages import COVER, HERD
 from rps_pivot.model.metrics import STOP_FRACTION
 
 PIVOT = 0
@@ -73,7 +74,7 @@ class Rounds:
         if not self.herding:
             return self._covering(k, x, area)
         m = self.mission
-        if m._team_gathered() and math.dist(x[:2, PIVOT], self.station) <= m.pivot.tolerance:
+        if m.ledger.team_gathered(k) and math.dist(x[:2, PIVOT], self.station) <= m.pivot.tolerance:
             self._arrive(k)
         return False
 
@@ -88,9 +89,9 @@ class Rounds:
                 self.k_stop = k
         if area < self.best_area - STALL_PROGRESS * self.a0_tile:
             self.best_area, self.progress_k = area, k
-        # the team ends Algorithm 1 on its own: every live planet gathered in State 2, none
-        # seeing spill (their own states)
-        team_done = m._team_finished()
+        # the team ends Algorithm 1 on its own: the pivot has heard every live planet report
+        # itself gathered, none seeing spill (their radio reports)
+        team_done = m.ledger.packing_done(k)
         stalled = cfg.operator_stall and k - self.progress_k > STALL_ITERATIONS
         op_end = cfg.operator_end and not team_done and below and m._all_gathered(x)
         move_on = stalled and not self.single and not below and m._all_gathered(x)
@@ -107,7 +108,7 @@ class Rounds:
             kind = "stall_round" if stalled and not team_done else "new_round"
             self.ops[kind] += 1
             self.best_area, self.progress_k = area, k
-            m._reset_live()
+            m.broadcast(COVER)
             self.rounds += 1
             rec.event(k, "round", tile=self.tile, area=area, repeat=self.new_rounds, operator=kind)
         elif team_done or op_end or move_on or stall_end:
@@ -148,8 +149,7 @@ class Rounds:
         self.tile += 1
         self.herding = True
         self.station = np.array(m.packings[plan[self.tile]].center, float)
-        for ctrl in m.controllers:
-            ctrl.herd()
+        m.broadcast(HERD)
         rec.event(k, "herd", tile=self.tile, to=list(self.station))
         return False
 
@@ -163,7 +163,7 @@ class Rounds:
         self.best_area, self.progress_k = self.a0_tile, k
         self.k_stop_tiles.append(None)
         self.new_rounds = 0
-        m._reset_live()
+        m.broadcast(COVER)
         if self.display is not None:
             self.display.set_packing(m.packing)
         self.rounds += 1

@@ -61,7 +61,7 @@ def summarise(mission, st, r, wall: float) -> RunResult:
         "final_area": float(series_area[-1]),
         "k_stop": k_stop,
         "k_converge": k_converge,
-        "completed": k_converge is not None,
+        "completed": k_converge is not None and mission.gathered_at_end,
         "iterations": iterations,
         "epsilon": mission.epsilon,
         "distance_to_k_stop": travel_to_stop,
@@ -107,4 +107,20 @@ def _rounds_summary(mission, st) -> dict[str, Any]:
         "local_qp_failures": st.local_failures if local is not None else None,
         "local_sidesteps": local.sidesteps if local is not None else None,
         "local_sidestep_steps": local.sidestep_steps if local is not None else None,
+        "messages": mission.radio.counts.as_dict(),
+        "message_count": mission.radio.counts.delivered,
+        "radio_drop_rate": cfg.radio_drop_rate,
+        "mode_changes_after_k_stop": _mode_changes_after(st.rec.events, rounds.k_stop),
+        "gathered_at_end": mission.gathered_at_end,
     }
+
+
+def _mode_changes_after(events: list[dict[str, Any]], k_stop: int | None) -> int | None:
+    """The most mode changes of one planet after k_stop (None: no k_stop)."""
+    if k_stop is None:
+        return None
+    counts: dict[int, int] = {}
+    for e in events:
+        if e["kind"] == "mode" and e["k"] > k_stop:
+            counts[e["robot"]] = counts.get(e["robot"], 0) + 1
+    return max(counts.values(), default=0)

@@ -145,6 +145,8 @@ class ScenarioConfig:
         shrinking (a new round in a single packing, moving on in sequential coverage; below 1%,
         ending the packing after a long stall while some planet has not finished).
     operator_revisit : sequential coverage revisits the packing with the most true spill left.
+    radio_drop_rate : probability that a planet's radio report to the pivot is lost although
+        the planet is within r_comm (a draw of the run's seeded generator; 0: never).
     Every operator action is counted in the run's summary (``operator_actions``).
     """
 
@@ -178,6 +180,7 @@ class ScenarioConfig:
     operator_end: bool | None = None
     operator_stall: bool | None = None
     operator_revisit: bool | None = None
+    radio_drop_rate: float = 0.0
 
     def __post_init__(self) -> None:
         _check(self.profile in PROFILES, f"profile must be one of {PROFILES}, got {self.profile!r}")
@@ -201,6 +204,12 @@ class ScenarioConfig:
                 isinstance(getattr(self, name), bool),
                 f"{name} must be true or false, got {getattr(self, name)!r}",
             )
+        _check(
+            isinstance(self.radio_drop_rate, (int, float))
+            and not isinstance(self.radio_drop_rate, bool)
+            and 0.0 <= self.radio_drop_rate < 1.0,
+            f"radio_drop_rate must be a probability in [0, 1), got {self.radio_drop_rate!r}",
+        )
         _check(
             isinstance(self.n_robots, int) and 2 <= self.n_robots <= 50,
             f"n_robots must be an integer in 2..50 (pivot included), got {self.n_robots!r}",

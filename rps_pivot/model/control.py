@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import Packing, radial_function
+from .messages import COVER, HERD, Command, Report
 from .modes import Mode
 from .params import ControllerParams
 from .perception import PerceptionKernel, Percepts, perceive
@@ -99,6 +100,10 @@ class PlanetMemory:
     sees_spill: bool = False
     #: compass bearing (packing frame) at which the pivot was last heard; None: never
     pivot_bearing: float | None = None
+    #: the pivot's round (its radio command) this robot is acting on
+    round: int = 0
+    #: it sees enough spill to leave State 2 for (``ControllerParams.resume_factor``)
+    worth_resuming: bool = False
 
 
 class PlanetController:
@@ -146,14 +151,41 @@ class PlanetController:
 
     def reset(self) -> None:
         """Start a new round (next packing): back to deployment."""
-        self.memory = PlanetMemory()
+        self.memory = PlanetMemory(round=self.memory.round)
 
     def herd(self) -> None:
         """Follow the pivot to the next packing (unless stopped)."""
         if self.memory.mode != Mode.STOPPED:
             self.memory = PlanetMemory(
-                mode=Mode.HERD, gathered=True, pivot_bearing=self.memory.pivot_bearing
+                mode=Mode.HERD,
+                gathered=True,
+                pivot_bearing=self.memory.pivot_bearing,
+                round=self.memory.round,
             )
+
+    def hear(self, command: Command) -> bool:
+        """The pivot's command, heard on its radio beacon; ``True`` if it is new and acted on.
+
+        A new round of coverage sends a live robot back to deployment; ``HERD`` makes it follow
+        the pivot to the next packing. A failed robot only takes note of the round.
+        """
+        mem = self.memory
+        if command.round <= mem.round:
+            return False
+        if mem.mode != Mode.STOPPED:
+            if command.phase == HERD:
+                self.herd()
+            elif command.phase == COVER:
+                self.reset()
+        self.memory.round = command.round
+        return True
+
+    def report(self, sender: int) -> Report:
+        """What this robot tells the pivot over the radio (its own state, as it knows it)."""
+        mem = self.memory
+        at_pivot = mem.gathered and mem.mode in (Mode.TO_PIVOT, Mode.HERD)
+        in_sight = mem.sees_spill and mem.worth_resuming
+        return Report(sender, int(mem.mode), bool(at_pivot), bool(in_sight), mem.round)
 
     def without_fix(self, compass: float, repulsion: np.ndarray) -> np.ndarray:
         """Velocity of a planet that does not hear the pivot (beyond r_comm).
@@ -186,7 +218,7 @@ class PlanetController:
         """One control step: update the mode from ``obs`` and return the body-frame velocity."""
         return step_team([self], ObservationBatch.stack([obs], self.sensors))[0]
 
-    def decide(self, k: PerceptRows, r: int) -> tuple[float, float]:
+    def decide(self, k: PerceptRows, r: int, worth_resuming: bool = True) -> tuple[float, float]:
         """Mode update and velocity of Algorithm 1 from this robot's percepts (row ``r``).
 
         The velocity's components are computed one by one in plain floats, with the same
@@ -225,7 +257,10 @@ class PlanetController:
                     p.v_travel,
                 )
 
-        if mem.mode == Mode.TO_PIVOT and not (in_spill or k.boundary_seen[r]):
+        mem.worth_resuming = worth_resuming
+        if mem.mode == Mode.TO_PIVOT and not ((in_spill or k.boundary_seen[r]) and worth_resuming):
+            # State 2 ends only at spill worth resuming for (resume_factor x specks in sight):
+            # less than that is what the robot left behind as not worth cleaning
             mem.gathered = mem.gathered or rho <= self.epsilon - 0.5 * p.epsilon_margin
             return self._to_pivot(k, r, rho)
         mem.gathered = False
@@ -302,9 +337,14 @@ class PlanetController:
         # u = xi3 (0 - rho e_r)
         ux, uy = p.xi3 * (0.0 - rho * e_r[0]), p.xi3 * (0.0 - rho * e_r[1])
         if self.memory.gathered:
-            # Inside the ring: keep closing in gently so late arrivals find room.
-            f = p.v_clean / max(math.hypot(ux, uy), 1e-9)
-            ux, uy = ux * f, uy * f
+            if rho <= self.epsilon - 0.5 * p.epsilon_margin:
+                # Gathered: hold the place (a robot pressing on to the pivot would crowd the
+                # ring and leave no room for late arrivals), only making way (eq. 7).
+                ux, uy = 0.0, 0.0
+            else:
+                # pushed out of the ring: close in gently
+                f = p.v_clean / max(math.hypot(ux, uy), 1e-9)
+                ux, uy = ux * f, uy * f
         elif rho <= self.epsilon + p.d0:
             f = p.gather_slide * math.hypot(ux, uy)
             ux, uy = ux + f * e_t[0], uy + f * e_t[1]
@@ -354,13 +394,41 @@ def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> n
     bearing = (batch.compass + np.arctan2(batch.pivot[:, 1], batch.pivot[:, 0])).tolist()
     rows = PerceptRows(k)
     fixed = fix.tolist()
+    worth = _worth_resuming(batch, lead, k.spill_seen)
     for r in live:
         ctrl = controllers[r]
         if fixed[r]:
             ctrl.memory.pivot_bearing = bearing[r]
-            out[r] = ctrl.decide(rows, r)
+            out[r] = ctrl.decide(rows, r, worth[r])
         else:
             out[r] = ctrl.without_fix(float(batch.compass[r]), k.repulsion_travel[r])
+    return out
+
+
+def _worth_resuming(
+    batch: ObservationBatch, ctrl: PlanetController, spill_seen: np.ndarray
+) -> list[bool]:
+    """Per row: the spill of the packing in sight is at least ``resume_factor`` x the speck
+    area (the hysteresis of "detects dS" for a robot in State 2)."""
+    p = ctrl.params
+    seen = spill_seen.tolist()
+    if p.resume_factor <= 1.0 or not any(seen) or batch.vision_x.shape[1] == 0:
+        return seen
+    rows = np.flatnonzero(spill_seen)
+    vx, vy = batch.vision_x[rows], batch.vision_y[rows]
+    px, py = batch.pivot[rows, :1], batch.pivot[rows, 1:]
+    rel_x, rel_y = vx - px, vy - py
+    r2 = rel_x * rel_x + rel_y * rel_y
+    if ctrl.shape == "circle":
+        inside = r2 <= ctrl.radius**2
+    else:
+        ang = batch.compass[rows, None] + np.arctan2(rel_y, rel_x)
+        inside = r2 <= ctrl.packing_radius(ang) ** 2
+    area = np.count_nonzero(batch.vision_spill[rows] & inside, axis=1) * p.vision_resolution**2
+    ok = area >= p.resume_factor * ctrl.speck_area
+    out = [False] * len(seen)
+    for r, good in zip(rows.tolist(), ok.tolist(), strict=True):
+        out[r] = good
     return out
 
 

@@ -67,10 +67,10 @@ OPERATOR_DEFAULTS: dict[str, dict[str, Any]] = {
         "operator_revisit": False,
     },
     "improved": {
-        "operator_rounds": 2,
-        "operator_end": True,
-        "operator_stall": True,
-        "operator_revisit": True,
+        "operator_rounds": 0,
+        "operator_end": False,
+        "operator_stall": False,
+        "operator_revisit": False,
     },
 }
 
@@ -128,6 +128,13 @@ class ControllerParams:
         capacity the world enforces). (Extension of ``improved``.)
     state_2_3_transitions : allow direct transitions between States 2 and 3; Fig. 3 has none,
         so without them a robot passes through State 4. (Extension of ``improved``.)
+    resume_factor : a robot in State 2 goes back to covering only when the spill of the
+        packing in sight is at least this many times the speck area (the hysteresis of
+        "detects dS"; 1: as much as ends a search); it also reports spill in sight to the
+        pivot only then.
+    report_period : a planet's radio report goes out when what it says changes and otherwise
+        every this many steps (a heartbeat).
+    report_timeout : the pivot counts a planet's last report for this many steps.
 
     :meth:`profile` gives the two parameter sets: ``"paper"`` (the strict reading) and
     ``"improved"`` (the class defaults: the project's extensions, see :data:`PAPER_READING`).
@@ -173,6 +180,9 @@ class ControllerParams:
     repel_equal_priority: bool = True
     clean_while_deploying: bool = True
     state_2_3_transitions: bool = True
+    resume_factor: float = 3.0
+    report_period: int = 30
+    report_timeout: int = 90
 
     @classmethod
     def profile(cls, name: str, **overrides: Any) -> ControllerParams:
@@ -205,6 +215,23 @@ class ControllerParams:
             "capacity_target",
         ):
             _finite_positive(name, getattr(self, name))
+        _check(
+            isinstance(self.resume_factor, (int, float))
+            and math.isfinite(self.resume_factor)
+            and self.resume_factor >= 1.0,
+            f"resume_factor must be a finite number >= 1, got {self.resume_factor!r}",
+        )
+        for name in ("report_period", "report_timeout"):
+            value = getattr(self, name)
+            _check(
+                isinstance(value, int) and not isinstance(value, bool) and value >= 1,
+                f"{name} must be an integer >= 1 (steps), got {value!r}",
+            )
+        _check(
+            self.report_timeout >= self.report_period,
+            f"report_timeout ({self.report_timeout}) must be >= report_period "
+            f"({self.report_period}): the pivot would forget planets between their heartbeats",
+        )
         for name in (
             "xi2",
             "spacing_gap",
