@@ -252,3 +252,22 @@ def test_display_runs_inside_a_mission(monkeypatch):
     assert res.summary["iterations"] == 30
     # updates at k = 0, 10, 20; two planet trails holding the recorded steps so far
     assert calls == [(2, 1), (2, 11), (2, 21)]
+
+
+def test_fig6ab_colours_each_path_by_state(runs):
+    res = runs[3]
+    fig = plotting.fig6ab(res)
+    ax_a, ax_b = fig.axes
+    np.testing.assert_array_equal(ax_a.images[0].get_array()[..., 3] > 0, res.snapshots[0])
+    modes = res.series["modes"]
+    for i in (1, 2):
+        # one line per state and planet, drawn exactly where the planet was in that state
+        lines = ax_b.lines[1 + 5 * (i - 1) : 1 + 5 * (i - 1) + 4]
+        for state, line in zip(plotting.STATE_COLOURS, lines, strict=True):
+            drawn = np.isfinite(np.asarray(line.get_xdata(), float))
+            np.testing.assert_array_equal(drawn, modes[:, i] == state)
+    assert [t.get_text() for t in ax_b.get_legend().get_texts()] == [
+        f"State {s}" for s in plotting.STATE_COLOURS
+    ]
+    with pytest.raises(ValueError, match="snapshot"):
+        plotting.fig6ab(runs[2])

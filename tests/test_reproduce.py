@@ -156,7 +156,7 @@ def test_write_gif_bad_input(tmp_path):
 
 def test_optional_figures_follow_this_version():
     extras = reproduce.available_extras()
-    assert extras == [k for k in ("sc3", "sc4", "sc5") if k in PRESETS]
+    assert extras == [k for k in ("situation2", "sc3", "sc4", "sc5") if k in PRESETS]
     assert reproduce._single_result_function(lambda result: result)
     assert reproduce._single_result_function(lambda result, ks=(1,): result)
     assert not reproduce._single_result_function(lambda a, b: a)

@@ -85,6 +85,7 @@ class StepState:
     prev: np.ndarray | None = None
     qp_time: float = 0.0
     local_failures: int = 0
+    cleaned: np.ndarray | None = None  # (N,) what each robot processed in the last step
     k: int = 0
 
 
@@ -292,6 +293,7 @@ class CoverageMission:
             d = self.config.controller.d
             cleaned = self.world.sweep(st.prev, x, st.active, d, st.capacity)
         st.prev = x.copy()
+        st.cleaned = cleaned
         area = self.world.remaining_area()
         errors = getattr(r, "last_step_errors", None)
         st.rec.record(
@@ -360,7 +362,9 @@ class CoverageMission:
         before = st.modes[1:].tolist()  # what the robots signalled last step
         self._beacon(x)
         body = np.zeros((2, n))
-        body[:, obs.robots] = step_team(self.controllers, obs).T
+        # each robot's own cleaning system measures what it processed (unknown while failed)
+        intake = np.where(no_clean, np.nan, st.cleaned / st.capacity)[obs.robots]
+        body[:, obs.robots] = step_team(self.controllers, obs, intake).T
         after = self._radio(k, x, obs)
         if after != before:
             for i, (mode, previous) in enumerate(zip(after, before, strict=True), start=1):

@@ -101,9 +101,13 @@ class PlanetMemory:
     #: compass bearing (packing frame) at which the pivot was last heard; None: never
     pivot_bearing: float | None = None
     #: the pivot's round (its radio command) this robot is acting on
-    round: int = 0
+    command_round: int = 0
     #: it sees enough spill to leave State 2 for (``ControllerParams.resume_factor``)
     worth_resuming: bool = False
+    #: consecutive cleaning steps in which it processed (almost) nothing
+    idle: int = 0
+    #: it has ended its search until it is back at the pivot (``ControllerParams.give_up_steps``)
+    search_over: bool = False
 
 
 class PlanetController:
@@ -151,7 +155,7 @@ class PlanetController:
 
     def reset(self) -> None:
         """Start a new round (next packing): back to deployment."""
-        self.memory = PlanetMemory(round=self.memory.round)
+        self.memory = PlanetMemory(command_round=self.memory.command_round)
 
     def herd(self) -> None:
         """Follow the pivot to the next packing (unless stopped)."""
@@ -160,7 +164,7 @@ class PlanetController:
                 mode=Mode.HERD,
                 gathered=True,
                 pivot_bearing=self.memory.pivot_bearing,
-                round=self.memory.round,
+                command_round=self.memory.command_round,
             )
 
     def hear(self, command: Command) -> bool:
@@ -170,22 +174,22 @@ class PlanetController:
         the pivot to the next packing. A failed robot only takes note of the round.
         """
         mem = self.memory
-        if command.round <= mem.round:
+        if command.round <= mem.command_round:
             return False
         if mem.mode != Mode.STOPPED:
             if command.phase == HERD:
                 self.herd()
             elif command.phase == COVER:
                 self.reset()
-        self.memory.round = command.round
+        self.memory.command_round = command.round
         return True
 
     def report(self, sender: int) -> Report:
         """What this robot tells the pivot over the radio (its own state, as it knows it)."""
         mem = self.memory
         at_pivot = mem.gathered and mem.mode in (Mode.TO_PIVOT, Mode.HERD)
-        in_sight = mem.sees_spill and mem.worth_resuming
-        return Report(sender, int(mem.mode), bool(at_pivot), bool(in_sight), mem.round)
+        in_sight = mem.sees_spill and mem.worth_resuming and not mem.search_over
+        return Report(sender, int(mem.mode), bool(at_pivot), bool(in_sight), mem.command_round)
 
     def without_fix(self, compass: float, repulsion: np.ndarray) -> np.ndarray:
         """Velocity of a planet that does not hear the pivot (beyond r_comm).
@@ -218,8 +222,14 @@ class PlanetController:
         """One control step: update the mode from ``obs`` and return the body-frame velocity."""
         return step_team([self], ObservationBatch.stack([obs], self.sensors))[0]
 
-    def decide(self, k: PerceptRows, r: int, worth_resuming: bool = True) -> tuple[float, float]:
+    def decide(
+        self, k: PerceptRows, r: int, worth_resuming: bool = True, intake: float = math.nan
+    ) -> tuple[float, float]:
         """Mode update and velocity of Algorithm 1 from this robot's percepts (row ``r``).
+
+        ``worth_resuming``: enough spill in sight to leave State 2 for; ``intake``: what its
+        own cleaning system processed in the last step, as a share of its capacity (NaN: not
+        known, e.g. while the system has failed).
 
         The velocity's components are computed one by one in plain floats, with the same
         operations in the same order as the vector expressions in the comments.
@@ -257,16 +267,26 @@ class PlanetController:
                     p.v_travel,
                 )
 
-        mem.worth_resuming = worth_resuming
-        if mem.mode == Mode.TO_PIVOT and not ((in_spill or k.boundary_seen[r]) and worth_resuming):
+        mem.worth_resuming = worth_resuming and not mem.search_over
+        seen_here = (in_spill or k.boundary_seen[r]) and mem.worth_resuming
+        if mem.mode == Mode.TO_PIVOT and not seen_here:
             # State 2 ends only at spill worth resuming for (resume_factor x specks in sight):
             # less than that is what the robot left behind as not worth cleaning
-            mem.gathered = mem.gathered or rho <= self.epsilon - 0.5 * p.epsilon_margin
+            # gathered once within epsilon - margin/2, and while within epsilon
+            reach = self.epsilon if mem.gathered else self.epsilon - 0.5 * p.epsilon_margin
+            mem.gathered = rho <= reach
+            if mem.gathered:
+                mem.search_over = False  # back at the pivot: it may search again
             return self._to_pivot(k, r, rho)
         mem.gathered = False
         came_from = mem.mode
+        if came_from in (Mode.TRACK_PACKING, Mode.TRACK_SPILL) and not math.isnan(intake):
+            # the search ends when its cleaning has processed nothing for give_up_steps
+            mem.idle = mem.idle + 1 if intake < p.idle_intake else 0
+            if p.give_up_steps and mem.idle >= p.give_up_steps:
+                mem.search_over, mem.idle = True, 0
 
-        if not spill_seen:
+        if not spill_seen or mem.search_over:
             return self._leave_coverage(k, r, rho)
 
         # Coverage operation, riding the spill edge measured just ahead of the strip.
@@ -295,7 +315,9 @@ class PlanetController:
                 norm = math.hypot(tx, ty)
                 tx, ty = tx / norm, ty / norm
         else:
-            target_r = edge_radius + p.boundary_offset
+            # an edge nearer the pivot than d0 is held at d0 (min_track_radius): the strip
+            # reaches d further in, and steering at it would drive the robot into the pivot
+            target_r = max(edge_radius + p.boundary_offset, p.min_track_radius)
         # Inward, the radial term turns the robot at most max_turn off the boundary tangent, so
         # it keeps moving on (and its strip keeps sweeping ahead) while it changes lanes.
         # Outward steps (the spill reaches further out ahead) are taken steeply: a shallow
@@ -367,8 +389,15 @@ class PerceptRows:
             setattr(self, name, getattr(k, name).tolist())
 
 
-def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> np.ndarray:
+def step_team(
+    controllers: list[PlanetController],
+    batch: ObservationBatch,
+    intake: np.ndarray | None = None,
+) -> np.ndarray:
     """Step every controller on its own row of ``batch``; returns body-frame velocities (n, 2).
+
+    ``intake`` (n,): what each robot's own cleaning system processed in the last step, as a
+    share of its capacity (NaN or ``None``: not known).
 
     The perception arithmetic runs once for the stacked rows (each row only sees its own
     observation); the mode logic then runs per controller. All controllers must share
@@ -395,11 +424,12 @@ def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> n
     rows = PerceptRows(k)
     fixed = fix.tolist()
     worth = _worth_resuming(batch, lead, k.spill_seen)
+    took = [math.nan] * len(batch) if intake is None else np.asarray(intake, float).tolist()
     for r in live:
         ctrl = controllers[r]
         if fixed[r]:
             ctrl.memory.pivot_bearing = bearing[r]
-            out[r] = ctrl.decide(rows, r, worth[r])
+            out[r] = ctrl.decide(rows, r, worth[r], took[r])
         else:
             out[r] = ctrl.without_fix(float(batch.compass[r]), k.repulsion_travel[r])
     return out

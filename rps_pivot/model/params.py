@@ -132,6 +132,12 @@ class ControllerParams:
         packing in sight is at least this many times the speck area (the hysteresis of
         "detects dS"; 1: as much as ends a search); it also reports spill in sight to the
         pivot only then.
+    give_up_steps : a cleaning robot whose own cleaning system has processed less than
+        ``idle_intake`` of its capacity for this many consecutive steps ends its search: it
+        goes to the pivot (State 2), blind to spill until it has gathered (0: never).
+    idle_intake : that share of the processing capacity.
+    min_track_radius : a robot tracking a spill edge nearer the pivot than this holds this
+        radius (its strip reaches d further in), metres.
     report_period : a planet's radio report goes out when what it says changes and otherwise
         every this many steps (a heartbeat).
     report_timeout : the pivot counts a planet's last report for this many steps.
@@ -181,6 +187,9 @@ class ControllerParams:
     clean_while_deploying: bool = True
     state_2_3_transitions: bool = True
     resume_factor: float = 3.0
+    give_up_steps: int = 150
+    idle_intake: float = 0.02
+    min_track_radius: float = 0.2
     report_period: int = 30
     report_timeout: int = 90
 
@@ -220,6 +229,14 @@ class ControllerParams:
             and math.isfinite(self.resume_factor)
             and self.resume_factor >= 1.0,
             f"resume_factor must be a finite number >= 1, got {self.resume_factor!r}",
+        )
+        _finite_nonneg("idle_intake", self.idle_intake)
+        _finite_nonneg("min_track_radius", self.min_track_radius)
+        _check(
+            isinstance(self.give_up_steps, int)
+            and not isinstance(self.give_up_steps, bool)
+            and self.give_up_steps >= 0,
+            f"give_up_steps must be an integer >= 0 (0: never), got {self.give_up_steps!r}",
         )
         for name in ("report_period", "report_timeout"):
             value = getattr(self, name)

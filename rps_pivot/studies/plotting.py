@@ -28,6 +28,7 @@ __all__ = [
     "draw_trajectories",
     "fig4_trajectories",
     "fig5_snapshots",
+    "fig6ab",
     "fig7_team_sizes",
     "fig9abc",
     "packing_of",
@@ -314,6 +315,51 @@ def fig6cd(result: RunResult) -> Figure:
     draw_trajectories(ax_d, result)
     _draw_obstacles(ax_d, result)
     ax_d.set_title("(d) trajectories avoiding it")
+    return fig
+
+
+#: colours of the hybrid states in Fig. 6a-b (States 1-4 of Fig. 3)
+STATE_COLOURS = {1: "tab:gray", 2: "tab:green", 3: "tab:blue", 4: "tab:orange"}
+
+
+def fig6ab(result: RunResult) -> Figure:
+    """Figs. 6a-b (Situation II): (a) the spill covering part of the packing and the robots'
+    start, (b) the paths coloured by the state each robot is in (States 1-4 of Fig. 3)."""
+    if not result.snapshots:
+        raise ValueError("result has no snapshots; run it with snapshot_every > 0")
+    poses = _poses(result)
+    modes = np.asarray(result.series.get("modes", np.zeros((0, 0))))
+    if modes.shape[:2] != poses.shape[::2]:
+        raise ValueError(f"result has no (K, N) modes series matching its poses {poses.shape}")
+    fig = Figure(figsize=(9, 4.5), layout="constrained")
+    ax_a, ax_b = fig.subplots(1, 2)
+    first = min(result.snapshots)
+    for ax in (ax_a, ax_b):
+        ax.imshow(
+            spill_rgba(result.snapshots[first], (0.3, 0.3, 0.3, 0.45)),
+            extent=arena_bounds(result),
+            origin="lower",
+            interpolation="nearest",
+        )
+    draw_trajectories(ax_a, result, upto=0)
+    ax_a.set_title("(a) Situation II: dS exists at the start")
+    _setup_arena(ax_b, result)
+    _outline(ax_b, result)
+    for i in range(poses.shape[2]):
+        if i == PIVOT:
+            continue
+        xy, m = poses[:, :2, i], modes[:, i]
+        for state, colour in STATE_COLOURS.items():
+            # each state's stretches of the path, broken where the robot is in another state
+            path = np.where((m == state)[:, None], xy, np.nan)
+            ax_b.plot(path[:, 0], path[:, 1], "-", color=colour, lw=1.0)
+        ax_b.plot(xy[0, 0], xy[0, 1], "s", ms=5, mfc="none", mec="k")
+        ax_b.annotate(str(i + 1), xy[0], fontsize=7, xytext=(3, 3), textcoords="offset points")
+    _mark_pivot(ax_b, poses[-1, :2, PIVOT])
+    for state, colour in STATE_COLOURS.items():
+        ax_b.plot([], [], "-", color=colour, label=f"State {state}")
+    ax_b.legend(fontsize=7, loc="upper right")
+    ax_b.set_title("(b) trajectories by state")
     return fig
 
 

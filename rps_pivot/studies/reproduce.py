@@ -62,6 +62,7 @@ class OptionalFigure:
 
 
 OPTIONAL_FIGURES = (
+    OptionalFigure("situation2", "fig6ab", "Figs. 6a-b: Situation II, dS exists at the start"),
     OptionalFigure("sc3", "fig9de", "Figs. 9d-e: coverage failure of robot 4 (Sc. 3)"),
     OptionalFigure("sc4", "fig6cd", "Figs. 6c-d: obstacle appearing at k = 1300 (Sc. 4)"),
     OptionalFigure("sc5", "fig8", "Fig. 8: sequential coverage of a large spill (Sc. 5)"),
@@ -85,7 +86,7 @@ EXTRA_ANIMATIONS = ("sc5",)
 
 
 def available_extras() -> list[str]:
-    """The later scenario presets (sc3, sc4, sc5) this version defines."""
+    """The later scenario presets (situation2, sc3, sc4, sc5) this version defines."""
     from .scenarios import PRESETS
 
     return [f.preset for f in OPTIONAL_FIGURES if f.preset in PRESETS]

@@ -36,8 +36,16 @@ PRESETS: dict[str, dict[str, Any]] = {
     "sc2": {"n_robots": 6, "shape": "circle", "spill": "packing"},
     # Situation II of Fig. 2b / Fig. 6a-b: the spill covers part of the packing
     "situation2": {"n_robots": 8, "shape": "circle", "spill": "partial"},
-    # Sc. 3: robot 4 loses its coverage ability at k = 500 and regains it at k = 1500
+    # Sc. 3: in the setting of Fig. 4 (N = 8), robot 4 loses its coverage ability at k = 500
+    # and regains it at k = 1500
     "sc3": {
+        "n_robots": 8,
+        "shape": "circle",
+        "spill": "packing",
+        "faults": (Fault("coverage", robot=3, start=500, end=1500),),
+    },
+    # Sc. 3 with a team of 4 (3 planets): coverage is still under way when robot 4 recovers
+    "sc3-n4": {
         "n_robots": 4,
         "shape": "circle",
         "spill": "packing",
