@@ -11,10 +11,15 @@ from robotarium_shim.settings import use_settings
 from rps_pivot.mission.commands import WHEEL_MARGIN, wheel_speeds
 from rps_pivot.mission.loop import PIVOT, CoverageMission
 from rps_pivot.model.config import Fault, ObstacleEvent
+from rps_pivot.model.messages import COVER, Command, Report
 from rps_pivot.model.metrics import STOP_FRACTION
 from rps_pivot.model.modes import Mode
 from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL, DistanceSensors
 from rps_pivot.studies.scenarios import scenario_config
+
+
+def gathered_report(sender: int) -> Report:
+    return Report(sender, int(Mode.TO_PIVOT), at_pivot=True, spill_in_sight=False, round=0)
 
 
 @contextlib.contextmanager
@@ -87,11 +92,13 @@ def test_operator_measures_k_stop_and_ends_when_the_team_has_finished():
         assert mission.operator(st, x, below) is False  # the team is still deploying
         assert st.rounds.k_stop == 7 and st.rounds.k_stop_tiles == [7]
         assert st.rounds.k_converge is None
-        for ctrl in mission.controllers:  # every planet gathered in State 2, seeing no spill
-            ctrl.memory.mode = Mode.TO_PIVOT
-            ctrl.memory.gathered = True
-            ctrl.memory.sees_spill = False
         st.k = 9
+        reports = [gathered_report(i) for i in (1, 2, 3)]
+        # every planet says it is gathered in State 2, seeing no spill; the pivot has not heard
+        # planet 3 (its report lost), so the packing stays open until it has
+        mission.ledger.hear(8, mission.radio.deliver(reports[:2], x, PIVOT))
+        assert mission.operator(st, x, below) is False
+        mission.ledger.hear(8, mission.radio.deliver(reports[2:], x, PIVOT))
         assert mission.operator(st, x, below) is True
         assert st.rounds.k_converge == 9 and st.rounds.end_reason == "team"
         assert [e["kind"] for e in st.rec.events] == ["k_stop", "tile_done", "converged"]
@@ -99,13 +106,18 @@ def test_operator_measures_k_stop_and_ends_when_the_team_has_finished():
 
 def test_operator_starts_a_new_round_when_the_team_finishes_above_one_percent():
     with built(operator_rounds=1) as (mission, r, st):
+        x = r.get_poses()
         for ctrl in mission.controllers:
             ctrl.memory.mode = Mode.TO_PIVOT
-            ctrl.memory.gathered = True
-            ctrl.memory.sees_spill = False
-        assert mission.operator(st, r.get_poses(), 0.5 * mission.a0) is False
+        reports = [gathered_report(i) for i in (1, 2, 3)]
+        mission.ledger.hear(0, mission.radio.deliver(reports, x, PIVOT))
+        assert mission.operator(st, x, 0.5 * mission.a0) is False
         assert st.rounds.ops["new_round"] == 1 and st.rounds.rounds == 2
+        # the pivot's beacon carries the new round: the planets hear it and deploy again
+        assert mission.command == Command(1, COVER) and mission.ledger.round == 1
+        mission._beacon(x)
         assert all(c.mode == Mode.DEPLOY for c in mission.controllers)  # Algorithm 1 again
+        assert mission.radio.counts.commands_delivered == 3
 
 
 def test_sense_applies_faults_and_observes_every_planet():

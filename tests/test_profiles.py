@@ -47,7 +47,10 @@ def test_scenario_profile_sets_controller_and_operator_defaults(tmp_path):
         assert getattr(paper, name) == value
     improved = ScenarioConfig()
     assert improved.profile == "improved" and improved.controller == ControllerParams()
-    assert improved.operator_rounds == 2 and improved.operator_end
+    # no operator in either profile by default: the team ends a packing from its messages
+    for name, value in OPERATOR_DEFAULTS["paper"].items():
+        assert getattr(improved, name) == value
+    assert ScenarioConfig(operator_rounds=2).operator_rounds == 2
     # explicit fields win over the profile
     assert ScenarioConfig(profile="paper", operator_rounds=1).operator_rounds == 1
     # scenario_config and TOML: a [controller] table is applied over the profile's controller
@@ -144,12 +147,20 @@ def test_only_the_improved_profile_cleans_while_deploying(small_runs):
             assert deploying > 0.01
 
 
-def test_operator_rounds_are_counted_and_off_in_the_paper_profile():
-    """Robots that ignore sightings below 0.2 m^2 end Algorithm 1 with spill left above 1%."""
+def test_operator_rounds_are_counted_and_off_by_default():
+    """Robots that ignore sightings below 0.2 m^2 end Algorithm 1 with spill left above 1%;
+    the operator option (named, off by default) starts new rounds, each counted."""
     out = {}
-    for profile in ("paper", "improved"):
+    for profile, rounds in (("paper", None), ("improved", 2)):
+        options = {} if rounds is None else {"operator_rounds": rounds}
         cfg = scenario_config(
-            "sc2", n_robots=3, packing_radius=0.5, seed=0, profile=profile, max_iterations=6000
+            "sc2",
+            n_robots=3,
+            packing_radius=0.5,
+            seed=0,
+            profile=profile,
+            max_iterations=6000,
+            **options,
         )
         ctrl = dataclasses.replace(cfg.controller, min_spill_area=0.2)
         out[profile] = run_local(dataclasses.replace(cfg, controller=ctrl))

@@ -363,7 +363,8 @@ class CoverageMission:
         self._beacon(x)
         body = np.zeros((2, n))
         # each robot's own cleaning system measures what it processed (unknown while failed)
-        intake = np.where(no_clean, np.nan, st.cleaned / st.capacity)[obs.robots]
+        took = np.zeros(n) if st.cleaned is None else st.cleaned / st.capacity
+        intake = np.where(no_clean, np.nan, took)[obs.robots]
         body[:, obs.robots] = step_team(self.controllers, obs, intake).T
         after = self._radio(k, x, obs)
         if after != before:

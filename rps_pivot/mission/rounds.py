@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from rps_pivot.model.messages import COVER, HERD
+from rps_pivot.model.messages import COVER, HERD, MOP_UP
 from rps_pivot.model.metrics import STOP_FRACTION
 
 PIVOT = 0
@@ -39,6 +39,9 @@ STALL_PROGRESS = 0.001
 #: ended on its own (a robot tracking spill it cannot reach, e.g. beside a stopped robot) is
 #: ended by the operator (``stall_end``); far longer than a team takes to gather after k_stop
 END_STALL_ITERATIONS = 3 * STALL_ITERATIONS
+#: most releases (``MOP_UP``) of the gathered planets that see spill, per packing: the pivot
+#: ends the packing once its team has gathered this many times with spill in sight
+MAX_MOP_UPS = 3
 
 
 class Rounds:
@@ -62,6 +65,7 @@ class Rounds:
         self.best_area, self.progress_k = mission.a0, 0
         self.single = mission.config.tiling == "single"
         self.new_rounds = 0  # operator's new rounds in the current packing
+        self.mop_ups = 0  # the pivot's releases of gathered planets in the current packing
         self.rounds = 1  # rounds of Algorithm 1 run, every packing entered and every new round
         self.ops = dict.fromkeys(OPERATOR_ACTIONS, 0)
         self.end_reason = "max_iterations"
@@ -91,7 +95,9 @@ class Rounds:
             self.best_area, self.progress_k = area, k
         # the team ends Algorithm 1 on its own: the pivot has heard every live planet report
         # itself gathered, none seeing spill (their radio reports)
-        team_done = m.ledger.packing_done(k)
+        team_done = m.ledger.packing_done(k) or (
+            self.mop_ups >= MAX_MOP_UPS and m.ledger.team_gathered(k)
+        )
         stalled = cfg.operator_stall and k - self.progress_k > STALL_ITERATIONS
         op_end = cfg.operator_end and not team_done and below and m._all_gathered(x)
         move_on = stalled and not self.single and not below and m._all_gathered(x)
@@ -101,7 +107,12 @@ class Rounds:
             and not team_done
             and k - self.progress_k > END_STALL_ITERATIONS
         )
-        if (team_done or stalled) and not below and self.new_rounds < cfg.operator_rounds:
+        if not team_done and self.mop_ups < MAX_MOP_UPS and m.ledger.spill_left(k):
+            # every planet is gathered but some see spill: the pivot releases them to clean it
+            self.mop_ups += 1
+            m.broadcast(MOP_UP)
+            rec.event(k, "mop_up", tile=self.tile, area=area)
+        elif (team_done or stalled) and not below and self.new_rounds < cfg.operator_rounds:
             # The team has finished (or the spill stopped shrinking) above 1%, e.g. a cut
             # corner out of everyone's sight: the operator starts a new round.
             self.new_rounds += 1
@@ -162,7 +173,7 @@ class Rounds:
         self.a0_tile = max(m.world.remaining_area(), 1e-12)
         self.best_area, self.progress_k = self.a0_tile, k
         self.k_stop_tiles.append(None)
-        self.new_rounds = 0
+        self.new_rounds = self.mop_ups = 0
         m.broadcast(COVER)
         if self.display is not None:
             self.display.set_packing(m.packing)

@@ -29,11 +29,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import Packing, radial_function
-from .messages import COVER, HERD, Command, Report
+from .messages import COVER, HERD, MOP_UP, Command, Report
 from .modes import Mode
 from .params import ControllerParams
 from .perception import PerceptionKernel, Percepts, perceive
-from .sensing import DistanceSensors, Observation, ObservationBatch
+from .sensing import PIVOT_SIGNAL, DistanceSensors, Observation, ObservationBatch
 
 # ---------------------------------------------------------------------------------------------
 # Potentials (pure functions; positions are relative vectors in any common frame)
@@ -106,6 +106,10 @@ class PlanetMemory:
     worth_resuming: bool = False
     #: consecutive cleaning steps in which it processed (almost) nothing
     idle: int = 0
+    #: a robot in sight lies right ahead on its way to the pivot (this step)
+    way_blocked: bool = False
+    #: released by the pivot (``MOP_UP``) to clean the spill it sees although gathered
+    released: bool = False
     #: it has ended its search until it is back at the pivot (``ControllerParams.give_up_steps``)
     search_over: bool = False
 
@@ -171,7 +175,8 @@ class PlanetController:
         """The pivot's command, heard on its radio beacon; ``True`` if it is new and acted on.
 
         A new round of coverage sends a live robot back to deployment; ``HERD`` makes it follow
-        the pivot to the next packing. A failed robot only takes note of the round.
+        the pivot to the next packing; ``MOP_UP`` lets a gathered robot leave the pivot again for
+        spill worth resuming for in its sight. A failed robot only takes note of the round.
         """
         mem = self.memory
         if command.round <= mem.command_round:
@@ -181,6 +186,8 @@ class PlanetController:
                 self.herd()
             elif command.phase == COVER:
                 self.reset()
+            else:  # MOP_UP
+                mem.released = True
         self.memory.command_round = command.round
         return True
 
@@ -269,16 +276,22 @@ class PlanetController:
 
         mem.worth_resuming = worth_resuming and not mem.search_over
         seen_here = (in_spill or k.boundary_seen[r]) and mem.worth_resuming
-        if mem.mode == Mode.TO_PIVOT and not seen_here:
+        # a gathered robot holds (gather_hold) unless the pivot has released it (MOP_UP)
+        held = mem.gathered and p.gather_hold and not mem.released
+        if mem.mode == Mode.TO_PIVOT and (held or not seen_here):
             # State 2 ends only at spill worth resuming for (resume_factor x specks in sight):
             # less than that is what the robot left behind as not worth cleaning
             # gathered once within epsilon - margin/2, and while within epsilon
-            reach = self.epsilon if mem.gathered else self.epsilon - 0.5 * p.epsilon_margin
+            reach = (
+                self.epsilon if mem.gathered else self.epsilon - p.gather_depth * p.epsilon_margin
+            )
+            if mem.way_blocked:
+                reach = self.epsilon - 0.1 * p.epsilon_margin  # stopped by one gathered before it
             mem.gathered = rho <= reach
             if mem.gathered:
                 mem.search_over = False  # back at the pivot: it may search again
             return self._to_pivot(k, r, rho)
-        mem.gathered = False
+        mem.gathered = mem.released = False
         came_from = mem.mode
         if came_from in (Mode.TRACK_PACKING, Mode.TRACK_SPILL) and not math.isnan(intake):
             # the search ends when its cleaning has processed nothing for give_up_steps
@@ -359,7 +372,7 @@ class PlanetController:
         # u = xi3 (0 - rho e_r)
         ux, uy = p.xi3 * (0.0 - rho * e_r[0]), p.xi3 * (0.0 - rho * e_r[1])
         if self.memory.gathered:
-            if rho <= self.epsilon - 0.5 * p.epsilon_margin:
+            if rho <= self.epsilon - p.gather_depth * p.epsilon_margin:
                 # Gathered: hold the place (a robot pressing on to the pivot would crowd the
                 # ring and leave no room for late arrivals), only making way (eq. 7).
                 ux, uy = 0.0, 0.0
@@ -367,6 +380,11 @@ class PlanetController:
                 # pushed out of the ring: close in gently
                 f = p.v_clean / max(math.hypot(ux, uy), 1e-9)
                 ux, uy = ux * f, uy * f
+        elif p.gather_slide > 0 and self.memory.way_blocked and rho <= self.epsilon + p.d0:
+            # (outside epsilon: inside, a robot whose way is blocked is gathered)
+            # a robot in sight right ahead on the way in: move round the ring to a free gap
+            f = math.hypot(ux, uy)
+            ux, uy = f * e_t[0], f * e_t[1]
         elif rho <= self.epsilon + p.d0:
             f = p.gather_slide * math.hypot(ux, uy)
             ux, uy = ux + f * e_t[0], uy + f * e_t[1]
@@ -425,13 +443,32 @@ def step_team(
     fixed = fix.tolist()
     worth = _worth_resuming(batch, lead, k.spill_seen)
     took = [math.nan] * len(batch) if intake is None else np.asarray(intake, float).tolist()
+    in_way = _robot_in_the_way(batch, lead.params.safety_spacing).tolist()
     for r in live:
         ctrl = controllers[r]
+        ctrl.memory.way_blocked = in_way[r]
         if fixed[r]:
             ctrl.memory.pivot_bearing = bearing[r]
             out[r] = ctrl.decide(rows, r, worth[r], took[r])
         else:
             out[r] = ctrl.without_fix(float(batch.compass[r]), k.repulsion_travel[r])
+    return out
+
+
+def _robot_in_the_way(batch: ObservationBatch, spacing: float) -> np.ndarray:
+    """(n,) a robot in sight (not the pivot) lies right ahead on the way to the pivot: nearer
+    than 1.25 spacings along the pivot's direction and less than 0.6 spacing off that line."""
+    own, nb = batch.neighbour_owner, batch.neighbours
+    out = np.zeros(len(batch), bool)
+    if own.size == 0:
+        return out
+    to_pivot = batch.pivot[own]
+    rho = np.maximum(np.hypot(to_pivot[:, 0], to_pivot[:, 1]), 1e-9)
+    along = (nb[:, 0] * to_pivot[:, 0] + nb[:, 1] * to_pivot[:, 1]) / rho
+    off = np.abs(nb[:, 0] * to_pivot[:, 1] - nb[:, 1] * to_pivot[:, 0]) / rho
+    way = (batch.neighbour_signals != PIVOT_SIGNAL) & (along > 0) & (along < 1.25 * spacing)
+    way &= (off < 0.6 * spacing) & (along < rho)
+    out[np.unique(own[way])] = True
     return out
 
 

@@ -11,8 +11,9 @@ messages that the world carries and counts; no robot reads another's memory.
   from those alone when the packing is done (every planet heard recently, each gathered and
   seeing no spill, or failed), and when the team it leads to the next packing has gathered.
 * The pivot's radio beacon (from which the planets estimate its range and bearing) also carries
-  its command: the round it is in, and whether it covers or leads the team to the next packing
-  (:class:`Command`). A planet acts on a command once, the first time it hears it.
+  its command: the round it is in, and whether it covers, leads the team to the next packing or
+  releases the gathered planets that see spill to clean it (:class:`Command`). A planet acts on
+  a command once, the first time it hears it.
 """
 
 from __future__ import annotations
@@ -24,8 +25,9 @@ import numpy as np
 from .modes import Mode
 
 _STOPPED = int(Mode.STOPPED)
-#: phases of the pivot's command
-COVER, HERD = "cover", "herd"
+#: phases of the pivot's command: a new round of coverage, leading the team to the next
+#: packing, and releasing the gathered planets that see spill to clean it
+COVER, HERD, MOP_UP = "cover", "herd", "mop_up"
 
 
 @dataclass(frozen=True)
@@ -61,8 +63,10 @@ class Command:
     phase: str = COVER
 
     def __post_init__(self) -> None:
-        if self.phase not in (COVER, HERD):
-            raise ValueError(f"command phase must be {COVER!r} or {HERD!r}, got {self.phase!r}")
+        if self.phase not in (COVER, HERD, MOP_UP):
+            raise ValueError(
+                f"command phase must be one of {(COVER, HERD, MOP_UP)}, got {self.phase!r}"
+            )
 
 
 @dataclass
@@ -196,6 +200,14 @@ class PivotLedger:
             return False
         live = [r for r in reps if r.state != _STOPPED]
         return bool(live) and all(r.at_pivot and not r.spill_in_sight for r in live)
+
+    def spill_left(self, k: int) -> bool:
+        """Every live planet heard recently is gathered, and some of them see spill."""
+        reps = self._current(k)
+        if reps is None:
+            return False
+        live = [r for r in reps if r.state != _STOPPED]
+        return all(r.at_pivot for r in live) and any(r.spill_in_sight for r in live)
 
     def team_gathered(self, k: int) -> bool:
         """Every live planet heard recently reports itself gathered at the pivot."""

@@ -136,6 +136,11 @@ class ControllerParams:
         ``idle_intake`` of its capacity for this many consecutive steps ends its search: it
         goes to the pivot (State 2), blind to spill until it has gathered (0: never).
     idle_intake : that share of the processing capacity.
+    gather_depth : a robot in State 2 is gathered once within ``epsilon - gather_depth x
+        epsilon_margin`` of the pivot, where it holds its place, and stays gathered while within
+        epsilon.
+    gather_hold : a gathered robot stays gathered, whatever it sees, until the pivot's command
+        releases it (``MOP_UP``: when every planet is gathered and some see spill).
     min_track_radius : a robot tracking a spill edge nearer the pivot than this holds this
         radius (its strip reaches d further in), metres.
     report_period : a planet's radio report goes out when what it says changes and otherwise
@@ -190,6 +195,8 @@ class ControllerParams:
     give_up_steps: int = 150
     idle_intake: float = 0.02
     min_track_radius: float = 0.2
+    gather_depth: float = 0.5
+    gather_hold: bool = True
     report_period: int = 30
     report_timeout: int = 90
 
@@ -232,6 +239,10 @@ class ControllerParams:
         )
         _finite_nonneg("idle_intake", self.idle_intake)
         _finite_nonneg("min_track_radius", self.min_track_radius)
+        _check(
+            isinstance(self.gather_depth, (int, float)) and 0.0 <= self.gather_depth <= 1.0,
+            f"gather_depth must be a share in [0, 1] of epsilon_margin, got {self.gather_depth!r}",
+        )
         _check(
             isinstance(self.give_up_steps, int)
             and not isinstance(self.give_up_steps, bool)
