@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import Packing, radial_function
-from .messages import COVER, HERD, MOP_UP, Command, Report
+from .messages import COVER, HERD, Command, Report
 from .modes import Mode
 from .params import ControllerParams
 from .perception import PerceptionKernel, Percepts, perceive
@@ -186,7 +186,7 @@ class PlanetController:
                 self.herd()
             elif command.phase == COVER:
                 self.reset()
-            else:  # MOP_UP
+            else:  # MOP_UP: a gathered robot may leave for spill in sight
                 mem.released = True
         self.memory.command_round = command.round
         return True
