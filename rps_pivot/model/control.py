@@ -106,6 +106,8 @@ class PlanetMemory:
     worth_resuming: bool = False
     #: consecutive cleaning steps in which it processed (almost) nothing
     idle: int = 0
+    #: consecutive steps in State 2 with spill worth resuming for in sight
+    seen_steps: int = 0
     #: a robot in sight lies right ahead on its way to the pivot (this step)
     way_blocked: bool = False
     #: released by the pivot (``MOP_UP``) to clean the spill it sees although gathered
@@ -275,7 +277,13 @@ class PlanetController:
                 )
 
         mem.worth_resuming = worth_resuming and not mem.search_over
-        seen_here = (in_spill or k.boundary_seen[r]) and mem.worth_resuming
+        # ... and only for spill it can follow counter-clockwise (on the band ahead, or ahead of
+        # it): spill only behind would send it straight back to State 2
+        ahead = not math.isnan(k.edge[r]) or k.nearest_ahead[r]
+        seen_here = (in_spill or k.boundary_seen[r]) and mem.worth_resuming and ahead
+        # ... seen in resume_steps consecutive steps (what flickers with the heading does not)
+        mem.seen_steps = mem.seen_steps + 1 if seen_here else 0
+        seen_here = mem.seen_steps >= p.resume_steps
         # a gathered robot holds (gather_hold) unless the pivot has released it (MOP_UP)
         held = mem.gathered and p.gather_hold and not mem.released
         if mem.mode == Mode.TO_PIVOT and (held or not seen_here):

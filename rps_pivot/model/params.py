@@ -132,6 +132,8 @@ class ControllerParams:
         packing in sight is at least this many times the speck area (the hysteresis of
         "detects dS"; 1: as much as ends a search); it also reports spill in sight to the
         pivot only then.
+    resume_steps : a robot in State 2 goes back to covering once it has seen such spill (that
+        it can follow counter-clockwise) in this many consecutive steps.
     give_up_steps : a cleaning robot whose own cleaning system has processed less than
         ``idle_intake`` of its capacity for this many consecutive steps ends its search: it
         goes to the pivot (State 2), blind to spill until it has gathered (0: never).
@@ -195,8 +197,9 @@ class ControllerParams:
     give_up_steps: int = 150
     idle_intake: float = 0.02
     min_track_radius: float = 0.2
-    gather_depth: float = 0.5
+    gather_depth: float = 0.25
     gather_hold: bool = True
+    resume_steps: int = 2
     report_period: int = 30
     report_timeout: int = 90
 
@@ -249,7 +252,7 @@ class ControllerParams:
             and self.give_up_steps >= 0,
             f"give_up_steps must be an integer >= 0 (0: never), got {self.give_up_steps!r}",
         )
-        for name in ("report_period", "report_timeout"):
+        for name in ("report_period", "report_timeout", "resume_steps"):
             value = getattr(self, name)
             _check(
                 isinstance(value, int) and not isinstance(value, bool) and value >= 1,
