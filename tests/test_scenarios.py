@@ -13,14 +13,16 @@ from rps_pivot.studies.scenarios import PRESETS, run_local, scenario_config
 
 @pytest.fixture(scope="module")
 def sc3():
-    faulty = run_local(scenario_config("sc3", seed=0))
-    nominal = run_local(scenario_config("sc3", seed=0, faults=()))
+    # the team of 4: coverage is still under way when robot 4 recovers at k = 1500 (with the
+    # preset's N = 8 the spill is gone by then)
+    faulty = run_local(scenario_config("sc3-n4", seed=0))
+    nominal = run_local(scenario_config("sc3-n4", seed=0, faults=()))
     return faulty, nominal
 
 
 def test_sc3_cleaning_rate_drops_during_the_coverage_failure_and_comes_back(sc3):
     faulty, nominal = sc3
-    fault = PRESETS["sc3"]["faults"][0]
+    fault = PRESETS["sc3-n4"]["faults"][0]
     by_robot = faulty.series["cleaned_by"]
     robot = fault.robot
     # the faulty robot cleans nothing while it has failed, and cleans again afterwards
@@ -55,11 +57,14 @@ def test_sc3_mobility_failure_becomes_an_obstacle_and_the_rest_complete():
     stuck = poses[fault.start + 2 :, :2, fault.robot]
     assert np.ptp(stuck, axis=0).max() < 1e-9  # it never moves again
     assert res.summary["too_close_steps"] == 0
-    assert res.summary["completed"]  # the others still finish and gather (it is excluded)
-    # seed 0: a planet keeps tracking the spill beside the stopped robot, which it cannot reach;
-    # the spill is below 1% and stops shrinking, so the operator ends the packing (counted)
-    assert res.summary["operator_actions"]["stall_end"] == 1
-    assert res.summary["iterations"] > res.summary["k_stop"] + 1800
+    # the team ends the packing itself (no operator), every other planet gathered at the pivot
+    # (the stopped one is excluded: its reports say it has failed)
+    s = res.summary
+    assert s["end_reason"] == "team" and s["operator_action_count"] == 0
+    assert s["gathered_at_end"]
+    end = poses[-1]
+    others = [i for i in range(1, end.shape[1]) if i != fault.robot]
+    assert (np.hypot(*(end[:2, others] - end[:2, :1])) <= s["epsilon"]).all()
 
 
 @pytest.fixture(scope="module")
