@@ -168,6 +168,8 @@ def test_to_pivot_until_spill_boundary_seen_then_state_4():
     assert ctrl.mode == Mode.TO_PIVOT and u[0] > 0  # heading at the pivot
     near = observe(world, poses_of([0.0, -0.5, 0.0]))[1]
     ctrl.step(near)
+    assert ctrl.mode == Mode.TO_PIVOT  # seen once: resume_steps = 2 sightings in a row
+    ctrl.step(near)
     assert ctrl.mode == Mode.TRACK_SPILL
 
 

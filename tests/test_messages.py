@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import ast
 import dataclasses
-import math
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +13,16 @@ from shapely.geometry import Point
 from test_control import disc_world, observe, poses_of
 
 from rps_pivot.model.control import PlanetController, PlanetMemory
-from rps_pivot.model.messages import COVER, HERD, Command, PivotLedger, Radio, Report, Transmitter
+from rps_pivot.model.messages import (
+    COVER,
+    HERD,
+    MOP_UP,
+    Command,
+    PivotLedger,
+    Radio,
+    Report,
+    Transmitter,
+)
 from rps_pivot.model.modes import Mode
 from rps_pivot.model.params import ControllerParams
 
@@ -126,23 +134,38 @@ def test_a_planet_acts_on_each_command_once():
         Command(1, "dance")
 
 
-def test_a_gathered_planet_stays_gathered_over_specks_and_reports_so():
-    # spill of about twice the speck area (3.14e-3 m^2) in sight of a planet in State 2 next
-    # to the pivot: it is not worth resuming for (resume_factor 3), so the planet stays put
-    world = disc_world(spill=Point(0.0, -0.45).buffer(0.045, 64))
+def test_state_2_resumes_only_for_spill_worth_it_and_a_gathered_planet_holds():
+    # spill of about twice the speck area (3.14e-3 m^2) just ahead of a planet in State 2 on
+    # its way to the pivot: not worth resuming for (resume_factor 3)
+    few = disc_world(spill=Point(0.15, -0.65).buffer(0.045, 64))
+    obs = observe(few, poses_of([0.0, -0.6, 0.0]))[1]
     ctrl = PlanetController(ControllerParams(), "circle", 1.0, 3)
     ctrl.memory.mode = Mode.TO_PIVOT
-    obs = observe(world, poses_of([0.0, -0.25, math.pi / 2]))[1]
     for _ in range(3):
         ctrl.step(obs)
         assert ctrl.mode == Mode.TO_PIVOT
-    rep = ctrl.report(1)
-    assert rep.at_pivot and not rep.spill_in_sight
-    # with resume_factor 1 the same spill sends it back to cover
+    # with resume_factor 1 the same spill sends it back to cover after resume_steps = 2 steps
     eager = PlanetController(ControllerParams(resume_factor=1.0), "circle", 1.0, 3)
     eager.memory.mode = Mode.TO_PIVOT
     eager.step(obs)
+    assert eager.mode == Mode.TO_PIVOT
+    eager.step(obs)
     assert eager.mode == Mode.TRACK_SPILL
+    # a gathered planet holds over ten speck areas in sight, and says it sees spill, until the
+    # pivot releases it
+    more = disc_world(spill=Point(0.2, -0.3).buffer(0.1, 64))
+    near = observe(more, poses_of([0.0, -0.25, 0.0]))[1]
+    held = PlanetController(ControllerParams(), "circle", 1.0, 3)
+    held.memory.mode = Mode.TO_PIVOT
+    for _ in range(3):
+        u = held.step(near)
+        assert held.mode == Mode.TO_PIVOT and held.gathered and np.hypot(*u) < 0.01
+    rep = held.report(1)
+    assert rep.at_pivot and rep.spill_in_sight
+    assert held.hear(Command(1, MOP_UP))
+    held.step(near)
+    held.step(near)
+    assert held.mode == Mode.TRACK_SPILL and not held.report(1).at_pivot
 
 
 def _attributes(path: Path) -> set[str]:

@@ -96,9 +96,9 @@ def test_operator_measures_k_stop_and_ends_when_the_team_has_finished():
         reports = [gathered_report(i) for i in (1, 2, 3)]
         # every planet says it is gathered in State 2, seeing no spill; the pivot has not heard
         # planet 3 (its report lost), so the packing stays open until it has
-        mission.ledger.hear(8, mission.radio.deliver(reports[:2], x, PIVOT))
+        mission.comms.ledger.hear(8, mission.comms.radio.deliver(reports[:2], x, PIVOT))
         assert mission.operator(st, x, below) is False
-        mission.ledger.hear(8, mission.radio.deliver(reports[2:], x, PIVOT))
+        mission.comms.ledger.hear(8, mission.comms.radio.deliver(reports[2:], x, PIVOT))
         assert mission.operator(st, x, below) is True
         assert st.rounds.k_converge == 9 and st.rounds.end_reason == "team"
         assert [e["kind"] for e in st.rec.events] == ["k_stop", "tile_done", "converged"]
@@ -110,14 +110,14 @@ def test_operator_starts_a_new_round_when_the_team_finishes_above_one_percent():
         for ctrl in mission.controllers:
             ctrl.memory.mode = Mode.TO_PIVOT
         reports = [gathered_report(i) for i in (1, 2, 3)]
-        mission.ledger.hear(0, mission.radio.deliver(reports, x, PIVOT))
+        mission.comms.ledger.hear(0, mission.comms.radio.deliver(reports, x, PIVOT))
         assert mission.operator(st, x, 0.5 * mission.a0) is False
         assert st.rounds.ops["new_round"] == 1 and st.rounds.rounds == 2
         # the pivot's beacon carries the new round: the planets hear it and deploy again
-        assert mission.command == Command(1, COVER) and mission.ledger.round == 1
-        mission._beacon(x)
+        assert mission.comms.command == Command(1, COVER) and mission.comms.ledger.round == 1
+        mission.comms.beacon(mission.controllers, x)
         assert all(c.mode == Mode.DEPLOY for c in mission.controllers)  # Algorithm 1 again
-        assert mission.radio.counts.commands_delivered == 3
+        assert mission.comms.radio.counts.commands_delivered == 3
 
 
 def test_sense_applies_faults_and_observes_every_planet():

@@ -33,7 +33,6 @@ from rps_pivot.model import geometry
 from rps_pivot.model.config import ScenarioConfig
 from rps_pivot.model.control import PivotController, PlanetController, step_team
 from rps_pivot.model.local_certifier import LocalCertifier, arena_walls, certify_team
-from rps_pivot.model.messages import COVER, Command, PivotLedger, Radio, Transmitter
 from rps_pivot.model.metrics import Recorder, RunResult
 from rps_pivot.model.modes import CLEANING_MODES, Mode
 from rps_pivot.model.perception import ROBOT_HIT_RADIUS
@@ -48,8 +47,9 @@ from rps_pivot.model.world import SpillWorld
 
 from .api import DT, RpsApi, distance_sensors, load_rps
 from .commands import limit_wheels, to_world
+from .comms import TeamComms
 from .obstacles import mask_pending, segment_clearance, segments_of, unreachable_cells
-from .rounds import REVISIT_FRACTION, Rounds
+from .rounds import Rounds
 from .start import build_spill, initial_conditions, packings_to_cover
 from .summary import summarise
 
@@ -165,12 +165,7 @@ class CoverageMission:
         self._certificate_kernel: Callable | None = None
         # what the robots tell each other: the radio (planet -> pivot within r_comm, the
         # pivot's beacon with its command) and the pivot's ledger of what it heard
-        drops = np.random.default_rng([config.seed, 2])
-        self.radio = Radio(self.r_comm, config.radio_drop_rate, drops)
-        planets = tuple(range(1, config.n_robots))
-        self.ledger = PivotLedger(planets, p.report_timeout)
-        self.transmitters = [Transmitter(p.report_period) for _ in planets]
-        self.command = Command(0, COVER)
+        self.comms = TeamComms(config, self.r_comm, PIVOT)
         #: robots a fault has stopped (the world's record of the faults it imposed)
         self.failed = np.zeros(config.n_robots, dtype=bool)
         #: at the end of the run, every robot not stopped by a fault was within epsilon
@@ -360,13 +355,13 @@ class CoverageMission:
         """
         n, k, rounds = self.config.n_robots, st.k, st.rounds
         before = st.modes[1:].tolist()  # what the robots signalled last step
-        self._beacon(x)
+        self.comms.beacon(self.controllers, x)
         body = np.zeros((2, n))
         # each robot's own cleaning system measures what it processed (unknown while failed)
         took = np.zeros(n) if st.cleaned is None else st.cleaned / st.capacity
         intake = np.where(no_clean, np.nan, took)[obs.robots]
         body[:, obs.robots] = step_team(self.controllers, obs, intake).T
-        after = self._radio(k, x, obs)
+        after = self.comms.exchange(k, x, obs, self.controllers)
         if after != before:
             for i, (mode, previous) in enumerate(zip(after, before, strict=True), start=1):
                 if mode != previous:
@@ -479,47 +474,13 @@ class CoverageMission:
         return mask_pending(d, r.get_distance_endpoints(), pending)
 
     def _reachable_a0(self) -> float:
+        """Spill area the team can reach in the packing (the obstacles' cells excluded)."""
         w = self.world
         return float(np.count_nonzero(w.initial_spill & w.in_packing)) * w.cell_area
 
     def covered_fraction(self) -> float:
         """Share of the whole spill cleaned so far."""
         return 1.0 - self.world.total_remaining_area() / self.spill_area0
-
-    def _revisit(self, plan: list[int]) -> int | None:
-        """The packing with the most spill left, among those not yet visited twice."""
-        w = self.world
-        gx, gy = np.meshgrid(w.xs, w.ys)
-        best, best_area = None, 0.0
-        for i, tile in enumerate(self.packings):
-            if plan.count(i) > 1:
-                continue
-            left = np.count_nonzero(w.spill & tile.contains(gx, gy)) * w.cell_area
-            if left > max(best_area, REVISIT_FRACTION * tile.area):
-                best, best_area = i, left
-        return best
-
-    def broadcast(self, phase: str) -> None:
-        """The pivot starts a new round (``COVER``) or leads the team on (``HERD``): its beacon
-        carries the command from the next step; reports about earlier rounds stop counting."""
-        self.ledger.new_round()
-        self.command = Command(self.ledger.round, phase)
-
-    def _beacon(self, x: np.ndarray) -> None:
-        """The planets within r_comm hear the pivot's command on its beacon."""
-        near = self.radio.in_range(x, PIVOT).tolist()
-        for i, ctrl in enumerate(self.controllers, start=1):
-            if near[i] and ctrl.hear(self.command):
-                self.radio.counts.commands_delivered += 1
-
-    def _radio(self, k: int, x: np.ndarray, obs: ObservationBatch) -> list[int]:
-        """Every planet's report: its light signal (its state, seen by the robots in sight) and,
-        when due, its radio report to the pivot. Returns the planets' states."""
-        reports = [ctrl.report(i) for i, ctrl in enumerate(self.controllers, start=1)]
-        due = [rep for rep, tx in zip(reports, self.transmitters, strict=True) if tx.due(k, rep)]
-        self.ledger.hear(k, self.radio.deliver(due, x, PIVOT))
-        self.radio.counts.light_signals_seen += int(obs.neighbour_owner.size)
-        return [rep.state for rep in reports]
 
     def _all_gathered(self, x: np.ndarray) -> bool:
         """Every robot not stopped by a fault is within epsilon of the pivot (global poses: a

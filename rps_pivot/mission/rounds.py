@@ -78,7 +78,10 @@ class Rounds:
         if not self.herding:
             return self._covering(k, x, area)
         m = self.mission
-        if m.ledger.team_gathered(k) and math.dist(x[:2, PIVOT], self.station) <= m.pivot.tolerance:
+        if (
+            m.comms.ledger.team_gathered(k)
+            and math.dist(x[:2, PIVOT], self.station) <= m.pivot.tolerance
+        ):
             self._arrive(k)
         return False
 
@@ -95,8 +98,8 @@ class Rounds:
             self.best_area, self.progress_k = area, k
         # the team ends Algorithm 1 on its own: the pivot has heard every live planet report
         # itself gathered, none seeing spill (their radio reports)
-        team_done = m.ledger.packing_done(k) or (
-            self.mop_ups >= MAX_MOP_UPS and m.ledger.team_gathered(k)
+        team_done = m.comms.ledger.packing_done(k) or (
+            self.mop_ups >= MAX_MOP_UPS and m.comms.ledger.team_gathered(k)
         )
         stalled = cfg.operator_stall and k - self.progress_k > STALL_ITERATIONS
         op_end = cfg.operator_end and not team_done and below and m._all_gathered(x)
@@ -107,10 +110,10 @@ class Rounds:
             and not team_done
             and k - self.progress_k > END_STALL_ITERATIONS
         )
-        if not team_done and self.mop_ups < MAX_MOP_UPS and m.ledger.spill_left(k):
+        if not team_done and self.mop_ups < MAX_MOP_UPS and m.comms.ledger.spill_left(k):
             # every planet is gathered but some see spill: the pivot releases them to clean it
             self.mop_ups += 1
-            m.broadcast(MOP_UP)
+            m.comms.broadcast(MOP_UP)
             rec.event(k, "mop_up", tile=self.tile, area=area)
         elif (team_done or stalled) and not below and self.new_rounds < cfg.operator_rounds:
             # The team has finished (or the spill stopped shrinking) above 1%, e.g. a cut
@@ -119,7 +122,7 @@ class Rounds:
             kind = "stall_round" if stalled and not team_done else "new_round"
             self.ops[kind] += 1
             self.best_area, self.progress_k = area, k
-            m.broadcast(COVER)
+            m.comms.broadcast(COVER)
             self.rounds += 1
             rec.event(k, "round", tile=self.tile, area=area, repeat=self.new_rounds, operator=kind)
         elif team_done or op_end or move_on or stall_end:
@@ -141,7 +144,7 @@ class Rounds:
         if self.tile + 1 >= len(plan) and not self.single and cfg.operator_revisit:
             # every packing visited but the target not met: a new round in the packing with
             # the most spill left (each revisited at most once)
-            again = m._revisit(plan)
+            again = self._revisit(plan)
             if again is not None and covered < cfg.coverage_target:
                 plan.append(again)
                 self.ops["revisit"] += 1
@@ -160,7 +163,7 @@ class Rounds:
         self.tile += 1
         self.herding = True
         self.station = np.array(m.packings[plan[self.tile]].center, float)
-        m.broadcast(HERD)
+        m.comms.broadcast(HERD)
         rec.event(k, "herd", tile=self.tile, to=list(self.station))
         return False
 
@@ -174,11 +177,26 @@ class Rounds:
         self.best_area, self.progress_k = self.a0_tile, k
         self.k_stop_tiles.append(None)
         self.new_rounds = self.mop_ups = 0
-        m.broadcast(COVER)
+        m.comms.broadcast(COVER)
         if self.display is not None:
             self.display.set_packing(m.packing)
         self.rounds += 1
         self.rec.event(k, "round", tile=self.tile, area=self.a0_tile)
+
+    def _revisit(self, plan: list[int]) -> int | None:
+        """The packing with the most spill left (the true raster: the operator's knowledge),
+        among those not yet visited twice."""
+        m = self.mission
+        w = m.world
+        gx, gy = np.meshgrid(w.xs, w.ys)
+        best, best_area = None, 0.0
+        for i, tile in enumerate(m.packings):
+            if plan.count(i) > 1:
+                continue
+            left = np.count_nonzero(w.spill & tile.contains(gx, gy)) * w.cell_area
+            if left > max(best_area, REVISIT_FRACTION * tile.area):
+                best, best_area = i, left
+        return best
 
     def tiles_covered(self) -> int:
         """Packings covered: those entered, the current one only once converged."""

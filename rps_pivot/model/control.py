@@ -33,7 +33,8 @@ from .messages import COVER, HERD, Command, Report
 from .modes import Mode
 from .params import ControllerParams
 from .perception import PerceptionKernel, Percepts, perceive
-from .sensing import PIVOT_SIGNAL, DistanceSensors, Observation, ObservationBatch
+from .search import robot_in_the_way, worth_resuming
+from .sensing import DistanceSensors, Observation, ObservationBatch
 
 # ---------------------------------------------------------------------------------------------
 # Potentials (pure functions; positions are relative vectors in any common frame)
@@ -449,9 +450,12 @@ def step_team(
     bearing = (batch.compass + np.arctan2(batch.pivot[:, 1], batch.pivot[:, 0])).tolist()
     rows = PerceptRows(k)
     fixed = fix.tolist()
-    worth = _worth_resuming(batch, lead, k.spill_seen)
+    p = lead.params
+    worth = worth_resuming(
+        batch, lead.params, lead.shape, lead.radius, lead.speck_area, k.spill_seen
+    )
     took = [math.nan] * len(batch) if intake is None else np.asarray(intake, float).tolist()
-    in_way = _robot_in_the_way(batch, lead.params.safety_spacing).tolist()
+    in_way = robot_in_the_way(batch, p.safety_spacing).tolist()
     for r in live:
         ctrl = controllers[r]
         ctrl.memory.way_blocked = in_way[r]
@@ -460,50 +464,6 @@ def step_team(
             out[r] = ctrl.decide(rows, r, worth[r], took[r])
         else:
             out[r] = ctrl.without_fix(float(batch.compass[r]), k.repulsion_travel[r])
-    return out
-
-
-def _robot_in_the_way(batch: ObservationBatch, spacing: float) -> np.ndarray:
-    """(n,) a robot in sight (not the pivot) lies right ahead on the way to the pivot: nearer
-    than 1.25 spacings along the pivot's direction and less than 0.6 spacing off that line."""
-    own, nb = batch.neighbour_owner, batch.neighbours
-    out = np.zeros(len(batch), bool)
-    if own.size == 0:
-        return out
-    to_pivot = batch.pivot[own]
-    rho = np.maximum(np.hypot(to_pivot[:, 0], to_pivot[:, 1]), 1e-9)
-    along = (nb[:, 0] * to_pivot[:, 0] + nb[:, 1] * to_pivot[:, 1]) / rho
-    off = np.abs(nb[:, 0] * to_pivot[:, 1] - nb[:, 1] * to_pivot[:, 0]) / rho
-    way = (batch.neighbour_signals != PIVOT_SIGNAL) & (along > 0) & (along < 1.25 * spacing)
-    way &= (off < 0.6 * spacing) & (along < rho)
-    out[np.unique(own[way])] = True
-    return out
-
-
-def _worth_resuming(
-    batch: ObservationBatch, ctrl: PlanetController, spill_seen: np.ndarray
-) -> list[bool]:
-    """Per row: the spill of the packing in sight is at least ``resume_factor`` x the speck
-    area (the hysteresis of "detects dS" for a robot in State 2)."""
-    p = ctrl.params
-    seen = spill_seen.tolist()
-    if p.resume_factor <= 1.0 or not any(seen) or batch.vision_x.shape[1] == 0:
-        return seen
-    rows = np.flatnonzero(spill_seen)
-    vx, vy = batch.vision_x[rows], batch.vision_y[rows]
-    px, py = batch.pivot[rows, :1], batch.pivot[rows, 1:]
-    rel_x, rel_y = vx - px, vy - py
-    r2 = rel_x * rel_x + rel_y * rel_y
-    if ctrl.shape == "circle":
-        inside = r2 <= ctrl.radius**2
-    else:
-        ang = batch.compass[rows, None] + np.arctan2(rel_y, rel_x)
-        inside = r2 <= ctrl.packing_radius(ang) ** 2
-    area = np.count_nonzero(batch.vision_spill[rows] & inside, axis=1) * p.vision_resolution**2
-    ok = area >= p.resume_factor * ctrl.speck_area
-    out = [False] * len(seen)
-    for r, good in zip(rows.tolist(), ok.tolist(), strict=True):
-        out[r] = good
     return out
 
 
