@@ -40,12 +40,12 @@ TABLE1_HEADER = (
 PROFILE_LINES = {
     "paper": "`paper`: the strict reading: speed V/d in States 3 and 4, only Fig. 3's transitions, "
     "eq. 17 as written (no gap), eq. 12 without a slide, cleaning only in States 3 and 4, no "
-    "operator action; it ends when its robots have finished on their own.",
+    "operator action; the pivot ends a packing from its planets' radio reports.",
     "improved": "`improved` (default): the project's extensions `capacity_speed` (up to "
     "`capacity_target` x V of spill swept per second, faster over partly clean strips), "
-    "`clean_while_deploying`, `state_2_3_transitions`, `spacing_gap`, `gather_slide`, and the "
-    "operator actions `operator_rounds`, `operator_end`, `operator_stall`, `operator_revisit` "
-    "(counted in every summary).",
+    "`clean_while_deploying`, `state_2_3_transitions`, `spacing_gap`, `gather_slide`, "
+    "`obstacle_slide`; no operator action either (the options `operator_rounds`, "
+    "`operator_end`, `operator_stall`, `operator_revisit` are off, counted when used).",
 }
 
 
