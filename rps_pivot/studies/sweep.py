@@ -55,6 +55,8 @@ HELP = "run a parameter sweep (grid x seeds) in parallel and aggregate its metri
 
 #: Summary fields that measure the machine, not the run; excluded when comparing runs.
 WALL_CLOCK_FIELDS = ("wall_seconds", "steps_per_second", "qp_seconds_per_step")
+#: Series that measure the machine (RunResult.series), likewise excluded.
+WALL_CLOCK_SERIES = ("qp_seconds",)
 #: Iterations between two samples of the stored area curve.
 AREA_EVERY = 10
 
@@ -97,7 +99,9 @@ def _execute_safe(job: Job) -> tuple[str, dict[str, Any] | None, str | None]:
 # Backends: each yields (job id, record or None, error or None) as jobs complete
 
 
-def _local_backend(jobs: Sequence[Job], n_jobs: int) -> Iterator[tuple]:
+def local_backend(jobs: Sequence[Job], n_jobs: int) -> Iterator[tuple]:
+    """Run ``jobs`` on ``n_jobs`` loky workers (1: in-process), yielding ``(id, record, error)``
+    as each completes; a job that raises gives ``record`` None and the error's text."""
     from joblib import Parallel, delayed
 
     if n_jobs == 1:  # in-process: no worker start-up, the reference for speed-ups
@@ -184,7 +188,8 @@ def run_sweep(
     jobs : local worker processes (default: all cores); ignored with a Dask backend.
     scheduler : address of a running Dask scheduler.
     dask_local : start a Dask LocalCluster with this many workers (0: all cores).
-    progress : show a tqdm bar with ETA on stderr.
+    progress : show a tqdm bar with ETA on stderr, when stderr is a terminal (never into a
+        pipe or a log file).
     on_record : called in the driver with each new record after it is written.
     """
     from tqdm import tqdm
@@ -207,9 +212,13 @@ def run_sweep(
         if scheduler is not None or dask_local is not None:
             results = _dask_backend(pending, scheduler, dask_local)
         else:
-            results = _local_backend(pending, min(jobs or os.cpu_count() or 1, len(pending)))
+            results = local_backend(pending, min(jobs or os.cpu_count() or 1, len(pending)))
         bar = tqdm(
-            total=len(pending), desc=spec.name, unit="run", file=sys.stderr, disable=not progress
+            total=len(pending),
+            desc=spec.name,
+            unit="run",
+            file=sys.stderr,
+            disable=not (progress and sys.stderr.isatty()),
         )
         try:
             for jid, record, error in results:
@@ -254,18 +263,45 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--aggregate-only", action="store_true", help="rebuild results.csv from stored runs"
     )
     parser.add_argument("--plots", action="store_true", help="write PNG plots into the folder")
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write into a non-empty folder that does not hold this sweep's outputs",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+#: what a sweep folder holds: its records, its table and its plots
+SWEEP_ENTRIES = ("runs", "results.csv")
+
+
+def foreign_entries(out: Path) -> list[str]:
+    """Names in ``out`` that no sweep writes (its ``runs/``, ``results.csv``, ``*.png``)."""
+    if not out.is_dir():
+        return []
+    return sorted(
+        p.name
+        for p in out.iterdir()
+        if p.name not in SWEEP_ENTRIES and p.suffix != ".png" and not p.name.startswith(".")
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``sweep`` command: 0 on success, 1 if a run failed; bad input raises ValueError."""
-    from .cmdline import check_writable, show_progress
+    from .cmdline import check_path, check_writable, show_progress
 
     spec = load_spec(args.spec)
-    out = Path(args.out) if args.out else Path("sweeps") / spec.name
+    out = check_path(args.out, "sweep output") if args.out is not None else None
+    out = out if out is not None else Path("sweeps") / spec.name
     if out.exists() and not out.is_dir():
         raise ValueError(f"sweep output {str(out)!r} exists and is not a folder")
     check_writable(out, "sweep output", inside=True)
+    foreign = foreign_entries(out)
+    if foreign and not args.force:
+        raise ValueError(
+            f"sweep output {str(out)!r} holds files that are not a sweep's (e.g. "
+            f"{foreign[0]!r}); pass --force to write beside them"
+        )
     if args.aggregate_only:
         table = aggregate(spec, out)
         if table is None:

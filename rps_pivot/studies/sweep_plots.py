@@ -169,8 +169,9 @@ def coverage_curves(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Common iteration grid and the (runs, K) matrix of A(k)/A(0) of ``records``.
 
-    Curves are interpolated onto the grid; a run that ended early keeps its last value (the
-    mission stops once covered and gathered, so its area no longer changes).
+    Curves are interpolated onto the grid, which ends at the last iteration of the longest run;
+    a run that ended early keeps its last value (the mission stops once covered and gathered,
+    so its area no longer changes).
     """
     if not records:
         raise ValueError("coverage_curves needs at least one run record")
@@ -179,6 +180,8 @@ def coverage_curves(
     if every is None:
         every = max(1, int(np.diff(curves[0]["k"][:2])[0]) if len(curves[0]["k"]) > 1 else 1)
     grid = np.arange(0, end + 1, every, dtype=float)
+    if grid[-1] != end:  # the last iteration of the longest run, off the grid's step
+        grid = np.append(grid, float(end))
     out = np.empty((len(records), grid.size))
     for i, (record, curve) in enumerate(zip(records, curves, strict=True)):
         k = np.asarray(curve["k"], dtype=float)
@@ -209,9 +212,8 @@ def plot_coverage(
         if len(group) > 1:
             half = stats.t.ppf(0.975, len(group) - 1) * curves.std(axis=0, ddof=1)
             half /= math.sqrt(len(group))
-            ax.fill_between(
-                k, 100 * (mean - half), 100 * (mean + half), color=line.get_color(), alpha=0.25
-            )
+            low, high = np.clip(mean - half, 0, 1), np.clip(mean + half, 0, 1)  # a share of A(0)
+            ax.fill_between(k, 100 * low, 100 * high, color=line.get_color(), alpha=0.25)
     ax.axhline(1.0, color="k", lw=0.8, ls=":", label="1% (k_stop)")
     ax.set_xlabel("iteration k")
     ax.set_ylabel("spill left A(k)/A(0) (%)")
