@@ -17,8 +17,11 @@ from rps_pivot.model.config import Fault, ObstacleEvent, ScenarioConfig
 
 #: packing circumradius used on the testbed, metres
 TESTBED_RADIUS = 0.8
-#: iteration cap of a testbed run: 12000 x 0.033 s = 396 s of mission time
-TESTBED_MAX_ITERATIONS = 12000
+#: default iteration cap of a testbed run: 4000 x 0.033 s = 132 s of mission time. The team
+#: ends a packing itself (no operator); each preset's cap is about twice its measured run on the
+#: shim (sc1 642-1912 iterations by shape, sc2 N = 6 974 and N = 16 525, sc3 1450, sc4 2185,
+#: sc5 5252), and the declared duration follows from it (``bundle.estimated_duration``)
+TESTBED_MAX_ITERATIONS = 4000
 
 _BASE: dict[str, Any] = {
     "arena": "testbed",
@@ -30,8 +33,9 @@ _BASE: dict[str, Any] = {
 TESTBED_PRESETS: dict[str, dict[str, Any]] = {
     # Sc. 1: packing shapes (N = 8, Situation I); --shape picks circle/square/triangle/hexagon
     "sc1": {**_BASE, "n_robots": 8, "shape": "circle", "spill": "packing"},
-    # Sc. 2: scalability (circular packing; N = 6 here, --n 2..20 on the testbed)
-    "sc2": {**_BASE, "n_robots": 6, "shape": "circle", "spill": "packing"},
+    # Sc. 2: scalability (circular packing; N = 6 here, --n 2..20 on the testbed: a small team
+    # needs a larger --max-iterations)
+    "sc2": {**_BASE, "n_robots": 6, "shape": "circle", "spill": "packing", "max_iterations": 3000},
     # Situation II: the spill covers part of the packing
     "situation2": {**_BASE, "n_robots": 8, "shape": "circle", "spill": "partial"},
     # Sc. 3: a coverage fault (robot 4 moves on but cleans nothing for k in [500, 1500)); the
@@ -42,6 +46,7 @@ TESTBED_PRESETS: dict[str, dict[str, Any]] = {
         "shape": "circle",
         "spill": "packing",
         "faults": (Fault("coverage", 3, 500, 1500),),
+        "max_iterations": 3000,
     },
     # Sc. 4: a wall segment appears inside the packing at k = 1300 (across the radial
     # direction, as in the paper-arena preset, scaled to the 0.8 m packing)
@@ -51,6 +56,7 @@ TESTBED_PRESETS: dict[str, dict[str, Any]] = {
         "shape": "circle",
         "spill": "packing",
         "obstacles": (ObstacleEvent(1300, (((0.20, -0.36), (0.40, -0.16)),)),),
+        "max_iterations": 4500,
     },
     # Sc. 5: a spill stretched along the arena, covered in hexagonally packed circles
     "sc5": {
@@ -62,7 +68,7 @@ TESTBED_PRESETS: dict[str, dict[str, Any]] = {
         "packing_radius": 0.35,
         "spill_radius": 0.35,
         "spill_aspect": 2.0,
-        "max_iterations": 20000,
+        "max_iterations": 10000,
     },
 }
 
