@@ -432,3 +432,41 @@ def test_rotating_and_translating_the_world_gives_the_same_commands():
     for (u1, m1), (u2, m2) in zip(base, moved_cmds, strict=True):
         assert m1 == m2
         np.testing.assert_allclose(u1, u2, atol=1e-9)
+
+
+def test_a_robot_that_cleans_nothing_gives_up_until_it_is_back_at_the_pivot():
+    from rps_pivot.model.control import step_team
+
+    world = disc_world()  # spill everywhere: it always sees some
+    params = dataclasses.replace(PARAMS, give_up_steps=5)
+    obs = observe(world, poses_of([0.0, -0.6, 0.0]))[1]
+    batch = ObservationBatch.stack([obs])
+
+    def robot():
+        ctrl = PlanetController(params, "circle", 1.0, 3)
+        ctrl.memory.mode = Mode.TRACK_SPILL
+        return ctrl
+
+    idle, busy, failed = robot(), robot(), robot()
+    for step in range(1, 8):
+        step_team([idle], batch, np.zeros(1))  # its cleaning system took in nothing
+        step_team([busy], batch, np.ones(1))  # at capacity
+        step_team([failed], batch, np.full(1, np.nan))  # it knows its system has failed
+        assert (idle.mode == Mode.TO_PIVOT) == (step >= 5)
+        assert busy.mode in (Mode.TRACK_PACKING, Mode.TRACK_SPILL)
+        assert failed.mode in (Mode.TRACK_PACKING, Mode.TRACK_SPILL)
+    # blind to the spill on its way in; it may search again once gathered at the pivot
+    assert idle.memory.search_over and not idle.report(1).spill_in_sight
+    step_team([idle], ObservationBatch.stack([observe(world, poses_of([0.0, -0.2, 0.0]))[1]]))
+    assert idle.gathered and not idle.memory.search_over
+
+
+def test_a_spill_edge_next_to_the_pivot_is_tracked_at_min_track_radius():
+    # only a small disc of spill around the pivot is left: the edge (r = 0.08) is nearer than
+    # min_track_radius, so the robot holds 0.2 m instead of steering into the pivot
+    world = disc_world(spill=Point(0, 0).buffer(0.08, 64))
+    ctrl = controller()
+    ctrl.memory.mode = Mode.TRACK_SPILL
+    u = ctrl.step(observe(world, poses_of([0.0, -0.2, 0.0]))[1])  # heading +x: tangent CCW
+    assert ctrl.mode == Mode.TRACK_SPILL
+    assert u[0] > 0 and abs(u[1]) < 0.2 * u[0]  # along the tangent, not turned to the pivot
