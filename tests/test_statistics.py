@@ -169,7 +169,8 @@ def test_sample_text_and_headline():
 
 def test_reference_jobs_select_groups_seeds_and_profiles():
     jobs = st.reference_jobs()
-    assert len(jobs) == 80 + 4 * 2 * 5 + 6 * 2 * 5
+    # Table I, sc1's four shapes, and the seven other presets (sc3-n4 among them)
+    assert len(jobs) == 80 + 4 * 2 * 5 + 7 * 2 * 5
     keys = {st.job_key(p, j) for p, j in jobs}
     assert ("sc2", "circle", 16, "paper") in keys and ("sc1", "triangle", 8, "improved") in keys
     quick = st.reference_jobs(2, ["sc2", "sc4"], ["paper"])
@@ -222,10 +223,10 @@ def test_record_replaces_only_the_selected_groups_and_compare_exits_on_failure(
     monkeypatch.setattr(
         st, "run_rows", lambda jobs, n, progress=None: (fake["rows"], fake["failed"])
     )
-    first = _rows(("sc3", "circle", 4, "paper")) + _rows(("sc4", "circle", 4, "paper"))
+    first = _rows(("sc3", "circle", 8, "paper")) + _rows(("sc4", "circle", 4, "paper"))
     fake["rows"] = first
     assert script.main(["record", "--reference", str(path), "--quiet"]) == 0
-    again = _rows(("sc3", "circle", 4, "paper"), k_stop=(1, 2, 3, 4, 5))
+    again = _rows(("sc3", "circle", 8, "paper"), k_stop=(1, 2, 3, 4, 5))
     fake["rows"] = again
     args = ["--only", "sc3", "--profile", "paper", "--reference", str(path), "--quiet"]
     assert script.main(["record", *args]) == 0
@@ -237,7 +238,7 @@ def test_record_replaces_only_the_selected_groups_and_compare_exits_on_failure(
     fake["failed"] = {"sc3_x": "RuntimeError: boom"}
     assert script.main(["compare", "--seeds", "5", *args]) == 1
     fake["failed"] = {}
-    fake["rows"] = _rows(("sc3", "circle", 4, "paper"), k_stop=(1, 2, 3, 4, 5), too_close_steps=1)
+    fake["rows"] = _rows(("sc3", "circle", 8, "paper"), k_stop=(1, 2, 3, 4, 5), too_close_steps=1)
     assert script.main(["compare", *args]) == 1
     fake["rows"] = again
     assert script.main(["compare", *args]) == 0

@@ -217,12 +217,9 @@ class ScenarioConfig:
                 isinstance(getattr(self, name), bool),
                 f"{name} must be true or false, got {getattr(self, name)!r}",
             )
-        _check(
-            isinstance(self.radio_drop_rate, (int, float))
-            and not isinstance(self.radio_drop_rate, bool)
-            and 0.0 <= self.radio_drop_rate < 1.0,
-            f"radio_drop_rate must be a probability in [0, 1), got {self.radio_drop_rate!r}",
-        )
+        drop = self.radio_drop_rate
+        ok = isinstance(drop, (int, float)) and not isinstance(drop, bool) and 0.0 <= drop < 1.0
+        _check(ok, f"radio_drop_rate must be a probability in [0, 1), got {drop!r}")
         _check(
             isinstance(self.n_robots, int) and 2 <= self.n_robots <= 50,
             f"n_robots must be an integer in 2..50 (pivot included), got {self.n_robots!r}",
