@@ -321,3 +321,26 @@ def test_display_runs_inside_a_mission(monkeypatch):
     assert res.summary["iterations"] == 30
     # updates at k = 0, 10, 20; two planet trails holding the recorded steps so far
     assert calls == [(2, 1), (2, 11), (2, 21)]
+
+
+def test_fig6ab_shows_the_start_and_the_paths_by_state(runs):
+    res = runs[3]
+    fig = plotting.fig6ab(res)
+    ax_a, ax_b = fig.axes
+    poses, modes = res.series["poses"], res.series["modes"]
+    # (a) the start: each planet's path has only its first point, the spill at k = 0
+    for i, coll in zip((1, 2), ax_a.collections, strict=True):
+        np.testing.assert_allclose(
+            np.concatenate(coll.get_segments()), poses[:1, :2, i], rtol=0, atol=1e-6
+        )
+    np.testing.assert_array_equal(ax_a.images[0].get_array()[..., 3] > 0, res.snapshots[0])
+    # (b) the whole run, its legend naming every state the planets were in
+    for i, coll in zip((1, 2), ax_b.collections, strict=True):
+        pieces = coll.get_segments()
+        path = np.concatenate([pieces[0]] + [p[1:] for p in pieces[1:]])
+        np.testing.assert_allclose(path, poses[:, :2, i], rtol=0, atol=1e-6)
+    seen = sorted({int(m) for m in np.unique(modes[:, 1:])})
+    labels = [t.get_text() for t in ax_b.get_legend().get_texts()]
+    assert [STATE_NAMES[m] for m in seen] == [lab for lab in labels if lab.startswith("State")]
+    with pytest.raises(ValueError, match="snapshot"):
+        plotting.fig6ab(dataclasses.replace(res, snapshots={}))

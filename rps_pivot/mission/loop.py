@@ -47,8 +47,9 @@ from rps_pivot.model.world import SpillWorld
 
 from .api import DT, RpsApi, distance_sensors, load_rps
 from .commands import limit_wheels, to_world
+from .comms import TeamComms
 from .obstacles import mask_pending, segment_clearance, segments_of, unreachable_cells
-from .rounds import REVISIT_FRACTION, Rounds
+from .rounds import Rounds
 from .start import build_spill, initial_conditions, packings_to_cover
 from .summary import summarise
 
@@ -72,7 +73,7 @@ class StepState:
     capacity: float
     wheels: tuple[float, float, float]  # MAX_WHEEL_VELOCITY, WHEEL_RADIUS, BASE_LENGTH
     cleans: np.ndarray  # mode -> whether it cleans
-    modes: np.ndarray  # (N,) last modes (the pivot's as PIVOT_SIGNAL)
+    modes: np.ndarray  # (N,) last modes (the pivot's as PIVOT_SIGNAL), as the robots signal
     signals: np.ndarray  # (N,) light signals
     active: np.ndarray  # (N,) robots cleaning during the last step
     mode_time: np.ndarray  # (N, modes) steps spent in each mode
@@ -84,6 +85,7 @@ class StepState:
     prev: np.ndarray | None = None
     qp_time: float = 0.0
     local_failures: int = 0
+    cleaned: np.ndarray | None = None  # (N,) what each robot processed in the last step
     k: int = 0
 
 
@@ -147,7 +149,7 @@ class CoverageMission:
             PlanetController(p, config.shape, config.packing_radius, config.n_planets)
             for _ in range(config.n_planets)
         ]
-        self.epsilon = self.controllers[0].epsilon
+        self.epsilon = p.gather_radius(config.n_planets)
         self.pivot = PivotController()
         self.observer = ObservationBuilder(
             p.r_vision,
@@ -162,6 +164,13 @@ class CoverageMission:
         )
         self.initial_conditions = initial_conditions(config, self.packing, self.r_comm, self.rng)
         self._certificate_kernel: Callable | None = None
+        # what the robots tell each other: the radio (planet -> pivot within r_comm, the
+        # pivot's beacon with its command) and the pivot's ledger of what it heard
+        self.comms = TeamComms(config, self.r_comm, PIVOT)
+        #: robots a fault has stopped (the world's record of the faults it imposed)
+        self.failed = np.zeros(config.n_robots, dtype=bool)
+        #: at the end of the run, every robot not stopped by a fault was within epsilon
+        self.gathered_at_end = False
 
     def use_kernels(
         self,
@@ -258,7 +267,7 @@ class CoverageMission:
             capacity=self.capacity,
             wheels=(float(r.MAX_WHEEL_VELOCITY), float(r.WHEEL_RADIUS), float(r.BASE_LENGTH)),
             cleans=cleans,
-            modes=np.array([PIVOT_SIGNAL] + [c.mode for c in self.controllers]),
+            modes=np.array([PIVOT_SIGNAL] + [int(Mode.DEPLOY)] * cfg.n_planets),
             signals=signals,
             active=np.zeros(n, dtype=bool),
             mode_time=np.zeros((n, len(Mode)), dtype=np.int64),
@@ -280,6 +289,7 @@ class CoverageMission:
             d = self.config.controller.d
             cleaned = self.world.sweep(st.prev, x, st.active, d, st.capacity)
         st.prev = x.copy()
+        st.cleaned = cleaned
         area = self.world.remaining_area()
         errors = getattr(r, "last_step_errors", None)
         st.rec.record(
@@ -321,9 +331,10 @@ class CoverageMission:
         distances = self._distances(r, st.obstacles_on)
         vision_ok, frozen, no_clean = self._faults(k)
         for i, ctrl in enumerate(self.controllers, start=1):
-            if frozen[i] and ctrl.mode != Mode.STOPPED:
+            if frozen[i] and not self.failed[i]:
                 ctrl.stop()
                 st.rec.event(k, "mobility_failure", robot=i)
+        self.failed |= frozen | ~vision_ok  # a failed vision stops its robot (Algorithm 1)
         obs = self.observer.build(
             x,
             PIVOT,
@@ -344,10 +355,14 @@ class CoverageMission:
         Returns the commands and the robots held still (stopped or frozen; not the pivot).
         """
         n, k, rounds = self.config.n_robots, st.k, st.rounds
-        before = [c.memory.mode for c in self.controllers]  # after the operator and faults
+        before = st.modes[1:].tolist()  # what the robots signalled last step
+        self.comms.beacon(self.controllers, x)
         body = np.zeros((2, n))
-        body[:, obs.robots] = step_team(self.controllers, obs).T
-        after = [c.memory.mode for c in self.controllers]
+        # each robot's own cleaning system measures what it processed (unknown while failed)
+        took = np.zeros(n) if st.cleaned is None else st.cleaned / st.capacity
+        intake = np.where(no_clean, np.nan, took)[obs.robots]
+        body[:, obs.robots] = step_team(self.controllers, obs, intake).T
+        after = self.comms.exchange(k, x, obs, self.controllers)
         if after != before:
             for i, (mode, previous) in enumerate(zip(after, before, strict=True), start=1):
                 if mode != previous:
@@ -398,6 +413,7 @@ class CoverageMission:
 
     def finish(self, st: StepState, r) -> RunResult:
         """The :class:`RunResult` of the run that ended at step ``st.k``."""
+        self.gathered_at_end = st.prev is not None and self._all_gathered(st.prev)
         return summarise(self, st, r, time.perf_counter() - st.started)
 
     # -- helpers of the phases -------------------------------------------------------------
@@ -459,6 +475,7 @@ class CoverageMission:
         return mask_pending(d, r.get_distance_endpoints(), pending)
 
     def _reachable_a0(self) -> float:
+        """Spill area the team can reach in the packing (the obstacles' cells excluded)."""
         w = self.world
         return float(np.count_nonzero(w.initial_spill & w.in_packing)) * w.cell_area
 
@@ -466,35 +483,8 @@ class CoverageMission:
         """Share of the whole spill cleaned so far."""
         return 1.0 - self.world.total_remaining_area() / self.spill_area0
 
-    def _revisit(self, plan: list[int]) -> int | None:
-        """The packing with the most spill left, among those not yet visited twice."""
-        w = self.world
-        gx, gy = np.meshgrid(w.xs, w.ys)
-        best, best_area = None, 0.0
-        for i, tile in enumerate(self.packings):
-            if plan.count(i) > 1:
-                continue
-            left = np.count_nonzero(w.spill & tile.contains(gx, gy)) * w.cell_area
-            if left > max(best_area, REVISIT_FRACTION * tile.area):
-                best, best_area = i, left
-        return best
-
-    def _reset_live(self) -> None:
-        """A new round: every planet that has not failed starts Algorithm 1 again."""
-        for ctrl in self.controllers:
-            if ctrl.mode != Mode.STOPPED:
-                ctrl.reset()
-
-    def _team_finished(self) -> bool:
-        """Every live planet gathered in State 2 and seeing no spill (the robots' own states)."""
-        live = [c for c in self.controllers if c.mode != Mode.STOPPED]
-        return all(c.mode == Mode.TO_PIVOT and c.gathered and not c.memory.sees_spill for c in live)
-
-    def _team_gathered(self) -> bool:
-        """Every live planet reports itself gathered (its own state)."""
-        return all(c.gathered for c in self.controllers if c.mode != Mode.STOPPED)
-
     def _all_gathered(self, x: np.ndarray) -> bool:
+        """Every robot not stopped by a fault is within epsilon of the pivot (global poses: a
+        measurement, or the operator's test)."""
         rho = np.hypot(x[0, 1:] - x[0, PIVOT], x[1, 1:] - x[1, PIVOT])
-        alive = np.array([c.mode != Mode.STOPPED for c in self.controllers])
-        return bool(np.all(rho[alive] <= self.epsilon))
+        return bool(np.all(rho[~self.failed[1:]] <= self.epsilon))

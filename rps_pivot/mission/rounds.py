@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from rps_pivot.model.messages import COVER, HERD, MOP_UP
 from rps_pivot.model.metrics import STOP_FRACTION
 
 PIVOT = 0
@@ -38,6 +39,9 @@ STALL_PROGRESS = 0.001
 #: ended on its own (a robot tracking spill it cannot reach, e.g. beside a stopped robot) is
 #: ended by the operator (``stall_end``); far longer than a team takes to gather after k_stop
 END_STALL_ITERATIONS = 3 * STALL_ITERATIONS
+#: most releases (``MOP_UP``) of the gathered planets that see spill, per packing: the pivot
+#: ends the packing once its team has gathered this many times with spill in sight
+MAX_MOP_UPS = 3
 
 
 class Rounds:
@@ -61,6 +65,7 @@ class Rounds:
         self.best_area, self.progress_k = mission.a0, 0
         self.single = mission.config.tiling == "single"
         self.new_rounds = 0  # operator's new rounds in the current packing
+        self.mop_ups = 0  # the pivot's releases of gathered planets in the current packing
         self.rounds = 1  # rounds of Algorithm 1 run, every packing entered and every new round
         self.ops = dict.fromkeys(OPERATOR_ACTIONS, 0)
         self.end_reason = "max_iterations"
@@ -73,7 +78,10 @@ class Rounds:
         if not self.herding:
             return self._covering(k, x, area)
         m = self.mission
-        if m._team_gathered() and math.dist(x[:2, PIVOT], self.station) <= m.pivot.tolerance:
+        if (
+            m.comms.ledger.team_gathered(k)
+            and math.dist(x[:2, PIVOT], self.station) <= m.pivot.tolerance
+        ):
             self._arrive(k)
         return False
 
@@ -88,9 +96,11 @@ class Rounds:
                 self.k_stop = k
         if area < self.best_area - STALL_PROGRESS * self.a0_tile:
             self.best_area, self.progress_k = area, k
-        # the team ends Algorithm 1 on its own: every live planet gathered in State 2, none
-        # seeing spill (their own states)
-        team_done = m._team_finished()
+        # the team ends Algorithm 1 on its own: the pivot has heard every live planet report
+        # itself gathered, none seeing spill (their radio reports)
+        team_done = m.comms.ledger.packing_done(k) or (
+            self.mop_ups >= MAX_MOP_UPS and m.comms.ledger.team_gathered(k)
+        )
         stalled = cfg.operator_stall and k - self.progress_k > STALL_ITERATIONS
         op_end = cfg.operator_end and not team_done and below and m._all_gathered(x)
         move_on = stalled and not self.single and not below and m._all_gathered(x)
@@ -100,14 +110,19 @@ class Rounds:
             and not team_done
             and k - self.progress_k > END_STALL_ITERATIONS
         )
-        if (team_done or stalled) and not below and self.new_rounds < cfg.operator_rounds:
+        if not team_done and self.mop_ups < MAX_MOP_UPS and m.comms.ledger.spill_left(k):
+            # every planet is gathered but some see spill: the pivot releases them to clean it
+            self.mop_ups += 1
+            m.comms.broadcast(MOP_UP)
+            rec.event(k, "mop_up", tile=self.tile, area=area)
+        elif (team_done or stalled) and not below and self.new_rounds < cfg.operator_rounds:
             # The team has finished (or the spill stopped shrinking) above 1%, e.g. a cut
             # corner out of everyone's sight: the operator starts a new round.
             self.new_rounds += 1
             kind = "stall_round" if stalled and not team_done else "new_round"
             self.ops[kind] += 1
             self.best_area, self.progress_k = area, k
-            m._reset_live()
+            m.comms.broadcast(COVER)
             self.rounds += 1
             rec.event(k, "round", tile=self.tile, area=area, repeat=self.new_rounds, operator=kind)
         elif team_done or op_end or move_on or stall_end:
@@ -129,7 +144,7 @@ class Rounds:
         if self.tile + 1 >= len(plan) and not self.single and cfg.operator_revisit:
             # every packing visited but the target not met: a new round in the packing with
             # the most spill left (each revisited at most once)
-            again = m._revisit(plan)
+            again = self._revisit(plan)
             if again is not None and covered < cfg.coverage_target:
                 plan.append(again)
                 self.ops["revisit"] += 1
@@ -148,8 +163,7 @@ class Rounds:
         self.tile += 1
         self.herding = True
         self.station = np.array(m.packings[plan[self.tile]].center, float)
-        for ctrl in m.controllers:
-            ctrl.herd()
+        m.comms.broadcast(HERD)
         rec.event(k, "herd", tile=self.tile, to=list(self.station))
         return False
 
@@ -162,12 +176,27 @@ class Rounds:
         self.a0_tile = max(m.world.remaining_area(), 1e-12)
         self.best_area, self.progress_k = self.a0_tile, k
         self.k_stop_tiles.append(None)
-        self.new_rounds = 0
-        m._reset_live()
+        self.new_rounds = self.mop_ups = 0
+        m.comms.broadcast(COVER)
         if self.display is not None:
             self.display.set_packing(m.packing)
         self.rounds += 1
         self.rec.event(k, "round", tile=self.tile, area=self.a0_tile)
+
+    def _revisit(self, plan: list[int]) -> int | None:
+        """The packing with the most spill left (the true raster: the operator's knowledge),
+        among those not yet visited twice."""
+        m = self.mission
+        w = m.world
+        gx, gy = np.meshgrid(w.xs, w.ys)
+        best, best_area = None, 0.0
+        for i, tile in enumerate(m.packings):
+            if plan.count(i) > 1:
+                continue
+            left = np.count_nonzero(w.spill & tile.contains(gx, gy)) * w.cell_area
+            if left > max(best_area, REVISIT_FRACTION * tile.area):
+                best, best_area = i, left
+        return best
 
     def tiles_covered(self) -> int:
         """Packings covered: those entered, the current one only once converged."""

@@ -29,9 +29,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import Packing, radial_function
+from .messages import COVER, HERD, Command, Report
 from .modes import Mode
 from .params import ControllerParams
 from .perception import PerceptionKernel, Percepts, perceive
+from .search import robot_in_the_way, worth_resuming
 from .sensing import DistanceSensors, Observation, ObservationBatch
 
 # ---------------------------------------------------------------------------------------------
@@ -99,6 +101,20 @@ class PlanetMemory:
     sees_spill: bool = False
     #: compass bearing (packing frame) at which the pivot was last heard; None: never
     pivot_bearing: float | None = None
+    #: the pivot's round (its radio command) this robot is acting on
+    command_round: int = 0
+    #: it sees enough spill to leave State 2 for (``ControllerParams.resume_factor``)
+    worth_resuming: bool = False
+    #: consecutive cleaning steps in which it processed (almost) nothing
+    idle: int = 0
+    #: consecutive steps in State 2 with spill worth resuming for in sight
+    seen_steps: int = 0
+    #: a robot in sight lies right ahead on its way to the pivot (this step)
+    way_blocked: bool = False
+    #: released by the pivot (``MOP_UP``) to clean the spill it sees although gathered
+    released: bool = False
+    #: it has ended its search until it is back at the pivot (``ControllerParams.give_up_steps``)
+    search_over: bool = False
 
 
 class PlanetController:
@@ -146,14 +162,44 @@ class PlanetController:
 
     def reset(self) -> None:
         """Start a new round (next packing): back to deployment."""
-        self.memory = PlanetMemory()
+        self.memory = PlanetMemory(command_round=self.memory.command_round)
 
     def herd(self) -> None:
         """Follow the pivot to the next packing (unless stopped)."""
         if self.memory.mode != Mode.STOPPED:
             self.memory = PlanetMemory(
-                mode=Mode.HERD, gathered=True, pivot_bearing=self.memory.pivot_bearing
+                mode=Mode.HERD,
+                gathered=True,
+                pivot_bearing=self.memory.pivot_bearing,
+                command_round=self.memory.command_round,
             )
+
+    def hear(self, command: Command) -> bool:
+        """The pivot's command, heard on its radio beacon; ``True`` if it is new and acted on.
+
+        A new round of coverage sends a live robot back to deployment; ``HERD`` makes it follow
+        the pivot to the next packing; ``MOP_UP`` lets a gathered robot leave the pivot again for
+        spill worth resuming for in its sight. A failed robot only takes note of the round.
+        """
+        mem = self.memory
+        if command.round <= mem.command_round:
+            return False
+        if mem.mode != Mode.STOPPED:
+            if command.phase == HERD:
+                self.herd()
+            elif command.phase == COVER:
+                self.reset()
+            else:  # MOP_UP: a gathered robot may leave for spill in sight
+                mem.released = True
+        self.memory.command_round = command.round
+        return True
+
+    def report(self, sender: int) -> Report:
+        """What this robot tells the pivot over the radio (its own state, as it knows it)."""
+        mem = self.memory
+        at_pivot = mem.gathered and mem.mode in (Mode.TO_PIVOT, Mode.HERD)
+        in_sight = mem.sees_spill and mem.worth_resuming and not mem.search_over
+        return Report(sender, int(mem.mode), bool(at_pivot), bool(in_sight), mem.command_round)
 
     def without_fix(self, compass: float, repulsion: np.ndarray) -> np.ndarray:
         """Velocity of a planet that does not hear the pivot (beyond r_comm).
@@ -186,8 +232,14 @@ class PlanetController:
         """One control step: update the mode from ``obs`` and return the body-frame velocity."""
         return step_team([self], ObservationBatch.stack([obs], self.sensors))[0]
 
-    def decide(self, k: PerceptRows, r: int) -> tuple[float, float]:
+    def decide(
+        self, k: PerceptRows, r: int, worth_resuming: bool = True, intake: float = math.nan
+    ) -> tuple[float, float]:
         """Mode update and velocity of Algorithm 1 from this robot's percepts (row ``r``).
+
+        ``worth_resuming``: enough spill in sight to leave State 2 for; ``intake``: what its
+        own cleaning system processed in the last step, as a share of its capacity (NaN: not
+        known, e.g. while the system has failed).
 
         The velocity's components are computed one by one in plain floats, with the same
         operations in the same order as the vector expressions in the comments.
@@ -225,13 +277,38 @@ class PlanetController:
                     p.v_travel,
                 )
 
-        if mem.mode == Mode.TO_PIVOT and not (in_spill or k.boundary_seen[r]):
-            mem.gathered = mem.gathered or rho <= self.epsilon - 0.5 * p.epsilon_margin
+        mem.worth_resuming = worth_resuming and not mem.search_over
+        # ... and only for spill it can follow counter-clockwise (on the band ahead, or ahead of
+        # it): spill only behind would send it straight back to State 2
+        ahead = not math.isnan(k.edge[r]) or k.nearest_ahead[r]
+        seen_here = (in_spill or k.boundary_seen[r]) and mem.worth_resuming and ahead
+        # ... seen in resume_steps consecutive steps (what flickers with the heading does not)
+        mem.seen_steps = mem.seen_steps + 1 if seen_here else 0
+        seen_here = mem.seen_steps >= p.resume_steps
+        # a gathered robot holds (gather_hold) unless the pivot has released it (MOP_UP)
+        held = mem.gathered and p.gather_hold and not mem.released
+        if mem.mode == Mode.TO_PIVOT and (held or not seen_here):
+            # State 2 ends only at spill worth resuming for (resume_factor x specks in sight):
+            # less than that is what the robot left behind as not worth cleaning
+            # gathered once within epsilon - margin/2, and while within epsilon
+            reach = (
+                self.epsilon if mem.gathered else self.epsilon - p.gather_depth * p.epsilon_margin
+            )
+            if mem.way_blocked:
+                reach = self.epsilon - 0.1 * p.epsilon_margin  # stopped by one gathered before it
+            mem.gathered = rho <= reach
+            if mem.gathered:
+                mem.search_over = False  # back at the pivot: it may search again
             return self._to_pivot(k, r, rho)
-        mem.gathered = False
+        mem.gathered = mem.released = False
         came_from = mem.mode
+        if came_from in (Mode.TRACK_PACKING, Mode.TRACK_SPILL) and not math.isnan(intake):
+            # the search ends when its cleaning has processed nothing for give_up_steps
+            mem.idle = mem.idle + 1 if intake < p.idle_intake else 0
+            if p.give_up_steps and mem.idle >= p.give_up_steps:
+                mem.search_over, mem.idle = True, 0
 
-        if not spill_seen:
+        if not spill_seen or mem.search_over:
             return self._leave_coverage(k, r, rho)
 
         # Coverage operation, riding the spill edge measured just ahead of the strip.
@@ -260,7 +337,9 @@ class PlanetController:
                 norm = math.hypot(tx, ty)
                 tx, ty = tx / norm, ty / norm
         else:
-            target_r = edge_radius + p.boundary_offset
+            # an edge nearer the pivot than d0 is held at d0 (min_track_radius): the strip
+            # reaches d further in, and steering at it would drive the robot into the pivot
+            target_r = max(edge_radius + p.boundary_offset, p.min_track_radius)
         # Inward, the radial term turns the robot at most max_turn off the boundary tangent, so
         # it keeps moving on (and its strip keeps sweeping ahead) while it changes lanes.
         # Outward steps (the spill reaches further out ahead) are taken steeply: a shallow
@@ -302,9 +381,19 @@ class PlanetController:
         # u = xi3 (0 - rho e_r)
         ux, uy = p.xi3 * (0.0 - rho * e_r[0]), p.xi3 * (0.0 - rho * e_r[1])
         if self.memory.gathered:
-            # Inside the ring: keep closing in gently so late arrivals find room.
-            f = p.v_clean / max(math.hypot(ux, uy), 1e-9)
-            ux, uy = ux * f, uy * f
+            if rho <= self.epsilon - p.gather_depth * p.epsilon_margin:
+                # Gathered: hold the place (a robot pressing on to the pivot would crowd the
+                # ring and leave no room for late arrivals), only making way (eq. 7).
+                ux, uy = 0.0, 0.0
+            else:
+                # pushed out of the ring: close in gently
+                f = p.v_clean / max(math.hypot(ux, uy), 1e-9)
+                ux, uy = ux * f, uy * f
+        elif p.gather_slide > 0 and self.memory.way_blocked and rho <= self.epsilon + p.d0:
+            # (outside epsilon: inside, a robot whose way is blocked is gathered)
+            # a robot in sight right ahead on the way in: move round the ring to a free gap
+            f = math.hypot(ux, uy)
+            ux, uy = f * e_t[0], f * e_t[1]
         elif rho <= self.epsilon + p.d0:
             f = p.gather_slide * math.hypot(ux, uy)
             ux, uy = ux + f * e_t[0], uy + f * e_t[1]
@@ -327,8 +416,15 @@ class PerceptRows:
             setattr(self, name, getattr(k, name).tolist())
 
 
-def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> np.ndarray:
+def step_team(
+    controllers: list[PlanetController],
+    batch: ObservationBatch,
+    intake: np.ndarray | None = None,
+) -> np.ndarray:
     """Step every controller on its own row of ``batch``; returns body-frame velocities (n, 2).
+
+    ``intake`` (n,): what each robot's own cleaning system processed in the last step, as a
+    share of its capacity (NaN or ``None``: not known).
 
     The perception arithmetic runs once for the stacked rows (each row only sees its own
     observation); the mode logic then runs per controller. All controllers must share
@@ -354,11 +450,18 @@ def step_team(controllers: list[PlanetController], batch: ObservationBatch) -> n
     bearing = (batch.compass + np.arctan2(batch.pivot[:, 1], batch.pivot[:, 0])).tolist()
     rows = PerceptRows(k)
     fixed = fix.tolist()
+    p = lead.params
+    worth = worth_resuming(
+        batch, lead.params, lead.shape, lead.radius, lead.speck_area, k.spill_seen
+    )
+    took = [math.nan] * len(batch) if intake is None else np.asarray(intake, float).tolist()
+    in_way = robot_in_the_way(batch, p.safety_spacing).tolist()
     for r in live:
         ctrl = controllers[r]
+        ctrl.memory.way_blocked = in_way[r]
         if fixed[r]:
             ctrl.memory.pivot_bearing = bearing[r]
-            out[r] = ctrl.decide(rows, r)
+            out[r] = ctrl.decide(rows, r, worth[r], took[r])
         else:
             out[r] = ctrl.without_fix(float(batch.compass[r]), k.repulsion_travel[r])
     return out

@@ -77,10 +77,10 @@ OPERATOR_DEFAULTS: dict[str, dict[str, Any]] = {
         "operator_revisit": False,
     },
     "improved": {
-        "operator_rounds": 2,
-        "operator_end": True,
-        "operator_stall": True,
-        "operator_revisit": True,
+        "operator_rounds": 0,
+        "operator_end": False,
+        "operator_stall": False,
+        "operator_revisit": False,
     },
 }
 
@@ -138,6 +138,26 @@ class ControllerParams:
         capacity the world enforces). (Extension of ``improved``.)
     state_2_3_transitions : allow direct transitions between States 2 and 3; Fig. 3 has none,
         so without them a robot passes through State 4. (Extension of ``improved``.)
+    resume_factor : a robot in State 2 goes back to covering only when the spill of the
+        packing in sight is at least this many times the speck area (the hysteresis of
+        "detects dS"; 1: as much as ends a search); it also reports spill in sight to the
+        pivot only then.
+    resume_steps : a robot in State 2 goes back to covering once it has seen such spill (that
+        it can follow counter-clockwise) in this many consecutive steps.
+    give_up_steps : a cleaning robot whose own cleaning system has processed less than
+        ``idle_intake`` of its capacity for this many consecutive steps ends its search: it
+        goes to the pivot (State 2), blind to spill until it has gathered (0: never).
+    idle_intake : that share of the processing capacity.
+    gather_depth : a robot in State 2 is gathered once within ``epsilon - gather_depth x
+        epsilon_margin`` of the pivot, where it holds its place, and stays gathered while within
+        epsilon.
+    gather_hold : a gathered robot stays gathered, whatever it sees, until the pivot's command
+        releases it (``MOP_UP``: when every planet is gathered and some see spill).
+    min_track_radius : a robot tracking a spill edge nearer the pivot than this holds this
+        radius (its strip reaches d further in), metres.
+    report_period : a planet's radio report goes out when what it says changes and otherwise
+        every this many steps (a heartbeat).
+    report_timeout : the pivot counts a planet's last report for this many steps.
 
     :meth:`profile` gives the two parameter sets: ``"paper"`` (the strict reading) and
     ``"improved"`` (the class defaults: the project's extensions, see :data:`PAPER_READING`).
@@ -183,6 +203,15 @@ class ControllerParams:
     repel_equal_priority: bool = True
     clean_while_deploying: bool = True
     state_2_3_transitions: bool = True
+    resume_factor: float = 3.0
+    give_up_steps: int = 150
+    idle_intake: float = 0.02
+    min_track_radius: float = 0.2
+    gather_depth: float = 0.25
+    gather_hold: bool = True
+    resume_steps: int = 2
+    report_period: int = 30
+    report_timeout: int = 90
 
     @classmethod
     def profile(cls, name: str, **overrides: Any) -> ControllerParams:
@@ -215,6 +244,35 @@ class ControllerParams:
             "capacity_target",
         ):
             _finite_positive(name, getattr(self, name))
+        _check(
+            isinstance(self.resume_factor, (int, float))
+            and math.isfinite(self.resume_factor)
+            and self.resume_factor >= 1.0,
+            f"resume_factor must be a finite number >= 1, got {self.resume_factor!r}",
+        )
+        _finite_nonneg("idle_intake", self.idle_intake)
+        _finite_nonneg("min_track_radius", self.min_track_radius)
+        _check(
+            isinstance(self.gather_depth, (int, float)) and 0.0 <= self.gather_depth <= 1.0,
+            f"gather_depth must be a share in [0, 1] of epsilon_margin, got {self.gather_depth!r}",
+        )
+        _check(
+            isinstance(self.give_up_steps, int)
+            and not isinstance(self.give_up_steps, bool)
+            and self.give_up_steps >= 0,
+            f"give_up_steps must be an integer >= 0 (0: never), got {self.give_up_steps!r}",
+        )
+        for name in ("report_period", "report_timeout", "resume_steps"):
+            value = getattr(self, name)
+            _check(
+                isinstance(value, int) and not isinstance(value, bool) and value >= 1,
+                f"{name} must be an integer >= 1 (steps), got {value!r}",
+            )
+        _check(
+            self.report_timeout >= self.report_period,
+            f"report_timeout ({self.report_timeout}) must be >= report_period "
+            f"({self.report_period}): the pivot would forget planets between their heartbeats",
+        )
         for name in (
             "xi2",
             "spacing_gap",

@@ -47,6 +47,7 @@ __all__ = [
     "draw_trajectories",
     "fig4_trajectories",
     "fig5_snapshots",
+    "fig6ab",
     "fig6cd",
     "fig7_team_sizes",
     "fig8",
@@ -234,6 +235,20 @@ def fig6cd(result: RunResult) -> Figure:
     ax_c.set_title(f"(c) obstacle appears at k = {k_obs}{ended}", fontsize=10)
     run_legend(ax_d, draw_trajectories(ax_d, result))
     ax_d.set_title("(d) trajectories avoiding it")
+    return fig
+
+
+def fig6ab(result: RunResult) -> Figure:
+    """Figs. 6a-b (Situation II): (a) the spill covering part of the packing (dS exists before
+    the task) and the robots' start, (b) the paths coloured by the state each robot is in."""
+    if not result.snapshots:
+        raise ValueError("result has no snapshots; run it with snapshot_every > 0")
+    fig = Figure(figsize=(9, 4.5), layout="constrained")
+    ax_a, ax_b = fig.subplots(1, 2)
+    draw_trajectories(ax_a, result, upto=0)
+    ax_a.set_title("(a) Situation II: dS exists at the start", fontsize=10)
+    run_legend(ax_b, draw_trajectories(ax_b, result))
+    ax_b.set_title("(b) trajectories by state")
     return fig
 
 
