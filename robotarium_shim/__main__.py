@@ -216,13 +216,7 @@ def parse_args(argv: Sequence[str]) -> RunnerArgs:
                         f"--hardware {value!r} is unknown; expected gternal or off"
                     ) from None
             elif key == "--hardware-draw":
-                try:
-                    draw = int(value)
-                except ValueError:
-                    raise UsageError(f"--hardware-draw {value!r} is not an integer") from None
-                if draw < 0:
-                    raise UsageError(f"--hardware-draw {value!r} must be a non-negative integer")
-                overrides["hardware_draw"] = draw
+                overrides["hardware_draw"] = _non_negative_int(key, value)
             elif key == "--arena":
                 if value not in PROFILES:
                     raise UsageError(
@@ -230,13 +224,7 @@ def parse_args(argv: Sequence[str]) -> RunnerArgs:
                     )
                 overrides["arena"] = value
             else:
-                try:
-                    seed = int(value)
-                except ValueError:
-                    raise UsageError(f"--seed {value!r} is not an integer") from None
-                if seed < 0:
-                    raise UsageError(f"--seed {value!r} must be a non-negative integer")
-                overrides["seed"] = seed
+                overrides["seed"] = _non_negative_int(key, value)
         elif a == "--strict":
             overrides["strict"] = True
         elif a == "--fast":
@@ -258,6 +246,17 @@ def parse_args(argv: Sequence[str]) -> RunnerArgs:
         raise UsageError("no script given (python -m robotarium_shim --help)")
     check_script(script)
     return RunnerArgs(script, overrides, rest)
+
+
+def _non_negative_int(key: str, value: str) -> int:
+    """``value`` of option ``key`` as an integer >= 0; ``UsageError`` naming it otherwise."""
+    try:
+        number = int(value)
+    except ValueError:
+        raise UsageError(f"{key} {value!r} is not an integer") from None
+    if number < 0:
+        raise UsageError(f"{key} {value!r} must be a non-negative integer")
+    return number
 
 
 def _writable_report(value: str) -> str:

@@ -66,12 +66,8 @@ def exact_lines(v: Any) -> list[str]:
             f"{'-' if s.coverage is None else f'{100 * s.coverage:.2f}%':>8}  {s.verdict}"
         )
     for s in v.starts:
-        for r in s.reasons:
-            out.append(f"start {s.start}: REJECTED: {r}")
-        for w in s.warnings:
-            out.append(f"start {s.start}: warning: {w}")
-    out.extend(f"REJECTED: {r}" for r in v.reasons)
-    out.extend(f"warning: {w}" for w in v.warnings)
+        out.extend(_problems(f"start {s.start}", s))
+    out.extend(_problems("", v))
     covs = [s.coverage for s in v.starts if s.coverage is not None]
     if covs:
         out.append(f"coverage: min {100 * min(covs):.2f}%, max {100 * max(covs):.2f}%")
@@ -111,13 +107,10 @@ def hardware_lines(v: Any) -> list[str]:
             f"{_against(s, ref, 'k_converge'):<13}  {compute}"
         )
     for s in v.ideal + v.starts:
-        where = f"start {s.start} {'ideal' if s.draw is None else f'draw {s.draw}'}"
-        for r in s.reasons:
-            out.append(f"{where}: REJECTED: {r}")
-        for w in s.warnings:
-            out.append(f"{where}: warning: {w}")
-    out.extend(f"REJECTED: {r}" for r in v.reasons)
-    out.extend(f"warning: {w}" for w in v.warnings)
+        out.extend(
+            _problems(f"start {s.start} {'ideal' if s.draw is None else f'draw {s.draw}'}", s)
+        )
+    out.extend(_problems("", v))
     hw = v.starts
     mds = [s.value("min_pair_distance") for s in hw if s.value("min_pair_distance") is not None]
     walls = [s.value("min_wall_margin") for s in hw if s.value("min_wall_margin") is not None]
@@ -163,3 +156,11 @@ def _against(run: Any, ideal: Any, key: str) -> str:
 
 def _dash(value: Any) -> str:
     return "-" if value is None else str(value)
+
+
+def _problems(where: str, item: Any) -> list[str]:
+    """``item``'s reasons (``REJECTED: ...``) then warnings, each line prefixed ``where: ``."""
+    prefix = f"{where}: " if where else ""
+    return [f"{prefix}REJECTED: {r}" for r in item.reasons] + [
+        f"{prefix}warning: {w}" for w in item.warnings
+    ]
