@@ -21,6 +21,7 @@ from rps_pivot.model.control import (
     repulsive_velocity,
 )
 from rps_pivot.model.geometry import Packing
+from rps_pivot.model.messages import MOP_UP, Command
 from rps_pivot.model.perception import edge_radii
 from rps_pivot.model.sensing import (
     DistanceSensors,
@@ -38,6 +39,8 @@ SENSORS = DistanceSensors.from_orientation(
 BOUNDS = (-1.5, 1.5, -1.5, 1.5)
 RES = 0.01
 PARAMS = ControllerParams()
+#: without gathering slots: State 2 is eq. 12 straight at the pivot all the way in
+NO_SLOTS = ControllerParams(gather_slots=False)
 #: speed V/d throughout States 3 and 4 (as in the paper profile)
 V_OVER_D = dataclasses.replace(PARAMS, capacity_speed=False)
 
@@ -182,7 +185,7 @@ def test_to_pivot_blocked_by_an_unknown_obstacle_moves_round_the_pivot():
     behind = np.full(7, -1.0)
     behind[0] = 0.1  # the rear sensor sees one behind: not on the way
 
-    def step(obs, params=PARAMS):
+    def step(obs, params=NO_SLOTS):
         ctrl = PlanetController(params, "circle", 1.0, 3, sensors=SENSORS)
         ctrl.memory.mode = Mode.TO_PIVOT
         u = ctrl.step(obs)
@@ -455,10 +458,12 @@ def test_a_robot_that_cleans_nothing_gives_up_until_it_is_back_at_the_pivot():
         assert (idle.mode == Mode.TO_PIVOT) == (step >= 5)
         assert busy.mode in (Mode.TRACK_PACKING, Mode.TRACK_SPILL)
         assert failed.mode in (Mode.TRACK_PACKING, Mode.TRACK_SPILL)
-    # blind to the spill on its way in; it may search again once gathered at the pivot
-    assert idle.memory.search_over and not idle.report(1).spill_in_sight
+    # blind to the spill on its way in (it still tells the pivot it sees it); it searches
+    # again only when the pivot releases it, even once gathered at the pivot
+    assert idle.memory.search_over and idle.report(1).spill_in_sight
     step_team([idle], ObservationBatch.stack([observe(world, poses_of([0.0, -0.2, 0.0]))[1]]))
-    assert idle.gathered and not idle.memory.search_over
+    assert idle.gathered and idle.memory.search_over
+    assert idle.hear(Command(1, MOP_UP)) and not idle.memory.search_over
 
 
 def test_a_spill_edge_next_to_the_pivot_is_tracked_at_min_track_radius():

@@ -155,7 +155,8 @@ def test_state_2_resumes_only_for_spill_worth_it_and_a_gathered_planet_holds():
     # pivot releases it
     more = disc_world(spill=Point(0.2, -0.3).buffer(0.1, 64))
     near = observe(more, poses_of([0.0, -0.25, 0.0]))[1]
-    held = PlanetController(ControllerParams(), "circle", 1.0, 3)
+    # (without gathering slots a gathered planet holds its place)
+    held = PlanetController(ControllerParams(gather_slots=False), "circle", 1.0, 3)
     held.memory.mode = Mode.TO_PIVOT
     for _ in range(3):
         u = held.step(near)

@@ -11,7 +11,16 @@ from __future__ import annotations
 import numpy as np
 
 from rps_pivot.model.config import ScenarioConfig
-from rps_pivot.model.messages import COVER, Command, PivotLedger, Radio, Transmitter
+from rps_pivot.model.messages import (
+    COVER,
+    HERD,
+    MOP_UP,
+    SEEK,
+    Command,
+    PivotLedger,
+    Radio,
+    Transmitter,
+)
 from rps_pivot.model.sensing import ObservationBatch
 
 
@@ -33,22 +42,32 @@ class TeamComms:
         planets = tuple(i for i in range(config.n_robots) if i != pivot)
         self.planets = planets
         self.ledger = PivotLedger(planets, p.report_timeout)
+        #: gathering slots about the pivot, one per planet (``ControllerParams.gather_slots``)
+        self.slot_count = p.gathering_slots(len(planets))[1] if p.gather_slots else 0
         self.transmitters = [Transmitter(p.report_period) for _ in planets]
         self.command = Command(0, COVER)
 
-    def broadcast(self, phase: str) -> None:
+    def broadcast(
+        self, phase: str, target: tuple[float, float] | None = None, to: tuple[int, ...] = ()
+    ) -> None:
         """The pivot starts a new round (``COVER``), leads the team on (``HERD``) or releases the
         gathered planets (``MOP_UP``): its beacon carries the command from now on; reports about
         earlier rounds stop counting."""
-        self.ledger.new_round()
-        self.command = Command(self.ledger.round, phase)
+        self.ledger.new_round(keep_slots=phase in (MOP_UP, SEEK))
+        if phase == HERD:
+            self.ledger.sightings.clear()  # what was left in the packing it leaves
+            self.ledger.sought.clear()
+        self.command = Command(self.ledger.round, phase, target, to)
 
     def beacon(self, controllers: list, x: np.ndarray) -> None:
         """The planets within r_comm hear the pivot's command on its beacon (new ones counted)."""
         near = self.radio.in_range(x, self.pivot).tolist()
+        slots = self.ledger.slots
         for i, ctrl in zip(self.planets, controllers, strict=True):
             if near[i] and ctrl.hear(self.command):
                 self.radio.counts.commands_delivered += 1
+            if near[i] and self.slot_count and ctrl.hear_slot(slots.get(i), self.slot_count):
+                self.radio.counts.slots_delivered += 1
 
     def exchange(
         self, k: int, x: np.ndarray, obs: ObservationBatch, controllers: list
@@ -58,5 +77,7 @@ class TeamComms:
         reports = [ctrl.report(i) for i, ctrl in zip(self.planets, controllers, strict=True)]
         due = [rep for rep, tx in zip(reports, self.transmitters, strict=True) if tx.due(k, rep)]
         self.ledger.hear(k, self.radio.deliver(due, x, self.pivot))
+        if self.slot_count:
+            self.ledger.assign_slots(self.slot_count)
         self.radio.counts.light_signals_seen += int(obs.neighbour_owner.size)
         return [rep.state for rep in reports]

@@ -146,8 +146,10 @@ class CoverageMission:
         p = config.controller
         self.r_comm = p.comm_range(config.packing_radius)
         self.controllers = [
-            PlanetController(p, config.shape, config.packing_radius, config.n_planets)
-            for _ in range(config.n_planets)
+            PlanetController(
+                p, config.shape, config.packing_radius, config.n_planets, address=i + 1
+            )
+            for i in range(config.n_planets)
         ]
         self.epsilon = p.gather_radius(config.n_planets)
         self.pivot = PivotController()

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from rps_pivot.model.messages import COVER, HERD, MOP_UP
+from rps_pivot.model.messages import COVER, HERD, MOP_UP, SEEK
 from rps_pivot.model.metrics import STOP_FRACTION
 
 PIVOT = 0
@@ -42,6 +42,9 @@ END_STALL_ITERATIONS = 3 * STALL_ITERATIONS
 #: most releases (``MOP_UP``) of the gathered planets that see spill, per packing: the pivot
 #: ends the packing once its team has gathered this many times with spill in sight
 MAX_MOP_UPS = 3
+#: most times per packing that the pivot sends a planet to look where spill was reported left
+#: behind and no later report has seen it gone (``PivotLedger.seeker``)
+MAX_SEARCH_ROUNDS = 6
 
 
 class Rounds:
@@ -66,6 +69,7 @@ class Rounds:
         self.single = mission.config.tiling == "single"
         self.new_rounds = 0  # operator's new rounds in the current packing
         self.mop_ups = 0  # the pivot's releases of gathered planets in the current packing
+        self.search_rounds = 0  # the pivot's new rounds for spill reported left behind
         self.rounds = 1  # rounds of Algorithm 1 run, every packing entered and every new round
         self.ops = dict.fromkeys(OPERATOR_ACTIONS, 0)
         self.end_reason = "max_iterations"
@@ -115,6 +119,17 @@ class Rounds:
             self.mop_ups += 1
             m.comms.broadcast(MOP_UP)
             rec.event(k, "mop_up", tile=self.tile, area=area)
+        elif (
+            team_done
+            and self.search_rounds < MAX_SEARCH_ROUNDS
+            and (seek := m.comms.ledger.seeker()) is not None
+        ):
+            # the team has gathered, but spill a planet left behind has not been seen gone:
+            # the pivot sends the planet nearest to it to look (its own decision, from reports)
+            self.search_rounds += 1
+            target, planet = seek
+            m.comms.broadcast(SEEK, target, (planet,))
+            rec.event(k, "seek", tile=self.tile, area=area, robot=planet, target=list(target))
         elif (team_done or stalled) and not below and self.new_rounds < cfg.operator_rounds:
             # The team has finished (or the spill stopped shrinking) above 1%, e.g. a cut
             # corner out of everyone's sight: the operator starts a new round.
@@ -176,7 +191,7 @@ class Rounds:
         self.a0_tile = max(m.world.remaining_area(), 1e-12)
         self.best_area, self.progress_k = self.a0_tile, k
         self.k_stop_tiles.append(None)
-        self.new_rounds = self.mop_ups = 0
+        self.new_rounds = self.mop_ups = self.search_rounds = 0
         m.comms.broadcast(COVER)
         if self.display is not None:
             self.display.set_packing(m.packing)

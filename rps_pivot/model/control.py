@@ -29,11 +29,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import Packing, radial_function
-from .messages import COVER, HERD, Command, Report
+from .messages import COVER, HERD, SEEK, Command, Report
 from .modes import Mode
 from .params import ControllerParams
 from .perception import PerceptionKernel, Percepts, perceive
-from .search import robot_in_the_way, worth_resuming
+from .search import gathering_slots, robot_in_the_way, worth_resuming
 from .sensing import DistanceSensors, Observation, ObservationBatch
 
 # ---------------------------------------------------------------------------------------------
@@ -101,6 +101,8 @@ class PlanetMemory:
     sees_spill: bool = False
     #: compass bearing (packing frame) at which the pivot was last heard; None: never
     pivot_bearing: float | None = None
+    #: the pivot's range at that time, metres (NaN: never heard)
+    pivot_range: float = math.nan
     #: the pivot's round (its radio command) this robot is acting on
     command_round: int = 0
     #: it sees enough spill to leave State 2 for (``ControllerParams.resume_factor``)
@@ -111,6 +113,18 @@ class PlanetMemory:
     seen_steps: int = 0
     #: a robot in sight lies right ahead on its way to the pivot (this step)
     way_blocked: bool = False
+    #: body-frame position of its gathering slot (this step; None: none)
+    slot: tuple[float, float] | None = None
+    #: the gathering slot the pivot gave it (None: none yet)
+    slot_index: int | None = None
+    #: where the spill worth resuming for in its sight lies, relative to the pivot in the
+    #: compass frame (this step; None: none in sight)
+    spill_point: tuple[float, float] | None = None
+    #: where the part of it that it leaves behind lies (this step; None: none)
+    behind_point: tuple[float, float] | None = None
+    #: where the pivot sent it to look for spill reported there (``SEEK``), relative to the
+    #: pivot in the compass frame; None: not sent
+    goal: tuple[float, float] | None = None
     #: released by the pivot (``MOP_UP``) to clean the spill it sees although gathered
     released: bool = False
     #: it has ended its search until it is back at the pivot (``ControllerParams.give_up_steps``)
@@ -137,12 +151,17 @@ class PlanetController:
         radius: float,
         n_planets: int,
         sensors: DistanceSensors | None = None,
+        address: int = 1,
     ) -> None:
         self.params = params
+        #: its radio address (its robot index; the pivot is robot 0)
+        self.address = address
         self.sensors = sensors
         self.shape = shape
         self.radius = float(radius)
         self.epsilon = params.gather_radius(n_planets)
+        #: the ring of gathering slots (``ControllerParams.gather_slots``)
+        self.slot_ring, self.slots = params.gathering_slots(n_planets)
         self.speck_area = params.speck_area(Packing(shape, radius).area)
         self.memory = PlanetMemory()
         #: a compiled body of perception's passes (e.g. ``rps_pivot.accel.kernel("perception")``)
@@ -189,17 +208,43 @@ class PlanetController:
                 self.herd()
             elif command.phase == COVER:
                 self.reset()
+            elif command.phase == SEEK:
+                if self.address in command.to and command.target is not None:
+                    # sent to where spill was reported: State 1 with that goal
+                    mem.goal, mem.mode = command.target, Mode.DEPLOY
+                    mem.gathered = mem.released = mem.search_over = mem.was_in_spill = False
             else:  # MOP_UP: a gathered robot may leave for spill in sight
                 mem.released = True
+                mem.search_over = False
         self.memory.command_round = command.round
         return True
+
+    def hear_slot(self, slot: int | None, count: int) -> bool:
+        """The gathering slot the pivot's beacon gives it (of ``count``); ``True`` if new."""
+        if slot == self.memory.slot_index:
+            return False
+        self.memory.slot_index = slot
+        return slot is not None
 
     def report(self, sender: int) -> Report:
         """What this robot tells the pivot over the radio (its own state, as it knows it)."""
         mem = self.memory
         at_pivot = mem.gathered and mem.mode in (Mode.TO_PIVOT, Mode.HERD)
-        in_sight = mem.sees_spill and mem.worth_resuming and not mem.search_over
-        return Report(sender, int(mem.mode), bool(at_pivot), bool(in_sight), mem.command_round)
+        # spill it would leave State 2 for (worth it, ahead of it, seen for resume_steps)
+        in_sight = mem.seen_steps >= self.params.resume_steps
+        bearing = math.nan if mem.pivot_bearing is None else mem.pivot_bearing + math.pi
+        return Report(
+            sender,
+            int(mem.mode),
+            bool(at_pivot),
+            bool(in_sight),
+            mem.command_round,
+            bearing,
+            mem.pivot_range,
+            # spill it leaves behind: any it sees on its way to the pivot, or, while cleaning,
+            # spill behind it and farther out (``worth_resuming``)
+            mem.spill_point if mem.mode == Mode.TO_PIVOT else mem.behind_point,
+        )
 
     def without_fix(self, compass: float, repulsion: np.ndarray) -> np.ndarray:
         """Velocity of a planet that does not hear the pivot (beyond r_comm).
@@ -261,6 +306,8 @@ class PlanetController:
                 return _saturated(*k.repulsion_travel[r], p.v_travel)
             return self._to_pivot(k, r, rho)
 
+        if mem.mode == Mode.DEPLOY and mem.goal is not None:
+            return self._seek(k, r, rho, in_spill, spill_seen)
         if mem.mode == Mode.DEPLOY:
             traversed_out = mem.was_in_spill and not in_spill and rho < r_here
             mem.was_in_spill = in_spill
@@ -281,10 +328,11 @@ class PlanetController:
         # ... and only for spill it can follow counter-clockwise (on the band ahead, or ahead of
         # it): spill only behind would send it straight back to State 2
         ahead = not math.isnan(k.edge[r]) or k.nearest_ahead[r]
-        seen_here = (in_spill or k.boundary_seen[r]) and mem.worth_resuming and ahead
-        # ... seen in resume_steps consecutive steps (what flickers with the heading does not)
+        seen_here = (in_spill or k.boundary_seen[r]) and worth_resuming and ahead
+        # ... seen in resume_steps consecutive steps (what flickers with the heading does not);
+        # a robot whose search is over still counts it (and reports it), but does not resume
         mem.seen_steps = mem.seen_steps + 1 if seen_here else 0
-        seen_here = mem.seen_steps >= p.resume_steps
+        seen_here = mem.seen_steps >= p.resume_steps and not mem.search_over
         # a gathered robot holds (gather_hold) unless the pivot has released it (MOP_UP)
         held = mem.gathered and p.gather_hold and not mem.released
         if mem.mode == Mode.TO_PIVOT and (held or not seen_here):
@@ -297,8 +345,6 @@ class PlanetController:
             if mem.way_blocked:
                 reach = self.epsilon - 0.1 * p.epsilon_margin  # stopped by one gathered before it
             mem.gathered = rho <= reach
-            if mem.gathered:
-                mem.search_over = False  # back at the pivot: it may search again
             return self._to_pivot(k, r, rho)
         mem.gathered = mem.released = False
         came_from = mem.mode
@@ -356,6 +402,29 @@ class PlanetController:
             p.v_travel,
         )
 
+    def _seek(
+        self, k: PerceptRows, r: int, rho: float, in_spill: bool, spill_seen: bool
+    ) -> tuple[float, float]:
+        """State 1 toward the goal the pivot sent it to (``SEEK``): eq. 6 with that goal, until
+        it is in spill or sees spill worth resuming for near the goal (then State 4), or reaches
+        the goal seeing none (then State 2)."""
+        mem, p = self.memory, self.params
+        e_r, phi = k.e_r[r], k.phi[r]
+        # goal - own position in the compass frame, turned into the body frame (by -compass)
+        dx, dy = mem.goal[0] - rho * math.cos(phi), mem.goal[1] - rho * math.sin(phi)
+        turn = math.atan2(e_r[1], e_r[0]) - phi
+        c, s = math.cos(turn), math.sin(turn)
+        bx, by = c * dx - s * dy, s * dx + c * dy
+        dist = math.hypot(bx, by)
+        if in_spill or dist <= 0.5 * p.r_vision:
+            # there (or the goal well in sight): clean what it sees, or go back
+            mem.goal = None
+            found = in_spill or mem.spill_point is not None
+            mem.mode = Mode.TRACK_SPILL if found else Mode.TO_PIVOT
+            return _saturated(*k.repulsion_travel[r], p.v_travel)
+        rep = k.repulsion_travel[r]
+        return _saturated(p.xi1 * bx + rep[0], p.xi1 * by + rep[1], p.v_travel)
+
     def _leave_coverage(self, k: PerceptRows, r: int, rho: float) -> tuple[float, float]:
         """Coverage is over for this robot: State 2. Without ``state_2_3_transitions`` (Fig. 3
         has no 3 -> 2) a robot in State 3 first passes through State 4 (one step, holding
@@ -380,11 +449,42 @@ class PlanetController:
         e_r, e_t = k.e_r[r], k.e_t[r]
         # u = xi3 (0 - rho e_r)
         ux, uy = p.xi3 * (0.0 - rho * e_r[0]), p.xi3 * (0.0 - rho * e_r[1])
-        if self.memory.gathered:
+        slot = self.memory.slot if self.memory.mode == Mode.TO_PIVOT else None
+        if p.obstacle_slide and k.blocked[r] and rho > self.epsilon + p.d0:
+            slot = None  # an unknown obstacle on the way: round it first (below)
+        orbit = self.slot_ring + 1.2 * p.safety_spacing
+        if slot is not None:
+            # the slot's angle about the pivot from the robot's: reached from outside the ring
+            sx, sy = slot[0] + rho * e_r[0], slot[1] + rho * e_r[1]  # pivot -> slot
+            off = math.atan2(e_r[0] * sy - e_r[1] * sx, e_r[0] * sx + e_r[1] * sy)
+            if abs(off) > math.pi / self.slots:
+                # spiral in to the orbit outside the ring, then round it to the slot's angle
+                a = min(max(off, -0.6), 0.6)
+                ca, sa = math.cos(a), math.sin(a)
+                gx = orbit * (ca * e_r[0] - sa * e_r[1]) - rho * e_r[0]
+                gy = orbit * (sa * e_r[0] + ca * e_r[1]) - rho * e_r[1]
+                f = p.v_travel / max(math.hypot(gx, gy), 1e-9)
+                ux, uy = gx * f, gy * f
+            else:
+                # eq. 12's attraction with the slot as its source
+                ux, uy = p.xi3 * slot[0], p.xi3 * slot[1]
+        elif (
+            p.gather_slots
+            and self.memory.mode == Mode.TO_PIVOT
+            and not self.memory.gathered
+            and rho <= orbit + 0.5 * p.safety_spacing
+            and not (p.obstacle_slide and k.blocked[r])
+        ):
+            # every slot in sight is taken: round the ring, outside it, to a free one
+            v = p.v_travel
+            u_radial = min(max(p.k_radial * (orbit - rho), -0.5 * v), 0.5 * v)
+            u_t = math.sqrt(v * v - u_radial * u_radial)
+            ux = u_t * e_t[0] + u_radial * e_r[0]
+            uy = u_t * e_t[1] + u_radial * e_r[1]
+        elif self.memory.gathered:
             if rho <= self.epsilon - p.gather_depth * p.epsilon_margin:
-                # Gathered: hold the place (a robot pressing on to the pivot would crowd the
-                # ring and leave no room for late arrivals), only making way (eq. 7).
-                ux, uy = 0.0, 0.0
+                f = p.gather_press / max(math.hypot(ux, uy), 1e-9)
+                ux, uy = ux * f, uy * f
             else:
                 # pushed out of the ring: close in gently
                 f = p.v_clean / max(math.hypot(ux, uy), 1e-9)
@@ -451,16 +551,27 @@ def step_team(
     rows = PerceptRows(k)
     fixed = fix.tolist()
     p = lead.params
-    worth = worth_resuming(
+    worth, spill_at, left_at = worth_resuming(
         batch, lead.params, lead.shape, lead.radius, lead.speck_area, k.spill_seen
     )
+    spill_at, left_at = spill_at.tolist(), left_at.tolist()
     took = [math.nan] * len(batch) if intake is None else np.asarray(intake, float).tolist()
     in_way = robot_in_the_way(batch, p.safety_spacing).tolist()
+    slots = [None] * len(batch)
+    if p.gather_slots:
+        own = [c.memory.slot_index for c in controllers]
+        own_slot = np.array([-1 if j is None else j for j in own])
+        at = gathering_slots(batch, lead.slot_ring, lead.slots, p.r_vision, own_slot)
+        slots = [None if math.isnan(x) else (x, y) for x, y in at.tolist()]
     for r in live:
         ctrl = controllers[r]
         ctrl.memory.way_blocked = in_way[r]
+        ctrl.memory.slot = slots[r]
+        ctrl.memory.spill_point = None if math.isnan(spill_at[r][0]) else tuple(spill_at[r])
+        ctrl.memory.behind_point = None if math.isnan(left_at[r][0]) else tuple(left_at[r])
         if fixed[r]:
             ctrl.memory.pivot_bearing = bearing[r]
+            ctrl.memory.pivot_range = rows.rho[r]
             out[r] = ctrl.decide(rows, r, worth[r], took[r])
         else:
             out[r] = ctrl.without_fix(float(batch.compass[r]), k.repulsion_travel[r])

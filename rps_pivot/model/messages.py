@@ -18,6 +18,7 @@ messages that the world carries and counts; no robot reads another's memory.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,9 +26,12 @@ import numpy as np
 from .modes import Mode
 
 _STOPPED = int(Mode.STOPPED)
+_TO_PIVOT = int(Mode.TO_PIVOT)
 #: phases of the pivot's command: a new round of coverage, leading the team to the next
 #: packing, and releasing the gathered planets that see spill to clean it
 COVER, HERD, MOP_UP = "cover", "herd", "mop_up"
+#: sending planets to look where spill was reported left behind (``Command.target``)
+SEEK = "seek"
 
 
 @dataclass(frozen=True)
@@ -42,6 +46,11 @@ class Report:
         following the pivot to the next packing).
     spill_in_sight : it sees spill (more than specks) in its vision disc.
     round : the pivot's round it is acting on.
+    bearing, range : its own angle about the pivot in the packing's compass frame (from its
+        fix of the pivot and its compass), radians, and its distance from the pivot, metres;
+        NaN if it has never heard the pivot.
+    spill_at : where the spill worth resuming for in its sight lies (its centroid, relative to
+        the pivot in the compass frame, metres); None if it sees none.
     """
 
     sender: int
@@ -49,9 +58,12 @@ class Report:
     at_pivot: bool
     spill_in_sight: bool
     round: int
+    bearing: float = math.nan
+    range: float = math.nan
+    spill_at: tuple[float, float] | None = None
 
     def content(self) -> tuple[int, bool, bool, int]:
-        """What the report says (all but the sender)."""
+        """What the report says that makes it due (all but the sender and its bearing)."""
         return self.state, self.at_pivot, self.spill_in_sight, self.round
 
 
@@ -61,12 +73,14 @@ class Command:
 
     round: int
     phase: str = COVER
+    #: ``SEEK``: where to look (relative to the pivot, compass frame, m) and who goes
+    target: tuple[float, float] | None = None
+    to: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.phase not in (COVER, HERD, MOP_UP):
-            raise ValueError(
-                f"command phase must be one of {(COVER, HERD, MOP_UP)}, got {self.phase!r}"
-            )
+        phases = (COVER, HERD, MOP_UP, SEEK)
+        if self.phase not in phases:
+            raise ValueError(f"command phase must be one of {phases}, got {self.phase!r}")
 
 
 @dataclass
@@ -78,6 +92,7 @@ class MessageCounts:
     reports_out_of_range: int = 0
     reports_dropped: int = 0
     commands_delivered: int = 0
+    slots_delivered: int = 0
     light_signals_seen: int = 0
 
     def as_dict(self) -> dict[str, int]:
@@ -87,13 +102,20 @@ class MessageCounts:
             "reports_out_of_range": self.reports_out_of_range,
             "reports_dropped": self.reports_dropped,
             "commands_delivered": self.commands_delivered,
+            "slots_delivered": self.slots_delivered,
             "light_signals_seen": self.light_signals_seen,
         }
 
     @property
     def delivered(self) -> int:
-        """Messages that reached their receiver (reports, commands and light signals)."""
-        return self.reports_delivered + self.commands_delivered + self.light_signals_seen
+        """Messages that reached their receiver (reports, commands, gathering slots and light
+        signals)."""
+        return (
+            self.reports_delivered
+            + self.commands_delivered
+            + self.slots_delivered
+            + self.light_signals_seen
+        )
 
 
 class Transmitter:
@@ -170,16 +192,93 @@ class PivotLedger:
     last: dict[int, Report] = field(default_factory=dict)
     heard_at: dict[int, int] = field(default_factory=dict)
     round: int = 0
+    #: gathering slot the pivot gave each planet on its way back (planet -> slot index)
+    slots: dict[int, int] = field(default_factory=dict)
+    #: where planets reported spill that no later report has seen gone (compass frame, m)
+    sightings: list[tuple[float, float]] = field(default_factory=list)
+    #: a report from within this distance of a sighting that sees no spill clears it (m)
+    clear_radius: float = 0.25
+    #: where the pivot has sent planets to look (``SEEK``), each place once
+    sought: list[tuple[float, float]] = field(default_factory=list)
 
     def hear(self, k: int, reports: list[Report]) -> None:
         """Keep the reports delivered at step ``k`` (the newest from each planet wins)."""
         for rep in reports:
             self.last[rep.sender] = rep
             self.heard_at[rep.sender] = k
+            self._note_spill(rep)
 
-    def new_round(self) -> None:
-        """A new round: reports about the last one no longer count."""
+    def _note_spill(self, rep: Report) -> None:
+        """Keep where a report saw spill; forget sightings near a report that sees none."""
+        if rep.spill_at is not None and math.hypot(*rep.spill_at) >= self.clear_radius:
+            x, y = rep.spill_at  # (spill under the pivot's own footprint is no one's to clean)
+            near = [s for s in self.sightings if math.dist(s, (x, y)) < self.clear_radius]
+            for s in near:
+                self.sightings.remove(s)
+            self.sightings.append((x, y))
+        elif rep.state != _STOPPED and not math.isnan(rep.range):
+            x, y = rep.range * math.cos(rep.bearing), rep.range * math.sin(rep.bearing)
+            self.sightings = [
+                s for s in self.sightings if math.dist(s, (x, y)) >= self.clear_radius
+            ]
+
+    def spill_reported(self) -> bool:
+        """Some planet reported spill that no later report has seen gone."""
+        return bool(self.sightings)
+
+    def seeker(self) -> tuple[tuple[float, float], int] | None:
+        """The sighting nearest to the pivot not yet looked at, and the live planet whose last
+        reported position is nearest to it (None: none, or no live planet heard); the place
+        is remembered as looked at."""
+        fresh = [
+            s
+            for s in self.sightings
+            if all(math.dist(s, t) >= self.clear_radius for t in self.sought)
+        ]
+        if not fresh:
+            return None
+        target = min(fresh, key=lambda s: math.hypot(*s))
+        best, best_d = None, math.inf
+        for i in self.planets:
+            rep = self.last.get(i)
+            if rep is None or rep.state == _STOPPED or math.isnan(rep.range):
+                continue
+            at = (rep.range * math.cos(rep.bearing), rep.range * math.sin(rep.bearing))
+            d = math.dist(at, target)
+            if d < best_d:
+                best, best_d = i, d
+        if best is None:
+            return None
+        self.sought.append(target)
+        return target, best
+
+    def new_round(self, keep_slots: bool = False) -> None:
+        """A new round: reports about the last one no longer count (nor, unless
+        ``keep_slots``, the gathering slots given in it)."""
         self.round += 1
+        if not keep_slots:
+            self.slots.clear()
+
+    def assign_slots(self, count: int) -> None:
+        """Give each planet that reports itself on its way to the pivot (State 2) or gathered a
+        gathering slot, once: the free one of ``count`` slots (evenly spaced about the pivot,
+        slot ``j`` at compass angle ``2 pi j / count``) nearest in angle to the bearing it
+        reported. The slot of a planet that fails or covers again is freed."""
+        step = 2.0 * math.pi / count
+        for i in self.planets:
+            rep = self.last.get(i)
+            if rep is None:
+                continue
+            if not (rep.state == _TO_PIVOT or (rep.at_pivot and rep.state != _STOPPED)):
+                self.slots.pop(i, None)  # failed, or covering again: its slot is free
+            elif i not in self.slots and not math.isnan(rep.bearing):
+                taken = set(self.slots.values())
+                free = [j for j in range(count) if j not in taken]
+                if free:
+                    bearing = rep.bearing
+                    self.slots[i] = min(
+                        free, key=lambda j: abs(math.remainder(bearing - j * step, 2 * math.pi))
+                    )
 
     def _current(self, k: int) -> list[Report] | None:
         """Every planet's last report of this round heard within the timeout (None: some not)."""

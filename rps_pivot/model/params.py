@@ -65,6 +65,7 @@ PAPER_READING: dict[str, Any] = {
     "obstacle_slide": False,
     "clean_while_deploying": False,
     "state_2_3_transitions": False,
+    "gather_slots": False,
 }
 
 
@@ -209,6 +210,8 @@ class ControllerParams:
     min_track_radius: float = 0.2
     gather_depth: float = 0.25
     gather_hold: bool = True
+    gather_press: float = 0.0
+    gather_slots: bool = True
     resume_steps: int = 2
     report_period: int = 30
     report_timeout: int = 90
@@ -252,6 +255,7 @@ class ControllerParams:
         )
         _finite_nonneg("idle_intake", self.idle_intake)
         _finite_nonneg("min_track_radius", self.min_track_radius)
+        _finite_nonneg("gather_press", self.gather_press)
         _check(
             isinstance(self.gather_depth, (int, float)) and 0.0 <= self.gather_depth <= 1.0,
             f"gather_depth must be a share in [0, 1] of epsilon_margin, got {self.gather_depth!r}",
@@ -338,6 +342,15 @@ class ControllerParams:
     def speck_area(self, packing_area: float) -> float:
         """Spill area below which what a robot sees is ignored as specks."""
         return 0.001 * packing_area if self.min_spill_area is None else self.min_spill_area
+
+    def gathering_slots(self, n_planets: int) -> tuple[float, int]:
+        """Radius and number of the gathering slots about the pivot: evenly spaced on the ring
+        ``epsilon - epsilon_margin / 2``, as many as fit there at the safety spacing, and at
+        least one per planet."""
+        ring = self.gather_radius(n_planets) - 0.5 * self.epsilon_margin
+        half = 0.5 * self.safety_spacing / ring
+        fit = int(math.pi / math.asin(half)) if half < 1.0 else 1
+        return ring, max(n_planets, fit)
 
     def gather_radius(self, n_planets: int) -> float:
         """Gathering threshold epsilon: a ring fitting ``n_planets`` at the safety spacing."""
