@@ -21,7 +21,7 @@ import warnings
 
 import numpy as np
 
-from robotarium_shim.settings import use_settings
+from robotarium_shim._sim.settings import use_settings
 from robotarium_shim.utilities.barrier_certificates import (
     create_uni_barrier_certificate_with_boundary,
     testbed_rows,

@@ -45,8 +45,8 @@ def replay_velocities(poses: np.ndarray) -> np.ndarray:
 
 def bare_loop_steps_per_second(poses: np.ndarray) -> float:
     """Steps/s of the Robotarium + barrier certificate alone, replaying ``poses`` (K, 3, N)."""
-    from robotarium_shim import alias
-    from robotarium_shim.settings import use_settings
+    from robotarium_shim._sim import alias
+    from robotarium_shim._sim.settings import use_settings
 
     alias.install()
     import rps.robotarium as robotarium

@@ -20,8 +20,8 @@ matplotlib.use("Agg")
 
 import numpy as np
 
+from robotarium_shim._sim.settings import use_settings
 from robotarium_shim.robotarium import Robotarium
-from robotarium_shim.settings import use_settings
 
 
 def _robotarium(n: int) -> Robotarium:

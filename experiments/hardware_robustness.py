@@ -2,7 +2,7 @@
 
 APF only (``apf``), the centralized barrier certificate (``cbf``) and each planet's own
 certificate (``cbf-local``) on Sc. 1 (circle, N = 8) and Sc. 2 (N = 6, 16), on the hardware
-model of :mod:`robotarium_shim.hardware` varied **one factor at a time** around its defaults
+model of :mod:`robotarium_shim._sim.hardware` varied **one factor at a time** around its defaults
 (the full grid is 4 x 4 x 3 settings; one factor at a time is 1 + 3 + 3 + 3):
 
 - gain sigma {0, 5, 10, 20} %: ``gain_sigma_v = gain_sigma_w = s`` with the couplings scaled
@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robotarium_shim.hardware import GTernalModel
+from robotarium_shim._sim.hardware import GTernalModel
 from rps_pivot.studies.compare import comparison_specs, run_all
 from rps_pivot.studies.compare_cases import MODES, sc1_case, sc2_case
 from rps_pivot.studies.report import staged_folder

@@ -5,7 +5,7 @@
 For every scenario of :data:`rps_pivot.testbed.presets.BUNDLE_SCENARIOS` it lays out the mission's
 start poses (``CoverageMission.initial_conditions``: the pivot on the first packing's centre, the
 planets on a wide lattice within r_comm of it) and times the shim's copy of the testbed's
-start-up drive (``robotarium_shim.startup.startup_iterations``: charger draw, hybrid pose
+start-up drive (``robotarium_shim._sim.startup.startup_iterations``: charger draw, hybrid pose
 controller, certificate, deadlock waypoints) over ``--seeds`` charger draws, given up at
 ``--limit`` iterations (the testbed's 900 s). Prints a Markdown table: spacing of the poses,
 their farthest planet from the pivot against r_comm, draws reached and the iteration range.
@@ -21,11 +21,11 @@ from pathlib import Path
 import numpy as np
 from joblib import Parallel, delayed
 
-from robotarium_shim import alias
+from robotarium_shim._sim import alias
 
 alias.install()
 
-from robotarium_shim.startup import startup_iterations  # noqa: E402
+from robotarium_shim._sim.startup import startup_iterations  # noqa: E402
 from rps_pivot.mission.loop import CoverageMission  # noqa: E402
 from rps_pivot.testbed.presets import BUNDLE_SCENARIOS, testbed_config  # noqa: E402
 

@@ -2,11 +2,12 @@
 
 The constants, the keyword-argument checks, the sensors and the figure are the base class's
 (:mod:`robotarium_shim.robotarium_abc`); this module adds the step, the start-up drive
-(:mod:`robotarium_shim.startup_drive`), ``debug()`` (worded by :mod:`robotarium_shim.verdict`),
-the v1 names, strict mode and the verifier's :func:`harness`. The error counts (``r.errors``,
-``r.last_step_errors``) and how a failed barrier QP reaches the live Robotarium
-(:func:`record_qp_failure`) are described in :mod:`robotarium_shim.errors`; the names of those
-modules that scripts and the verifier use are importable from here too.
+(:mod:`robotarium_shim._sim.startup_drive`), ``debug()`` (worded by
+:mod:`robotarium_shim._sim.verdict`), the v1 names, strict mode and the verifier's
+:func:`harness`. The error counts (``r.errors``, ``r.last_step_errors``) and how a failed
+barrier QP reaches the live Robotarium (:func:`record_qp_failure`) are described in
+:mod:`robotarium_shim._sim.errors`; the names of those modules that scripts and the verifier use
+are importable from here too.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import warnings
 
 import numpy as np
 
-from robotarium_shim.errors import (
+from robotarium_shim._sim.errors import (
     CallOrderError,
     ErrorCounts,
     RobotariumTypeError,
@@ -25,14 +26,13 @@ from robotarium_shim.errors import (
     StepErrors,
     record_qp_failure,
 )
-from robotarium_shim.errors import active_robotarium as _active
-from robotarium_shim.robotarium_abc import ARobotarium
-from robotarium_shim.sensors import wrap_angle
-from robotarium_shim.settings import ShimSettings, current_settings
-from robotarium_shim.startup_drive import drive_to_initial_conditions
-from robotarium_shim.verdict import NEVER_REACHES as NEVER_REACHES
-from robotarium_shim.verdict import TESTBED_MAX_ITERATIONS as TESTBED_MAX_ITERATIONS
-from robotarium_shim.verdict import (
+from robotarium_shim._sim.errors import active_robotarium as _active
+from robotarium_shim._sim.sensor_model import wrap_angle
+from robotarium_shim._sim.settings import ShimSettings, current_settings
+from robotarium_shim._sim.startup_drive import drive_to_initial_conditions
+from robotarium_shim._sim.verdict import NEVER_REACHES as NEVER_REACHES
+from robotarium_shim._sim.verdict import TESTBED_MAX_ITERATIONS as TESTBED_MAX_ITERATIONS
+from robotarium_shim._sim.verdict import (
     DebugReport,
     _last_report,
     assess,
@@ -40,6 +40,7 @@ from robotarium_shim.verdict import (
     run_extras,
     write_report,
 )
+from robotarium_shim.robotarium_abc import ARobotarium
 
 __all__ = [
     "ARobotarium",
@@ -172,7 +173,7 @@ class Robotarium(ARobotarium):
 
         dt = self.TIME_STEP
         hw = None if self._initializing else self._hardware
-        if hw is not None:  # the robots' own chain (robotarium_shim.hardware)
+        if hw is not None:  # the robots' own chain (robotarium_shim._sim.hardware)
             applied, wheels, _ = hw.advance(p, self.velocities, compute)
             p[2] = wrap_angle(p[2])
             hw.record_pose(p)
@@ -225,7 +226,7 @@ class Robotarium(ARobotarium):
     def initialize(self, initial_conditions: np.ndarray) -> None:
         """Drive the robots from the chargers to ``initial_conditions`` (the testbed's drive).
 
-        See :mod:`robotarium_shim.startup`. No errors are counted meanwhile; the iterations
+        See :mod:`robotarium_shim._sim.startup`. No errors are counted meanwhile; the iterations
         count toward the run time. The drive runs on the exact simulator even with a hardware
         model on (the model starts where it ends). With the ``startup_limit`` setting (read at
         call time), a drive that needs more iterations stops there and records the hard error
@@ -478,7 +479,7 @@ class RobotariumHarness:
 
     @property
     def hardware(self):
-        """The run's :class:`~robotarium_shim.hardware.HardwareState` (None: model off)."""
+        """The run's :class:`~robotarium_shim._sim.hardware.HardwareState` (None: model off)."""
         return self._r._hardware
 
     def report(

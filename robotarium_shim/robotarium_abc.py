@@ -13,22 +13,22 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from robotarium_shim.arena import MAX_ROBOTS, get_profile
-from robotarium_shim.errors import (
+from robotarium_shim._sim.arena import MAX_ROBOTS, get_profile
+from robotarium_shim._sim.errors import (
     ErrorCounts,
     RobotariumTypeError,
     RobotariumValueError,
     StepErrors,
     set_active,
 )
-from robotarium_shim.sensors import (
+from robotarium_shim._sim.sensor_model import (
     DISTANCE_SENSOR_MOUNTS,
     ENCODER_COUNTS_PER_REV,
     ENCODER_GEAR_RATIO,
     SensorSuite,
     wrap_angle,
 )
-from robotarium_shim.settings import ShimSettings, current_settings
+from robotarium_shim._sim.settings import ShimSettings, current_settings
 
 __all__ = ["ARobotarium"]
 
@@ -350,7 +350,7 @@ class ARobotarium(ABC):
 
     def robot_colormap(self):
         """A ``ScalarMappable`` whose ``to_rgba(k)`` is robot ``k``'s colour (figure colours)."""
-        from robotarium_shim.figure import robot_scalar_mappable
+        from robotarium_shim._sim.figure import robot_scalar_mappable
 
         return robot_scalar_mappable(self.number_of_robots)
 
@@ -363,7 +363,7 @@ class ARobotarium(ABC):
     # ------------------------------------------------------------------ figure
     def _initialize_visualization(self) -> None:
         """Open the arena figure (``_fig``, ``_axes_handle``) with the chosen layers."""
-        from robotarium_shim.figure import ArenaFigure
+        from robotarium_shim._sim.figure import ArenaFigure
 
         self._figure = ArenaFigure(
             self.BOUNDARIES,
@@ -380,7 +380,7 @@ class ARobotarium(ABC):
         if self._figure is None:
             return
         if self.use_distance_sensors:
-            from robotarium_shim.sensors import sensor_rays
+            from robotarium_shim._sim.sensor_model import sensor_rays
 
             origins, _ = sensor_rays(self.poses, self.CENTER_OFFSET)
             self._figure.update(self.poses, self._sensors.endpoints(self.poses), origins)
@@ -390,7 +390,7 @@ class ARobotarium(ABC):
     def _draw_distance_rays(self, endpoints: np.ndarray) -> None:
         """Draw the distance rays ending at ``endpoints`` (2 x 7 x N)."""
         if self._figure is not None:
-            from robotarium_shim.sensors import sensor_rays
+            from robotarium_shim._sim.sensor_model import sensor_rays
 
             origins, _ = sensor_rays(self.poses, self.CENTER_OFFSET)
             self._figure.update(self.poses, endpoints, origins)
@@ -442,8 +442,8 @@ _HARDWARE_STREAM = 0x47544552
 
 
 def _hardware_state(hardware: object, n: int, settings: ShimSettings, poses: np.ndarray):
-    """The run's :class:`~robotarium_shim.hardware.HardwareState`, or None (model off)."""
-    from robotarium_shim.hardware import HardwareState, resolve_hardware
+    """The run's :class:`~robotarium_shim._sim.hardware.HardwareState`, or None (model off)."""
+    from robotarium_shim._sim.hardware import HardwareState, resolve_hardware
 
     try:
         model = resolve_hardware(hardware)

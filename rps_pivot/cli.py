@@ -390,7 +390,7 @@ def check_figure_display() -> None:
 
     import matplotlib
 
-    from robotarium_shim.figure import backend_is_interactive
+    from robotarium_shim._sim.figure import backend_is_interactive
 
     if not backend_is_interactive():
         display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from shapely.geometry import Point
 
-from robotarium_shim.utilities._barrier_qp import solve_qp_exact
+from robotarium_shim._sim.barrier_qp import solve_qp_exact
 from robotarium_shim.utilities.barrier_certificates import _solve_qp
 from rps_pivot.accel import ENV_VAR, kernel, kernels
 from rps_pivot.model import geometry

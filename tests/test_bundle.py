@@ -135,7 +135,7 @@ def main_raises(argv):
 
 
 def _start_poses(scenario: str, overrides: dict):
-    from robotarium_shim import alias
+    from robotarium_shim._sim import alias
 
     alias.install()
     from rps_pivot.mission.loop import CoverageMission
@@ -167,7 +167,7 @@ def test_testbed_start_poses_are_wide_apart_and_within_r_comm():
 
 
 def test_start_up_drive_reaches_the_sc3_start_poses_from_the_first_verify_draws():
-    from robotarium_shim.startup import startup_iterations
+    from robotarium_shim._sim.startup import startup_iterations
     from rps_pivot.testbed.verify import start_seeds
 
     ic, _, _ = _start_poses("sc3", {})

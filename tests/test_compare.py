@@ -231,7 +231,7 @@ def test_report_helpers():
 
 
 def test_a_run_on_the_hardware_model_reports_true_pose_margins():
-    from robotarium_shim.hardware import GTernalModel
+    from robotarium_shim._sim.hardware import GTernalModel
     from rps_pivot.studies.compare import comparison_specs, execute, study_hardware
 
     model = study_hardware("gternal")

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from robotarium_shim import alias
-from robotarium_shim.settings import use_settings
+from robotarium_shim._sim import alias
+from robotarium_shim._sim.settings import use_settings
 from rps_pivot.mission.commands import WHEEL_MARGIN, wheel_speeds
 from rps_pivot.mission.loop import PIVOT, CoverageMission
 from rps_pivot.model.config import Fault, ObstacleEvent

@@ -240,7 +240,7 @@ def make_world():
 
 
 def test_robot_colours_match_the_robotarium_map():
-    from robotarium_shim.figure import robot_colormap
+    from robotarium_shim._sim.figure import robot_colormap
 
     np.testing.assert_allclose(robot_colours(6), robot_colormap(6))
     with pytest.raises(ValueError):

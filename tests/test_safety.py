@@ -138,8 +138,8 @@ def test_a_stalled_feasible_qp_still_gets_an_answer():
     # Recorded from a Sc. 2 N = 16 run (paper profile, seed 0): 15 planets crowding the still
     # pivot, every bound > 0. A tight-tolerance OSQP solve stalled on it (20,000 iterations) and
     # the zero command kept the same QP for 10,000 steps; the exact solve answers it.
-    from robotarium_shim.settings import use_settings
-    from robotarium_shim.utilities._barrier_qp import EXACT_TOLERANCE
+    from robotarium_shim._sim.barrier_qp import EXACT_TOLERANCE
+    from robotarium_shim._sim.settings import use_settings
     from robotarium_shim.utilities.barrier_certificates import _solve_qp
 
     data = np.load(Path(__file__).parent / "data" / "osqp_stalled_qp.npz")
@@ -245,7 +245,7 @@ def test_rows_reproduce_the_testbed_certificate_without_obstacles():
     # The testbed's create_uni_barrier_certificate_with_boundary() outputs recorded on the public
     # simulator (cases without obstacle points): same rows + its cvxopt settings -> same answer.
     pytest.importorskip("cvxopt")
-    from robotarium_shim.settings import use_settings
+    from robotarium_shim._sim.settings import use_settings
     from robotarium_shim.utilities.barrier_certificates import _solve_qp
 
     data = np.load(GOLDEN)

@@ -8,8 +8,8 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
+from robotarium_shim._sim.deprecation import reset_warned
 from robotarium_shim.utilities import barrier_certificates as bc
-from robotarium_shim.utilities._deprecation import reset_warned
 from robotarium_shim.utilities.controllers import create_uni_position_controller
 
 BOUNDARY = np.array([-1.2, 1.2, -0.9, 0.9])
@@ -217,7 +217,7 @@ def test_single_robot_with_obstacle_is_returned_unchanged() -> None:
 
 
 def _count_failures(monkeypatch) -> list[int]:
-    from robotarium_shim import errors
+    from robotarium_shim._sim import errors
 
     calls: list[int] = []
     monkeypatch.setattr(errors, "record_qp_failure", lambda count=1: calls.append(count))
@@ -289,8 +289,8 @@ def test_bad_inputs_raise_value_error_naming_the_value() -> None:
 
 
 def test_default_boundaries_follow_the_active_arena() -> None:
-    from robotarium_shim.arena import get_profile
-    from robotarium_shim.settings import use_settings
+    from robotarium_shim._sim.arena import get_profile
+    from robotarium_shim._sim.settings import use_settings
 
     np.testing.assert_allclose(
         bc.create_si_barrier_certificate_with_boundary().boundary_points, [-1.7, 1.7, -1.1, 1.1]
@@ -366,7 +366,7 @@ def test_qp_failure_is_counted_by_the_live_robotarium() -> None:
 
 def test_solve_qp_is_exact_by_its_optimality_conditions() -> None:
     """_solve_qp's default answer is the projection: feasible, and KKT holds to rounding."""
-    from robotarium_shim.utilities._barrier_qp import solve_qp_exact
+    from robotarium_shim._sim.barrier_qp import solve_qp_exact
 
     rng = np.random.default_rng(12)
     active_total = 0
@@ -383,7 +383,7 @@ def _assert_projection(vhat: np.ndarray, a: np.ndarray, b: np.ndarray, v) -> int
     """Assert that ``v`` is the projection of ``vhat`` on ``a x <= b`` by the KKT conditions
     (feasible; ``x - vhat = -A_act^T lam``, ``lam >= 0`` on the rows that hold with equality);
     return how many rows are active."""
-    from robotarium_shim.utilities._barrier_qp import EXACT_TOLERANCE
+    from robotarium_shim._sim.barrier_qp import EXACT_TOLERANCE
 
     assert v is not None
     x = v.reshape(-1, order="F")
@@ -406,7 +406,7 @@ def test_solve_qp_exact_agrees_with_cvxopt_at_tight_tolerance_and_flags_infeasib
     pytest.importorskip("cvxopt")
     from cvxopt import matrix, solvers
 
-    from robotarium_shim.utilities._barrier_qp import solve_qp_exact
+    from robotarium_shim._sim.barrier_qp import solve_qp_exact
 
     # cvxopt's interior point may stop short of 1e-10 (status "unknown", its build and CPU
     # decide): each answer is held to the KKT conditions, and compared with cvxopt at the

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robotarium_shim.settings import use_settings
+from robotarium_shim._sim.settings import use_settings
 from robotarium_shim.utilities import barrier_certificates as bc
 
 GOLDEN = Path(__file__).parent / "data" / "golden" / "certificates.npz"
@@ -182,7 +182,7 @@ def test_obstacle_points_are_free_agents(solver):
 
 
 def test_solver_setting_and_env(monkeypatch):
-    from robotarium_shim.settings import current_settings
+    from robotarium_shim._sim.settings import current_settings
 
     monkeypatch.setenv("RPS_SHIM_SOLVER", "testbed")
     assert current_settings().solver == "testbed"
@@ -196,7 +196,7 @@ def test_solver_setting_and_env(monkeypatch):
 
 def test_current_solver_is_the_settings_solver(monkeypatch):
     """The solver read alone (on every _solve_qp call) is the one the settings resolve."""
-    from robotarium_shim.settings import current_settings, current_solver, use_settings
+    from robotarium_shim._sim.settings import current_settings, current_solver, use_settings
 
     for raw in (None, "", " TESTBED ", "osqp"):
         if raw is None:

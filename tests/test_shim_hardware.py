@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from robotarium_shim.hardware import GTernalModel, resolve_hardware
+from robotarium_shim._sim.hardware import GTernalModel, resolve_hardware
+from robotarium_shim._sim.settings import current_settings, use_settings
 from robotarium_shim.robotarium import Robotarium, harness
-from robotarium_shim.settings import current_settings, use_settings
 
 DT = 0.033
 #: every effect off: the chain then reproduces the exact simulator's motion

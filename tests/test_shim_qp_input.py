@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robotarium_shim.settings import use_settings
+from robotarium_shim._sim.settings import use_settings
 from robotarium_shim.utilities.barrier_certificates import _solve_qp
 
 

@@ -8,7 +8,8 @@ import warnings
 import numpy as np
 import pytest
 
-from robotarium_shim.arena import PROFILES, ArenaProfile, get_profile
+from robotarium_shim._sim.arena import PROFILES, ArenaProfile, get_profile
+from robotarium_shim._sim.settings import ShimSettings, current_settings, use_settings
 from robotarium_shim.robotarium import (
     ARobotarium,
     CallOrderError,
@@ -18,7 +19,6 @@ from robotarium_shim.robotarium import (
     last_debug_report,
     record_qp_failure,
 )
-from robotarium_shim.settings import ShimSettings, current_settings, use_settings
 
 _HAVE_INIT_DRIVE = all(
     importlib.util.find_spec(f"robotarium_shim.utilities.{m}") is not None

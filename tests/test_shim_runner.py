@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robotarium_shim import alias
+from robotarium_shim._sim import alias
 
 ROOT = Path(__file__).resolve().parents[1]
 HAVE_CONTROLLERS = importlib.util.find_spec("robotarium_shim.utilities.controllers") is not None
@@ -175,7 +175,7 @@ def test_missing_script_exit_2(tmp_path):
 
 
 def test_parse_args_split():
-    from robotarium_shim.__main__ import parse_args
+    from robotarium_shim._sim.runner import parse_args
 
     p = parse_args(["--fast", __file__, "--arena=paper", "--no-figure", "--n", "3", "--seed", "1"])
     assert p.script == __file__
@@ -250,14 +250,14 @@ def test_bad_scripts_and_reports_are_one_line_before_running(tmp_path, content, 
 
 
 def test_folder_is_not_a_script(tmp_path):
-    from robotarium_shim.__main__ import UsageError, parse_args
+    from robotarium_shim._sim.runner import UsageError, parse_args
 
     with pytest.raises(UsageError, match="is not a file"):
         parse_args([str(tmp_path)])
 
 
 def test_help_explains_every_flag():
-    from robotarium_shim.__main__ import HELP, USAGE, main
+    from robotarium_shim._sim.runner import HELP, USAGE, main
 
     flags = set(re.findall(r"--[a-z-]+", USAGE))
     assert flags == {
@@ -307,7 +307,7 @@ def test_progress_line_on_a_terminal(tmp_path, monkeypatch, capsys):
     import io
 
     from robotarium_shim import robotarium as shim
-    from robotarium_shim.__main__ import step_progress
+    from robotarium_shim._sim.runner import step_progress
 
     stream = io.StringIO()
     with step_progress(stream, 70.0, every=0.0):

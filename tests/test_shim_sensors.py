@@ -5,15 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robotarium_shim.robotarium import ARobotarium, Robotarium
-from robotarium_shim.sensors import (
+from robotarium_shim._sim.sensor_model import (
     apply_distance_noise,
     ray_disc_distances,
     ray_segment_distances,
     sensor_rays,
     true_distances,
 )
-from robotarium_shim.settings import use_settings
+from robotarium_shim._sim.settings import use_settings
+from robotarium_shim.robotarium import ARobotarium, Robotarium
 
 FRONT = 3  # mount (0.05, 0, 0)
 WALL_X = 0.5 + 0.01 + 0.05  # wall 0.5 m in front of the front sensor of a robot at the origin

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robotarium_shim.startup import startup_iterations
+from robotarium_shim._sim.startup import startup_iterations
 
 GOLDEN = json.loads((Path(__file__).parent / "data" / "golden" / "startup.json").read_text())
 CAP = 6000

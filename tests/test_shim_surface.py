@@ -90,7 +90,7 @@ def test_the_listing_is_walked_whole():
 
 @pytest.fixture(scope="module")
 def rps():
-    from robotarium_shim import alias
+    from robotarium_shim._sim import alias
 
     alias.install()
     yield
@@ -189,7 +189,7 @@ def test_module_distance_sensor_functions():
 
 
 def test_facades_list_exactly_the_surface_functions():
-    from robotarium_shim.surface import V2_NAMES
+    from robotarium_shim._sim.surface import V2_NAMES
 
     listed: dict[str, set[str]] = {}
     for _kind, module, owner, name, _ in ENTRIES:
@@ -203,8 +203,8 @@ def test_facades_list_exactly_the_surface_functions():
 def test_strict_mode_imports_only_the_v2_surface():
     import sys
 
-    from robotarium_shim import alias
-    from robotarium_shim.settings import use_settings
+    from robotarium_shim._sim import alias
+    from robotarium_shim._sim.settings import use_settings
 
     alias.uninstall()
     alias.install()

@@ -10,12 +10,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
+from robotarium_shim._sim.deprecation import reset_warned
 from robotarium_shim.utilities import controllers as ctl
 from robotarium_shim.utilities import graph as gr
 from robotarium_shim.utilities import misc
 from robotarium_shim.utilities import sensors as us
 from robotarium_shim.utilities import transformations as tr
-from robotarium_shim.utilities._deprecation import reset_warned
 
 
 def _step(x: np.ndarray, dxu: np.ndarray, dt: float = 0.033) -> np.ndarray:
@@ -177,7 +177,7 @@ def test_random_poses_respect_spacing_box_and_seed() -> None:
 
 
 def test_generators_default_to_the_shim_seed() -> None:
-    from robotarium_shim.settings import use_settings
+    from robotarium_shim._sim.settings import use_settings
 
     with use_settings(seed=11):
         first = misc.generate_random_poses(8)

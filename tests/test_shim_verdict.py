@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from robotarium_shim._sim.settings import use_settings
 from robotarium_shim.robotarium import NEVER_REACHES, Robotarium, harness
-from robotarium_shim.settings import use_settings
 
 GOLDEN = Path(__file__).parent / "data" / "golden" / "debug.json"
 RUNS = {run["name"]: run for run in json.loads(GOLDEN.read_text())}

@@ -17,7 +17,7 @@ x, obstacles)`` appends the obstacle points as extra agents with nominal velocit
 boundary and octagon rows, solves over all of them, and drops their columns: the obstacles'
 velocities are free, as on the testbed, so an obstacle point is **not** held still. With N < 2
 robots the input is returned unchanged, obstacles or not. A failed QP warns, is counted on the
-live Robotarium (:func:`robotarium_shim.errors.record_qp_failure`) and commands zeros.
+live Robotarium (:func:`robotarium_shim._sim.errors.record_qp_failure`) and commands zeros.
 
 Solvers (setting ``solver`` / ``RPS_SHIM_SOLVER``, read when a certificate is built):
 
@@ -47,13 +47,18 @@ from typing import Any
 
 import numpy as np
 
-from ._barrier_qp import TESTBED_CVXOPT_OPTIONS as TESTBED_CVXOPT_OPTIONS
-from ._barrier_qp import BarrierStats as BarrierStats
-from ._barrier_qp import solve_qp_cvxopt, solve_qp_exact
-from ._barrier_qp import testbed_rows as testbed_rows
-from ._certificates import BarrierCertificate, UnicycleBarrierCertificate, selected_solver
-from ._certificates import arena_boundaries as arena_boundaries
-from ._deprecation import warn_once
+from robotarium_shim._sim.barrier_qp import TESTBED_CVXOPT_OPTIONS as TESTBED_CVXOPT_OPTIONS
+from robotarium_shim._sim.barrier_qp import BarrierStats as BarrierStats
+from robotarium_shim._sim.barrier_qp import solve_qp_cvxopt, solve_qp_exact
+from robotarium_shim._sim.barrier_qp import testbed_rows as testbed_rows
+from robotarium_shim._sim.certificates import (
+    BarrierCertificate,
+    UnicycleBarrierCertificate,
+    selected_solver,
+)
+from robotarium_shim._sim.certificates import arena_boundaries as arena_boundaries
+from robotarium_shim._sim.deprecation import warn_once
+
 from .misc import check_positive as _positive
 
 

@@ -6,7 +6,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ._deprecation import warn_once
+from robotarium_shim._sim.deprecation import warn_once
+
 from .misc import as_matrix, wrap_angle
 from .misc import check_positive as _pos
 from .transformations import create_si_to_uni_dynamics, create_si_to_uni_mapping

@@ -6,7 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from ._deprecation import warn_once
+from robotarium_shim._sim.deprecation import warn_once
+
 from .misc import RngLike, as_matrix, resolve_rng
 
 

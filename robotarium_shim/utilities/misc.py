@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ._deprecation import warn_once
+from robotarium_shim._sim.deprecation import warn_once
 
 # Facts of the testbed (see the API notes): used by the charger-pose generator.
 _CHARGER_COLUMNS = 11
@@ -46,7 +46,7 @@ def as_matrix(
 def resolve_rng(rng: RngLike = None) -> np.random.Generator:
     """Return a ``numpy.random.Generator``: ``rng`` itself, one seeded with it, or the shim's seed.
 
-    With ``rng=None`` the seed comes from ``robotarium_shim.settings.current_settings().seed``
+    With ``rng=None`` the seed comes from ``robotarium_shim._sim.settings.current_settings().seed``
     (read at call time, so the same shim seed gives the same poses).
     """
     if isinstance(rng, np.random.Generator):
@@ -54,7 +54,7 @@ def resolve_rng(rng: RngLike = None) -> np.random.Generator:
     if rng is None:
         seed = None
         try:
-            from robotarium_shim.settings import current_settings
+            from robotarium_shim._sim.settings import current_settings
         except ImportError:
             pass
         else:

@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from robotarium_shim.errors import active_robotarium
-from robotarium_shim.sensors import (
+from robotarium_shim._sim.errors import active_robotarium
+from robotarium_shim._sim.sensor_model import (
     DISTANCE_SENSOR_MOUNTS,
     apply_distance_noise,
     sensor_rays,

@@ -58,9 +58,9 @@ def execute(spec: RunSpec) -> RunOutcome:
     ``min_wall_margin``: the smallest distance between collision centres and the smallest wall
     margin of the true poses, as the shim counted them.
     """
-    from robotarium_shim.errors import recording_robotariums
+    from robotarium_shim._sim.errors import recording_robotariums
+    from robotarium_shim._sim.settings import use_settings
     from robotarium_shim.robotarium import harness
-    from robotarium_shim.settings import use_settings
 
     from .scenarios import run_local
 
@@ -274,7 +274,7 @@ def study_hardware(name: str):
     script's computation on the testbed, which ``rps-pivot verify --hardware`` measures per
     script; in a study it would measure this machine's load instead.
     """
-    from robotarium_shim.hardware import resolve_hardware
+    from robotarium_shim._sim.hardware import resolve_hardware
 
     model = resolve_hardware(name)
     return None if model is None else model.replace(compute_time=0.0)

@@ -107,7 +107,7 @@ class RunSpec:
     max_iterations: int | None = None
     keep: bool = False
     snapshot_every: int = 0
-    #: the shim's hardware model (:class:`robotarium_shim.hardware.GTernalModel`; None: exact)
+    #: the shim's hardware model (:class:`robotarium_shim._sim.hardware.GTernalModel`; None: exact)
     #: and a label for it in the run id; the hardware draw is the seed
     hardware: Any = None
     variant: str = ""

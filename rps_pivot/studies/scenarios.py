@@ -142,8 +142,8 @@ def run_local(
             f"run_local expects a ScenarioConfig{hint}, got {type(config).__name__} {config!r}"
         )
     check_run_options(snapshot_every, snapshot_at, progress, preset)
-    from robotarium_shim import alias
-    from robotarium_shim.settings import use_settings
+    from robotarium_shim._sim import alias
+    from robotarium_shim._sim.settings import use_settings
     from rps_pivot.accel import kernels
     from rps_pivot.mission.loop import CoverageMission
 

@@ -23,7 +23,7 @@ comes from the metrics the script saved. ``--solver testbed`` solves the shim's 
 with cvxopt at the testbed's loose settings (needs cvxopt), so tolerance effects show too.
 
 ``--hardware gternal --draws M`` runs every start once on the exact simulator (the ideal run) and
-M times on the shim's GTernal hardware model (:mod:`robotarium_shim.hardware`, draws 0..M-1 of
+M times on the shim's GTernal hardware model (:mod:`robotarium_shim._sim.hardware`, draws 0..M-1 of
 its per-robot errors; the charger draw stays the start's). Per start and draw it reports the
 hard errors, the smallest distance between collision centres (and its margin to
 ``COLLISION_DIAMETER`` = 0.135 m), the smallest wall margin, the coverage, k_stop and k_converge
@@ -166,7 +166,7 @@ def _declared_constants(tree: ast.Module) -> dict[str, Any]:
 
 def static_imports(tree: ast.Module) -> tuple[list[str], list[str]]:
     """Testbed-missing packages imported at module level, and in functions / ImportError guards."""
-    from robotarium_shim.__main__ import TESTBED_MISSING
+    from robotarium_shim._sim.runner import TESTBED_MISSING
 
     top: list[str] = []
     nested: list[str] = []
@@ -197,7 +197,7 @@ def v1_names(tree: ast.Module) -> list[str]:
 
     The testbed runs API v2 only: these fail there, reached or not at verify time.
     """
-    from robotarium_shim.utilities._deprecation import V1_NAMES
+    from robotarium_shim._sim.deprecation import V1_NAMES
 
     found: set[str] = set()
     for node in ast.walk(tree):

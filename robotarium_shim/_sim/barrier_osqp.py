@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ._barrier_qp import COS_PI_8, BarrierStats, QpFailure
+from .barrier_qp import COS_PI_8, BarrierStats, QpFailure
 
 __all__ = ["OSQP_SETTINGS", "OsqpBackend", "activation_distance"]
 

@@ -1,7 +1,7 @@
 """The testbed's start-up drive: from the charger poses to the script's initial conditions.
 
 :meth:`Robotarium.initialize <robotarium_shim.robotarium.Robotarium.initialize>` runs
-:func:`drive_to_initial_conditions` (:func:`robotarium_shim.startup.startup_iterations` runs
+:func:`drive_to_initial_conditions` (:func:`robotarium_shim._sim.startup.startup_iterations` runs
 just the drive from a given initial-condition set and seed).
 
 The drive, as the testbed's (see ``docs/shim.md``):
@@ -107,7 +107,7 @@ def drive_to_initial_conditions(
         # The drive is the testbed's own code with its own solver: OSQP's exact projections onto
         # the speed octagon slide a robot turning in place off its goal, the loose cvxopt answer
         # does not, and that decides whether tight sets (e.g. a 4 x 4 grid) ever finish.
-        from robotarium_shim.settings import use_settings
+        from robotarium_shim._sim.settings import use_settings
 
         with use_settings(solver="testbed"):
             certificate = create_uni_barrier_certificate()

@@ -5,7 +5,7 @@
 ``uninstall()`` removes the finder and the ``rps`` entries of ``sys.modules``.
 
 In strict (testbed) mode, read when a module is first imported through the alias, ``rps.X``
-is instead a facade holding only the v2 names (:mod:`robotarium_shim.surface`): v1 names and
+is instead a facade holding only the v2 names (:mod:`robotarium_shim._sim.surface`): v1 names and
 the shim's own helpers are then ``ImportError`` / ``AttributeError``, as on the testbed.
 """
 
@@ -37,10 +37,10 @@ class _AliasLoader(importlib.abc.Loader):
         self._original_spec = None
 
     def create_module(self, spec):
-        from robotarium_shim.settings import current_settings
+        from robotarium_shim._sim.settings import current_settings
 
         if current_settings().strict:
-            from robotarium_shim.surface import facade
+            from robotarium_shim._sim.surface import facade
 
             module = facade(self.target, spec.name)
             if module is not None:

@@ -2,7 +2,7 @@
 
 :func:`startup_iterations` builds a Robotarium that drives from the chargers to the given
 initial conditions and reports how long that took (to check that a preset is reachable, and how
-fast). The drive itself, as the testbed's, is :mod:`robotarium_shim.startup_drive`; its names
+fast). The drive itself, as the testbed's, is :mod:`robotarium_shim._sim.startup_drive`; its names
 are importable from here too.
 """
 
@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from robotarium_shim.startup_drive import (
+from robotarium_shim._sim.startup_drive import (
     DEADLOCK_DISTANCE,
     DEADLOCK_STEPS,
     WAYPOINT_REACH,
@@ -49,8 +49,8 @@ def startup_iterations(
         The iteration count when every robot first held its pose (the one step before the loop
         included), or None if the drive was still running at ``limit``.
     """
+    from robotarium_shim._sim.settings import use_settings
     from robotarium_shim.robotarium import Robotarium
-    from robotarium_shim.settings import use_settings
 
     ic = np.asarray(initial_conditions, dtype=float)
     if ic.ndim != 2 or ic.shape[0] != 3 or ic.shape[1] < 1:

@@ -4,7 +4,7 @@
 :mod:`._barrier_qp` per call with the selected solver: the testbed's cvxopt call on the dense
 rows, or the shim's OSQP backend (:mod:`._barrier_osqp`). :class:`UnicycleBarrierCertificate`
 maps unicycle commands to the point ahead of each robot and back. A failed QP warns, is counted
-on the live Robotarium (:func:`robotarium_shim.errors.record_qp_failure`) and commands zeros.
+on the live Robotarium (:func:`robotarium_shim._sim.errors.record_qp_failure`) and commands zeros.
 """
 
 from __future__ import annotations
@@ -15,14 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from robotarium_shim import errors as _errors
-from robotarium_shim.arena import get_profile
-from robotarium_shim.settings import current_settings, current_solver
+from robotarium_shim._sim import errors as _errors
+from robotarium_shim._sim.arena import get_profile
+from robotarium_shim._sim.settings import current_settings, current_solver
+from robotarium_shim.utilities.misc import as_matrix
+from robotarium_shim.utilities.misc import check_positive as _positive
 
-from ._barrier_osqp import OsqpBackend
-from ._barrier_qp import BarrierStats, QpFailure, solve_qp_cvxopt, testbed_rows
-from .misc import as_matrix
-from .misc import check_positive as _positive
+from .barrier_osqp import OsqpBackend
+from .barrier_qp import BarrierStats, QpFailure, solve_qp_cvxopt, testbed_rows
 
 __all__ = [
     "BarrierCertificate",

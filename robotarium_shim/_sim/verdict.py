@@ -16,7 +16,7 @@ import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from robotarium_shim.errors import ErrorCounts
+from robotarium_shim._sim.errors import ErrorCounts
 
 __all__ = [
     "MAX_DURATION_RATIO",

@@ -46,7 +46,7 @@ def warn_once(old: str, new: str, *, stacklevel: int = 3) -> None:
     AttributeError
         In strict (testbed) mode, where the v1 names do not exist.
     """
-    from robotarium_shim.settings import current_settings
+    from robotarium_shim._sim.settings import current_settings
 
     if current_settings().strict:
         raise AttributeError(

@@ -16,7 +16,7 @@ Environment variables
                         testbed's settings)
 ``RPS_SHIM_STARTUP_LIMIT``  integer; the start-up drive gives up after this many iterations
                         (unset: no cap, as on the testbed)
-``RPS_SHIM_HARDWARE``   hardware model: ``gternal`` (:mod:`robotarium_shim.hardware`) or
+``RPS_SHIM_HARDWARE``   hardware model: ``gternal`` (:mod:`robotarium_shim._sim.hardware`) or
                         ``off`` (default: the exact simulator)
 ``RPS_SHIM_HARDWARE_DRAW``  integer; which draw of the hardware model's per-robot errors
 """
@@ -68,7 +68,7 @@ class ShimSettings:
     Parameters
     ----------
     arena : str
-        Arena profile name (see :func:`robotarium_shim.arena.get_profile`).
+        Arena profile name (see :func:`robotarium_shim._sim.arena.get_profile`).
     fast : bool
         Never sleep to keep real time, whatever the script's ``sim_in_real_time``.
     show_figure : bool or None
@@ -91,7 +91,7 @@ class ShimSettings:
         Iterations after which the start-up drive gives up and the Robotarium records the hard
         error "never reaches its initial conditions" (``None``: no cap, as on the testbed).
     hardware : GTernalModel or None
-        The hardware model (:mod:`robotarium_shim.hardware`); a name (``"gternal"``) or
+        The hardware model (:mod:`robotarium_shim._sim.hardware`); a name (``"gternal"``) or
         ``"off"`` given here is resolved on creation. ``None``: the exact simulator.
     hardware_draw : int
         Which draw of the hardware's random errors (with ``seed``, seeds the model's own
@@ -111,7 +111,7 @@ class ShimSettings:
     hardware_draw: int = 0
 
     def __post_init__(self) -> None:
-        from robotarium_shim.hardware import resolve_hardware
+        from robotarium_shim._sim.hardware import resolve_hardware
 
         object.__setattr__(self, "hardware", resolve_hardware(self.hardware))
         if (
@@ -130,7 +130,7 @@ class ShimSettings:
             or self.startup_limit < 1
         ):
             raise ValueError(f"startup_limit={self.startup_limit!r} must be a positive int or None")
-        from robotarium_shim.arena import PROFILES
+        from robotarium_shim._sim.arena import PROFILES
 
         if not isinstance(self.arena, str) or self.arena not in PROFILES:
             raise ValueError(
@@ -181,7 +181,7 @@ def _parse_solver(raw: str) -> str:
 def _from_env(environ: Mapping[str, str]) -> dict[str, object]:
     values: dict[str, object] = {}
     if (raw := environ.get(ENV_VARS["arena"])) is not None and raw.strip():
-        from robotarium_shim.arena import PROFILES
+        from robotarium_shim._sim.arena import PROFILES
 
         name = raw.strip().lower()
         if name not in PROFILES:
@@ -224,7 +224,7 @@ def _from_env(environ: Mapping[str, str]) -> dict[str, object]:
             raise ValueError(f"{ENV_VARS['startup_limit']}={raw!r} must be a positive int")
         values["startup_limit"] = limit
     if (raw := environ.get(ENV_VARS["hardware"])) is not None and raw.strip():
-        from robotarium_shim.hardware import resolve_hardware
+        from robotarium_shim._sim.hardware import resolve_hardware
 
         try:
             values["hardware"] = resolve_hardware(raw)
