@@ -12,7 +12,7 @@ import pytest
 
 from rps_pivot.cli import main
 from rps_pivot.testbed.bundle import estimated_duration
-from rps_pivot.testbed.imports import TESTBED_PACKAGES, allowed_module
+from rps_pivot.testbed.inline import TESTBED_PACKAGES, allowed_module
 
 
 @pytest.fixture(scope="module")

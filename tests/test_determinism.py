@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from rps_pivot.model.config import Fault, ObstacleEvent, to_mapping
-from rps_pivot.model.metrics import RunResult, _jsonable
+from rps_pivot.model.metrics import RunResult, jsonable
 from rps_pivot.studies.scenarios import run_local, scenario_config
 from rps_pivot.studies.sweep import WALL_CLOCK_FIELDS, WALL_CLOCK_SERIES
 
@@ -33,7 +33,7 @@ CASES = [
 
 
 def _summary(result: RunResult) -> dict:
-    return {k: v for k, v in _jsonable(result.summary).items() if k not in WALL_CLOCK_FIELDS}
+    return {k: v for k, v in jsonable(result.summary).items() if k not in WALL_CLOCK_FIELDS}
 
 
 def _assert_same_run(a: RunResult, b: RunResult) -> None:
@@ -41,8 +41,8 @@ def _assert_same_run(a: RunResult, b: RunResult) -> None:
     assert sorted(a.series) == sorted(b.series)
     for name in set(a.series) - set(WALL_CLOCK_SERIES):
         np.testing.assert_array_equal(a.series[name], b.series[name], err_msg=name)
-    assert _jsonable(a.events) == _jsonable(b.events)
-    assert _jsonable(a.config) == _jsonable(b.config)
+    assert jsonable(a.events) == jsonable(b.events)
+    assert jsonable(a.config) == jsonable(b.config)
 
 
 @pytest.mark.parametrize(("name", "overrides"), CASES, ids=[c[0] for c in CASES])
@@ -73,7 +73,7 @@ def test_the_same_seed_gives_the_same_run_in_another_process(tmp_path):
         "run_local(config).save(sys.argv[2])\n"
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
-    mapping = json.dumps(_jsonable(to_mapping(config)))
+    mapping = json.dumps(jsonable(to_mapping(config)))
     done = subprocess.run(
         [sys.executable, "-c", code, mapping, str(tmp_path / "run")],
         capture_output=True,
@@ -95,9 +95,9 @@ def test_run_result_save_load_round_trips(tmp_path):
     result = run_local(config, snapshot_every=100)
     assert result.events and len(result.snapshots) >= 2  # the obstacle's event, snapshots
     back = RunResult.load(result.save(tmp_path / "run"))
-    assert back.summary == _jsonable(result.summary)
-    assert back.config == _jsonable(result.config)
-    assert back.events == _jsonable(result.events)
+    assert back.summary == jsonable(result.summary)
+    assert back.config == jsonable(result.config)
+    assert back.events == jsonable(result.events)
     assert sorted(back.series) == sorted(result.series)
     for name, values in result.series.items():
         np.testing.assert_array_equal(back.series[name], values, err_msg=name)

@@ -177,7 +177,7 @@ class RunResult:
             arrays[f"snapshot_{k}"] = snap
         atomic_write(folder / "series.npz", lambda f: np.savez_compressed(f, **arrays))
         doc = {"config": self.config, "summary": self.summary, "events": self.events}
-        text = json.dumps(_jsonable(doc), indent=2, sort_keys=True)
+        text = json.dumps(jsonable(doc), indent=2, sort_keys=True)
         atomic_write(folder / "summary.json", lambda f: f.write(text.encode()))
         return folder
 
@@ -210,11 +210,12 @@ class RunResult:
         return cls(doc["config"], doc["summary"], series, doc.get("events", []), snaps)
 
 
-def _jsonable(obj: Any) -> Any:
+def jsonable(obj: Any) -> Any:
+    """``obj`` with numpy values as Python ones, tuples as lists, non-finite floats as None."""
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     if isinstance(obj, np.generic):

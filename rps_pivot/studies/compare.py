@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from rps_pivot.model.metrics import _jsonable
+from rps_pivot.model.metrics import jsonable
 
 from .cmdline import default_jobs, positive_int
 from .compare_cases import MODES, Case, RunOutcome, RunSpec, collision_offset, default_cases
@@ -71,7 +71,7 @@ def execute(spec: RunSpec) -> RunOutcome:
     ):
         result = run_local(config, snapshot_every=spec.snapshot_every)
     used = harness(max(built, key=lambda r: r.number_of_robots))
-    record = _jsonable(
+    record = jsonable(
         {
             "id": spec.id,
             "case": spec.case.label,
@@ -90,7 +90,7 @@ def execute(spec: RunSpec) -> RunOutcome:
     record["summary"]["min_collision_distance"] = _finite(used.min_pair_distance)
     record["summary"]["min_wall_margin"] = _finite(used.min_wall_margin)
     if spec.hardware is not None:
-        record["hardware"] = _jsonable(dataclasses.asdict(spec.hardware))
+        record["hardware"] = jsonable(dataclasses.asdict(spec.hardware))
     md = collision_distance(result.series["poses"], collision_offset()).astype(np.float32)
     return RunOutcome(spec, record, md, result if spec.keep else None)
 

@@ -220,11 +220,11 @@ def write_reference(
     path: str | Path, rows: Sequence[Mapping[str, Any]], metadata: Mapping[str, Any]
 ) -> Path:
     """Write the reference atomically: the metadata, then one run per line (small, diffable)."""
-    from rps_pivot.model.metrics import _jsonable
+    from rps_pivot.model.metrics import jsonable
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    dump = lambda obj: json.dumps(_jsonable(obj), sort_keys=True, allow_nan=False)  # noqa: E731
+    dump = lambda obj: json.dumps(jsonable(obj), sort_keys=True, allow_nan=False)  # noqa: E731
     lines = ",\n".join("  " + dump(r) for r in sort_rows(rows))
     text = f'{{"format": {FORMAT},\n "metadata": {dump(metadata)},\n "runs": [\n{lines}\n ]}}\n'
     atomic_write(path, lambda f: f.write(text.encode()))

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from rps_pivot.model.metrics import _jsonable
+from rps_pivot.model.metrics import jsonable
 
 from .sweep_records import (
     _clean_temporaries,
@@ -74,7 +74,7 @@ def execute(job: Job) -> dict[str, Any]:
     ks = np.arange(0, area.size, AREA_EVERY)
     if area.size and ks[-1] != area.size - 1:
         ks = np.append(ks, area.size - 1)
-    return _jsonable(
+    return jsonable(
         {
             "id": job.id,
             "version": RECORD_VERSION,

@@ -25,7 +25,7 @@ from rps_pivot.model.config import (
     scenario_from_mapping,
     to_mapping,
 )
-from rps_pivot.model.metrics import _jsonable
+from rps_pivot.model.metrics import jsonable
 
 #: Version of the run-record format; part of every job id.
 RECORD_VERSION = 1
@@ -118,7 +118,7 @@ class SweepSpec:
         for cell in self.cells():
             for seed in self.seeds:
                 config = build_config(self.cell_mapping(cell, seed), _describe(cell))
-                mapping = _jsonable(to_mapping(config))
+                mapping = jsonable(to_mapping(config))
                 jid = job_id(self.scenario, cell, seed, mapping)
                 jobs.append(Job(jid, cell, seed, mapping, config))
         return jobs
