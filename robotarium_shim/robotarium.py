@@ -34,9 +34,9 @@ from robotarium_shim._sim.verdict import NEVER_REACHES as NEVER_REACHES
 from robotarium_shim._sim.verdict import TESTBED_MAX_ITERATIONS as TESTBED_MAX_ITERATIONS
 from robotarium_shim._sim.verdict import (
     DebugReport,
-    _last_report,
     assess,
     last_debug_report,
+    remember_report,
     run_extras,
     write_report,
 )
@@ -267,7 +267,7 @@ class Robotarium(ARobotarium):
         """
         report = self._assess(None, None)
         print(report.stdout, end="")
-        _last_report.set(report)
+        remember_report(report)
         if self._settings.report_path is not None:
             self._write_report(report, self._settings.report_path)
         return report

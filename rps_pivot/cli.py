@@ -112,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
             name, help=help_text, description=help_text, formatter_class=HelpFormatter
         )
         module.add_arguments(cmd)
-        cmd.set_defaults(_run=module.run)
+        cmd.set_defaults(command_run=module.run)
     return parser
 
 
@@ -128,7 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         preflight = PREFLIGHT.get(args.command)
         if preflight is not None:
             preflight(args)
-        return int(args._run(args))
+        return int(args.command_run(args))
     except (ValueError, TypeError) as exc:
         message = " ".join(str(exc).split())
         print(f"{PROG}: error: {message}", file=sys.stderr)

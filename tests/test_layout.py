@@ -200,3 +200,152 @@ def test_public_names_are_re_exported_lazily():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
     ).stdout.split()
     assert out == ["['rps_pivot']", "[]", "rps_pivot.studies.scenarios"]
+
+
+# -------------------- private names stay private
+
+#: folders whose modules the privacy rules cover (tests may test a module's own helpers)
+PRIVACY_FOLDERS = ("rps_pivot", "robotarium_shim", "benchmarks", "experiments")
+
+#: underscore names of the testbed's rps API v2 (docs/shim.md): scripts use them, so may we
+RPS_API = frozenset(
+    {
+        "_solve_qp",
+        "_fig",
+        "_axes_handle",
+        "_threshold",
+        "_uni_to_diff",
+        "_diff_to_uni",
+        "_validate",
+        "_initialize_visualization",
+        "_draw_robots",
+        "_calculate_endpoints",
+        "_draw_distance_rays",
+        "_draw_distance_endpoints",
+    }
+)
+
+_LEAD_MISSION = "issue 24, lead fixes in mission/: Rounds calls the mission's private methods"
+_LEAD_MODEL = "issue 24, lead fixes in model/: a helper shared between model modules goes public"
+_LEAD_ACCEL = (
+    "issue 24, lead fixes in model/: a kernel mirrors its numpy function's constants and "
+    "tables; model/ publishes them (accel/ cannot rename model's names)"
+)
+_SHIM = (
+    "the shim's machinery and the Robotarium it simulates are one component: a Robotarium "
+    "shows scripts only rps's names, so the counts, generator and hooks the shim's own modules "
+    "use on it carry an underscore (the verifier reads them through harness())"
+)
+
+#: (module, private name it imports or reads from another object) -> why it is allowed
+PRIVATE_EXCEPTIONS: dict[tuple[str, str], str] = {
+    ("rps_pivot.mission.rounds", "_all_gathered"): _LEAD_MISSION,
+    ("rps_pivot.model.config", "_as_int"): _LEAD_MODEL,
+    ("rps_pivot.model.config", "_check"): _LEAD_MODEL,
+    ("rps_pivot.model.config", "_finite_positive"): _LEAD_MODEL,
+    ("rps_pivot.model.config", "_is_int"): _LEAD_MODEL,
+    ("rps_pivot.model.tiling", "_check_finite"): _LEAD_MODEL,
+    ("rps_pivot.model.tiling", "_check_positive"): _LEAD_MODEL,
+    ("rps_pivot.model.tiling", "_check_xy"): _LEAD_MODEL,
+    ("rps_pivot.model.world", "_check_poses"): _LEAD_MODEL,
+    ("rps_pivot.model.world", "_grid"): _LEAD_MODEL,
+    ("rps_pivot.model.world", "_strip_pieces"): _LEAD_MODEL,
+    ("rps_pivot.accel.certificate", "_BOUNDARY"): _LEAD_ACCEL,
+    ("rps_pivot.accel.certificate", "_OCTAGON"): _LEAD_ACCEL,
+    ("rps_pivot.accel.perception", "_S3"): _LEAD_ACCEL,
+    ("rps_pivot.accel.perception", "_S4"): _LEAD_ACCEL,
+    ("rps_pivot.accel.perception", "_edge_bins"): _LEAD_ACCEL,
+    ("rps_pivot.accel.observation", "_offsets"): _LEAD_ACCEL,
+    ("rps_pivot.accel.observation", "_scaled_offsets"): _LEAD_ACCEL,
+    ("rps_pivot.accel.observation", "_flat_offsets"): _LEAD_ACCEL,
+    ("rps_pivot.accel.observation", "_reach"): _LEAD_ACCEL,
+    ("robotarium_shim._sim.errors", "_record_qp_failure"): _SHIM,
+    ("robotarium_shim._sim.startup", "_startup_iterations"): _SHIM,
+    ("robotarium_shim._sim.startup_drive", "_advance"): _SHIM,
+    ("robotarium_shim._sim.startup_drive", "_iterations"): _SHIM,
+    ("robotarium_shim.utilities.sensors", "_rng"): _SHIM,
+    ("robotarium_shim.robotarium", "_errors"): _SHIM,
+    ("robotarium_shim.robotarium", "_last_step_errors"): _SHIM,
+    ("robotarium_shim.robotarium", "_iterations"): _SHIM,
+    ("robotarium_shim.robotarium", "_startup_iterations"): _SHIM,
+    ("robotarium_shim.robotarium", "_startup_error"): _SHIM,
+    ("robotarium_shim.robotarium", "_min_pair_distance"): _SHIM,
+    ("robotarium_shim.robotarium", "_min_wall_margin"): _SHIM,
+    ("robotarium_shim.robotarium", "_compute_times"): _SHIM,
+    ("robotarium_shim.robotarium", "_hardware"): _SHIM,
+    ("robotarium_shim.robotarium", "_assess"): _SHIM,
+    ("robotarium_shim._sim.certificates", "_solve"): (
+        "the unicycle certificate wraps an si certificate of the same module and calls its "
+        "solver; the certificates are callables whose only public face is rps's call"
+    ),
+    ("robotarium_shim._sim.runner", "_getframe"): (
+        "sys._getframe: the import blocker needs the importing frame (no public equivalent)"
+    ),
+}
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def _privacy_sources() -> dict[str, Path]:
+    out = {}
+    for folder in PRIVACY_FOLDERS:
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            parts = list(path.relative_to(ROOT).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            out[".".join(parts)] = path
+    return out
+
+
+def _private_uses(tree: ast.AST) -> list[tuple[int, str, str]]:
+    """(line, private name, what) for each import of another module's underscore name and each
+    read of an underscore attribute of anything but ``self``, ``cls`` or ``super()``."""
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module != "__future__":
+            for a in node.names:
+                if _private(a.name):
+                    found.append((node.lineno, a.name, f"from {node.module} import {a.name}"))
+        elif isinstance(node, ast.Attribute) and _private(node.attr):
+            value = node.value
+            own = isinstance(value, ast.Name) and value.id in ("self", "cls")
+            own = own or (
+                isinstance(value, ast.Call)
+                and isinstance(value.func, ast.Name)
+                and value.func.id == "super"
+            )
+            if not own:
+                found.append((node.lineno, node.attr, ast.unparse(node)))
+    return found
+
+
+def test_the_privacy_check_sees_private_uses():
+    code = (
+        "from m import _a, b\nimport x\nclass C:\n    def f(self, o):\n"
+        "        return self._own, super()._base, o._theirs, x._y, o.__len__, o._replace\n"
+    )
+    assert {name for _, name, _ in _private_uses(ast.parse(code))} == {
+        "_a",
+        "_theirs",
+        "_y",
+        "_replace",
+    }
+
+
+def test_no_module_uses_another_modules_or_objects_private_names():
+    """No module imports another module's underscore names or reads another object's
+    underscore attributes, but for the rps API's own and :data:`PRIVATE_EXCEPTIONS`."""
+    found, used = [], set()
+    for module, path in _privacy_sources().items():
+        for line, name, what in _private_uses(ast.parse(path.read_text())):
+            if name in RPS_API or name in {"_replace", "_asdict", "_fields"}:
+                continue  # the rps API's names, namedtuple's public methods
+            if (module, name) in PRIVATE_EXCEPTIONS:
+                used.add((module, name))
+                continue
+            found.append(f"{path.relative_to(ROOT)}:{line} {what}")
+    assert not found, "private names used from outside: " + ", ".join(found)
+    stale = sorted(set(PRIVATE_EXCEPTIONS) - used)
+    assert not stale, f"exceptions no longer needed (remove them): {stale}"

@@ -388,16 +388,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         matplotlib.use("Agg")
 
     from robotarium_shim._sim import alias
-    from robotarium_shim._sim.verdict import _last_report
+    from robotarium_shim._sim.verdict import fresh_report, last_debug_report
 
     alias.install()
     script = os.path.abspath(parsed.script)
     old_argv = sys.argv
     sys.argv = [parsed.script, *parsed.script_args]
     sys.path.insert(0, os.path.dirname(script))
-    token = _last_report.set(None)
     try:
-        with use_settings(**parsed.overrides) as settings, contextlib.ExitStack() as stack:
+        with (
+            fresh_report(),
+            use_settings(**parsed.overrides) as settings,
+            contextlib.ExitStack() as stack,
+        ):
             if not settings.fast:
                 declared = declared_seconds(check_script(script))
                 print(real_time_notice(declared), file=sys.stderr, flush=True)
@@ -413,7 +416,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 stack.enter_context(hidden_v1_names())
                 stack.enter_context(testbed_imports())
             runpy.run_path(script, run_name="__main__")
-        report = _last_report.get()
+            report = last_debug_report()
     except KeyboardInterrupt:
         print("robotarium_shim: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -421,7 +424,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print_script_traceback(exc, script, sys.stderr)
         return EXIT_SCRIPT_RAISED
     finally:
-        _last_report.reset(token)
         sys.argv = old_argv
         if sys.path and sys.path[0] == os.path.dirname(script):
             del sys.path[0]

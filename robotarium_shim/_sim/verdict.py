@@ -8,12 +8,13 @@ count or duration broken, a start-up drive stopped at its cap) are hard errors h
 
 from __future__ import annotations
 
+import contextlib
 import contextvars
 import dataclasses
 import json
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 from robotarium_shim._sim.errors import ErrorCounts
@@ -80,6 +81,21 @@ _last_report: contextvars.ContextVar[DebugReport | None] = contextvars.ContextVa
 def last_debug_report() -> DebugReport | None:
     """The report of the last ``debug()`` call in this context (None if none)."""
     return _last_report.get()
+
+
+def remember_report(report: DebugReport) -> None:
+    """Make ``report`` the last ``debug()`` report of this context."""
+    _last_report.set(report)
+
+
+@contextlib.contextmanager
+def fresh_report() -> Iterator[None]:
+    """Within the block, :func:`last_debug_report` starts at None; restored after it."""
+    token = _last_report.set(None)
+    try:
+        yield
+    finally:
+        _last_report.reset(token)
 
 
 def assess(

@@ -40,8 +40,8 @@ import numpy as np
 from rps_pivot.model.metrics import jsonable
 
 from .sweep_records import (
-    _clean_temporaries,
     aggregate,
+    clean_temporaries,
     load_records,
     read_record,
     runs_dir,
@@ -200,8 +200,8 @@ def run_sweep(
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     out = Path(out)
     folder = runs_dir(out)  # made with the first record, so a failed start leaves nothing
-    _clean_temporaries(out)
-    _clean_temporaries(folder)
+    clean_temporaries(out)
+    clean_temporaries(folder)
     all_jobs = spec.jobs()
     pending = [j for j in all_jobs if read_record(folder / f"{j.id}.json", j.id) is None]
     skipped = len(all_jobs) - len(pending)

@@ -19,7 +19,7 @@ import numpy as np
 
 from rps_pivot.model.metrics import atomic_write
 
-from .sweep_spec import _CONFIG_FIELDS, SweepSpec, _canon
+from .sweep_spec import CONFIG_FIELDS, SweepSpec, canonical
 
 
 def runs_dir(out: Path) -> Path:
@@ -48,7 +48,8 @@ def write_record(out: Path, record: Mapping[str, Any]) -> Path:
     return path
 
 
-def _clean_temporaries(folder: Path) -> None:
+def clean_temporaries(folder: Path) -> None:
+    """Remove the temporary files a killed sweep left in ``folder``."""
     for tmp in folder.glob(".*.tmp"):
         tmp.unlink(missing_ok=True)
 
@@ -72,7 +73,7 @@ def numeric_metrics(records: Sequence[Mapping[str, Any]]) -> list[str]:
     keys: set[str] = set()
     for record in records:
         for key, value in record["summary"].items():
-            if key in _CONFIG_FIELDS:
+            if key in CONFIG_FIELDS:
                 continue
             if value is None or (isinstance(value, (int, float))):
                 keys.add(key)
@@ -115,10 +116,10 @@ def aggregate_rows(
     header = [*spec.grid_keys, "n_runs"] + [f"{m}_{s}" for m in metrics for s in STAT_NAMES]
     by_cell: dict[str, list[Mapping[str, Any]]] = {}
     for record in records:
-        by_cell.setdefault(_canon(record["cell"]), []).append(record)
+        by_cell.setdefault(canonical(record["cell"]), []).append(record)
     rows = []
     for cell in spec.cells():
-        group = by_cell.get(_canon(dict(cell)), [])
+        group = by_cell.get(canonical(dict(cell)), [])
         if not group:
             continue
         row: dict[str, Any] = {**dict(cell), "n_runs": len(group)}

@@ -39,7 +39,8 @@ MAX_RUNS = 100_000
 _SWEEP_KEYS = {"scenario", "seeds", "base"}
 
 
-_CONFIG_FIELDS = {f.name for f in dataclasses.fields(ScenarioConfig)}
+#: the ScenarioConfig fields a sweep axis or a record's config may name
+CONFIG_FIELDS = {f.name for f in dataclasses.fields(ScenarioConfig)}
 
 
 _CONTROLLER_FIELDS = {f.name for f in dataclasses.fields(ControllerParams)}
@@ -191,7 +192,7 @@ def parse_spec(data: Mapping[str, Any], name: str = "sweep") -> SweepSpec:
             raise ValueError(f"[grid] {key} must be a list of values, got {values!r}")
         if not values:
             raise ValueError(f"[grid] {key} is an empty list; give at least one value")
-        if len(set(map(_canon, values))) != len(values):
+        if len(set(map(canonical, values))) != len(values):
             raise ValueError(f"[grid] {key} has repeated values: {values!r}")
         grid.append((key, tuple(values)))
     runs = len(seeds) * math.prod(len(v) for _, v in grid)
@@ -206,7 +207,8 @@ def parse_spec(data: Mapping[str, Any], name: str = "sweep") -> SweepSpec:
     return spec
 
 
-def _canon(value: Any) -> str:
+def canonical(value: Any) -> str:
+    """``value`` as a canonical JSON string (sorted keys): equal cells give equal keys."""
     return json.dumps(value, sort_keys=True)
 
 
@@ -234,10 +236,10 @@ def _check_one_grid_key(key: str) -> None:
                 f"[grid] key {key!r}: {sub!r} is not a ControllerParams field; expected one of "
                 f"{sorted(_CONTROLLER_FIELDS)}"
             )
-    elif key not in _CONFIG_FIELDS:
+    elif key not in CONFIG_FIELDS:
         raise ValueError(
             f"[grid] key {key!r} is not a ScenarioConfig field; expected one of "
-            f"{sorted(_CONFIG_FIELDS - set(_RESERVED))} or controller.<field>"
+            f"{sorted(CONFIG_FIELDS - set(_RESERVED))} or controller.<field>"
         )
 
 
