@@ -517,12 +517,14 @@ class Inlined:
     body : the inlined module bodies, in dependency order, source text.
     modules : the inlined module names, in that order.
     lazy_disallowed : ``(module.function, imported package)`` pairs the script must not reach.
+    defines : module -> the names its definitions have in the script (duplicates left out).
     """
 
     imports: str
     body: str
     modules: tuple[str, ...]
     lazy_disallowed: tuple[tuple[str, str], ...]
+    defines: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
 
 def _module_path(name: str) -> Path:
@@ -677,9 +679,20 @@ def inline_modules(entry: str = "mission.loop", extra_allowed: Iterable[str] = (
     imports = _render_imports(plain, froms)
     if guarded:
         imports += "\n\n" + "\n\n".join(dict.fromkeys(guarded))
+    defines = {
+        m.name: tuple(
+            global_name[(m.name, n)]
+            for n, stmt in _top_level_names(m.tree).items()
+            if not isinstance(stmt, (ast.Import, ast.ImportFrom))
+            and not duplicate.get((m.name, n))
+            and (m.name, n) in global_name
+        )
+        for m in modules
+    }
     return Inlined(
         imports=imports,
         body="\n\n\n".join(chunks),
         modules=tuple(m.name for m in modules),
         lazy_disallowed=tuple(dict.fromkeys(lazy_bad)),
+        defines=defines,
     )
