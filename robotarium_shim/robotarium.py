@@ -85,6 +85,25 @@ class Robotarium(ARobotarium):
     show_arena_boundaries, show_robot_patches, show_distance_endpoints, show_distance_rays,
     show_obstacles : bool
         Figure layers.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robotarium_shim.robotarium import Robotarium
+    >>> start = np.array([[-0.5, 0.5], [0.0, 0.0], [0.0, 0.0]])
+    >>> r = Robotarium(number_of_robots=2, show_figure=False, initial_conditions=start,
+    ...                sim_in_real_time=False)
+    >>> x = r.get_poses()  # after the start-up drive from the chargers to ``start``
+    >>> r.set_velocities(np.arange(2), np.array([[0.1, 0.1], [0.0, 0.0]]))  # v (m/s), w (rad/s)
+    >>> r.step()
+    >>> bool(np.all(r.get_poses()[0] > x[0]))  # both drove along +x
+    True
+    >>> report = r.debug()
+    Your simulation took approximately ... real seconds to execute.
+    <BLANKLINE>
+    No errors or warnings in your simulation!  Your script will run on the Robotarium!
+    >>> report.verdict
+    'ok'
     """
 
     def __init__(self, **kwargs) -> None:

@@ -160,6 +160,19 @@ class RunResult:
     ``modes`` (K, N), ``cleaned_by`` (K, N) area each robot removed at each step and
     cumulative ``distance`` (K, N).
     ``snapshots`` maps an iteration to the remaining-spill raster at that iteration.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from rps_pivot import run_local, scenario_config
+    >>> from rps_pivot.model.metrics import RunResult
+    >>> result = run_local(scenario_config("sc2", n_robots=3, max_iterations=20))
+    >>> result.series["modes"].shape  # (iterations, robots)
+    (20, 3)
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     back = RunResult.load(result.save(folder))
+    >>> back.summary["iterations"] == result.summary["iterations"]
+    True
     """
 
     config: dict[str, Any]

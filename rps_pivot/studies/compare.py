@@ -253,6 +253,21 @@ def compare_safety(
 
     ``hardware="gternal"`` runs every case on the shim's default GTernal model
     (:func:`study_hardware`; draw = seed). Returns the paths of ``csv``, ``md`` and ``png``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from rps_pivot.studies.compare import compare_safety
+    >>> from rps_pivot.studies.compare_cases import Case
+    >>> tiny = Case("sc2-n3", "sc2", (("n_robots", 3),))
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     paths = compare_safety(
+    ...         Path(folder) / "compare", [tiny], seeds=[0], max_iterations=20, modes=("apf", "cbf")
+    ...     )
+    ...     names = sorted(p.name for p in paths.values())
+    >>> names
+    ['min_distance.png', 'safety.csv', 'safety.md']
     """
     from tqdm import tqdm
 

@@ -94,6 +94,17 @@ def scenario_config(name: str, **overrides: Any) -> ScenarioConfig:
     Nested fields take objects or tables alike, as TOML does: ``controller`` a
     :class:`~rps_pivot.model.params.ControllerParams` or a mapping of its fields, ``faults`` /
     ``obstacles`` lists of :class:`Fault` / :class:`ObstacleEvent` or of mappings.
+
+    Examples
+    --------
+    >>> from rps_pivot import scenario_config
+    >>> config = scenario_config("sc2", n_robots=4, max_iterations=30)
+    >>> config.n_robots, config.n_planets, config.safety
+    (4, 3, 'cbf')
+    >>> scenario_config("sc9")
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown scenario 'sc9'; expected one of [...]
     """
     if not isinstance(name, str) or name not in PRESETS:
         raise ValueError(f"unknown scenario {name!r}; expected one of {sorted(PRESETS)}")
@@ -135,6 +146,15 @@ def run_local(
     :meth:`~robotarium_shim.robotarium.Robotarium.report`). The mission runs the compiled
     kernels of :mod:`rps_pivot.accel` when numba is installed (the same results;
     ``RPS_PIVOT_ACCEL=0`` turns them off).
+
+    Examples
+    --------
+    >>> from rps_pivot import run_local, scenario_config
+    >>> result = run_local(scenario_config("sc2", n_robots=4, max_iterations=30))
+    >>> result.summary["iterations"], result.series["poses"].shape
+    (30, (30, 3, 4))
+    >>> result.summary["verdict"]
+    'ok'
     """
     if not isinstance(config, ScenarioConfig):
         hint = f" (e.g. run_local(scenario_config({config!r})))" if isinstance(config, str) else ""

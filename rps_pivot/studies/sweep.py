@@ -191,6 +191,23 @@ def run_sweep(
     progress : show a tqdm bar with ETA on stderr, when stderr is a terminal (never into a
         pipe or a log file).
     on_record : called in the driver with each new record after it is written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from rps_pivot.studies.sweep import run_sweep
+    >>> from rps_pivot.studies.sweep_spec import parse_spec
+    >>> spec = parse_spec(
+    ...     {
+    ...         "sweep": {"scenario": "sc2", "base": {"n_robots": 3, "max_iterations": 20}},
+    ...         "grid": {"safety": ["apf", "cbf"]},
+    ...     }
+    ... )
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     first = run_sweep(spec, folder, jobs=1, progress=False)
+    ...     again = run_sweep(spec, folder, jobs=1, progress=False)  # stored runs are kept
+    >>> (first.total, first.computed, first.failed), (again.skipped, again.computed)
+    ((2, 2, {}), (2, 0))
     """
     from tqdm import tqdm
 
