@@ -88,6 +88,29 @@ def test_a_trimmed_bundle_refuses_another_variant(bundled, tmp_path):
     ), done.stderr
 
 
+def test_bundle_splits_the_runtime_into_a_second_flat_file(tmp_path, capsys):
+    out = tmp_path / "experiment.py"
+    argv = ["bundle", "sc3", "--max-iterations", "300", "-o", str(out)]
+    assert main([*argv, "--runtime-file", "pivot_runtime.py"]) == 0
+    runtime = tmp_path / "pivot_runtime.py"
+    text = out.read_text()
+    assert "from pivot_runtime import CoverageMission, scenario_from_mapping" in text
+    assert RUNTIME_MARK not in text and RUNTIME_MARK in runtime.read_text()
+    assert len(text.splitlines()) < 100
+    assert "class CoverageMission" in runtime.read_text()
+    if shutil.which("ruff") is not None:
+        done = subprocess.run(["ruff", "check", "--no-cache", str(tmp_path)], capture_output=True)
+        assert done.returncode == 0, done.stdout
+    capsys.readouterr()
+    assert main(["verify", str(out)]) == 0
+    assert "verdict: accepted" in capsys.readouterr().out
+    # both files or neither: an existing runtime file stops the bundle before it writes
+    out.unlink()
+    with pytest.raises(ValueError, match=r"pivot_runtime\.py' exists"):
+        main_raises([*argv, "--runtime-file", "pivot_runtime.py"])
+    assert not out.exists()
+
+
 @pytest.mark.skipif(shutil.which("ruff") is None, reason="ruff not installed")
 def test_bundle_is_ruff_clean(bundled):
     for cmd in (["check", "--no-cache"], ["format", "--check"]):
