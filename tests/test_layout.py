@@ -26,10 +26,10 @@ LAYERS = {
 }
 
 
-def _sources() -> dict[str, Path]:
-    """Dotted module name -> file, for every module of the two packages."""
+def _sources(folders: tuple[str, ...] = PACKAGES) -> dict[str, Path]:
+    """Dotted module name -> file, for every module below ``folders`` (the two packages)."""
     out = {}
-    for package in PACKAGES:
+    for package in folders:
         for path in sorted((ROOT / package).rglob("*.py")):
             parts = list(path.relative_to(ROOT).with_suffix("").parts)
             if parts[-1] == "__init__":
@@ -288,17 +288,6 @@ def _private(name: str) -> bool:
     return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
 
 
-def _privacy_sources() -> dict[str, Path]:
-    out = {}
-    for folder in PRIVACY_FOLDERS:
-        for path in sorted((ROOT / folder).rglob("*.py")):
-            parts = list(path.relative_to(ROOT).with_suffix("").parts)
-            if parts[-1] == "__init__":
-                parts = parts[:-1]
-            out[".".join(parts)] = path
-    return out
-
-
 def _private_uses(tree: ast.AST) -> list[tuple[int, str, str]]:
     """(line, private name, what) for each import of another module's underscore name and each
     read of an underscore attribute of anything but ``self``, ``cls`` or ``super()``."""
@@ -338,7 +327,7 @@ def test_no_module_uses_another_modules_or_objects_private_names():
     """No module imports another module's underscore names or reads another object's
     underscore attributes, but for the rps API's own and :data:`PRIVATE_EXCEPTIONS`."""
     found, used = [], set()
-    for module, path in _privacy_sources().items():
+    for module, path in _sources(PRIVACY_FOLDERS).items():
         for line, name, what in _private_uses(ast.parse(path.read_text())):
             if name in RPS_API or name in {"_replace", "_asdict", "_fields"}:
                 continue  # the rps API's names, namedtuple's public methods
