@@ -92,10 +92,6 @@ def _known(test: ast.expr, facts: Mapping[str, tuple[str, tuple[str, ...]]]) -> 
     return (value in options) == isinstance(op, (ast.Eq, ast.In))
 
 
-def _stores(name: ast.Name) -> bool:
-    return isinstance(name.ctx, (ast.Store, ast.Del))
-
-
 def _indent(line: str) -> int:
     return len(line) - len(line.lstrip())
 
@@ -124,14 +120,18 @@ def _fold_one(text: str, facts: Mapping[str, tuple[str, tuple[str, ...]]]) -> st
     for fn in ast.walk(tree):
         if not isinstance(fn, _FUNCTIONS):
             continue
-        loaded = {n.id for n in ast.walk(fn) if isinstance(n, ast.Name) and not _stores(n)}
+        mentions: dict[str, int] = {}
+        for n in ast.walk(fn):
+            for name in [n.id] if isinstance(n, ast.Name) else getattr(n, "names", []):
+                if isinstance(name, str):  # (global / nonlocal names; not import aliases)
+                    mentions[name] = mentions.get(name, 0) + 1
         for stmt in ast.walk(fn):
             if (
                 isinstance(stmt, ast.Assign)
                 and len(stmt.targets) == 1
                 and isinstance(stmt.targets[0], ast.Name)
-                and stmt.targets[0].id not in loaded
-                and isinstance(stmt.value, (ast.Name, ast.Attribute, ast.Constant))
+                and mentions.get(stmt.targets[0].id) == 1
+                and isinstance(stmt.value, (ast.Name, ast.Constant))
             ):  # a plain alias that folding left unused
                 alone = len(parent_body.get(id(stmt), [])) == 1
                 new = [" " * stmt.col_offset + "pass"] if alone else []
@@ -141,12 +141,12 @@ def _fold_one(text: str, facts: Mapping[str, tuple[str, tuple[str, ...]]]) -> st
         if not isinstance(node, ast.If):
             continue
         value = _known(node.test, facts)
-        if value is None:
-            continue
+        head = node.test.end_lineno or node.lineno  # the test may span lines
+        if value is None or node.body[0].lineno <= head:
+            continue  # unknown, or a one-line ``if x: y``
         first, last = node.lineno, node.end_lineno or node.lineno
         col = _indent(lines[first - 1])
         body_end = node.body[-1].end_lineno or node.body[-1].lineno
-        head = node.test.end_lineno or first  # the test may span lines
         if value:
             body = lines[head:body_end]
             new = _dedented(body, _indent(lines[node.body[0].lineno - 1]) - col)
@@ -162,6 +162,8 @@ def _fold_one(text: str, facts: Mapping[str, tuple[str, tuple[str, ...]]]) -> st
                 for n in range(body_end + 1, node.orelse[0].lineno + 1)
                 if lines[n - 1].strip().startswith("else")
             )
+            if node.orelse[0].lineno <= start:
+                continue  # ``else: y`` on one line
             body = lines[start:last]
             new = _dedented(body, _indent(lines[node.orelse[0].lineno - 1]) - col)
         return "\n".join([*lines[: first - 1], *new, *lines[last:]]) + "\n"
