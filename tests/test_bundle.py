@@ -104,6 +104,10 @@ def test_bundle_splits_the_runtime_into_a_second_flat_file(tmp_path, capsys):
     capsys.readouterr()
     assert main(["verify", str(out)]) == 0
     assert "verdict: accepted" in capsys.readouterr().out
+    # verify reads the runtime file's imports too
+    runtime.write_text(runtime.read_text() + "\nimport osqp\n")
+    assert main(["verify", str(out), "--timeout", "60"]) == 1
+    assert "pivot_runtime.py imports osqp, which the testbed" in capsys.readouterr().out
     # both files or neither: an existing runtime file stops the bundle before it writes
     out.unlink()
     with pytest.raises(ValueError, match=r"pivot_runtime\.py' exists"):

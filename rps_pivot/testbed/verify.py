@@ -192,6 +192,24 @@ def static_imports(tree: ast.Module) -> tuple[list[str], list[str]]:
     return sorted(set(top)), sorted(set(nested) - set(top))
 
 
+def uploaded_with(script: Path, tree: ast.Module) -> list[tuple[str, ast.Module]]:
+    """(``"NAME.py "``, its tree) for each flat file beside ``script`` that it imports at
+    module level (the testbed takes several files: ``bundle --runtime-file``)."""
+    found = []
+    for node in tree.body:
+        names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+        if isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            names = [node.module]
+        for name in names:
+            path = script.parent / f"{name}.py"
+            if "." not in name and path.is_file():
+                try:
+                    found.append((f"{path.name} ", ast.parse(path.read_text())))
+                except SyntaxError as exc:
+                    raise ValueError(f"{str(path)!r} is not valid Python: {exc.msg}") from None
+    return found
+
+
 def v1_names(tree: ast.Module) -> list[str]:
     """rps API v1 names the script imports from ``rps.utilities``, and ``call_at_scripts_end``.
 
@@ -387,15 +405,18 @@ def verify_script(
     result = Verification(str(script), solver, seed, declared_duration, declared_robots)
     if hardware != "off":
         result.hardware, result.draws = hardware, draws
-    top, nested = static_imports(tree)
-    for name in top:
-        result.reasons.append(f"imports {name}, which the testbed does not have")
-    for name in nested:
-        result.warnings.append(
-            f"imports {name} in a function or ImportError guard (fails if reached)"
-        )
-    for name in v1_names(tree):
-        result.reasons.append(f"uses {name}, an rps API v1 name the testbed (API v2) lacks")
+    for where, source in [("", tree), *uploaded_with(Path(script), tree)]:
+        top, nested = static_imports(source)
+        for name in top:
+            result.reasons.append(f"{where}imports {name}, which the testbed does not have")
+        for name in nested:
+            result.warnings.append(
+                f"{where}imports {name} in a function or ImportError guard (fails if reached)"
+            )
+        for name in v1_names(source):
+            result.reasons.append(
+                f"{where}uses {name}, an rps API v1 name the testbed (API v2) lacks"
+            )
 
     seeds = start_seeds(seed, starts)
     kwargs = {
