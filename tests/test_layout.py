@@ -8,6 +8,7 @@ imports inside functions count), the layers of ``rps_pivot`` importing only down
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -132,6 +133,17 @@ def test_the_graph_sees_the_imports():
     assert "rps_pivot.model.tiling" in GRAPH["rps_pivot.mission.start"]
     assert "robotarium_shim._sim.alias" in GRAPH["rps_pivot.studies.scenarios"]
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [{"a", "b", "c"}]
+
+
+def test_the_developers_layout_block_names_every_module():
+    block = (ROOT / "docs" / "DEVELOPING.md").read_text().split("```")[1]
+    named = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", block))
+    missing = [
+        str(path.relative_to(ROOT))
+        for path in SOURCES.values()
+        if path.name != "__init__.py" and path.stem not in named
+    ]
+    assert not missing, f"docs/DEVELOPING.md's layout block does not name {missing}"
 
 
 def test_no_import_cycle():
