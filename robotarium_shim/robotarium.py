@@ -2,11 +2,12 @@
 
 The constants, the keyword-argument checks, the sensors and the figure are the base class's
 (:mod:`robotarium_shim.robotarium_abc`); this module adds the step, the start-up drive
-(:mod:`robotarium_shim.startup_drive`), ``debug()`` (worded by :mod:`robotarium_shim.verdict`),
-the v1 names, strict mode and the verifier's :func:`harness`. The error counts (``r.errors``,
-``r.last_step_errors``) and how a failed barrier QP reaches the live Robotarium
-(:func:`record_qp_failure`) are described in :mod:`robotarium_shim.errors`; the names of those
-modules that scripts and the verifier use are importable from here too.
+(:mod:`robotarium_shim._sim.startup_drive`), ``debug()`` (worded by
+:mod:`robotarium_shim._sim.verdict`), the v1 names, strict mode and the verifier's
+:func:`harness`. The error counts (``r.errors``, ``r.last_step_errors``) and how a failed
+barrier QP reaches the live Robotarium (:func:`record_qp_failure`) are described in
+:mod:`robotarium_shim._sim.errors`; the names of those modules that scripts and the verifier use
+are importable from here too.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import warnings
 
 import numpy as np
 
-from robotarium_shim.errors import (
+from robotarium_shim._sim.errors import (
     CallOrderError,
     ErrorCounts,
     RobotariumTypeError,
@@ -25,21 +26,21 @@ from robotarium_shim.errors import (
     StepErrors,
     record_qp_failure,
 )
-from robotarium_shim.errors import active_robotarium as _active
-from robotarium_shim.robotarium_abc import ARobotarium
-from robotarium_shim.sensors import wrap_angle
-from robotarium_shim.settings import ShimSettings, current_settings
-from robotarium_shim.startup_drive import drive_to_initial_conditions
-from robotarium_shim.verdict import NEVER_REACHES as NEVER_REACHES
-from robotarium_shim.verdict import TESTBED_MAX_ITERATIONS as TESTBED_MAX_ITERATIONS
-from robotarium_shim.verdict import (
+from robotarium_shim._sim.errors import active_robotarium as _active
+from robotarium_shim._sim.sensor_model import wrap_angle
+from robotarium_shim._sim.settings import ShimSettings, current_settings
+from robotarium_shim._sim.startup_drive import drive_to_initial_conditions
+from robotarium_shim._sim.verdict import NEVER_REACHES as NEVER_REACHES
+from robotarium_shim._sim.verdict import TESTBED_MAX_ITERATIONS as TESTBED_MAX_ITERATIONS
+from robotarium_shim._sim.verdict import (
     DebugReport,
-    _last_report,
     assess,
     last_debug_report,
+    remember_report,
     run_extras,
     write_report,
 )
+from robotarium_shim.robotarium_abc import ARobotarium
 
 __all__ = [
     "ARobotarium",
@@ -84,6 +85,25 @@ class Robotarium(ARobotarium):
     show_arena_boundaries, show_robot_patches, show_distance_endpoints, show_distance_rays,
     show_obstacles : bool
         Figure layers.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from robotarium_shim.robotarium import Robotarium
+    >>> start = np.array([[-0.5, 0.5], [0.0, 0.0], [0.0, 0.0]])
+    >>> r = Robotarium(number_of_robots=2, show_figure=False, initial_conditions=start,
+    ...                sim_in_real_time=False)
+    >>> x = r.get_poses()  # after the start-up drive from the chargers to ``start``
+    >>> r.set_velocities(np.arange(2), np.array([[0.1, 0.1], [0.0, 0.0]]))  # v (m/s), w (rad/s)
+    >>> r.step()
+    >>> bool(np.all(r.get_poses()[0] > x[0]))  # both drove along +x
+    True
+    >>> report = r.debug()
+    Your simulation took approximately ... real seconds to execute.
+    <BLANKLINE>
+    No errors or warnings in your simulation!  Your script will run on the Robotarium!
+    >>> report.verdict
+    'ok'
     """
 
     def __init__(self, **kwargs) -> None:
@@ -172,7 +192,7 @@ class Robotarium(ARobotarium):
 
         dt = self.TIME_STEP
         hw = None if self._initializing else self._hardware
-        if hw is not None:  # the robots' own chain (robotarium_shim.hardware)
+        if hw is not None:  # the robots' own chain (robotarium_shim._sim.hardware)
             applied, wheels, _ = hw.advance(p, self.velocities, compute)
             p[2] = wrap_angle(p[2])
             hw.record_pose(p)
@@ -225,7 +245,7 @@ class Robotarium(ARobotarium):
     def initialize(self, initial_conditions: np.ndarray) -> None:
         """Drive the robots from the chargers to ``initial_conditions`` (the testbed's drive).
 
-        See :mod:`robotarium_shim.startup`. No errors are counted meanwhile; the iterations
+        See :mod:`robotarium_shim._sim.startup`. No errors are counted meanwhile; the iterations
         count toward the run time. The drive runs on the exact simulator even with a hardware
         model on (the model starts where it ends). With the ``startup_limit`` setting (read at
         call time), a drive that needs more iterations stops there and records the hard error
@@ -266,7 +286,7 @@ class Robotarium(ARobotarium):
         """
         report = self._assess(None, None)
         print(report.stdout, end="")
-        _last_report.set(report)
+        remember_report(report)
         if self._settings.report_path is not None:
             self._write_report(report, self._settings.report_path)
         return report
@@ -478,7 +498,7 @@ class RobotariumHarness:
 
     @property
     def hardware(self):
-        """The run's :class:`~robotarium_shim.hardware.HardwareState` (None: model off)."""
+        """The run's :class:`~robotarium_shim._sim.hardware.HardwareState` (None: model off)."""
         return self._r._hardware
 
     def report(

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from rps_pivot.model.metrics import _jsonable
+from rps_pivot.model.metrics import jsonable
 
 from .cmdline import default_jobs, positive_int
 from .compare_cases import MODES, Case, RunOutcome, RunSpec, collision_offset, default_cases
@@ -58,9 +58,9 @@ def execute(spec: RunSpec) -> RunOutcome:
     ``min_wall_margin``: the smallest distance between collision centres and the smallest wall
     margin of the true poses, as the shim counted them.
     """
-    from robotarium_shim.errors import recording_robotariums
+    from robotarium_shim._sim.errors import recording_robotariums
+    from robotarium_shim._sim.settings import use_settings
     from robotarium_shim.robotarium import harness
-    from robotarium_shim.settings import use_settings
 
     from .scenarios import run_local
 
@@ -71,7 +71,7 @@ def execute(spec: RunSpec) -> RunOutcome:
     ):
         result = run_local(config, snapshot_every=spec.snapshot_every)
     used = harness(max(built, key=lambda r: r.number_of_robots))
-    record = _jsonable(
+    record = jsonable(
         {
             "id": spec.id,
             "case": spec.case.label,
@@ -90,7 +90,7 @@ def execute(spec: RunSpec) -> RunOutcome:
     record["summary"]["min_collision_distance"] = _finite(used.min_pair_distance)
     record["summary"]["min_wall_margin"] = _finite(used.min_wall_margin)
     if spec.hardware is not None:
-        record["hardware"] = _jsonable(dataclasses.asdict(spec.hardware))
+        record["hardware"] = jsonable(dataclasses.asdict(spec.hardware))
     md = collision_distance(result.series["poses"], collision_offset()).astype(np.float32)
     return RunOutcome(spec, record, md, result if spec.keep else None)
 
@@ -253,6 +253,21 @@ def compare_safety(
 
     ``hardware="gternal"`` runs every case on the shim's default GTernal model
     (:func:`study_hardware`; draw = seed). Returns the paths of ``csv``, ``md`` and ``png``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from rps_pivot.studies.compare import compare_safety
+    >>> from rps_pivot.studies.compare_cases import Case
+    >>> tiny = Case("sc2-n3", "sc2", (("n_robots", 3),))
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     paths = compare_safety(
+    ...         Path(folder) / "compare", [tiny], seeds=[0], max_iterations=20, modes=("apf", "cbf")
+    ...     )
+    ...     names = sorted(p.name for p in paths.values())
+    >>> names
+    ['min_distance.png', 'safety.csv', 'safety.md']
     """
     from tqdm import tqdm
 
@@ -274,7 +289,7 @@ def study_hardware(name: str):
     script's computation on the testbed, which ``rps-pivot verify --hardware`` measures per
     script; in a study it would measure this machine's load instead.
     """
-    from robotarium_shim.hardware import resolve_hardware
+    from robotarium_shim._sim.hardware import resolve_hardware
 
     model = resolve_hardware(name)
     return None if model is None else model.replace(compute_time=0.0)

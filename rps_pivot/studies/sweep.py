@@ -37,11 +37,11 @@ from typing import Any
 
 import numpy as np
 
-from rps_pivot.model.metrics import _jsonable
+from rps_pivot.model.metrics import jsonable
 
 from .sweep_records import (
-    _clean_temporaries,
     aggregate,
+    clean_temporaries,
     load_records,
     read_record,
     runs_dir,
@@ -74,7 +74,7 @@ def execute(job: Job) -> dict[str, Any]:
     ks = np.arange(0, area.size, AREA_EVERY)
     if area.size and ks[-1] != area.size - 1:
         ks = np.append(ks, area.size - 1)
-    return _jsonable(
+    return jsonable(
         {
             "id": job.id,
             "version": RECORD_VERSION,
@@ -191,6 +191,23 @@ def run_sweep(
     progress : show a tqdm bar with ETA on stderr, when stderr is a terminal (never into a
         pipe or a log file).
     on_record : called in the driver with each new record after it is written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from rps_pivot.studies.sweep import run_sweep
+    >>> from rps_pivot.studies.sweep_spec import parse_spec
+    >>> spec = parse_spec(
+    ...     {
+    ...         "sweep": {"scenario": "sc2", "base": {"n_robots": 3, "max_iterations": 20}},
+    ...         "grid": {"safety": ["apf", "cbf"]},
+    ...     }
+    ... )
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     first = run_sweep(spec, folder, jobs=1, progress=False)
+    ...     again = run_sweep(spec, folder, jobs=1, progress=False)  # stored runs are kept
+    >>> (first.total, first.computed, first.failed), (again.skipped, again.computed)
+    ((2, 2, {}), (2, 0))
     """
     from tqdm import tqdm
 
@@ -200,8 +217,8 @@ def run_sweep(
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     out = Path(out)
     folder = runs_dir(out)  # made with the first record, so a failed start leaves nothing
-    _clean_temporaries(out)
-    _clean_temporaries(folder)
+    clean_temporaries(out)
+    clean_temporaries(folder)
     all_jobs = spec.jobs()
     pending = [j for j in all_jobs if read_record(folder / f"{j.id}.json", j.id) is None]
     skipped = len(all_jobs) - len(pending)

@@ -23,7 +23,7 @@ comes from the metrics the script saved. ``--solver testbed`` solves the shim's 
 with cvxopt at the testbed's loose settings (needs cvxopt), so tolerance effects show too.
 
 ``--hardware gternal --draws M`` runs every start once on the exact simulator (the ideal run) and
-M times on the shim's GTernal hardware model (:mod:`robotarium_shim.hardware`, draws 0..M-1 of
+M times on the shim's GTernal hardware model (:mod:`robotarium_shim._sim.hardware`, draws 0..M-1 of
 its per-robot errors; the charger draw stays the start's). Per start and draw it reports the
 hard errors, the smallest distance between collision centres (and its margin to
 ``COLLISION_DIAMETER`` = 0.135 m), the smallest wall margin, the coverage, k_stop and k_converge
@@ -166,7 +166,7 @@ def _declared_constants(tree: ast.Module) -> dict[str, Any]:
 
 def static_imports(tree: ast.Module) -> tuple[list[str], list[str]]:
     """Testbed-missing packages imported at module level, and in functions / ImportError guards."""
-    from robotarium_shim.__main__ import TESTBED_MISSING
+    from robotarium_shim._sim.runner import TESTBED_MISSING
 
     top: list[str] = []
     nested: list[str] = []
@@ -192,12 +192,30 @@ def static_imports(tree: ast.Module) -> tuple[list[str], list[str]]:
     return sorted(set(top)), sorted(set(nested) - set(top))
 
 
+def uploaded_with(script: Path, tree: ast.Module) -> list[tuple[str, ast.Module]]:
+    """(``"NAME.py "``, its tree) for each flat file beside ``script`` that it imports at
+    module level (the testbed takes several files: ``bundle --runtime-file``)."""
+    found = []
+    for node in tree.body:
+        names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+        if isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            names = [node.module]
+        for name in names:
+            path = script.parent / f"{name}.py"
+            if "." not in name and path.is_file():
+                try:
+                    found.append((f"{path.name} ", ast.parse(path.read_text())))
+                except SyntaxError as exc:
+                    raise ValueError(f"{str(path)!r} is not valid Python: {exc.msg}") from None
+    return found
+
+
 def v1_names(tree: ast.Module) -> list[str]:
     """rps API v1 names the script imports from ``rps.utilities``, and ``call_at_scripts_end``.
 
     The testbed runs API v2 only: these fail there, reached or not at verify time.
     """
-    from robotarium_shim.utilities._deprecation import V1_NAMES
+    from robotarium_shim._sim.deprecation import V1_NAMES
 
     found: set[str] = set()
     for node in ast.walk(tree):
@@ -387,15 +405,18 @@ def verify_script(
     result = Verification(str(script), solver, seed, declared_duration, declared_robots)
     if hardware != "off":
         result.hardware, result.draws = hardware, draws
-    top, nested = static_imports(tree)
-    for name in top:
-        result.reasons.append(f"imports {name}, which the testbed does not have")
-    for name in nested:
-        result.warnings.append(
-            f"imports {name} in a function or ImportError guard (fails if reached)"
-        )
-    for name in v1_names(tree):
-        result.reasons.append(f"uses {name}, an rps API v1 name the testbed (API v2) lacks")
+    for where, source in [("", tree), *uploaded_with(Path(script), tree)]:
+        top, nested = static_imports(source)
+        for name in top:
+            result.reasons.append(f"{where}imports {name}, which the testbed does not have")
+        for name in nested:
+            result.warnings.append(
+                f"{where}imports {name} in a function or ImportError guard (fails if reached)"
+            )
+        for name in v1_names(source):
+            result.reasons.append(
+                f"{where}uses {name}, an rps API v1 name the testbed (API v2) lacks"
+            )
 
     seeds = start_seeds(seed, starts)
     kwargs = {
