@@ -65,7 +65,7 @@ def test_fold_branches_leaves_pass_in_an_emptied_block_and_drops_unused_aliases(
     assert "pass" in folded and "ValueError" not in folded and "cfg2 = cfg" not in folded
 
 
-def test_trim_keeps_what_main_reaches_and_the_methods_it_reads():
+def test_trim_keeps_what_main_reaches_and_the_methods_it_reads(tmp_path, monkeypatch):
     src = textwrap.dedent(
         '''
         """Script."""
@@ -124,6 +124,7 @@ def test_trim_keeps_what_main_reaches_and_the_methods_it_reads():
     assert "Its long description" not in text and '"""A result."""' in text
     assert "A helper's docs" not in text and '"""Sum, capped."""' in text
     assert "from typing import Any\n" in text  # NamedTuple, unused, left out
+    monkeypatch.chdir(tmp_path)  # main() saves x.npy where it runs
     assert _run(text, "main") == 3
 
 

@@ -53,6 +53,9 @@ ROW_FIELDS = (
     "operator_actions",
     "end_reason",
     "verdict",
+    "message_count",
+    "mode_changes_after_k_stop",
+    "gathered_at_end",
 )
 
 #: What identifies a group of runs that differ only in their seed.
