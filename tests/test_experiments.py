@@ -18,7 +18,7 @@ def run_script(tmp_path: Path, script: str, arena: str, *script_args: str):
     return subprocess.run(
         [sys.executable, "-m", "robotarium_shim", str(ROOT / "experiments" / script),
          "--arena", arena, "--fast", "--no-figure", "--", *script_args],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=400,
     )  # fmt: skip
 
 

@@ -237,12 +237,6 @@ RPS_API = frozenset(
     }
 )
 
-_LEAD_MISSION = "issue 24, lead fixes in mission/: Rounds calls the mission's private methods"
-_LEAD_MODEL = "issue 24, lead fixes in model/: a helper shared between model modules goes public"
-_LEAD_ACCEL = (
-    "issue 24, lead fixes in model/: a kernel mirrors its numpy function's constants and "
-    "tables; model/ publishes them (accel/ cannot rename model's names)"
-)
 _SHIM = (
     "the shim's machinery and the Robotarium it simulates are one component: a Robotarium "
     "shows scripts only rps's names, so the counts, generator and hooks the shim's own modules "
@@ -251,26 +245,6 @@ _SHIM = (
 
 #: (module, private name it imports or reads from another object) -> why it is allowed
 PRIVATE_EXCEPTIONS: dict[tuple[str, str], str] = {
-    ("rps_pivot.mission.rounds", "_all_gathered"): _LEAD_MISSION,
-    ("rps_pivot.model.config", "_as_int"): _LEAD_MODEL,
-    ("rps_pivot.model.config", "_check"): _LEAD_MODEL,
-    ("rps_pivot.model.config", "_finite_positive"): _LEAD_MODEL,
-    ("rps_pivot.model.config", "_is_int"): _LEAD_MODEL,
-    ("rps_pivot.model.tiling", "_check_finite"): _LEAD_MODEL,
-    ("rps_pivot.model.tiling", "_check_positive"): _LEAD_MODEL,
-    ("rps_pivot.model.tiling", "_check_xy"): _LEAD_MODEL,
-    ("rps_pivot.model.world", "_check_poses"): _LEAD_MODEL,
-    ("rps_pivot.model.world", "_grid"): _LEAD_MODEL,
-    ("rps_pivot.model.world", "_strip_pieces"): _LEAD_MODEL,
-    ("rps_pivot.accel.certificate", "_BOUNDARY"): _LEAD_ACCEL,
-    ("rps_pivot.accel.certificate", "_OCTAGON"): _LEAD_ACCEL,
-    ("rps_pivot.accel.perception", "_S3"): _LEAD_ACCEL,
-    ("rps_pivot.accel.perception", "_S4"): _LEAD_ACCEL,
-    ("rps_pivot.accel.perception", "_edge_bins"): _LEAD_ACCEL,
-    ("rps_pivot.accel.observation", "_offsets"): _LEAD_ACCEL,
-    ("rps_pivot.accel.observation", "_scaled_offsets"): _LEAD_ACCEL,
-    ("rps_pivot.accel.observation", "_flat_offsets"): _LEAD_ACCEL,
-    ("rps_pivot.accel.observation", "_reach"): _LEAD_ACCEL,
     ("robotarium_shim._sim.errors", "_record_qp_failure"): _SHIM,
     ("robotarium_shim._sim.startup", "_startup_iterations"): _SHIM,
     ("robotarium_shim._sim.startup_drive", "_advance"): _SHIM,

@@ -14,6 +14,7 @@ from rps_pivot.model.config import Fault, ObstacleEvent
 from rps_pivot.model.messages import COVER, Command, Report
 from rps_pivot.model.metrics import STOP_FRACTION
 from rps_pivot.model.modes import Mode
+from rps_pivot.model.safety import CentralFilter
 from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL, DistanceSensors
 from rps_pivot.studies.scenarios import scenario_config
 
@@ -57,7 +58,7 @@ def test_start_reads_the_robot_facts_from_the_robotarium():
         assert st.wheels == (r.MAX_WHEEL_VELOCITY, r.WHEEL_RADIUS, r.BASE_LENGTH)
         assert st.modes.tolist() == [PIVOT_SIGNAL] + [int(Mode.DEPLOY)] * 3
         assert st.signals[PIVOT] == PIVOT_SIGNAL and not st.active.any()
-        assert st.certificate is not None and st.local is None  # sc2 is certified ("cbf")
+        assert isinstance(st.safety, CentralFilter)  # sc2 is certified ("cbf")
 
 
 def test_record_sweeps_within_capacity_and_stores_the_step():

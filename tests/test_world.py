@@ -449,7 +449,7 @@ def test_sort4_sorts_rows_exactly():
 
 def test_strip_pieces_lie_in_their_boxes():
     """The sweep's dense (robot, cell) count relies on every piece lying in its strip's box."""
-    from rps_pivot.model.raster import _strip_pieces
+    from rps_pivot.model.raster import strip_pieces
 
     rng = np.random.default_rng(11)
     origin, res, shape = (-1.5, -1.5), 0.01, (300, 300)
@@ -458,7 +458,7 @@ def test_strip_pieces_lie_in_their_boxes():
         p0 = np.vstack([rng.uniform(-1.7, 1.7, (2, n)), rng.uniform(-np.pi, np.pi, n)])
         p1 = p0 + np.vstack([rng.normal(0, 0.05, (2, n)), rng.normal(0, 0.5, n)])
         active = rng.random(n) < 0.8
-        slot, cell, share, robots, box = _strip_pieces(p0, p1, active, D, origin, res, shape, 8)
+        slot, cell, share, robots, box = strip_pieces(p0, p1, active, D, origin, res, shape, 8)
         assert np.array_equal(robots, np.flatnonzero(active))
         if cell.size == 0:
             continue

@@ -27,9 +27,9 @@ _FEASIBLE, _INFEASIBLE, _UNSURE = 0, 1, 2
 
 def kernel_of(least_squares, lhs, nnls, rows, project):
     """The :data:`~rps_pivot.model.safety.CertificateKernel` that runs the compiled functions."""
-    from rps_pivot.model.safety import _BOUNDARY, _OCTAGON, KernelAnswer
+    from rps_pivot.model.safety import BOUNDARY, OCTAGON, KernelAnswer
 
-    normals = np.ascontiguousarray(np.vstack([_BOUNDARY, _OCTAGON]))
+    normals = np.ascontiguousarray(np.vstack([BOUNDARY, OCTAGON]))
 
     def kernel(points, vhat, static, walls, bounds, params, floor, warm):
         (x_min, x_max, y_min, y_max), r, gamma = bounds, params.radius, params.barrier_gain

@@ -26,9 +26,9 @@ def kernel_of(core):
         if spill.dtype != np.bool_:
             raise TypeError(f"spill must be a boolean raster, got dtype {spill.dtype}")
         res = float(resolution)
-        offsets, (ox32, oy32) = builder._offsets(res), builder._scaled_offsets(res)
-        flat = builder._flat_offsets(offsets, spill.shape[1])
-        grid = float(bounds[0]), float(bounds[2]), res, offsets, flat, builder._reach
+        offsets, (ox32, oy32) = builder.vision_offsets(res), builder.scaled_offsets(res)
+        flat = builder.flat_offsets(offsets, spill.shape[1])
+        grid = float(bounds[0]), float(bounds[2]), res, offsets, flat, builder.reach_cells
         xy = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
         radio = ok, rng, cos_b, sin_b, fix, turn
         vision = ox32[0], oy32[0], builder.r_vision**2

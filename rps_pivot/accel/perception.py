@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from rps_pivot.model.perception import _S3, _S4, Passes, _edge_bins
+from rps_pivot.model.perception import S3, S4, Passes, edge_bins
 from rps_pivot.model.sensing import FAILED_SIGNAL, PIVOT_SIGNAL
 
 # the in-packing flags of a circle (computed by the kernel)
@@ -27,12 +27,12 @@ _NO_FLAGS = np.zeros((0, 0), dtype=np.bool_)
 def _constants(p, speck_area: float) -> tuple[np.ndarray, np.ndarray]:
     """The floats and ints _core reads (unpacked there by name: unboxing a named tuple of them
     cost more than the passes); the signal codes too, which numba's cache would keep."""
-    nbins, k0 = _edge_bins(p.edge_bin, p.r_vision)
+    nbins, k0 = edge_bins(p.edge_bin, p.r_vision)
     rate, low = p.capacity_target * p.v_clean * p.d, p.capacity_target * p.v_clean
     values = (p.vision_resolution**2, speck_area, p.edge_bin, p.r_vision, p.d, rate, low)
     values += (p.v_travel, p.v_clean, p.lane_width, p.xi4, p.spacing_gap, p.d0, p.xi2)
     ints = (nbins, k0, p.capacity_speed, p.repel_equal_priority)
-    ints += (PIVOT_SIGNAL, FAILED_SIGNAL, _S3, _S4)
+    ints += (PIVOT_SIGNAL, FAILED_SIGNAL, S3, S4)
     return np.array(values, dtype=np.float64), np.array(ints, dtype=np.int64)
 
 

@@ -1,6 +1,6 @@
 """The body of :meth:`SpillWorld.sweep <rps_pivot.model.world.SpillWorld.sweep>`, compiled.
 
-:func:`_core` does what ``SpillWorld._sweep_numpy`` and ``raster._strip_pieces`` do, strip by
+:func:`_core` does what ``SpillWorld._sweep_numpy`` and ``raster.strip_pieces`` do, strip by
 strip and scanline by scanline instead of over arrays: the quads' canonical edges (so that
 consecutive strips still tile), their even-odd intervals on each scanline, the pieces they cut
 from the cells, the (robot, cell) pairs with the strip's share of each, the capacity's

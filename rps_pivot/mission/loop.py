@@ -32,11 +32,10 @@ import numpy as np
 from rps_pivot.model import geometry
 from rps_pivot.model.config import ScenarioConfig
 from rps_pivot.model.control import PivotController, PlanetController, step_team
-from rps_pivot.model.local_certifier import LocalCertifier, arena_walls, certify_team
+from rps_pivot.model.filter_registry import make_filter
+from rps_pivot.model.filters import FilterSetup, FilterStep, SafetyFilter
 from rps_pivot.model.metrics import Recorder, RunResult
 from rps_pivot.model.modes import CLEANING_MODES, Mode
-from rps_pivot.model.perception import ROBOT_HIT_RADIUS
-from rps_pivot.model.safety import StaticPointCertificate
 from rps_pivot.model.sensing import (
     FAILED_SIGNAL,
     PIVOT_SIGNAL,
@@ -56,8 +55,6 @@ from .summary import summarise
 log = logging.getLogger(__name__)
 
 PIVOT = 0
-#: the pivot's collision centre sits this far ahead of its pose (as the certificate projects)
-PIVOT_PROJECTION = 0.03
 
 
 @dataclass
@@ -68,8 +65,7 @@ class StepState:
     rounds: Rounds
     si_to_uni: Callable
     pivot_uni: Callable
-    certificate: StaticPointCertificate | None
-    local: LocalCertifier | None
+    safety: SafetyFilter  # the scenario's safety filter (``model.filter_registry``)
     capacity: float
     wheels: tuple[float, float, float]  # MAX_WHEEL_VELOCITY, WHEEL_RADIUS, BASE_LENGTH
     cleans: np.ndarray  # mode -> whether it cleans
@@ -84,7 +80,6 @@ class StepState:
     display: Any = None
     prev: np.ndarray | None = None
     qp_time: float = 0.0
-    local_failures: int = 0
     cleaned: np.ndarray | None = None  # (N,) what each robot processed in the last step
     k: int = 0
 
@@ -235,16 +230,15 @@ class CoverageMission:
         """The loop's tools and its state before the first step, for the Robotarium ``r``."""
         cfg, p, n = self.config, self.config.controller, self.config.n_robots
         self.observer.sensors = distance_sensors(r)
-        certificate = None
-        if cfg.safety == "cbf":
-            if self.api.solve_qp is None:
-                raise ValueError("safety='cbf' needs the rps API's solve_qp (RpsApi.solve_qp)")
-            certificate = StaticPointCertificate(self.api.solve_qp, cfg.bounds)
-            certificate.kernel = self._certificate_kernel
-        self.certificate = certificate
-        local = None
-        if cfg.safety == "cbf-local":
-            local = LocalCertifier.for_params(p, float(r.TIME_STEP), cfg.n_planets)
+        setup = FilterSetup(
+            p,
+            cfg.bounds,
+            float(r.TIME_STEP),
+            cfg.n_planets,
+            self.api.solve_qp,
+            self._certificate_kernel,
+        )
+        safety = make_filter(cfg.safety, setup)
         # processing capacity per robot and step (eq. 3): a law of the world, not a choice
         self.capacity = cfg.processing_capacity * float(getattr(r, "TIME_STEP", DT))
         rec = Recorder(n, PIVOT)
@@ -264,8 +258,7 @@ class CoverageMission:
             rounds=Rounds(self, rec, display),
             si_to_uni=si_to_uni,
             pivot_uni=self.api.create_si_to_uni_dynamics(),
-            certificate=certificate,
-            local=local,
+            safety=safety,
             capacity=self.capacity,
             wheels=(float(r.MAX_WHEEL_VELOCITY), float(r.WHEEL_RADIUS), float(r.BASE_LENGTH)),
             cleans=cleans,
@@ -389,25 +382,18 @@ class CoverageMission:
         return dxu, still
 
     def certify(self, st: StepState, dxu, x, obs: ObservationBatch, still, distances, r):
-        """The scenario's safety filter over the nominal commands (``apf``: none here)."""
-        if st.certificate is not None:
-            t0 = time.perf_counter()
-            herding = st.rounds.herding
-            dxu = self._certify(st.certificate, dxu, x, still, herding, r, distances)
-            st.qp_time = time.perf_counter() - t0
-        elif st.local is not None:  # each planet certifies itself from its own observation
-            t0 = time.perf_counter()
-            walls = arena_walls(self.config.bounds)
-            dxu, failed = certify_team(st.local, dxu, x, obs, ~still, walls, st.signals)
-            st.local_failures += failed
-            st.qp_time = time.perf_counter() - t0
+        """The scenario's safety filter over the nominal commands (timed)."""
+        t0 = time.perf_counter()
+        ends = None if distances is None else np.asarray(r.get_distance_endpoints(), float)
+        step = FilterStep(dxu, x, obs, still.copy(), st.rounds.herding, distances, ends, st.signals)
+        dxu = st.safety.certify(step)
+        st.qp_time = time.perf_counter() - t0
         return dxu
 
     def actuate(self, st: StepState, dxu, x, obs: ObservationBatch, r) -> None:
         """Keep the wheels within their limit, send the commands and step the Robotarium."""
         dxu = limit_wheels(dxu, *st.wheels)
-        if st.local is not None:
-            st.local.sent(dxu[:, obs.robots])
+        st.safety.sent(dxu, obs.robots)
         r.set_velocities(np.arange(self.config.n_robots), dxu)
         if st.display is not None and st.k % 10 == 0:
             st.display.update(x, st.rec)
@@ -415,42 +401,10 @@ class CoverageMission:
 
     def finish(self, st: StepState, r) -> RunResult:
         """The :class:`RunResult` of the run that ended at step ``st.k``."""
-        self.gathered_at_end = st.prev is not None and self._all_gathered(st.prev)
+        self.gathered_at_end = st.prev is not None and self.all_gathered(st.prev)
         return summarise(self, st, r, time.perf_counter() - st.started)
 
     # -- helpers of the phases -------------------------------------------------------------
-
-    def _certify(self, certify, dxu, x, still, herding, r, distances) -> np.ndarray:
-        """Barrier-certify the moving robots (:class:`~.safety.StaticPointCertificate`).
-
-        The pivot (holding its station, or led by its operator when herding) and stopped robots
-        are static points for the certificate, held still (the testbed's own certificate would
-        let them "move away"), so it never pushes them; so are the points where the distance
-        sensors see unknown obstacles, as wall points (a wall is not a robot: the certificate's
-        smaller wall radius). A failed QP stops the moving robots (counted).
-        """
-        moving = ~still
-        moving[PIVOT] = herding  # a pivot on the move is certified with the planets
-        certified = moving.nonzero()[0]
-        if not certified.size:
-            return dxu
-        held = x.take((~moving).nonzero()[0], axis=1)
-        static = np.empty((2, held.shape[1]))
-        np.add(held[0], PIVOT_PROJECTION * np.cos(held[2]), out=static[0])
-        np.add(held[1], PIVOT_PROJECTION * np.sin(held[2]), out=static[1])
-        walls = None
-        if distances is not None:
-            ends = np.asarray(r.get_distance_endpoints(), float)  # (2, 7, N)
-            pts = ends[:, np.isfinite(ends).all(axis=0) & (distances >= 0)]
-            # hits on robots are the robots themselves, already in the certificate
-            gap = pts[:, :, None] - x[:2, None, :]
-            on_robot = ((gap**2).sum(axis=0) <= ROBOT_HIT_RADIUS**2).any(axis=1)
-            walls = pts[:, ~on_robot]
-        out = dxu.copy()
-        out[:, certified] = certify(
-            dxu.take(certified, axis=1), x.take(certified, axis=1), static, walls
-        )
-        return out
 
     def _faults(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(vision_ok, frozen, no_clean) flags (N,) of the faults active at step ``k``."""
@@ -485,7 +439,13 @@ class CoverageMission:
         """Share of the whole spill cleaned so far."""
         return 1.0 - self.world.total_remaining_area() / self.spill_area0
 
-    def _all_gathered(self, x: np.ndarray) -> bool:
+    def enter_packing(self, index: int) -> geometry.Packing:
+        """Make packing ``index`` (of :attr:`packings`) the current one, the world's too."""
+        self.packing = self.packings[index]
+        self.world.set_packing(self.packing)
+        return self.packing
+
+    def all_gathered(self, x: np.ndarray) -> bool:
         """Every robot not stopped by a fault is within epsilon of the pivot (global poses: a
         measurement, or the operator's test)."""
         rho = np.hypot(x[0, 1:] - x[0, PIVOT], x[1, 1:] - x[1, PIVOT])

@@ -11,7 +11,7 @@ A(t) or the global poses are operator actions, each a named option of the scenar
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -47,18 +47,43 @@ MAX_MOP_UPS = 3
 MAX_SEARCH_ROUNDS = 6
 
 
+class RoundsHost(Protocol):
+    """What :class:`Rounds` needs of the mission: the scenario, its packings and world, the
+    team's messages, the pivot's station tolerance, and the operator's two measurements."""
+
+    config: Any  # ScenarioConfig
+    packing: Any  # the current Packing
+    packings: list
+    a0: float
+    world: Any  # SpillWorld
+    comms: Any  # TeamComms
+    pivot: Any  # PivotController (its station tolerance)
+
+    def all_gathered(self, x: np.ndarray) -> bool:
+        """Every live planet within epsilon of the pivot (global poses: the operator's)."""
+        ...
+
+    def covered_fraction(self) -> float:
+        """Share of the whole spill cleaned so far."""
+        ...
+
+    def enter_packing(self, index: int) -> Any:
+        """Make packing ``index`` the current one (the world's too); returns it."""
+        ...
+
+
 class Rounds:
     """Where the mission is in its rounds: the packing, herding or not, and what was measured.
 
     Parameters
     ----------
-    mission : the :class:`~rps_pivot.mission.loop.CoverageMission` (its config, world,
-        packings, controllers and pivot).
+    mission : the :class:`~rps_pivot.mission.loop.CoverageMission`, seen through
+        :class:`RoundsHost` (what the rounds need of it, nothing private).
     rec : the run's :class:`~rps_pivot.model.metrics.Recorder` (events go there).
     display : the figure's spill layer, or ``None``.
     """
 
-    def __init__(self, mission: Any, rec: Any, display: Any = None) -> None:
+    def __init__(self, mission: RoundsHost, rec: Any, display: Any = None) -> None:
         self.mission = mission
         self.rec = rec
         self.display = display
@@ -106,8 +131,8 @@ class Rounds:
             self.mop_ups >= MAX_MOP_UPS and m.comms.ledger.team_gathered(k)
         )
         stalled = cfg.operator_stall and k - self.progress_k > STALL_ITERATIONS
-        op_end = cfg.operator_end and not team_done and below and m._all_gathered(x)
-        move_on = stalled and not self.single and not below and m._all_gathered(x)
+        op_end = cfg.operator_end and not team_done and below and m.all_gathered(x)
+        move_on = stalled and not self.single and not below and m.all_gathered(x)
         stall_end = (
             cfg.operator_stall
             and below
@@ -186,15 +211,14 @@ class Rounds:
         """The team is gathered at the next packing's centre: a new round starts there."""
         m = self.mission
         self.herding = False
-        m.packing = m.packings[self.plan[self.tile]]
-        m.world.set_packing(m.packing)
+        packing = m.enter_packing(self.plan[self.tile])
         self.a0_tile = max(m.world.remaining_area(), 1e-12)
         self.best_area, self.progress_k = self.a0_tile, k
         self.k_stop_tiles.append(None)
         self.new_rounds = self.mop_ups = self.search_rounds = 0
         m.comms.broadcast(COVER)
         if self.display is not None:
-            self.display.set_packing(m.packing)
+            self.display.set_packing(packing)
         self.rounds += 1
         self.rec.event(k, "round", tile=self.tile, area=self.a0_tile)
 

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from rps_pivot.model.config import to_mapping
+from rps_pivot.model.filters import COUNTS
 from rps_pivot.model.metrics import RunResult
 from rps_pivot.model.modes import CLEANING_MODES, Mode
 
@@ -60,6 +61,7 @@ def summarise(mission, st, r, wall: float) -> RunResult:
     wall-clock seconds.
     """
     cfg, k, comm, clearance = mission.config, st.k, st.comm, st.clearance
+    safety = {**COUNTS, **st.safety.counts()}
     k_stop, k_converge, rec, mode_time = (
         st.rounds.k_stop,
         st.rounds.k_converge,
@@ -99,8 +101,7 @@ def summarise(mission, st, r, wall: float) -> RunResult:
         "too_close_steps": int(np.count_nonzero(series["too_close"])),
         "out_of_bounds_steps": int(np.count_nonzero(series["out_of_bounds"])),
         "actuator_steps": None if errors is None else int(errors.actuator),
-        "qp_failures": mission.certificate.failures if mission.certificate is not None else 0,
-        "qp_fallbacks": mission.certificate.fallbacks if mission.certificate is not None else 0,
+        **{f: safety[f] for f in ("qp_failures", "qp_fallbacks")},
         "qp_seconds_per_step": float(np.mean(series["qp_seconds"])),
         "time_in_state": {m.name: int(mode_time[1:, m].sum()) for m in Mode},
         "modes": {int(m): m.name for m in Mode},
@@ -117,7 +118,8 @@ def summarise(mission, st, r, wall: float) -> RunResult:
 
 def _rounds_summary(mission, st) -> dict[str, Any]:
     """The rounds, operator actions and safety-filter counts of a run (the summary's tail)."""
-    cfg, rounds, local, k = mission.config, st.rounds, st.local, st.k
+    cfg, rounds, k = mission.config, st.rounds, st.k
+    counts = {**COUNTS, **st.safety.counts()}  # the filter's (others: None)
     comm, clearance = st.comm, st.clearance
     ops = rounds.ops
     return {
@@ -134,9 +136,7 @@ def _rounds_summary(mission, st) -> dict[str, Any]:
         "r_comm": mission.r_comm,
         "max_pivot_distance": float(comm[: k + 1].max()),
         "obstacle_clearance": float(clearance[: k + 1].min()) if cfg.obstacles else None,
-        "local_qp_failures": st.local_failures if local is not None else None,
-        "local_sidesteps": local.sidesteps if local is not None else None,
-        "local_sidestep_steps": local.sidestep_steps if local is not None else None,
+        **{f: counts[f] for f in ("local_qp_failures", "local_sidesteps", "local_sidestep_steps")},
         "messages": mission.comms.radio.counts.as_dict(),
         "message_count": mission.comms.radio.counts.delivered,
         "radio_drop_rate": cfg.radio_drop_rate,

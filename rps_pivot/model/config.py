@@ -22,16 +22,17 @@ if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
+from .filter_registry import filter_names
 from .params import (
     DEFAULT_PROFILE,
     MAX_SPEED,
     OPERATOR_DEFAULTS,
     PROFILES,
     ControllerParams,
-    _as_int,
-    _check,
-    _finite_positive,
-    _is_int,
+    as_int,
+    check,
+    finite_positive,
+    is_int,
 )
 
 #: most iterations of one run (about 9 hours of testbed time): its series are allocated up front
@@ -63,21 +64,21 @@ class Fault:
 
     def __post_init__(self) -> None:
         for name in ("robot", "start", "end"):
-            _as_int(self, name)
-        _check(
+            as_int(self, name)
+        check(
             self.kind in ("coverage", "mobility", "sensing"),
             f"fault kind must be one of coverage, mobility, sensing, got {self.kind!r}",
         )
-        _check(
-            _is_int(self.robot) and self.robot >= 1,
+        check(
+            is_int(self.robot) and self.robot >= 1,
             f"fault robot must be a planet index >= 1, got {self.robot!r}",
         )
-        _check(
-            _is_int(self.start) and self.start >= 0,
+        check(
+            is_int(self.start) and self.start >= 0,
             f"fault start must be an iteration >= 0, got {self.start!r}",
         )
-        _check(
-            self.end is None or (_is_int(self.end) and self.end > self.start),
+        check(
+            self.end is None or (is_int(self.end) and self.end > self.start),
             f"fault end must be None or an iteration > start={self.start}, got {self.end!r}",
         )
 
@@ -96,15 +97,15 @@ class ObstacleEvent:
     segments: tuple[tuple[tuple[float, float], tuple[float, float]], ...]
 
     def __post_init__(self) -> None:
-        _as_int(self, "start")
-        _check(
-            _is_int(self.start) and self.start >= 0,
+        as_int(self, "start")
+        check(
+            is_int(self.start) and self.start >= 0,
             f"obstacle start must be an iteration >= 0, got {self.start!r}",
         )
-        _check(len(self.segments) > 0, "obstacle event needs at least one segment")
+        check(len(self.segments) > 0, "obstacle event needs at least one segment")
         for seg in self.segments:
             flat = [float(v) for point in seg for v in point]
-            _check(
+            check(
                 len(flat) == 4 and all(math.isfinite(v) for v in flat),
                 f"obstacle segment must be ((x0, y0), (x1, y1)) of finite numbers, got {seg!r}",
             )
@@ -195,85 +196,85 @@ class ScenarioConfig:
 
     def __post_init__(self) -> None:
         for name in ("n_robots", "seed", "max_iterations", "sweep_lines", "operator_rounds"):
-            _as_int(self, name)
-        _check(self.profile in PROFILES, f"profile must be one of {PROFILES}, got {self.profile!r}")
+            as_int(self, name)
+        check(self.profile in PROFILES, f"profile must be one of {PROFILES}, got {self.profile!r}")
         if self.controller is None:
             object.__setattr__(self, "controller", ControllerParams.profile(self.profile))
-        _check(
+        check(
             isinstance(self.controller, ControllerParams),
             f"controller must be a ControllerParams, got {type(self.controller).__name__}",
         )
         for name, value in OPERATOR_DEFAULTS[self.profile].items():
             if getattr(self, name) is None:
                 object.__setattr__(self, name, value)
-        _check(
+        check(
             isinstance(self.operator_rounds, int)
             and not isinstance(self.operator_rounds, bool)
             and self.operator_rounds >= 0,
             f"operator_rounds must be an integer >= 0, got {self.operator_rounds!r}",
         )
         for name in ("operator_end", "operator_stall", "operator_revisit"):
-            _check(
+            check(
                 isinstance(getattr(self, name), bool),
                 f"{name} must be true or false, got {getattr(self, name)!r}",
             )
         drop = self.radio_drop_rate
         ok = isinstance(drop, (int, float)) and not isinstance(drop, bool) and 0.0 <= drop < 1.0
-        _check(ok, f"radio_drop_rate must be a probability in [0, 1), got {drop!r}")
-        _check(
+        check(ok, f"radio_drop_rate must be a probability in [0, 1), got {drop!r}")
+        check(
             isinstance(self.n_robots, int) and 2 <= self.n_robots <= 50,
             f"n_robots must be an integer in 2..50 (pivot included), got {self.n_robots!r}",
         )
-        _check(self.shape in SHAPES, f"shape must be one of {SHAPES}, got {self.shape!r}")
-        _check(self.spill in SPILLS, f"spill must be one of {SPILLS}, got {self.spill!r}")
-        _check(self.arena in ARENAS, f"arena must be one of {tuple(ARENAS)}, got {self.arena!r}")
-        _check(
-            self.safety in SAFETY_MODES,
-            f"safety must be one of {SAFETY_MODES}, got {self.safety!r}",
+        check(self.shape in SHAPES, f"shape must be one of {SHAPES}, got {self.shape!r}")
+        check(self.spill in SPILLS, f"spill must be one of {SPILLS}, got {self.spill!r}")
+        check(self.arena in ARENAS, f"arena must be one of {tuple(ARENAS)}, got {self.arena!r}")
+        check(
+            self.safety in filter_names(),
+            f"safety must be one of {filter_names()}, got {self.safety!r}",
         )
-        _check(
+        check(
             self.start in ("random", "inside"),
             f"start must be 'random' or 'inside', got {self.start!r}",
         )
-        _check(
-            _is_int(self.seed) and self.seed >= 0,
+        check(
+            is_int(self.seed) and self.seed >= 0,
             f"seed must be an integer >= 0, got {self.seed!r}",
         )
-        _check(
-            _is_int(self.max_iterations) and 0 < self.max_iterations <= MAX_ITERATIONS,
+        check(
+            is_int(self.max_iterations) and 0 < self.max_iterations <= MAX_ITERATIONS,
             f"max_iterations must be a positive integer (at most {MAX_ITERATIONS}), "
             f"got {self.max_iterations!r}",
         )
-        _check(self.tiling in TILINGS, f"tiling must be one of {TILINGS}, got {self.tiling!r}")
+        check(self.tiling in TILINGS, f"tiling must be one of {TILINGS}, got {self.tiling!r}")
         if self.spill_radius is not None:
-            _finite_positive("spill_radius", self.spill_radius)
-        _finite_positive("spill_aspect", self.spill_aspect)
-        _finite_positive("herd_speed", self.herd_speed)
-        _check(
+            finite_positive("spill_radius", self.spill_radius)
+        finite_positive("spill_aspect", self.spill_aspect)
+        finite_positive("herd_speed", self.herd_speed)
+        check(
             self.herd_speed <= MAX_SPEED,
             f"herd_speed must be at most {MAX_SPEED} m/s, the robots' top speed, "
             f"got {self.herd_speed!r}",
         )
-        _finite_positive("processing_capacity", self.processing_capacity)
-        _check(
+        finite_positive("processing_capacity", self.processing_capacity)
+        check(
             isinstance(self.spill_threshold, (int, float)) and 0.0 <= self.spill_threshold < 1.0,
             f"spill_threshold must be a fraction in [0, 1), got {self.spill_threshold!r}",
         )
-        _check(
+        check(
             isinstance(self.sweep_lines, int) and 1 <= self.sweep_lines <= 16,
             f"sweep_lines must be an integer in 1..16, got {self.sweep_lines!r}",
         )
-        _check(
+        check(
             0.0 < self.coverage_target <= 1.0,
             f"coverage_target must be in (0, 1], got {self.coverage_target!r}",
         )
-        _check(
+        check(
             isinstance(self.spill_center, (tuple, list))
             and len(self.spill_center) == 2
             and all(_finite_number(v) for v in self.spill_center),
             f"spill_center must be a finite (x, y) pair, got {self.spill_center!r}",
         )
-        _check(
+        check(
             isinstance(self.spill_coords, (tuple, list))
             and all(
                 isinstance(p, (tuple, list)) and len(p) == 2 and all(_finite_number(v) for v in p)
@@ -281,47 +282,47 @@ class ScenarioConfig:
             ),
             f"spill_coords must be (x, y) pairs of finite numbers, got {self.spill_coords!r}",
         )
-        _finite_positive("packing_radius", self.packing_radius)
-        _finite_positive("resolution", self.resolution)
+        finite_positive("packing_radius", self.packing_radius)
+        finite_positive("resolution", self.resolution)
         lo, hi = RESOLUTION_RANGE
-        _check(
+        check(
             lo <= self.resolution <= hi,
             f"resolution must be in [{lo}, {hi}] m, got {self.resolution!r}",
         )
-        _check(
+        check(
             math.isfinite(self.packing_heading),
             f"packing_heading must be finite, got {self.packing_heading!r}",
         )
-        _check(
+        check(
             0.0 < self.partial_fraction < 1.0,
             f"partial_fraction must be in (0, 1), got {self.partial_fraction!r}",
         )
         if self.spill == "polygon":
-            _check(
+            check(
                 len(self.spill_coords) >= 3,
                 f"spill='polygon' needs at least 3 spill_coords, got {len(self.spill_coords)}",
             )
         r_comm = self.controller.comm_range(self.packing_radius)
-        _check(
+        check(
             self.packing_radius <= r_comm,
             f"packing_radius {self.packing_radius} exceeds r_comm {r_comm}: planets would lose "
             "the pivot",
         )
         x_min, x_max, y_min, y_max = ARENAS[self.arena]
         cx, cy = self.spill_center
-        _check(
+        check(
             x_min < cx < x_max and y_min < cy < y_max,
             f"spill_center {tuple(self.spill_center)!r} is outside the {self.arena} arena "
             f"(x in ({x_min}, {x_max}), y in ({y_min}, {y_max}))",
         )
         half = min(x_max - x_min, y_max - y_min) / 2.0
-        _check(
+        check(
             self.packing_radius <= half - 0.05,
             f"packing_radius {self.packing_radius} does not fit the {self.arena} arena "
             f"(at most {half - 0.05:.2f} m)",
         )
         for fault in self.faults:
-            _check(
+            check(
                 fault.robot < self.n_robots,
                 f"fault robot {fault.robot} is not a planet of a {self.n_robots}-robot team",
             )

@@ -42,7 +42,7 @@ _N_SIDES = {"square": 4, "triangle": 3, "hexagon": 6}
 CIRCLE_SEGMENTS = 480
 
 
-def _check_finite(name: str, value: float) -> float:
+def check_finite(name: str, value: float) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -52,8 +52,8 @@ def _check_finite(name: str, value: float) -> float:
     return v
 
 
-def _check_positive(name: str, value: float) -> float:
-    v = _check_finite(name, value)
+def check_positive(name: str, value: float) -> float:
+    v = check_finite(name, value)
     if v <= 0.0:
         raise ValueError(f"{name} must be > 0, got {value!r}")
     return v
@@ -65,12 +65,12 @@ def _check_shape(shape: str) -> str:
     return shape
 
 
-def _check_xy(name: str, value: Sequence[float]) -> tuple[float, float]:
+def check_xy(name: str, value: Sequence[float]) -> tuple[float, float]:
     try:
         x, y = value
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a pair (x, y), got {value!r}") from None
-    return (_check_finite(f"{name}[0]", x), _check_finite(f"{name}[1]", y))
+    return (check_finite(f"{name}[0]", x), check_finite(f"{name}[1]", y))
 
 
 def radial_function(
@@ -91,7 +91,7 @@ def radial_function(
     r_P(theta), same shape as ``theta`` (a float for a scalar input).
     """
     _check_shape(shape)
-    radius = _check_positive("radius", radius)
+    radius = check_positive("radius", radius)
     th = np.asarray(theta, dtype=float)
     if shape == "circle":
         out = np.full(th.shape, radius)
@@ -129,9 +129,9 @@ class Packing:
         if not isinstance(self.shape, str):
             raise TypeError(f"shape must be a string, got {self.shape!r}")
         _check_shape(self.shape)
-        object.__setattr__(self, "radius", _check_positive("radius", self.radius))
-        object.__setattr__(self, "center", _check_xy("center", self.center))
-        object.__setattr__(self, "heading", _check_finite("heading", self.heading))
+        object.__setattr__(self, "radius", check_positive("radius", self.radius))
+        object.__setattr__(self, "center", check_xy("center", self.center))
+        object.__setattr__(self, "heading", check_finite("heading", self.heading))
 
     @property
     def n_sides(self) -> int:
@@ -278,13 +278,13 @@ def blob_spill(
     roughness : relative size of the perturbation, in [0, 1).
     n_points : number of polygon vertices, >= 8.
     """
-    cx, cy = _check_xy("center", center)
-    mean_radius = _check_positive("mean_radius", mean_radius)
+    cx, cy = check_xy("center", center)
+    mean_radius = check_positive("mean_radius", mean_radius)
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     if int(n_harmonics) != n_harmonics or n_harmonics < 0:
         raise ValueError(f"n_harmonics must be an integer >= 0, got {n_harmonics!r}")
-    roughness = _check_finite("roughness", roughness)
+    roughness = check_finite("roughness", roughness)
     if not 0.0 <= roughness < 1.0:
         raise ValueError(f"roughness must be in [0, 1), got {roughness!r}")
     if int(n_points) != n_points or n_points < 8:
@@ -329,8 +329,8 @@ def half_plane_spill(packing: Packing, point: Sequence[float], normal: Sequence[
 
     The kept region is ``{q in P : (q - point) . normal >= 0}``.
     """
-    px, py = _check_xy("point", point)
-    nx, ny = _check_xy("normal", normal)
+    px, py = check_xy("point", point)
+    nx, ny = check_xy("normal", normal)
     norm = math.hypot(nx, ny)
     if norm == 0.0:
         raise ValueError(f"normal must be a non-zero vector, got {normal!r}")
@@ -352,10 +352,10 @@ def partial_disc_spill(packing: Packing, fraction: float = 0.5, direction: float
     ``direction=0`` keeps the east part. The cut's offset is found by root finding, so the area is
     ``fraction * packing.polygon().area`` to 1e-9 relative. Works for every packing shape.
     """
-    fraction = _check_finite("fraction", fraction)
+    fraction = check_finite("fraction", fraction)
     if not 0.0 < fraction < 1.0:
         raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
-    direction = _check_finite("direction", direction)
+    direction = check_finite("direction", direction)
     nvec = (math.cos(direction), math.sin(direction))
     poly = packing.polygon()
     total = poly.area
@@ -390,7 +390,7 @@ def check_inside(
         raise ValueError(f"bounds must be (x_min, x_max, y_min, y_max), got {bounds!r}") from None
     if not (x_min < x_max and y_min < y_max):
         raise ValueError(f"bounds must satisfy x_min < x_max and y_min < y_max, got {bounds!r}")
-    margin = _check_finite("margin", margin)
+    margin = check_finite("margin", margin)
     if margin < 0.0:
         raise ValueError(f"margin must be >= 0, got {margin!r}")
     if isinstance(geometry, Packing):

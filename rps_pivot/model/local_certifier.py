@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .filters import FilterSetup, FilterStep
 from .local_safety import LocalSafety
 from .modes import CLEANING_MODES, Mode
 from .sensing import ObservationBatch
@@ -289,3 +290,31 @@ def certify_team(
     cert, failed = certifier.filter(out[:, rows], obs, normals, dist, own)
     out[:, rows[go]] = cert[:, go]
     return out, int(np.count_nonzero(failed & go))
+
+
+class LocalFilter:
+    """``cbf-local``: each moving planet certifies its own command from its own observation
+    (:class:`LocalCertifier`, :func:`certify_team`); the pivot and held robots are not
+    filtered."""
+
+    def __init__(self, setup: FilterSetup) -> None:
+        self.certifier = LocalCertifier.for_params(setup.params, setup.dt, setup.n_planets)
+        self.walls = arena_walls(setup.bounds)
+        self.failures = 0
+
+    def certify(self, step: FilterStep) -> np.ndarray:
+        dxu, failed = certify_team(
+            self.certifier, step.dxu, step.x, step.obs, ~step.still, self.walls, step.signals
+        )
+        self.failures += failed
+        return dxu
+
+    def sent(self, dxu: np.ndarray, robots: np.ndarray) -> None:
+        self.certifier.sent(dxu[:, robots])
+
+    def counts(self) -> dict[str, int | None]:
+        return {
+            "local_qp_failures": self.failures,
+            "local_sidesteps": self.certifier.sidesteps,
+            "local_sidestep_steps": self.certifier.sidestep_steps,
+        }

@@ -16,32 +16,32 @@ from typing import Any
 MAX_SPEED = 0.2
 
 
-def _check(condition: bool, message: str) -> None:
+def check(condition: bool, message: str) -> None:
     if not condition:
         raise ValueError(message)
 
 
-def _is_int(value: Any) -> bool:
+def is_int(value: Any) -> bool:
     """An integer (numpy's too), not a bool."""
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
-def _as_int(obj: Any, name: str) -> None:
+def as_int(obj: Any, name: str) -> None:
     """Store field ``name`` of frozen ``obj`` as a plain int when it is a numpy integer."""
     value = getattr(obj, name)
-    if _is_int(value) and type(value) is not int:
+    if is_int(value) and type(value) is not int:
         object.__setattr__(obj, name, int(value))
 
 
-def _finite_positive(name: str, value: float) -> None:
-    _check(
+def finite_positive(name: str, value: float) -> None:
+    check(
         isinstance(value, (int, float)) and math.isfinite(value) and value > 0,
         f"{name} must be a finite number > 0, got {value!r}",
     )
 
 
 def _finite_nonneg(name: str, value: float) -> None:
-    _check(
+    check(
         isinstance(value, (int, float)) and math.isfinite(value) and value >= 0,
         f"{name} must be a finite number >= 0, got {value!r}",
     )
@@ -219,7 +219,7 @@ class ControllerParams:
     @classmethod
     def profile(cls, name: str, **overrides: Any) -> ControllerParams:
         """The parameters of profile ``name`` (``"paper"`` or ``"improved"``) with overrides."""
-        _check(name in PROFILES, f"profile must be one of {PROFILES}, got {name!r}")
+        check(name in PROFILES, f"profile must be one of {PROFILES}, got {name!r}")
         base = PAPER_READING if name == "paper" else {}
         return cls(**{**base, **overrides})
 
@@ -246,8 +246,8 @@ class ControllerParams:
             "packing_hysteresis",
             "capacity_target",
         ):
-            _finite_positive(name, getattr(self, name))
-        _check(
+            finite_positive(name, getattr(self, name))
+        check(
             isinstance(self.resume_factor, (int, float))
             and math.isfinite(self.resume_factor)
             and self.resume_factor >= 1.0,
@@ -256,11 +256,11 @@ class ControllerParams:
         _finite_nonneg("idle_intake", self.idle_intake)
         _finite_nonneg("min_track_radius", self.min_track_radius)
         _finite_nonneg("gather_press", self.gather_press)
-        _check(
+        check(
             isinstance(self.gather_depth, (int, float)) and 0.0 <= self.gather_depth <= 1.0,
             f"gather_depth must be a share in [0, 1] of epsilon_margin, got {self.gather_depth!r}",
         )
-        _check(
+        check(
             isinstance(self.give_up_steps, int)
             and not isinstance(self.give_up_steps, bool)
             and self.give_up_steps >= 0,
@@ -268,11 +268,11 @@ class ControllerParams:
         )
         for name in ("report_period", "report_timeout", "resume_steps"):
             value = getattr(self, name)
-            _check(
+            check(
                 isinstance(value, int) and not isinstance(value, bool) and value >= 1,
                 f"{name} must be an integer >= 1 (steps), got {value!r}",
             )
-        _check(
+        check(
             self.report_timeout >= self.report_period,
             f"report_timeout ({self.report_timeout}) must be >= report_period "
             f"({self.report_period}): the pivot would forget planets between their heartbeats",
@@ -290,48 +290,48 @@ class ControllerParams:
         ):
             _finite_nonneg(name, getattr(self, name))
         for name in ("v_clean", "v_travel"):
-            _check(
+            check(
                 getattr(self, name) <= MAX_SPEED,
                 f"{name} must be at most {MAX_SPEED} m/s, the robots' top speed, "
                 f"got {getattr(self, name)!r}",
             )
-        _check(
+        check(
             isinstance(self.neighbour_dropout, (int, float)) and 0.0 <= self.neighbour_dropout < 1,
             f"neighbour_dropout must be a probability in [0, 1), got {self.neighbour_dropout!r}",
         )
-        _check(
+        check(
             self.r_vision > self.d,
             f"r_vision must exceed the cleaning width d={self.d}, got r_vision={self.r_vision}",
         )
         for name in ("max_turn", "max_turn_out"):
-            _check(
+            check(
                 getattr(self, name) <= math.pi / 2,
                 f"{name} must be at most pi/2 (a right angle), got {getattr(self, name)!r}",
             )
-        _check(
+        check(
             isinstance(self.edge_band, (tuple, list))
             and len(self.edge_band) == 2
             and all(isinstance(v, (int, float)) and math.isfinite(v) for v in self.edge_band),
             f"edge_band must be a (near, far) pair of finite numbers, got {self.edge_band!r}",
         )
         near, far = self.edge_band
-        _check(
+        check(
             0 <= near < far <= self.r_vision,
             f"edge_band must satisfy 0 <= near < far <= r_vision, got {self.edge_band!r}",
         )
-        _check(
+        check(
             0 <= self.edge_lookahead <= self.r_vision,
             f"edge_lookahead must be in [0, r_vision], got {self.edge_lookahead!r}",
         )
-        _check(
+        check(
             self.packing_hysteresis >= self.packing_tolerance,
             f"packing_hysteresis ({self.packing_hysteresis}) must be >= packing_tolerance "
             f"({self.packing_tolerance})",
         )
         if self.r_comm is not None:
-            _finite_positive("r_comm", self.r_comm)
+            finite_positive("r_comm", self.r_comm)
         if self.epsilon is not None:
-            _finite_positive("epsilon", self.epsilon)
+            finite_positive("epsilon", self.epsilon)
         if self.min_spill_area is not None:
             _finite_nonneg("min_spill_area", self.min_spill_area)
 

@@ -29,7 +29,7 @@ from .sensing import FAILED_SIGNAL, PIVOT_SIGNAL, ObservationBatch
 #: a distance-sensor hit this close to a robot in sight is that robot (its disc has radius 0.055)
 ROBOT_HIT_RADIUS = 0.09
 # plain ints for comparisons with signal arrays (an IntEnum operand makes numpy slow)
-_S3, _S4 = int(Mode.TRACK_PACKING), int(Mode.TRACK_SPILL)
+S3, S4 = int(Mode.TRACK_PACKING), int(Mode.TRACK_SPILL)
 
 
 def edge_radii(
@@ -60,7 +60,7 @@ def edge_radii(
     between the last spill bin and the next one.
     """
     n = rho.shape[0]
-    nbins, k0 = _edge_bins(bin_width, reach)
+    nbins, k0 = edge_bins(bin_width, reach)
     idx = ((radii - (rho - reach)[owner]) / bin_width).astype(np.int64)
     idx = np.minimum(np.maximum(idx, 0), nbins - 1)
     flat = owner * nbins + idx
@@ -92,7 +92,7 @@ def edge_radii(
     return edge, here
 
 
-def _edge_bins(bin_width: float, reach: float) -> tuple[int, int]:
+def edge_bins(bin_width: float, reach: float) -> tuple[int, int]:
     """:func:`edge_radii`'s number of radial bins and the bin of the robot's own radius."""
     nbins = math.ceil(2 * reach / bin_width) + 1
     return nbins, min(int(reach // bin_width), nbins - 1)
@@ -360,7 +360,7 @@ def _sources(batch: ObservationBatch, pivot: np.ndarray) -> Sources:
     neighbours' and obstacle hits' distances."""
     sig = batch.neighbour_signals
     nb, own = batch.neighbours, batch.neighbour_owner
-    lead = (sig == _S3) | (sig == _S4)
+    lead = (sig == S3) | (sig == S4)
     if lead.any():
         lead_owner = own[lead]
         w_self = -pivot[lead_owner]
@@ -396,7 +396,7 @@ def _repulsions(
     if p.repel_equal_priority:
         travel_mask = sig != PIVOT_SIGNAL
     else:
-        travel_mask = (sig == _S3) | (sig == _S4) | (sig == FAILED_SIGNAL)
+        travel_mask = (sig == S3) | (sig == S4) | (sig == FAILED_SIGNAL)
     clean_mask = sig == FAILED_SIGNAL
 
     def summed(points: np.ndarray, owner: np.ndarray, dist: np.ndarray) -> np.ndarray:

@@ -26,7 +26,7 @@ CLEAN_BELOW = 0.05
 SWEEP_LINES = 8
 
 
-def _check_poses(name: str, pose: np.ndarray) -> np.ndarray:
+def check_poses(name: str, pose: np.ndarray) -> np.ndarray:
     arr = np.asarray(pose, dtype=float)
     if arr.ndim != 2 or arr.shape[0] != 3:
         raise ValueError(f"{name} must have shape (3, N), got shape {arr.shape}")
@@ -35,7 +35,7 @@ def _check_poses(name: str, pose: np.ndarray) -> np.ndarray:
     return arr
 
 
-def _grid(
+def cell_grid(
     bounds: Sequence[float], resolution: float
 ) -> tuple[tuple[float, float, float, float], float, int, int]:
     """Validated (bounds, resolution, nx, ny)."""
@@ -161,7 +161,7 @@ def sweep_coverage(
     robot, cell, share : one entry per (robot, cell, scanline piece); ``cell`` is the flat
         index ``row * nx + col``, ``share`` the covered fraction of the cell's area.
     """
-    slot, cell, share, robots, _ = _strip_pieces(
+    slot, cell, share, robots, _ = strip_pieces(
         prev_pose, pose, active, d, origin, resolution, grid_shape, lines_per_cell
     )
     return robots[slot], cell, share
@@ -182,7 +182,7 @@ def _quad_vertices(
     return qx, qy
 
 
-def _strip_pieces(
+def strip_pieces(
     prev_pose: np.ndarray,
     pose: np.ndarray,
     active: np.ndarray,

@@ -47,11 +47,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .filters import FilterSetup, FilterStep
+from .perception import ROBOT_HIT_RADIUS
+
 #: solve_qp(N, vhat (2, N), A (rows, 2N), b (rows,)) -> (2, N) array or None
 SolveQP = Callable[[int, np.ndarray, np.ndarray, np.ndarray], "np.ndarray | None"]
 
-_OCTAGON = np.array([[math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)] for k in range(8)])
-_BOUNDARY = np.array([[0.0, 1.0], [0.0, -1.0], [1.0, 0.0], [-1.0, 0.0]])
+OCTAGON = np.array([[math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)] for k in range(8)])
+BOUNDARY = np.array([[0.0, 1.0], [0.0, -1.0], [1.0, 0.0], [-1.0, 0.0]])
 
 
 @dataclass(frozen=True)
@@ -199,7 +202,7 @@ def _pair_layout(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 @functools.lru_cache(maxsize=8)
 def _per_robot_block(n: int) -> np.ndarray:
     """The boundary rows then the octagon rows of every robot (12 n, 2 n), read-only."""
-    block = np.vstack([_per_robot_rows(_BOUNDARY, n), _per_robot_rows(_OCTAGON, n)])
+    block = np.vstack([_per_robot_rows(BOUNDARY, n), _per_robot_rows(OCTAGON, n)])
     block.flags.writeable = False
     return block
 
@@ -343,3 +346,58 @@ class KernelAnswer(NamedTuple):
 #: floored at 0 with ``floor``), solved exactly, starting from the rows ``warm`` (the last
 #: answer's ``active``)
 CertificateKernel = Callable[..., KernelAnswer]
+
+
+#: the pivot's collision centre sits this far ahead of its pose (as the certificate projects)
+PIVOT_PROJECTION = 0.03
+
+
+class CentralFilter:
+    """``cbf``: the barrier certificate over the moving robots (:class:`StaticPointCertificate`).
+
+    The pivot (holding its station; certified with the planets while it is led on) and held
+    robots are static points for the certificate, held still (the testbed's own certificate
+    would let them "move away"), so it never pushes them; so are the points where the distance
+    sensors see unknown obstacles, as wall points (a wall is not a robot: the certificate's
+    smaller wall radius). A failed QP stops the moving robots (counted).
+    """
+
+    def __init__(self, setup: FilterSetup) -> None:
+        if setup.solve_qp is None:
+            raise ValueError("safety='cbf' needs the rps API's solve_qp (RpsApi.solve_qp)")
+        self.certificate = StaticPointCertificate(setup.solve_qp, setup.bounds)
+        self.certificate.kernel = setup.kernel
+
+    def certify(self, step: FilterStep) -> np.ndarray:
+        dxu, x = step.dxu, step.x
+        moving = ~step.still
+        moving[0] = step.herding  # the pivot (robot 0) on the move is certified too
+        certified = moving.nonzero()[0]
+        if not certified.size:
+            return dxu
+        held = x.take((~moving).nonzero()[0], axis=1)
+        static = np.empty((2, held.shape[1]))
+        np.add(held[0], PIVOT_PROJECTION * np.cos(held[2]), out=static[0])
+        np.add(held[1], PIVOT_PROJECTION * np.sin(held[2]), out=static[1])
+        walls = None
+        if step.distances is not None and step.endpoints is not None:
+            ends = np.asarray(step.endpoints, float)  # (2, 7, N)
+            pts = ends[:, np.isfinite(ends).all(axis=0) & (step.distances >= 0)]
+            # hits on robots are the robots themselves, already in the certificate
+            gap = pts[:, :, None] - x[:2, None, :]
+            on_robot = ((gap**2).sum(axis=0) <= ROBOT_HIT_RADIUS**2).any(axis=1)
+            walls = pts[:, ~on_robot]
+        out = dxu.copy()
+        out[:, certified] = self.certificate(
+            dxu.take(certified, axis=1), x.take(certified, axis=1), static, walls
+        )
+        return out
+
+    def sent(self, dxu: np.ndarray, robots: np.ndarray) -> None:
+        return None
+
+    def counts(self) -> dict[str, int | None]:
+        return {
+            "qp_failures": self.certificate.failures,
+            "qp_fallbacks": self.certificate.fallbacks,
+        }

@@ -257,7 +257,7 @@ class ObservationBuilder:
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self._template: np.ndarray | None = None
         self._template_key: tuple[float, float] | None = None
-        self._reach = 0
+        self.reach_cells = 0
         self._scaled: tuple[np.ndarray, np.ndarray] = (np.zeros((1, 0)), np.zeros((1, 0)))
         self._flat: np.ndarray | None = None
         self._flat_key: tuple[int, int] | None = None
@@ -266,18 +266,18 @@ class ObservationBuilder:
         #: (called with the builder first); None: numpy
         self.kernel: ObservationKernel | None = None
 
-    def _flat_offsets(self, offsets: np.ndarray, nx: int) -> np.ndarray:
+    def flat_offsets(self, offsets: np.ndarray, nx: int) -> np.ndarray:
         if self._flat_key != (id(offsets), nx):
             self._flat = offsets[:, 0] * nx + offsets[:, 1]
             self._flat_key = (id(offsets), nx)
         return self._flat
 
-    def _offsets(self, resolution: float) -> np.ndarray:
+    def vision_offsets(self, resolution: float) -> np.ndarray:
         key = (resolution, self.sample_spacing)
         if self._template_key != key:
             self._template = vision_template(self.r_vision, resolution, self.sample_spacing)
             self._template_key = key
-            self._reach = int(np.abs(self._template).max())
+            self.reach_cells = int(np.abs(self._template).max())
             scaled = self._template * resolution
             self._scaled = (
                 scaled[None, :, 1].astype(np.float32),
@@ -286,9 +286,9 @@ class ObservationBuilder:
         assert self._template is not None
         return self._template
 
-    def _scaled_offsets(self, resolution: float) -> tuple[np.ndarray, np.ndarray]:
+    def scaled_offsets(self, resolution: float) -> tuple[np.ndarray, np.ndarray]:
         """(1, K) float32 x and y offsets of the vision samples, metres (cached)."""
-        self._offsets(resolution)
+        self.vision_offsets(resolution)
         return self._scaled
 
     def build(
@@ -409,8 +409,8 @@ class ObservationBuilder:
         n = x.shape[0]
         x_min, _, y_min, _ = bounds
         ny, nx = spill.shape
-        offsets = self._offsets(resolution)
-        reach = self._reach
+        offsets = self.vision_offsets(resolution)
+        reach = self.reach_cells
         xp, yp = x[planets], y[planets]
 
         # Vision samples of all planets at once: cell indices, then body-frame coordinates.
@@ -424,7 +424,7 @@ class ObservationBuilder:
             and col0.min() >= reach
             and (row0.max() < ny - reach and col0.max() < nx - reach)
         ):
-            flat = (row0 * nx + col0)[:, None] + self._flat_offsets(offsets, nx)[None, :]
+            flat = (row0 * nx + col0)[:, None] + self.flat_offsets(offsets, nx)[None, :]
             seen = flat_spill[flat]
         else:
             rows = row0[:, None] + offsets[None, :, 0]
@@ -437,7 +437,7 @@ class ObservationBuilder:
         cy = y_min + (row0 + 0.5) * resolution - yp
         # float32: the samples are 2 cm apart, and half the bytes make the team's pass faster
         c32, s32 = ci.astype(np.float32)[:, None], si.astype(np.float32)[:, None]
-        ox32, oy32 = self._scaled_offsets(resolution)
+        ox32, oy32 = self.scaled_offsets(resolution)
         body_x = (ci * cx + si * cy).astype(np.float32)[:, None] + c32 * ox32 + s32 * oy32
         body_y = (ci * cy - si * cx).astype(np.float32)[:, None] + c32 * oy32 - s32 * ox32
 

@@ -16,7 +16,7 @@ import numpy as np
 import shapely
 from shapely.geometry.base import BaseGeometry
 
-from .geometry import Packing, _check_finite, _check_positive, _check_xy
+from .geometry import Packing, check_finite, check_positive, check_xy
 
 
 def _check_spill(spill: BaseGeometry) -> BaseGeometry:
@@ -71,7 +71,7 @@ def hex_lattice_packings(spill: BaseGeometry, radius: float) -> list[Packing]:
     the spill's interior are kept.
     """
     _check_spill(spill)
-    radius = _check_positive("radius", radius)
+    radius = check_positive("radius", radius)
     s = math.sqrt(3.0) * radius
     v1 = np.array([s, 0.0])
     v2 = np.array([0.5 * s, 1.5 * radius])
@@ -86,8 +86,8 @@ def square_tiling_packings(
     ``heading`` is the direction to a vertex; the default ``pi/4`` gives axis-aligned tiles.
     """
     _check_spill(spill)
-    radius = _check_positive("radius", radius)
-    heading = _check_finite("heading", heading)
+    radius = check_positive("radius", radius)
+    heading = check_finite("heading", heading)
     side = math.sqrt(2.0) * radius
     a1, a2 = heading + math.pi / 4, heading + 3 * math.pi / 4  # edge-normal directions
     v1 = side * np.array([math.cos(a1), math.sin(a1)])
@@ -103,8 +103,8 @@ def hexagon_tiling_packings(
     ``heading`` is the direction to a vertex (default 0: vertices east and west).
     """
     _check_spill(spill)
-    radius = _check_positive("radius", radius)
-    heading = _check_finite("heading", heading)
+    radius = check_positive("radius", radius)
+    heading = check_finite("heading", heading)
     step = math.sqrt(3.0) * radius  # twice the inradius
     a1, a2 = heading + math.pi / 6, heading + math.pi / 2
     v1 = step * np.array([math.cos(a1), math.sin(a1)])
@@ -117,7 +117,7 @@ def visit_order(packings: Sequence[Packing], start_xy: Sequence[float]) -> list[
 
     Deterministic: ties go to the lowest index. Returns a permutation of ``range(len(packings))``.
     """
-    sx, sy = _check_xy("start_xy", start_xy)
+    sx, sy = check_xy("start_xy", start_xy)
     if len(packings) == 0:
         return []
     centres = np.array([p.center for p in packings], dtype=float)

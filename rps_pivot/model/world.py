@@ -37,7 +37,7 @@ import shapely
 from shapely.geometry.base import BaseGeometry
 
 from .geometry import Packing
-from .raster import CLEAN_BELOW, SWEEP_LINES, _check_poses, _grid, _strip_pieces
+from .raster import CLEAN_BELOW, SWEEP_LINES, cell_grid, check_poses, strip_pieces
 
 __all__ = [
     "SpillWorld",
@@ -80,7 +80,7 @@ class SpillWorld:
     ) -> None:
         if not isinstance(packing, Packing):
             raise TypeError(f"packing must be a Packing, got {type(packing).__name__}")
-        self.bounds, res, self.nx, self.ny = _grid(bounds, resolution)
+        self.bounds, res, self.nx, self.ny = cell_grid(bounds, resolution)
         self.resolution = res
         if not (isinstance(clean_below, (int, float)) and 0.0 <= clean_below < 1.0):
             raise ValueError(f"clean_below must be a number in [0, 1), got {clean_below!r}")
@@ -124,7 +124,7 @@ class SpillWorld:
         """Rasterise a shapely spill: a cell is spilled when its centre lies inside ``spill``."""
         if not isinstance(spill, BaseGeometry):
             raise TypeError(f"spill must be a shapely geometry, got {type(spill).__name__}")
-        b, res, nx, ny = _grid(bounds, resolution)
+        b, res, nx, ny = cell_grid(bounds, resolution)
         xs = b[0] + (np.arange(nx) + 0.5) * res
         ys = b[2] + (np.arange(ny) + 0.5) * res
         gx, gy = np.meshgrid(xs, ys)
@@ -242,8 +242,8 @@ class SpillWorld:
         (N,) spill area removed by each robot this step (m^2), anywhere in the arena; each entry
         is at most ``capacity``. Sharing rules: see the module docstring.
         """
-        prev_pose = _check_poses("prev_pose", prev_pose)
-        pose = _check_poses("pose", pose)
+        prev_pose = check_poses("prev_pose", prev_pose)
+        pose = check_poses("pose", pose)
         n = pose.shape[1]
         if prev_pose.shape != pose.shape:
             raise ValueError(
@@ -279,7 +279,7 @@ class SpillWorld:
         it, compiled and held to it at stated tolerances."""
         n = pose.shape[1]
         none = 0.0, 0.0
-        slot, cell, share, robots, box = _strip_pieces(
+        slot, cell, share, robots, box = strip_pieces(
             prev_pose,
             pose,
             active,
