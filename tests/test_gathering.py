@@ -123,3 +123,24 @@ def test_the_given_slot_is_taken_wherever_it_is_unless_a_failed_robot_sits_there
     # a failed robot on slot 0 blocks it (the given slot then falls back to a free one)
     failed = _batch((-0.5, 0.0), [(-0.2, 0.0)], [FAILED_SIGNAL])
     assert np.isnan(gathering_slots(failed, ring, count, 0.4, np.array([0]))[0]).all()
+
+
+def test_a_robot_that_keeps_resuming_for_a_moment_ends_its_search():
+    from shapely.geometry import box
+    from test_control import disc_world, observe, poses_of
+
+    from rps_pivot.model.params import ControllerParams as Params
+
+    world = disc_world(spill=box(-1.0, 0.6, -0.9, 0.7))  # nothing in its sight
+    obs = observe(world, poses_of([0.0, -0.6, 0.0]))[1]
+    ctrl = PlanetController(Params(), "circle", 1.0, 3)
+    for bout in range(1, 4):
+        ctrl.memory.mode, ctrl.memory.bout = Mode.TRACK_SPILL, 5  # resumed 5 steps ago
+        ctrl.step(obs)
+        assert ctrl.mode == Mode.TO_PIVOT
+        assert ctrl.memory.search_over == (bout == 3)
+    # a long bout does not count, and the pivot's next command lets it search again
+    assert ctrl.hear(Command(1, MOP_UP)) and not ctrl.memory.search_over
+    ctrl.memory.mode, ctrl.memory.bout = Mode.TRACK_SPILL, 40
+    ctrl.step(obs)
+    assert ctrl.memory.short_bouts == 0 and not ctrl.memory.search_over

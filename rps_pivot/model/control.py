@@ -127,8 +127,12 @@ class PlanetMemory:
     goal: tuple[float, float] | None = None
     #: released by the pivot (``MOP_UP``) to clean the spill it sees although gathered
     released: bool = False
-    #: it has ended its search until it is back at the pivot (``ControllerParams.give_up_steps``)
+    #: it has ended its search until the pivot's next command (``give_up_steps``, ``short_bouts``)
     search_over: bool = False
+    #: steps in coverage since it last resumed from State 2 (0: not in a resumed bout)
+    bout: int = 0
+    #: bouts of coverage that ended within ``short_bout_steps`` since the pivot's last command
+    short_bouts: int = 0
 
 
 class PlanetController:
@@ -213,9 +217,10 @@ class PlanetController:
                     # sent to where spill was reported: State 1 with that goal
                     mem.goal, mem.mode = command.target, Mode.DEPLOY
                     mem.gathered = mem.released = mem.search_over = mem.was_in_spill = False
+                    mem.short_bouts = 0
             else:  # MOP_UP: a gathered robot may leave for spill in sight
                 mem.released = True
-                mem.search_over = False
+                mem.search_over, mem.short_bouts = False, 0
         self.memory.command_round = command.round
         return True
 
@@ -348,6 +353,9 @@ class PlanetController:
             return self._to_pivot(k, r, rho)
         mem.gathered = mem.released = False
         came_from = mem.mode
+        if came_from == Mode.TO_PIVOT:
+            mem.bout = 0  # a bout of coverage starts (resumed from State 2)
+        mem.bout += 1
         if came_from in (Mode.TRACK_PACKING, Mode.TRACK_SPILL) and not math.isnan(intake):
             # the search ends when its cleaning has processed nothing for give_up_steps
             mem.idle = mem.idle + 1 if intake < p.idle_intake else 0
@@ -429,10 +437,17 @@ class PlanetController:
         """Coverage is over for this robot: State 2. Without ``state_2_3_transitions`` (Fig. 3
         has no 3 -> 2) a robot in State 3 first passes through State 4 (one step, holding
         still), from which it enters State 2 at its next step."""
-        mem = self.memory
-        if mem.mode == Mode.TRACK_PACKING and not self.params.state_2_3_transitions:
+        mem, p = self.memory, self.params
+        if mem.mode == Mode.TRACK_PACKING and not p.state_2_3_transitions:
             mem.mode = Mode.TRACK_SPILL
-            return _saturated(*k.repulsion_clean[r], self.params.v_travel)
+            return _saturated(*k.repulsion_clean[r], p.v_travel)
+        if p.short_bouts and 0 < mem.bout < p.short_bout_steps:
+            # back to State 2 soon after it resumed: after short_bouts of these its search is
+            # over until the pivot's next command (no flipping between States 2 and 4)
+            mem.short_bouts += 1
+            if mem.short_bouts >= p.short_bouts:
+                mem.search_over, mem.short_bouts = True, 0
+        mem.bout = 0
         mem.mode = Mode.TO_PIVOT
         return self._to_pivot(k, r, rho)
 

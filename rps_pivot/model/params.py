@@ -149,6 +149,9 @@ class ControllerParams:
         ``idle_intake`` of its capacity for this many consecutive steps ends its search: it
         goes to the pivot (State 2), blind to spill until it has gathered (0: never).
     idle_intake : that share of the processing capacity.
+    short_bouts, short_bout_steps : a robot that has gone back to State 2 within
+        ``short_bout_steps`` steps of resuming coverage ``short_bouts`` times since the pivot's
+        last command ends its search until the next one (0: never).
     gather_depth : a robot in State 2 is gathered once within ``epsilon - gather_depth x
         epsilon_margin`` of the pivot, where it holds its place, and stays gathered while within
         epsilon.
@@ -206,6 +209,8 @@ class ControllerParams:
     state_2_3_transitions: bool = True
     resume_factor: float = 3.0
     give_up_steps: int = 150
+    short_bouts: int = 3
+    short_bout_steps: int = 30
     idle_intake: float = 0.02
     min_track_radius: float = 0.2
     gather_depth: float = 0.25
@@ -261,12 +266,18 @@ class ControllerParams:
             f"gather_depth must be a share in [0, 1] of epsilon_margin, got {self.gather_depth!r}",
         )
         check(
+            isinstance(self.short_bouts, int)
+            and not isinstance(self.short_bouts, bool)
+            and self.short_bouts >= 0,
+            f"short_bouts must be an integer >= 0 (0: never), got {self.short_bouts!r}",
+        )
+        check(
             isinstance(self.give_up_steps, int)
             and not isinstance(self.give_up_steps, bool)
             and self.give_up_steps >= 0,
             f"give_up_steps must be an integer >= 0 (0: never), got {self.give_up_steps!r}",
         )
-        for name in ("report_period", "report_timeout", "resume_steps"):
+        for name in ("report_period", "report_timeout", "resume_steps", "short_bout_steps"):
             value = getattr(self, name)
             check(
                 isinstance(value, int) and not isinstance(value, bool) and value >= 1,
