@@ -7,13 +7,14 @@ import math
 
 import numpy as np
 import pytest
+from test_local_safety import _batch
 
 from rps_pivot.model.control import PlanetController
 from rps_pivot.model.messages import COVER, MOP_UP, SEEK, Command, PivotLedger, Report
 from rps_pivot.model.modes import Mode
 from rps_pivot.model.params import ControllerParams
 from rps_pivot.model.search import gathering_slots
-from rps_pivot.model.sensing import FAILED_SIGNAL, ObservationBatch
+from rps_pivot.model.sensing import FAILED_SIGNAL
 
 TO_PIVOT, TRACK, STOPPED = int(Mode.TO_PIVOT), int(Mode.TRACK_SPILL), int(Mode.STOPPED)
 
@@ -89,39 +90,20 @@ def test_only_the_addressed_planet_seeks_and_its_goal_is_the_target():
     assert Command(3, COVER).target is None and Command(3, MOP_UP).to == ()
 
 
-def _batch(pivot, neighbours=(), signals=()):
-    """One planet's observation batch: the pivot's body-frame position and robots in sight."""
-    nb = np.array(neighbours, float).reshape(-1, 2)
-    return ObservationBatch(
-        robots=np.array([1]),
-        pivot=np.array([pivot], float),
-        compass=np.zeros(1),
-        vision_x=np.zeros((1, 0)),
-        vision_y=np.zeros((1, 0)),
-        vision_spill=np.zeros((1, 0), bool),
-        spill_here=np.zeros(1, bool),
-        neighbours=nb,
-        neighbour_signals=np.array(signals, np.int64),
-        neighbour_owner=np.zeros(len(nb), np.int64),
-        distances=None,
-        vision_ok=np.ones(1, bool),
-    )
-
-
 def test_the_given_slot_is_taken_wherever_it_is_unless_a_failed_robot_sits_there():
     # the robot at (1, 0) of the pivot's frame (the pivot 1 m to its -x), compass 0
-    batch = _batch((-1.0, 0.0))
+    batch = _batch((), (), pivot=(-1.0, 0.0))
     ring, count = 0.3, 4
     at = gathering_slots(batch, ring, count, 0.4, np.array([2]))  # slot 2 at angle pi
     np.testing.assert_allclose(at[0], [-1.3, 0.0], atol=1e-12)  # out of sight: still its own
     # with no slot given, the nearest free one in sight (slot 0 at (0.3, 0): 0.7 m away: none)
     assert np.isnan(gathering_slots(batch, ring, count, 0.4, np.array([-1]))[0]).all()
-    near = _batch((-0.5, 0.0))
+    near = _batch((), (), pivot=(-0.5, 0.0))
     np.testing.assert_allclose(
         gathering_slots(near, ring, count, 0.4, np.array([-1]))[0], [-0.2, 0.0], atol=1e-12
     )
     # a failed robot on slot 0 blocks it (the given slot then falls back to a free one)
-    failed = _batch((-0.5, 0.0), [(-0.2, 0.0)], [FAILED_SIGNAL])
+    failed = _batch([(-0.2, 0.0)], [FAILED_SIGNAL], pivot=(-0.5, 0.0))
     assert np.isnan(gathering_slots(failed, ring, count, 0.4, np.array([0]))[0]).all()
 
 
