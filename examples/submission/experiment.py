@@ -3373,6 +3373,9 @@ def robot_in_the_way(batch: ObservationBatch, spacing: float) -> np.ndarray:
     return out
 
 
+BEHIND = 0.15
+
+
 def worth_resuming(
     batch: ObservationBatch,
     p: ControllerParams,
@@ -3384,9 +3387,9 @@ def worth_resuming(
     """What a robot sees of the spill of its packing: per row, whether it is at least
     ``resume_factor`` x the speck area (the hysteresis of "detects dS" for a robot in State 2);
     where it lies; and where the part it leaves behind lies (behind it counter-clockwise and
-    farther out than itself, so neither its strip nor its later laps reach it), each as a spill
-    sample relative to the pivot in the compass frame (the one nearest to that part's
-    centroid), (n, 2), NaN where there is none worth resuming for."""
+    farther out than itself, so neither its strip nor its later laps reach it), each as its
+    sample nearest to its centroid, relative to the pivot in the compass frame, (n, 2), NaN
+    where there is none worth resuming for."""
     seen = spill_seen.tolist()
     n = len(batch)
     where, behind = np.full((n, 2), np.nan), np.full((n, 2), np.nan)
@@ -3396,9 +3399,6 @@ def worth_resuming(
     px, py = batch.pivot[rows, :1], batch.pivot[rows, 1:]
     rel_x, rel_y = batch.vision_x[rows] - px, batch.vision_y[rows] - py
     r2 = rel_x * rel_x + rel_y * rel_y
-    # sample angles about the pivot, from the robot's own (positive: counter-clockwise)
-    turn = np.arctan2(rel_y, rel_x) - np.arctan2(-py, -px)
-    turn = (turn + np.pi) % (2 * np.pi) - np.pi
     if shape == "circle":
         inside = r2 <= radius**2
     else:
@@ -3409,13 +3409,19 @@ def worth_resuming(
     cells = np.count_nonzero(spill, axis=1)
     ok = (cells >= enough) | (p.resume_factor <= 1.0)
     rho = np.hypot(px, py)
-    left = spill & (turn < -0.15) & (r2 > (rho + 0.05) ** 2)
+    # behind: clockwise about the pivot from the robot by more than BEHIND rad (and less than a
+    # quarter turn), from the cross and dot products of the robot's and the sample's positions
+    cross = -px * rel_y + py * rel_x
+    dot = -px * rel_x - py * rel_y
+    left = spill & (r2 > (rho + 0.05) ** 2) & (dot > 0)
+    left &= cross < -math.sin(BEHIND) * rho * np.sqrt(r2)
     c, s = np.cos(batch.compass[rows]), np.sin(batch.compass[rows])
     for part, out in ((spill, where), (left, behind)):
         count = np.count_nonzero(part, axis=1)
         good = (count >= max(enough, 1)) & ok
         if not good.any():
             continue
+        # the sample nearest to the part's centroid (a point of it, however it is spread)
         mx = np.where(part, rel_x, 0.0).sum(axis=1) / np.maximum(count, 1)
         my = np.where(part, rel_y, 0.0).sum(axis=1) / np.maximum(count, 1)
         gap = np.where(part, (rel_x - mx[:, None]) ** 2 + (rel_y - my[:, None]) ** 2, np.inf)
