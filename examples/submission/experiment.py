@@ -418,7 +418,6 @@ class ControllerParams:
     min_track_radius: float = 0.2
     gather_depth: float = 0.25
     gather_hold: bool = True
-    gather_press: float = 0.0
     gather_slots: bool = True
     resume_steps: int = 2
     report_period: int = 30
@@ -463,7 +462,6 @@ class ControllerParams:
         )
         _finite_nonneg("idle_intake", self.idle_intake)
         _finite_nonneg("min_track_radius", self.min_track_radius)
-        _finite_nonneg("gather_press", self.gather_press)
         check(
             isinstance(self.gather_depth, (int, float)) and 0.0 <= self.gather_depth <= 1.0,
             f"gather_depth must be a share in [0, 1] of epsilon_margin, got {self.gather_depth!r}",
@@ -3840,8 +3838,8 @@ class PlanetController:
             uy = u_t * e_t[1] + u_radial * e_r[1]
         elif self.memory.gathered:
             if rho <= self.epsilon - p.gather_depth * p.epsilon_margin:
-                f = p.gather_press / max(math.hypot(ux, uy), 1e-9)
-                ux, uy = ux * f, uy * f
+                # Gathered: hold the place, only making way (eq. 7).
+                ux, uy = 0.0, 0.0
             else:
                 # pushed out of the ring: close in gently
                 f = p.v_clean / max(math.hypot(ux, uy), 1e-9)

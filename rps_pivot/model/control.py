@@ -498,8 +498,8 @@ class PlanetController:
             uy = u_t * e_t[1] + u_radial * e_r[1]
         elif self.memory.gathered:
             if rho <= self.epsilon - p.gather_depth * p.epsilon_margin:
-                f = p.gather_press / max(math.hypot(ux, uy), 1e-9)
-                ux, uy = ux * f, uy * f
+                # Gathered: hold the place, only making way (eq. 7).
+                ux, uy = 0.0, 0.0
             else:
                 # pushed out of the ring: close in gently
                 f = p.v_clean / max(math.hypot(ux, uy), 1e-9)

@@ -215,7 +215,6 @@ class ControllerParams:
     min_track_radius: float = 0.2
     gather_depth: float = 0.25
     gather_hold: bool = True
-    gather_press: float = 0.0
     gather_slots: bool = True
     resume_steps: int = 2
     report_period: int = 30
@@ -260,7 +259,6 @@ class ControllerParams:
         )
         _finite_nonneg("idle_intake", self.idle_intake)
         _finite_nonneg("min_track_radius", self.min_track_radius)
-        _finite_nonneg("gather_press", self.gather_press)
         check(
             isinstance(self.gather_depth, (int, float)) and 0.0 <= self.gather_depth <= 1.0,
             f"gather_depth must be a share in [0, 1] of epsilon_margin, got {self.gather_depth!r}",
