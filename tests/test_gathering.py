@@ -76,6 +76,9 @@ def test_the_pivot_sends_the_nearest_planet_to_each_sighting_once():
     assert ledger.seeker() == ((0.8, 0.0), 1)
     assert ledger.seeker() is None  # looked at once already, though still reported
     assert ledger.spill_reported()
+    # leading the team to the next packing forgets what was reported and looked at here
+    ledger.new_round(new_packing=True)
+    assert not ledger.spill_reported() and ledger.sought == []
 
 
 def test_only_the_addressed_planet_seeks_and_its_goal_is_the_target():

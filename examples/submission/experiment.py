@@ -2522,12 +2522,16 @@ class PivotLedger:
         self.sought.append(target)
         return target, best
 
-    def new_round(self, keep_slots: bool = False) -> None:
+    def new_round(self, keep_slots: bool = False, new_packing: bool = False) -> None:
         """A new round: reports about the last one no longer count (nor, unless
-        ``keep_slots``, the gathering slots given in it)."""
+        ``keep_slots``, the gathering slots given in it; nor, in a ``new_packing``, the spill
+        reported left in the one the team leaves, and the places looked at there)."""
         self.round += 1
         if not keep_slots:
             self.slots.clear()
+        if new_packing:
+            self.sightings.clear()
+            self.sought.clear()
 
     def assign_slots(self, count: int) -> None:
         """Give each planet that reports itself on its way to the pivot (State 2) or gathered a
@@ -2850,10 +2854,7 @@ class TeamComms:
         """The pivot starts a new round (``COVER``), leads the team on (``HERD``) or releases the
         gathered planets (``MOP_UP``): its beacon carries the command from now on; reports about
         earlier rounds stop counting."""
-        self.ledger.new_round(keep_slots=phase in (MOP_UP, SEEK))
-        if phase == HERD:
-            self.ledger.sightings.clear()  # what was left in the packing it leaves
-            self.ledger.sought.clear()
+        self.ledger.new_round(keep_slots=phase in (MOP_UP, SEEK), new_packing=phase == HERD)
         self.command = Command(self.ledger.round, phase, target, to)
 
     def beacon(self, controllers: list, x: np.ndarray) -> None:
@@ -2863,7 +2864,7 @@ class TeamComms:
         for i, ctrl in zip(self.planets, controllers, strict=True):
             if near[i] and ctrl.hear(self.command):
                 self.radio.counts.commands_delivered += 1
-            if near[i] and self.slot_count and ctrl.hear_slot(slots.get(i), self.slot_count):
+            if near[i] and self.slot_count and ctrl.hear_slot(slots.get(i)):
                 self.radio.counts.slots_delivered += 1
 
     def exchange(
@@ -3592,8 +3593,8 @@ class PlanetController:
         self.memory.command_round = command.round
         return True
 
-    def hear_slot(self, slot: int | None, count: int) -> bool:
-        """The gathering slot the pivot's beacon gives it (of ``count``); ``True`` if new."""
+    def hear_slot(self, slot: int | None) -> bool:
+        """The gathering slot the pivot's beacon gives it; ``True`` if new."""
         if slot == self.memory.slot_index:
             return False
         self.memory.slot_index = slot
@@ -3666,7 +3667,7 @@ class PlanetController:
             return self._to_pivot(k, r, rho)
 
         if mem.mode == Mode.DEPLOY and mem.goal is not None:
-            return self._seek(k, r, rho, in_spill, spill_seen)
+            return self._seek(k, r, rho, in_spill)
         if mem.mode == Mode.DEPLOY:
             traversed_out = mem.was_in_spill and not in_spill and rho < r_here
             mem.was_in_spill = in_spill
@@ -3764,9 +3765,7 @@ class PlanetController:
             p.v_travel,
         )
 
-    def _seek(
-        self, k: PerceptRows, r: int, rho: float, in_spill: bool, spill_seen: bool
-    ) -> tuple[float, float]:
+    def _seek(self, k: PerceptRows, r: int, rho: float, in_spill: bool) -> tuple[float, float]:
         mem, p = self.memory, self.params
         e_r, phi = k.e_r[r], k.phi[r]
         # goal - own position in the compass frame, turned into the body frame (by -compass)

@@ -53,10 +53,7 @@ class TeamComms:
         """The pivot starts a new round (``COVER``), leads the team on (``HERD``) or releases the
         gathered planets (``MOP_UP``): its beacon carries the command from now on; reports about
         earlier rounds stop counting."""
-        self.ledger.new_round(keep_slots=phase in (MOP_UP, SEEK))
-        if phase == HERD:
-            self.ledger.sightings.clear()  # what was left in the packing it leaves
-            self.ledger.sought.clear()
+        self.ledger.new_round(keep_slots=phase in (MOP_UP, SEEK), new_packing=phase == HERD)
         self.command = Command(self.ledger.round, phase, target, to)
 
     def beacon(self, controllers: list, x: np.ndarray) -> None:
@@ -66,7 +63,7 @@ class TeamComms:
         for i, ctrl in zip(self.planets, controllers, strict=True):
             if near[i] and ctrl.hear(self.command):
                 self.radio.counts.commands_delivered += 1
-            if near[i] and self.slot_count and ctrl.hear_slot(slots.get(i), self.slot_count):
+            if near[i] and self.slot_count and ctrl.hear_slot(slots.get(i)):
                 self.radio.counts.slots_delivered += 1
 
     def exchange(

@@ -224,8 +224,8 @@ class PlanetController:
         self.memory.command_round = command.round
         return True
 
-    def hear_slot(self, slot: int | None, count: int) -> bool:
-        """The gathering slot the pivot's beacon gives it (of ``count``); ``True`` if new."""
+    def hear_slot(self, slot: int | None) -> bool:
+        """The gathering slot the pivot's beacon gives it; ``True`` if new."""
         if slot == self.memory.slot_index:
             return False
         self.memory.slot_index = slot
@@ -312,7 +312,7 @@ class PlanetController:
             return self._to_pivot(k, r, rho)
 
         if mem.mode == Mode.DEPLOY and mem.goal is not None:
-            return self._seek(k, r, rho, in_spill, spill_seen)
+            return self._seek(k, r, rho, in_spill)
         if mem.mode == Mode.DEPLOY:
             traversed_out = mem.was_in_spill and not in_spill and rho < r_here
             mem.was_in_spill = in_spill
@@ -410,9 +410,7 @@ class PlanetController:
             p.v_travel,
         )
 
-    def _seek(
-        self, k: PerceptRows, r: int, rho: float, in_spill: bool, spill_seen: bool
-    ) -> tuple[float, float]:
+    def _seek(self, k: PerceptRows, r: int, rho: float, in_spill: bool) -> tuple[float, float]:
         """State 1 toward the goal the pivot sent it to (``SEEK``): eq. 6 with that goal, until
         it is in spill or sees spill worth resuming for near the goal (then State 4), or reaches
         the goal seeing none (then State 2)."""

@@ -252,12 +252,16 @@ class PivotLedger:
         self.sought.append(target)
         return target, best
 
-    def new_round(self, keep_slots: bool = False) -> None:
+    def new_round(self, keep_slots: bool = False, new_packing: bool = False) -> None:
         """A new round: reports about the last one no longer count (nor, unless
-        ``keep_slots``, the gathering slots given in it)."""
+        ``keep_slots``, the gathering slots given in it; nor, in a ``new_packing``, the spill
+        reported left in the one the team leaves, and the places looked at there)."""
         self.round += 1
         if not keep_slots:
             self.slots.clear()
+        if new_packing:
+            self.sightings.clear()
+            self.sought.clear()
 
     def assign_slots(self, count: int) -> None:
         """Give each planet that reports itself on its way to the pivot (State 2) or gathered a

@@ -102,10 +102,10 @@ def gathering_slots(
     """(n, 2) body-frame position of each row's gathering slot (NaN: no free slot in sight).
 
     The slots are ``count`` points spaced evenly on the ring of radius ``ring`` about the pivot,
-    at fixed compass angles (every robot knows the packing's compass frame). A slot is free
-    for a robot when no robot in its sight (the pivot aside) is nearer to the slot than it is
-    and within half a slot spacing of it; the robot takes the nearest free slot within its
-    sight.
+    at fixed compass angles (every robot knows the packing's compass frame). A slot is taken
+    when a robot in sight (the pivot aside) is within 1.2 half slot spacings of it. A row goes
+    to the slot ``own`` the pivot gave it (-1: none), wherever it is, unless a failed robot in
+    sight takes it; otherwise to the nearest free slot within its sight.
     """
     n = len(batch)
     out = np.full((n, 2), np.nan)
